@@ -1,0 +1,8 @@
+"""Shared test set-up: make the test-only helpers importable, pin the plot backend."""
+
+import os
+import sys
+from pathlib import Path
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+sys.path.insert(0, str(Path(__file__).parent))
