@@ -52,18 +52,18 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = [
+    "J5",
     "STATE_NAMES",
     "RobotParams",
     "dynamics",
-    "heading",
     "energy",
-    "kinetic_energy",
-    "potential_energy",
-    "mass_matrix",
-    "J5",
-    "slip_velocities",
-    "linearize",
+    "heading",
     "initial_state",
+    "kinetic_energy",
+    "linearize",
+    "mass_matrix",
+    "potential_energy",
+    "slip_velocities",
 ]
 
 STATE_NAMES: tuple[str, ...] = (
@@ -110,7 +110,7 @@ class RobotParams:
     Jx: float
     Jy: float
     Jz: float
-    l: float  # noqa: E741 - the paper's symbol
+    l: float
     r: float
     b: float
     g: float = 9.81

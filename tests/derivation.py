@@ -76,10 +76,10 @@ def derive():
     qds = sp.symbols("xd yd thetad alphad phi1d phi2d")
     qdds = sp.symbols("xdd ydd thetadd alphadd phi1dd phi2dd")
     subs = {}
-    for f, s_, sd, sdd in zip(qf, qs, qds, qdds):
+    for f, sd, sdd in zip(qf, qds, qdds, strict=True):
         subs[f.diff(t, 2)] = sdd
         subs[f.diff(t)] = sd
-    subs2 = {f: s_ for f, s_ in zip(qf, qs)}
+    subs2 = dict(zip(qf, qs, strict=True))
 
     def plain(e):
         return e.subs(subs).subs(subs2)
@@ -127,7 +127,6 @@ def constrained_acceleration(q, qd, tau, p) -> np.ndarray:
     rest = np.array(f["rest"](q, qd, p), dtype=float).ravel()
     A = np.array(f["A"](q, p), dtype=float)
     Q = np.array(f["Q"](tau), dtype=float).ravel()
-    qd_arr = np.asarray(qd, dtype=float)
     Jqd = np.array(f["Jqd"](q, qd, p), dtype=float).ravel()
     n, m = M.shape[0], A.shape[0]
     K = np.zeros((n + m, n + m))

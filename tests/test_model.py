@@ -139,9 +139,9 @@ def test_no_slip_constraints_hold_along_trajectory():
         # derivatives of the *integrated* positions by differencing the trajectory
         # derivatives taken from the integrated positions by a 4th-order central difference
         h = 1e-3
-        ds = (
-            -sol.sol(ts[k] + 2 * h) + 8 * sol.sol(ts[k] + h) - 8 * sol.sol(ts[k] - h) + sol.sol(ts[k] - 2 * h)
-        ) / (12 * h)
+        ds = (-sol.sol(ts[k] + 2 * h) + 8 * sol.sol(ts[k] + h) - 8 * sol.sol(ts[k] - h) + sol.sol(ts[k] - 2 * h)) / (
+            12 * h
+        )
         res = slip_velocities(states[k], ds, BASE)
         assert np.abs(res).max() < 1e-6  # differencing error of the interpolant ~3e-7
     # the heading from the wheels equals the integral of the yaw rate (omega0 = 0):
