@@ -1,0 +1,380 @@
+"""Closed-loop simulation of the cascade controller on the nonlinear model (section 4).
+
+The law is discontinuous where sgn(d_v) switches (eq. 23): each switch is located by a
+``solve_ivp`` event and the integration restarts there with the new sign, so the
+step-size control never has to cross the jump. A second, terminal event stops the run
+when |alpha| reaches the fall limit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .config import Config, Scenario, SimulationSettings
+from .control import ControlLaw, control_torques, law_from_config
+from .errors import SimulationError
+from .model import dynamics, heading, initial_state
+from .trajectories import Reference, make_reference
+
+__all__ = [
+    "SimResult",
+    "Metrics",
+    "SIGNAL_NAMES",
+    "simulate",
+    "simulate_scenario",
+    "closed_loop_rhs",
+    "compute_metrics",
+]
+
+SETTLE_RADIUS = 0.05
+"""Tracking error (m) within which the robot counts as settled."""
+
+MAX_SWITCHES = 10_000
+"""Guard against a chattering sgn(d_v) (sliding along d_v = 0)."""
+
+SIGNAL_NAMES: tuple[str, ...] = (
+    "x_ref",
+    "y_ref",
+    "theta_ref",
+    "v_ref",
+    "theta_dot_ref",
+    "v_d",
+    "theta_dot_d",
+    "tau1",
+    "tau2",
+    "d",
+    "d_v",
+    "d_n",
+    "e1",
+    "e2",
+    "e3",
+    "saturated",
+)
+"""Logged controller signals, in the columns of :attr:`SimResult.signals`."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class Metrics:
+    """Figures of merit of one run.
+
+    Attributes
+    ----------
+    max_tilt_deg : float
+        max |alpha|, degrees.
+    rms_error : float
+        RMS of the tracking error d over the run, m.
+    final_error : float
+        d at the end of the run, m.
+    settling_time : float or None
+        First time after which d stays below 5 cm, s; ``None`` if it never does.
+    peak_torque : float
+        max |tau_i| over both wheels, N m.
+    min_v : float
+        Minimum path velocity, m/s (negative: the robot backed up).
+    saturated_time : float
+        Time spent with a torque at its limit, s.
+    fell : bool
+        Whether |alpha| reached the fall limit.
+    fell_at : float or None
+        Time of the fall, s.
+    switches : int
+        Number of sgn(d_v) switches located.
+    """
+
+    max_tilt_deg: float
+    rms_error: float
+    final_error: float
+    settling_time: float | None
+    peak_torque: float
+    min_v: float
+    saturated_time: float
+    fell: bool
+    fell_at: float | None
+    switches: int
+
+    def as_dict(self) -> dict:
+        """Plain dict (JSON-ready)."""
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimResult:
+    """Result of one closed-loop run.
+
+    Attributes
+    ----------
+    scenario : str
+        Scenario name.
+    t : numpy.ndarray, shape (N,)
+        Sample times, s.
+    states : numpy.ndarray, shape (N, 8)
+        States in the model's order (:data:`balbot_cli.model.STATE_NAMES`).
+    theta : numpy.ndarray, shape (N,)
+        Heading, rad (continuous).
+    signals : numpy.ndarray, shape (N, len(SIGNAL_NAMES))
+        Logged controller signals; ``theta_ref`` is unwrapped.
+    switch_times : tuple of float
+        Times at which sgn(d_v) switched, s.
+    metrics : Metrics
+    nfev : int
+        Right-hand-side evaluations of the solver.
+    """
+
+    scenario: str
+    t: np.ndarray
+    states: np.ndarray
+    theta: np.ndarray
+    signals: np.ndarray
+    switch_times: tuple[float, ...]
+    metrics: Metrics
+    nfev: int
+    signal_names: tuple[str, ...] = field(default=SIGNAL_NAMES)
+
+    def signal(self, name: str) -> np.ndarray:
+        """One logged signal by name."""
+        return self.signals[:, self.signal_names.index(name)]
+
+    @property
+    def status(self) -> str:
+        """``"ok"`` or ``"fell at t = ... s"``."""
+        if self.metrics.fell:
+            return f"fell at t = {self.metrics.fell_at:.3f} s"
+        return "ok"
+
+
+def closed_loop_rhs(law: ControlLaw, reference: Reference, sgn_dv: float | None = None):
+    """Right-hand side ``f(t, state)`` of the closed loop (for solvers and linearisation).
+
+    ``sgn_dv`` fixes sgn(d_v) of eq. (23) (``None``: evaluated, sgn(0) = +1).
+    """
+    robot = law.robot
+
+    def rhs(t: float, state: np.ndarray) -> np.ndarray:
+        out = control_torques(state, reference(t), law, sgn_dv)
+        return dynamics(state, out.tau, robot)
+
+    return rhs
+
+
+def _dv(state: np.ndarray, ref, law: ControlLaw) -> float:
+    p = law.robot
+    th = p.r / p.b * (state[2] - state[3])
+    return (ref.pos[0] - state[0]) * math.cos(th) + (ref.pos[1] - state[1]) * math.sin(th)
+
+
+def simulate(
+    *,
+    law: ControlLaw,
+    reference: Reference,
+    x0: np.ndarray,
+    duration: float,
+    settings: SimulationSettings,
+    name: str = "",
+) -> SimResult:
+    """Simulate the closed loop from ``x0`` for ``duration`` seconds.
+
+    Parameters
+    ----------
+    law : ControlLaw
+        Controller and robot.
+    reference : callable
+        ``t -> RefSample``.
+    x0 : numpy.ndarray, shape (8,)
+        Initial state.
+    duration : float
+        End time, s.
+    settings : SimulationSettings
+        Tolerances, method, fall limit, output spacing.
+    name : str
+        Scenario name for the result.
+
+    Raises
+    ------
+    SimulationError
+        When the solver fails (not when the robot falls: that is a result).
+    """
+    from scipy.integrate import solve_ivp
+
+    fall = math.radians(settings.fall_deg)
+    n_out = int(math.floor(duration / settings.output_dt + 1e-9)) + 1
+    t_grid = np.linspace(0.0, (n_out - 1) * settings.output_dt, n_out)
+    if t_grid[-1] < duration - 1e-12:
+        t_grid = np.append(t_grid, duration)
+
+    def fell_event(t, s):
+        return fall - abs(s[4])
+
+    fell_event.terminal = True
+
+    t0 = 0.0
+    x = np.asarray(x0, dtype=float).copy()
+    sgn = 1.0 if _dv(x, reference(0.0), law) >= 0 else -1.0
+    ts: list[np.ndarray] = []
+    ys: list[np.ndarray] = []
+    sgns: list[np.ndarray] = []
+    switch_times: list[float] = []
+    fell_at = None
+    nfev = 0
+    while True:
+        rhs = closed_loop_rhs(law, reference, sgn)
+
+        def switch_event(t, s, _sgn=sgn):
+            return _dv(s, reference(t), law)
+
+        # leave the +1 side (d_v >= 0) downwards, the -1 side upwards
+        switch_event.terminal = True
+        switch_event.direction = -1.0 if sgn > 0 else 1.0
+        events = [fell_event] if len(switch_times) >= MAX_SWITCHES else [fell_event, switch_event]
+        mask = (t_grid >= t0) & (t_grid <= duration)
+        if ts and len(ts[-1]) and mask.any() and t_grid[mask][0] <= ts[-1][-1]:
+            mask &= t_grid > ts[-1][-1]
+        sol = solve_ivp(
+            rhs,
+            (t0, duration),
+            x,
+            method=settings.method,
+            rtol=settings.rtol,
+            atol=settings.atol,
+            t_eval=t_grid[mask],
+            events=events,
+        )
+        nfev += sol.nfev
+        if sol.status == -1:
+            raise SimulationError(f"{name or 'simulation'}: solver failed at t = {sol.t[-1]:.4g} s: {sol.message}")
+        ts.append(sol.t)
+        ys.append(sol.y.T)
+        sgns.append(np.full(len(sol.t), sgn))
+        if sol.status == 0:
+            break
+        if len(sol.t_events[0]):  # fell
+            fell_at = float(sol.t_events[0][0])
+            ts.append(np.array([fell_at]))
+            ys.append(sol.y_events[0][:1])
+            sgns.append(np.array([sgn]))
+            break
+        t0 = float(sol.t_events[1][0])
+        x = sol.y_events[1][0].copy()
+        switch_times.append(t0)
+        sgn = -sgn
+        if t0 >= duration:
+            break
+    t = np.concatenate(ts)
+    states = np.concatenate(ys)
+    sg = np.concatenate(sgns)
+    signals = _log_signals(t, states, sg, law, reference)
+    theta = np.asarray(heading(states, law.robot), dtype=float)
+    metrics = compute_metrics(t, states, signals, fell_at=fell_at, switches=len(switch_times), dt=settings.output_dt)
+    for arr in (t, states, signals, theta):
+        arr.setflags(write=False)
+    return SimResult(
+        scenario=name,
+        t=t,
+        states=states,
+        theta=theta,
+        signals=signals,
+        switch_times=tuple(switch_times),
+        metrics=metrics,
+        nfev=nfev,
+    )
+
+
+def _log_signals(t, states, sgn, law: ControlLaw, reference: Reference) -> np.ndarray:
+    out = np.empty((len(t), len(SIGNAL_NAMES)))
+    for i, (ti, si) in enumerate(zip(t, states, strict=True)):
+        ref = reference(float(ti))
+        c = control_torques(si, ref, law, float(sgn[i]))
+        o = c.outer
+        out[i] = (
+            ref.pos[0],
+            ref.pos[1],
+            ref.theta,
+            ref.speed,
+            ref.theta_dot,
+            o.v_d,
+            o.theta_dot_d,
+            c.tau[0],
+            c.tau[1],
+            o.d,
+            o.d_v,
+            o.d_n,
+            o.e1,
+            o.e2,
+            o.e3,
+            float(c.saturated),
+        )
+    col = SIGNAL_NAMES.index("theta_ref")
+    if len(t):
+        # unwrap the reference heading and put it on the robot's branch at t = 0
+        unwrapped = np.unwrap(out[:, col])
+        theta0 = float(heading(states[0], law.robot))
+        unwrapped += 2 * math.pi * round((theta0 - unwrapped[0]) / (2 * math.pi))
+        out[:, col] = unwrapped
+    return out
+
+
+def compute_metrics(
+    t: np.ndarray,
+    states: np.ndarray,
+    signals: np.ndarray,
+    *,
+    fell_at: float | None,
+    switches: int,
+    dt: float,
+) -> Metrics:
+    """Figures of merit from the logged run (see :class:`Metrics`)."""
+    d = signals[:, SIGNAL_NAMES.index("d")]
+    tau = signals[:, [SIGNAL_NAMES.index("tau1"), SIGNAL_NAMES.index("tau2")]]
+    sat = signals[:, SIGNAL_NAMES.index("saturated")]
+    outside = np.nonzero(d >= SETTLE_RADIUS)[0]
+    if fell_at is not None:
+        settling = None
+    elif len(outside) == 0:
+        settling = 0.0
+    elif outside[-1] == len(d) - 1:
+        settling = None
+    else:
+        settling = float(t[outside[-1] + 1])
+    rms = float(np.sqrt(np.trapezoid(d**2, t) / (t[-1] - t[0]))) if len(t) > 1 and t[-1] > t[0] else float(d[0])
+    return Metrics(
+        max_tilt_deg=float(np.degrees(np.max(np.abs(states[:, 4])))),
+        rms_error=rms,
+        final_error=float(d[-1]),
+        settling_time=settling,
+        peak_torque=float(np.max(np.abs(tau))),
+        min_v=float(np.min(states[:, 6])),
+        saturated_time=float(np.sum(sat[:-1] * np.diff(t))) if len(t) > 1 else 0.0,
+        fell=fell_at is not None,
+        fell_at=fell_at,
+        switches=switches,
+    )
+
+
+def scenario_initial_state(config: Config, scenario: Scenario) -> np.ndarray:
+    """The initial state vector of a scenario."""
+    i = scenario.initial
+    return initial_state(
+        config.robot,
+        x=i.x,
+        y=i.y,
+        theta=i.theta,
+        alpha=i.alpha,
+        v=i.v,
+        theta_dot=i.theta_dot,
+        alpha_dot=i.alpha_dot,
+    )
+
+
+def simulate_scenario(config: Config, name: str) -> SimResult:
+    """Simulate the named scenario of a config (from :func:`balbot_cli.config.load_config`)."""
+    scenario = config.scenario(name)
+    return simulate(
+        law=law_from_config(config),
+        reference=make_reference(scenario),
+        x0=scenario_initial_state(config, scenario),
+        duration=scenario.duration,
+        settings=config.simulation,
+        name=name,
+    )
