@@ -20,13 +20,13 @@ from .model import dynamics, heading, initial_state
 from .trajectories import Reference, make_reference
 
 __all__ = [
-    "SimResult",
-    "Metrics",
     "SIGNAL_NAMES",
-    "simulate",
-    "simulate_scenario",
+    "Metrics",
+    "SimResult",
     "closed_loop_rhs",
     "compute_metrics",
+    "simulate",
+    "simulate_scenario",
 ]
 
 SETTLE_RADIUS = 0.05
@@ -199,7 +199,7 @@ def simulate(
     from scipy.integrate import solve_ivp
 
     fall = math.radians(settings.fall_deg)
-    n_out = int(math.floor(duration / settings.output_dt + 1e-9)) + 1
+    n_out = math.floor(duration / settings.output_dt + 1e-9) + 1
     t_grid = np.linspace(0.0, (n_out - 1) * settings.output_dt, n_out)
     if t_grid[-1] < duration - 1e-12:
         t_grid = np.append(t_grid, duration)
