@@ -33,20 +33,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from .config import Config, OuterLoop, YawLoop
 from .design import InnerGains
-from .model import J5, RobotParams
+from .model import RobotParams
 from .trajectories import RefSample
 
 __all__ = [
     "ControlLaw",
     "ControlOutput",
+    "control_torques",
     "law_from_config",
     "outer_loop",
-    "control_torques",
     "wrap_angle",
 ]
 
@@ -136,6 +137,66 @@ class ControlOutput:
     outer: OuterOutput
 
 
+def outer_core(x, y, theta, v, theta_dot, ref_raw, a1, a2, a3, d0, sgn_dv):
+    """Outer tracking law on plain floats (the fast path of :func:`outer_loop`).
+
+    ``ref_raw`` is :meth:`balbot_cli.trajectories.Reference.raw` output. Returns
+    ``(d, d_v, d_n, e1, e2, e3, v_d, theta_dot_d, theta_ddot_d)``.
+    """
+    px, py, vxr, vyr, speed, th_r, thd_r, thdd_r = ref_raw
+    st, ct = math.sin(theta), math.cos(theta)
+    dx = px - x
+    dy = py - y
+    d_v = dx * ct + dy * st
+    d_n = -dx * st + dy * ct
+    d = math.hypot(dx, dy)
+    q = d / d0
+    atq = math.atan(q)
+    w1 = _TWO_OVER_PI * atq
+    w2 = 1.0 - w1
+    if sgn_dv is None:
+        sgn_dv = 1.0 if d_v >= 0.0 else -1.0
+    # f(d) = w1(d)/d, smooth and even, f(0) = 2/(pi d0)
+    f = _TWO_OVER_PI / d0 * (atq / q if q > 1e-6 else 1.0 - q * q / 3.0)
+    dtheta = (th_r - theta + math.pi) % (2.0 * math.pi) - math.pi
+    e1 = w1 * sgn_dv * d
+    e2 = f * d_n
+    e3 = w2 * dtheta
+    v_d = speed + a1 * e1
+    theta_dot_d = thd_r + a2 * e2 + a3 * e3
+
+    # feed-forward: exact d/dt of theta_dot_d along the motion
+    ddx = vxr - v * ct
+    ddy = vyr - v * st
+    # d/dt of the body-frame components (e_v' = theta' e_n, e_n' = -theta' e_v)
+    dd_v = ddx * ct + ddy * st + theta_dot * d_n
+    dd_n = -ddx * st + ddy * ct - theta_dot * d_v
+    # g(d) = f'(d)/d, smooth: f'(d) = (2/pi/d0) (1/(1+q^2) - atan(q)/q) / d
+    if q > 1e-4:
+        g = _TWO_OVER_PI / d0 * (1.0 / (1.0 + q * q) - atq / q) / (d * d)
+    else:
+        g = _TWO_OVER_PI / d0**3 * (-2.0 / 3.0 + 0.8 * q * q)
+    d_dd = d_v * dd_v + d_n * dd_n  # = d d'
+    e2_dot = g * d_dd * d_n + f * dd_n
+    w1_dot = _TWO_OVER_PI / d0 / (1.0 + q * q) * (d_dd / d if d > 0.0 else 0.0)
+    e3_dot = -w1_dot * dtheta + w2 * (thd_r - theta_dot)
+    theta_ddot_d = thdd_r + a2 * e2_dot + a3 * e3_dot
+    return d, d_v, d_n, e1, e2, e3, v_d, theta_dot_d, theta_ddot_d
+
+
+def _ref_raw(ref: RefSample) -> tuple[float, ...]:
+    return (
+        float(ref.pos[0]),
+        float(ref.pos[1]),
+        float(ref.vel[0]),
+        float(ref.vel[1]),
+        ref.speed,
+        ref.theta,
+        ref.theta_dot,
+        ref.theta_ddot,
+    )
+
+
 def outer_loop(
     x: float,
     y: float,
@@ -163,54 +224,52 @@ def outer_loop(
         simulator passes the sign of the current integration segment, so that the
         switch happens exactly at the located event.
     """
-    a1, a2, a3, d0 = outer.a1, outer.a2, outer.a3, outer.d0
-    st, ct = math.sin(theta), math.cos(theta)
-    dx = float(ref.pos[0]) - x
-    dy = float(ref.pos[1]) - y
-    d_v = dx * ct + dy * st
-    d_n = -dx * st + dy * ct
-    d = math.hypot(dx, dy)
-    q = d / d0
-    w1 = _TWO_OVER_PI * math.atan(q)
-    w2 = 1.0 - w1
-    if sgn_dv is None:
-        sgn_dv = 1.0 if d_v >= 0.0 else -1.0
-    # f(d) = w1(d)/d, smooth and even, f(0) = 2/(pi d0)
-    f = _TWO_OVER_PI / d0 * (math.atan(q) / q if q > 1e-6 else 1.0 - q * q / 3.0)
-    dtheta = wrap_angle(ref.theta - theta)
-    e1 = w1 * sgn_dv * d
-    e2 = f * d_n
-    e3 = w2 * dtheta
-    v_d = ref.speed + a1 * e1
-    theta_dot_d = ref.theta_dot + a2 * e2 + a3 * e3
+    o = outer
+    return OuterOutput(*outer_core(x, y, theta, v, theta_dot, _ref_raw(ref), o.a1, o.a2, o.a3, o.d0, sgn_dv))
 
-    # feed-forward: exact d/dt of theta_dot_d along the motion
-    ddx = float(ref.vel[0]) - v * ct
-    ddy = float(ref.vel[1]) - v * st
-    # d/dt of the body-frame components (e_v' = theta' e_n, e_n' = -theta' e_v)
-    dd_v = ddx * ct + ddy * st + theta_dot * d_n
-    dd_n = -ddx * st + ddy * ct - theta_dot * d_v
-    # g(d) = f'(d)/d, smooth: f'(d) = (2/pi/d0) (1/(1+q^2) - atan(q)/q) / d
-    if q > 1e-4:
-        g = _TWO_OVER_PI / d0 * (1.0 / (1.0 + q * q) - math.atan(q) / q) / (d * d)
-    else:
-        g = _TWO_OVER_PI / d0**3 * (-2.0 / 3.0 + 0.8 * q * q)
-    d_dd = d_v * dd_v + d_n * dd_n  # = d d'
-    e2_dot = g * d_dd * d_n + f * dd_n
-    w1_dot = _TWO_OVER_PI / d0 / (1.0 + q * q) * (d_dd / d if d > 0.0 else 0.0)
-    e3_dot = -w1_dot * dtheta + w2 * (ref.theta_dot - theta_dot)
-    theta_ddot_d = ref.theta_ddot + a2 * e2_dot + a3 * e3_dot
-    return OuterOutput(
-        d=d,
-        d_v=d_v,
-        d_n=d_n,
-        e1=e1,
-        e2=e2,
-        e3=e3,
-        v_d=v_d,
-        theta_dot_d=theta_dot_d,
-        theta_ddot_d=theta_ddot_d,
+
+@lru_cache(maxsize=64)
+def inner_constants(law: ControlLaw) -> tuple:
+    """Constants of :func:`inner_core`, computed once per law."""
+    p = law.robot
+    g = law.gains
+    ml = p.m0 * p.l
+    return (
+        law.yaw.k,
+        law.yaw.feedforward,
+        2.0 * p.r / p.b,
+        ml,
+        p.Jx - p.Jz + ml * p.l,
+        p.Jx + ml * p.l,
+        p.Jz,
+        0.75 * p.mw * p.b * p.b + 0.5 * p.mw * p.r * p.r,
+        g.k10,
+        g.k11,
+        g.k20,
+        p.tau_max,
     )
+
+
+def inner_core(alpha, alpha_dot, v, theta_dot, v_d, theta_dot_d, theta_ddot_d, c):
+    """Inner loop on plain floats with :func:`inner_constants` ``c``.
+
+    Returns ``(tau1, tau2, tau1_raw, tau2_raw, u1, u2, w, saturated)``.
+    """
+    k, feedforward, two_r_b, ml, jxz, jx_ml2, jz, j5w, k10, k11, k20, lim = c
+    w = -k * (theta_dot - theta_dot_d)
+    if feedforward:
+        w += theta_ddot_d
+    sa, ca = math.sin(alpha), math.cos(alpha)
+    j5 = jx_ml2 * sa * sa + jz * ca * ca + j5w
+    # yaw, eqs. (27)-(29), corrected factor 2r/b
+    u1 = two_r_b * (j5 * w + jxz * alpha_dot * theta_dot * 2.0 * sa * ca + ml * v * theta_dot * sa)
+    # tilt/velocity, eq. (32)
+    u2 = -k11 * alpha_dot - k10 * alpha + k20 * (v_d - v)
+    raw1 = 0.5 * (u2 + u1)
+    raw2 = 0.5 * (u2 - u1)
+    if lim is not None and (abs(raw1) > lim or abs(raw2) > lim):
+        return min(max(raw1, -lim), lim), min(max(raw2, -lim), lim), raw1, raw2, u1, u2, w, True
+    return raw1, raw2, raw1, raw2, u1, u2, w, False
 
 
 def control_torques(
@@ -233,33 +292,16 @@ def control_torques(
         Sign of d_v to use in eq. (23) (see :func:`outer_loop`).
     """
     p = law.robot
-    x, y, phi1, phi2, alpha, w3, v, w5 = state
+    x, y, phi1, phi2, alpha, w3, v, w5 = (float(c) for c in state)
     theta = p.r / p.b * (phi1 - phi2)
     out = outer_loop(x, y, theta, v, w5, ref, law.outer, sgn_dv)
-    # yaw, eqs. (27)-(29), corrected factor 2r/b
-    w = -law.yaw.k * (w5 - out.theta_dot_d)
-    if law.yaw.feedforward:
-        w += out.theta_ddot_d
-    sa = math.sin(alpha)
-    jxz = p.Jx - p.Jz + p.m0 * p.l**2
-    u1 = 2.0 * p.r / p.b * (J5(alpha, p) * w + jxz * w3 * w5 * 2.0 * sa * math.cos(alpha) + p.m0 * p.l * v * w5 * sa)
-    # tilt/velocity, eq. (32)
-    g = law.gains
-    u2 = -g.k11 * w3 - g.k10 * alpha + g.k20 * (out.v_d - v)
-    tau1 = 0.5 * (u2 + u1)
-    tau2 = 0.5 * (u2 - u1)
-    raw = np.array([tau1, tau2])
-    saturated = False
-    if p.tau_max is not None:
-        lim = p.tau_max
-        if abs(tau1) > lim or abs(tau2) > lim:
-            saturated = True
-            tau1 = min(max(tau1, -lim), lim)
-            tau2 = min(max(tau2, -lim), lim)
+    tau1, tau2, raw1, raw2, u1, u2, w, sat = inner_core(
+        alpha, w3, v, w5, out.v_d, out.theta_dot_d, out.theta_ddot_d, inner_constants(law)
+    )
     return ControlOutput(
-        tau=np.array([tau1, tau2]) if saturated else raw,
-        tau_raw=raw,
-        saturated=saturated,
+        tau=np.array([tau1, tau2]),
+        tau_raw=np.array([raw1, raw2]),
+        saturated=sat,
         u1=u1,
         u2=u2,
         w=w,

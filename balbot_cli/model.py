@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -56,12 +57,14 @@ __all__ = [
     "STATE_NAMES",
     "RobotParams",
     "dynamics",
+    "dynamics_core",
     "energy",
     "heading",
     "initial_state",
     "kinetic_energy",
     "linearize",
     "mass_matrix",
+    "model_constants",
     "potential_energy",
     "slip_velocities",
 ]
@@ -174,43 +177,56 @@ def dynamics(state: np.ndarray, tau: np.ndarray, params: RobotParams) -> np.ndar
     numpy.ndarray, shape (8,)
         ``d state / dt``.
     """
+    return dynamics_core(state, tau[0], tau[1], model_constants(params))
+
+
+@lru_cache(maxsize=64)
+def model_constants(params: RobotParams) -> tuple[float, ...]:
+    """Parameter combinations used by :func:`dynamics_core`, computed once per robot.
+
+    Returns ``(r/b, 1/r, b/(2r), m0 l, Jx - Jz + m0 l^2, Jy + m0 l^2, m0 + 3 mw,
+    m0 l g, Jx + m0 l^2, Jz, 3/4 mw b^2 + 1/2 mw r^2)``.
+    """
     p = params
+    ml = p.m0 * p.l
+    return (
+        p.r / p.b,
+        1.0 / p.r,
+        p.b / (2.0 * p.r),
+        ml,
+        p.Jx - p.Jz + ml * p.l,
+        p.Jy + ml * p.l,
+        p.m0 + 3.0 * p.mw,
+        ml * p.g,
+        p.Jx + ml * p.l,
+        p.Jz,
+        0.75 * p.mw * p.b**2 + 0.5 * p.mw * p.r**2,
+    )
+
+
+def dynamics_core(state, tau1: float, tau2: float, c: tuple[float, ...]) -> np.ndarray:
+    """:func:`dynamics` on plain floats with :func:`model_constants` ``c`` (fast path)."""
+    rb, inv_r, b2r, ml, jxz, m11, m22, mlg, jx_ml2, jz, j5w = c
     _, _, phi1, phi2, alpha, w3, w4, w5 = state
-    tau1, tau2 = tau
-    theta = p.r / p.b * (phi1 - phi2)
+    theta = rb * (phi1 - phi2)
     sa, ca = math.sin(alpha), math.cos(alpha)
     s2a = 2.0 * sa * ca
-    ml = p.m0 * p.l
-    jxz = p.Jx - p.Jz + ml * p.l
 
     # eq. (12), solved in closed form: the (alpha, v) block is 2x2, yaw is decoupled.
-    m11 = p.Jy + ml * p.l
     m12 = ml * ca
-    m22 = p.m0 + 3.0 * p.mw
     u2 = tau1 + tau2
-    f3 = -u2 - (-0.5 * jxz * w5 * w5 * s2a - ml * p.g * sa)
-    f4 = u2 / p.r + ml * sa * (w5 * w5 + w3 * w3)
+    f3 = -u2 + 0.5 * jxz * w5 * w5 * s2a + mlg * sa
+    f4 = u2 * inv_r + ml * sa * (w5 * w5 + w3 * w3)
     det = m11 * m22 - m12 * m12
     dw3 = (m22 * f3 - m12 * f4) / det
     dw4 = (m11 * f4 - m12 * f3) / det
-    j5 = (p.Jx + ml * p.l) * sa * sa + p.Jz * ca * ca + 0.75 * p.mw * p.b**2 + 0.5 * p.mw * p.r**2
-    f5 = p.b / (2.0 * p.r) * (tau1 - tau2) - jxz * w3 * w5 * s2a - ml * w4 * w5 * sa
-    dw5 = f5 / j5
+    j5 = jx_ml2 * sa * sa + jz * ca * ca + j5w
+    dw5 = (b2r * (tau1 - tau2) - jxz * w3 * w5 * s2a - ml * w4 * w5 * sa) / j5
 
     # eq. (13)
-    half = p.b / (2.0 * p.r) * w5
-    return np.array(
-        [
-            math.cos(theta) * w4,
-            math.sin(theta) * w4,
-            -w3 + w4 / p.r + half,
-            -w3 + w4 / p.r - half,
-            w3,
-            dw3,
-            dw4,
-            dw5,
-        ]
-    )
+    half = b2r * w5
+    fwd = w4 * inv_r - w3
+    return np.array([math.cos(theta) * w4, math.sin(theta) * w4, fwd + half, fwd - half, w3, dw3, dw4, dw5])
 
 
 def kinetic_energy(state: np.ndarray, params: RobotParams) -> float:

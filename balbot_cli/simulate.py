@@ -14,9 +14,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .config import Config, Scenario, SimulationSettings
-from .control import ControlLaw, control_torques, law_from_config
+from .control import ControlLaw, inner_constants, inner_core, law_from_config, outer_core
 from .errors import SimulationError
-from .model import dynamics, heading, initial_state
+from .model import dynamics_core, heading, initial_state, model_constants
 from .trajectories import Reference, make_reference
 
 __all__ = [
@@ -148,21 +148,32 @@ class SimResult:
 def closed_loop_rhs(law: ControlLaw, reference: Reference, sgn_dv: float | None = None):
     """Right-hand side ``f(t, state)`` of the closed loop (for solvers and linearisation).
 
-    ``sgn_dv`` fixes sgn(d_v) of eq. (23) (``None``: evaluated, sgn(0) = +1).
+    ``sgn_dv`` fixes sgn(d_v) of eq. (23) (``None``: evaluated, sgn(0) = +1). This is
+    the fast path: the same law as :func:`balbot_cli.control.control_torques` on plain
+    floats (a test checks that the two agree).
     """
     robot = law.robot
+    o = law.outer
+    a1, a2, a3, d0 = o.a1, o.a2, o.a3, o.d0
+    rb = robot.r / robot.b
+    raw = reference.raw
+    ci = inner_constants(law)
+    cm = model_constants(robot)
 
     def rhs(t: float, state: np.ndarray) -> np.ndarray:
-        out = control_torques(state, reference(t), law, sgn_dv)
-        return dynamics(state, out.tau, robot)
+        s = state.tolist()  # plain floats: math on them is several times faster
+        x, y, phi1, phi2, alpha, w3, v, w5 = s
+        out = outer_core(x, y, rb * (phi1 - phi2), v, w5, raw(t), a1, a2, a3, d0, sgn_dv)
+        tau = inner_core(alpha, w3, v, w5, out[6], out[7], out[8], ci)
+        return dynamics_core(s, tau[0], tau[1], cm)
 
     return rhs
 
 
-def _dv(state: np.ndarray, ref, law: ControlLaw) -> float:
+def _dv(state: np.ndarray, ref_raw, law: ControlLaw) -> float:
     p = law.robot
     th = p.r / p.b * (state[2] - state[3])
-    return (ref.pos[0] - state[0]) * math.cos(th) + (ref.pos[1] - state[1]) * math.sin(th)
+    return (ref_raw[0] - state[0]) * math.cos(th) + (ref_raw[1] - state[1]) * math.sin(th)
 
 
 def simulate(
@@ -211,7 +222,7 @@ def simulate(
 
     t0 = 0.0
     x = np.asarray(x0, dtype=float).copy()
-    sgn = 1.0 if _dv(x, reference(0.0), law) >= 0 else -1.0
+    sgn = 1.0 if _dv(x, reference.raw(0.0), law) >= 0 else -1.0
     ts: list[np.ndarray] = []
     ys: list[np.ndarray] = []
     sgns: list[np.ndarray] = []
@@ -222,7 +233,7 @@ def simulate(
         rhs = closed_loop_rhs(law, reference, sgn)
 
         def switch_event(t, s, _sgn=sgn):
-            return _dv(s, reference(t), law)
+            return _dv(s, reference.raw(t), law)
 
         # leave the +1 side (d_v >= 0) downwards, the -1 side upwards
         switch_event.terminal = True
@@ -283,28 +294,17 @@ def simulate(
 
 def _log_signals(t, states, sgn, law: ControlLaw, reference: Reference) -> np.ndarray:
     out = np.empty((len(t), len(SIGNAL_NAMES)))
-    for i, (ti, si) in enumerate(zip(t, states, strict=True)):
-        ref = reference(float(ti))
-        c = control_torques(si, ref, law, float(sgn[i]))
-        o = c.outer
-        out[i] = (
-            ref.pos[0],
-            ref.pos[1],
-            ref.theta,
-            ref.speed,
-            ref.theta_dot,
-            o.v_d,
-            o.theta_dot_d,
-            c.tau[0],
-            c.tau[1],
-            o.d,
-            o.d_v,
-            o.d_n,
-            o.e1,
-            o.e2,
-            o.e3,
-            float(c.saturated),
+    o = law.outer
+    rb = law.robot.r / law.robot.b
+    ci = inner_constants(law)
+    for i, (ti, si) in enumerate(zip(t.tolist(), states.tolist(), strict=True)):
+        r = reference.raw(ti)
+        x, y, phi1, phi2, alpha, w3, v, w5 = si
+        d, d_v, d_n, e1, e2, e3, v_d, thd_d, thdd_d = outer_core(
+            x, y, rb * (phi1 - phi2), v, w5, r, o.a1, o.a2, o.a3, o.d0, float(sgn[i])
         )
+        tau1, tau2, *_, sat = inner_core(alpha, w3, v, w5, v_d, thd_d, thdd_d, ci)
+        out[i] = (r[0], r[1], r[5], r[4], r[6], v_d, thd_d, tau1, tau2, d, d_v, d_n, e1, e2, e3, float(sat))
     col = SIGNAL_NAMES.index("theta_ref")
     if len(t):
         # unwrap the reference heading and put it on the robot's branch at t = 0

@@ -16,7 +16,6 @@ had while moving (the waypoint reference precomputes that), and theta_r' = 0.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,10 +26,10 @@ __all__ = [
     "RefSample",
     "Reference",
     "circle_reference",
-    "line_reference",
     "figure8_reference",
-    "waypoints_reference",
+    "line_reference",
     "make_reference",
+    "waypoints_reference",
 ]
 
 REST_SPEED = 1e-9
@@ -65,35 +64,58 @@ class RefSample:
     speed: float
 
 
-Reference = Callable[[float], RefSample]
-
-
-def _sample(pos, vel, acc, jerk, rest_heading: float = 0.0) -> RefSample:
-    """Assemble a RefSample, computing eqs. (14)-(16) and d/dt of (16)."""
-    xd, yd = vel
-    xdd, ydd = acc
-    xddd, yddd = jerk
-    v2 = xd * xd + yd * yd
+def _heading_terms(vx, vy, ax, ay, jx, jy, rest_heading):
+    """(speed, theta_r, theta_r', theta_r'') from eqs. (14)-(16) and d/dt of (16)."""
+    v2 = vx * vx + vy * vy
     speed = math.sqrt(v2)
     if speed < REST_SPEED:
-        theta, theta_dot, theta_ddot = rest_heading, 0.0, 0.0
-    else:
-        theta = math.atan2(yd, xd)
-        num = xd * ydd - xdd * yd
-        theta_dot = num / v2
-        dnum = xd * yddd - xddd * yd
-        dv2 = 2.0 * (xd * xdd + yd * ydd)
-        theta_ddot = (dnum * v2 - num * dv2) / (v2 * v2)
-    return RefSample(
-        pos=np.asarray(pos, dtype=float),
-        vel=np.asarray(vel, dtype=float),
-        acc=np.asarray(acc, dtype=float),
-        jerk=np.asarray(jerk, dtype=float),
-        theta=theta,
-        theta_dot=theta_dot,
-        theta_ddot=theta_ddot,
-        speed=speed,
-    )
+        return speed, rest_heading, 0.0, 0.0
+    num = vx * ay - ax * vy
+    theta_dot = num / v2
+    dnum = vx * jy - jx * vy
+    dv2 = 2.0 * (vx * ax + vy * ay)
+    return speed, math.atan2(vy, vx), theta_dot, (dnum * v2 - num * dv2) / (v2 * v2)
+
+
+class Reference:
+    """A reference trajectory: ``ref(t) -> RefSample``; ``ref.raw(t)`` is the fast path.
+
+    Parameters
+    ----------
+    kinematics : callable
+        ``t -> (x, y, vx, vy, ax, ay, jx, jy)``: position (m) and its first three time
+        derivatives (m/s, m/s^2, m/s^3).
+    rest_heading : callable or None
+        ``t -> heading`` (rad) to use where the reference is at rest; default 0.
+    """
+
+    __slots__ = ("_kin", "_rest")
+
+    def __init__(self, kinematics, rest_heading=None):
+        self._kin = kinematics
+        self._rest = rest_heading
+
+    def raw(self, t: float) -> tuple[float, ...]:
+        """``(x_r, y_r, vx_r, vy_r, v_r, theta_r, theta_r_dot, theta_r_ddot)`` at t (SI, rad)."""
+        px, py, vx, vy, ax, ay, jx, jy = self._kin(t)
+        rest = self._rest(t) if self._rest is not None else 0.0
+        speed, th, thd, thdd = _heading_terms(vx, vy, ax, ay, jx, jy, rest)
+        return px, py, vx, vy, speed, th, thd, thdd
+
+    def __call__(self, t: float) -> RefSample:
+        px, py, vx, vy, ax, ay, jx, jy = (float(c) for c in self._kin(t))
+        rest = self._rest(t) if self._rest is not None else 0.0
+        speed, th, thd, thdd = _heading_terms(vx, vy, ax, ay, jx, jy, rest)
+        return RefSample(
+            pos=np.array([px, py]),
+            vel=np.array([vx, vy]),
+            acc=np.array([ax, ay]),
+            jerk=np.array([jx, jy]),
+            theta=th,
+            theta_dot=thd,
+            theta_ddot=thdd,
+            speed=speed,
+        )
 
 
 def circle_reference(center: tuple[float, float], radius: float, speed: float) -> Reference:
@@ -105,28 +127,32 @@ def circle_reference(center: tuple[float, float], radius: float, speed: float) -
     cx, cy = center
     om = speed / radius  # rad/s
 
-    def ref(t: float) -> RefSample:
+    def kin(t: float):
         s, c = math.sin(om * t), math.cos(om * t)
-        return _sample(
-            (cx + radius * s, cy - radius * c),
-            (radius * om * c, radius * om * s),
-            (-radius * om**2 * s, radius * om**2 * c),
-            (-radius * om**3 * c, -radius * om**3 * s),
+        return (
+            cx + radius * s,
+            cy - radius * c,
+            radius * om * c,
+            radius * om * s,
+            -radius * om**2 * s,
+            radius * om**2 * c,
+            -radius * om**3 * c,
+            -radius * om**3 * s,
         )
 
-    return ref
+    return Reference(kin)
 
 
 def line_reference(start: tuple[float, float], heading: float, speed: float) -> Reference:
     """Straight line from ``start`` (m, at t = 0) in direction ``heading`` (rad) at ``speed`` (m/s)."""
     ux, uy = math.cos(heading), math.sin(heading)
-    vel = (speed * ux, speed * uy)
-    zero = (0.0, 0.0)
+    vx, vy = speed * ux, speed * uy
+    x0, y0 = start
 
-    def ref(t: float) -> RefSample:
-        return _sample((start[0] + vel[0] * t, start[1] + vel[1] * t), vel, zero, zero)
+    def kin(t: float):
+        return x0 + vx * t, y0 + vy * t, vx, vy, 0.0, 0.0, 0.0, 0.0
 
-    return ref
+    return Reference(kin)
 
 
 def figure8_reference(center: tuple[float, float], size: float, period: float) -> Reference:
@@ -139,17 +165,21 @@ def figure8_reference(center: tuple[float, float], size: float, period: float) -
     a = size
     w = 2.0 * math.pi / period
 
-    def ref(t: float) -> RefSample:
+    def kin(t: float):
         s1, c1 = math.sin(w * t), math.cos(w * t)
         s2, c2 = math.sin(2 * w * t), math.cos(2 * w * t)
-        return _sample(
-            (cx + a * s1, cy + 0.5 * a * s2),
-            (a * w * c1, a * w * c2),
-            (-a * w * w * s1, -2.0 * a * w * w * s2),
-            (-a * w**3 * c1, -4.0 * a * w**3 * c2),
+        return (
+            cx + a * s1,
+            cy + 0.5 * a * s2,
+            a * w * c1,
+            a * w * c2,
+            -a * w * w * s1,
+            -2.0 * a * w * w * s2,
+            -a * w**3 * c1,
+            -4.0 * a * w**3 * c2,
         )
 
-    return ref
+    return Reference(kin)
 
 
 def waypoints_reference(points) -> Reference:
@@ -177,11 +207,15 @@ def waypoints_reference(points) -> Reference:
             last = float(hd[i])
         held[i] = last
 
-    def ref(t: float) -> RefSample:
-        i = int(np.clip(np.searchsorted(grid, t, side="right") - 1, 0, len(grid) - 1))
-        return _sample(spline(t), d1(t), d2(t), d3(t), rest_heading=float(held[i]))
+    def kin(t: float):
+        p, v, a, j = spline(t), d1(t), d2(t), d3(t)
+        return (float(p[0]), float(p[1]), float(v[0]), float(v[1]), float(a[0]), float(a[1]), float(j[0]), float(j[1]))
 
-    return ref
+    def rest(t: float) -> float:
+        i = int(np.clip(np.searchsorted(grid, t, side="right") - 1, 0, len(grid) - 1))
+        return float(held[i])
+
+    return Reference(kin, rest)
 
 
 def make_reference(scenario: Scenario) -> Reference:

@@ -192,3 +192,22 @@ def test_yaw_gain_and_feedforward_switch():
     ref = line_reference((0.0, 0.0), 0.0, 1.0)(0.0)  # on the reference, theta'_d = 0
     out = control_torques(s, ref, law)
     assert out.w == pytest.approx(-3.0 * 0.5)
+
+
+def test_fast_closed_loop_rhs_equals_the_readable_law():
+    """simulate.closed_loop_rhs (float fast path) == dynamics(control_torques(...))."""
+    from dataclasses import replace
+
+    from balbot_cli.simulate import closed_loop_rhs
+
+    rng = np.random.default_rng(10)
+    ref = circle_reference((0.3, 1.0), 1.5, 0.9)
+    for tau_max in (None, 0.5):
+        law = replace(LAW, robot=replace(LAW.robot, tau_max=tau_max))
+        for sgn in (None, 1.0, -1.0):
+            rhs = closed_loop_rhs(law, ref, sgn)
+            for _ in range(30):
+                s = random_state(rng, law.robot)
+                t = rng.uniform(0, 10)
+                slow = dynamics(s, control_torques(s, ref(t), law, sgn).tau, law.robot)
+                np.testing.assert_allclose(rhs(t, s), slow, rtol=1e-13, atol=1e-13)
