@@ -12,7 +12,7 @@ import numpy as np
 
 from .simulate import SimResult
 
-__all__ = ["path_figure", "velocity_heading_figure", "tilt_figure", "figure_bytes", "SIM_FIGURES"]
+__all__ = ["SIM_FIGURES", "figure_bytes", "path_figure", "tilt_figure", "velocity_heading_figure"]
 
 ACTUAL = dict(color="#c0392b", lw=1.6, ls="-", label="actual")
 REFERENCE = dict(color="black", lw=1.2, ls="--", label="reference")
