@@ -428,7 +428,9 @@ def parse_complex(value: Any) -> complex:
     if isinstance(value, (int, float)):
         z = complex(value)
     elif isinstance(value, str):
-        text = value.strip().replace(" ", "").replace("i", "j")
+        text = value.strip().replace(" ", "")
+        if text.endswith("i"):  # engineers' notation "-4+2i"; "inf" stays as it is
+            text = text[:-1] + "j"
         if not text:
             raise ValueError("empty")
         try:

@@ -22,13 +22,16 @@ Its determinant ``det(sI - A_cl)``, multiplied by ``r D`` (= c3), has the
 coefficient is the sum of the principal 2x2 minors, of which only the (alpha,
 alpha') one is non-zero, ``-m c g r - (m r + c) k10 = d1 + c1 k10``; the constant
 term is ``-det(A_cl) r D = -m0 l g k20 = c0 k20`` (using ``m q + p c = D/r``).
-The printed matrix form (38) is garbled; eqs. (33), (34)-(36) and the solution (39)
-are correct, and the test-suite re-derives them with sympy and checks them against python-control's ``place``/``acker``.
+ERRATA.md (item 7) calls the matrix form (38) garbled; as it reads in the text copy of
+the paper it agrees with eq. (33). Eqs. (33), (34)-(36) and the solution (39) are
+correct: the test-suite re-derives them with sympy, and checks the gains against
+python-control (closed-loop poles, ``place`` and ``acker``) on random robots.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,14 +40,20 @@ from .errors import DesignError
 from .model import RobotParams
 
 __all__ = [
+    "SEPARATION_FACTOR",
     "Coefficients",
     "InnerGains",
+    "PoleInfo",
+    "Separation",
     "characteristic_coefficients",
+    "characteristic_polynomial",
     "check_poles",
     "closed_loop_matrix",
     "closed_loop_poles",
     "inner_loop_gains",
+    "outer_rate",
     "pole_info",
+    "separation",
     "yaw_gain",
     "yaw_pole",
 ]
@@ -65,7 +74,7 @@ class Coefficients:
     c3 : float
         ``((Jy + m0 l^2)(m0 + 3 mw) - (m0 l)^2) r``, kg^2 m^3.
     d1 : float
-        ``-m0 l g r (m0 + 3 mw)``, kg^2 m^2/s^2.
+        ``-m0 l g r (m0 + 3 mw)``, kg^2 m^3/s^2.
     """
 
     c0: float
@@ -112,11 +121,19 @@ def characteristic_coefficients(params: RobotParams) -> Coefficients:
     )
 
 
-def check_poles(poles: tuple[complex, ...], *, allow_unstable: bool = False) -> tuple[complex, ...]:
+def check_poles(poles: Iterable[complex], *, allow_unstable: bool = False) -> tuple[complex, ...]:
     """Validate a wanted pole set for the third-order inner loop.
 
     Returns the poles (complex) when they are three, closed under conjugation, and
     (unless ``allow_unstable``) strictly in the left half plane.
+
+    Parameters
+    ----------
+    poles : sequence of complex
+        Wanted closed-loop poles of eq. (33), 1/s. A pole whose imaginary part is below
+        1e-12 of its size counts as real; a conjugate may differ by 1e-9 of its size.
+    allow_unstable : bool, default False
+        Accept poles with real part >= 0.
 
     Raises
     ------
@@ -141,20 +158,17 @@ def check_poles(poles: tuple[complex, ...], *, allow_unstable: bool = False) -> 
     if not allow_unstable:
         for z in poles:
             if z.real >= 0:
-                raise DesignError(
-                    f"pole {_fmt_pole(z)} has real part >= 0: the loop would be unstable "
-                    "(use --allow-unstable to place it anyway)"
-                )
+                raise DesignError(f"pole {_fmt_pole(z)} has real part >= 0: the loop would be unstable")
     return poles
 
 
 def _fmt_pole(z: complex) -> str:
-    if abs(z.imag) < 1e-12:
+    if abs(z.imag) <= 1e-12 * max(1.0, abs(z)):
         return f"{z.real:g}"
     return f"{z.real:g}{z.imag:+g}j"
 
 
-def inner_loop_gains(params: RobotParams, poles, *, allow_unstable: bool = True) -> InnerGains:
+def inner_loop_gains(params: RobotParams, poles: Iterable[complex], *, allow_unstable: bool = True) -> InnerGains:
     """Gains k10, k11, k20 that place the poles of eq. (33), by eq. (39).
 
     Parameters
@@ -174,7 +188,8 @@ def inner_loop_gains(params: RobotParams, poles, *, allow_unstable: bool = True)
     ------
     DesignError
         For a malformed pole set, or a robot for which eq. (39) is singular
-        (c0 = 0 or c1 = 0, e.g. l = 0: no pendulum).
+        (c0 = 0 or c1 = 0, e.g. l = 0: no pendulum; also numerically: |c0| or |c1|
+        below 1e-12 of the size of their terms), or non-finite gains.
 
     Notes
     -----
@@ -186,18 +201,52 @@ def inner_loop_gains(params: RobotParams, poles, *, allow_unstable: bool = True)
     """
     poles = check_poles(tuple(poles), allow_unstable=allow_unstable)
     c = characteristic_coefficients(params)
-    if c.c0 == 0 or c.c1 == 0 or c.c3 == 0:
-        raise DesignError(
-            f"eq. (39) is singular for this robot (c0 = {c.c0:g}, c1 = {c.c1:g}, c3 = {c.c3:g}): "
-            "l = 0 means there is no pendulum to balance"
-        )
+    _check_regular(params, c)
     coeffs = np.real(np.poly(poles))  # [1, l2, l1, l0]
     _, l2, l1, l0 = coeffs
-    return InnerGains(
+    gains = InnerGains(
         k10=(c.c3 * l1 - c.d1) / c.c1,
         k11=c.c3 * (c.c0 * l2 - c.c2 * l0) / (c.c0 * c.c1),
         k20=c.c3 * l0 / c.c0,
     )
+    if not all(math.isfinite(k) for k in (gains.k10, gains.k11, gains.k20)):
+        raise DesignError(f"eq. (39) gives non-finite gains for the poles {', '.join(map(_fmt_pole, poles))}")
+    return gains
+
+
+_SINGULAR_RTOL = 1e-12
+"""Relative size below which c0, c1 or c3 count as zero in eq. (39)."""
+
+
+def _check_regular(params: RobotParams, c: Coefficients) -> None:
+    """Raise DesignError when eq. (39) is singular (or numerically so) for a robot.
+
+    The map (k10, k11, k20) -> (l2, l1, l0) of eq. (38) has the determinant
+    ``-c1^2 c0 / c3^3``: it is invertible iff c0 != 0 and c1 != 0, and eq. (33) is
+    only a third-order polynomial if c3 != 0. Each coefficient is compared with the
+    sum of the magnitudes of its own terms, so that e.g. l = 1e-300 m counts as l = 0.
+    """
+    p = params
+    m = p.m0 + 3.0 * p.mw
+    ml_scale = abs(p.m0 * p.l) + abs(m * p.r)  # kg m, scale of c1 (and of c0 / g)
+    c3_scale = (abs((p.Jy + p.m0 * p.l**2) * m) + (p.m0 * p.l) ** 2) * abs(p.r)
+    values = (c.c0, c.c1, c.c2, c.c3, c.d1)
+    if not all(math.isfinite(v) for v in values):
+        raise DesignError("eq. (39) cannot be evaluated: the robot has non-finite parameters")
+    if abs(c.c0) <= _SINGULAR_RTOL * abs(p.g) * ml_scale:
+        raise DesignError(
+            f"eq. (39) is singular for this robot (c0 = -m0 l g = {c.c0:g} N m): "
+            f"l = {p.l:g} m means there is no pendulum to balance, and alpha is not controllable"
+        )
+    if abs(c.c1) <= _SINGULAR_RTOL * ml_scale:
+        raise DesignError(
+            f"eq. (39) is singular for this robot (c1 = -(m0 l + (m0 + 3 mw) r) = {c.c1:g} kg m): "
+            "the wheel torque has no effect on the tilt acceleration"
+        )
+    if abs(c.c3) <= _SINGULAR_RTOL * c3_scale or c3_scale == 0:
+        raise DesignError(
+            f"eq. (39) is singular for this robot (c3 = {c.c3:g} kg^2 m^3): the mass matrix of eq. (31) is singular"
+        )
 
 
 def characteristic_polynomial(params: RobotParams, gains: InnerGains) -> np.ndarray:
@@ -245,11 +294,88 @@ class PoleInfo:
     zeta: float
 
 
-def pole_info(poles) -> tuple[PoleInfo, ...]:
-    """Natural frequency |s| (rad/s) and damping -Re(s)/|s| of each pole."""
+def pole_info(poles: Iterable[complex]) -> tuple[PoleInfo, ...]:
+    """Natural frequency |s| (rad/s) and damping -Re(s)/|s| of each pole.
+
+    A pole at the origin gets ``zeta = 1`` (the limit along the negative real axis).
+    """
     out = []
     for z in poles:
         z = complex(z)
         wn = abs(z)
         out.append(PoleInfo(pole=z, wn=wn, zeta=(-z.real / wn) if wn > 0 else 1.0))
     return tuple(out)
+
+
+SEPARATION_FACTOR = 3.0
+"""How much faster than the outer loop the slowest inner pole must be (|Re|, 1/s)."""
+
+
+def outer_rate(a1: float, a2: float, a3: float, d0: float) -> float:
+    """Characteristic rate of the outer loop, eqs. (23)-(25), 1/s.
+
+    The largest of ``a1`` (e1 -> v_d, 1/s), ``a3`` (e3 -> theta'_d, 1/s) and
+    ``2/pi a2/d0``, the small-error slope of ``a2 w1(d) sin(delta)`` (w1 of eq. 24
+    is ``2/pi arctan(d/d0)``, so its slope at d = 0 is ``2/(pi d0)``).
+
+    Parameters
+    ----------
+    a1 : float
+        Velocity gain, 1/s.
+    a2 : float
+        Lateral gain, rad/s.
+    a3 : float
+        Heading gain, 1/s.
+    d0 : float
+        Distance scale of the weights, m.
+    """
+    return max(float(a1), float(a3), 2.0 / math.pi * float(a2) / float(d0))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Separation:
+    """Time-scale separation of the inner loop from the outer loop.
+
+    Attributes
+    ----------
+    inner_rate : float
+        Slowest decay rate ``min(-Re)`` of the inner poles (tilt/velocity and yaw),
+        1/s; equal to the smallest |Re| when all are stable, negative when one is
+        unstable.
+    outer_rate : float
+        Characteristic rate of the outer loop, :func:`outer_rate`, 1/s.
+    ratio : float
+        ``inner_rate / outer_rate`` (``inf`` for a zero outer rate).
+    required : float
+        The wanted minimum ratio, :data:`SEPARATION_FACTOR`.
+    """
+
+    inner_rate: float
+    outer_rate: float
+    ratio: float
+    required: float = SEPARATION_FACTOR
+
+    @property
+    def ok(self) -> bool:
+        """True when the inner loop is at least ``required`` times faster."""
+        return self.ratio >= self.required
+
+
+def separation(inner_poles: Iterable[complex], rate: float, *, required: float = SEPARATION_FACTOR) -> Separation:
+    """How much faster the slowest inner pole is than the outer loop's rate.
+
+    The inner rate is ``min(-Re(s))`` over the inner poles (= the slowest |Re| of a
+    stable set; an unstable pole makes it, and the ratio, negative).
+
+    Parameters
+    ----------
+    inner_poles : sequence of complex
+        All inner-loop poles (the three of eq. 33 and the yaw pole of eq. 30), 1/s.
+    rate : float
+        Outer-loop rate, 1/s (see :func:`outer_rate`).
+    required : float
+        Wanted minimum ratio.
+    """
+    inner = min(-complex(z).real for z in inner_poles)
+    ratio = math.inf if rate == 0 else inner / rate
+    return Separation(inner_rate=inner, outer_rate=float(rate), ratio=ratio, required=required)
