@@ -1,0 +1,405 @@
+"""Tests of balbot_cli.analysis: margins against textbook loops, eigenvalues and python-control."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import control
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from balbot_cli import analysis as an
+from balbot_cli.config import load_config
+from balbot_cli.design import InnerGains, inner_loop_gains
+from balbot_cli.model import linearize
+from balbot_cli.pipeline import resolve_gains
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return load_config(None)
+
+
+@pytest.fixture(scope="module")
+def tilt(cfg):
+    return an.tilt_loop(cfg.robot, resolve_gains(cfg))
+
+
+@pytest.fixture(scope="module")
+def tilt_m(tilt):
+    return an.margins(tilt)
+
+
+@pytest.fixture(scope="module")
+def sampled(tilt):
+    return an.sampled_loop(tilt, 0.01, 0.0)
+
+
+@pytest.fixture(scope="module")
+def sampled_delay(tilt):
+    return an.sampled_loop(tilt, 0.01, 0.015)
+
+
+@pytest.fixture(scope="module")
+def full(cfg):
+    return an.analyze(cfg, sample_time=0.01, delay=0.005)
+
+
+def _max_re(loop, kappa):
+    ev = np.linalg.eigvals(loop.closed(kappa))
+    if loop.discrete:
+        return float(np.max(np.abs(ev)) - 1.0)
+    return float(np.max(ev.real))
+
+
+# --------------------------------------------------------------------------- textbook loops
+
+
+@pytest.mark.parametrize("k", [0.5, 8.0, 40.0])
+def test_yaw_loop_is_k_over_s_textbook(k):
+    m = an.margins(an.yaw_loop(k))
+    assert m.stable
+    assert m.gain_margin is None and m.gain_margin_lower is None  # no finite GM either way
+    assert m.phase_margin_deg == pytest.approx(90.0, abs=1e-9)
+    assert m.gain_crossover_rad_s == pytest.approx(k, rel=1e-12)
+    assert m.delay_margin_s == pytest.approx(math.pi / (2 * k), rel=1e-10)
+    assert m.disk_margin == pytest.approx(2.0, rel=1e-9)  # |S - T| = |(s-k)/(s+k)| = 1
+    assert m.disk_gain_margin_db is None
+    assert m.peak_sensitivity_db == pytest.approx(0.0, abs=1e-9)
+    assert m.encirclements == 0 == m.open_loop_unstable_poles
+
+
+@pytest.mark.parametrize(("a", "K"), [(1.0, 2.0), (3.0, 10.0), (0.5, 0.6)])
+def test_first_order_unstable_plant_p_control(a, K):
+    """L = K/(s - a): stable iff kappa K > a, so the lower GM is a/K at w = 0; PM = atan(w_c/a)."""
+    loop = an.Loop(name="fo", description="K/(s-a)", A=[[a]], B=[[1.0]], C=[[K]])
+    m = an.margins(loop)
+    assert m.stable
+    assert m.gain_margin is None
+    assert m.gain_margin_lower == pytest.approx(a / K, rel=1e-10)
+    assert m.phase_crossover_lower_rad_s == pytest.approx(0.0, abs=1e-12)
+    wc = math.sqrt(K * K - a * a)
+    assert m.gain_crossover_rad_s == pytest.approx(wc, rel=1e-9)
+    pm = math.atan2(wc, a)
+    assert m.phase_margin_deg == pytest.approx(math.degrees(pm), rel=1e-9)
+    assert m.delay_margin_s == pytest.approx(pm / wc, rel=1e-9)
+    assert m.open_loop_unstable_poles == 1 == m.encirclements
+
+
+def test_second_order_loop_has_finite_upper_gm():
+    """L = K / (s (s+1)(s+2)): upper GM = 6/K at w = sqrt(2) (Routh)."""
+    K = 1.5
+    A = np.array([[0, 1, 0], [0, 0, 1], [0, -2, -3]], float)
+    loop = an.Loop(name="p3", description="", A=A, B=[[0], [0], [1]], C=[[K, 0, 0]])
+    m = an.margins(loop)
+    assert m.gain_margin == pytest.approx(6.0 / K, rel=1e-10)
+    assert m.phase_crossover_rad_s == pytest.approx(math.sqrt(2), rel=1e-10)
+    assert m.gain_margin_lower is None
+    ref = control.stability_margins(loop.to_control())
+    assert m.gain_margin == pytest.approx(ref[0], rel=1e-6)
+    assert m.phase_margin_deg == pytest.approx(ref[1], rel=1e-6)
+
+
+def test_unstable_closed_loop_has_no_margins_and_enc_counts_it():
+    loop = an.Loop(name="x", description="", A=[[1.0]], B=[[1.0]], C=[[0.5]])  # pole at +0.5
+    m = an.margins(loop)
+    assert not m.stable and m.phase_margin_deg is None and m.gain_margin_lower_db is None
+    # winding = P - Z = 1 - 1
+    assert m.encirclements == 0
+
+
+# --------------------------------------------------------------------------- tilt loop
+
+
+def test_tilt_loop_matches_design(cfg, tilt):
+    poles = an.closed_loop_poles(tilt)
+    np.testing.assert_allclose(np.sort(poles.real), [-8, -6, -4], atol=1e-9)
+    A, _ = linearize(cfg.robot)
+    np.testing.assert_allclose(tilt.A, A)
+    g = resolve_gains(cfg)
+    assert g.k10 < 0 and g.k11 < 0 and g.k20 < 0
+
+
+def test_tilt_gain_margins_put_a_pole_on_the_axis(tilt, tilt_m):
+    m = tilt_m
+    assert m.stable and m.open_loop_unstable_poles == 1
+    assert m.gain_margin is None  # Routh: only a lower limit for this third-order loop
+    k = m.gain_margin_lower
+    assert 0 < k < 1 and m.gain_margin_lower_db == pytest.approx(20 * math.log10(k))
+    ev = np.linalg.eigvals(tilt.closed(k))
+    i = np.argmin(np.abs(ev.real))
+    assert abs(ev[i].real) < 1e-8
+    assert abs(abs(ev[i].imag) - m.phase_crossover_lower_rad_s) < 1e-7
+    assert _max_re(tilt, k * 1.001) < 0 < _max_re(tilt, k * 0.999)
+
+
+def test_tilt_lower_gm_matches_routh(cfg):
+    """c3 s^3 + kappa P2 s^2 + (d1 + kappa Q1) s + kappa R0: Hurwitz P2 (d1 + kappa Q1) = c3 R0."""
+    from balbot_cli.design import characteristic_coefficients
+
+    g = resolve_gains(cfg)
+    c = characteristic_coefficients(cfg.robot)
+    P2, Q1, R0 = c.c1 * g.k11 + c.c2 * g.k20, c.c1 * g.k10, c.c0 * g.k20
+    kappa = (c.c3 * R0 / P2 - c.d1) / Q1
+    m = an.margins(an.tilt_loop(cfg.robot, g))
+    assert m.gain_margin_lower == pytest.approx(kappa, rel=1e-10)
+
+
+def test_tilt_cross_check_python_control(tilt, tilt_m):
+    gm, pm, _, wpc, wgc, _ = control.stability_margins(tilt.to_control())
+    # python-control hands back the lower margin (ratio < 1) here: issue #784 / #947
+    assert gm == pytest.approx(tilt_m.gain_margin_lower, rel=1e-6)
+    assert wpc == pytest.approx(tilt_m.phase_crossover_lower_rad_s, rel=1e-6)
+    assert pm == pytest.approx(tilt_m.phase_margin_deg, rel=1e-6)
+    assert wgc == pytest.approx(tilt_m.gain_crossover_rad_s, rel=1e-6)
+    w = np.logspace(-3, 4, 20000)
+    dm, _, dpm = control.disk_margins(tilt.to_control(), w)
+    assert dm == pytest.approx(tilt_m.disk_margin, rel=1e-4)
+    assert dpm == pytest.approx(tilt_m.disk_phase_margin_deg, rel=1e-4)
+    L = an.frequency_response(tilt, w)
+    ref = tilt.to_control()(1j * w)
+    np.testing.assert_allclose(L, np.squeeze(ref), rtol=1e-9)
+
+
+def test_peak_sensitivities_against_dense_grid(tilt, tilt_m):
+    w = np.logspace(-3, 4, 200001)
+    L = an.frequency_response(tilt, w)
+    S, T = np.abs(1 / (1 + L)), np.abs(L / (1 + L))
+    assert tilt_m.peak_sensitivity_db == pytest.approx(20 * np.log10(S.max()), abs=1e-6)
+    assert tilt_m.peak_complementary_db == pytest.approx(20 * np.log10(T.max()), abs=1e-6)
+    assert tilt_m.peak_sensitivity_db >= 20 * np.log10(S.max()) - 1e-9
+
+
+def test_delay_margin_is_marginal(tilt, tilt_m):
+    tau, wc = tilt_m.delay_margin_s, tilt_m.delay_crossover_rad_s
+    Lc = an.frequency_response(tilt, wc) * np.exp(-1j * wc * tau)
+    assert abs(Lc + 1) < 1e-9
+    # a high-order Pade closed loop has a pole near the imaginary axis at that delay
+    sysL = tilt.to_control()
+
+    def max_re(t):
+        num, den = control.pade(t, 8)
+        cl = control.feedback(sysL * control.tf(num, den), 1)
+        return float(np.max(cl.poles().real))
+
+    assert abs(max_re(tau)) < 1e-3
+    assert max_re(0.97 * tau) < 0 < max_re(1.03 * tau)
+
+
+@pytest.mark.parametrize("which", ["tilt", "sampled", "sampled_delay"])
+def test_encirclements_match_unstable_open_loop_poles(request, which):
+    loop = request.getfixturevalue(which)
+    nc = an.nyquist_curve(loop)
+    assert nc.encirclements == an.margins(loop).open_loop_unstable_poles == 1
+
+
+def test_encirclements_count_unstable_closed_loop(tilt):
+    """At kappa = 0.3 (below the lower GM) a pair is unstable: winding = P - Z = 1 - 2."""
+    scaled = an.Loop(name="s", description="", A=tilt.A, B=tilt.B, C=0.3 * np.asarray(tilt.C))
+    assert an.nyquist_curve(scaled).encirclements == -1
+    ref = control.nyquist_response(scaled.to_control(), warn_encirclements=False, warn_nyquist=False)
+    assert -ref.count == -1  # python-control counts clockwise
+
+
+# --------------------------------------------------------------------------- sampled loops
+
+
+def test_sampled_yaw_loop_textbook():
+    """theta'[k+1] = (1 - kappa k Ts) theta'[k]: pole 1 - k Ts, upper GM 2/(k Ts) at z = -1."""
+    k, Ts = 8.0, 0.01
+    la = an.analyze_loop(an.sampled_loop(an.yaw_loop(k), Ts))
+    assert la.poles[0] == pytest.approx(1 - k * Ts)
+    assert la.margins.gain_margin == pytest.approx(2 / (k * Ts), rel=1e-10)
+    assert la.margins.phase_crossover_rad_s == pytest.approx(math.pi / Ts)
+    # ZOH adds half a sample of delay: the delay margin shrinks by about Ts/2
+    assert la.margins.delay_margin_s == pytest.approx(math.pi / (2 * k) - Ts / 2, abs=2e-3)
+
+
+def test_sampled_uses_control_c2d(tilt, sampled):
+    ref = control.c2d(tilt.to_control(), 0.01, method="zoh")
+    np.testing.assert_allclose(sampled.A, ref.A, atol=1e-12)
+    np.testing.assert_allclose(sampled.B, ref.B, atol=1e-12)
+    assert sampled.dt == 0.01
+
+
+def test_sampled_gain_margins_put_a_pole_on_the_unit_circle(tilt, sampled_delay):
+    m = an.margins(sampled_delay)
+    assert m.stable and m.gain_margin is not None and m.gain_margin_lower is not None
+    for k in (m.gain_margin, m.gain_margin_lower):
+        ev = np.linalg.eigvals(sampled_delay.closed(k))
+        assert np.min(np.abs(np.abs(ev) - 1.0)) < 1e-8
+        assert _max_re(sampled_delay, k) == pytest.approx(0.0, abs=1e-8)
+    assert _max_re(sampled_delay, m.gain_margin * 1.001) > 0 > _max_re(sampled_delay, m.gain_margin * 0.999)
+    # the delay margin of the sampled loop: L(e^{jwTs}) e^{-jw tau} = -1
+    w, tau = m.delay_crossover_rad_s, m.delay_margin_s
+    assert abs(an.frequency_response(sampled_delay, w) * np.exp(-1j * w * tau) + 1) < 1e-9
+    # whole-sample delays: adding round(tau/Ts) samples keeps the loop stable only below tau
+    n_ok = math.floor(tau / 0.01)
+    ok = an.sampled_loop(tilt, 0.01, 0.015 + n_ok * 0.01)
+    bad = an.sampled_loop(tilt, 0.01, 0.015 + (n_ok + 1) * 0.01)
+    assert _max_re(ok, 1.0) < 0 < _max_re(bad, 1.0)
+
+
+def test_fractional_delay_is_continuous_in_the_delay(tilt):
+    """The exact split-hold model for n Ts + f tends to the whole-sample models as f -> 0, Ts."""
+    Ts = 0.01
+    at1 = np.sort_complex(an.closed_loop_poles(an.sampled_loop(tilt, Ts, Ts)))
+    near_above = an.closed_loop_poles(an.sampled_loop(tilt, Ts, Ts * (1 + 1e-7)))
+    near_below = an.closed_loop_poles(an.sampled_loop(tilt, Ts, Ts * (1 - 1e-7)))
+    for p in (near_above, near_below):
+        big = np.sort_complex(p[np.abs(p) > 1e-3])
+        np.testing.assert_allclose(big, at1[np.abs(at1) > 1e-3], atol=1e-5)
+    m_a = an.margins(an.sampled_loop(tilt, Ts, 0.5 * Ts))
+    m_b = an.margins(an.sampled_loop(tilt, Ts, 0.5 * Ts + 1e-9))
+    assert m_a.phase_margin_deg == pytest.approx(m_b.phase_margin_deg, abs=1e-5)
+
+
+def test_sampled_tends_to_continuous(tilt, tilt_m):
+    m = an.margins(an.sampled_loop(tilt, 1e-4))
+    assert m.phase_margin_deg == pytest.approx(tilt_m.phase_margin_deg, abs=0.1)
+    assert m.gain_margin_lower == pytest.approx(tilt_m.gain_margin_lower, rel=1e-2)
+    assert m.gain_margin is not None and m.gain_margin > 100  # the upper GM -> infinity
+
+
+# --------------------------------------------------------------------------- root loci
+
+
+def test_root_locus_crossings_agree_with_gain_margins(cfg, full, tilt_m):
+    loci = {rl.name: rl for rl in full.loci}
+    rl = loci["tilt"]
+    assert rl.lower is not None and rl.upper is None
+    assert rl.lower.kappa == pytest.approx(tilt_m.gain_margin_lower, rel=1e-12)
+    assert 1.0 in rl.gains and rl.lower.kappa in rl.gains
+    # pinned, log-spaced gains that straddle the crossing
+    assert rl.gains[0] <= 1e-2 and rl.gains[-1] >= 1e2
+    i = int(np.nonzero(rl.gains == rl.lower.kappa)[0][0])
+    assert np.max(rl.loci[i - 1].real) > 0 > np.max(rl.loci[i + 1].real)
+    assert np.min(np.abs(rl.loci[i].real)) < 1e-7
+    np.testing.assert_allclose(np.sort(rl.loci[rl.gains == 1.0][0].real), [-8, -6, -4], atol=1e-8)
+    # the single-gain loci: crossings are gain margins of those loops
+    for name in ("k10", "k11", "k20"):
+        r = loci[name]
+        m = an.margins(an.tilt_gain_loop(cfg.robot, full.gains, name))
+        assert (r.lower.kappa if r.lower else None) == (
+            pytest.approx(m.gain_margin_lower) if m.gain_margin_lower else None
+        )
+        assert (r.upper.kappa if r.upper else None) == (pytest.approx(m.gain_margin) if m.gain_margin else None)
+        A, B = linearize(cfg.robot)
+        for b in r.crossings:
+            K = full.gains.as_array().copy()
+            K[("k10", "k11", "k20").index(name)] *= b.kappa
+            ev = np.linalg.eigvals(A - B @ K[None, :])
+            assert np.min(np.abs(ev.real)) < 1e-7
+    assert loci["k20"].upper is not None  # too much velocity gain destabilises
+    assert loci["yaw"].crossings == ()
+
+
+def test_root_locus_matches_eigenvalues(tilt):
+    g = np.array([0.1, 0.5, 1.0, 3.0])
+    rl = an.root_locus(tilt, gains=g)
+    for kappa, row in zip(g, rl.loci, strict=True):
+        ev = np.linalg.eigvals(tilt.closed(kappa))
+        np.testing.assert_allclose(np.sort_complex(row), np.sort_complex(ev), atol=1e-8)
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    p1=st.floats(1.0, 10.0),
+    p2=st.floats(1.0, 10.0),
+    p3=st.floats(1.0, 10.0),
+)
+def test_property_gain_margins_are_boundaries(p1, p2, p3):
+    params = load_config(None).robot
+    g = inner_loop_gains(params, (-p1, -p2 - 0.01, -p3 - 0.02))
+    loop = an.tilt_loop(params, g)
+    m = an.margins(loop)
+    assert m.stable and m.encirclements == m.open_loop_unstable_poles == 1
+    for k in (m.gain_margin, m.gain_margin_lower):
+        if k is not None:
+            assert abs(_max_re(loop, k)) < 1e-7 * max(1.0, float(np.max(np.abs(np.linalg.eigvals(loop.closed(k))))))
+    if m.delay_margin_s is not None:
+        w = m.delay_crossover_rad_s
+        assert abs(an.frequency_response(loop, w) * np.exp(-1j * w * m.delay_margin_s) + 1) < 1e-8
+
+
+# --------------------------------------------------------------------------- cascade
+
+
+def test_cascade_eigenvalues_hand_derived(cfg, full):
+    c = full.cascade
+    assert c.available
+    o = cfg.controller.outer
+    k = cfg.controller.yaw.k
+    v = c.speed
+    assert v == 1.0  # the line scenario's speed (analysis.v0 = 0)
+    # kinematics: e_c' = v e_th, e_th' = -a2 (2/(pi d0)) e_c - a3 e_th
+    outer = np.roots([1.0, o.a3, o.a2 * 2 / (math.pi * o.d0) * v])
+    expect = np.concatenate([[0.0], outer, [-4, -6, -8, -k]])
+    np.testing.assert_allclose(np.sort(c.eigenvalues.real), np.sort(expect.real), atol=1e-5)
+    # the along-track error: zero to first order, reported as marginal
+    assert c.marginal.size == 1 and abs(c.marginal[0]) < 1e-4
+    assert c.along_track_coupling < 1e-4
+    assert np.sort(c.outer_poles.real)[0] == pytest.approx(np.min(outer.real), abs=1e-5)
+    assert c.separation == pytest.approx(4.0 / np.max(-outer.real), rel=1e-4)
+
+
+def test_cascade_independent_of_heading_and_loops(cfg):
+    a = an.cascade_analysis(cfg, speed=1.5, heading=0.0)
+    b = an.cascade_analysis(cfg, speed=1.5, heading=2.1)
+    np.testing.assert_allclose(np.sort_complex(a.eigenvalues), np.sort_complex(b.eigenvalues), atol=1e-5)
+    u1, u2 = a.loops
+    assert u1.loop.name == "cascade-u1" and u2.loop.name == "cascade-u2"
+    tm = an.margins(an.tilt_loop(cfg.robot, resolve_gains(cfg)))
+    # the outer loop does not enter u2 to first order: the cascade at u2 is the tilt loop
+    assert u2.margins.gain_margin_lower == pytest.approx(tm.gain_margin_lower, rel=1e-6)
+    assert u2.margins.phase_margin_deg == pytest.approx(tm.phase_margin_deg, rel=1e-6)
+    assert u1.margins.stable and u1.margins.encirclements == u1.margins.open_loop_unstable_poles
+    assert an.cascade_analysis(cfg, speed=0.0).available is False
+
+
+# --------------------------------------------------------------------------- data
+
+
+def test_results_are_frozen_and_read_only(full):
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        full.tilt.margins.phase_margin_deg = 1.0  # type: ignore[misc]
+    for arr in (full.tilt.poles, full.tilt.loop.A, full.loci[0].loci, full.cascade.eigenvalues):
+        with pytest.raises(ValueError):
+            arr[0] = 0  # type: ignore[index]
+
+
+def test_as_dict_keys_and_nulls(full):
+    import json
+
+    d = an.as_dict(full)
+    text = json.dumps(d, allow_nan=False)
+    assert set(d) >= {"tilt_loop", "yaw_loop", "cascade"}
+    for key in ("tilt_loop", "yaw_loop", "cascade"):
+        for m in (
+            "gain_margin_db",
+            "gain_margin_lower_db",
+            "phase_margin_deg",
+            "delay_margin_s",
+            "disk_margin",
+            "poles",
+        ):
+            assert m in d[key], (key, m)
+    assert d["tilt_loop"]["gain_margin_db"] is None  # does not exist: null, not a number
+    assert d["yaw_loop"]["gain_margin_lower_db"] is None
+    assert d["tilt_loop"]["sampled"]["gain_margin_db"] > 0
+    assert d["tilt_loop"]["poles"][0] == [pytest.approx(-8.0), 0.0]
+    assert "Infinity" not in text and "NaN" not in text
+
+
+def test_delay_without_sample_time_is_refused(cfg):
+    with pytest.raises(ValueError, match="sample time"):
+        an.analyze(cfg, delay=0.01, cascade=False)
+
+
+def test_given_gains_override(cfg):
+    g = InnerGains(k10=-30.0, k11=-4.0, k20=-3.0)
+    a = an.analyze(cfg, gains=g, cascade=False)
+    assert a.gains == g and a.cascade.available is False

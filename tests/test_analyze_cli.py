@@ -1,0 +1,202 @@
+"""``balbot analyze``: table, JSON, figures written atomically, one clear line per bad input."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from balbot_cli.cli import app
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "examples" / "robot.toml"
+runner = CliRunner()
+PNGS = (
+    "root_locus_tilt.png",
+    "root_locus_yaw.png",
+    "bode_tilt.png",
+    "bode_yaw.png",
+    "nyquist_tilt.png",
+    "nyquist_yaw.png",
+)
+
+
+def _run(*args: str):
+    return runner.invoke(app, ["analyze", *args])
+
+
+def _one_line_error(res, *needles: str) -> None:
+    assert res.exit_code == 2, (res.exit_code, res.stdout, res.stderr)
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("balbot: error: "), res.stderr
+    for n in needles:
+        assert n in lines[0]
+    assert res.stdout == ""
+
+
+@pytest.fixture(scope="module")
+def json_default():
+    res = _run("--json", "--sample-time", "0.01")
+    assert res.exit_code == 0, res.stderr
+    return json.loads(res.stdout)
+
+
+def test_text_table():
+    res = _run()
+    assert res.exit_code == 0, res.stderr
+    out = res.stdout
+    assert "v0 = 0 m/s" in out and "do not depend on v0" in out
+    assert "-7.05 dB" in out  # lower gain margin of the tilt loop
+    assert "59.03 deg" in out and "90.00 deg" in out
+    assert "196.3 ms" in out  # yaw delay margin pi / (2 k)
+    row = next(line for line in out.splitlines() if line.startswith("gain margin (upper)"))
+    assert row.split()[3:5] == ["inf", "inf"]  # a missing margin is shown as inf
+    assert "marginal to first order" in out and "along-track" in out
+    assert "tilt sampled" not in out  # no sample time: no sampled columns
+
+
+def test_json_keys_and_nulls(json_default):
+    d = json_default
+    for key in ("tilt_loop", "yaw_loop", "cascade"):
+        for m in (
+            "gain_margin_db",
+            "gain_margin_lower_db",
+            "phase_margin_deg",
+            "delay_margin_s",
+            "disk_margin",
+            "poles",
+        ):
+            assert m in d[key], (key, m)
+        assert all(len(p) == 2 for p in d[key]["poles"])
+    t, y = d["tilt_loop"], d["yaw_loop"]
+    assert t["gain_margin_db"] is None and y["gain_margin_db"] is None and y["gain_margin_lower_db"] is None
+    assert t["gain_margin_lower_db"] == pytest.approx(-7.0527, abs=1e-3)
+    assert y["delay_margin_s"] == pytest.approx(math.pi / 16, rel=1e-9)
+    assert y["phase_margin_deg"] == pytest.approx(90.0)
+    assert t["gain_crossover_rad_s"] > 0 and t["phase_crossover_lower_rad_s"] > 0
+    s = t["sampled"]
+    assert s["sample_time_s"] == 0.01 and s["poles_domain"] == "z"
+    assert s["gain_margin_db"] == pytest.approx(20.92, abs=0.01)  # 100 Hz costs the upper GM
+    assert s["phase_margin_deg"] < t["phase_margin_deg"]
+    assert all(math.hypot(*p) < 1 for p in s["poles"])
+    c = d["cascade"]
+    assert c["available"] and len(c["poles"]) == 7 and len(c["marginal_poles"]) == 1
+    assert c["time_scale_separation"] == pytest.approx(2.4956, abs=1e-3)
+    assert set(c["loops"]) == {"u1", "u2"}
+
+
+def test_json_matches_config_defaults_and_delay():
+    res = _run("--json", "--sample-time", "0.01", "--delay", "0.015")
+    assert res.exit_code == 0, res.stderr
+    d = json.loads(res.stdout)
+    s = d["tilt_loop"]["sampled"]
+    assert s["delay_s"] == 0.015 and len(s["poles"]) == 3 + 2  # two delay states (1.5 samples)
+    assert s["phase_margin_deg"] < 45
+
+
+@pytest.mark.parametrize(
+    ("args", "needles"),
+    [
+        (["--sample-time", "0"], ["--sample-time", "positive"]),
+        (["--sample-time", "-0.01"], ["--sample-time"]),
+        (["--sample-time", "nan"], ["--sample-time"]),
+        (["--sample-time", "0.01", "--delay", "-1"], ["--delay"]),
+        (["--delay", "0.01"], ["--sample-time"]),
+        (["--config", "/nonexistent/balbot.toml"], ["no such file"]),
+    ],
+)
+def test_user_errors(args, needles):
+    _one_line_error(_run(*args), *needles)
+
+
+def test_out_errors(tmp_path):
+    f = tmp_path / "file.txt"
+    f.write_text("x")
+    _one_line_error(_run("--out", str(f)), "not a folder")
+    _one_line_error(_run("--out", str(f / "sub")), "cannot write")
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root can write anywhere")
+def test_out_unwritable(tmp_path):  # pragma: no cover - CI runs as root
+    d = tmp_path / "ro"
+    d.mkdir()
+    d.chmod(0o500)
+    _one_line_error(_run("--out", str(d / "figs")), "cannot write")
+
+
+def test_out_writes_all_figures_deterministically(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    for d in (a, b):
+        res = _run("--out", str(d), "--sample-time", "0.01")
+        assert res.exit_code == 0, res.stderr
+    for name in PNGS:
+        data = (a / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+        assert data == (b / name).read_bytes(), name
+    d = json.loads((a / "analysis.json").read_text())
+    assert d["tilt_loop"]["sampled"] is not None
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "b"]  # no temporary folders left
+
+
+def test_out_failure_leaves_nothing(tmp_path, monkeypatch):
+    from balbot_cli import plots_analysis
+
+    calls = []
+
+    def boom(fig, path):
+        calls.append(path)
+        if len(calls) == 2:
+            raise RuntimeError("disk on fire")
+        path.write_bytes(b"partial")
+
+    monkeypatch.setattr(plots_analysis, "save_figure", boom)
+    target = tmp_path / "figs"
+    res = _run("--out", str(target))
+    assert res.exit_code != 0
+    assert not target.exists()
+    assert list(tmp_path.iterdir()) == []
+    # an existing folder is left as it was
+    target.mkdir()
+    (target / "keep.txt").write_text("mine")
+    calls.clear()
+    res = _run("--out", str(target))
+    assert res.exit_code != 0
+    assert sorted(p.name for p in target.iterdir()) == ["keep.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["figs"]
+
+
+def test_config_file_and_sample_time_from_config(tmp_path):
+    text = EXAMPLE.read_text(encoding="utf-8").replace(
+        "v0 = 0.0             # m/s, operating point of the linearisation",
+        "v0 = 2.0\nsample_time = 0.005\ndelay = 0.005",
+    )
+    assert "sample_time = 0.005" in text
+    cfg = tmp_path / "balbot.toml"
+    cfg.write_text(text)
+    res = _run("--config", str(cfg), "--json")
+    assert res.exit_code == 0, res.stderr
+    d = json.loads(res.stdout)
+    assert d["v0_m_s"] == 2.0 and d["sample_time_s"] == 0.005 and d["delay_s"] == 0.005
+    assert d["cascade"]["speed_m_s"] == 2.0
+    # eq. (31) does not depend on v0: the continuous tilt loop is unchanged
+    ref = json.loads(_run("--json").stdout)
+    assert d["tilt_loop"]["phase_margin_deg"] == pytest.approx(ref["tilt_loop"]["phase_margin_deg"], rel=1e-12)
+    np.testing.assert_allclose(d["tilt_loop"]["poles"], ref["tilt_loop"]["poles"])
+
+
+def test_help_stays_light():
+    code = (
+        "import sys; from balbot_cli.cli import app; "
+        "print(any(m in sys.modules for m in ('control', 'matplotlib', 'scipy')))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+    res = runner.invoke(app, ["analyze", "--help"])
+    assert res.exit_code == 0 and "--sample-time" in res.stdout and "--out" in res.stdout
