@@ -42,6 +42,7 @@ from .model import RobotParams
 __all__ = [
     "SEPARATION_FACTOR",
     "Coefficients",
+    "DesignResult",
     "InnerGains",
     "PoleInfo",
     "Separation",
@@ -50,9 +51,11 @@ __all__ = [
     "check_poles",
     "closed_loop_matrix",
     "closed_loop_poles",
+    "design_report",
     "inner_loop_gains",
     "outer_rate",
     "pole_info",
+    "resolve_gains",
     "separation",
     "yaw_gain",
     "yaw_pole",
@@ -379,3 +382,76 @@ def separation(inner_poles: Iterable[complex], rate: float, *, required: float =
     inner = min(-complex(z).real for z in inner_poles)
     ratio = math.inf if rate == 0 else inner / rate
     return Separation(inner_rate=inner, outer_rate=float(rate), ratio=ratio, required=required)
+
+
+def resolve_gains(config) -> InnerGains:
+    """The inner-loop gains of a config: given directly, or placed from its poles (eq. 39).
+
+    Parameters
+    ----------
+    config : balbot_cli.config.Config
+        A loaded config.
+    """
+    inner = config.controller.inner
+    if inner.poles is not None:
+        return inner_loop_gains(config.robot, inner.poles)
+    return InnerGains(k10=inner.k10, k11=inner.k11, k20=inner.k20)
+
+
+@dataclass(frozen=True, kw_only=True)
+class DesignResult:
+    """The inner-loop design of a config (SI units, 1/s for poles); ``balbot design`` shows it."""
+
+    source: str
+    robot: RobotParams
+    requested: tuple[complex, ...] | None
+    coefficients: Coefficients
+    gains: InnerGains
+    poles: tuple[complex, ...]
+    yaw_k: float
+    yaw_pole: float
+    separation: Separation
+
+    @property
+    def unstable(self) -> bool:
+        """True when an achieved tilt/velocity pole has real part >= 0."""
+        return any(z.real >= 0 for z in self.poles)
+
+
+def design_report(config, poles: Iterable[complex] | None = None) -> DesignResult:
+    """The design of a config: gains, achieved poles, yaw pole and time-scale separation.
+
+    Parameters
+    ----------
+    config : balbot_cli.config.Config
+        A loaded config.
+    poles : iterable of complex or None
+        Poles to place instead of the config's inner-loop table (already checked by
+        the caller; unstable ones are placed as given).
+
+    Raises
+    ------
+    DesignError
+        When eq. (39) is singular for the robot or the pole set is malformed.
+    """
+    if poles is not None:
+        requested = tuple(complex(z) for z in poles)
+        gains = inner_loop_gains(config.robot, requested, allow_unstable=True)
+    else:
+        requested = config.controller.inner.poles
+        gains = resolve_gains(config)
+    achieved = tuple(complex(z) for z in closed_loop_poles(config.robot, gains))
+    yp = yaw_pole(config.controller.yaw.k)
+    o = config.controller.outer
+    sep = separation((*achieved, yp), outer_rate(o.a1, o.a2, o.a3, o.d0))
+    return DesignResult(
+        source=config.source,
+        robot=config.robot,
+        requested=requested,
+        coefficients=characteristic_coefficients(config.robot),
+        gains=gains,
+        poles=achieved,
+        yaw_k=config.controller.yaw.k,
+        yaw_pole=yp,
+        separation=sep,
+    )

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -16,10 +15,9 @@ from ._common import ConfigOption, JsonOption, atomic_write_text, guarded
 
 if TYPE_CHECKING:  # the core imports numpy: keep ``balbot --help`` fast
     from ..config import Config
-    from ..design import Coefficients, InnerGains, Separation
-    from ..model import RobotParams
+    from ..design import DesignResult, InnerGains
 
-__all__ = ["DesignResult", "parse_poles", "register", "run_design", "with_gains"]
+__all__ = ["parse_poles", "register", "run_design", "with_gains"]
 
 _UNSTABLE_HINT = " (use --allow-unstable to place it anyway)"
 
@@ -53,26 +51,6 @@ _HELP = (
 )
 
 
-@dataclass(frozen=True, kw_only=True)
-class DesignResult:
-    """Everything ``balbot design`` reports (SI units, 1/s for poles)."""
-
-    source: str
-    robot: RobotParams
-    requested: tuple[complex, ...] | None
-    coefficients: Coefficients
-    gains: InnerGains
-    poles: tuple[complex, ...]
-    yaw_k: float
-    yaw_pole: float
-    separation: Separation
-
-    @property
-    def unstable(self) -> bool:
-        """True when an achieved tilt/velocity pole has real part >= 0."""
-        return any(z.real >= 0 for z in self.poles)
-
-
 def parse_poles(text: str) -> tuple[complex, ...]:
     """Parse ``--poles``: comma-separated numbers, complex ones like ``-4+2j``.
 
@@ -95,50 +73,23 @@ def parse_poles(text: str) -> tuple[complex, ...]:
 
 
 def run_design(cfg: Config, poles: Sequence[complex] | None = None, *, allow_unstable: bool = False) -> DesignResult:
-    """The design for a config, with the config's or the given poles (no I/O).
+    """The design for a config, with the config's or the ``--poles`` given (no I/O).
 
     Raises
     ------
     DesignError
         For a malformed or (unless ``allow_unstable``) unstable pole set, or a robot
-        for which eq. (39) is singular.
+        for which eq. (39) is singular; messages name ``--poles``.
     """
-    from ..design import (
-        characteristic_coefficients,
-        check_poles,
-        closed_loop_poles,
-        inner_loop_gains,
-        outer_rate,
-        separation,
-        yaw_pole,
-    )
-    from ..pipeline import resolve_gains
+    from ..design import check_poles, design_report
 
     if poles is not None:
         try:
-            requested = check_poles(tuple(poles), allow_unstable=allow_unstable)
+            poles = check_poles(tuple(poles), allow_unstable=allow_unstable)
         except DesignError as exc:
             msg = f"--poles: {exc}"
             raise DesignError(msg + _UNSTABLE_HINT if "real part >= 0" in msg else msg) from None
-        gains = inner_loop_gains(cfg.robot, requested, allow_unstable=True)
-    else:
-        requested = cfg.controller.inner.poles
-        gains = resolve_gains(cfg)
-    achieved = tuple(complex(z) for z in closed_loop_poles(cfg.robot, gains))
-    yp = yaw_pole(cfg.controller.yaw.k)
-    o = cfg.controller.outer
-    sep = separation((*achieved, yp), outer_rate(o.a1, o.a2, o.a3, o.d0))
-    return DesignResult(
-        source=cfg.source,
-        robot=cfg.robot,
-        requested=requested,
-        coefficients=characteristic_coefficients(cfg.robot),
-        gains=gains,
-        poles=achieved,
-        yaw_k=cfg.controller.yaw.k,
-        yaw_pole=yp,
-        separation=sep,
-    )
+    return design_report(cfg, poles)
 
 
 def with_gains(text: str, gains: InnerGains, *, note: str = "") -> str:
