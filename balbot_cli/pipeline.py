@@ -1,7 +1,176 @@
-"""The one pipeline behind ``report`` and ``check``: config -> design -> analysis -> runs."""
+"""The one pipeline behind ``report`` and ``check``: config -> design -> analysis -> runs.
+
+:func:`run_pipeline` computes everything once; :func:`summarize` turns it into the
+JSON-ready result summary that ``balbot check --json`` prints, that a later check can
+use as its baseline, and that the requirement checks and the report read.
+"""
 
 from __future__ import annotations
 
-from .design import resolve_gains
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
 
-__all__ = ["resolve_gains"]
+from . import __version__
+from .config import Config
+from .design import DesignResult, design_report, resolve_gains
+
+__all__ = ["SUMMARY_FORMAT", "PipelineResult", "resolve_gains", "run_pipeline", "summarize"]
+
+SUMMARY_FORMAT = "balbot-result/1"
+"""Format tag of the summary; a baseline with another tag is refused."""
+
+_LOOP_KEYS = (
+    "stable",
+    "gain_margin_db",
+    "gain_margin_lower_db",
+    "phase_margin_deg",
+    "delay_margin_s",
+    "disk_margin",
+    "peak_sensitivity_db",
+    "peak_complementary_db",
+    "gain_crossover_rad_s",
+    "phase_crossover_rad_s",
+    "phase_crossover_lower_rad_s",
+)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PipelineResult:
+    """Everything computed for one config.
+
+    Attributes
+    ----------
+    config : Config
+    design : DesignResult
+        Gains, poles, separation.
+    analysis : balbot_cli.analysis.Analysis
+        Linear loop analysis.
+    runs : tuple of balbot_cli.simulate.SimResult
+        One run per scenario, in config order.
+    """
+
+    config: Config
+    design: DesignResult
+    analysis: Any
+    runs: tuple
+
+
+def run_pipeline(
+    config: Config,
+    *,
+    progress: Callable[[str], None] | None = None,
+    cascade: bool = True,
+) -> PipelineResult:
+    """Design, analyse and simulate every scenario of a config.
+
+    Parameters
+    ----------
+    config : Config
+        A loaded config.
+    progress : callable or None
+        Called with a stage name (``"design"``, ``"analysis"``, ``"scenario <name>"``)
+        before each stage; the CLI shows it on a terminal.
+    cascade : bool
+        Include the linearised cascade in the analysis.
+    """
+    from .analysis import analyze
+    from .simulate import simulate_scenario
+
+    def say(stage: str) -> None:
+        if progress is not None:
+            progress(stage)
+
+    say("design")
+    design = design_report(config)
+    say("analysis")
+    analysis = analyze(config, gains=design.gains, cascade=cascade)
+    runs = []
+    for scen in config.scenarios:
+        say(f"scenario {scen.name}")
+        runs.append(simulate_scenario(config, scen.name))
+    return PipelineResult(config=config, design=design, analysis=analysis, runs=tuple(runs))
+
+
+def _num(v: Any) -> Any:
+    """JSON-safe number: numpy scalars to float, non-finite to None."""
+    if v is None or isinstance(v, bool):
+        return v
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return v
+    return f if math.isfinite(f) else None
+
+
+def _loop_summary(la: Any) -> dict:
+    m = la.margins
+    out = {k: _num(getattr(m, k)) for k in _LOOP_KEYS}
+    poles = [complex(z) for z in la.poles]
+    out["poles"] = [[z.real, z.imag] for z in poles]
+    out["max_pole_real"] = max((z.real for z in poles), default=None)
+    return out
+
+
+def summarize(result: PipelineResult) -> dict:
+    """The JSON-ready result summary (format :data:`SUMMARY_FORMAT`).
+
+    Keys: ``format``, ``balbot_version``, ``config``, ``design`` (gains, poles, yaw,
+    outer gains, coefficients, separation), ``tilt_loop`` and ``yaw_loop`` (margins,
+    poles, stability), ``cascade`` (eigenvalues, separation) and ``scenarios`` (the
+    metrics of each run). Infinite or missing margins are ``None``.
+    """
+    import hashlib
+
+    cfg = result.config
+    d = result.design
+    o = cfg.controller.outer
+    c = d.coefficients
+    a = result.analysis
+    casc = a.cascade
+    summary = {
+        "format": SUMMARY_FORMAT,
+        "balbot_version": __version__,
+        "config": {"source": cfg.source, "sha256": hashlib.sha256(cfg.text.encode("utf-8")).hexdigest()},
+        "design": {
+            "k10": d.gains.k10,
+            "k11": d.gains.k11,
+            "k20": d.gains.k20,
+            "poles": [[z.real, z.imag] for z in d.poles],
+            "requested_poles": None
+            if d.requested is None
+            else [[complex(z).real, complex(z).imag] for z in d.requested],
+            "yaw_k": d.yaw_k,
+            "yaw_pole": d.yaw_pole,
+            "feedforward": cfg.controller.yaw.feedforward,
+            "outer": {"a1": o.a1, "a2": o.a2, "a3": o.a3, "d0": o.d0},
+            "coefficients": {"c0": c.c0, "c1": c.c1, "c2": c.c2, "c3": c.c3, "d1": c.d1},
+            "separation": {
+                "inner_rate": _num(d.separation.inner_rate),
+                "outer_rate": _num(d.separation.outer_rate),
+                "ratio": _num(d.separation.ratio),
+                "required": d.separation.required,
+                "ok": d.separation.ok,
+            },
+        },
+        "tilt_loop": _loop_summary(a.tilt),
+        "yaw_loop": _loop_summary(a.yaw),
+        "cascade": {
+            "available": casc.available,
+            "speed": _num(casc.speed),
+            "eigenvalues": [[complex(z).real, complex(z).imag] for z in casc.eigenvalues],
+            "marginal": [[complex(z).real, complex(z).imag] for z in casc.marginal],
+            "separation": _num(casc.separation),
+        },
+        "scenarios": {},
+    }
+    for run in result.runs:
+        m = run.metrics.as_dict()
+        summary["scenarios"][run.scenario] = {
+            **{k: _num(v) for k, v in m.items()},
+            "status": run.status,
+            "fall_deg": cfg.simulation.fall_deg,
+            "duration": float(run.t[-1]),
+        }
+    return summary
