@@ -1,0 +1,72 @@
+# .github/workflows/balbot.yml - refuse a pull request whose gain change makes the robot worse.
+#
+# Copy into your firmware repository. It expects balbot.toml at the repository root;
+# adjust BALBOT_CONFIG otherwise. The check compares the pull request's config with
+# the same file on the target branch (regression limits of [requirements.regression]),
+# writes JUnit XML for the test panel, posts the Markdown summary to the job summary and
+# as a pull-request comment, and uploads the HTML report as an artifact.
+name: balbot check
+
+on:
+  pull_request:
+    paths: ["balbot.toml"]
+  push:
+    branches: [main]
+
+permissions:
+  contents: read
+  pull-requests: write   # for the summary comment
+
+env:
+  BALBOT_CONFIG: balbot.toml
+
+jobs:
+  check:
+    runs-on: ubuntu-latest
+    steps:
+      - uses: actions/checkout@v4
+        with:
+          fetch-depth: 0            # the baseline revision must be in the clone
+
+      - uses: actions/setup-python@v5
+        with:
+          python-version: "3.11"
+
+      - name: Install balbot
+        run: pip install "balbot @ git+https://github.com/your-org/balbot.git"   # or: pip install balbot
+
+      - name: Check the gains
+        id: check
+        run: |
+          set +e
+          if [ "${{ github.event_name }}" = "pull_request" ]; then
+            BASE="--baseline-ref origin/${{ github.base_ref }}"
+          fi
+          balbot check --config "$BALBOT_CONFIG" $BASE \
+            --junit balbot-junit.xml --summary balbot-summary.md --report balbot-report.html
+          echo "rc=$?" >> "$GITHUB_OUTPUT"
+          cat balbot-summary.md >> "$GITHUB_STEP_SUMMARY"
+
+      - name: Upload the report
+        if: always()
+        uses: actions/upload-artifact@v4
+        with:
+          name: balbot-report
+          path: |
+            balbot-report.html
+            balbot-junit.xml
+
+      - name: Publish the JUnit results
+        if: always()
+        uses: mikepenz/action-junit-report@v4
+        with:
+          report_paths: balbot-junit.xml
+
+      - name: Comment on the pull request
+        if: always() && github.event_name == 'pull_request'
+        env:
+          GH_TOKEN: ${{ github.token }}
+        run: gh pr comment ${{ github.event.pull_request.number }} --body-file balbot-summary.md --edit-last || gh pr comment ${{ github.event.pull_request.number }} --body-file balbot-summary.md
+
+      - name: Verdict
+        run: exit ${{ steps.check.outputs.rc }}   # 0 pass, 1 a requirement failed, 2 config error

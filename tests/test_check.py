@@ -1,0 +1,300 @@
+"""`balbot check`: the CI story on the example config, outputs, and the boundary rules."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import xml.etree.ElementTree as ET
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from balbot_cli.cli import app
+from balbot_cli.config import Requirements, ScenarioLimits, load_config
+from balbot_cli.gate import junit_xml, markdown_summary, verdict
+from balbot_cli.requirements import at_least, at_most, evaluate
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = (ROOT / "examples" / "robot.toml").read_text()
+POLES = "poles = [-4.0, -6.0, -8.0]"
+runner = CliRunner()
+
+# the example's gains (eq. 39 for poles -4, -6, -8), written out as a firmware repo would
+K10, K11, K20 = -17.550089552238806, -2.9178707380528546, -2.8562691131498466
+
+
+def gains_config(k10=K10, k11=K11, k20=K20) -> str:
+    return EXAMPLE.replace(POLES, f"k10 = {k10!r}\nk11 = {k11!r}\nk20 = {k20!r}")
+
+
+def write(tmp_path: Path, name: str, text: str) -> Path:
+    p = tmp_path / name
+    p.write_text(text, encoding="utf-8")
+    return p
+
+
+@pytest.fixture(scope="module")
+def shipped(tmp_path_factory):
+    """`balbot check --json` of the shipped example, saved as a baseline file."""
+    d = tmp_path_factory.mktemp("shipped")
+    r = runner.invoke(
+        app, ["check", "--config", str(ROOT / "examples" / "robot.toml"), "--json", "--junit", str(d / "j.xml")]
+    )
+    (d / "base.json").write_text(r.stdout)
+    return r, d
+
+
+def test_shipped_gains_pass(shipped):
+    r, d = shipped
+    assert r.exit_code == 0, r.output
+    data = json.loads(r.stdout)
+    assert data["verdict"] == "pass" and data["format"] == "balbot-check/1"
+    assert all(c["passed"] for c in data["checks"])
+    names = {c["name"] for c in data["checks"]}
+    for key in ("min_phase_margin_deg", "min_disk_margin", "max_pole_real", "max_tilt_deg", "max_final_error"):
+        assert key in names
+    # JUnit parses, counts match the checks
+    root = ET.parse(d / "j.xml").getroot()
+    cases = root.findall(".//testcase")
+    assert len(cases) == len(data["checks"]) == int(root.get("tests"))
+    assert root.get("failures") == "0" and not root.findall(".//failure")
+    assert sum(int(s.get("tests")) for s in root.findall("testsuite")) == len(cases)
+
+
+def test_halving_k11_fails_with_the_requirement_named(tmp_path):
+    cfg = write(tmp_path, "pr.toml", gains_config(k11=K11 / 2))
+    junit = tmp_path / "junit.xml"
+    md = tmp_path / "summary.md"
+    r = runner.invoke(app, ["check", "--config", str(cfg), "--junit", str(junit), "--summary", str(md)])
+    assert r.exit_code == 1, r.output
+    assert "FAIL  tilt_loop: min_phase_margin_deg" in r.stdout
+    assert "verdict: FAIL" in r.stdout.splitlines()[-1]
+    root = ET.parse(junit).getroot()
+    failures = root.findall(".//failure")
+    assert int(root.get("failures")) == len(failures) >= 1
+    msgs = [f.get("message") for f in failures]
+    assert any("min_phase_margin_deg" in m and ">= 35 deg" in m for m in msgs)
+    text = md.read_text()
+    assert "❌ FAIL" in text and "min_phase_margin_deg" in text
+
+
+def test_pole_in_the_right_half_plane_fails(tmp_path):
+    # k20 beyond its root-locus boundary (kappa = 2.37): a real pole crosses into the RHP
+    cfg = write(tmp_path, "pr.toml", gains_config(k20=K20 * 3))
+    r = runner.invoke(app, ["check", "--config", str(cfg)])
+    assert r.exit_code == 1, r.output
+    assert "FAIL  tilt_loop: closed_loop_stable" in r.stdout
+    assert "FAIL  design: max_pole_real" in r.stdout
+    # the robot falls in simulation: said plainly
+    assert "the robot fell at t =" in r.stderr
+
+
+def test_harmless_change_passes_and_the_diff_shows_it(tmp_path, shipped):
+    cfg = write(tmp_path, "pr.toml", EXAMPLE.replace(POLES, "poles = [-4.2, -6.0, -8.0]"))
+    md = tmp_path / "summary.md"
+    base = shipped[1] / "base.json"
+    r = runner.invoke(app, ["check", "--config", str(cfg), "--baseline", str(base), "--summary", str(md), "--json"])
+    assert r.exit_code == 0, r.output
+    data = json.loads(r.stdout)
+    changed = {(c["group"], c["name"]) for c in data["changes"]}
+    assert ("gains", "k10") in changed and ("poles", "pole 3") in changed
+    names = {c["name"] for c in data["checks"]}
+    assert "max_phase_margin_loss_deg" in names and "max_tilt_increase_deg" in names
+    text = md.read_text()
+    assert "Changes against the baseline" in text and "| gains | k10 |" in text
+    # an older config works as a baseline too
+    r2 = runner.invoke(app, ["check", "--config", str(cfg), "--baseline", str(ROOT / "examples" / "robot.toml")])
+    assert r2.exit_code == 0, r2.output
+    assert "max_phase_margin_loss_deg" in r2.stdout
+
+
+def test_regression_limit_catches_a_smaller_worsening(tmp_path, shipped):
+    """Slower poles still meet the absolute limits but lose more phase margin than allowed."""
+    text = EXAMPLE.replace(POLES, "poles = [-3.0, -6.0, -8.0]").replace(
+        "max_phase_margin_loss_deg = 5.0", "max_phase_margin_loss_deg = 0.5"
+    )
+    cfg = write(tmp_path, "pr.toml", text)
+    r = runner.invoke(app, ["check", "--config", str(cfg), "--baseline", str(shipped[1] / "base.json")])
+    assert "max_phase_margin_loss_deg" in r.stdout
+    lines = [ln for ln in r.stdout.splitlines() if "tilt_loop: max_phase_margin_loss_deg" in ln]
+    assert lines, r.stdout
+
+
+@pytest.mark.skipif(shutil.which("git") is None, reason="git not installed")
+def test_baseline_from_a_git_revision(tmp_path):
+    repo = tmp_path / "firmware"
+    repo.mkdir()
+    cfg = repo / "balbot.toml"
+    cfg.write_text(gains_config())
+
+    def git(*args):
+        subprocess.run(["git", "-C", str(repo), *args], check=True, capture_output=True)
+
+    git("init", "-q")
+    git("-c", "user.name=t", "-c", "user.email=t@example.invalid", "add", "balbot.toml")
+    git("-c", "user.name=t", "-c", "user.email=t@example.invalid", "commit", "-qm", "gains")
+    cfg.write_text(gains_config(k11=K11 / 2))  # the pull request
+    md = tmp_path / "summary.md"
+    r = runner.invoke(app, ["check", "--config", str(cfg), "--baseline-ref", "HEAD", "--summary", str(md)])
+    assert r.exit_code == 1, r.output
+    assert "tilt_loop: max_phase_margin_loss_deg" in r.stdout
+    text = md.read_text()
+    assert "balbot.toml@HEAD" in text and "| gains | k11 |" in text
+    r = runner.invoke(app, ["check", "--config", str(cfg), "--baseline-ref", "no-such-ref"])
+    assert r.exit_code == 2 and "--baseline-ref no-such-ref" in r.stderr
+
+
+def test_baseline_ref_outside_git_and_usage_errors(tmp_path):
+    cfg = write(tmp_path, "b.toml", EXAMPLE)
+    r = runner.invoke(app, ["check", "--config", str(cfg), "--baseline-ref", "HEAD"])
+    assert r.exit_code == 2 and "not a git repository" in r.stderr
+    r = runner.invoke(app, ["check", "--baseline-ref", "HEAD"])
+    assert r.exit_code == 2 and "needs --config" in r.stderr
+    r = runner.invoke(app, ["check", "--baseline", str(cfg), "--baseline-ref", "HEAD", "--config", str(cfg)])
+    assert r.exit_code == 2 and "not both" in r.stderr
+    r = runner.invoke(app, ["check", "--junit", str(tmp_path / "missing" / "j.xml")])
+    assert r.exit_code == 2 and "does not exist" in r.stderr
+
+
+@pytest.mark.parametrize(
+    "old,new,pattern",
+    [
+        (
+            "min_disk_margin = 0.4",
+            "min_disk_margin = 4.0",
+            r"requirements\.min_disk_margin = 4\.0: must be in \(0, 2\)",
+        ),
+        (
+            "min_disk_margin = 0.4",
+            "min_disk_margin = 'big'",
+            r"requirements\.min_disk_margin = 'big': expected a number",
+        ),
+        (
+            "max_tilt_deg = 15.0",
+            "max_tilt_dg = 15.0",
+            r"requirements\.max_tilt_dg: unknown key; did you mean 'max_tilt_deg'",
+        ),
+        (
+            "max_tilt_increase_deg = 2.0",
+            "max_tilt_increase_deg = -2.0",
+            r"regression\.max_tilt_increase_deg = -2\.0: must be > 0",
+        ),
+    ],
+)
+def test_malformed_requirements_are_config_errors(tmp_path, old, new, pattern):
+    import re
+
+    cfg = write(tmp_path, "b.toml", EXAMPLE.replace(old, new))
+    r = runner.invoke(app, ["check", "--config", str(cfg), "--junit", str(tmp_path / "j.xml")])
+    assert r.exit_code == 2
+    assert re.search(pattern, r.stderr), r.stderr
+    assert not (tmp_path / "j.xml").exists()
+
+
+def test_scenario_override_of_a_limit(tmp_path):
+    text = EXAMPLE.replace(
+        "initial = { x = 1.0, y = 0.0, theta = 0.0 }\nduration = 20.0",
+        "initial = { x = 1.0, y = 0.0, theta = 0.0 }\nduration = 20.0\nrequirements = { max_tilt_deg = 9.0 }",
+    )
+    cfg = write(tmp_path, "b.toml", text)
+    r = runner.invoke(app, ["check", "--config", str(cfg)])
+    assert r.exit_code == 1
+    assert "FAIL  scenario:line: max_tilt_deg" in r.stdout and "<= 9 deg" in r.stdout
+    assert "PASS  scenario:circle: max_tilt_deg" in r.stdout
+
+
+# --------------------------------------------------------------- boundary rules (pure)
+
+
+def test_boundaries_equality_holds():
+    assert at_least(35.0, 35.0) and at_most(15.0, 15.0)
+    assert not at_least(34.999999, 35.0) and not at_most(15.000001, 15.0)
+    assert at_least(None, 35.0)  # infinite margin
+    assert not at_most(None, 10.0)  # never settled
+
+
+def _summary(pm=40.0, stable=True, settle=5.0, fell=False, lower=-7.0):
+    loop = {
+        "stable": stable,
+        "phase_margin_deg": pm,
+        "gain_margin_db": None,
+        "gain_margin_lower_db": lower,
+        "disk_margin": 0.7,
+        "delay_margin_s": 0.05,
+        "peak_sensitivity_db": 1.0,
+        "peak_complementary_db": 5.0,
+        "max_pole_real": -4.0 if stable else 0.5,
+    }
+    return {
+        "design": {"poles": [[-4.0, 0.0], [-6.0, 0.0], [-8.0, 0.0]], "yaw_pole": -8.0},
+        "tilt_loop": loop,
+        "yaw_loop": dict(loop, phase_margin_deg=90.0),
+        "scenarios": {
+            "s": {
+                "max_tilt_deg": 10.0,
+                "final_error": 0.01,
+                "settling_time": settle,
+                "peak_torque": 1.0,
+                "fell": fell,
+                "fell_at": 1.5 if fell else None,
+            }
+        },
+    }
+
+
+CFG = load_config(None)
+SCEN = (replace(CFG.scenarios[0], name="s", limits=ScenarioLimits(max_tilt_deg=10.0, max_settling_time=5.0)),)
+
+
+def test_evaluate_at_the_boundary():
+    req = Requirements(min_phase_margin_deg=40.0, min_gain_margin_db=7.0)
+    checks = evaluate(req, SCEN, _summary(pm=40.0, lower=-7.0))
+    assert verdict(checks), [c for c in checks if not c.passed]
+    checks = evaluate(req, SCEN, _summary(pm=39.99))
+    assert not verdict(checks)
+
+
+def test_unstable_loop_fails_every_margin_even_if_margins_are_missing():
+    req = Requirements(min_phase_margin_deg=30.0, min_disk_margin=0.3)
+    s = _summary(pm=None, stable=False)
+    s["tilt_loop"]["disk_margin"] = None
+    checks = evaluate(req, (), s)
+    failed = {(c.scope, c.name) for c in checks if not c.passed}
+    assert ("tilt_loop", "closed_loop_stable") in failed
+    assert ("tilt_loop", "min_phase_margin_deg") in failed and ("tilt_loop", "min_disk_margin") in failed
+
+
+def test_fallen_robot_fails_its_scenario_and_never_settled_fails_settling():
+    checks = evaluate(Requirements(), SCEN, _summary(fell=True))
+    assert any(c.name == "stays_upright" and not c.passed and "fell at t = 1.500 s" in c.detail for c in checks)
+    assert all(not c.passed for c in checks if c.scope == "scenario:s")
+    checks = evaluate(Requirements(), SCEN, _summary(settle=None))
+    (settle,) = [c for c in checks if c.name == "max_settling_time"]
+    assert not settle.passed and "never settled" in settle.detail
+
+
+def test_junit_and_markdown_of_no_requirements():
+    assert verdict(()) is True
+    root = ET.fromstring(junit_xml((), "x.toml"))
+    assert root.get("tests") == "0"
+    assert "PASS" in markdown_summary((), "x.toml")
+
+
+def test_ci_examples_use_real_options():
+    """The shipped GitHub/GitLab jobs only use options `balbot check` has."""
+    import re
+
+    import typer.main
+
+    cmd = typer.main.get_command(app).commands["check"]
+    known = {opt for p in cmd.params for opt in p.opts}
+    for name in ("github-actions.yml", "gitlab-ci.yml"):
+        text = (ROOT / "examples" / "ci" / name).read_text()
+        assert "balbot check" in text
+        (command,) = re.findall(r"balbot check --config(?:[^\n\\]|\\\n)*", text)
+        used = set(re.findall(r"(--[a-z][a-z-]+)", command))
+        assert used <= known, used - known
+        assert "--junit" in used and "--summary" in used and "--report" in used
