@@ -46,6 +46,13 @@ DEFAULT_CONFIG_NAME = "<built-in default>"
 
 REFERENCE_KINDS = ("circle", "line", "figure8", "waypoints")
 
+MAX_OUTPUT_DT = 0.02
+"""Largest logging step, s: the metrics (max tilt, peak torque, ...) come from the samples."""
+MAX_SAMPLES = 1e7
+"""Most logged samples a scenario may ask for."""
+MAX_RATE = 1e3
+"""Largest turn rate of a circle reference, rad/s."""
+
 
 # --------------------------------------------------------------------------- dataclasses
 
@@ -344,7 +351,10 @@ class _Table:
         value = self.raw(name)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.error(name, value, f"expected a number ({what})")
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:
+            raise self.error(name, value, f"expected a finite number ({what})") from None
         if not math.isfinite(value):
             raise self.error(name, value, f"expected a finite number ({what})")
         if check is not None and not check(value):
@@ -390,7 +400,7 @@ class _Table:
             not isinstance(value, list)
             or len(value) != 2
             or any(isinstance(c, bool) or not isinstance(c, (int, float)) for c in value)
-            or not all(math.isfinite(c) for c in value)
+            or not all(abs(c) < 1e300 and math.isfinite(c) for c in value)
         ):
             raise self.error(name, value, f"expected [x, y], two numbers ({what})")
         return float(value[0]), float(value[1])
@@ -553,10 +563,12 @@ def _load_waypoints(t: _Table, base_dir: Path | None) -> tuple[tuple[float, floa
             raise t.error("file", name, "a relative path needs a config file to be relative to")
         path = base_dir / path
     try:
-        with open(path, newline="") as fh:
+        with open(path, newline="", encoding="utf-8") as fh:
             rows = list(csv.reader(fh))
     except OSError as exc:
         raise t.error("file", name, f"cannot read: {exc.strerror}") from None
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise t.error("file", name, f"not a text CSV file: {exc}") from None
     pts = []
     for i, row in enumerate(rows, start=1):
         if not row or all(not c.strip() for c in row) or row[0].lstrip().startswith("#"):
@@ -574,10 +586,14 @@ def _load_waypoints(t: _Table, base_dir: Path | None) -> tuple[tuple[float, floa
         pts.append(tuple(vals))
     if len(pts) < 4:
         raise ConfigError(f"{path}: need at least 4 waypoints for a cubic spline, found {len(pts)}")
+    if pts[0][0] > 0:
+        raise ConfigError(
+            f"{path}: the first waypoint is at t = {pts[0][0]:g} s; it must be at t <= 0 (the run starts at 0)"
+        )
     return tuple(pts)  # type: ignore[return-value]
 
 
-def _scenario(t: _Table, name: str, base_dir: Path | None, defaults: ScenarioLimits) -> Scenario:
+def _scenario(t: _Table, name: str, base_dir: Path | None, defaults: ScenarioLimits, output_dt: float) -> Scenario:
     kind = t.string("reference", "reference trajectory", choices=REFERENCE_KINDS)
     opts: dict[str, Any] = {}
     if kind == "circle":
@@ -586,6 +602,10 @@ def _scenario(t: _Table, name: str, base_dir: Path | None, defaults: ScenarioLim
         opts["speed"] = t.number(
             "speed", "path speed, m/s; negative = clockwise", check=lambda v: v != 0, expected="non-zero"
         )
+        if abs(opts["speed"]) / opts["radius"] > MAX_RATE:
+            raise t.error(
+                "speed", opts["speed"], f"speed / radius must be <= {MAX_RATE:g} rad/s (the reference's turn rate)"
+            )
     elif kind == "line":
         opts["start"] = t.point("start", "reference position at t = 0, m", default=(0.0, 0.0))
         if t.has("heading_deg") and t.has("heading"):
@@ -615,6 +635,10 @@ def _scenario(t: _Table, name: str, base_dir: Path | None, defaults: ScenarioLim
     )
     it.finish()
     duration = t.positive("duration", "simulated time, s")
+    if duration / output_dt > MAX_SAMPLES:
+        raise t.error(
+            "duration", duration, f"gives more than {MAX_SAMPLES:g} samples at simulation.output_dt = {output_dt:g} s"
+        )
     if kind == "waypoints":
         t_last = opts["points"][-1][0]
         if duration > t_last + 1e-12:
@@ -646,7 +670,13 @@ def _simulation(t: _Table | None) -> SimulationSettings:
             check=lambda v: 0 < v < 90,
             expected="in (0, 90)",
         ),
-        output_dt=t.positive("output_dt", "spacing of logged samples, s", default=d.output_dt),
+        output_dt=t.number(
+            "output_dt",
+            "spacing of logged samples, s; the metrics are taken from them",
+            default=d.output_dt,
+            check=lambda v: 0 < v <= MAX_OUTPUT_DT,
+            expected=f"in (0, {MAX_OUTPUT_DT:g}]",
+        ),
     )
     t.finish()
     return s
@@ -742,7 +772,7 @@ def loads_config(text: str, source: str = DEFAULT_CONFIG_NAME, base_dir: Path | 
     st = top.sub("scenarios", required=False)
     if st is not None:
         for name in st.data:
-            scenarios.append(_scenario(st.sub(name), name, base_dir, requirements.scenario))
+            scenarios.append(_scenario(st.sub(name), name, base_dir, requirements.scenario, simulation.output_dt))
     top.finish()
     return Config(
         source=source,

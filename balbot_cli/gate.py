@@ -128,10 +128,9 @@ def markdown_summary(
     lines += ["| | requirement | scope | value | limit |", "|---|---|---|---|---|"]
     for c in checks:
         mark = "✅" if c.passed else "❌"
-        op = ">=" if c.name.startswith("min_") else "<="
         lines.append(
             f"| {mark} | {_md(c.name)} | {_md(c.scope)} | {_md(fmt_value(c.value, c.unit))} | "
-            f"{op} {_md(fmt_value(c.limit, c.unit))} |"
+            f"{_md(c.op)} {_md(fmt_value(c.limit, c.unit))} |"
         )
     if changes is not None:
         moved = [ch for ch in changes if ch.changed]

@@ -21,6 +21,9 @@ from .config import Requirements, Scenario
 
 __all__ = ["LOOPS", "Check", "evaluate"]
 
+STRICT = ("closed_loop_stable", "stays_upright")
+"""Checks whose relation is strict: a pole on the axis is not stable, |alpha| = fall limit has fallen."""
+
 LOOPS = ("tilt_loop", "yaw_loop")
 """Loops whose margins are checked (summary keys)."""
 
@@ -60,10 +63,19 @@ class Check:
         """``scope: name``."""
         return f"{self.scope}: {self.name}"
 
+    @property
+    def op(self) -> str:
+        """The relation that must hold: ``>=`` for ``min_*``, ``<`` for the strict
+        stability and fall checks, ``<=`` otherwise."""
+        if self.name.startswith("min_"):
+            return ">="
+        if self.name in STRICT:
+            return "<"
+        return "<="
+
     def describe(self) -> str:
         """``value vs limit`` in words, e.g. ``42.1 deg >= 35 deg``."""
-        op = ">=" if self.name.startswith("min_") else "<" if self.name == "closed_loop_stable" else "<="
-        return f"{fmt_value(self.value, self.unit)} {op} {fmt_value(self.limit, self.unit)}"
+        return f"{fmt_value(self.value, self.unit)} {self.op} {fmt_value(self.limit, self.unit)}"
 
 
 def fmt_value(v: float | None, unit: str = "") -> str:

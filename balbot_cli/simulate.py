@@ -35,6 +35,9 @@ SETTLE_RADIUS = 0.05
 MAX_SWITCHES = 10_000
 """Guard against a chattering sgn(d_v) (sliding along d_v = 0)."""
 
+SWITCH_HYSTERESIS = 1e-9
+"""d_v (m) beyond zero at which a sgn(d_v) switch is located (keeps d_v = 0 from chattering)."""
+
 SIGNAL_NAMES: tuple[str, ...] = (
     "x_ref",
     "y_ref",
@@ -212,6 +215,7 @@ def simulate(
     fall = math.radians(settings.fall_deg)
     n_out = math.floor(duration / settings.output_dt + 1e-9) + 1
     t_grid = np.linspace(0.0, (n_out - 1) * settings.output_dt, n_out)
+    t_grid[-1] = min(t_grid[-1], duration)  # round-off must not push the last sample past the end
     if t_grid[-1] < duration - 1e-12:
         t_grid = np.append(t_grid, duration)
 
@@ -219,6 +223,7 @@ def simulate(
         return fall - abs(s[4])
 
     fell_event.terminal = True
+    fell_event.direction = -1.0  # only on the way out of the upright band
 
     t0 = 0.0
     x = np.asarray(x0, dtype=float).copy()
@@ -229,18 +234,27 @@ def simulate(
     switch_times: list[float] = []
     fell_at = None
     nfev = 0
-    while True:
+    if abs(x[4]) >= fall:  # starts beyond the fall limit: fallen at t = 0
+        ts, ys, sgns, fell_at = [np.array([0.0])], [x[None, :]], [np.array([sgn])], 0.0
+    while fell_at is None:
+        if len(switch_times) >= MAX_SWITCHES:
+            raise SimulationError(
+                f"{name or 'simulation'}: sgn(d_v) switched {MAX_SWITCHES} times by t = {t0:.4g} s "
+                "(the robot chatters along d_v = 0); stopped"
+            )
         rhs = closed_loop_rhs(law, reference, sgn)
+        # leave the +1 side (d_v >= 0) downwards, the -1 side upwards; the hysteresis of
+        # SWITCH_HYSTERESIS keeps a robot that sits exactly on d_v = 0 (a reference at
+        # rest) from re-triggering at every step
+        offset = SWITCH_HYSTERESIS if sgn > 0 else -SWITCH_HYSTERESIS
 
-        def switch_event(t, s, _sgn=sgn):
-            return _dv(s, reference.raw(t), law)
+        def switch_event(t, s, _offset=offset):
+            return _dv(s, reference.raw(t), law) + _offset
 
-        # leave the +1 side (d_v >= 0) downwards, the -1 side upwards
         switch_event.terminal = True
         switch_event.direction = -1.0 if sgn > 0 else 1.0
-        events = [fell_event] if len(switch_times) >= MAX_SWITCHES else [fell_event, switch_event]
         mask = (t_grid >= t0) & (t_grid <= duration)
-        if ts and len(ts[-1]) and mask.any() and t_grid[mask][0] <= ts[-1][-1]:
+        if ts and len(ts[-1]):
             mask &= t_grid > ts[-1][-1]
         sol = solve_ivp(
             rhs,
@@ -250,21 +264,22 @@ def simulate(
             rtol=settings.rtol,
             atol=settings.atol,
             t_eval=t_grid[mask],
-            events=events,
+            events=[fell_event, switch_event],
         )
         nfev += sol.nfev
         if sol.status == -1:
             raise SimulationError(f"{name or 'simulation'}: solver failed at t = {sol.t[-1]:.4g} s: {sol.message}")
-        ts.append(sol.t)
-        ys.append(sol.y.T)
+        ts.append(np.asarray(sol.t, dtype=float))
+        ys.append(sol.y.T if len(sol.t) else np.empty((0, 8)))
         sgns.append(np.full(len(sol.t), sgn))
         if sol.status == 0:
             break
         if len(sol.t_events[0]):  # fell
             fell_at = float(sol.t_events[0][0])
-            ts.append(np.array([fell_at]))
-            ys.append(sol.y_events[0][:1])
-            sgns.append(np.array([sgn]))
+            if not len(sol.t) or fell_at > sol.t[-1]:
+                ts.append(np.array([fell_at]))
+                ys.append(sol.y_events[0][:1])
+                sgns.append(np.array([sgn]))
             break
         t0 = float(sol.t_events[1][0])
         x = sol.y_events[1][0].copy()

@@ -118,9 +118,11 @@ def test_regression_limit_catches_a_smaller_worsening(tmp_path, shipped):
     )
     cfg = write(tmp_path, "pr.toml", text)
     r = runner.invoke(app, ["check", "--config", str(cfg), "--baseline", str(shipped[1] / "base.json")])
-    assert "max_phase_margin_loss_deg" in r.stdout
-    lines = [ln for ln in r.stdout.splitlines() if "tilt_loop: max_phase_margin_loss_deg" in ln]
-    assert lines, r.stdout
+    assert r.exit_code == 1, r.output
+    assert "FAIL  tilt_loop: max_phase_margin_loss_deg" in r.stdout
+    # the absolute limits alone still pass: it is the regression limit that refuses it
+    plain = runner.invoke(app, ["check", "--config", str(cfg)])
+    assert plain.exit_code == 0, plain.output
 
 
 @pytest.mark.skipif(shutil.which("git") is None, reason="git not installed")
@@ -157,6 +159,10 @@ def test_baseline_ref_outside_git_and_usage_errors(tmp_path):
     assert r.exit_code == 2 and "not both" in r.stderr
     r = runner.invoke(app, ["check", "--junit", str(tmp_path / "missing" / "j.xml")])
     assert r.exit_code == 2 and "does not exist" in r.stderr
+    r = runner.invoke(app, ["check", "--junit", str(cfg / "j.xml")])  # a file as folder
+    assert r.exit_code == 2 and "does not exist" in r.stderr
+    r = runner.invoke(app, ["check", "--summary", str(tmp_path)])
+    assert r.exit_code == 2 and "is a folder" in r.stderr
 
 
 @pytest.mark.parametrize(
@@ -274,6 +280,13 @@ def test_fallen_robot_fails_its_scenario_and_never_settled_fails_settling():
     checks = evaluate(Requirements(), SCEN, _summary(settle=None))
     (settle,) = [c for c in checks if c.name == "max_settling_time"]
     assert not settle.passed and "never settled" in settle.detail
+
+
+def test_strict_checks_show_a_strict_relation():
+    checks = evaluate(Requirements(), SCEN, _summary(fell=True))
+    (upright,) = [c for c in checks if c.name == "stays_upright"]
+    assert upright.op == "<" and " < " in upright.describe()
+    assert "| < " in markdown_summary(checks, "x.toml")
 
 
 def test_junit_and_markdown_of_no_requirements():

@@ -104,6 +104,25 @@ BAD = [
     ),
     ("fall limit range", "fall_deg = 60.0", "fall_deg = 120.0", r"simulation\.fall_deg = 120\.0: must be in \(0, 90\)"),
     ("not toml", "[robot]", "[robot", r"not valid TOML"),
+    (
+        "huge integer",
+        "duration = 20.0\n\n# The paper's section 4, case 2",
+        "duration = 1" + "0" * 400 + "\n\n#",
+        r"duration = 1000.*expected a finite number",
+    ),
+    (
+        "too many samples",
+        "duration = 20.0\n\n# The paper's section 4, case 2",
+        "duration = 1e9\n\n#",
+        r"scenarios\.circle\.duration = 1000000000\.0: gives more than 1e\+07 samples",
+    ),
+    ("coarse output", "output_dt = 0.01", "output_dt = 0.5", r"simulation\.output_dt = 0\.5: must be in \(0, 0\.02\]"),
+    (
+        "circle turn rate",
+        "speed = 1.0\ninitial = { x = 0.5",
+        "speed = 1e10\ninitial = { x = 0.5",
+        r"scenarios\.circle\.speed = 10000000000\.0: speed / radius must be <=",
+    ),
 ]
 
 
@@ -123,6 +142,23 @@ def test_bad_config_is_one_line_error_with_file_key_value(tmp_path, desc, old, n
     assert "Traceback" not in result.output
     assert re.search(pattern, result.stderr), result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
+
+
+def test_waypoint_file_errors(tmp_path):
+    base = (
+        BASE
+        + '\n[scenarios.wp]\nreference = "waypoints"\nfile = "wp.csv"\ninitial = { x = 0.0, y = 0.2 }\nduration = 4.0\n'
+    )
+    (tmp_path / "b.toml").write_text(base)
+    (tmp_path / "wp.csv").write_bytes(b"\xff\xfe\x00binary\x00")
+    with pytest.raises(ConfigError, match=r"scenarios\.wp\.file = 'wp\.csv': not a text CSV file"):
+        load_config(tmp_path / "b.toml")
+    (tmp_path / "wp.csv").write_text("1,0,0\n2,1,0\n3,2,1\n4,3,1\n")
+    with pytest.raises(ConfigError, match=r"first waypoint is at t = 1 s; it must be at t <= 0"):
+        load_config(tmp_path / "b.toml")
+    (tmp_path / "wp.csv").unlink()
+    with pytest.raises(ConfigError, match=r"cannot read"):
+        load_config(tmp_path / "b.toml")
 
 
 def test_missing_file_and_folder(tmp_path):

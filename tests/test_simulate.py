@@ -186,11 +186,62 @@ def test_cli_json_summary_list_and_errors(tmp_path):
     assert r.exit_code == 2 and "name a scenario" in r.stderr
 
 
-def test_cli_fall_exits_1_and_leaves_no_partial_output(tmp_path):
+def test_cli_fall_exits_1_and_still_writes_the_run(tmp_path):
     text = EXAMPLE.replace("poles = [-4.0, -6.0, -8.0]", "k10 = 5.0\nk11 = 1.0\nk20 = 1.0")
     (tmp_path / "bad.toml").write_text(text)
-    r = runner.invoke(app, ["simulate", "line", "--config", str(tmp_path / "bad.toml")])
+    out = tmp_path / "run"
+    r = runner.invoke(app, ["simulate", "line", "--config", str(tmp_path / "bad.toml"), "--out", str(out)])
     assert r.exit_code == 1 and "fell at t =" in r.stderr
+    assert json.loads((out / "metrics.json").read_text())["fell"] is True
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        ["trajectory.csv", "metrics.json", "path.png", "velocity_heading.png", "tilt.png"]
+    )
+
+
+def test_cli_out_keeps_other_files_and_works_in_the_current_folder(tmp_path, monkeypatch):
+    out = tmp_path / "keep"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    r = runner.invoke(app, ["simulate", "line", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    assert (out / "notes.txt").read_text() == "mine" and (out / "metrics.json").exists()
+    monkeypatch.chdir(tmp_path)
+    r = runner.invoke(app, ["simulate", "line", "--out", "."])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "trajectory.csv").exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_start_beyond_the_fall_limit_is_a_fall_at_zero():
+    law = law_from_config(CFG)
+    x0 = np.array([0, 0, 0, 0, math.radians(70), 0, 0, 0])
+    res = simulate(
+        law=law, reference=line_reference((0.0, 0.0), 0.0, 1.0), x0=x0, duration=2.0, settings=CFG.simulation
+    )
+    assert res.metrics.fell and res.metrics.fell_at == 0.0 and len(res.t) == 1
+
+
+def test_robot_resting_on_a_resting_reference(tmp_path):
+    """d_v = 0 identically: no chattering restarts, nothing moves."""
+    from balbot_cli.trajectories import waypoints_reference
+
+    ref = waypoints_reference([(0, 0, 0), (1, 0, 0), (2, 0, 0), (3, 0, 0)])
+    law = law_from_config(CFG)
+    res = simulate(law=law, reference=ref, x0=np.zeros(8), duration=3.0, settings=CFG.simulation)
+    assert res.metrics.switches == 0 and not res.metrics.fell
+    assert np.abs(res.states).max() < 1e-12 and len(res.t) == 301
+
+
+def test_last_sample_is_at_the_end_despite_round_off():
+    law = law_from_config(CFG)
+    res = simulate(
+        law=law,
+        reference=line_reference((0.0, 0.0), 0.0, 1.0),
+        x0=np.zeros(8),
+        duration=0.07,
+        settings=CFG.simulation,
+    )
+    assert res.t[-1] == 0.07 and len(res.t) == 8 and np.all(np.diff(res.t) > 0)
 
 
 def test_cli_out_is_a_file(tmp_path):

@@ -11,7 +11,7 @@ from typing import Annotated, Any
 
 import typer
 
-from ..errors import EXIT_USAGE, BalbotError
+from ..errors import EXIT_USAGE, BalbotError, ConfigError
 
 ConfigOption = Annotated[
     str | None,
@@ -37,21 +37,48 @@ def guarded(fn: Callable[[], Any]) -> Any:
 
 
 def atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` via a temporary file and rename (never half-written)."""
+    """Write ``text`` to ``path`` via a temporary file and rename (never half-written).
+
+    Raises
+    ------
+    ConfigError
+        When the file cannot be written there (one line naming the path).
+    """
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot write: {exc.strerror}") from None
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
             fh.write(text)
-        if path.exists():
-            os.chmod(tmp, path.stat().st_mode & 0o777)
-        else:
-            os.chmod(tmp, 0o644)
+        os.chmod(tmp, (path.stat().st_mode & 0o777) if path.exists() else 0o644)
         os.replace(tmp, path)
-    except BaseException:
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot write: {exc.strerror}") from None
+    finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
-        raise
+
+
+def check_writable(option: str, path: Path | None) -> None:
+    """Refuse an output path whose folder is missing or not writable, before any work.
+
+    Raises
+    ------
+    ConfigError
+        Naming the option and the path.
+    """
+    if path is None:
+        return
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{option} {path}: is a folder, expected a file path")
+    parent = path.parent
+    if not parent.is_dir():
+        raise ConfigError(f"{option} {path}: folder {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise ConfigError(f"{option} {path}: folder {parent} is not writable")
 
 
 def is_tty() -> bool:

@@ -11,7 +11,7 @@ from typing import Annotated
 import typer
 
 from ..errors import EXIT_FAILURE, EXIT_OK, ConfigError
-from ._common import ConfigOption, JsonOption, atomic_write_text, fail, guarded, is_tty
+from ._common import ConfigOption, JsonOption, atomic_write_text, check_writable, fail, guarded, is_tty
 
 CHECK_FORMAT = "balbot-check/1"
 """Format tag of ``balbot check --json``."""
@@ -91,10 +91,7 @@ def register(app: typer.Typer) -> None:
             if baseline_ref is not None and config is None:
                 fail("--baseline-ref needs --config: the file to read at that revision")
             for opt, p in (("--junit", junit), ("--summary", summary), ("--report", report)):
-                if p is not None and p.is_dir():
-                    fail(f"{opt} {p}: is a folder, expected a file path")
-                if p is not None and not p.parent.exists():
-                    fail(f"{opt} {p}: folder {p.parent} does not exist")
+                check_writable(opt, p)
             t0 = time.perf_counter()
             cfg = load_config(config)
             progress = (lambda stage: typer.echo(f"balbot: {stage} ...", err=True)) if is_tty() else None

@@ -41,38 +41,39 @@ def metrics_json(res) -> str:
 
 
 def write_run(res, out: Path) -> None:
-    """Write trajectory.csv, metrics.json and the three PNG figures into ``out`` atomically.
+    """Write trajectory.csv, metrics.json and the three PNG figures into ``out``.
 
-    Everything is written into a temporary sibling folder first and renamed at the end,
-    so a failure never leaves a half-written ``out``.
+    Every file is first written into a temporary folder beside ``out``; only when all
+    of them exist are they moved into ``out`` (created if needed), one atomic rename
+    each. Other files already in ``out`` are left alone, and a failure never leaves a
+    half-written file.
     """
     from ..plots_sim import SIM_FIGURES, figure_bytes
 
     out = Path(out)
-    parent = out.parent if str(out.parent) else Path(".")
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out}: exists and is not a folder")
     try:
-        parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=parent))
+        out.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=".balbot-", dir=out))
     except OSError as exc:
-        raise ConfigError(f"--out {out}: cannot create: {exc.strerror}") from None
+        raise ConfigError(f"--out {out}: cannot write there: {exc.strerror}") from None
     try:
-        (tmp / "trajectory.csv").write_text(trajectory_csv(res), encoding="utf-8")
-        (tmp / "metrics.json").write_text(metrics_json(res), encoding="utf-8")
+        files = {
+            "trajectory.csv": trajectory_csv(res).encode("utf-8"),
+            "metrics.json": metrics_json(res).encode("utf-8"),
+        }
         for stem, make in SIM_FIGURES:
-            (tmp / f"{stem}.png").write_bytes(figure_bytes(make(res), "png"))
-        os.chmod(tmp, 0o755)
-        if out.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=parent))
-            os.replace(out, old / "x")
-            os.replace(tmp, out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, out)
-    except BaseException:
+            files[f"{stem}.png"] = figure_bytes(make(res), "png")
+        for name, data in files.items():
+            (tmp / name).write_bytes(data)
+            os.chmod(tmp / name, 0o644)
+        for name in files:
+            os.replace(tmp / name, out / name)
+    except OSError as exc:
+        raise ConfigError(f"--out {out}: cannot write: {exc.strerror}") from None
+    finally:
         shutil.rmtree(tmp, ignore_errors=True)
-        raise
 
 
 def summary_text(res) -> str:
