@@ -17,11 +17,11 @@ CHECK_FORMAT = "balbot-check/1"
 """Format tag of ``balbot check --json``."""
 
 _HELP = (
-    "Check every [requirements] limit of the config: exit 0 when all hold, 1 when any fails (or a robot "
+    "Check every \\[requirements] limit of the config: exit 0 when all hold, 1 when any fails (or a robot "
     "falls in a scenario), 2 on a usage or config error.\n\n"
     "Runs the same pipeline as `balbot report` (design, loop analysis, every scenario). With --baseline "
     "(an older config, or a saved `balbot check --json`) or --baseline-ref (the same config file at a git "
-    "revision, e.g. origin/main) the [requirements.regression] limits are checked too and --summary shows "
+    "revision, e.g. origin/main) the \\[requirements.regression] limits are checked too and --summary shows "
     "what changed. --junit writes JUnit XML (one testcase per requirement), --summary Markdown for "
     "$GITHUB_STEP_SUMMARY or a merge-request comment, --report the HTML report of the same run."
 )
