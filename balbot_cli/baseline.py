@@ -21,22 +21,12 @@ from pathlib import Path
 from typing import Any
 
 from .errors import BalbotError, ConfigError
+from .pipeline import LOOP_KEYS
 
-__all__ = ["load_baseline", "summary_from_json"]
+__all__ = ["load_baseline", "summary_from_json", "summary_of_config_text"]
 
-_LOOP_NUMBERS = (
-    "gain_margin_db",
-    "gain_margin_lower_db",
-    "phase_margin_deg",
-    "delay_margin_s",
-    "disk_margin",
-    "peak_sensitivity_db",
-    "peak_complementary_db",
-    "gain_crossover_rad_s",
-    "phase_crossover_rad_s",
-    "phase_crossover_lower_rad_s",
-    "max_pole_real",
-)
+_LOOP_NUMBERS = (*(k for k in LOOP_KEYS if k != "stable"), "max_pole_real")
+"""Loop figures a baseline summary must carry as numbers (or null)."""
 
 
 def load_baseline(path: str | Path, *, progress: Callable[[str], None] | None = None) -> dict:
@@ -74,21 +64,40 @@ def load_baseline(path: str | Path, *, progress: Callable[[str], None] | None = 
     suffix = p.suffix.lower()
     if suffix == ".json" or (suffix != ".toml" and text.lstrip().startswith("{")):
         return summary_from_json(text, str(p))
-    return _summary_of_config(text, p, progress)
+    return summary_of_config_text(text, str(p), p.parent, progress)
 
 
-def _summary_of_config(text: str, p: Path, progress: Callable[[str], None] | None) -> dict:
+def summary_of_config_text(
+    text: str, source: str, folder: Path | None, progress: Callable[[str], None] | None = None
+) -> dict:
+    """Run the pipeline on the text of a baseline config and summarise it.
+
+    Parameters
+    ----------
+    text : str
+        TOML text of the older config.
+    source : str
+        Its name in messages (a path, or ``file@revision``).
+    folder : pathlib.Path or None
+        Folder relative to which its data files are found.
+
+    Raises
+    ------
+    ConfigError
+        When the config is invalid or its pipeline fails; the message starts with
+        ``baseline``.
+    """
     from .config import loads_config
     from .pipeline import run_pipeline, summarize
 
     try:
-        cfg = loads_config(text, str(p), p.parent)
+        cfg = loads_config(text, source, folder)
     except ConfigError as exc:
         raise ConfigError(f"baseline {_one_line(exc)}") from None
     try:
         return summarize(run_pipeline(cfg, progress=progress))
     except BalbotError as exc:
-        raise ConfigError(f"baseline {p}: {_one_line(exc)}") from None
+        raise ConfigError(f"baseline {source}: {_one_line(exc)}") from None
 
 
 def _one_line(exc: Exception) -> str:

@@ -16,12 +16,12 @@ from . import __version__
 from .config import Config
 from .design import DesignResult, design_report, resolve_gains
 
-__all__ = ["SUMMARY_FORMAT", "PipelineResult", "resolve_gains", "run_pipeline", "summarize"]
+__all__ = ["LOOP_KEYS", "SUMMARY_FORMAT", "PipelineResult", "resolve_gains", "run_pipeline", "summarize"]
 
 SUMMARY_FORMAT = "balbot-result/1"
 """Format tag of the summary; a baseline with another tag is refused."""
 
-_LOOP_KEYS = (
+LOOP_KEYS = (
     "stable",
     "gain_margin_db",
     "gain_margin_lower_db",
@@ -34,6 +34,7 @@ _LOOP_KEYS = (
     "phase_crossover_rad_s",
     "phase_crossover_lower_rad_s",
 )
+"""Loop figures carried into the summary (from :class:`balbot_cli.analysis.Margins`)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -106,7 +107,7 @@ def _num(v: Any) -> Any:
 
 def _loop_summary(la: Any) -> dict:
     m = la.margins
-    out = {k: _num(getattr(m, k)) for k in _LOOP_KEYS}
+    out = {k: _num(getattr(m, k)) for k in LOOP_KEYS}
     poles = [complex(z) for z in la.poles]
     out["poles"] = [[z.real, z.imag] for z in poles]
     out["max_pole_real"] = max((z.real for z in poles), default=None)

@@ -80,7 +80,7 @@ def register(app: typer.Typer) -> None:
         json_out: JsonOption = False,
     ) -> None:
         def run() -> int:
-            from ..config import load_config, loads_config
+            from ..config import load_config
             from ..diff import summary_diff
             from ..gate import junit_xml, markdown_summary, text_report, verdict
             from ..pipeline import run_pipeline, summarize
@@ -104,9 +104,10 @@ def register(app: typer.Typer) -> None:
                 base_summary = load_baseline(baseline)
                 base_label = str(baseline)
             elif baseline_ref is not None:
+                from ..baseline import summary_of_config_text
+
                 text, base_label, folder = config_at_revision(config, baseline_ref)
-                base_cfg = loads_config(text, base_label, folder)
-                base_summary = summarize(run_pipeline(base_cfg))
+                base_summary = summary_of_config_text(text, base_label, folder, progress)
 
             result = run_pipeline(cfg, progress=progress)
             summ = summarize(result)
