@@ -57,6 +57,7 @@ __all__ = [
     "pole_info",
     "resolve_gains",
     "separation",
+    "tracking_speed",
     "yaw_gain",
     "yaw_pole",
 ]
@@ -314,12 +315,31 @@ SEPARATION_FACTOR = 3.0
 """How much faster than the outer loop the slowest inner pole must be (|Re|, 1/s)."""
 
 
-def outer_rate(a1: float, a2: float, a3: float, d0: float) -> float:
-    """Characteristic rate of the outer loop, eqs. (23)-(25), 1/s.
+def tracking_speed(config) -> tuple[float, float, str]:
+    """Speed (m/s) and heading (rad) of the steady tracking the outer loop is judged at.
 
-    The largest of ``a1`` (e1 -> v_d, 1/s), ``a3`` (e3 -> theta'_d, 1/s) and
-    ``2/pi a2/d0``, the small-error slope of ``a2 w1(d) sin(delta)`` (w1 of eq. 24
-    is ``2/pi arctan(d/d0)``, so its slope at d = 0 is ``2/(pi d0)``).
+    ``analysis.v0`` when it is non-zero, else the first ``line`` scenario's speed, else
+    1 m/s. Returns ``(speed, heading, where it comes from)``.
+    """
+    v0 = float(config.analysis.v0)
+    lines = [s for s in config.scenarios if s.reference == "line"]
+    heading = float(lines[0].opt("heading")) if lines else 0.0
+    if v0 != 0.0:
+        return v0, heading, "analysis.v0"
+    if lines:
+        return float(lines[0].opt("speed")), heading, f"scenario {lines[0].name!r}"
+    return 1.0, heading, "default 1 m/s (analysis.v0 = 0 and no line scenario)"
+
+
+def outer_rate(a1: float, a2: float, a3: float, d0: float, v_r: float) -> float:
+    """Fastest decay rate of the outer loop at small errors, eqs. (23)-(25), 1/s.
+
+    Linearised about steady tracking at speed ``v_r``, the cross-track error d_n and
+    the heading error obey ``s^2 + a3 s + (2/pi) a2 |v_r| / d0 = 0`` (e2 = w1(d) d_n/d
+    has the slope ``2/(pi d0)`` at d = 0, w2 -> 1); the along-track error gets only
+    feedback quadratic in d (e1 = w1 sgn(d_v) d) and decays at ``a1`` only for large
+    errors (w1 -> 1). The rate is the largest of ``a1`` and ``-Re`` of the two roots;
+    the cascade linearisation of ``balbot analyze`` gives the same outer poles.
 
     Parameters
     ----------
@@ -331,8 +351,11 @@ def outer_rate(a1: float, a2: float, a3: float, d0: float) -> float:
         Heading gain, 1/s.
     d0 : float
         Distance scale of the weights, m.
+    v_r : float
+        Reference speed, m/s.
     """
-    return max(float(a1), float(a3), 2.0 / math.pi * float(a2) / float(d0))
+    roots = np.roots([1.0, float(a3), 2.0 / math.pi * float(a2) * abs(float(v_r)) / float(d0)])
+    return max(float(a1), float(max(-roots.real)))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -443,7 +466,8 @@ def design_report(config, poles: Iterable[complex] | None = None) -> DesignResul
     achieved = tuple(complex(z) for z in closed_loop_poles(config.robot, gains))
     yp = yaw_pole(config.controller.yaw.k)
     o = config.controller.outer
-    sep = separation((*achieved, yp), outer_rate(o.a1, o.a2, o.a3, o.d0))
+    v_r = tracking_speed(config)[0]
+    sep = separation((*achieved, yp), outer_rate(o.a1, o.a2, o.a3, o.d0, v_r))
     return DesignResult(
         source=config.source,
         robot=config.robot,

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["Change", "summary_diff"]
+__all__ = ["LOOP_GROUPS", "Change", "summary_diff"]
 
 _LOOP_FIELDS = (
     ("phase_margin_deg", "deg"),
@@ -37,11 +37,12 @@ class Change:
     Attributes
     ----------
     group : str
-        ``gains``, ``poles``, ``tilt_loop``, ``yaw_loop`` or ``scenario:<name>``.
+        ``gains``, ``poles``, a loop of :data:`LOOP_GROUPS` or ``scenario:<name>``.
     name : str
         Figure name.
     old, new : float, str, bool or None
-        Baseline and current values (``None``: infinite margin / never settled / absent).
+        Baseline and current values (``None``: infinite margin / never settled / absent;
+        ``"unstable"``: the loop has no margins because it is unstable).
     unit : str
         Unit.
     """
@@ -69,6 +70,23 @@ class Change:
         return None
 
 
+LOOP_GROUPS = ("tilt_loop", "yaw_loop", "tilt_loop_sampled", "yaw_loop_sampled")
+"""Summary keys of the loops that are compared (the sampled ones only when present)."""
+
+
+def _get(loop: dict | None, key: str):
+    return None if loop is None else loop.get(key)
+
+
+def _margin(loop: dict | None, key: str):
+    """A loop figure; ``"unstable"`` when the loop has none because it is unstable."""
+    if loop is None:
+        return None
+    if not loop.get("stable", True):
+        return "unstable"
+    return loop.get(key)
+
+
 def _pole_text(p) -> str:
     re, im = p
     return f"{re:.4g}" if abs(im) < 1e-12 else f"{re:.4g}{im:+.4g}j"
@@ -91,17 +109,15 @@ def summary_diff(baseline: dict, summary: dict) -> tuple[Change, ...]:
         old = _pole_text(bp[i]) if i < len(bp) else None
         new = _pole_text(np_[i]) if i < len(np_) else None
         out.append(Change(group="poles", name=f"pole {i + 1}", old=old, new=new, unit="1/s"))
-    for loop in ("tilt_loop", "yaw_loop"):
+    for loop in LOOP_GROUPS:
+        old_loop, new_loop = baseline.get(loop), summary.get(loop)
+        if old_loop is None and new_loop is None:
+            continue
+        out.append(
+            Change(group=loop, name="stable", old=_get(old_loop, "stable"), new=_get(new_loop, "stable"), unit="")
+        )
         for key, unit in _LOOP_FIELDS:
-            out.append(
-                Change(
-                    group=loop,
-                    name=key,
-                    old=baseline.get(loop, {}).get(key),
-                    new=summary.get(loop, {}).get(key),
-                    unit=unit,
-                )
-            )
+            out.append(Change(group=loop, name=key, old=_margin(old_loop, key), new=_margin(new_loop, key), unit=unit))
     names = list(summary.get("scenarios", {}))
     names += [n for n in baseline.get("scenarios", {}) if n not in names]
     for name in names:

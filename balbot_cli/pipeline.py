@@ -119,8 +119,9 @@ def summarize(result: PipelineResult) -> dict:
 
     Keys: ``format``, ``balbot_version``, ``config``, ``design`` (gains, poles, yaw,
     outer gains, coefficients, separation), ``tilt_loop`` and ``yaw_loop`` (margins,
-    poles, stability), ``cascade`` (eigenvalues, separation) and ``scenarios`` (the
-    metrics of each run). Infinite or missing margins are ``None``.
+    poles, stability), ``tilt_loop_sampled`` and ``yaw_loop_sampled`` (the same for the
+    loops sampled at ``[analysis] sample_time``, or ``None``), ``cascade`` (eigenvalues,
+    separation) and ``scenarios`` (the metrics of each run). Infinite or missing margins are ``None``.
     """
     import hashlib
 
@@ -157,6 +158,10 @@ def summarize(result: PipelineResult) -> dict:
         },
         "tilt_loop": _loop_summary(a.tilt),
         "yaw_loop": _loop_summary(a.yaw),
+        "sample_time": a.sample_time,
+        "delay": a.delay,
+        "tilt_loop_sampled": None if a.tilt_sampled is None else _loop_summary(a.tilt_sampled),
+        "yaw_loop_sampled": None if a.yaw_sampled is None else _loop_summary(a.yaw_sampled),
         "cascade": {
             "available": casc.available,
             "speed": _num(casc.speed),

@@ -24,8 +24,9 @@ __all__ = ["LOOPS", "Check", "evaluate"]
 STRICT = ("closed_loop_stable", "stays_upright")
 """Checks whose relation is strict: a pole on the axis is not stable, |alpha| = fall limit has fallen."""
 
-LOOPS = ("tilt_loop", "yaw_loop")
-"""Loops whose margins are checked (summary keys)."""
+LOOPS = ("tilt_loop", "yaw_loop", "tilt_loop_sampled", "yaw_loop_sampled")
+"""Loops whose margins are checked (summary keys); the sampled ones when the config
+sets ``[analysis] sample_time`` (then the firmware's sampled loop must meet the limits too)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -105,7 +106,9 @@ def at_most(value: float | None, limit: float, none_passes: bool = False) -> boo
 def _loop_checks(req: Requirements, summary: dict) -> list[Check]:
     out: list[Check] = []
     for loop in LOOPS:
-        m = summary[loop]
+        m = summary.get(loop)
+        if m is None:
+            continue
         stable = bool(m.get("stable", True))
         if not stable:
             # an unstable closed loop has no margins: every margin requirement fails
@@ -249,34 +252,28 @@ def _regression_checks(req: Requirements, summary: dict, baseline: dict) -> list
     reg = req.regression
     out: list[Check] = []
     for loop in LOOPS:
-        if reg.max_phase_margin_loss_deg is not None:
-            loss = _loss(baseline[loop].get("phase_margin_deg"), summary[loop].get("phase_margin_deg"))
-            out.append(
-                Check(
-                    name="max_phase_margin_loss_deg",
-                    scope=loop,
-                    value=loss,
-                    limit=reg.max_phase_margin_loss_deg,
-                    unit="deg",
-                    passed=at_most(loss, reg.max_phase_margin_loss_deg),
-                    detail=_was(baseline[loop].get("phase_margin_deg"), summary[loop].get("phase_margin_deg"), "deg"),
-                )
-            )
-        if reg.max_gain_margin_loss_db is not None:
-            for key, label in (("gain_margin_db", "upper"), ("gain_margin_lower_db", "lower")):
-                old, new = baseline[loop].get(key), summary[loop].get(key)
-                loss = _loss(None if old is None else abs(old), None if new is None else abs(new))
-                out.append(
-                    Check(
-                        name=f"max_gain_margin_loss_db ({label})",
-                        scope=loop,
-                        value=loss,
-                        limit=reg.max_gain_margin_loss_db,
-                        unit="dB",
-                        passed=at_most(loss, reg.max_gain_margin_loss_db),
-                        detail=_was(old, new, "dB"),
-                    )
-                )
+        new_loop, old_loop = summary.get(loop), baseline.get(loop)
+        if new_loop is None or old_loop is None:
+            continue
+        for key, label, limit, unit in (
+            ("phase_margin_deg", None, reg.max_phase_margin_loss_deg, "deg"),
+            ("gain_margin_db", "upper", reg.max_gain_margin_loss_db, "dB"),
+            ("gain_margin_lower_db", "lower", reg.max_gain_margin_loss_db, "dB"),
+        ):
+            if limit is None:
+                continue
+            name = "max_phase_margin_loss_deg" if label is None else f"max_gain_margin_loss_db ({label})"
+            old, new = old_loop.get(key), new_loop.get(key)
+            if not new_loop.get("stable", True):
+                loss, ok, detail = math.inf, False, "the closed loop is unstable now"
+            elif not old_loop.get("stable", True):
+                loss, ok, detail = None, True, "the baseline's closed loop was unstable: nothing to lose"
+            else:
+                if key != "phase_margin_deg":
+                    old, new = (None if old is None else abs(old)), (None if new is None else abs(new))
+                loss = _loss(old, new)
+                ok, detail = at_most(loss, limit), _was(old, new, unit)
+            out.append(Check(name=name, scope=loop, value=loss, limit=limit, unit=unit, passed=ok, detail=detail))
     for name, m in summary["scenarios"].items():
         old = baseline.get("scenarios", {}).get(name)
         if old is None:

@@ -311,3 +311,46 @@ def test_ci_examples_use_real_options():
         used = set(re.findall(r"(--[a-z][a-z-]+)", command))
         assert used <= known, used - known
         assert "--junit" in used and "--summary" in used and "--report" in used
+
+
+def test_regression_against_an_unstable_baseline_and_to_an_unstable_loop():
+    from balbot_cli.config import RegressionLimits
+
+    req = Requirements(regression=RegressionLimits(max_phase_margin_loss_deg=5.0))
+    good, bad = _summary(pm=60.0), _summary(pm=None, stable=False)
+    checks = evaluate(req, (), good, baseline=bad)
+    reg = [c for c in checks if c.name == "max_phase_margin_loss_deg"]
+    assert reg and all(c.passed for c in reg) and "was unstable" in reg[0].detail
+    checks = evaluate(req, (), bad, baseline=good)
+    reg = [c for c in checks if c.name == "max_phase_margin_loss_deg" and c.scope == "tilt_loop"]
+    assert not reg[0].passed and "unstable now" in reg[0].detail
+
+
+def test_diff_names_an_unstable_loop():
+    from balbot_cli.diff import summary_diff
+
+    changes = {(c.group, c.name): c for c in summary_diff(_summary(pm=None, stable=False), _summary(pm=60.0))}
+    assert changes[("tilt_loop", "phase_margin_deg")].old == "unstable"
+    assert changes[("tilt_loop", "stable")].old is False and changes[("tilt_loop", "stable")].new is True
+
+
+def test_sampled_loops_are_gated_when_the_config_has_a_sample_time(tmp_path):
+    cfg = write(tmp_path, "ts.toml", EXAMPLE.replace("v0 = 0.0 ", "sample_time = 0.5\nv0 = 0.0 "))
+    r = runner.invoke(app, ["check", "--config", str(cfg)])
+    assert r.exit_code == 1, r.output
+    assert "FAIL  tilt_loop_sampled: closed_loop_stable" in r.stdout
+    cfg = write(tmp_path, "ts100hz.toml", EXAMPLE.replace("v0 = 0.0 ", "sample_time = 0.01\nv0 = 0.0 "))
+    r = runner.invoke(app, ["check", "--config", str(cfg)])
+    assert r.exit_code == 0, r.output
+    assert "PASS  tilt_loop_sampled: min_phase_margin_deg" in r.stdout
+
+
+def test_outputs_are_written_through_a_symlink(tmp_path):
+    from balbot_cli.commands._common import atomic_write_text
+
+    real = tmp_path / "real.md"
+    real.write_text("old")
+    link = tmp_path / "link.md"
+    link.symlink_to(real)
+    atomic_write_text(link, "new")
+    assert link.is_symlink() and real.read_text() == "new"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import re
 import tomllib
 from pathlib import Path
@@ -74,12 +75,12 @@ def test_json_gains_place_exactly_the_requested_poles():
     assert set(data["coefficients"]) == {"c0", "c1", "c2", "c3", "d1"}
     assert data["coefficients"]["c0"] == pytest.approx(-8.0 * 0.3 * 9.81)
     assert data["yaw_pole"] == -8.0
-    assert data["separation"]["outer_rate"] == 2.0  # max(a1 = 0.5, a3 = 2, 2/pi a2/d0 = 0.64)
-    assert data["separation"]["ratio"] == pytest.approx(2.5)
-    assert data["separation"]["ok"] is False
+    # max(a1 = 0.5, decay rates 0.397 and 1.603 of s^2 + 2 s + 2/pi at v_r = 1 m/s)
+    assert data["separation"]["outer_rate"] == pytest.approx(1 + math.sqrt(1 - 2 / math.pi))
+    assert data["separation"]["ratio"] == pytest.approx(5.0 / (1 + math.sqrt(1 - 2 / math.pi)))  # slowest inner: -5
+    assert data["separation"]["ok"] is True  # 3.1x
     assert data["k10"] < 0 and data["k11"] < 0 and data["k20"] < 0  # ERRATA.md
-    # the separation warning goes to stderr only
-    assert "separation" in r.stderr and "warning" in r.stderr
+    assert "warning" not in r.stderr
 
 
 def test_complex_poles():
@@ -105,17 +106,17 @@ def test_human_output_from_config_poles():
         assert text in out, text
     assert "poles -4, -6, -8 placed" in out
     assert "yaw pole (eq. 30): -8 1/s" in out
-    assert re.search(r"separation: .* = 2x \(want >= 3x\)", out)
+    assert re.search(r"separation: .* = 2.5x \(want >= 3x\)", out)
     assert re.search(r"^  -4 +4 +1$", out, re.M)  # pole, wn, zeta
     # one warning line on stderr, exit 0
-    assert r.stderr.count("balbot: warning:") == 1 and "time-scale separation 2x < 3x" in r.stderr
+    assert r.stderr.count("balbot: warning:") == 1 and "time-scale separation 2.5x < 3x" in r.stderr
 
 
 def test_fast_inner_poles_have_no_warning():
     r = invoke("--poles", "-10,-12,-14")
     assert r.exit_code == 0, r.output
     assert r.stderr == ""
-    assert "= 4x (want >= 3x)" in r.stdout  # the yaw pole -8 is now the slowest: 8 / 2
+    assert "= 4.99x (want >= 3x)" in r.stdout  # the yaw pole -8 is now the slowest: 8 / 1.603
 
 
 def test_config_with_gains_is_judged(tmp_path):
@@ -156,7 +157,7 @@ def test_every_option_has_help():
         assert getattr(param, "help", None), param.name
     r = runner.invoke(app, ["design", "--help"])
     assert r.exit_code == 0
-    assert "2/pi a2/d0" in r.stdout and "--allow-unstable" in r.stdout
+    assert "2/pi a2 v_r/d0" in r.stdout and "--allow-unstable" in r.stdout
 
 
 # --------------------------------------------------------------------------- --write

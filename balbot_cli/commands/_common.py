@@ -44,7 +44,7 @@ def atomic_write_text(path: Path, text: str) -> None:
     ConfigError
         When the file cannot be written there (one line naming the path).
     """
-    path = Path(path)
+    path = Path(os.path.realpath(path))  # write through a symlink, keep the link
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     except OSError as exc:

@@ -42,7 +42,8 @@ _HELP = (
     "the achieved poles with natural frequency and damping, the yaw pole -k of eq. (30), and the "
     "time-scale separation: the slowest inner decay rate -Re (tilt/velocity and yaw poles; = |Re| when "
     "stable) over the outer rate, "
-    "which is the largest of a1, a3 and 2/pi a2/d0 (the small-error slope of the a2 term of eq. 25), "
+    "which is the largest of a1 and the decay rates of s^2 + a3 s + 2/pi a2 v_r/d0 (the cross-track and heading "
+    "errors linearised about tracking at v_r: analysis.v0, else the line scenario's speed), "
     "all in 1/s. A warning goes to stderr (exit 0) when the inner loop is not at least 3x faster than "
     "the outer rate, or when the loop is unstable.\n\n"
     "--write FILE replaces the poles (or gains) in FILE's controller.inner table by k10, k11, k20, keeps "
@@ -240,8 +241,8 @@ def warnings_for(result: DesignResult) -> list[str]:
         out.append(
             f"time-scale separation {s.ratio:.3g}x < {s.required:g}x: the slowest inner pole "
             f"(-Re = {s.inner_rate:.4g} 1/s) should be at least {s.required:g} times the outer rate "
-            f"{s.outer_rate:.4g} 1/s (max of a1, a3, 2/pi a2/d0); make the inner poles faster or the outer "
-            "gains smaller"
+            f"{s.outer_rate:.4g} 1/s (max of a1 and the cross-track decay rates); make the inner poles "
+            "faster or the outer gains smaller"
         )
     return out
 
