@@ -26,18 +26,28 @@ of L), so root locus, Nyquist curve and gain margins all describe one object.
 
 Margins (:func:`margins`) are computed here, not by ``control.stability_margins``
 (SISO only, no closed-loop stability check, no encirclement count, may return the lower
-gain margin where the upper one is expected, no delay margin):
+gain margin where the upper one is expected, no delay margin). L, S and T are always
+evaluated from the state space, by solving ``(pI - A) x = B`` at each frequency (p = s,
+or the delta operator ``p = (z - 1) / Ts`` of a sampled loop, see below), never from
+characteristic polynomials: those of a sampled loop have all their roots near z = 1 at
+a short sample time, and their coefficients do not determine the roots (nor L) to any
+useful precision.
 
 * gain margins from the exact stability boundaries in kappa: the frequencies where the
-  Nyquist curve crosses the real axis are the real roots of the polynomial
-  ``Im(num(jw) conj(den(jw)))`` (sampled loops: the unit-circle roots of
-  ``num(z) den~(z) - num~(z) den(z)``, ``~`` the reversed polynomial), merged with a
-  dense grid scan refined by ``brentq``; each gives ``kappa = -1 / L``. The closed loop
-  is then tested by eigenvalues of ``A - kappa B C`` between neighbouring boundaries;
-  the stable kappa interval that contains 1 gives the upper (> 1) and lower (< 1) gain
-  margins. A side with no boundary (stable up to kappa -> infinity, or down to
-  kappa -> 0) has no gain margin: ``None``.
-* phase margin at every gain crossover (``|num| = |den|``, same root + grid method):
+  Nyquist curve crosses the real axis (``Im L = 0``) are found by sign changes of
+  ``Im L / |L|`` on a dense grid, merged with the real roots of the polynomial condition
+  ``Im(num(jw) conj(den(jw)))`` (sampled loops: the same in the bilinear variable
+  ``q = j tan(w Ts / 2)``, from the delta-operator matrices) as candidates only; each is
+  refined by ``brentq`` on the state-space value and kept only where ``|Im L| < 1e-6
+  |L|``. Each gives ``kappa = -1 / L``, kept only if the eigenvalues of
+  ``A - kappa B C`` put a pole at that point of the boundary. The closed loop is then
+  tested by eigenvalues between neighbouring boundaries; the stable kappa interval
+  that contains 1 gives the upper (> 1) and lower (< 1) gain margins. A side with no
+  boundary (stable up to kappa -> infinity, or down to kappa -> 0) has no gain margin:
+  ``None``.
+* phase margin at every gain crossover (``|L| = 1``, found the same way from ``ln|L|``
+  and kept only where ``| |L| - 1 | < 1e-6`` on the state-space value; crossovers below
+  1e-9 x the loop's frequency scale are round-off and dropped):
   ``PM_i = wrap(arg L(j w_i) + 180 deg)`` in (-180, 180]; the reported phase margin is
   the smallest ``|PM_i|`` (an open-loop unstable loop can be destabilised by phase lead
   as well as by lag).
@@ -49,16 +59,27 @@ gain margin where the upper one is expected, no delay margin):
   contour (indented to the right around imaginary-axis poles, or outside around
   unit-circle poles for sampled loops): for a stable closed loop they equal the number
   of unstable open-loop poles.
+* stability: every closed-loop decay rate (``-Re s``, or ``(1 - |z|) / Ts``) must exceed
+  1e-9 x the loop's frequency scale (geometric mean of its pole magnitudes), so that a
+  loop as slow as ``L = 1e-9 / s`` is judged on its own scale.
 
-Sampled loops (:func:`sampled_loop`): zero-order hold on the plant (``control.c2d``)
-and the static gains applied at the sample instants. A plant-input delay ``delay = n Ts
-+ f`` (0 <= f < Ts) is modelled exactly, without a Pade approximation: ``n`` (or, for
-``f > 0``, ``n + 1``) extra discrete states hold the past controller outputs (``z^-n``),
-and a fractional part splits the hold interval (the modified z-transform):
+Sampled loops (:func:`sampled_loop`): zero-order hold on the plant and the static gains
+applied at the sample instants. A plant-input delay ``delay = n Ts + f`` (0 <= f < Ts)
+is modelled exactly, without a Pade approximation: ``n`` (or, for ``f > 0``, ``n + 1``)
+extra discrete states hold the past controller outputs (``z^-n``), and a fractional part
+splits the hold interval (the modified z-transform):
 ``x[k+1] = Phi x[k] + Gamma0 u[k-n] + Gamma1 u[k-n-1]`` with
-``Gamma0 = Gamma(Ts - f)``, ``Gamma1 = Phi(Ts - f) Gamma(f)``. For a sampled loop the
-delay margin is the extra continuous delay tau for which ``L(e^{j w Ts}) e^{-j w tau}``
-reaches -1; it is exact when tau is a whole number of samples.
+``Gamma0 = Gamma(Ts - f)``, ``Gamma1 = Phi(Ts - f) Gamma(f)``. The ZOH is computed as
+``Phi - I = A Ts phi1(A Ts)``, ``Gamma = Ts phi1(A Ts) B`` (``phi1(X) = (e^X - I) / X``,
+by ``expm`` of an augmented matrix), and the loop is analysed in the delta operator
+``p = (z - 1) / Ts`` with ``(Ad - I) / Ts`` and ``Bd / Ts``: these keep full relative
+precision however short Ts is, and tend to the continuous loop as Ts -> 0 (a sample
+time of 1e-9 s gives the continuous margins to ~9 digits). A sample time over which an
+unstable plant grows by more than 1e8 is refused (ConfigError), as is one below 1e-12 x
+the loop's fastest time constant or a delay of more than 200 samples. For a sampled
+loop the delay margin is the extra continuous delay tau for which
+``L(e^{j w Ts}) e^{-j w tau}`` reaches -1; it is exact when tau is a whole number of
+samples.
 
 Cascade (:func:`cascade_analysis`): the whole nonlinear closed loop (outer law of eqs.
 23-25, inner laws 27-29 and 32, model of eq. 12) linearised numerically by central
@@ -79,6 +100,7 @@ from typing import Any
 import numpy as np
 
 from .design import InnerGains
+from .errors import ConfigError
 from .model import RobotParams, linearize
 
 __all__ = [
@@ -108,7 +130,13 @@ __all__ = [
 ]
 
 _ROOT_TOL = 1e-7  # relative tolerance for a polynomial root to count as real / on the circle
-_STAB_TOL = 1e-9  # closed loop: max Re(s) < -tol (continuous) or max |z| < 1 - tol (sampled)
+_STAB_TOL = 1e-9  # stable: every decay rate > tol x the loop's frequency scale (_char_scale)
+_GAIN_TOL = 1e-6  # a gain crossover is kept only where | |L| - 1 | < tol (L from the state space)
+_PHASE_TOL = 1e-6  # a phase crossover is kept only where |Im L| < tol |L| (L from the state space)
+_LOW_FREQ = 1e-9  # crossovers below this x the frequency scale are round-off, dropped
+_MAX_DELAY_STATES = 200  # one discrete state per sample of delay; more is refused
+_MAX_GROWTH = 1e8  # refuse a ZOH growing beyond ~1/sqrt(eps) over one sample (eigenvalues lose half their digits)
+_MIN_TS_RATIO = 1e-12  # refuse Ts below this x the fastest time constant (sampled == continuous)
 
 
 def _ro(a: Any, dtype: Any = None) -> np.ndarray:
@@ -151,6 +179,7 @@ class Loop:
     C: np.ndarray
     dt: float | None = None
     delay: float = 0.0
+    _cache: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         A = np.atleast_2d(np.asarray(self.A, dtype=float))
@@ -182,6 +211,12 @@ class Loop:
 
         ``den = det(sI - A)`` and ``num = det(sI - A + B C) - den``, so that
         ``den + kappa num = det(sI - A + kappa B C)`` exactly.
+
+        For reference only: the margins never evaluate L from these. For a sampled loop
+        at a short sample time all roots sit near z = 1 and these coefficients lose the
+        information (the analysis works in the delta operator instead); for a continuous
+        loop their axis roots serve only as candidate crossovers, checked on the state
+        space.
         """
         den = np.real(np.poly(self.A)) if self.order else np.array([1.0])
         num = np.real(np.poly(self.closed(1.0))) - den
@@ -290,15 +325,64 @@ def yaw_loop(k: float) -> Loop:
     )
 
 
-def _zoh(A: np.ndarray, B: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
-    """Zero-order-hold discretisation over an interval t via ``control.c2d``."""
-    import control
+def _zoh_delta(A: np.ndarray, B: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order hold over an interval t: ``(Phi - I, Gamma)``, ``Phi = exp(A t)``.
+
+    Both come from ``phi1(A t) = sum_k (A t)^k / (k + 1)!`` (the top-right block of
+    ``expm([[A t, I], [0, 0]])``): ``Phi - I = A t phi1(A t)`` and ``Gamma = t phi1(A t) B``.
+    Unlike ``Phi - I`` formed from Phi, they keep their full relative precision for a short
+    t, where Phi is the identity to many digits.
+    """
+    from scipy.linalg import expm
 
     n = A.shape[0]
     if t <= 0.0:
-        return np.eye(n), np.zeros_like(B)
-    sysd = control.c2d(control.ss(A, B, np.zeros((1, n)), 0.0), t, method="zoh")
-    return np.asarray(sysd.A, dtype=float), np.asarray(sysd.B, dtype=float)
+        return np.zeros((n, n)), np.zeros_like(B)
+    M = np.zeros((2 * n, 2 * n))
+    M[:n, :n] = A * t
+    M[:n, n:] = np.eye(n)
+    with np.errstate(over="ignore", invalid="ignore"):
+        F = expm(M)[:n, n:]
+        return (A * t) @ F, t * (F @ B)
+
+
+def _check_sample_time(loop: Loop, Ts: float) -> None:
+    """Refuse a sample time that is absurdly short for the loop (ConfigError)."""
+    ev = np.concatenate([np.linalg.eigvals(loop.A), np.linalg.eigvals(loop.closed(1.0))]) if loop.order else []
+    mags = np.abs(np.asarray(ev))
+    fastest = float(np.max(mags)) if len(mags) else 0.0
+    if fastest > 0.0 and Ts * fastest < _MIN_TS_RATIO:
+        raise ConfigError(
+            f"sample time {Ts:g} s is below {_MIN_TS_RATIO:g} x the fastest time constant of the {loop.name} loop "
+            f"({1.0 / fastest:.3g} s): sampled that fast the loop is the continuous one to within round-off and "
+            "its sampled analysis cannot add anything; analyse it without a sample time"
+        )
+
+
+def _check_growth(loop: Loop, Ts: float, transition: np.ndarray, mats: Sequence[np.ndarray]) -> None:
+    """Refuse a ZOH that overflows, or whose ``Phi - I`` exceeds ``_MAX_GROWTH`` (ConfigError).
+
+    Beyond ~1/sqrt(eps) of growth within one sample the eigenvalues of the sampled loop
+    near the unit circle keep only half of their digits, so neither its stability nor
+    its margins can be trusted.
+    """
+    finite = all(bool(np.all(np.isfinite(m))) for m in (transition, *mats))
+    if finite and (not transition.size or float(np.max(np.abs(transition))) <= _MAX_GROWTH):
+        return
+    rate = float(np.max(np.linalg.eigvals(loop.A).real)) if loop.order else 0.0
+    why = f"its open-loop plant grows by more than {_MAX_GROWTH:.0e} over one sample"
+    hint = ""
+    if rate > 0.0:
+        why = (
+            f"its unstable open-loop pole ({rate:.4g} 1/s) grows by exp({rate * Ts:.4g}) = "
+            f"1e{rate * Ts / math.log(10):.0f} over one sample"
+        )
+        hint = f"; use a sample time below about {math.log(_MAX_GROWTH) / rate:.2g} s"
+    raise ConfigError(
+        f"sample time {Ts:g} s is too long for the {loop.name} loop: {why}, "
+        + ("which overflows the zero-order-hold matrices" if not finite else f"more than {_MAX_GROWTH:.0e}")
+        + f" (the sampled loop cannot be analysed reliably in double precision){hint}"
+    )
 
 
 def sampled_loop(loop: Loop, sample_time: float, delay: float = 0.0) -> Loop:
@@ -319,56 +403,160 @@ def sampled_loop(loop: Loop, sample_time: float, delay: float = 0.0) -> Loop:
         Discrete loop ``L(z) = [C, 0] (zI - Ad)^-1 Bd``. Its state is ``[x, u[k-1], ...,
         u[k-m]]`` with ``m = n`` for ``delay = n Ts`` and ``m = n + 1`` for a fractional
         delay ``n Ts + f``, handled exactly by splitting the hold interval (see the
-        module notes); no Pade approximation is used.
+        module notes); no Pade approximation is used. The loop also keeps ``Ad - I``
+        and its plant part exactly (delta operator), which every computation of this
+        module uses.
+
+    Raises
+    ------
+    balbot_cli.errors.ConfigError
+        For a sample time that is not positive, so long that the ZOH matrices overflow
+        (an unstable plant grows by more than 1e8 within one sample), or shorter than
+        1e-12 x the loop's fastest time constant; for a negative delay, or one of more
+        than 200 samples (one state each).
     """
     if loop.discrete:
         raise ValueError("loop is already sampled")
     if not (sample_time > 0 and math.isfinite(sample_time)):
-        raise ValueError(f"sample time must be positive, got {sample_time}")
+        raise ConfigError(f"sample time must be positive, got {sample_time}")
     if not (delay >= 0 and math.isfinite(delay)):
-        raise ValueError(f"delay must be >= 0, got {delay}")
+        raise ConfigError(f"delay must be >= 0, got {delay}")
     A, B, C = np.asarray(loop.A), np.asarray(loop.B), np.asarray(loop.C)
     n = A.shape[0]
     Ts = float(sample_time)
+    _check_sample_time(loop, Ts)
     whole = math.floor(delay / Ts + 1e-9)
     frac = delay - whole * Ts
     if frac < 1e-9 * Ts:
         frac = 0.0
-    Phi, Gam = _zoh(A, B, Ts)
+    m = whole + (1 if frac > 0.0 else 0)  # number of past inputs held as states
+    if m > _MAX_DELAY_STATES:
+        raise ConfigError(
+            f"delay {delay:g} s at sample time {Ts:g} s is {m} samples: the exact sampled model needs one "
+            f"state per sample and at most {_MAX_DELAY_STATES} are analysed; use a longer sample time"
+        )
+    Dx, Gam = _zoh_delta(A, B, Ts)  # Phi - I, Gamma
     if frac == 0.0:
         taps = {whole: Gam}  # x[k+1] = Phi x + Gam u[k - whole]
     else:
-        Phi_a, Gam_a = _zoh(A, B, Ts - frac)
-        _, Gam_f = _zoh(A, B, frac)
-        taps = {whole: Gam_a, whole + 1: Phi_a @ Gam_f}
-    m = max(taps)  # number of past inputs held as states
+        Da, Gam_a = _zoh_delta(A, B, Ts - frac)
+        _, Gam_f = _zoh_delta(A, B, frac)
+        taps = {whole: Gam_a, whole + 1: Gam_f + Da @ Gam_f}  # Phi(Ts - f) Gamma(f)
+    _check_growth(loop, Ts, Dx, list(taps.values()))
     N = n + m
-    Ad = np.zeros((N, N))
+    Dm = np.zeros((N, N))  # Ad - I
     Bd = np.zeros((N, 1))
-    Ad[:n, :n] = Phi
+    Dm[:n, :n] = Dx
     for lag, g in taps.items():
         if lag == 0:
             Bd[:n] += g
         else:
-            Ad[:n, n + lag - 1 : n + lag] += g
+            Dm[:n, n + lag - 1 : n + lag] += g
     if m:
         Bd[n, 0] = 1.0  # u[k-1] <- u[k]
-        for i in range(1, m):
-            Ad[n + i, n + i - 1] = 1.0  # u[k-i-1] <- u[k-i]
+        for i in range(m):
+            Dm[n + i, n + i] = -1.0
+            if i:
+                Dm[n + i, n + i - 1] = 1.0  # u[k-i-1] <- u[k-i]
     Cd = np.hstack([C, np.zeros((1, m))])
     what = f"sampled at Ts = {Ts:g} s (ZOH)" + (f", plant-input delay {delay:g} s" if delay else "")
-    return Loop(
+    out = Loop(
         name=loop.name,
         description=f"{loop.description}, {what}",
-        A=Ad,
+        A=np.eye(N) + Dm,
         B=Bd,
         C=Cd,
         dt=Ts,
         delay=float(delay),
     )
+    plant = (_ro(Dx / Ts), _ro(C), tuple((lag, _ro(g[:, 0] / Ts)) for lag, g in sorted(taps.items())))
+    out._cache["pform"] = (_ro(Dm / Ts), _ro(Bd / Ts), out.C, plant)
+    return out
 
 
 # --------------------------------------------------------------------------- helpers
+#
+# Every computation below works in one frequency variable p: p = s for a continuous
+# loop, and the delta operator p = (z - 1) / Ts for a sampled one, with the loop
+# ``L = C (p I - Ap)^-1 Bp``, ``Ap = (Ad - I) / Ts``, ``Bp = Bd / Ts``. Near z = 1 (a fast
+# sample time) this keeps the digits that z and Ad lose, and as Ts -> 0 it tends to the
+# continuous loop. L is evaluated by solving ``(p I - Ap) x = Bp`` (never from
+# characteristic polynomials, whose coefficients are ill-conditioned functions of poles
+# clustered near z = 1).
+
+
+def _pform(loop: Loop) -> tuple[np.ndarray, np.ndarray, np.ndarray, Any]:
+    """``(Ap, Bp, C, plant)``: the loop in the frequency variable p (see above).
+
+    ``plant`` is ``(Ax, Cx, taps)`` for a loop built by :func:`sampled_loop`: the plant's
+    ``(Phi - I) / Ts``, the controller row and the input taps ``(lag, Gamma_lag / Ts)``,
+    so that ``L = Cx (p I - Ax)^-1 sum_lag Gamma_lag / Ts z^-lag`` is solved on the plant's
+    n states rather than on n + delay states. ``None`` otherwise.
+    """
+    c = loop._cache
+    if "pform" not in c:
+        if loop.discrete:
+            n = loop.order
+            c["pform"] = (_ro((loop.A - np.eye(n)) / loop.dt), _ro(loop.B / loop.dt), loop.C, None)
+        else:
+            c["pform"] = (loop.A, loop.B, loop.C, None)
+    return c["pform"]
+
+
+def _p_eig(loop: Loop, kappa: float = 1.0) -> np.ndarray:
+    """Eigenvalues p of the closed loop ``Ap - kappa Bp C`` (kappa = 0: the open loop)."""
+    if not loop.order:
+        return np.zeros(0, complex)
+    Ap, Bp, C, _ = _pform(loop)
+    return np.linalg.eigvals(Ap - kappa * (Bp @ C)).astype(complex)
+
+
+def _z_of_p(loop: Loop, p: np.ndarray) -> np.ndarray:
+    """The point of the z-plane (sampled) or s-plane (continuous) of p."""
+    return 1.0 + loop.dt * np.asarray(p) if loop.discrete else np.asarray(p)
+
+
+def _s_equiv(loop: Loop, p: np.ndarray) -> np.ndarray:
+    """``ln(1 + Ts p) / Ts`` (sampled; -inf for z = 0) or p itself (continuous), accurately."""
+    p = np.asarray(p, dtype=complex)
+    if not loop.discrete:
+        return p
+    x = loop.dt * p
+    out = np.empty(x.shape, dtype=complex)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out.real = 0.5 * np.log1p(2.0 * x.real + np.abs(x) ** 2) / loop.dt  # ln|1 + x| / Ts
+    out.imag = np.arctan2(x.imag, 1.0 + x.real) / loop.dt
+    return out
+
+
+def _rate(loop: Loop, p: np.ndarray) -> np.ndarray:
+    """Growth rate of a pole p, 1/s: ``Re p`` or ``(|z| - 1) / Ts`` (sampled), accurately."""
+    p = np.asarray(p, dtype=complex)
+    if not loop.discrete:
+        return p.real
+    x = loop.dt * p
+    return (2.0 * x.real + np.abs(x) ** 2) / (np.abs(1.0 + x) + 1.0) / loop.dt
+
+
+def _char_scale(loop: Loop) -> float:
+    """A frequency scale of the loop (rad/s): geometric mean of its nonzero pole magnitudes.
+
+    Open- and closed-loop poles (s-equivalents for a sampled loop, poles at z = 0
+    left out); "nonzero" is relative, above 1e-12 x the largest.
+    """
+    c = loop._cache
+    if "scale" not in c:
+        mags = np.abs(_s_equiv(loop, np.concatenate([_p_eig(loop, 0.0), _p_eig(loop, 1.0)])))
+        mags = mags[np.isfinite(mags)]
+        if mags.size and mags.max() > 0:
+            mags = mags[mags > 1e-12 * mags.max()]
+        c["scale"] = float(np.exp(np.mean(np.log(mags)))) if mags.size else 1.0
+    return c["scale"]
+
+
+def _stab_tol(loop: Loop) -> float:
+    """Decay rate (1/s) that separates stable from marginal: relative to the loop's scale."""
+    return _STAB_TOL * _char_scale(loop)
 
 
 def closed_loop_poles(loop: Loop, kappa: float = 1.0) -> np.ndarray:
@@ -376,32 +564,33 @@ def closed_loop_poles(loop: Loop, kappa: float = 1.0) -> np.ndarray:
 
     Sorted by real part (continuous) or by modulus (sampled), then imaginary part.
     """
-    ev = np.linalg.eigvals(loop.closed(kappa)) if loop.order else np.zeros(0, complex)
+    return _ro(_sorted_poles(loop, kappa)[0], complex)
+
+
+def _sorted_poles(loop: Loop, kappa: float) -> tuple[np.ndarray, np.ndarray]:
+    """(poles in s or z, the same poles in p), sorted as by :func:`closed_loop_poles`."""
+    p = _p_eig(loop, kappa)
+    z = _z_of_p(loop, p)
     if loop.discrete:
-        key = [(-abs(z), z.imag) for z in ev]
+        key = [(-abs(v), v.imag) for v in z]
     else:
-        key = [(z.real, z.imag) for z in ev]
-    order = sorted(range(len(ev)), key=lambda i: key[i])
-    return _ro(ev[order], complex)
+        key = [(v.real, v.imag) for v in z]
+    order = sorted(range(len(z)), key=lambda i: key[i])
+    return np.asarray(z)[order], p[order]
 
 
 def _stability_measure(loop: Loop, kappa: float) -> float:
-    """Max Re(s) (continuous) or max |z| - 1 (sampled) of the closed loop at kappa."""
-    ev = np.linalg.eigvals(loop.closed(kappa))
-    if loop.discrete:
-        return float(np.max(np.abs(ev)) - 1.0)
-    return float(np.max(ev.real))
+    """Largest growth rate of the closed loop at kappa, 1/s (``Re s``; ``(|z| - 1) / Ts``)."""
+    p = _p_eig(loop, kappa)
+    return float(np.max(_rate(loop, p))) if p.size else -math.inf
 
 
 def _is_stable(loop: Loop, kappa: float = 1.0) -> bool:
-    return _stability_measure(loop, kappa) < -_STAB_TOL
+    return _stability_measure(loop, kappa) < -_stab_tol(loop)
 
 
 def _unstable_open_loop_poles(loop: Loop) -> int:
-    ev = np.linalg.eigvals(loop.A)
-    if loop.discrete:
-        return int(np.sum(np.abs(ev) > 1.0 + 1e-9))
-    return int(np.sum(ev.real > 1e-9 * max(1.0, float(np.max(np.abs(ev))))))
+    return int(np.sum(_rate(loop, _p_eig(loop, 0.0)) > _stab_tol(loop)))
 
 
 def _point(loop: Loop, w: np.ndarray | float) -> np.ndarray:
@@ -410,21 +599,82 @@ def _point(loop: Loop, w: np.ndarray | float) -> np.ndarray:
     return np.exp(1j * w * loop.dt) if loop.discrete else 1j * w
 
 
+def _axis_p(loop: Loop, w: np.ndarray | float) -> np.ndarray:
+    """p on the stability boundary at w rad/s: ``j w``, or ``(exp(j w Ts) - 1) / Ts`` exactly."""
+    w = np.asarray(w, dtype=float)
+    if not loop.discrete:
+        return 1j * w
+    th = w * loop.dt
+    return (-2.0 * np.sin(0.5 * th) ** 2 + 1j * np.sin(th)) / loop.dt
+
+
+def _loop_at(loop: Loop, p: np.ndarray) -> np.ndarray:
+    """``L(p) = C (p I - Ap)^-1 Bp`` at complex p, by linear solves (inf at an exact pole)."""
+    p = np.asarray(p, dtype=complex)
+    shape = p.shape
+    p = p.ravel()
+    Ap, Bp, C, plant = _pform(loop)
+    if plant is not None:
+        A, c = plant[0], plant[1].ravel()
+        z = 1.0 + loop.dt * p
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            rhs = sum(g[None, :] * z[:, None] ** (-lag) for lag, g in plant[2])
+    else:
+        A, c = Ap, C.ravel()
+        rhs = np.broadcast_to(Bp.ravel().astype(complex), (p.size, A.shape[0]))
+    n = A.shape[0]
+    out = np.zeros(p.size, dtype=complex)
+    if n == 0 or p.size == 0:
+        return out.reshape(shape)
+    eye = np.eye(n)
+    step = max(1, 2**16 // (n * n))
+    for i in range(0, p.size, step):
+        M = p[i : i + step, None, None] * eye - A
+        b = rhs[i : i + step, :, None]
+        try:
+            out[i : i + step] = np.linalg.solve(M, b)[..., 0] @ c
+        except np.linalg.LinAlgError:  # an exact pole in this block: point by point
+            for k in range(M.shape[0]):
+                try:
+                    out[i + k] = np.linalg.solve(M[k], b[k])[:, 0] @ c
+                except np.linalg.LinAlgError:
+                    out[i + k] = complex(math.inf, 0.0)
+    return out.reshape(shape)
+
+
 def frequency_response(loop: Loop, w: np.ndarray | float) -> np.ndarray:
-    """``L(j w)`` (or ``L(exp(j w Ts))``) at frequencies w in rad/s (complex, dimensionless)."""
-    num, den = loop.polynomials()
-    s = _point(loop, w)
-    return np.polyval(num, s) / np.polyval(den, s)
+    """``L(j w)`` (or ``L(exp(j w Ts))``) at frequencies w in rad/s (complex, dimensionless).
+
+    Solved from the state space, ``C (sI - A)^-1 B`` (sampled: in the delta operator,
+    ``C ((z - 1) / Ts I - (Ad - I) / Ts)^-1 Bd / Ts``), not from polynomials.
+    """
+    return _loop_at(loop, _axis_p(loop, w))
 
 
-def _char_scale(loop: Loop) -> float:
-    """A frequency scale of the loop (rad/s): geometric mean of its nonzero pole magnitudes."""
-    vals = np.concatenate([np.linalg.eigvals(loop.A), np.linalg.eigvals(loop.closed(1.0))])
-    if loop.discrete:
-        vals = np.array([np.log(complex(z)) / loop.dt for z in vals if abs(z) > 1e-12])
-    mags = np.abs(vals)
-    mags = mags[mags > 1e-9]
-    return float(np.exp(np.mean(np.log(mags)))) if mags.size else 1.0
+def _sens(L: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(S, T) = (1 / (1 + L), L / (1 + L))``, also where |L| is huge or infinite."""
+    L = np.asarray(L, dtype=complex)
+    big = ~(np.abs(L) <= 1.0)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        inv = np.where(big, 1.0 / np.where(big, L, 1.0), 0.0)
+        S = np.where(big, inv / (1.0 + inv), 1.0 / (1.0 + L))
+        T = np.where(big, 1.0 / (1.0 + inv), L / (1.0 + L))
+    return S, T
+
+
+def _p_zeros(loop: Loop) -> np.ndarray:
+    """Finite zeros of L in p, from the Rosenbrock pencil of ``(Ap, Bp, C)``."""
+    from scipy.linalg import eigvals
+
+    n = loop.order
+    Ap, Bp, C, _ = _pform(loop)
+    M = np.block([[Ap, Bp], [C, np.zeros((1, 1))]])
+    E = np.zeros((n + 1, n + 1))
+    E[:n, :n] = np.eye(n)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = eigvals(M, E)
+    z = z[np.isfinite(z)]
+    return z[np.abs(z) < 1e12 * max(1.0, _char_scale(loop))]
 
 
 def frequency_grid(loop: Loop, n: int = 4000) -> np.ndarray:
@@ -434,12 +684,11 @@ def frequency_grid(loop: Loop, n: int = 4000) -> np.ndarray:
     pole/zero magnitude (open and closed loop). Sampled: log-spaced up to the Nyquist
     frequency ``pi / Ts``, plus a linear grid near it.
     """
-    num, den = loop.polynomials()
-    roots = np.concatenate([np.roots(den), np.roots(np.trim_zeros(num, "f")), np.roots(den + num)])
-    if loop.discrete:
-        roots = np.array([np.log(complex(z)) / loop.dt for z in roots if abs(z) > 1e-12])
+    roots = _s_equiv(loop, np.concatenate([_p_eig(loop, 0.0), _p_eig(loop, 1.0), _p_zeros(loop)]))
     mags = np.abs(roots)
-    mags = mags[(mags > 1e-9) & np.isfinite(mags)]
+    mags = mags[np.isfinite(mags)]
+    if mags.size and mags.max() > 0:
+        mags = mags[mags > 1e-12 * mags.max()]
     lo, hi = (float(mags.min()), float(mags.max())) if mags.size else (1.0, 1.0)
     if loop.discrete:
         wn = math.pi / loop.dt
@@ -460,6 +709,8 @@ def _real_roots(p: np.ndarray) -> np.ndarray:
     """Real roots of a real polynomial given lowest-first."""
     p = np.real_if_close(np.asarray(p))
     p = np.asarray(np.real(p), dtype=float)
+    if not np.all(np.isfinite(p)):
+        return np.zeros(0)
     nz = np.nonzero(np.abs(p) > 1e-14 * max(1e-300, np.max(np.abs(p))))[0]
     if nz.size == 0 or nz[-1] == 0:
         return np.zeros(0)
@@ -468,83 +719,136 @@ def _real_roots(p: np.ndarray) -> np.ndarray:
     return np.real(r[keep])
 
 
-def _unit_circle_angles(p_high: np.ndarray) -> np.ndarray:
-    """Angles in [0, pi] of the roots of ``p`` (highest first) that lie on the unit circle."""
-    p = np.trim_zeros(np.asarray(p_high, dtype=float), "f")
-    if p.size <= 1:
+def _axis_roots(num: np.ndarray, den: np.ndarray, w0: float, kind: str) -> np.ndarray:
+    """Real x >= 0 where ``num/den`` at ``j x`` is real (``phase``) or of modulus 1 (``gain``)."""
+    Nj, Dj = _jw_poly(num, w0), _jw_poly(den, w0)
+    mul = np.polynomial.polynomial.polymul
+    with np.errstate(all="ignore"):
+        if kind == "phase":
+            poly = np.imag(mul(Nj, np.conj(Dj)))
+        else:
+            poly = np.polynomial.polynomial.polysub(np.real(mul(Nj, np.conj(Nj))), np.real(mul(Dj, np.conj(Dj))))
+    r = _real_roots(poly) * w0
+    return r[r >= 0]
+
+
+def _poly_candidates(loop: Loop, kind: str) -> np.ndarray:
+    """Approximate crossover frequencies (rad/s) from polynomial conditions (candidates only).
+
+    Continuous: the real roots of ``Im(num conj(den))`` or ``|num|^2 - |den|^2`` at s = j w.
+    Sampled: the same in the bilinear variable ``q = (z - 1) / (z + 1) = j tan(w Ts / 2)``,
+    whose polynomials come from the delta-operator matrices, not from z. Every candidate
+    is refined and checked on the state-space L by the caller; these roots only help to
+    find touching or closely spaced crossovers that a grid scan can miss.
+    """
+    if loop.order == 0 or loop.order > 12:
         return np.zeros(0)
-    r = np.roots(p)
-    r = r[np.abs(np.abs(r) - 1.0) <= 1e-5]
-    return np.unique(np.abs(np.angle(r)))
+    with np.errstate(all="ignore"):
+        if not loop.discrete:
+            num, den = loop.polynomials()
+            return _axis_roots(num, den, _char_scale(loop), kind)
+        Ap, Bp, C, _ = _pform(loop)
+        Ts, eye = loop.dt, np.eye(loop.order)
+        D = Ts * Ap  # Ad - I
+        Dc = D - Ts * (Bp @ C)
+        try:
+            Aq = np.linalg.solve(2.0 * eye + D, D)
+            Aqc = np.linalg.solve(2.0 * eye + Dc, Dc)
+        except np.linalg.LinAlgError:  # a pole at z = -1
+            return np.zeros(0)
+        (sa, la), (sb, lb) = np.linalg.slogdet(2.0 * eye + D), np.linalg.slogdet(2.0 * eye + Dc)
+        r = float(np.real(sb / sa)) * math.exp(lb - la)
+        ea, eb = np.linalg.eigvals(Aq), np.linalg.eigvals(Aqc)
+        den = np.real(np.poly(ea))
+        num = r * np.real(np.poly(eb)) - den
+        mags = np.abs(np.concatenate([ea, eb]))
+        mags = mags[mags > 1e-12 * max(1e-300, float(mags.max()))] if mags.size else mags
+        q0 = float(np.exp(np.mean(np.log(mags)))) if mags.size else 1.0
+        nu = _axis_roots(num, den, q0, kind)
+        return 2.0 * np.arctan(nu) / Ts
 
 
-def _pad(p: np.ndarray, n: int) -> np.ndarray:
-    return np.concatenate([np.zeros(n - p.size), p]) if p.size < n else p
+def _crossing_function(loop: Loop, kind: str) -> Callable[[np.ndarray], np.ndarray]:
+    """``ln|L|`` (``gain``: zero at |L| = 1) or ``Im L / |L|`` (``phase``: zero where L is real)."""
+
+    def gain(w: np.ndarray) -> np.ndarray:
+        with np.errstate(divide="ignore"):
+            return np.log(np.abs(frequency_response(loop, w)))
+
+    def phase(w: np.ndarray) -> np.ndarray:
+        L = frequency_response(loop, w)
+        a = np.abs(L)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(a > 0, L.imag / np.where(a > 0, a, 1.0), 0.0)
+
+    return gain if kind == "gain" else phase
 
 
 def _candidate_frequencies(loop: Loop, kind: str, grid: np.ndarray) -> np.ndarray:
     """Frequencies (rad/s, >= 0) where L is real (``kind='phase'``) or ``|L| = 1`` (``'gain'``).
 
-    Roots of the exact polynomial condition, merged with sign changes of the same
-    polynomial on ``grid`` refined by ``brentq``.
+    Sign changes of ``ln|L|`` or ``Im L / |L|`` (L solved from the state space) on
+    ``grid``, merged with the polynomial candidates of :func:`_poly_candidates`; each is
+    refined by ``brentq`` on the same state-space function and kept only if there
+    ``| |L| - 1 | < 1e-6`` (gain) or ``|Im L| < 1e-6 |L|`` (phase). Crossovers below
+    ``1e-9`` x the loop's frequency scale are dropped as round-off. For ``phase`` the
+    ends ``w = 0`` and (sampled) ``w = pi / Ts``, where L is real, are always included.
     """
     from scipy.optimize import brentq
 
-    num, den = loop.polynomials()
-    if loop.discrete:
-        n = den.size
-        N, D = _pad(num, n), _pad(den, n)
-        Nr, Dr = N[::-1], D[::-1]
-        if kind == "phase":
-            poly = np.polysub(np.polymul(N, Dr), np.polymul(Nr, D))
-        else:
-            poly = np.polysub(np.polymul(N, Nr), np.polymul(D, Dr))
-        roots = _unit_circle_angles(poly) / loop.dt
+    f = _crossing_function(loop, kind)
+    wmax = math.pi / loop.dt if loop.discrete else math.inf
 
-        def fv(w: np.ndarray) -> np.ndarray:
-            z = np.exp(1j * np.asarray(w, dtype=float) * loop.dt)
-            Nz, Dz = np.polyval(N, z), np.polyval(D, z)
-            return np.imag(Nz * np.conj(Dz)) if kind == "phase" else np.abs(Nz) ** 2 - np.abs(Dz) ** 2
+    def f1(w: float) -> float:
+        return float(f(np.array([w]))[0])
 
-    else:
-        w0 = _char_scale(loop)
-        Nj, Dj = _jw_poly(num, w0), _jw_poly(den, w0)
-        mul = np.polynomial.polynomial.polymul
-        if kind == "phase":
-            poly = np.imag(mul(Nj, np.conj(Dj)))
-        else:
-            poly = np.polynomial.polynomial.polysub(np.real(mul(Nj, np.conj(Nj))), np.real(mul(Dj, np.conj(Dj))))
-        roots = _real_roots(poly) * w0
-        roots = roots[roots >= 0]
+    def root(a: float, b: float) -> float | None:
+        try:
+            return float(brentq(f1, a, b, xtol=1e-300, rtol=1e-15, maxiter=200))
+        except (ValueError, RuntimeError):
+            return None
 
-        def fv(w: np.ndarray) -> np.ndarray:
-            s = 1j * np.asarray(w, dtype=float)
-            Ns, Ds = np.polyval(num, s), np.polyval(den, s)
-            return np.imag(Ns * np.conj(Ds)) if kind == "phase" else np.abs(Ns) ** 2 - np.abs(Ds) ** 2
-
-    def f(w: float) -> float:
-        return float(fv(np.array([w]))[0])
-
-    vals = fv(grid)
-    found = list(roots)
-    sign = np.sign(vals)
-    for i in np.nonzero(sign[:-1] * sign[1:] < 0)[0]:
-        found.append(brentq(f, grid[i], grid[i + 1], xtol=1e-14, rtol=1e-13))
-    # polish polynomial roots by brentq where a tight bracket exists
+    grid = np.asarray(grid, dtype=float)
+    grid = grid[(grid > 0) & (grid < wmax)]
+    found: list[float] = []
+    if grid.size > 1:
+        vals = f(grid)
+        ok = np.isfinite(vals)
+        sign = np.sign(vals)
+        for i in np.nonzero(ok[:-1] & ok[1:] & (sign[:-1] * sign[1:] < 0))[0]:
+            w = root(float(grid[i]), float(grid[i + 1]))
+            if w is not None:
+                found.append(w)
+    for w in _poly_candidates(loop, kind):
+        if not (0.0 < w < wmax and math.isfinite(w)):
+            continue
+        best = float(w)
+        for d in (1e-10, 1e-7, 1e-4, 1e-2):  # refine on the state-space function
+            a, b = w * (1 - d), min(w * (1 + d), wmax * (1 - 1e-15))
+            fa, fb = f1(a), f1(b)
+            if math.isfinite(fa) and math.isfinite(fb) and fa * fb < 0:
+                r = root(a, b)
+                if r is not None:
+                    best = r
+                    break
+        found.append(best)
+    low = _LOW_FREQ * _char_scale(loop)
     out: list[float] = []
     for w in sorted(found):
-        if w > 0:
-            a, b = w * (1 - 1e-6), w * (1 + 1e-6)
-            try:
-                fa, fb = f(a), f(b)
-                if fa * fb < 0:
-                    w = brentq(f, a, b, xtol=1e-15, rtol=1e-15)
-            except ValueError:
-                pass
-        if not out or abs(w - out[-1]) > 1e-7 * max(1.0, abs(w)):
-            out.append(float(w))
+        if not (low < w < wmax):
+            continue
+        L = complex(frequency_response(loop, w))
+        if not (math.isfinite(L.real) and math.isfinite(L.imag)):
+            continue
+        if kind == "gain" and not abs(abs(L) - 1.0) < _GAIN_TOL:
+            continue  # a false crossover: |L| != 1 in the state-space value
+        if kind == "phase" and not abs(L.imag) <= _PHASE_TOL * abs(L):
+            continue
+        if out and w - out[-1] <= 1e-7 * w:
+            continue
+        out.append(w)
     if kind == "phase":
-        extra = [0.0] + ([math.pi / loop.dt] if loop.discrete else [])
+        extra = [0.0] + ([wmax] if loop.discrete else [])
         out = sorted(set(out) | set(extra))
     return np.array(out, dtype=float)
 
@@ -575,29 +879,36 @@ def stability_boundaries(loop: Loop) -> tuple[Boundary, ...]:
     """All kappa > 0 at which ``A - kappa B C`` has a pole on the stability boundary.
 
     These are the real-axis crossings of the Nyquist curve, ``kappa = -1 / L(j w)`` at
-    each w where L is real and negative, sorted by kappa; each is checked by the
-    eigenvalues of the scaled closed loop.
+    each w where L (from the state space) is real and negative, sorted by kappa; each is
+    checked by the eigenvalues of the scaled closed loop, which must have a pole at that
+    point of the boundary.
     """
-    num, den = loop.polynomials()
+    Ap, Bp, C, _ = _pform(loop)
     grid = frequency_grid(loop)
+    scale = _char_scale(loop)
+    open_p = _p_eig(loop, 0.0)
+    zeros_p = _p_zeros(loop)
     out: list[Boundary] = []
     for w in _candidate_frequencies(loop, "phase", grid):
-        s = complex(_point(loop, w))
-        Ns, Ds = np.polyval(num, s), np.polyval(den, s)
-        scale = max(abs(Ns), abs(Ds), 1e-300)
-        if abs(Ns) <= 1e-12 * scale:
-            continue  # a zero of L on the boundary: no finite kappa
-        kap = -Ds / Ns
-        if abs(kap.imag) > 1e-6 * max(abs(kap), 1e-12) or not (kap.real > 1e-12) or not math.isfinite(kap.real):
+        p = complex(_axis_p(loop, w))
+        L = complex(_loop_at(loop, np.array([p]))[0])
+        if not (math.isfinite(L.real) and math.isfinite(L.imag)) or abs(L) < 1e-300:
+            continue  # a pole (kappa -> 0) or a zero (no finite kappa) of L on the boundary
+        kap = -1.0 / L
+        if abs(kap.imag) > 1e-6 * abs(kap) or not (kap.real > 1e-12) or not math.isfinite(kap.real):
             continue
+        tol = 1e-6 * max(abs(p), scale)
+        if open_p.size and np.min(np.abs(open_p - p)) <= 1e-3 * tol:
+            continue  # an open-loop pole on the boundary: the limit kappa -> 0, not a crossing
+        if zeros_p.size and np.min(np.abs(zeros_p - p)) <= 1e-3 * tol:
+            continue  # a zero of L on the boundary: the limit kappa -> infinity, not a crossing
         kap = float(kap.real)
-        ev = np.linalg.eigvals(loop.closed(kap))
-        d = np.min(np.abs(ev - s))
-        if d > 1e-5 * max(1.0, abs(s)):
+        ev = np.linalg.eigvals(Ap - kap * (Bp @ C))
+        if np.min(np.abs(ev - p)) > tol:
             continue
         if any(abs(b.kappa - kap) <= 1e-9 * kap and abs(b.omega - w) <= 1e-7 * max(1.0, w) for b in out):
             continue
-        out.append(Boundary(kappa=kap, omega=float(w), pole=s))
+        out.append(Boundary(kappa=kap, omega=float(w), pole=complex(_point(loop, w))))
     return tuple(sorted(out, key=lambda b: (b.kappa, b.omega)))
 
 
@@ -742,7 +1053,6 @@ def margins(loop: Loop) -> Margins:
 
     See the module notes for the method. All frequencies in rad/s, delays in s.
     """
-    num, den = loop.polynomials()
     stable = _is_stable(loop)
     enc = nyquist_curve(loop).encirclements
     p_un = _unstable_open_loop_poles(loop)
@@ -750,8 +1060,8 @@ def margins(loop: Loop) -> Margins:
         return Margins(stable=False, open_loop_unstable_poles=p_un, encirclements=enc)
     lower, upper = _stable_interval(loop, stability_boundaries(loop))
     grid = frequency_grid(loop)
-    # gain crossovers, phase and delay margins
-    wc = np.array([w for w in _candidate_frequencies(loop, "gain", grid) if w > 0])
+    # gain crossovers (checked |L| = 1 on the state space), phase and delay margins
+    wc = _candidate_frequencies(loop, "gain", grid)
     Lc = frequency_response(loop, wc) if wc.size else np.zeros(0, complex)
     ang = np.angle(Lc)
     pm = np.degrees(np.angle(-Lc))  # wrap(arg L + 180 deg) in (-180, 180]
@@ -764,16 +1074,14 @@ def margins(loop: Loop) -> Margins:
         dm, wc_dm = float(taus[j]), float(wc[j])
 
     def S(w: np.ndarray) -> np.ndarray:
-        s = _point(loop, w)
-        return np.abs(np.polyval(den, s) / np.polyval(den + num, s))
+        return np.abs(_sens(frequency_response(loop, w))[0])
 
     def T(w: np.ndarray) -> np.ndarray:
-        s = _point(loop, w)
-        return np.abs(np.polyval(num, s) / np.polyval(den + num, s))
+        return np.abs(_sens(frequency_response(loop, w))[1])
 
     def SmT(w: np.ndarray) -> np.ndarray:
-        s = _point(loop, w)
-        return np.abs(np.polyval(den - num, s) / np.polyval(den + num, s))
+        s_, t_ = _sens(frequency_response(loop, w))
+        return np.abs(s_ - t_)
 
     inf_limit = None if loop.discrete else 1.0  # strictly proper: S -> 1, T -> 0, S - T -> 1
     s_pk, s_w = _sup(S, grid, inf_limit)
@@ -843,31 +1151,37 @@ def nyquist_curve(loop: Loop, n: int = 4000, eps: float | None = None) -> Nyquis
     number of ``1 + L`` along it, ccw positive, is ``P - Z`` (open-loop unstable poles
     minus closed-loop unstable poles).
     """
-    poles = np.linalg.eigvals(loop.A)
+    poles = _p_eig(loop, 0.0)
     grid = frequency_grid(loop, n)
+    scale = _char_scale(loop)
+    tol = _STAB_TOL * scale
     if loop.discrete:
         wn = math.pi / loop.dt
-        on = [float(abs(np.angle(p))) for p in poles if abs(abs(p) - 1.0) < 1e-9]
     else:
         wn = float(grid[-1]) * 10.0
-        on = [float(abs(p.imag)) for p in poles if abs(p.real) < 1e-9 * max(1.0, abs(p))]
-    on = sorted({round(x, 12) for x in on})
+    sp = _s_equiv(loop, poles)
+    on = [
+        float(abs(v.imag))
+        for p, v in zip(poles, sp, strict=True)
+        if np.isfinite(v) and abs(_rate(loop, p)) <= tol * max(1.0, abs(v) / scale)
+    ]
+    on = sorted({round(x, 12) for x in on if x <= wn * (1 + 1e-12)})
     if eps is None:
-        eps = 1e-4 * _char_scale(loop) * (loop.dt if loop.discrete else 1.0)
-    weps = eps / loop.dt if loop.discrete else eps  # indentation half-width, rad/s
+        eps = 1e-4 * scale * (loop.dt if loop.discrete else 1.0)
+    weps = eps / loop.dt if loop.discrete else eps  # indentation radius in p (rad/s)
     ws = np.unique(np.concatenate([grid, np.linspace(0.0, wn, n)]))
     ws = ws[(ws >= 0) & (ws <= wn)]
     arc = np.linspace(-math.pi / 2, math.pi / 2, 201)
     half = arc.size // 2
 
     def axis(w: np.ndarray) -> np.ndarray:
-        return np.exp(1j * w * loop.dt) if loop.discrete else 1j * w
+        return _axis_p(loop, w)
 
     def indent(w: float, phis: np.ndarray) -> np.ndarray:
         c = complex(axis(np.array(w)))
-        if loop.discrete:
-            return c + eps * c * np.exp(1j * phis)  # outside the unit circle around c
-        return c + eps * np.exp(1j * phis)  # to the right of c
+        if loop.discrete:  # z = zc (1 + eps e^{j phi}): outside the unit circle around zc
+            return c + complex(_point(loop, w)) * weps * np.exp(1j * phis)
+        return c + weps * np.exp(1j * phis)  # to the right of c
 
     pieces: list[np.ndarray] = []
     oms: list[np.ndarray] = []
@@ -881,8 +1195,8 @@ def nyquist_curve(loop: Loop, n: int = 4000, eps: float | None = None) -> Nyquis
         seg = ws[(ws >= start) & (ws <= p - weps)]
         pieces += [axis(seg)]
         oms += [seg]
-        if loop.discrete and p >= wn - 1e-12:  # pole at z = -1: quarter circle down to the real axis
-            pieces.append(indent(p, arc[: half + 1]))
+        if loop.discrete and p >= wn * (1 - 1e-12):  # pole at z = -1: quarter circle down to the real axis
+            pieces.append(indent(wn, arc[: half + 1]))
             oms.append(np.full(half + 1, np.nan))
             start = math.inf
         else:
@@ -897,14 +1211,14 @@ def nyquist_curve(loop: Loop, n: int = 4000, eps: float | None = None) -> Nyquis
     neg = np.conj(pos[::-1])
     neg_om = -pos_om[::-1]
     if loop.discrete:
-        contour = np.concatenate([neg, pos])
+        path = np.concatenate([neg, pos])
         omega = np.concatenate([neg_om, pos_om])
     else:
         big = abs(pos[-1]) * np.exp(1j * np.linspace(math.pi / 2, -math.pi / 2, 401))
-        contour = np.concatenate([neg, pos, big[1:]])
+        path = np.concatenate([neg, pos, big[1:]])
         omega = np.concatenate([neg_om, pos_om, np.full(big.size - 1, np.nan)])
-    num, den = loop.polynomials()
-    vals = np.polyval(num, contour) / np.polyval(den, contour)
+    vals = _loop_at(loop, path)
+    contour = _z_of_p(loop, path)
     closed = np.concatenate([1.0 + vals, [1.0 + vals[0]]])
     turns = np.sum(np.diff(np.unwrap(np.angle(closed)))) / (2 * math.pi)
     return NyquistCurve(
@@ -1034,12 +1348,9 @@ class LoopAnalysis:
 
 def analyze_loop(loop: Loop) -> LoopAnalysis:
     """Margins and closed-loop poles of one loop."""
-    poles = closed_loop_poles(loop)
-    if loop.discrete:
-        ps = np.array([np.log(complex(z)) / loop.dt for z in poles if abs(z) > 1e-12], dtype=complex)
-    else:
-        ps = np.asarray(poles)
-    return LoopAnalysis(loop=loop, margins=margins(loop), poles=poles, poles_s=_ro(ps, complex))
+    poles, p = _sorted_poles(loop, 1.0)
+    ps = _s_equiv(loop, p[np.abs(poles) > 1e-12]) if loop.discrete else poles
+    return LoopAnalysis(loop=loop, margins=margins(loop), poles=_ro(poles, complex), poles_s=_ro(ps, complex))
 
 
 # --------------------------------------------------------------------------- cascade
@@ -1064,7 +1375,8 @@ class CascadeAnalysis:
     eigenvalues : numpy.ndarray of complex
         Its eigenvalues, 1/s, sorted by real part (descending).
     marginal : numpy.ndarray of complex
-        The eigenvalues with ``|Re| <= tol`` (zero to first order).
+        The along-track mode (the eigenvalue in which the along-track error participates
+        most) when ``|Re| <= 100 max(step, max |J[:, 0]|)``: zero to first order.
     inner_poles, outer_poles : numpy.ndarray of complex
         Eigenvalues dominated by the inner-loop states (alpha, alpha', v - v_r, theta')
         and by the outer-loop states (the three tracking errors).
@@ -1219,9 +1531,14 @@ def cascade_analysis(
     left = np.linalg.pinv(vec)
     part = np.abs(vec * left.T)  # participation factors: part[k, i] of state k in mode i
     outer_share = part[:3].sum(axis=0) / part.sum(axis=0)
-    scale = max(1.0, float(np.max(np.abs(ev))))
-    tol = max(1e-4, 100 * step) * scale
-    marginal = np.abs(ev.real) <= tol
+    # the along-track mode: the one the along-track error participates in most. Its
+    # Jacobian column is O(step) (no linear feedback), so its eigenvalue is too; only that
+    # mode can be marginal, by an absolute tolerance of that order (not one that scales
+    # with the fastest eigenvalue, which would take in real, well-damped modes).
+    tol = 100.0 * max(step, float(np.max(np.abs(J[:, 0]))))
+    marginal = np.zeros(ev.size, dtype=bool)
+    i_along = int(np.argmax(part[0]))
+    marginal[i_along] = abs(ev[i_along].real) <= tol
     outer_mask = outer_share > 0.5
     inner = ev[~outer_mask]
     outer = ev[outer_mask]

@@ -55,6 +55,74 @@ def _max_re(loop, kappa):
     return float(np.max(ev.real))
 
 
+# --------------------------------------------------------------------------- independent references
+#
+# Brute force from the public matrices only: L = C (zI - A)^-1 B (z = e^{jwTs}, or s = jw)
+# by np.linalg.solve on the full state, crossings by scipy's brentq on that value, gain
+# margins by an eigenvalue scan of A - kappa B C. Nothing here calls the module's
+# frequency_response, margins helpers or polynomials.
+
+
+def _ss_L(loop, w):
+    """Brute-force L at frequencies w (rad/s) by solving the full-state resolvent."""
+    w = np.atleast_1d(np.asarray(w, dtype=float))
+    A, B, C = np.asarray(loop.A), np.asarray(loop.B), np.asarray(loop.C)
+    n = A.shape[0]
+    s = np.exp(1j * w * loop.dt) if loop.discrete else 1j * w
+    x = np.linalg.solve(s[:, None, None] * np.eye(n) - A, np.broadcast_to(B.astype(complex), (w.size, n, 1)))
+    return (C[None] @ x)[:, 0, 0]
+
+
+def _ss_margins(loop, w_lo=1e-4, w_hi=1e5, n=200_001):
+    """(crossovers, PM deg, delay margin s, peak |S| dB, peak |T| dB, disk margin) by brute force."""
+    from scipy.optimize import brentq
+
+    if loop.discrete:
+        w_hi = min(w_hi, math.pi / loop.dt * (1 - 1e-9))
+    w = np.logspace(math.log10(w_lo), math.log10(w_hi), n)
+    L = _ss_L(loop, w)
+    g = np.log(np.abs(L))
+    wc = []
+    for i in np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)[0]:
+        wc.append(brentq(lambda x: math.log(abs(_ss_L(loop, x)[0])), w[i], w[i + 1], xtol=1e-300, rtol=1e-14))
+    wc = np.array(wc)
+    Lc = _ss_L(loop, wc) if wc.size else np.zeros(0, complex)
+    pm = np.degrees(np.angle(-Lc))
+    taus = np.mod(np.angle(Lc) + math.pi, 2 * math.pi) / wc if wc.size else np.zeros(0)
+    S, T = 1 / (1 + L), L / (1 + L)
+    return (
+        wc,
+        float(np.min(np.abs(pm))) if wc.size else None,
+        float(np.min(taus)) if wc.size else None,
+        20 * math.log10(np.max(np.abs(S))),
+        20 * math.log10(np.max(np.abs(T))),
+        2 / float(np.max(np.abs(S - T))),
+    )
+
+
+def _eig_gain_margins(loop, lo=1e-4, hi=1e4):
+    """(lower, upper) ends of the stable kappa interval around 1 by an eigenvalue scan + bisection."""
+
+    def stable(k):
+        ev = np.linalg.eigvals(np.asarray(loop.A) - k * np.asarray(loop.B) @ np.asarray(loop.C))
+        return bool(np.max(np.abs(ev)) < 1) if loop.discrete else bool(np.max(ev.real) < 0)
+
+    assert stable(1.0)
+
+    def edge(a, b):  # stable at a, unstable at b
+        for _ in range(100):
+            m = math.sqrt(a * b)
+            a, b = (m, b) if stable(m) else (a, m)
+        return math.sqrt(a * b)
+
+    up = next((k for k in np.geomspace(1.0, hi, 2001)[1:] if not stable(k)), None)
+    down = next((k for k in np.geomspace(1.0, lo, 2001)[1:] if not stable(k)), None)
+    return (
+        None if down is None else edge(down * 10 ** (4 / 2000), down),
+        None if up is None else edge(up / 10 ** (4 / 2000), up),
+    )
+
+
 # --------------------------------------------------------------------------- textbook loops
 
 
@@ -258,10 +326,148 @@ def test_fractional_delay_is_continuous_in_the_delay(tilt):
 
 
 def test_sampled_tends_to_continuous(tilt, tilt_m):
-    m = an.margins(an.sampled_loop(tilt, 1e-4))
+    Ts = 1e-4
+    m = an.margins(an.sampled_loop(tilt, Ts))
     assert m.phase_margin_deg == pytest.approx(tilt_m.phase_margin_deg, abs=0.1)
     assert m.gain_margin_lower == pytest.approx(tilt_m.gain_margin_lower, rel=1e-2)
     assert m.gain_margin is not None and m.gain_margin > 100  # the upper GM -> infinity
+    # the ZOH is half a sample of delay: DM -> DM_cont - Ts/2, PM -> PM_cont - w_c Ts/2
+    # (the old polynomial method gave 34.49 ms here, at a false crossover with |L| = 0.457)
+    assert m.delay_margin_s == pytest.approx(tilt_m.delay_margin_s - Ts / 2, abs=1e-7)
+    wc = tilt_m.gain_crossover_rad_s
+    assert m.phase_margin_deg == pytest.approx(tilt_m.phase_margin_deg - math.degrees(wc * Ts / 2), abs=1e-3)
+    assert m.gain_crossover_rad_s == pytest.approx(wc, rel=1e-6)
+    assert m.encirclements == m.open_loop_unstable_poles == 1
+
+
+@pytest.mark.parametrize("Ts", [1e-5, 1e-6, 1e-8])
+def test_very_fast_sampling_gives_the_continuous_margins(tilt, tilt_m, Ts):
+    """Delta-operator evaluation: exact however short Ts (1e-5: lower GM was lost, 2 encirclements;
+    1e-6: PM 0.14 deg, disk 0.017, -16 encirclements with the polynomial method)."""
+    m = an.margins(an.sampled_loop(tilt, Ts))
+    c = tilt_m
+    assert m.stable and m.encirclements == m.open_loop_unstable_poles == 1
+    assert m.phase_margin_deg == pytest.approx(c.phase_margin_deg, abs=1e3 * Ts)
+    assert m.delay_margin_s == pytest.approx(c.delay_margin_s - Ts / 2, abs=1e-9)
+    assert m.gain_margin_lower == pytest.approx(c.gain_margin_lower, rel=1e2 * Ts)
+    assert m.phase_crossover_lower_rad_s == pytest.approx(c.phase_crossover_lower_rad_s, rel=1e2 * Ts)
+    assert m.disk_margin == pytest.approx(c.disk_margin, rel=1e2 * Ts)
+    assert m.peak_sensitivity_db == pytest.approx(c.peak_sensitivity_db, abs=1e3 * Ts)
+    assert m.peak_complementary_db == pytest.approx(c.peak_complementary_db, abs=1e3 * Ts)
+    assert m.gain_margin is not None and m.gain_margin > 1 / (10 * Ts)  # the upper GM -> infinity
+    assert len(m.gain_crossovers_rad_s) == 1
+    # against the full-state brute force too
+    wc, pm, dm, s_db, t_db, disk = _ss_margins(an.sampled_loop(tilt, Ts))
+    np.testing.assert_allclose(m.gain_crossovers_rad_s, wc, rtol=1e-7)
+    assert m.phase_margin_deg == pytest.approx(pm, abs=1e-6)
+    assert m.delay_margin_s == pytest.approx(dm, rel=1e-6)
+    assert m.peak_sensitivity_db == pytest.approx(s_db, abs=1e-4)
+    assert m.peak_complementary_db == pytest.approx(t_db, abs=1e-4)
+    assert m.disk_margin == pytest.approx(disk, rel=1e-4)
+
+
+_POLE_SETS = [
+    (-4, -6, -8),
+    (-1, -2, -3),
+    (-0.5 + 10j, -0.5 - 10j, -8),
+    (-2 + 3j, -2 - 3j, -20),
+    (-30, -40, -50),
+    (-0.2, -0.3, -60),
+    (-5 + 0.5j, -5 - 0.5j, -1),
+]
+
+
+@pytest.mark.parametrize("poles", _POLE_SETS, ids=lambda p: ",".join(f"{complex(x):g}" for x in p))
+@pytest.mark.parametrize(("Ts", "delay"), [(0.002, 0.003), (1e-4, 0.0), (5e-4, 1e-3), (0.01, 0.015)])
+def test_sampled_margins_match_state_space_brute_force(cfg, poles, Ts, delay):
+    loop = an.sampled_loop(an.tilt_loop(cfg.robot, inner_loop_gains(cfg.robot, list(poles))), Ts, delay)
+    m = an.margins(loop)
+    A, BC = np.asarray(loop.A), np.asarray(loop.B) @ np.asarray(loop.C)
+    P = int(np.sum(np.abs(np.linalg.eigvals(A)) > 1))
+    Z = int(np.sum(np.abs(np.linalg.eigvals(A - BC)) > 1))
+    assert m.stable == (Z == 0) and m.open_loop_unstable_poles == P and m.encirclements == P - Z
+    if not m.stable:  # e.g. fast poles with 1.5 samples of delay: no margins at all
+        assert m.phase_margin_deg is None and m.gain_margin_lower is None and m.disk_margin is None
+        return
+    wc, pm, dm, s_db, t_db, disk = _ss_margins(loop)
+    # every reported gain crossover is one on the state space, and none is missing
+    np.testing.assert_allclose(np.abs(_ss_L(loop, m.gain_crossovers_rad_s)), 1.0, atol=1e-6)
+    np.testing.assert_allclose(np.sort(m.gain_crossovers_rad_s), np.sort(wc), rtol=1e-7)
+    assert m.phase_margin_deg == pytest.approx(pm, abs=1e-6)
+    assert m.delay_margin_s == pytest.approx(dm, rel=1e-7)
+    assert m.peak_sensitivity_db == pytest.approx(s_db, abs=1e-4)
+    assert m.peak_complementary_db == pytest.approx(t_db, abs=1e-4)
+    assert m.disk_margin == pytest.approx(disk, rel=1e-4)
+    lo, up = _eig_gain_margins(loop)
+    assert (m.gain_margin_lower is None) == (lo is None) and (m.gain_margin is None) == (up is None)
+    if lo is not None:
+        assert m.gain_margin_lower == pytest.approx(lo, rel=1e-7)
+    if up is not None:
+        assert m.gain_margin == pytest.approx(up, rel=1e-7)
+
+
+def test_slow_poles_with_fractional_delay_repro(cfg):
+    """Poles -0.2, -0.3, -60 at Ts = 2 ms with a 3 ms delay: PM 74.9 deg (was 33.2 deg from a
+    false crossover at 0.055 rad/s where |L| = 1.76)."""
+    g = inner_loop_gains(cfg.robot, [-0.2, -0.3, -60])
+    loop = an.sampled_loop(an.tilt_loop(cfg.robot, g), 0.002, 0.003)
+    m = an.margins(loop)
+    wc, pm, dm, *_ = _ss_margins(loop)
+    np.testing.assert_allclose(m.gain_crossovers_rad_s, wc, rtol=1e-7)
+    assert pm == pytest.approx(74.89, abs=0.01)
+    assert m.phase_margin_deg == pytest.approx(pm, abs=1e-6)
+    assert m.delay_margin_s == pytest.approx(dm, rel=1e-7)
+    assert np.all(m.gain_crossovers_rad_s > 1.0)  # no crossover near 0.055 rad/s
+    np.testing.assert_allclose(np.abs(_ss_L(loop, m.gain_crossovers_rad_s)), 1.0, atol=1e-6)
+
+
+@pytest.mark.parametrize("Ts", [1e-6, 1e-4, 0.01, 0.1, 0.5, 1.0])
+@pytest.mark.parametrize("frac", [0.0, 0.5, 2.5])
+def test_nyquist_count_is_p_minus_z(tilt, Ts, frac):
+    """The winding number equals P - Z from eigenvalues, stable or not (fast and slow sampling)."""
+    loop = an.sampled_loop(tilt, Ts, frac * Ts)
+    A, BC = np.asarray(loop.A), np.asarray(loop.B) @ np.asarray(loop.C)
+    P = int(np.sum(np.abs(np.linalg.eigvals(A)) > 1))
+    Z = int(np.sum(np.abs(np.linalg.eigvals(A - BC)) > 1))
+    assert an.nyquist_curve(loop).encirclements == P - Z
+    m = an.margins(loop)
+    assert m.stable == (Z == 0) and m.open_loop_unstable_poles == P
+
+
+def test_frequency_response_matches_full_state_solve(tilt):
+    for Ts, delay in ((1e-6, 0.0), (1e-3, 2.5e-3), (0.01, 0.015)):
+        loop = an.sampled_loop(tilt, Ts, delay)
+        w = np.logspace(-2, math.log10(math.pi / Ts) - 1e-9, 3001)
+        np.testing.assert_allclose(an.frequency_response(loop, w), _ss_L(loop, w), rtol=1e-7)
+
+
+def test_long_sample_time_is_a_config_error(cfg, tilt):
+    from balbot_cli.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"sample time 100 s is too long for the tilt loop"):
+        an.sampled_loop(tilt, 100.0)
+    with pytest.raises(ConfigError, match=r"sample time 100 s"):
+        an.analyze(cfg, sample_time=100.0, cascade=False)
+    with pytest.raises(ConfigError, match=r"grows by"):
+        an.sampled_loop(tilt, 3.0)  # exp(8 x 3) = 2.6e10 within one sample: refused
+    assert an.margins(an.sampled_loop(tilt, 2.0)).stable is False  # allowed, and unstable
+    # a stable plant (the yaw integrator) may be sampled slowly
+    assert an.margins(an.sampled_loop(an.yaw_loop(1e-3), 100.0)).stable
+
+
+def test_absurd_sample_times_and_delays_are_refused(tilt):
+    from balbot_cli.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="fastest time constant"):
+        an.sampled_loop(tilt, 1e-14)
+    with pytest.raises(ConfigError, match="samples"):
+        an.sampled_loop(tilt, 1e-4, 0.05)  # 500 delay states
+    for bad in (0.0, -1.0, math.nan, math.inf):
+        with pytest.raises(ConfigError):
+            an.sampled_loop(tilt, bad)
+    with pytest.raises(ConfigError):
+        an.sampled_loop(tilt, 0.01, -0.001)
+    an.sampled_loop(tilt, 1e-4, 0.02)  # 200 delay states: fine
 
 
 # --------------------------------------------------------------------------- root loci
@@ -358,6 +564,50 @@ def test_cascade_independent_of_heading_and_loops(cfg):
     assert u2.margins.phase_margin_deg == pytest.approx(tm.phase_margin_deg, rel=1e-6)
     assert u1.margins.stable and u1.margins.encirclements == u1.margins.open_loop_unstable_poles
     assert an.cascade_analysis(cfg, speed=0.0).available is False
+
+
+def _with_yaw_k(cfg, k):
+    yaw = dataclasses.replace(cfg.controller.yaw, k=k)
+    return dataclasses.replace(cfg, controller=dataclasses.replace(cfg.controller, yaw=yaw))
+
+
+@pytest.mark.parametrize("k", [5000.0, 1e9])
+def test_cascade_marginal_mode_is_only_the_along_track_one(cfg, full, k):
+    """A fast yaw pole must not make the well-damped modes "marginal" (k = 1e9 made -4, -6, -8
+    marginal and the separation n/a; any k >~ 4000 made -0.397 marginal)."""
+    c = an.cascade_analysis(_with_yaw_k(cfg, k))
+    o = cfg.controller.outer
+    outer = np.roots([1.0, o.a3, o.a2 * 2 / (math.pi * o.d0) * c.speed])
+    expect = np.concatenate([[0.0], outer, [-4, -6, -8, -k]])
+    np.testing.assert_allclose(np.sort(c.eigenvalues.real), np.sort(expect.real), rtol=1e-5, atol=1e-5)
+    assert c.marginal.size == 1 and abs(c.marginal[0]) < 1e-4
+    assert c.separation == pytest.approx(4.0 / np.max(-outer.real), rel=1e-4)
+    assert c.separation == pytest.approx(full.cascade.separation, rel=1e-6)
+    assert "1 marginal" in c.reason
+
+
+def test_tiny_yaw_gain_is_stable_on_its_own_scale(cfg):
+    """L = 1e-9 / s: stable (was UNSTABLE from an absolute tolerance), PM 90 deg at 1e-9 rad/s."""
+    k = 1e-9
+    m = an.margins(an.yaw_loop(k))
+    assert m.stable and m.encirclements == m.open_loop_unstable_poles == 0
+    assert m.phase_margin_deg == pytest.approx(90.0, abs=1e-9)
+    assert m.gain_crossover_rad_s == pytest.approx(k, rel=1e-9)
+    assert m.delay_margin_s == pytest.approx(math.pi / (2 * k), rel=1e-9)
+    assert m.gain_margin is None and m.gain_margin_lower is None
+    ms = an.margins(an.sampled_loop(an.yaw_loop(k), 0.01))
+    assert ms.stable and ms.phase_margin_deg == pytest.approx(90.0, abs=1e-6)
+    # the cascade broken at u1: no round-off crossover (it was PM 0.00 deg at 7.8e-19 rad/s)
+    c = an.cascade_analysis(_with_yaw_k(cfg, k))
+    assert c.marginal.size == 1
+    u1 = c.loops[0]
+    assert u1.margins.stable
+    wc, pm, dm, *_ = _ss_margins(u1.loop, w_lo=1e-14, w_hi=1e4, n=400_001)
+    np.testing.assert_allclose(np.sort(u1.margins.gain_crossovers_rad_s), np.sort(wc), rtol=1e-7)
+    assert u1.margins.phase_margin_deg == pytest.approx(pm, abs=1e-6) and pm > 45
+    assert u1.margins.delay_margin_s == pytest.approx(dm, rel=1e-7)
+    a = an.analyze(_with_yaw_k(cfg, k), cascade=False)
+    assert a.yaw.margins.stable
 
 
 # --------------------------------------------------------------------------- data

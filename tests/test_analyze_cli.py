@@ -116,6 +116,56 @@ def test_user_errors(args, needles):
     _one_line_error(_run(*args), *needles)
 
 
+def test_long_sample_time_is_one_line_error():
+    """--sample-time 100 overflowed the ZOH and ended in a LinAlgError traceback."""
+    _one_line_error(_run("--sample-time", "100"), "sample time 100 s", "too long", "tilt")
+    _one_line_error(_run("--sample-time", "100", "--json"), "sample time 100 s")
+
+
+def test_fast_sample_times_give_the_continuous_figures():
+    """1e-4: delay margin 34.49 ms before (false crossover); 1e-5: no lower GM and 2 encirclements;
+    1e-6: PM 0.14 deg, disk 0.017, -16 encirclements. Now they tend to the continuous loop."""
+    cont = json.loads(_run("--json").stdout)["tilt_loop"]
+    for ts in (1e-4, 1e-5, 1e-6):
+        res = _run("--json", "--sample-time", f"{ts:g}")
+        assert res.exit_code == 0, res.stderr
+        s = json.loads(res.stdout)["tilt_loop"]["sampled"]
+        assert s["stable"] and s["encirclements"] == s["open_loop_unstable_poles"] == 1
+        assert s["delay_margin_s"] == pytest.approx(cont["delay_margin_s"] - ts / 2, abs=1e-7)
+        assert s["phase_margin_deg"] == pytest.approx(cont["phase_margin_deg"], abs=1e3 * ts)
+        assert s["gain_margin_lower_db"] == pytest.approx(cont["gain_margin_lower_db"], abs=1e2 * ts)
+        assert s["disk_margin"] == pytest.approx(cont["disk_margin"], rel=1e2 * ts)
+        assert s["gain_crossovers_rad_s"] == [pytest.approx(cont["gain_crossover_rad_s"], rel=1e-4)]
+    res = _run("--sample-time", "1e-6")
+    assert "UNSTABLE" not in res.stdout and "59.03 deg" in res.stdout
+
+
+def _yaw_config(tmp_path, k: str) -> str:
+    text = EXAMPLE.read_text(encoding="utf-8")
+    line = "k = 8.0             # 1/s, yaw-rate gain of eq. (29); the yaw error pole is -k"
+    assert line in text
+    cfg = tmp_path / f"yaw_{k}.toml"
+    cfg.write_text(text.replace(line, f"k = {k}"))
+    return str(cfg)
+
+
+def test_extreme_yaw_gains(tmp_path):
+    big = _run("--config", _yaw_config(tmp_path, "1e9"))
+    assert big.exit_code == 0, big.stderr
+    assert "1 marginal (zero to first order) mode(s)" in big.stdout
+    assert "n/a (an unstable mode)" not in big.stdout
+    assert "time-scale separation (slowest inner / fastest outer decay rate): 2.5" in big.stdout
+    tiny = _run("--config", _yaw_config(tmp_path, "1e-9"), "--json")
+    assert tiny.exit_code == 0, tiny.stderr
+    d = json.loads(tiny.stdout)
+    y = d["yaw_loop"]
+    assert y["stable"] and y["phase_margin_deg"] == pytest.approx(90.0)
+    assert y["gain_crossover_rad_s"] == pytest.approx(1e-9)
+    u1 = d["cascade"]["loops"]["u1"]
+    assert u1["stable"] and min(u1["gain_crossovers_rad_s"]) > 1e-3  # no 7.8e-19 rad/s crossover
+    assert u1["phase_margin_deg"] > 45
+
+
 def test_out_errors(tmp_path):
     f = tmp_path / "file.txt"
     f.write_text("x")
@@ -143,6 +193,20 @@ def test_out_writes_all_figures_deterministically(tmp_path):
     d = json.loads((a / "analysis.json").read_text())
     assert d["tilt_loop"]["sampled"] is not None
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "b"]  # no temporary folders left
+    assert sorted(p.name for p in a.iterdir()) == sorted([*PNGS, "analysis.json"])  # none inside either
+
+
+def test_out_into_existing_folder_replaces_files_and_keeps_others(tmp_path):
+    target = tmp_path / "figs"
+    target.mkdir()
+    (target / "keep.txt").write_text("mine")
+    (target / "analysis.json").write_text("old")
+    res = _run("--out", str(target))
+    assert res.exit_code == 0, res.stderr
+    assert (target / "keep.txt").read_text() == "mine"
+    assert json.loads((target / "analysis.json").read_text())["tilt_loop"]["stable"] is True
+    assert sorted(p.name for p in target.iterdir()) == sorted([*PNGS, "analysis.json", "keep.txt"])
+    assert all((target / n).stat().st_mode & 0o777 == 0o644 for n in PNGS)
 
 
 def test_out_failure_leaves_nothing(tmp_path, monkeypatch):
@@ -162,14 +226,64 @@ def test_out_failure_leaves_nothing(tmp_path, monkeypatch):
     assert res.exit_code != 0
     assert not target.exists()
     assert list(tmp_path.iterdir()) == []
-    # an existing folder is left as it was
+    # an existing folder is left as it was: nothing replaced, nothing added, no temp folder
     target.mkdir()
     (target / "keep.txt").write_text("mine")
+    (target / "analysis.json").write_text("old")
+    (target / "bode_tilt.png").write_bytes(b"old png")
     calls.clear()
     res = _run("--out", str(target))
     assert res.exit_code != 0
-    assert sorted(p.name for p in target.iterdir()) == ["keep.txt"]
+    assert sorted(p.name for p in target.iterdir()) == ["analysis.json", "bode_tilt.png", "keep.txt"]
+    assert (target / "analysis.json").read_text() == "old"
+    assert (target / "bode_tilt.png").read_bytes() == b"old png"
+    assert (target / "keep.txt").read_text() == "mine"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["figs"]
+    # new nested folders created for the output are removed again
+    calls.clear()
+    deep = tmp_path / "x" / "y" / "figs"
+    res = _run("--out", str(deep))
+    assert res.exit_code != 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["figs"]
+
+
+def test_out_temp_folder_is_inside_the_target_and_removed(tmp_path, monkeypatch):
+    """The files are staged inside DIR (same file system: every os.replace is a rename)."""
+    import tempfile
+
+    from balbot_cli.commands import analyze as cmd
+
+    seen = []
+    real = tempfile.mkdtemp
+
+    def spy(*args, **kwargs):
+        seen.append(Path(kwargs["dir"]))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(cmd.tempfile, "mkdtemp", spy)
+    target = tmp_path / "new" / "figs"
+    res = _run("--out", str(target))
+    assert res.exit_code == 0, res.stderr
+    assert seen == [target]
+    assert sorted(p.name for p in target.iterdir()) == sorted([*PNGS, "analysis.json"])
+    # a rename that fails half-way: one-line error, no temp folder, each file old or new
+    target2 = tmp_path / "figs2"
+    target2.mkdir()
+    (target2 / "analysis.json").write_text("old")
+    real_replace = os.replace
+    n = []
+
+    def flaky(src, dst):
+        n.append(dst)
+        if len(n) == 3:
+            raise OSError(28, "No space left on device")
+        real_replace(src, dst)
+
+    monkeypatch.setattr(cmd.os, "replace", flaky)
+    _one_line_error(_run("--out", str(target2)), "--out", "cannot write", "No space left")
+    names = sorted(p.name for p in target2.iterdir())
+    assert not any(name.startswith(".") for name in names)
+    assert set(names) <= {*PNGS, "analysis.json"} and "analysis.json" in names
 
 
 def test_config_file_and_sample_time_from_config(tmp_path):

@@ -12,7 +12,7 @@ from typing import Annotated, Any
 import numpy as np
 import typer
 
-from ._common import ConfigOption, JsonOption, atomic_write_text, fail, guarded
+from ._common import ConfigOption, JsonOption, fail, guarded
 
 OutOption = Annotated[
     str | None,
@@ -89,38 +89,61 @@ def _check_out(out: str) -> Path:
     return p
 
 
-def _write_out(out_dir: Path, result: Any, text: str) -> None:
-    """Write all figures and analysis.json to a temporary folder, then move them in place.
+def _missing_folders(path: Path) -> list[Path]:
+    """The folders from ``path`` up that do not exist yet, deepest first."""
+    out = []
+    p = path.absolute()
+    while not p.exists() and p != p.parent:
+        out.append(p)
+        p = p.parent
+    return out
 
-    A new ``out_dir`` appears only complete (one rename). An existing one gets each
-    file replaced by a rename only after every file was written, so a failure leaves
-    it as it was.
+
+def _write_out(out_dir: Path, result: Any, text: str) -> None:
+    """Write all figures and analysis.json into ``out_dir``, every file atomically.
+
+    Every file is first written into a temporary folder inside ``out_dir`` (created if
+    needed); only when all of them exist are they moved into ``out_dir``, one
+    ``os.replace`` (an atomic rename within the folder) each, so no file is ever seen
+    half-written. Other files already in ``out_dir`` are kept. The temporary folder is
+    removed in every case. A failure while writing (a figure that cannot be drawn, a
+    full disk) replaces nothing and leaves ``out_dir`` as it was; folders that were
+    created for it and are still empty are removed again. Only a rename itself failing
+    part-way (the folder's permissions changed under it, say) leaves the files renamed
+    so far in place; each file is still either the old or the new one. The same
+    convention as ``balbot simulate --out``.
     """
     from ..plots_analysis import make_figures, save_figure
 
-    parent = out_dir.absolute().parent
+    created = _missing_folders(out_dir)
+    done = False
+    tmp: Path | None = None
     try:
-        parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", suffix=".tmp", dir=parent))
-    except OSError as exc:
-        fail(f"--out {out_dir}: cannot write: {exc.strerror or exc}")
-    try:
-        for name, fig in make_figures(result).items():
-            save_figure(fig, tmp / name)
-        atomic_write_text(tmp / "analysis.json", text + "\n")
-        if not out_dir.exists():
-            os.chmod(tmp, 0o755)
-            os.replace(tmp, out_dir)
-            return
-        for f in sorted(tmp.iterdir()):
-            os.replace(f, out_dir / f.name)
-        tmp.rmdir()
-    except OSError as exc:
-        shutil.rmtree(tmp, ignore_errors=True)
-        fail(f"--out {out_dir}: cannot write: {exc.strerror or exc}")
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+        try:
+            out_dir.mkdir(parents=True, exist_ok=True)
+            tmp = Path(tempfile.mkdtemp(prefix=".balbot-", dir=out_dir))
+            names = []
+            for name, fig in make_figures(result).items():
+                save_figure(fig, tmp / name)
+                names.append(name)
+            (tmp / "analysis.json").write_text(text + "\n", encoding="utf-8")
+            names.append("analysis.json")
+            for name in names:
+                os.chmod(tmp / name, 0o644)
+            for name in names:
+                os.replace(tmp / name, out_dir / name)
+            done = True
+        except OSError as exc:
+            fail(f"--out {out_dir}: cannot write: {exc.strerror or exc}")
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+        if not done:
+            for folder in created:  # deepest first; only while empty
+                try:
+                    folder.rmdir()
+                except OSError:
+                    break
 
 
 # --------------------------------------------------------------------------- text
