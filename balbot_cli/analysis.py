@@ -1418,18 +1418,6 @@ CASCADE_STATES: tuple[str, ...] = (
 )
 
 
-def _cascade_speed(config: Any) -> tuple[float, float, str]:
-    """(speed m/s, heading rad, where they come from) of the line to linearise about."""
-    v0 = float(config.analysis.v0)
-    lines = [s for s in config.scenarios if s.reference == "line"]
-    heading = float(lines[0].opt("heading")) if lines else 0.0
-    if v0 != 0.0:
-        return v0, heading, "analysis.v0"
-    if lines:
-        return float(lines[0].opt("speed")), heading, f"scenario {lines[0].name!r}"
-    return 1.0, heading, "default: analysis.v0 = 0 and no line scenario"
-
-
 def cascade_analysis(
     config: Any,
     speed: float | None = None,
@@ -1475,7 +1463,9 @@ def cascade_analysis(
         from .trajectories import line_reference
     except ImportError as exc:  # pragma: no cover - the modules are part of the package
         return CascadeAnalysis(available=False, reason=f"needs balbot_cli.control and .trajectories ({exc})")
-    v_r, th_r, source = _cascade_speed(config)
+    from .design import tracking_speed
+
+    v_r, th_r, source = tracking_speed(config)
     if speed is not None:
         v_r, source = float(speed), "given"
     if heading is not None:
