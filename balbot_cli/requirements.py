@@ -103,6 +103,20 @@ def at_most(value: float | None, limit: float, none_passes: bool = False) -> boo
     return value <= limit
 
 
+_LOOP_LIMITS = (
+    # (requirement, summary key, label, unit, lower-is-better, compare |value|)
+    ("min_phase_margin_deg", "phase_margin_deg", None, "deg", False, False),
+    ("min_gain_margin_db", "gain_margin_db", "upper", "dB", False, True),
+    ("min_gain_margin_db", "gain_margin_lower_db", "lower", "dB", False, True),
+    ("min_disk_margin", "disk_margin", None, "", False, False),
+    ("min_delay_margin_s", "delay_margin_s", None, "s", False, False),
+    ("max_sensitivity_db", "peak_sensitivity_db", "|S|", "dB", True, False),
+    ("max_sensitivity_db", "peak_complementary_db", "|T|", "dB", True, False),
+)
+"""How each loop requirement reads the summary. The lower gain margin is negative in
+dB (a gain reduction); its size is compared with the positive limit."""
+
+
 def _loop_checks(req: Requirements, summary: dict) -> list[Check]:
     out: list[Check] = []
     for loop in LOOPS:
@@ -123,70 +137,25 @@ def _loop_checks(req: Requirements, summary: dict) -> list[Check]:
                     detail="the nominal closed loop is unstable: no margin exists",
                 )
             )
-        if req.min_phase_margin_deg is not None:
-            v = m.get("phase_margin_deg")
+        for req_name, key, label, unit, is_max, magnitude in _LOOP_LIMITS:
+            limit = getattr(req, req_name)
+            if limit is None:
+                continue
+            raw = m.get(key)
+            v = abs(raw) if (magnitude and raw is not None) else raw
+            ok = at_most(v, limit) if is_max else at_least(v, limit)
+            detail = f"gain may change by {raw:+.3g} dB before instability" if magnitude and raw is not None else ""
             out.append(
                 Check(
-                    name="min_phase_margin_deg",
+                    name=req_name if label is None else f"{req_name} ({label})",
                     scope=loop,
                     value=v,
-                    limit=req.min_phase_margin_deg,
-                    unit="deg",
-                    passed=stable and at_least(v, req.min_phase_margin_deg),
+                    limit=limit,
+                    unit=unit,
+                    passed=stable and ok,
+                    detail=detail,
                 )
             )
-        if req.min_gain_margin_db is not None:
-            for key, label in (("gain_margin_db", "upper"), ("gain_margin_lower_db", "lower")):
-                raw = m.get(key)
-                v = None if raw is None else abs(raw)
-                out.append(
-                    Check(
-                        name=f"min_gain_margin_db ({label})",
-                        scope=loop,
-                        value=v,
-                        limit=req.min_gain_margin_db,
-                        unit="dB",
-                        passed=stable and at_least(v, req.min_gain_margin_db),
-                        detail="" if raw is None else f"gain may change by {raw:+.3g} dB before instability",
-                    )
-                )
-        if req.min_disk_margin is not None:
-            v = m.get("disk_margin")
-            out.append(
-                Check(
-                    name="min_disk_margin",
-                    scope=loop,
-                    value=v,
-                    limit=req.min_disk_margin,
-                    unit="",
-                    passed=stable and at_least(v, req.min_disk_margin),
-                )
-            )
-        if req.min_delay_margin_s is not None:
-            v = m.get("delay_margin_s")
-            out.append(
-                Check(
-                    name="min_delay_margin_s",
-                    scope=loop,
-                    value=v,
-                    limit=req.min_delay_margin_s,
-                    unit="s",
-                    passed=stable and at_least(v, req.min_delay_margin_s),
-                )
-            )
-        if req.max_sensitivity_db is not None:
-            for key, label in (("peak_sensitivity_db", "|S|"), ("peak_complementary_db", "|T|")):
-                v = m.get(key)
-                out.append(
-                    Check(
-                        name=f"max_sensitivity_db ({label})",
-                        scope=loop,
-                        value=v,
-                        limit=req.max_sensitivity_db,
-                        unit="dB",
-                        passed=stable and at_most(v, req.max_sensitivity_db),
-                    )
-                )
     return out
 
 
