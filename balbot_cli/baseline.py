@@ -52,15 +52,10 @@ def load_baseline(path: str | Path, *, progress: Callable[[str], None] | None = 
         When the file cannot be read, is neither a valid config nor a balbot result,
         or its pipeline fails; the message starts with ``baseline <path>``.
     """
+    from .config import read_user_file
+
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"baseline {p}: no such file") from None
-    except IsADirectoryError:
-        raise ConfigError(f"baseline {p}: is a folder, expected a config (.toml) or a saved result (.json)") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"baseline {p}: cannot read: {getattr(exc, 'strerror', None) or exc}") from None
+    text = read_user_file(p, "baseline ", "a config (.toml) or a saved result (.json)")
     suffix = p.suffix.lower()
     if suffix == ".json" or (suffix != ".toml" and text.lstrip().startswith("{")):
         return summary_from_json(text, str(p))

@@ -803,15 +803,30 @@ def load_config(path: str | Path | None = None) -> Config:
     if path is None:
         return loads_config(default_config_text(), DEFAULT_CONFIG_NAME, None)
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{p}: no such file") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{p}: is a folder, expected a .toml file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{p}: cannot read: {exc}") from None
+    text = read_user_file(p, "", "a .toml file")
     return loads_config(text, str(p), p.parent)
+
+
+def read_user_file(path: Path, prefix: str, expected: str) -> str:
+    """Read a UTF-8 file a user named; ConfigError ``<prefix><path>: ...`` otherwise.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file.
+    prefix : str
+        Text before the path in messages (e.g. ``"baseline "``).
+    expected : str
+        What the file should be, for the message when it is a folder.
+    """
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{prefix}{path}: no such file") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{prefix}{path}: is a folder, expected {expected}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{prefix}{path}: cannot read: {getattr(exc, 'strerror', None) or exc}") from None
 
 
 def config_mapping(config: Config) -> Mapping[str, Any]:

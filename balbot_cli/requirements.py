@@ -248,30 +248,23 @@ def _regression_checks(req: Requirements, summary: dict, baseline: dict) -> list
         if old is None:
             continue
         scope = f"scenario:{name}"
-        if reg.max_tilt_increase_deg is not None:
-            inc = m["max_tilt_deg"] - old["max_tilt_deg"]
+        for req_name, metric, unit in (
+            ("max_tilt_increase_deg", "max_tilt_deg", "deg"),
+            ("max_final_error_increase", "final_error", "m"),
+        ):
+            limit = getattr(reg, req_name)
+            if limit is None:
+                continue
+            inc = m[metric] - old[metric]
             out.append(
                 Check(
-                    name="max_tilt_increase_deg",
+                    name=req_name,
                     scope=scope,
                     value=inc,
-                    limit=reg.max_tilt_increase_deg,
-                    unit="deg",
-                    passed=at_most(inc, reg.max_tilt_increase_deg),
-                    detail=_was(old["max_tilt_deg"], m["max_tilt_deg"], "deg"),
-                )
-            )
-        if reg.max_final_error_increase is not None:
-            inc = m["final_error"] - old["final_error"]
-            out.append(
-                Check(
-                    name="max_final_error_increase",
-                    scope=scope,
-                    value=inc,
-                    limit=reg.max_final_error_increase,
-                    unit="m",
-                    passed=at_most(inc, reg.max_final_error_increase),
-                    detail=_was(old["final_error"], m["final_error"], "m"),
+                    limit=limit,
+                    unit=unit,
+                    passed=at_most(inc, limit),
+                    detail=_was(old[metric], m[metric], unit),
                 )
             )
     return out
