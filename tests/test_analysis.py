@@ -15,7 +15,7 @@ from balbot_cli import analysis as an
 from balbot_cli.config import load_config
 from balbot_cli.design import InnerGains, inner_loop_gains
 from balbot_cli.model import linearize
-from balbot_cli.pipeline import resolve_gains
+from balbot_cli.pipeline import analyze_config, law_from_config, resolve_gains, tracking_speed
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +45,13 @@ def sampled_delay(tilt):
 
 @pytest.fixture(scope="module")
 def full(cfg):
-    return an.analyze(cfg, sample_time=0.01, delay=0.005)
+    return analyze_config(cfg, sample_time=0.01, delay=0.005)
+
+
+def _cascade(cfg):
+    """The cascade of a config about its tracking speed."""
+    speed, heading, source = tracking_speed(cfg)
+    return an.cascade_analysis(law_from_config(cfg), speed, heading, source=source)
 
 
 def _max_re(loop, kappa):
@@ -447,7 +453,7 @@ def test_long_sample_time_is_a_config_error(cfg, tilt):
     with pytest.raises(ConfigError, match=r"sample time 100 s is too long for the tilt loop"):
         an.sampled_loop(tilt, 100.0)
     with pytest.raises(ConfigError, match=r"sample time 100 s"):
-        an.analyze(cfg, sample_time=100.0, cascade=False)
+        analyze_config(cfg, sample_time=100.0, cascade=False)
     with pytest.raises(ConfigError, match=r"grows by"):
         an.sampled_loop(tilt, 3.0)  # exp(8 x 3) = 2.6e10 within one sample: refused
     assert an.margins(an.sampled_loop(tilt, 2.0)).stable is False  # allowed, and unstable
@@ -553,8 +559,8 @@ def test_cascade_eigenvalues_hand_derived(cfg, full):
 
 
 def test_cascade_independent_of_heading_and_loops(cfg):
-    a = an.cascade_analysis(cfg, speed=1.5, heading=0.0)
-    b = an.cascade_analysis(cfg, speed=1.5, heading=2.1)
+    a = an.cascade_analysis(law_from_config(cfg), 1.5, 0.0)
+    b = an.cascade_analysis(law_from_config(cfg), 1.5, 2.1)
     np.testing.assert_allclose(np.sort_complex(a.eigenvalues), np.sort_complex(b.eigenvalues), atol=1e-5)
     u1, u2 = a.loops
     assert u1.loop.name == "cascade-u1" and u2.loop.name == "cascade-u2"
@@ -563,7 +569,7 @@ def test_cascade_independent_of_heading_and_loops(cfg):
     assert u2.margins.gain_margin_lower == pytest.approx(tm.gain_margin_lower, rel=1e-6)
     assert u2.margins.phase_margin_deg == pytest.approx(tm.phase_margin_deg, rel=1e-6)
     assert u1.margins.stable and u1.margins.encirclements == u1.margins.open_loop_unstable_poles
-    assert an.cascade_analysis(cfg, speed=0.0).available is False
+    assert an.cascade_analysis(law_from_config(cfg), 0.0).available is False
 
 
 def _with_yaw_k(cfg, k):
@@ -575,7 +581,7 @@ def _with_yaw_k(cfg, k):
 def test_cascade_marginal_mode_is_only_the_along_track_one(cfg, full, k):
     """A fast yaw pole must not make the well-damped modes "marginal" (k = 1e9 made -4, -6, -8
     marginal and the separation n/a; any k >~ 4000 made -0.397 marginal)."""
-    c = an.cascade_analysis(_with_yaw_k(cfg, k))
+    c = _cascade(_with_yaw_k(cfg, k))
     o = cfg.controller.outer
     outer = np.roots([1.0, o.a3, o.a2 * 2 / (math.pi * o.d0) * c.speed])
     expect = np.concatenate([[0.0], outer, [-4, -6, -8, -k]])
@@ -598,7 +604,7 @@ def test_tiny_yaw_gain_is_stable_on_its_own_scale(cfg):
     ms = an.margins(an.sampled_loop(an.yaw_loop(k), 0.01))
     assert ms.stable and ms.phase_margin_deg == pytest.approx(90.0, abs=1e-6)
     # the cascade broken at u1: no round-off crossover (it was PM 0.00 deg at 7.8e-19 rad/s)
-    c = an.cascade_analysis(_with_yaw_k(cfg, k))
+    c = _cascade(_with_yaw_k(cfg, k))
     assert c.marginal.size == 1
     u1 = c.loops[0]
     assert u1.margins.stable
@@ -606,7 +612,7 @@ def test_tiny_yaw_gain_is_stable_on_its_own_scale(cfg):
     np.testing.assert_allclose(np.sort(u1.margins.gain_crossovers_rad_s), np.sort(wc), rtol=1e-7)
     assert u1.margins.phase_margin_deg == pytest.approx(pm, abs=1e-6) and pm > 45
     assert u1.margins.delay_margin_s == pytest.approx(dm, rel=1e-7)
-    a = an.analyze(_with_yaw_k(cfg, k), cascade=False)
+    a = analyze_config(_with_yaw_k(cfg, k), cascade=False)
     assert a.yaw.margins.stable
 
 
@@ -646,10 +652,10 @@ def test_as_dict_keys_and_nulls(full):
 
 def test_delay_without_sample_time_is_refused(cfg):
     with pytest.raises(ValueError, match="sample time"):
-        an.analyze(cfg, delay=0.01, cascade=False)
+        analyze_config(cfg, delay=0.01, cascade=False)
 
 
 def test_given_gains_override(cfg):
     g = InnerGains(k10=-30.0, k11=-4.0, k20=-3.0)
-    a = an.analyze(cfg, gains=g, cascade=False)
+    a = analyze_config(cfg, gains=g, cascade=False)
     assert a.gains == g and a.cascade.available is False

@@ -210,7 +210,7 @@ def test_out_into_existing_folder_replaces_files_and_keeps_others(tmp_path):
 
 
 def test_out_failure_leaves_nothing(tmp_path, monkeypatch):
-    from balbot_cli import plots_analysis
+    from balbot_cli.present import plots_analysis
 
     calls = []
 
@@ -251,7 +251,7 @@ def test_out_temp_folder_is_inside_the_target_and_removed(tmp_path, monkeypatch)
     """The files are staged inside DIR (same file system: every os.replace is a rename)."""
     import tempfile
 
-    from balbot_cli.commands import analyze as cmd
+    from balbot_cli.cli.commands import analyze as cmd
 
     seen = []
     real = tempfile.mkdtemp

@@ -14,8 +14,8 @@ from typer.testing import CliRunner
 
 from balbot_cli.cli import app
 from balbot_cli.config import Requirements, ScenarioLimits, load_config
-from balbot_cli.gate import junit_xml, markdown_summary, verdict
-from balbot_cli.requirements import at_least, at_most, evaluate
+from balbot_cli.gate.requirements import at_least, at_most, evaluate
+from balbot_cli.present.checks import junit_xml, markdown_summary, verdict
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = (ROOT / "examples" / "robot.toml").read_text()
@@ -327,7 +327,7 @@ def test_regression_against_an_unstable_baseline_and_to_an_unstable_loop():
 
 
 def test_diff_names_an_unstable_loop():
-    from balbot_cli.diff import summary_diff
+    from balbot_cli.gate.diff import summary_diff
 
     changes = {(c.group, c.name): c for c in summary_diff(_summary(pm=None, stable=False), _summary(pm=60.0))}
     assert changes[("tilt_loop", "phase_margin_deg")].old == "unstable"
@@ -346,7 +346,7 @@ def test_sampled_loops_are_gated_when_the_config_has_a_sample_time(tmp_path):
 
 
 def test_outputs_are_written_through_a_symlink(tmp_path):
-    from balbot_cli.commands._common import atomic_write_text
+    from balbot_cli.cli.common import atomic_write_text
 
     real = tmp_path / "real.md"
     real.write_text("old")

@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 
 from balbot_cli.config import OuterLoop, YawLoop, load_config
-from balbot_cli.control import ControlLaw, control_torques, law_from_config, outer_loop, wrap_angle
+from balbot_cli.controller import ControlLaw, control_torques, outer_loop, wrap_angle
 from balbot_cli.design import InnerGains
 from balbot_cli.model import J5, RobotParams, dynamics, heading
-from balbot_cli.trajectories import (
+from balbot_cli.pipeline import law_from_config
+from balbot_cli.reference import (
     RefSample,
     circle_reference,
     figure8_reference,
@@ -198,7 +199,7 @@ def test_fast_closed_loop_rhs_equals_the_readable_law():
     """simulate.closed_loop_rhs (float fast path) == dynamics(control_torques(...))."""
     from dataclasses import replace
 
-    from balbot_cli.simulate import closed_loop_rhs
+    from balbot_cli.simulation import closed_loop_rhs
 
     rng = np.random.default_rng(10)
     ref = circle_reference((0.3, 1.0), 1.5, 0.9)

@@ -15,7 +15,7 @@ import typer
 from typer.testing import CliRunner
 
 from balbot_cli.cli import app
-from balbot_cli.commands import design as design_cmd
+from balbot_cli.cli.commands import design as design_cmd
 from balbot_cli.config import load_config
 from balbot_cli.model import RobotParams
 

@@ -2,7 +2,7 @@
 
 The numbers in the HTML are compared with the JSON outputs of ``balbot design``,
 ``analyze`` and ``simulate`` through the report's own formatting rule
-(:func:`balbot_cli.report.fmt_num`, 4 significant digits); every table cell that shows
+(:func:`balbot_cli.present.report.fmt_num`, 4 significant digits); every table cell that shows
 a figure names it in a ``data-k`` attribute.
 """
 
@@ -25,7 +25,7 @@ import pytest
 from typer.testing import CliRunner
 
 from balbot_cli.cli import app
-from balbot_cli.report import TEMPLATE_NAMES, fmt_complex, fmt_num
+from balbot_cli.present.report import TEMPLATE_NAMES, fmt_complex, fmt_num
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "robot.toml"
@@ -116,7 +116,7 @@ def _one_line_error(res, *needles: str) -> None:
 @pytest.fixture
 def no_figures(monkeypatch):
     """Skip drawing the figures (the tests that use it are about something else)."""
-    monkeypatch.setattr("balbot_cli.report.render_figures", lambda result, fmt="svg": {})
+    monkeypatch.setattr("balbot_cli.present.report.render_figures", lambda result, fmt="svg": {})
 
 
 # --------------------------------------------------------------------------- fixtures
@@ -125,7 +125,7 @@ def no_figures(monkeypatch):
 @pytest.fixture(scope="module")
 def default_report(tmp_path_factory):
     """The report of the built-in default robot, through the CLI layer's writer."""
-    from balbot_cli.commands.report import write_report_for
+    from balbot_cli.cli.commands.report import write_report_for
     from balbot_cli.config import load_config
     from balbot_cli.pipeline import run_pipeline, summarize
 
@@ -172,7 +172,7 @@ def test_every_section_in_order(default_report):
 
 
 def test_verdict_lists_every_requirement(default_report):
-    from balbot_cli.requirements import evaluate
+    from balbot_cli.gate.requirements import evaluate
 
     cfg = default_report["result"].config
     checks = evaluate(cfg.requirements, cfg.scenarios, default_report["summary"], None)
@@ -319,7 +319,7 @@ def _check_png_data_uri(img: dict) -> None:
 def test_png_embedding_decodes():
     from matplotlib.figure import Figure
 
-    from balbot_cli.report import embed_figure
+    from balbot_cli.present.report import embed_figure
 
     fig = Figure(figsize=(3, 2))
     fig.subplots().plot([0, 1], [1, 0])
@@ -409,7 +409,7 @@ def test_default_run_writes_balbot_report_html_byte_identical(default_report, tm
 def test_report_time(monkeypatch):
     from datetime import UTC, datetime
 
-    from balbot_cli.commands.report import report_time
+    from balbot_cli.cli.commands.report import report_time
     from balbot_cli.errors import ConfigError
 
     assert report_time({"SOURCE_DATE_EPOCH": EPOCH}) == (datetime(2023, 11, 14, 22, 13, 20, tzinfo=UTC),
@@ -429,7 +429,7 @@ def test_bad_source_date_epoch_is_a_usage_error(tmp_path):
 
 
 def test_git_commit_of_the_config_folder(tmp_path, monkeypatch):
-    from balbot_cli.commands.report import git_commit
+    from balbot_cli.cli.commands.report import git_commit
 
     sha = "0123456789abcdef0123456789abcdef01234567"
     cfg_dir = tmp_path / "proj"
@@ -453,7 +453,7 @@ def test_failing_requirements_still_exit_0_with_toml_baseline(tmp_path, monkeypa
     cfg = _fast_config(tmp_path, min_phase_margin_deg=80.0)
     base = _fast_config(tmp_path, "old.toml", poles='["-3+1j", "-3-1j", -7.0]')
     out = tmp_path / "sub" / "r.html"
-    monkeypatch.setattr("balbot_cli.commands.report.is_tty", lambda: True)
+    monkeypatch.setattr("balbot_cli.cli.commands.report.is_tty", lambda: True)
     res = runner.invoke(
         app, ["report", "--config", str(cfg), "--out", str(out), "--baseline", str(base)],
         env={"SOURCE_DATE_EPOCH": EPOCH},
@@ -472,7 +472,7 @@ def test_failing_requirements_still_exit_0_with_toml_baseline(tmp_path, monkeypa
     assert "max_phase_margin_loss_deg" in html  # regression requirements come with a baseline
     old = json.loads(runner.invoke(app, ["design", "--json", "--config", str(base)]).stdout)
     new = json.loads(runner.invoke(app, ["design", "--json", "--config", str(cfg)]).stdout)
-    from balbot_cli.diff import summary_diff
+    from balbot_cli.gate.diff import summary_diff
     from balbot_cli.pipeline import run_pipeline, summarize
 
     changes = summary_diff(summarize(run_pipeline(_load(base))), summarize(run_pipeline(_load(cfg))))
@@ -493,7 +493,7 @@ def _load(path: Path):
 
 
 def test_json_baseline_both_forms(tmp_path, no_figures):
-    from balbot_cli.baseline import load_baseline
+    from balbot_cli.gate.baseline import load_baseline
 
     cfg = _fast_config(tmp_path)
     summary = load_baseline(cfg)
@@ -541,8 +541,8 @@ def test_bad_baseline_is_one_line_exit_2(tmp_path, name, content, needle):
 
 
 def test_baseline_folder_and_incomplete_summary(tmp_path, no_figures):
-    from balbot_cli.baseline import load_baseline
     from balbot_cli.errors import ConfigError
+    from balbot_cli.gate.baseline import load_baseline
 
     res = runner.invoke(app, ["report", "--baseline", str(tmp_path), "--out", str(tmp_path / "r.html")])
     _one_line_error(res, "is a folder")
@@ -588,12 +588,12 @@ def test_a_failure_never_leaves_a_half_written_file(tmp_path, monkeypatch, no_fi
     assert out.read_text() == "the previous report"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fast.toml", "r.html"]  # no temporary file left
 
-    from balbot_cli.report import ReportError
+    from balbot_cli.present.report import ReportError
 
     def broken_template(*args, **kwargs):
         raise ReportError("cannot render the report: boom")
 
-    monkeypatch.setattr("balbot_cli.report.render_html", broken_template)
+    monkeypatch.setattr("balbot_cli.present.report.render_html", broken_template)
     res = runner.invoke(app, ["report", "--config", str(cfg), "--out", str(out)])
     _one_line_error(res, "cannot render the report")
     assert out.read_text() == "the previous report"
@@ -607,7 +607,7 @@ def test_help_says_exit_0_and_stays_light():
     assert "Exit code: 0 whenever the report was written, also when requirements fail" in flat
     assert "SOURCE_DATE_EPOCH" in flat
     code = (
-        "import sys; import balbot_cli.commands.report; "
+        "import sys; import balbot_cli.cli.commands.report; "
         "print(sorted(m for m in ('control', 'matplotlib', 'scipy', 'jinja2', 'numpy') if m in sys.modules))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -655,7 +655,7 @@ def test_templates_ship_in_the_wheel_and_load_installed(tmp_path):
     (wheel,) = (tmp_path / "dist").glob("balbot-*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())
     assert {f"balbot_cli/_templates/{n}" for n in TEMPLATE_NAMES} <= names
-    assert {"balbot_cli/report.py", "balbot_cli/baseline.py", "balbot_cli/commands/report.py"} <= names
+    assert {"balbot_cli/present/report.py", "balbot_cli/gate/baseline.py", "balbot_cli/cli/commands/report.py"} <= names
     site = tmp_path / "site"
     subprocess.run(
         [sys.executable, "-m", "pip", "install", "--no-deps", "--no-index", "-q", "--target", str(site), str(wheel)],
@@ -663,7 +663,7 @@ def test_templates_ship_in_the_wheel_and_load_installed(tmp_path):
     )  # fmt: skip
     cfg = _fast_config(tmp_path)
     script = (
-        "import sys; import balbot_cli, balbot_cli.report as r; "
+        "import sys; import balbot_cli, balbot_cli.present.report as r; "
         "print(balbot_cli.__file__); print(r.template_dir()); "
         "from balbot_cli.cli import main; sys.argv = ['balbot'] + sys.argv[1:]; main()"
     )

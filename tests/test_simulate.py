@@ -14,10 +14,10 @@ from typer.testing import CliRunner
 
 from balbot_cli.cli import app
 from balbot_cli.config import load_config, loads_config
-from balbot_cli.control import law_from_config
 from balbot_cli.model import dynamics, slip_velocities
-from balbot_cli.simulate import simulate, simulate_scenario
-from balbot_cli.trajectories import line_reference
+from balbot_cli.pipeline import law_from_config, simulate_scenario
+from balbot_cli.reference import line_reference
+from balbot_cli.simulation import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = (ROOT / "examples" / "robot.toml").read_text()
@@ -71,7 +71,7 @@ def test_switch_events_are_located_on_d_v_zero(circle, line):
     ref = line_reference((0.0, 0.0), math.pi / 2, 1.0)
     from scipy.integrate import solve_ivp
 
-    from balbot_cli.control import control_torques
+    from balbot_cli.controller import control_torques
 
     x0 = line.states[0]
     sol = solve_ivp(
@@ -223,7 +223,7 @@ def test_start_beyond_the_fall_limit_is_a_fall_at_zero():
 
 def test_robot_resting_on_a_resting_reference(tmp_path):
     """d_v = 0 identically: no chattering restarts, nothing moves."""
-    from balbot_cli.trajectories import waypoints_reference
+    from balbot_cli.reference import waypoints_reference
 
     ref = waypoints_reference([(0, 0, 0), (1, 0, 0), (2, 0, 0), (3, 0, 0)])
     law = law_from_config(CFG)

@@ -1,0 +1,58 @@
+"""Linear analysis of the cascade: loops, margins, Nyquist, root loci, sampled loops,
+and the whole cascade linearised.
+
+A pure core layer: frozen dataclasses holding read-only numpy arrays; no printing, no
+files, no matplotlib. The modules, from the bottom up:
+
+``kernel``     a loop ``L = C (sI - A)^-1 B`` broken at a plant input; poles, stability
+``loops``      the robot's two loops (tilt/velocity at u2, yaw at u1)
+``sampled``    the loops run by a sampled controller (ZOH, exact input delay)
+``frequency``  frequency responses, crossover frequencies
+``nyquist``    Nyquist curve and encirclements
+``margins``    gain, phase, delay and disk margins, peak |S|, |T|
+``rootlocus``  root loci with pinned gains (python-control)
+``cascade``    the whole nonlinear closed loop linearised about tracking a line
+``run``        all of it for one design
+``serialize``  JSON-ready values
+"""
+
+from .cascade import CASCADE_STATES, CascadeAnalysis, cascade_analysis
+from .frequency import frequency_grid, frequency_response
+from .kernel import Loop, closed_loop_poles
+from .loops import tilt_gain_loop, tilt_loop, yaw_loop
+from .margins import Boundary, LoopAnalysis, Margins, analyze_loop, margins, stability_boundaries
+from .nyquist import NyquistCurve, nyquist_curve
+from .rootlocus import RootLocus, root_locus
+from .run import Analysis, analyze
+from .sampled import sampled_loop
+from .serialize import as_dict, cascade_dict, loop_dict, margins_dict
+
+__all__ = [
+    "CASCADE_STATES",
+    "Analysis",
+    "Boundary",
+    "CascadeAnalysis",
+    "Loop",
+    "LoopAnalysis",
+    "Margins",
+    "NyquistCurve",
+    "RootLocus",
+    "analyze",
+    "analyze_loop",
+    "as_dict",
+    "cascade_analysis",
+    "cascade_dict",
+    "closed_loop_poles",
+    "frequency_grid",
+    "frequency_response",
+    "loop_dict",
+    "margins",
+    "margins_dict",
+    "nyquist_curve",
+    "root_locus",
+    "sampled_loop",
+    "stability_boundaries",
+    "tilt_gain_loop",
+    "tilt_loop",
+    "yaw_loop",
+]

@@ -1,0 +1,231 @@
+"""The whole cascade linearised about steady tracking of a straight line.
+
+Cascade (:func:`cascade_analysis`): the whole nonlinear closed loop (outer law of eqs.
+23-25, inner laws 27-29 and 32, model of eq. 12) linearised numerically by central
+differences about steady tracking of a straight line at the reference speed, in error
+coordinates ``(along-track error, cross-track error, heading error, alpha, alpha',
+v - v_r, theta')``. The along-track error gets no linear feedback (``e1 = w1(d)
+sgn(d_v) d`` is quadratic in d near d = 0), so one eigenvalue is zero to first order:
+that mode is marginal in the linearisation and is reported as such.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..controller import ControlLaw, control_torques
+from ..model import dynamics
+from ..reference import line_reference
+from .kernel import Loop, _ro
+from .margins import LoopAnalysis, analyze_loop
+
+__all__ = ["CASCADE_STATES", "CascadeAnalysis", "cascade_analysis"]
+
+@dataclass(frozen=True, kw_only=True)
+class CascadeAnalysis:
+    """Linearisation of the whole cascade about steady tracking of a straight line.
+
+    Attributes
+    ----------
+    available : bool
+        False for a line at rest (no heading to track).
+    reason : str
+        Why it is not available, or a one-line summary.
+    speed : float
+        Reference speed of the line, m/s.
+    states : tuple of str
+        Names of the error coordinates.
+    jacobian : numpy.ndarray, shape (7, 7)
+        d(error rate)/d(error), central differences.
+    eigenvalues : numpy.ndarray of complex
+        Its eigenvalues, 1/s, sorted by real part (descending).
+    marginal : numpy.ndarray of complex
+        The along-track mode (the eigenvalue in which the along-track error participates
+        most) when ``|Re| <= 100 max(step, max |J[:, 0]|)``: zero to first order.
+    inner_poles, outer_poles : numpy.ndarray of complex
+        Eigenvalues dominated by the inner-loop states (alpha, alpha', v - v_r, theta')
+        and by the outer-loop states (the three tracking errors).
+    separation : float or None
+        Time-scale separation: slowest inner decay rate over fastest outer decay rate
+        (``min |Re| inner / max |Re| outer``, marginal modes excluded); ``None`` when
+        any other mode is unstable.
+    loops : tuple of LoopAnalysis
+        Loop-at-a-time analysis of the cascade broken at u1 and at u2 (every other loop,
+        the outer one included, closed), on the six states other than the along-track
+        error, which feeds nothing back to first order.
+    along_track_coupling : float or None
+        Largest entry of the along-track column of the Jacobian (O(step): zero to first
+        order), 1/s and similar units.
+    """
+
+    available: bool
+    reason: str
+    speed: float = 0.0
+    states: tuple[str, ...] = ()
+    jacobian: np.ndarray = field(default_factory=lambda: _ro(np.zeros((0, 0))))
+    eigenvalues: np.ndarray = field(default_factory=lambda: _ro(np.zeros(0, complex)))
+    marginal: np.ndarray = field(default_factory=lambda: _ro(np.zeros(0, complex)))
+    inner_poles: np.ndarray = field(default_factory=lambda: _ro(np.zeros(0, complex)))
+    outer_poles: np.ndarray = field(default_factory=lambda: _ro(np.zeros(0, complex)))
+    separation: float | None = None
+    loops: tuple[LoopAnalysis, ...] = ()
+    along_track_coupling: float | None = None
+
+
+CASCADE_STATES: tuple[str, ...] = (
+    "along-track error, m",
+    "cross-track error, m",
+    "heading error theta - theta_r, rad",
+    "alpha, rad",
+    "alpha', rad/s",
+    "v - v_r, m/s",
+    "theta', rad/s",
+)
+
+
+def cascade_analysis(
+    law: ControlLaw,
+    speed: float,
+    heading: float = 0.0,
+    *,
+    source: str = "given",
+    step: float = 1e-6,
+) -> CascadeAnalysis:
+    """Linearise the whole closed loop about steady tracking of a straight line.
+
+    The nonlinear closed loop (:func:`~balbot_cli.controller.control_torques` driving
+    :func:`~balbot_cli.model.dynamics`) is written in error coordinates relative to the
+    reference point of :func:`~balbot_cli.reference.line_reference`: along-track error
+    ``(p - p_r) . t_r``, cross-track error ``(p - p_r) . n_r`` (m; t_r the line
+    direction, n_r its left normal), heading error ``theta - theta_r`` (rad), alpha
+    (rad), alpha' (rad/s), ``v - v_r`` (m/s) and theta' (rad/s). These error dynamics
+    do not depend on time for a line, so their Jacobian at zero error (central
+    differences, ``step`` in every coordinate) has constant eigenvalues.
+
+    Parameters
+    ----------
+    law : ControlLaw
+        Robot and controller.
+    speed : float
+        Reference speed of the line, m/s.
+    heading : float, default 0
+        Direction of the line, rad (the result does not depend on it).
+    source : str
+        Where the speed comes from, for the summary line.
+    step : float, default 1e-6
+        Central-difference step (m, rad, m/s, rad/s).
+
+    Returns
+    -------
+    CascadeAnalysis
+        ``available=False`` with the reason for a line at rest. The along-track error
+        has no linear feedback (``e1 = w1(d) sgn(d_v) d`` is quadratic in d), so one
+        eigenvalue is zero to first order (central differences of the quadratic term
+        give O(step)): it is listed in ``marginal``, not hidden.
+    """
+    v_r, th_r = float(speed), float(heading)
+    if v_r == 0.0:
+        return CascadeAnalysis(available=False, reason="a line at rest has no heading: choose a non-zero speed")
+    p = law.robot
+    ref = line_reference((0.0, 0.0), th_r, v_r)
+    t0 = 0.0
+    r0 = ref(t0)
+    th_ref = float(r0.theta)  # atan2 of the velocity: th_r, or th_r + pi for v_r < 0
+    tr = np.array([math.cos(th_ref), math.sin(th_ref)])
+    nr = np.array([-tr[1], tr[0]])
+    speed_along = float(np.dot(r0.vel, tr))  # signed speed along the direction of theta_r
+
+    def signals(e: np.ndarray, du: tuple[float, float] = (0.0, 0.0)) -> tuple[np.ndarray, float, float]:
+        """(error rate, u1, u2 of the controller) with extra (du1, du2) added at the plant input."""
+        _, ec_, eth, al, ald, ev_, thd = e
+        pos = r0.pos + e[0] * tr + ec_ * nr
+        theta = th_ref + eth
+        half = p.b * theta / (2.0 * p.r)
+        state = np.array([pos[0], pos[1], half, -half, al, ald, speed_along + ev_, thd])
+        out = control_torques(state, r0, law)
+        du1, du2 = du
+        tau = np.asarray(out.tau, dtype=float) + np.array([0.5 * (du2 + du1), 0.5 * (du2 - du1)])
+        ds = dynamics(state, tau, p)
+        dp = ds[:2] - r0.vel
+        rate = np.array([dp @ tr, dp @ nr, thd - r0.theta_dot, ds[4], ds[5], ds[6] - float(r0.acc @ tr), ds[7]])
+        return rate, float(out.u1), float(out.u2)
+
+    n = len(CASCADE_STATES)
+    J = np.zeros((n, n))
+    K = np.zeros((2, n))  # u = -K e for (u1, u2)
+    for i in range(n):
+        e = np.zeros(n)
+        e[i] = step
+        fp, u1p, u2p = signals(e)
+        fm, u1m, u2m = signals(-e)
+        J[:, i] = (fp - fm) / (2.0 * step)
+        K[:, i] = -np.array([u1p - u1m, u2p - u2m]) / (2.0 * step)
+    Bu = np.zeros((n, 2))
+    for j in range(2):
+        du = [0.0, 0.0]
+        du[j] = step
+        fp = signals(np.zeros(n), (du[0], du[1]))[0]
+        fm = signals(np.zeros(n), (-du[0], -du[1]))[0]
+        Bu[:, j] = (fp - fm) / (2.0 * step)
+    residual = float(np.max(np.abs(signals(np.zeros(n))[0])))
+    ev, vec = np.linalg.eig(J)
+    order = np.argsort(-ev.real, kind="stable")
+    ev, vec = ev[order], vec[:, order]
+    left = np.linalg.pinv(vec)
+    part = np.abs(vec * left.T)  # participation factors: part[k, i] of state k in mode i
+    outer_share = part[:3].sum(axis=0) / part.sum(axis=0)
+    # the along-track mode: the one the along-track error participates in most. Its
+    # Jacobian column is O(step) (no linear feedback), so its eigenvalue is too; only that
+    # mode can be marginal, by an absolute tolerance of that order (not one that scales
+    # with the fastest eigenvalue, which would take in real, well-damped modes).
+    tol = 100.0 * max(step, float(np.max(np.abs(J[:, 0]))))
+    marginal = np.zeros(ev.size, dtype=bool)
+    i_along = int(np.argmax(part[0]))
+    marginal[i_along] = abs(ev[i_along].real) <= tol
+    outer_mask = outer_share > 0.5
+    inner = ev[~outer_mask]
+    outer = ev[outer_mask]
+    rates_in = -inner.real[~marginal[~outer_mask]]
+    rates_out = -outer.real[~marginal[outer_mask]]
+    sep = None
+    if rates_in.size and rates_out.size and np.min(rates_in) > 0 and np.min(rates_out) > 0:
+        sep = float(np.min(rates_in) / np.max(rates_out))
+    # loop-at-a-time margins of the cascade; the along-track error feeds nothing back to
+    # first order (its Jacobian column is O(step)), so it is dropped from these loops
+    keep = np.arange(1, n)
+    loops = []
+    for j, (name, what) in enumerate((("u1", "yaw input u1"), ("u2", "tilt/velocity input u2"))):
+        A_open = J + np.outer(Bu[:, j], K[j])
+        loops.append(
+            Loop(
+                name=f"cascade-{name}",
+                description=f"whole cascade (outer + inner loops, model) broken at the {what}, others closed",
+                A=A_open[np.ix_(keep, keep)],
+                B=Bu[keep, j],
+                C=K[j, keep],
+            )
+        )
+    loop_results = tuple(analyze_loop(lp) for lp in loops)
+    reason = (
+        f"straight line at v_r = {v_r:g} m/s ({source}), heading {math.degrees(th_r):g} deg; "
+        f"{int(np.sum(marginal))} marginal (zero to first order) mode(s); "
+        f"equilibrium residual {residual:.1e}"
+    )
+    return CascadeAnalysis(
+        available=True,
+        reason=reason,
+        speed=v_r,
+        states=CASCADE_STATES,
+        jacobian=_ro(J),
+        eigenvalues=_ro(ev, complex),
+        marginal=_ro(ev[marginal], complex),
+        inner_poles=_ro(inner, complex),
+        outer_poles=_ro(outer, complex),
+        separation=sep,
+        loops=loop_results,
+        along_track_coupling=float(np.max(np.abs(J[1:, 0]))),
+    )
+

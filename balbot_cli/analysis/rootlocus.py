@@ -1,0 +1,104 @@
+"""Root loci with pinned gains (python-control computes the loci; the boundaries are ours).
+
+
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .kernel import Loop, _is_stable, _ro, closed_loop_poles
+from .margins import Boundary, _stable_interval, stability_boundaries
+
+__all__ = ["RootLocus", "root_locus"]
+
+@dataclass(frozen=True, kw_only=True)
+class RootLocus:
+    """Closed-loop poles of ``A - kappa B C`` over a pinned set of gains.
+
+    Attributes
+    ----------
+    name : str
+        What is scaled: ``kappa`` (all tilt gains), ``k10``, ``k11``, ``k20`` or ``k``.
+    nominal_gain : float
+        The design value of the scaled gain at kappa = 1 (1 for the overall scale; N m/rad,
+        N m s/rad, N m s/m or 1/s for a single gain).
+    gains : numpy.ndarray
+        kappa values, log-spaced, with 1 and values around every boundary crossing.
+    loci : numpy.ndarray, shape (len(gains), n), complex
+        Closed-loop poles at each kappa (``control.root_locus_map``), 1/s or z.
+    open_loop_poles, open_loop_zeros : numpy.ndarray of complex
+        Poles and finite zeros of the scaled loop L.
+    design_poles : numpy.ndarray of complex
+        Closed-loop poles at kappa = 1.
+    crossings : tuple of Boundary
+        Where the locus crosses the stability boundary.
+    lower, upper : Boundary or None
+        The crossings that limit the stable interval around kappa = 1 (these are the
+        lower and upper gain margins of the loop).
+    discrete : bool
+        Loci in the z-plane.
+    """
+
+    name: str
+    nominal_gain: float
+    gains: np.ndarray
+    loci: np.ndarray
+    open_loop_poles: np.ndarray
+    open_loop_zeros: np.ndarray
+    design_poles: np.ndarray
+    crossings: tuple[Boundary, ...]
+    lower: Boundary | None
+    upper: Boundary | None
+    discrete: bool = False
+
+
+def _pinned_gains(bounds: Sequence[Boundary], n: int = 500) -> np.ndarray:
+    ks = [b.kappa for b in bounds]
+    lo = min([1e-2, *[k / 20 for k in ks]])
+    hi = max([1e2, *[k * 20 for k in ks]])
+    g = [np.logspace(np.log10(lo), np.log10(hi), n), [1.0]]
+    for k in ks:
+        g.append(k * (1.0 + np.array([-1e-2, -1e-3, 0.0, 1e-3, 1e-2])))
+    g.append(np.geomspace(0.5, 2.0, 101))  # resolve the neighbourhood of the design
+    return np.unique(np.concatenate(g))
+
+
+def root_locus(loop: Loop, nominal_gain: float = 1.0, gains: np.ndarray | None = None) -> RootLocus:
+    """Root locus of a loop against its gain scale kappa, with pinned gains.
+
+    Parameters
+    ----------
+    loop : Loop
+        The loop; kappa scales its controller row C.
+    nominal_gain : float, default 1
+        Design value of the scaled gain (for labelling).
+    gains : array_like or None
+        kappa values; by default a deterministic log-spaced set (1e-2 .. 1e2, widened to
+        include every crossing) plus kappa = 1 and points at +-0.1 %, +-1 % around each
+        crossing. python-control's heuristic gain choice is never used.
+    """
+    import control
+
+    bounds = stability_boundaries(loop)
+    g = _pinned_gains(bounds) if gains is None else np.asarray(gains, dtype=float)
+    data = control.root_locus_map(loop.to_control(), gains=g)
+    zeros = loop.zeros()
+    lower, upper = _stable_interval(loop, bounds) if _is_stable(loop) else (None, None)
+    return RootLocus(
+        name=loop.name,
+        nominal_gain=float(nominal_gain),
+        gains=_ro(g),
+        loci=_ro(np.asarray(data.loci), complex),
+        open_loop_poles=_ro(np.linalg.eigvals(loop.A), complex),
+        open_loop_zeros=_ro(zeros, complex),
+        design_poles=closed_loop_poles(loop),
+        crossings=bounds,
+        lower=lower,
+        upper=upper,
+        discrete=loop.discrete,
+    )
+

@@ -1,0 +1,143 @@
+"""The whole linear analysis of a design: both loops, sampled loops, root loci, cascade.
+
+
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..controller import ControlLaw, InnerGains
+from .cascade import CascadeAnalysis, cascade_analysis
+from .loops import tilt_gain_loop, tilt_loop, yaw_loop
+from .margins import LoopAnalysis, analyze_loop
+from .rootlocus import RootLocus, root_locus
+from .sampled import sampled_loop
+
+__all__ = ["Analysis", "analyze"]
+
+@dataclass(frozen=True, kw_only=True)
+class Analysis:
+    """The linear analysis of a config.
+
+    Attributes
+    ----------
+    v0 : float
+        Operating speed, m/s (eq. 31 does not depend on it).
+    gains : InnerGains
+        Inner-loop gains used.
+    yaw_k : float
+        Yaw gain, 1/s.
+    tilt, yaw : LoopAnalysis
+        The continuous loops.
+    tilt_sampled, yaw_sampled : LoopAnalysis or None
+        The sampled loops (with ``sample_time`` and ``delay``).
+    loci : tuple of RootLocus
+        Tilt loop against kappa, k10, k11, k20; yaw loop against k.
+    cascade : CascadeAnalysis
+        The linearised cascade.
+    sample_time : float or None
+        s.
+    delay : float
+        s.
+    notes : tuple of str
+        Statements about the method that a reader should see.
+    """
+
+    v0: float
+    gains: InnerGains
+    yaw_k: float
+    tilt: LoopAnalysis
+    yaw: LoopAnalysis
+    tilt_sampled: LoopAnalysis | None
+    yaw_sampled: LoopAnalysis | None
+    loci: tuple[RootLocus, ...]
+    cascade: CascadeAnalysis
+    sample_time: float | None
+    delay: float
+    notes: tuple[str, ...]
+
+
+def analyze(
+    law: ControlLaw,
+    *,
+    v0: float = 0.0,
+    sample_time: float | None = None,
+    delay: float = 0.0,
+    cascade_speed: float | None = None,
+    cascade_heading: float = 0.0,
+    cascade_source: str = "given",
+    loci: bool = True,
+) -> Analysis:
+    """Run the whole linear analysis of a design.
+
+    Parameters
+    ----------
+    law : ControlLaw
+        Robot and controller (inner gains, yaw gain, outer gains).
+    v0 : float, default 0
+        Operating speed reported for the linearisation, m/s (eq. 31 does not depend on it).
+    sample_time : float or None
+        Controller sample time, s; ``None``: no sampled analysis.
+    delay : float, default 0
+        Plant-input delay of the sampled loops, s (needs a sample time).
+    cascade_speed : float or None
+        Speed of the straight line about which the whole cascade is linearised, m/s;
+        ``None``: no cascade analysis.
+    cascade_heading : float, default 0
+        Direction of that line, rad.
+    cascade_source : str
+        Where the cascade speed comes from (for its summary line).
+    loci : bool, default True
+        Compute the root loci (the only part that needs python-control); the gate does
+        not show them.
+    """
+    if delay and sample_time is None:
+        raise ValueError("a delay needs a sample time: it is modelled in the sampled loop")
+    params = law.robot
+    gains = law.gains
+    k = float(law.yaw.k)
+    tl, yl = tilt_loop(params, gains), yaw_loop(k)
+    tilt, yaw = analyze_loop(tl), analyze_loop(yl)
+    ts = ys = None
+    if sample_time is not None:
+        ts = analyze_loop(sampled_loop(tl, sample_time, delay))
+        ys = analyze_loop(sampled_loop(yl, sample_time, delay))
+    rl: tuple[RootLocus, ...] = ()
+    if loci:
+        rl = (
+            root_locus(tl, 1.0),
+            root_locus(tilt_gain_loop(params, gains, "k10"), gains.k10),
+            root_locus(tilt_gain_loop(params, gains, "k11"), gains.k11),
+            root_locus(tilt_gain_loop(params, gains, "k20"), gains.k20),
+            root_locus(yl, k),
+        )
+    v0 = float(v0)
+    notes = [
+        f"operating point v0 = {v0:g} m/s; the matrices of eq. (31) do not depend on v0 for this model",
+        "tilt loop broken at u2 = tau1 + tau2, yaw loop at u1 = tau1 - tau2 (L = k/s after eq. 27)",
+        "gain margins: stability boundaries of the scaled closed loop A - kappa B C (checked by eigenvalues)",
+    ]
+    if sample_time is not None:
+        notes.append(
+            f"sampled: ZOH at Ts = {sample_time:g} s, delay {delay:g} s as exact extra discrete states "
+            "(modified z-transform for a fraction of Ts; no Pade)"
+        )
+    if cascade_speed is None:
+        casc = CascadeAnalysis(available=False, reason="not requested")
+    else:
+        casc = cascade_analysis(law, cascade_speed, cascade_heading, source=cascade_source)
+    return Analysis(
+        v0=v0,
+        gains=gains,
+        yaw_k=k,
+        tilt=tilt,
+        yaw=yaw,
+        tilt_sampled=ts,
+        yaw_sampled=ys,
+        loci=rl,
+        cascade=casc,
+        sample_time=sample_time,
+        delay=float(delay),
+        notes=tuple(notes),
+    )

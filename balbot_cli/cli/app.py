@@ -1,0 +1,70 @@
+"""The ``balbot`` command line: a thin shell over the pure core.
+
+Heavy modules (scipy, control, matplotlib) are imported inside the commands, so that
+``balbot --help`` starts fast.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Annotated
+
+import typer
+
+from .. import __version__
+from ..errors import BalbotError
+
+app = typer.Typer(
+    name="balbot",
+    help=(
+        "Design, analyse, simulate and gate the cascade controller of a two-wheeled "
+        "self-balancing robot (Hamel-model, pole-placement inner loop, kinematic outer loop)."
+    ),
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"balbot {__version__}")
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool,
+        typer.Option("--version", callback=_version, is_eager=True, help="Print the version and exit."),
+    ] = False,
+) -> None:
+    """balbot: exact, scriptable analysis of a balancing robot's controller."""
+
+
+def _register() -> None:
+    """Add every subcommand; the command functions live at module level in ``commands``."""
+    from .commands import analyze, check, design, report, simulate, validate
+
+    for module, fn in (
+        (validate, validate.validate),
+        (design, design.design),
+        (simulate, simulate.simulate),
+        (analyze, analyze.analyze),
+        (report, report.report),
+        (check, check.check),
+    ):
+        app.command(help=getattr(module, "HELP", None))(fn)
+
+
+_register()
+
+
+def main() -> None:
+    """Console-script entry point."""
+    try:
+        app()
+    except BalbotError as exc:  # pragma: no cover - commands guard themselves
+        typer.echo(f"balbot: error: {exc}", err=True)
+        sys.exit(exc.exit_code)

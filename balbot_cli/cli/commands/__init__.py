@@ -1,0 +1,1 @@
+"""One module per ``balbot`` subcommand; each defines its command function at module level."""

@@ -1,0 +1,248 @@
+"""``balbot report``: one self-contained HTML file with the verdict, design, analysis and runs.
+
+The CLI layer collects what the pure :mod:`balbot_cli.report` must not read itself: the
+date (``SOURCE_DATE_EPOCH`` or the clock), the git commit of the config's folder and
+the library versions. Heavy modules are imported inside the functions.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any
+
+import typer
+
+from ...errors import EXIT_OK, ConfigError
+from ..common import ConfigOption, atomic_write_text, guarded, is_tty
+
+if TYPE_CHECKING:
+    from datetime import datetime
+
+    from ...present.report import Report, ReportEnvironment
+
+__all__ = ["DEFAULT_OUT", "environment", "git_commit", "report", "report_time", "write_report_for"]
+
+DEFAULT_OUT = Path("balbot-report.html")
+"""Where the report goes without ``--out`` (the current folder)."""
+
+LIBRARIES = ("numpy", "scipy", "control", "matplotlib", "jinja2")
+"""Libraries whose versions the provenance section states."""
+
+HELP = (
+    "Write one self-contained HTML report of a config: the verdict of every requirement, the robot, "
+    "the design (coefficients of eqs. 34-36, gains, poles, separation), the loop analysis (margins, root "
+    "loci, Bode and Nyquist plots, cascade eigenvalues), the paper's three figures and the metrics of every "
+    "scenario, with --baseline what changed, and the provenance.\n\n"
+    "The file inlines its CSS and every figure and makes no external request: it opens offline, mailed or "
+    "as a CI artifact, on a laptop or a phone, and prints. SOURCE_DATE_EPOCH (seconds since 1970, UTC) "
+    "sets the report's date, so that the same input gives a byte-identical file; without it the current "
+    "UTC time is used.\n\n"
+    "Prints the path, then a one-line verdict. On a terminal the stages are shown on stderr.\n\n"
+    "Exit code: 0 whenever the report was written, also when requirements fail (the report and the verdict "
+    "line say so; use `balbot check` to gate CI); 2 on a usage or config error (bad --config, --baseline or "
+    "--out, or SOURCE_DATE_EPOCH), when nothing is written. The file is written atomically: a failure never "
+    "leaves a half-written report."
+)
+
+
+# --------------------------------------------------------------------------- environment
+
+
+def report_time(environ: dict[str, str] | None = None) -> tuple[datetime, str]:
+    """The report's date: ``SOURCE_DATE_EPOCH`` when set, else the current UTC time.
+
+    Returns
+    -------
+    (datetime, str)
+        Aware UTC time and where it comes from (``SOURCE_DATE_EPOCH`` or ``clock``).
+
+    Raises
+    ------
+    ConfigError
+        When ``SOURCE_DATE_EPOCH`` is not a whole number of seconds.
+    """
+    from datetime import UTC, datetime
+
+    env = os.environ if environ is None else environ
+    raw = env.get("SOURCE_DATE_EPOCH")
+    if raw is None or raw.strip() == "":
+        return datetime.now(UTC).replace(microsecond=0), "clock"
+    text = raw.strip()
+    if not re.fullmatch(r"\d+", text):
+        raise ConfigError(f"SOURCE_DATE_EPOCH={raw!r}: expected a whole number of seconds since 1970-01-01 UTC")
+    try:
+        return datetime.fromtimestamp(int(text), UTC), "SOURCE_DATE_EPOCH"
+    except (OverflowError, OSError, ValueError):
+        raise ConfigError(f"SOURCE_DATE_EPOCH={raw!r}: out of range") from None
+
+
+def git_commit(config_source: str) -> str | None:
+    """``git rev-parse HEAD`` in the config's folder; ``None`` for the built-in config or on any failure."""
+    from ...config import DEFAULT_CONFIG_NAME
+
+    if config_source == DEFAULT_CONFIG_NAME:
+        return None
+    folder = Path(config_source).absolute().parent
+    try:
+        proc = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=folder,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=False,
+            env={**os.environ, "GIT_OPTIONAL_LOCKS": "0"},
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    out = proc.stdout.strip()
+    if proc.returncode != 0 or not re.fullmatch(r"[0-9a-f]{40}|[0-9a-f]{64}", out):
+        return None
+    return out
+
+
+def _version(name: str) -> str:
+    from importlib import metadata
+
+    try:
+        return metadata.version(name)
+    except metadata.PackageNotFoundError:
+        module = sys.modules.get(name)
+        return str(getattr(module, "__version__", "not installed"))
+
+
+def environment(config_source: str) -> ReportEnvironment:
+    """Date, git commit, python and library versions for the provenance section."""
+    import platform
+
+    from ...present.report import ReportEnvironment
+
+    now, source = report_time()
+    return ReportEnvironment(
+        now=now,
+        date_source=source,
+        git_commit=git_commit(config_source),
+        python=f"{platform.python_version()} ({platform.python_implementation()})",
+        libraries=tuple(sorted((name, _version(name)) for name in LIBRARIES)),
+    )
+
+
+# --------------------------------------------------------------------------- writing
+
+
+def check_out(out: Path) -> Path:
+    """Validate the output path before anything is computed (ConfigError: exit 2)."""
+    out = Path(out)
+    if out.is_dir():
+        raise ConfigError(f"--out {out}: is a folder, expected a file path (e.g. {out / DEFAULT_OUT})")
+    parent = out.absolute().parent
+    probe = parent
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
+        raise ConfigError(f"--out {out}: cannot write to {probe}")
+    if out.exists() and not os.access(out, os.W_OK):
+        raise ConfigError(f"--out {out}: the file is not writable")
+    return out
+
+
+def write_report_for(
+    result: Any,
+    out: Path,
+    *,
+    baseline: dict | None = None,
+    baseline_label: str | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> Report:
+    """Render the report of a computed pipeline and write it atomically to ``out``.
+
+    Used by ``balbot report`` and by ``balbot check --report``.
+
+    Parameters
+    ----------
+    result : PipelineResult
+        Design, analysis and runs.
+    out : pathlib.Path
+        The HTML file; missing parent folders are created.
+    baseline : dict or None
+        Baseline summary (:func:`balbot_cli.baseline.load_baseline`).
+    baseline_label : str or None
+        Its name in the report (the path).
+    progress : callable or None
+        Stage callback (``"rendering"``).
+
+    Returns
+    -------
+    Report
+        The rendered report and its checks.
+
+    Raises
+    ------
+    ConfigError
+        When the file cannot be written (nothing is left behind then: the text goes
+        to a temporary file in the same folder that is renamed at the end).
+    """
+    from ...present.report import make_report
+
+    env = environment(result.config.source)
+    rep = make_report(result, env, baseline=baseline, baseline_label=baseline_label, progress=progress)
+    out = Path(out)
+    try:
+        out.absolute().parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(out, rep.html)
+    except OSError as exc:
+        raise ConfigError(f"{out}: cannot write the report: {exc.strerror or exc}") from None
+    return rep
+
+
+def _progress(stage: str) -> None:
+    typer.echo(f"balbot: {stage} ...", err=True)
+
+
+def report(
+    config: ConfigOption = None,
+    out: Annotated[
+        Path,
+        typer.Option("--out", "-o", help="The HTML file to write (missing folders are created)."),
+    ] = DEFAULT_OUT,
+    baseline: Annotated[
+        Path | None,
+        typer.Option(
+            "--baseline",
+            "-b",
+            help="Compare with an older config (.toml, run too) or a saved `balbot check --json` (.json).",
+        ),
+    ] = None,
+) -> None:
+    def run() -> int:
+        from ...config import load_config
+        from ...gate.baseline import load_baseline
+        from ...pipeline import run_pipeline
+        from ...present.report import verdict_line
+
+        target = check_out(out)
+        report_time()  # a bad SOURCE_DATE_EPOCH is a usage error: fail before computing
+        progress = _progress if is_tty() else None
+        cfg = load_config(config)
+        base = None
+        if baseline is not None:
+            base_progress = (lambda stage: _progress(f"baseline {stage}")) if progress else None
+            base = load_baseline(baseline, progress=base_progress)
+        result = run_pipeline(cfg, progress=progress)
+        rep = write_report_for(
+            result,
+            target,
+            baseline=base,
+            baseline_label=None if baseline is None else str(baseline),
+            progress=progress,
+        )
+        typer.echo(str(target))
+        typer.echo(verdict_line(rep.checks))
+        return EXIT_OK
+
+    raise typer.Exit(guarded(run))

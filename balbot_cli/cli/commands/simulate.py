@@ -1,0 +1,142 @@
+"""``balbot simulate``: the cascade controller on the nonlinear model."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from ...errors import EXIT_FAILURE, EXIT_OK, ConfigError
+from ..common import ConfigOption, JsonOption, fail, guarded
+
+CSV_COLUMNS = (
+    "t", "x", "y", "theta", "alpha", "alpha_dot", "v", "theta_dot",
+    "x_ref", "y_ref", "theta_ref", "v_ref", "theta_dot_ref", "v_d", "theta_dot_d",
+    "tau1", "tau2", "d", "d_v", "d_n", "e1", "e2", "e3", "saturated",
+)  # fmt: skip
+
+
+def trajectory_csv(res) -> str:
+    """The run as CSV text, one row per logged sample, SI units and radians."""
+    import numpy as np
+
+    cols = [res.t, res.states[:, 0], res.states[:, 1], res.theta, res.states[:, 4], res.states[:, 5],
+            res.states[:, 6], res.states[:, 7]]  # fmt: skip
+    cols += [res.signal(n) for n in CSV_COLUMNS[8:]]
+    table = np.column_stack(cols)
+    lines = [",".join(CSV_COLUMNS)]
+    lines += [",".join(f"{v:.10g}" for v in row) for row in table]
+    return "\n".join(lines) + "\n"
+
+
+def metrics_json(res) -> str:
+    """The run's metrics as pretty JSON."""
+    data = {"scenario": res.scenario, "status": res.status, **res.metrics.as_dict()}
+    return json.dumps(data, indent=2, sort_keys=False) + "\n"
+
+
+def write_run(res, out: Path) -> None:
+    """Write trajectory.csv, metrics.json and the three PNG figures into ``out``.
+
+    Every file is first written into a temporary folder beside ``out``; only when all
+    of them exist are they moved into ``out`` (created if needed), one atomic rename
+    each. Other files already in ``out`` are left alone, and a failure never leaves a
+    half-written file.
+    """
+    from ...present.plots_sim import SIM_FIGURES, figure_bytes
+
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out}: exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=".balbot-", dir=out))
+    except OSError as exc:
+        raise ConfigError(f"--out {out}: cannot write there: {exc.strerror}") from None
+    try:
+        files = {
+            "trajectory.csv": trajectory_csv(res).encode("utf-8"),
+            "metrics.json": metrics_json(res).encode("utf-8"),
+        }
+        for stem, make in SIM_FIGURES:
+            files[f"{stem}.png"] = figure_bytes(make(res), "png")
+        for name, data in files.items():
+            (tmp / name).write_bytes(data)
+            os.chmod(tmp / name, 0o644)
+        for name in files:
+            os.replace(tmp / name, out / name)
+    except OSError as exc:
+        raise ConfigError(f"--out {out}: cannot write: {exc.strerror}") from None
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def summary_text(res) -> str:
+    """One screen of metrics."""
+    m = res.metrics
+    settle = "never" if m.settling_time is None else f"{m.settling_time:.2f} s"
+    rows = [
+        f"scenario {res.scenario}: {res.status}",
+        f"  max |alpha|        {m.max_tilt_deg:9.3f} deg",
+        f"  RMS error d        {m.rms_error:9.4f} m",
+        f"  final error d      {m.final_error:9.4f} m",
+        f"  settling (5 cm)    {settle:>9}",
+        f"  peak |tau|         {m.peak_torque:9.3f} N m",
+        f"  min v              {m.min_v:9.3f} m/s",
+        f"  time saturated     {m.saturated_time:9.3f} s",
+        f"  sgn(d_v) switches  {m.switches:9d}",
+        f"  duration           {res.t[-1]:9.2f} s ({res.nfev} rhs evaluations)",
+    ]
+    return "\n".join(rows)
+
+
+def simulate(
+    scenario: Annotated[
+        str | None, typer.Argument(help="Scenario name from the config (e.g. circle, line).")
+    ] = None,
+    config: ConfigOption = None,
+    out: Annotated[
+        Path | None,
+        typer.Option("--out", "-o", help="Folder for trajectory.csv, metrics.json and the three PNG figures."),
+    ] = None,
+    json_out: JsonOption = False,
+    list_: Annotated[bool, typer.Option("--list", help="List the config's scenarios and exit.")] = False,
+) -> None:
+    """Simulate a scenario: the full cascade controller on the nonlinear model.
+
+    Exit code 1 when the robot falls over (|alpha| beyond simulation.fall_deg).
+    """
+
+    def run() -> int:
+        from ...config import load_config
+        from ...pipeline import simulate_scenario
+
+        cfg = load_config(config)
+        if list_:
+            for s in cfg.scenarios:
+                typer.echo(f"{s.name}\t{s.reference}\t{s.duration:g} s")
+            return EXIT_OK
+        if scenario is None:
+            names = ", ".join(s.name for s in cfg.scenarios) or "none"
+            fail(f"name a scenario (known in {cfg.source}: {names}), or use --list")
+        res = simulate_scenario(cfg, scenario)
+        if out is not None:
+            write_run(res, out)
+        if json_out:
+            typer.echo(metrics_json(res), nl=False)
+        elif out is None:
+            typer.echo(summary_text(res))
+        else:
+            typer.echo(f"{res.scenario}: {res.status}; wrote {out}/")
+        if res.metrics.fell:
+            typer.echo(f"balbot: {res.scenario}: the robot {res.status}", err=True)
+            return EXIT_FAILURE
+        return EXIT_OK
+
+    code = guarded(run)
+    raise typer.Exit(code)

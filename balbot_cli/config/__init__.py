@@ -1,0 +1,45 @@
+"""The config layer: ``balbot.toml`` read, validated and turned into typed dataclasses.
+
+This is the only layer below the pipeline that knows the file format; the core layers
+take ``RobotParams``, gains and arrays, never a :class:`Config`.
+"""
+
+from .load import config_mapping, default_config_text, load_config, loads_config, read_user_file
+from .reader import parse_complex
+from .schema import (
+    DEFAULT_CONFIG_NAME,
+    AnalysisSettings,
+    Config,
+    Controller,
+    Initial,
+    InnerLoop,
+    OuterLoop,
+    RegressionLimits,
+    Requirements,
+    Scenario,
+    ScenarioLimits,
+    SimulationSettings,
+    YawLoop,
+)
+
+__all__ = [
+    "DEFAULT_CONFIG_NAME",
+    "AnalysisSettings",
+    "Config",
+    "Controller",
+    "Initial",
+    "InnerLoop",
+    "OuterLoop",
+    "RegressionLimits",
+    "Requirements",
+    "Scenario",
+    "ScenarioLimits",
+    "SimulationSettings",
+    "YawLoop",
+    "config_mapping",
+    "default_config_text",
+    "load_config",
+    "loads_config",
+    "parse_complex",
+    "read_user_file",
+]

@@ -1,0 +1,387 @@
+"""Loading and validating ``balbot.toml``: one file for robot, controller, scenarios, limits.
+
+Every user error raises :class:`~balbot_cli.errors.ConfigError` with a one-line
+message naming the file, the key path and the value, and what was expected.
+
+Units are SI; angles are radians unless the key name ends in ``_deg``.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from ..controller import OuterLoop, YawLoop
+from ..design import check_poles
+from ..errors import ConfigError
+from ..model import RobotParams
+from ..simulation import SimulationSettings
+from .reader import Table, fmt_toml_value, parse_complex
+from .schema import (
+    DEFAULT_CONFIG_NAME,
+    AnalysisSettings,
+    Config,
+    Controller,
+    Initial,
+    InnerLoop,
+    RegressionLimits,
+    Requirements,
+    Scenario,
+    ScenarioLimits,
+)
+from .waypoints import load_waypoints
+
+__all__ = ["config_mapping", "default_config_text", "load_config", "loads_config", "read_user_file"]
+
+REFERENCE_KINDS = ("circle", "line", "figure8", "waypoints")
+
+MAX_OUTPUT_DT = 0.02
+"""Largest logging step, s: the metrics (max tilt, peak torque, ...) come from the samples."""
+MAX_SAMPLES = 1e7
+"""Most logged samples a scenario may ask for."""
+MAX_RATE = 1e3
+"""Largest turn rate of a circle reference, rad/s."""
+
+
+def _robot(t: Table) -> RobotParams:
+    t.declare("m0", "mw", "Jx", "Jy", "Jz", "l", "r", "b", "g", "tau_max")
+    p = dict(
+        m0=t.positive("m0", "body mass, kg"),
+        mw=t.positive("mw", "mass of one wheel, kg"),
+        Jx=t.positive("Jx", "body inertia about the forward axis, kg m^2"),
+        Jy=t.positive("Jy", "body inertia about the axle, kg m^2"),
+        Jz=t.positive("Jz", "body inertia about the vertical axis, kg m^2"),
+        l=t.positive("l", "CG height above the axle, m; l = 0 is no pendulum"),
+        r=t.positive("r", "wheel radius, m"),
+        b=t.positive("b", "axle length, m"),
+        g=t.positive("g", "gravity, m/s^2", default=9.81),
+        tau_max=t.positive("tau_max", "actuator limit per wheel, N m", default=None),
+    )
+    t.finish()
+    jx, jy, jz = p["Jx"], p["Jy"], p["Jz"]
+    for name, a, others in (("Jx", jx, jy + jz), ("Jy", jy, jx + jz), ("Jz", jz, jx + jy)):
+        if a > others * (1 + 1e-12):
+            raise t.error(
+                name,
+                a,
+                "violates the triangle inequality of principal inertias "
+                f"(must be <= the sum of the other two, {others:g} kg m^2)",
+            )
+    return RobotParams(**p)
+
+
+def _inner(t: Table) -> InnerLoop:
+    t.declare("poles", "k10", "k11", "k20")
+    gains = [k for k in ("k10", "k11", "k20") if t.has(k)]
+    if t.has("poles") and gains:
+        raise t.error(gains[0], t.data[gains[0]], "give either poles or k10, k11, k20, not both")
+    if t.has("poles"):
+        raw = t.raw("poles")
+        if not isinstance(raw, list):
+            raise t.error("poles", raw, "expected a list of three poles, e.g. [-4, -6, -8] or ['-4+2j', '-4-2j', -6]")
+        poles = []
+        for i, v in enumerate(raw):
+            try:
+                poles.append(parse_complex(v))
+            except ValueError as exc:
+                raise ConfigError(f"{t.source}: {t.key('poles')}[{i}] = {fmt_toml_value(v)}: {exc}") from None
+        try:
+            check_poles(tuple(poles), allow_unstable=False)
+        except ValueError as exc:
+            raise t.error("poles", raw, str(exc)) from None
+        t.finish()
+        return InnerLoop(poles=tuple(poles))
+    if not gains:
+        raise ConfigError(f"{t.source}: {t.path}: missing key: give poles = [...] or k10, k11, k20")
+    inner = InnerLoop(
+        k10=t.number("k10", "tilt gain, N m/rad"),
+        k11=t.number("k11", "tilt-rate gain, N m s/rad"),
+        k20=t.number("k20", "velocity gain, N m s/m"),
+    )
+    t.finish()
+    return inner
+
+
+def _controller(t: Table) -> Controller:
+    inner = _inner(t.sub("inner"))
+    t.declare("inner", "yaw", "outer")
+    y = t.sub("yaw").declare("k", "feedforward")
+    yaw = YawLoop(
+        k=y.positive("k", "yaw-rate gain of eq. 29, 1/s"),
+        feedforward=y.boolean("feedforward", "feed theta''_d forward", default=True),
+    )
+    y.finish()
+    o = t.sub("outer").declare("a1", "a2", "a3", "d0")
+    outer = OuterLoop(
+        a1=o.positive("a1", "velocity gain of eq. 25, 1/s"),
+        a2=o.positive("a2", "lateral gain of eq. 25, rad/s"),
+        a3=o.positive("a3", "heading gain of eq. 25, 1/s"),
+        d0=o.positive("d0", "distance scale of eq. 24, m"),
+    )
+    o.finish()
+    t.finish()
+    return Controller(inner=inner, yaw=yaw, outer=outer)
+
+
+_SCENARIO_LIMIT_KEYS = {
+    "max_tilt_deg": "max |alpha| in every scenario, degrees",
+    "max_final_error": "final tracking error d, m",
+    "max_settling_time": "time to stay within 5 cm, s",
+    "max_torque": "peak |tau| per wheel, N m",
+}
+
+
+def _scenario_limits(t: Table | None, base: ScenarioLimits | None = None) -> ScenarioLimits:
+    base = base or ScenarioLimits()
+    if t is None:
+        return base
+    vals = {}
+    for key, what in _SCENARIO_LIMIT_KEYS.items():
+        vals[key] = t.positive(key, what, default=getattr(base, key))
+    t.finish()
+    return ScenarioLimits(**vals)
+
+
+def _scenario(t: Table, name: str, base_dir: Path | None, defaults: ScenarioLimits, output_dt: float) -> Scenario:
+    kind = t.string("reference", "reference trajectory", choices=REFERENCE_KINDS)
+    opts: dict[str, Any] = {}
+    if kind == "circle":
+        opts["radius"] = t.positive("radius", "circle radius, m")
+        opts["center"] = t.point("center", "circle centre, m")
+        opts["speed"] = t.number(
+            "speed", "path speed, m/s; negative = clockwise", check=lambda v: v != 0, expected="non-zero"
+        )
+        if abs(opts["speed"]) / opts["radius"] > MAX_RATE:
+            raise t.error(
+                "speed", opts["speed"], f"speed / radius must be <= {MAX_RATE:g} rad/s (the reference's turn rate)"
+            )
+    elif kind == "line":
+        opts["start"] = t.point("start", "reference position at t = 0, m", default=(0.0, 0.0))
+        if t.has("heading_deg") and t.has("heading"):
+            raise t.error("heading", t.data["heading"], "give heading or heading_deg, not both")
+        if t.has("heading"):
+            opts["heading"] = t.number("heading", "line direction, rad")
+        else:
+            opts["heading"] = math.radians(t.number("heading_deg", "line direction, degrees", default=0.0))
+        opts["speed"] = t.number("speed", "path speed, m/s", check=lambda v: v != 0, expected="non-zero")
+    elif kind == "figure8":
+        opts["center"] = t.point("center", "centre of the lemniscate, m", default=(0.0, 0.0))
+        opts["size"] = t.positive("size", "half-width of the lemniscate, m")
+        opts["period"] = t.positive("period", "time for one full figure eight, s")
+    else:
+        opts["points"] = load_waypoints(t, base_dir)
+    it = t.sub("initial").declare("x", "y", "theta", "alpha", "v", "theta_dot", "alpha_dot")
+    initial = Initial(
+        x=it.number("x", "initial x, m"),
+        y=it.number("y", "initial y, m"),
+        theta=it.number("theta", "initial heading, rad", default=0.0),
+        alpha=it.number(
+            "alpha", "initial tilt, rad", default=0.0, check=lambda v: abs(v) < math.pi / 2, expected="in (-pi/2, pi/2)"
+        ),
+        v=it.number("v", "initial path velocity, m/s", default=0.0),
+        theta_dot=it.number("theta_dot", "initial yaw rate, rad/s", default=0.0),
+        alpha_dot=it.number("alpha_dot", "initial tilt rate, rad/s", default=0.0),
+    )
+    it.finish()
+    duration = t.positive("duration", "simulated time, s")
+    if duration / output_dt > MAX_SAMPLES:
+        raise t.error(
+            "duration", duration, f"gives more than {MAX_SAMPLES:g} samples at simulation.output_dt = {output_dt:g} s"
+        )
+    if kind == "waypoints":
+        t_last = opts["points"][-1][0]
+        if duration > t_last + 1e-12:
+            raise t.error("duration", duration, f"must be <= the last waypoint time {t_last:g} s")
+    limits = _scenario_limits(t.sub("requirements", required=False), defaults)
+    t.finish()
+    return Scenario(
+        name=name,
+        reference=kind,
+        options=tuple(opts.items()),
+        initial=initial,
+        duration=duration,
+        limits=limits,
+    )
+
+
+def _simulation(t: Table | None) -> SimulationSettings:
+    if t is None:
+        return SimulationSettings()
+    d = SimulationSettings()
+    s = SimulationSettings(
+        rtol=t.number("rtol", "relative tolerance", default=d.rtol, check=lambda v: 0 < v < 1, expected="in (0, 1)"),
+        atol=t.positive("atol", "absolute tolerance", default=d.atol),
+        method=t.string("method", "solve_ivp method", choices=("DOP853", "RK45", "Radau", "LSODA"), default=d.method),
+        fall_deg=t.number(
+            "fall_deg",
+            "tilt at which the robot has fallen, degrees",
+            default=d.fall_deg,
+            check=lambda v: 0 < v < 90,
+            expected="in (0, 90)",
+        ),
+        output_dt=t.number(
+            "output_dt",
+            "spacing of logged samples, s; the metrics are taken from them",
+            default=d.output_dt,
+            check=lambda v: 0 < v <= MAX_OUTPUT_DT,
+            expected=f"in (0, {MAX_OUTPUT_DT:g}]",
+        ),
+    )
+    t.finish()
+    return s
+
+
+def _analysis(t: Table | None) -> AnalysisSettings:
+    if t is None:
+        return AnalysisSettings()
+    a = AnalysisSettings(
+        v0=t.number("v0", "speed of the linearisation, m/s", default=0.0),
+        sample_time=t.positive("sample_time", "controller sample time, s", default=None),
+        delay=t.number("delay", "loop delay, s", default=0.0, check=lambda v: v >= 0, expected=">= 0"),
+    )
+    t.finish()
+    return a
+
+
+def _requirements(t: Table | None) -> Requirements:
+    if t is None:
+        return Requirements()
+    pos = t.positive
+    vals = dict(
+        min_phase_margin_deg=t.number(
+            "min_phase_margin_deg",
+            "phase margin, degrees",
+            default=None,
+            check=lambda v: 0 < v < 180,
+            expected="in (0, 180)",
+        ),
+        min_gain_margin_db=pos("min_gain_margin_db", "upper and lower gain margin, dB", default=None),
+        min_disk_margin=t.number(
+            "min_disk_margin",
+            "symmetric disk margin",
+            default=None,
+            check=lambda v: 0 < v < 2,
+            expected="in (0, 2)",
+        ),
+        min_delay_margin_s=pos("min_delay_margin_s", "delay margin, s", default=None),
+        max_pole_real=t.number("max_pole_real", "largest real part of any closed-loop pole, 1/s", default=None),
+        max_sensitivity_db=pos("max_sensitivity_db", "peak |S| and |T|, dB", default=None),
+    )
+    scen = {}
+    for key, what in _SCENARIO_LIMIT_KEYS.items():
+        scen[key] = pos(key, what, default=None)
+    reg_t = t.sub("regression", required=False)
+    reg = RegressionLimits()
+    if reg_t is not None:
+        reg = RegressionLimits(
+            max_phase_margin_loss_deg=reg_t.positive(
+                "max_phase_margin_loss_deg", "allowed PM loss, degrees", default=None
+            ),
+            max_gain_margin_loss_db=reg_t.positive("max_gain_margin_loss_db", "allowed GM loss, dB", default=None),
+            max_tilt_increase_deg=reg_t.positive(
+                "max_tilt_increase_deg", "allowed tilt increase, degrees", default=None
+            ),
+            max_final_error_increase=reg_t.positive(
+                "max_final_error_increase", "allowed error increase, m", default=None
+            ),
+        )
+        reg_t.finish()
+    t.finish()
+    return Requirements(**vals, scenario=ScenarioLimits(**scen), regression=reg)
+
+
+def loads_config(text: str, source: str = DEFAULT_CONFIG_NAME, base_dir: Path | None = None) -> Config:
+    """Parse and validate the text of a ``balbot.toml``.
+
+    Parameters
+    ----------
+    text : str
+        TOML text.
+    source : str
+        Name used in error messages (normally the file path).
+    base_dir : pathlib.Path or None
+        Folder relative to which data files (waypoints) are found.
+
+    Raises
+    ------
+    ConfigError
+        On any malformed, unknown, missing or physically invalid entry.
+    """
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{source}: not valid TOML: {exc}") from None
+    top = Table(source, "", data).declare("robot", "controller", "simulation", "analysis", "requirements", "scenarios")
+    robot = _robot(top.sub("robot"))
+    controller = _controller(top.sub("controller"))
+    simulation = _simulation(top.sub("simulation", required=False))
+    analysis = _analysis(top.sub("analysis", required=False))
+    requirements = _requirements(top.sub("requirements", required=False))
+    scenarios = []
+    st = top.sub("scenarios", required=False)
+    if st is not None:
+        for name in st.data:
+            scenarios.append(_scenario(st.sub(name), name, base_dir, requirements.scenario, simulation.output_dt))
+    top.finish()
+    return Config(
+        source=source,
+        text=text,
+        robot=robot,
+        controller=controller,
+        scenarios=tuple(scenarios),
+        simulation=simulation,
+        analysis=analysis,
+        requirements=requirements,
+    )
+
+
+def default_config_text() -> str:
+    """Text of the built-in default config (identical to ``examples/robot.toml``)."""
+    return resources.files("balbot_cli").joinpath("data", "robot.toml").read_text(encoding="utf-8")
+
+
+def load_config(path: str | Path | None = None) -> Config:
+    """Load and validate a config file; ``None`` gives the built-in default robot.
+
+    Raises
+    ------
+    ConfigError
+        When the file cannot be read or any entry is invalid; the message names the
+        file, the key path and the value.
+    """
+    if path is None:
+        return loads_config(default_config_text(), DEFAULT_CONFIG_NAME, None)
+    p = Path(path)
+    text = read_user_file(p, "", "a .toml file")
+    return loads_config(text, str(p), p.parent)
+
+
+def read_user_file(path: Path, prefix: str, expected: str) -> str:
+    """Read a UTF-8 file a user named; ConfigError ``<prefix><path>: ...`` otherwise.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file.
+    prefix : str
+        Text before the path in messages (e.g. ``"baseline "``).
+    expected : str
+        What the file should be, for the message when it is a folder.
+    """
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{prefix}{path}: no such file") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{prefix}{path}: is a folder, expected {expected}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{prefix}{path}: cannot read: {getattr(exc, 'strerror', None) or exc}") from None
+
+
+def config_mapping(config: Config) -> Mapping[str, Any]:
+    """The parsed TOML of a config (for tools that edit or diff it)."""
+    return tomllib.loads(config.text)

@@ -1,0 +1,201 @@
+"""The typed form of a ``balbot.toml``: one frozen dataclass per table.
+
+The controller's and the simulation's own parameter types
+(:class:`~balbot_cli.controller.YawLoop`, :class:`~balbot_cli.controller.OuterLoop`,
+:class:`~balbot_cli.simulation.SimulationSettings`, :class:`~balbot_cli.model.RobotParams`)
+belong to the core layers and are used here as they are.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from ..controller import OuterLoop, YawLoop
+from ..errors import ConfigError
+from ..model import RobotParams
+from ..simulation import SimulationSettings
+from .reader import did_you_mean
+
+__all__ = [
+    "DEFAULT_CONFIG_NAME",
+    "AnalysisSettings",
+    "Config",
+    "Controller",
+    "Initial",
+    "InnerLoop",
+    "OuterLoop",
+    "RegressionLimits",
+    "Requirements",
+    "Scenario",
+    "ScenarioLimits",
+    "SimulationSettings",
+    "YawLoop",
+]
+
+DEFAULT_CONFIG_NAME = "<built-in default>"
+"""Name used in messages for the built-in default robot (same as examples/robot.toml)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class InnerLoop:
+    """Tilt/velocity law of eq. (32), given by its poles or by its gains.
+
+    Exactly one of ``poles`` and ``(k10, k11, k20)`` is set.
+
+    Attributes
+    ----------
+    poles : tuple of complex or None
+        Wanted closed-loop poles of eq. (33), 1/s.
+    k10 : float or None
+        Tilt gain, N m/rad.
+    k11 : float or None
+        Tilt-rate gain, N m s/rad.
+    k20 : float or None
+        Velocity-error gain, N m s/m.
+    """
+
+    poles: tuple[complex, ...] | None = None
+    k10: float | None = None
+    k11: float | None = None
+    k20: float | None = None
+
+
+@dataclass(frozen=True, kw_only=True)
+class Controller:
+    """The cascade controller of section 3."""
+
+    inner: InnerLoop
+    yaw: YawLoop
+    outer: OuterLoop
+
+
+@dataclass(frozen=True, kw_only=True)
+class Initial:
+    """Initial state of a scenario (m, m, rad, rad, m/s, rad/s, rad/s)."""
+
+    x: float
+    y: float
+    theta: float = 0.0
+    alpha: float = 0.0
+    v: float = 0.0
+    theta_dot: float = 0.0
+    alpha_dot: float = 0.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class ScenarioLimits:
+    """Per-scenario requirements (all optional; ``None`` = not checked)."""
+
+    max_tilt_deg: float | None = None
+    max_final_error: float | None = None
+    max_settling_time: float | None = None
+    max_torque: float | None = None
+
+
+@dataclass(frozen=True, kw_only=True)
+class Scenario:
+    """A reference trajectory, an initial state and a duration.
+
+    Attributes
+    ----------
+    name : str
+        Table name under ``[scenarios]``.
+    reference : str
+        One of ``circle``, ``line``, ``figure8``, ``waypoints``.
+    options : tuple of (str, value)
+        The reference's own parameters (SI), validated for its kind; use :meth:`opt`.
+    initial : Initial
+        Initial state.
+    duration : float
+        Simulated time, s.
+    limits : ScenarioLimits
+        Overrides of the scenario-level requirements.
+    """
+
+    name: str
+    reference: str
+    options: tuple[tuple[str, Any], ...]
+    initial: Initial
+    duration: float
+    limits: ScenarioLimits = field(default_factory=ScenarioLimits)
+
+    def opt(self, key: str) -> Any:
+        """Value of one reference option."""
+        return dict(self.options)[key]
+
+
+@dataclass(frozen=True, kw_only=True)
+class AnalysisSettings:
+    """Linear-analysis settings.
+
+    Attributes
+    ----------
+    v0 : float
+        Speed of the operating point of the linearisation, m/s.
+    sample_time : float or None
+        Controller sample time for the discrete analysis, s.
+    delay : float
+        Extra computation/transport delay of the sampled loop, s.
+    """
+
+    v0: float = 0.0
+    sample_time: float | None = None
+    delay: float = 0.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class RegressionLimits:
+    """Limits on the change against a baseline (``balbot check --baseline``)."""
+
+    max_phase_margin_loss_deg: float | None = None
+    max_gain_margin_loss_db: float | None = None
+    max_tilt_increase_deg: float | None = None
+    max_final_error_increase: float | None = None
+
+
+@dataclass(frozen=True, kw_only=True)
+class Requirements:
+    """Limits checked by ``balbot check`` (all optional; ``None`` = not checked)."""
+
+    min_phase_margin_deg: float | None = None
+    min_gain_margin_db: float | None = None
+    min_disk_margin: float | None = None
+    min_delay_margin_s: float | None = None
+    max_pole_real: float | None = None
+    max_sensitivity_db: float | None = None
+    scenario: ScenarioLimits = field(default_factory=ScenarioLimits)
+    regression: RegressionLimits = field(default_factory=RegressionLimits)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Config:
+    """A whole ``balbot.toml``.
+
+    Attributes
+    ----------
+    source : str
+        Path of the file, or :data:`DEFAULT_CONFIG_NAME`.
+    text : str
+        The file's text (for provenance hashes).
+    """
+
+    source: str
+    text: str
+    robot: RobotParams
+    controller: Controller
+    scenarios: tuple[Scenario, ...]
+    simulation: SimulationSettings
+    analysis: AnalysisSettings
+    requirements: Requirements
+
+    def scenario(self, name: str) -> Scenario:
+        """The scenario called ``name``; ConfigError with the known names otherwise."""
+        for s in self.scenarios:
+            if s.name == name:
+                return s
+        known = ", ".join(s.name for s in self.scenarios) or "none"
+        hint = did_you_mean(name, [s.name for s in self.scenarios])
+        raise ConfigError(f"{self.source}: no scenario {name!r}{hint} (known: {known})")
+
+

@@ -1,0 +1,52 @@
+"""Reading the waypoint CSV of a ``waypoints`` scenario (t, x, y per line)."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+from ..errors import ConfigError
+from .reader import Table
+
+__all__ = ["load_waypoints"]
+
+
+def load_waypoints(t: Table, base_dir: Path | None) -> tuple[tuple[float, float, float], ...]:
+    name = t.string("file", "CSV of t, x, y (s, m, m), relative to the config file")
+    path = Path(name)
+    if not path.is_absolute():
+        if base_dir is None:
+            raise t.error("file", name, "a relative path needs a config file to be relative to")
+        path = base_dir / path
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            rows = list(csv.reader(fh))
+    except OSError as exc:
+        raise t.error("file", name, f"cannot read: {exc.strerror}") from None
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise t.error("file", name, f"not a text CSV file: {exc}") from None
+    pts = []
+    for i, row in enumerate(rows, start=1):
+        if not row or all(not c.strip() for c in row) or row[0].lstrip().startswith("#"):
+            continue
+        try:
+            vals = [float(c) for c in row]
+        except ValueError:
+            if not pts and i == 1:
+                continue  # header row
+            raise ConfigError(f"{path}: line {i}: expected three numbers t, x, y, found {row!r}") from None
+        if len(vals) != 3 or not all(math.isfinite(v) for v in vals):
+            raise ConfigError(f"{path}: line {i}: expected three numbers t, x, y, found {row!r}")
+        if pts and vals[0] <= pts[-1][0]:
+            raise ConfigError(f"{path}: line {i}: t = {vals[0]} must increase (previous {pts[-1][0]})")
+        pts.append(tuple(vals))
+    if len(pts) < 4:
+        raise ConfigError(f"{path}: need at least 4 waypoints for a cubic spline, found {len(pts)}")
+    if pts[0][0] > 0:
+        raise ConfigError(
+            f"{path}: the first waypoint is at t = {pts[0][0]:g} s; it must be at t <= 0 (the run starts at 0)"
+        )
+    return tuple(pts)  # type: ignore[return-value]
+
+

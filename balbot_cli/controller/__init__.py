@@ -1,0 +1,27 @@
+"""The cascade controller of section 3: outer tracking loop (eqs. 14-25), the
+input-output linearised yaw law (eqs. 26-30) and the tilt/velocity law (eq. 32).
+
+A pure core layer. Each law has a readable form and a fast form on plain floats; the
+simulators call the fast forms, the tests check they agree.
+"""
+
+from .cascade import ControlOutput, control_torques
+from .gains import ControlLaw, InnerGains, OuterLoop, YawLoop
+from .inner import InnerConstants, inner_constants, inner_core
+from .outer import OuterOutput, outer_core, outer_loop, wrap_angle
+
+__all__ = [
+    "ControlLaw",
+    "ControlOutput",
+    "InnerConstants",
+    "InnerGains",
+    "OuterLoop",
+    "OuterOutput",
+    "YawLoop",
+    "control_torques",
+    "inner_constants",
+    "inner_core",
+    "outer_core",
+    "outer_loop",
+    "wrap_angle",
+]

@@ -1,0 +1,98 @@
+"""Parameters of the cascade controller: the gains of each loop and their bundle.
+
+These are the controller's own types (the config layer builds them, the design layer
+computes :class:`InnerGains`); they import nothing but the robot's parameters.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..model import RobotParams
+
+__all__ = ["ControlLaw", "InnerGains", "OuterLoop", "YawLoop"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class InnerGains:
+    """Gains of the tilt/velocity law, eq. (32).
+
+    Attributes
+    ----------
+    k10 : float
+        Tilt gain, N m/rad.
+    k11 : float
+        Tilt-rate gain, N m s/rad.
+    k20 : float
+        Velocity-error gain, N m s/m.
+    """
+
+    k10: float
+    k11: float
+    k20: float
+
+    def as_array(self) -> np.ndarray:
+        """State-feedback row K with u2 = -K [alpha, alpha', v] + k20 v_d."""
+        return np.array([self.k10, self.k11, self.k20])
+
+
+@dataclass(frozen=True, kw_only=True)
+class YawLoop:
+    """Yaw-rate law of eq. (29).
+
+    Attributes
+    ----------
+    k : float
+        Yaw-rate error gain, 1/s (the yaw error pole is -k, eq. 30).
+    feedforward : bool
+        Feed theta''_d forward (the grey term of Fig. 5).
+    """
+
+    k: float
+    feedforward: bool = True
+
+
+@dataclass(frozen=True, kw_only=True)
+class OuterLoop:
+    """Kinematic tracking law, eqs. (23)-(25).
+
+    Attributes
+    ----------
+    a1 : float
+        Gain from e1 to v_d, 1/s.
+    a2 : float
+        Gain from e2 to theta'_d, rad/s.
+    a3 : float
+        Gain from e3 to theta'_d, 1/s.
+    d0 : float
+        Distance scale of the weights w1, w2 of eq. (24), m.
+    """
+
+    a1: float
+    a2: float
+    a3: float
+    d0: float
+
+
+@dataclass(frozen=True, kw_only=True)
+class ControlLaw:
+    """Everything the cascade controller needs.
+
+    Attributes
+    ----------
+    robot : RobotParams
+        The robot (for the linearising yaw law and the torque limit).
+    gains : InnerGains
+        k10, k11, k20 of eq. (32).
+    yaw : YawLoop
+        k of eq. (29) and the feed-forward switch.
+    outer : OuterLoop
+        a1, a2, a3, d0 of eqs. (23)-(25).
+    """
+
+    robot: RobotParams
+    gains: InnerGains
+    yaw: YawLoop
+    outer: OuterLoop

@@ -1,0 +1,42 @@
+"""Choosing the controller's parameters: closed-form pole placement of the inner loop
+(eqs. 33-39), the yaw pole (eq. 30), and the inner/outer time-scale separation.
+
+A pure core layer: typed inputs (``RobotParams``, gains, poles), no config.
+"""
+
+from .inner import (
+    Coefficients,
+    InnerGains,
+    PoleInfo,
+    characteristic_coefficients,
+    characteristic_polynomial,
+    check_poles,
+    closed_loop_matrix,
+    closed_loop_poles,
+    inner_loop_gains,
+    pole_info,
+)
+from .result import DesignResult, judge_design
+from .separation import SEPARATION_FACTOR, Separation, outer_rate, separation
+from .yaw import yaw_gain, yaw_pole
+
+__all__ = [
+    "SEPARATION_FACTOR",
+    "Coefficients",
+    "DesignResult",
+    "InnerGains",
+    "PoleInfo",
+    "Separation",
+    "characteristic_coefficients",
+    "characteristic_polynomial",
+    "check_poles",
+    "closed_loop_matrix",
+    "closed_loop_poles",
+    "inner_loop_gains",
+    "judge_design",
+    "outer_rate",
+    "pole_info",
+    "separation",
+    "yaw_gain",
+    "yaw_pole",
+]

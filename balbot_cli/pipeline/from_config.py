@@ -1,0 +1,159 @@
+"""The one place where a :class:`~balbot_cli.config.Config` becomes typed core inputs.
+
+Every function here reads a config and calls the pure core with ``RobotParams``,
+gains, references and arrays; nothing below this layer sees a ``Config``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+import numpy as np
+
+from ..analysis import Analysis, analyze
+from ..config import Config, Scenario
+from ..controller import ControlLaw, InnerGains
+from ..design import DesignResult, inner_loop_gains, judge_design
+from ..model import initial_state
+from ..reference import Reference, circle_reference, figure8_reference, line_reference, waypoints_reference
+from ..simulation import SimResult, simulate
+
+__all__ = [
+    "analyze_config",
+    "design_of",
+    "law_from_config",
+    "make_reference",
+    "resolve_gains",
+    "scenario_initial_state",
+    "simulate_scenario",
+    "tracking_speed",
+]
+
+
+def resolve_gains(config: Config) -> InnerGains:
+    """The inner-loop gains of a config: given directly, or placed from its poles (eq. 39)."""
+    inner = config.controller.inner
+    if inner.poles is not None:
+        return inner_loop_gains(config.robot, inner.poles)
+    assert inner.k10 is not None and inner.k11 is not None and inner.k20 is not None
+    return InnerGains(k10=inner.k10, k11=inner.k11, k20=inner.k20)
+
+
+def law_from_config(config: Config) -> ControlLaw:
+    """The control law of a config (gains resolved from poles where given)."""
+    return ControlLaw(
+        robot=config.robot,
+        gains=resolve_gains(config),
+        yaw=config.controller.yaw,
+        outer=config.controller.outer,
+    )
+
+
+def tracking_speed(config: Config) -> tuple[float, float, str]:
+    """Speed (m/s) and heading (rad) of the steady tracking the outer loop is judged at.
+
+    ``analysis.v0`` when it is non-zero, else the first ``line`` scenario's speed, else
+    1 m/s. Returns ``(speed, heading, where it comes from)``.
+    """
+    v0 = float(config.analysis.v0)
+    lines = [s for s in config.scenarios if s.reference == "line"]
+    heading = float(lines[0].opt("heading")) if lines else 0.0
+    if v0 != 0.0:
+        return v0, heading, "analysis.v0"
+    if lines:
+        return float(lines[0].opt("speed")), heading, f"scenario {lines[0].name!r}"
+    return 1.0, heading, "default 1 m/s (analysis.v0 = 0 and no line scenario)"
+
+
+def design_of(config: Config, poles: Iterable[complex] | None = None) -> DesignResult:
+    """The design of a config: gains, achieved poles, yaw pole and time-scale separation.
+
+    Parameters
+    ----------
+    config : Config
+        A loaded config.
+    poles : iterable of complex or None
+        Poles to place instead of the config's inner-loop table (already checked by
+        the caller; unstable ones are placed as given).
+    """
+    c = config.controller
+    common = dict(yaw_k=c.yaw.k, outer=c.outer, v_r=tracking_speed(config)[0], source=config.source)
+    if poles is not None:
+        return judge_design(config.robot, poles=tuple(poles), **common)  # type: ignore[arg-type]
+    if c.inner.poles is not None:
+        return judge_design(config.robot, poles=c.inner.poles, **common)  # type: ignore[arg-type]
+    return judge_design(config.robot, gains=resolve_gains(config), **common)  # type: ignore[arg-type]
+
+
+def analyze_config(
+    config: Config,
+    *,
+    sample_time: float | None = None,
+    delay: float | None = None,
+    gains: InnerGains | None = None,
+    cascade: bool = True,
+    loci: bool = True,
+) -> Analysis:
+    """The linear analysis of a config (see :func:`balbot_cli.analysis.analyze`).
+
+    ``sample_time`` and ``delay`` default to ``[analysis]``; ``gains`` to the config's.
+    """
+    law = law_from_config(config)
+    if gains is not None:
+        law = ControlLaw(robot=law.robot, gains=gains, yaw=law.yaw, outer=law.outer)
+    ts = config.analysis.sample_time if sample_time is None else sample_time
+    dl = (config.analysis.delay or 0.0) if delay is None else delay
+    speed, heading, source = tracking_speed(config)
+    return analyze(
+        law,
+        v0=config.analysis.v0,
+        sample_time=ts,
+        delay=dl,
+        cascade_speed=speed if cascade else None,
+        cascade_heading=heading,
+        cascade_source=source,
+        loci=loci,
+    )
+
+
+def make_reference(scenario: Scenario) -> Reference:
+    """The reference trajectory of a configured scenario."""
+    kind = scenario.reference
+    o = dict(scenario.options)
+    if kind == "circle":
+        return circle_reference(o["center"], o["radius"], o["speed"])
+    if kind == "line":
+        return line_reference(o["start"], o["heading"], o["speed"])
+    if kind == "figure8":
+        return figure8_reference(o["center"], o["size"], o["period"])
+    if kind == "waypoints":
+        return waypoints_reference(o["points"])
+    raise ValueError(f"unknown reference kind {kind!r}")  # config validation prevents this
+
+
+def scenario_initial_state(config: Config, scenario: Scenario) -> np.ndarray:
+    """The initial state vector of a scenario."""
+    i = scenario.initial
+    return initial_state(
+        config.robot,
+        x=i.x,
+        y=i.y,
+        theta=i.theta,
+        alpha=i.alpha,
+        v=i.v,
+        theta_dot=i.theta_dot,
+        alpha_dot=i.alpha_dot,
+    )
+
+
+def simulate_scenario(config: Config, name: str) -> SimResult:
+    """Simulate the named scenario of a config (continuous controller, exact state)."""
+    scenario = config.scenario(name)
+    return simulate(
+        law=law_from_config(config),
+        reference=make_reference(scenario),
+        x0=scenario_initial_state(config, scenario),
+        duration=scenario.duration,
+        settings=config.simulation,
+        name=name,
+    )

@@ -1,0 +1,73 @@
+"""The one pipeline behind ``report`` and ``check``: config -> design -> analysis -> runs."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from ..analysis import Analysis
+from ..config import Config
+from ..design import DesignResult
+from ..simulation import SimResult
+from .from_config import analyze_config, design_of, simulate_scenario
+
+__all__ = ["PipelineResult", "run_pipeline"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class PipelineResult:
+    """Everything computed for one config.
+
+    Attributes
+    ----------
+    config : Config
+    design : DesignResult
+        Gains, poles, separation.
+    analysis : balbot_cli.analysis.Analysis
+        Linear loop analysis.
+    runs : tuple of balbot_cli.simulation.SimResult
+        One run per scenario, in config order.
+    """
+
+    config: Config
+    design: DesignResult
+    analysis: Analysis
+    runs: tuple[SimResult, ...]
+
+
+def run_pipeline(
+    config: Config,
+    *,
+    progress: Callable[[str], None] | None = None,
+    cascade: bool = True,
+    loci: bool = True,
+) -> PipelineResult:
+    """Design, analyse and simulate every scenario of a config.
+
+    Parameters
+    ----------
+    config : Config
+        A loaded config.
+    progress : callable or None
+        Called with a stage name (``"design"``, ``"analysis"``, ``"scenario <name>"``)
+        before each stage; the CLI shows it on a terminal.
+    cascade : bool
+        Include the linearised cascade in the analysis.
+    loci : bool
+        Compute the root loci (the report shows them; the gate does not need them).
+    """
+    def say(stage: str) -> None:
+        if progress is not None:
+            progress(stage)
+
+    say("design")
+    design = design_of(config)
+    say("analysis")
+    analysis = analyze_config(config, gains=design.gains, cascade=cascade, loci=loci)
+    runs = []
+    for scen in config.scenarios:
+        say(f"scenario {scen.name}")
+        runs.append(simulate_scenario(config, scen.name))
+    return PipelineResult(config=config, design=design, analysis=analysis, runs=tuple(runs))
+
+

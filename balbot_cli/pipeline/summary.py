@@ -1,0 +1,122 @@
+"""The JSON-ready result summary of a pipeline run.
+
+:func:`summarize` turns a :class:`~balbot_cli.pipeline.run.PipelineResult` into the
+summary that ``balbot check --json`` prints, that a later check can use as its
+baseline, and that the requirement checks and the report read.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from typing import Any
+
+from .. import __version__
+from ..analysis import LoopAnalysis
+from .run import PipelineResult
+
+__all__ = ["LOOP_KEYS", "SUMMARY_FORMAT", "summarize"]
+
+SUMMARY_FORMAT = "balbot-result/1"
+"""Format tag of the summary; a baseline with another tag is refused."""
+
+LOOP_KEYS = (
+    "stable",
+    "gain_margin_db",
+    "gain_margin_lower_db",
+    "phase_margin_deg",
+    "delay_margin_s",
+    "disk_margin",
+    "peak_sensitivity_db",
+    "peak_complementary_db",
+    "gain_crossover_rad_s",
+    "phase_crossover_rad_s",
+    "phase_crossover_lower_rad_s",
+)
+"""Loop figures carried into the summary (from :class:`balbot_cli.analysis.Margins`)."""
+
+
+def _num(v: Any) -> Any:
+    """JSON-safe number: numpy scalars to float, non-finite to None."""
+    if v is None or isinstance(v, bool):
+        return v
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return v
+    return f if math.isfinite(f) else None
+
+
+def _loop_summary(la: LoopAnalysis) -> dict[str, Any]:
+    m = la.margins
+    out = {k: _num(getattr(m, k)) for k in LOOP_KEYS}
+    poles = [complex(z) for z in la.poles]
+    out["poles"] = [[z.real, z.imag] for z in poles]
+    out["max_pole_real"] = max((z.real for z in poles), default=None)
+    return out
+
+
+def summarize(result: PipelineResult) -> dict[str, Any]:
+    """The JSON-ready result summary (format :data:`SUMMARY_FORMAT`).
+
+    Keys: ``format``, ``balbot_version``, ``config``, ``design`` (gains, poles, yaw,
+    outer gains, coefficients, separation), ``tilt_loop`` and ``yaw_loop`` (margins,
+    poles, stability), ``tilt_loop_sampled`` and ``yaw_loop_sampled`` (the same for the
+    loops sampled at ``[analysis] sample_time``, or ``None``), ``cascade`` (eigenvalues,
+    separation) and ``scenarios`` (the metrics of each run). Infinite or missing margins are ``None``.
+    """
+    cfg = result.config
+    d = result.design
+    o = cfg.controller.outer
+    c = d.coefficients
+    a = result.analysis
+    casc = a.cascade
+    summary = {
+        "format": SUMMARY_FORMAT,
+        "balbot_version": __version__,
+        "config": {"source": cfg.source, "sha256": hashlib.sha256(cfg.text.encode("utf-8")).hexdigest()},
+        "design": {
+            "k10": d.gains.k10,
+            "k11": d.gains.k11,
+            "k20": d.gains.k20,
+            "poles": [[z.real, z.imag] for z in d.poles],
+            "requested_poles": None
+            if d.requested is None
+            else [[complex(z).real, complex(z).imag] for z in d.requested],
+            "yaw_k": d.yaw_k,
+            "yaw_pole": d.yaw_pole,
+            "feedforward": cfg.controller.yaw.feedforward,
+            "outer": {"a1": o.a1, "a2": o.a2, "a3": o.a3, "d0": o.d0},
+            "coefficients": {"c0": c.c0, "c1": c.c1, "c2": c.c2, "c3": c.c3, "d1": c.d1},
+            "separation": {
+                "inner_rate": _num(d.separation.inner_rate),
+                "outer_rate": _num(d.separation.outer_rate),
+                "ratio": _num(d.separation.ratio),
+                "required": d.separation.required,
+                "ok": d.separation.ok,
+            },
+        },
+        "tilt_loop": _loop_summary(a.tilt),
+        "yaw_loop": _loop_summary(a.yaw),
+        "sample_time": a.sample_time,
+        "delay": a.delay,
+        "tilt_loop_sampled": None if a.tilt_sampled is None else _loop_summary(a.tilt_sampled),
+        "yaw_loop_sampled": None if a.yaw_sampled is None else _loop_summary(a.yaw_sampled),
+        "cascade": {
+            "available": casc.available,
+            "speed": _num(casc.speed),
+            "eigenvalues": [[complex(z).real, complex(z).imag] for z in casc.eigenvalues],
+            "marginal": [[complex(z).real, complex(z).imag] for z in casc.marginal],
+            "separation": _num(casc.separation),
+        },
+        "scenarios": {},
+    }
+    for run in result.runs:
+        m = run.metrics.as_dict()
+        summary["scenarios"][run.scenario] = {
+            **{k: _num(v) for k, v in m.items()},
+            "status": run.status,
+            "fall_deg": cfg.simulation.fall_deg,
+            "duration": float(run.t[-1]),
+        }
+    return summary

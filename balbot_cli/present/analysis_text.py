@@ -1,0 +1,132 @@
+"""The terminal table of ``balbot analyze``."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["format_text"]
+
+
+def _f(x: float | None, fmt: str = ".4g", unit: str = "") -> str:
+    if x is None or not math.isfinite(x):
+        return "inf"
+    return f"{x:{fmt}}{(' ' + unit) if unit else ''}"
+
+
+def _z(z: complex) -> str:
+    if abs(z.imag) < 1e-9 * max(1.0, abs(z)):
+        return f"{z.real:.4g}"
+    return f"{z.real:.4g}{z.imag:+.4g}j"
+
+
+def _rows(la: Any) -> list[str]:
+    m = la.margins
+    if not m.stable:
+        return ["UNSTABLE"] + ["-"] * 10 + [f"{m.encirclements} / {m.open_loop_unstable_poles}"]
+    return [
+        "stable",
+        _f(m.gain_margin_db, ".2f", "dB"),
+        _f(m.phase_crossover_rad_s, ".4g", "rad/s") if m.gain_margin_db is not None else "-",
+        _f(m.gain_margin_lower_db, ".2f", "dB"),
+        _f(m.phase_crossover_lower_rad_s, ".4g", "rad/s") if m.gain_margin_lower_db is not None else "-",
+        _f(m.phase_margin_deg, ".2f", "deg"),
+        _f(m.gain_crossover_rad_s, ".4g", "rad/s") if m.phase_margin_deg is not None else "-",
+        _f(None if m.delay_margin_s is None else 1e3 * m.delay_margin_s, ".4g", "ms"),
+        _f(m.disk_margin, ".3f"),
+        _f(m.peak_sensitivity_db, ".2f", "dB"),
+        _f(m.peak_complementary_db, ".2f", "dB"),
+        f"{m.encirclements} / {m.open_loop_unstable_poles}",
+    ]
+
+
+_LABELS = [
+    "closed loop",
+    "gain margin (upper)",
+    "  phase crossover",
+    "gain margin (lower)",
+    "  phase crossover",
+    "phase margin",
+    "  gain crossover",
+    "delay margin",
+    "disk margin (skew 0)",
+    "peak |S|",
+    "peak |T|",
+    "Nyquist ccw enc. / OL unstable",
+]
+
+
+def format_text(source: str, a: Any, out_dir: Path | None = None) -> str:
+    """The human-readable table of an :class:`~balbot_cli.analysis.Analysis`."""
+    cols = [("tilt @u2", a.tilt), ("yaw @u1", a.yaw)]
+    if a.tilt_sampled is not None:
+        cols += [("tilt sampled", a.tilt_sampled), ("yaw sampled", a.yaw_sampled)]
+    c = a.cascade
+    if c.available:
+        cols += [(f"cascade @{la.loop.name.removeprefix('cascade-')}", la) for la in c.loops]
+    table = [_rows(la) for _, la in cols]
+    w0 = max(len(s) for s in _LABELS) + 2
+    widths = [max(len(name), *(len(r) for r in rows)) + 2 for (name, _), rows in zip(cols, table, strict=True)]
+    g = a.gains
+    lines = [
+        f"balbot analyze: {source}",
+        f"operating point v0 = {a.v0:g} m/s (the matrices of eq. 31 do not depend on v0 for this model)",
+        f"gains: k10 = {g.k10:.6g} N m/rad, k11 = {g.k11:.6g} N m s/rad, k20 = {g.k20:.6g} N m s/m, "
+        f"yaw k = {a.yaw_k:g} 1/s",
+    ]
+    if a.sample_time is not None:
+        lines.append(
+            f"sampled: Ts = {a.sample_time:g} s ({1 / a.sample_time:g} Hz), ZOH plant, plant-input delay "
+            f"{a.delay:g} s as exact extra discrete states; their delay margin is the extra delay on top"
+        )
+    lines.append("")
+    lines.append(" " * w0 + "".join(name.rjust(wd) for (name, _), wd in zip(cols, widths, strict=True)))
+    for i, label in enumerate(_LABELS):
+        lines.append(label.ljust(w0) + "".join(rows[i].rjust(wd) for rows, wd in zip(table, widths, strict=True)))
+    lines.append("")
+    lines.append("closed-loop poles:")
+    for name, la in cols:
+        if name.startswith("cascade"):
+            continue
+        dom = "z" if la.loop.discrete else "s"
+        txt = ", ".join(_z(z) for z in la.poles)
+        if la.loop.discrete:
+            txt += "  (s-equivalent ln(z)/Ts: " + ", ".join(_z(z) for z in la.poles_s) + ")"
+        lines.append(f"  {name} [{dom}]: {txt}")
+    lines.append("root loci (stable kappa interval, gain scale of the loop; kappa = 1 the design):")
+    for rl in a.loci:
+        what = "all tilt gains" if rl.name == "tilt" else ("yaw k" if rl.name == "yaw" else rl.name)
+        dp = np.asarray(rl.design_poles)
+        if np.any(np.abs(dp) >= 1.0) if rl.discrete else np.any(dp.real >= 0.0):
+            cross = ", ".join(f"{b.kappa:.4g}" for b in rl.crossings) or "none"
+            lines.append(f"  {what}: UNSTABLE at kappa = 1 (axis crossings at kappa = {cross})")
+            continue
+        lo = "0" if rl.lower is None else _f(rl.lower.kappa, ".4g")
+        hi = _f(rl.upper.kappa if rl.upper else None, ".4g")
+        lines.append(f"  {what}: {lo} < kappa < {hi}")
+    lines.append("")
+    if c.available:
+        lines.append(f"cascade: {c.reason}")
+        lines.append("  eigenvalues (error coordinates): " + ", ".join(_z(z) for z in c.eigenvalues))
+        lines.append(
+            "  inner: "
+            + ", ".join(_z(z) for z in c.inner_poles)
+            + "; outer: "
+            + ", ".join(_z(z) for z in c.outer_poles)
+        )
+        if c.marginal.size:
+            lines.append(
+                "  marginal to first order: "
+                + ", ".join(f"{z.real:.2e}" for z in c.marginal)
+                + " (along-track error: e1 = w1(d) sgn(d_v) d is quadratic in d, no linear feedback)"
+            )
+        sep = "n/a (an unstable mode)" if c.separation is None else f"{c.separation:.3g}"
+        lines.append(f"  time-scale separation (slowest inner / fastest outer decay rate): {sep}")
+    else:
+        lines.append(f"cascade: not analysed ({c.reason})")
+    if out_dir is not None:
+        lines.append(f"figures: {out_dir}/ (root_locus_*.png, bode_*.png, nyquist_*.png, analysis.json)")
+    return "\n".join(lines)

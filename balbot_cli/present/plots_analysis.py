@@ -1,0 +1,375 @@
+"""Figures of the linear analysis: root loci, Bode and Nyquist plots (matplotlib, Agg).
+
+Imported only by commands. Every figure is a :class:`matplotlib.figure.Figure` built
+without pyplot (no global state) and drawn from the results of
+:mod:`balbot_cli.analysis`; nothing here computes a margin of its own.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from ..analysis import Analysis, LoopAnalysis, RootLocus, frequency_grid, frequency_response, nyquist_curve
+
+__all__ = ["FIGURE_NAMES", "make_figures", "save_figure"]
+
+FIGURE_NAMES: tuple[str, ...] = (
+    "root_locus_tilt.png",
+    "root_locus_yaw.png",
+    "bode_tilt.png",
+    "bode_yaw.png",
+    "nyquist_tilt.png",
+    "nyquist_yaw.png",
+)
+"""File names :func:`make_figures` produces (in this order)."""
+
+_GAIN_UNITS = {"kappa": "", "k10": "N m/rad", "k11": "N m s/rad", "k20": "N m s/m", "yaw": "1/s"}
+_CONT = "tab:blue"
+_SAMP = "tab:orange"
+
+
+def _fmt(x: float | None, unit: str = "", digits: int = 3) -> str:
+    if x is None:
+        return "inf"
+    return f"{x:.{digits}g}{(' ' + unit) if unit else ''}"
+
+
+def _new(figsize: tuple[float, float]) -> Figure:
+    fig = Figure(figsize=figsize, dpi=100, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def save_figure(fig: Figure, path: Path) -> None:
+    """Write a figure as PNG, without a timestamp or software tag (deterministic)."""
+    fig.savefig(path, format="png", dpi=110, metadata={"Software": None})
+
+
+# --------------------------------------------------------------------------- root locus
+
+
+def _locus_axes(ax, rl: RootLocus, title: str) -> None:
+    loci = np.asarray(rl.loci)
+    for j in range(loci.shape[1]):
+        ax.plot(loci[:, j].real, loci[:, j].imag, "-", lw=1.3, color=f"C{j % 10}")
+    op, oz, dp = rl.open_loop_poles, rl.open_loop_zeros, rl.design_poles
+    ax.plot(op.real, op.imag, "kx", ms=9, mew=2, label="open-loop poles")
+    if oz.size:
+        ax.plot(oz.real, oz.imag, "o", mfc="none", mec="k", ms=8, mew=1.5, label="open-loop zeros")
+    ax.plot(dp.real, dp.imag, "s", color="tab:red", ms=7, label="design, \u03ba = 1")
+    pts = [op, oz, dp]
+    for b in rl.crossings:
+        z = b.pole
+        limiting = b in (rl.lower, rl.upper)
+        ax.plot(
+            [z.real, z.real],
+            [z.imag, -z.imag],
+            "D",
+            color="tab:green" if limiting else "0.5",
+            ms=7,
+            label=None,
+        )
+        txt = f"\u03ba = {b.kappa:.3g}"
+        if rl.name not in ("kappa", "tilt"):
+            txt += f"\n({rl.name if rl.name != 'yaw' else 'k'} = {b.kappa * rl.nominal_gain:.3g})"
+        ax.annotate(txt, (z.real, z.imag), textcoords="offset points", xytext=(8, 6), fontsize=8, color="darkgreen")
+        pts.append(np.array([z]))
+    allp = np.concatenate([np.atleast_1d(p) for p in pts])
+    if rl.discrete:
+        th = np.linspace(0, 2 * math.pi, 400)
+        ax.plot(np.cos(th), np.sin(th), "k--", lw=0.8, label="|z| = 1")
+        ax.set_xlim(-1.3, 1.3)
+        ax.set_ylim(-1.3, 1.3)
+        ax.set_aspect("equal")
+    else:
+        allp = allp[np.isfinite(allp)]
+        x0, x1 = min(0.0, float(allp.real.min())), max(0.0, float(allp.real.max()))
+        y1 = max(1.0, float(np.abs(allp.imag).max()), 0.3 * (x1 - x0))
+        pad = 0.2 * max(x1 - x0, 2 * y1)
+        ax.axvline(0.0, color="k", lw=0.8, ls="--")
+        ax.axhline(0.0, color="0.7", lw=0.5)
+        ax.set_xlim(x0 - pad, x1 + pad)
+        ax.set_ylim(-y1 - pad, y1 + pad)
+    ax.set_xlabel("Re s, 1/s")
+    ax.set_ylabel("Im s, 1/s")
+    ax.set_title(title, fontsize=10)
+    ax.grid(True, lw=0.3)
+    stable = []
+    dp_unstable = np.any(np.abs(dp) >= 1.0) if rl.discrete else np.any(dp.real >= 0.0)
+    if dp_unstable:
+        stable.append("UNSTABLE at \u03ba = 1")
+    elif rl.lower is not None or rl.upper is not None:
+        lo = _fmt(rl.lower.kappa if rl.lower else 0.0)
+        hi = _fmt(rl.upper.kappa if rl.upper else None)
+        stable.append(f"stable for {lo} < \u03ba < {hi}")
+    else:
+        stable.append("stable for all \u03ba > 0 (no crossing)")
+    ax.text(0.02, 0.02, stable[0], transform=ax.transAxes, fontsize=8, va="bottom", bbox={"fc": "white", "alpha": 0.8})
+
+
+def _root_locus_tilt(a: Analysis) -> Figure:
+    fig = _new((11, 9))
+    axes = fig.subplots(2, 2)
+    names = {
+        "tilt": "all gains scaled by \u03ba",
+        "k10": f"k10 = \u03ba \u00b7 {a.gains.k10:.4g} N m/rad",
+        "k11": f"k11 = \u03ba \u00b7 {a.gains.k11:.4g} N m s/rad",
+        "k20": f"k20 = \u03ba \u00b7 {a.gains.k20:.4g} N m s/m",
+    }
+    loci = {rl.name: rl for rl in a.loci}
+    for ax, key in zip(axes.flat, ("tilt", "k10", "k11", "k20"), strict=True):
+        rl = loci[key]
+        _locus_axes(ax, rl, f"tilt loop: {names[key]}\n\u03ba = {rl.gains[0]:.2g} .. {rl.gains[-1]:.2g}")
+    axes[0, 0].legend(fontsize=8, loc="upper left")
+    fig.suptitle("Root loci of the tilt/velocity loop (eqs. 31-32), crossings = gain margins", fontsize=11)
+    return fig
+
+
+def _root_locus_yaw(a: Analysis) -> Figure:
+    fig = _new((6.5, 5.5))
+    ax = fig.subplots()
+    rl = next(r for r in a.loci if r.name == "yaw")
+    _locus_axes(
+        ax, rl, f"yaw loop L = k/s: k = \u03ba \u00b7 {a.yaw_k:g} 1/s\n\u03ba = {rl.gains[0]:.2g} .. {rl.gains[-1]:.2g}"
+    )
+    ax.legend(fontsize=8, loc="upper left")
+    return fig
+
+
+# --------------------------------------------------------------------------- Bode
+
+
+def _phase_deg(L: np.ndarray, w: np.ndarray, w_ref: float | None) -> np.ndarray:
+    ph = np.degrees(np.unwrap(np.angle(L)))
+    if w_ref is not None and w.size:
+        i = int(np.argmin(np.abs(np.log(w / w_ref))))
+        ph = ph - 360.0 * np.floor((ph[i] + 360.0) / 360.0)  # phase at crossover in [-360, 0)
+    return ph
+
+
+def _summary(m, label: str) -> str:
+    if not m.stable:
+        return f"{label}: closed loop UNSTABLE"
+    return (
+        f"{label}:\n"
+        f"  GM {_fmt(m.gain_margin_db, 'dB', 4)} / lower {_fmt(m.gain_margin_lower_db, 'dB', 4)}\n"
+        f"  PM {_fmt(m.phase_margin_deg, 'deg', 4)} @ {_fmt(m.gain_crossover_rad_s, 'rad/s')}\n"
+        f"  delay margin {_fmt(m.delay_margin_s, 's')}, disk margin {_fmt(m.disk_margin)}"
+    )
+
+
+def _bode_loop(axm, axp, la: LoopAnalysis, w: np.ndarray, color: str, label: str, side: int) -> None:
+    """One loop's curves; margin arrows with short labels, left (side -1) or right (+1)."""
+    m = la.margins
+    L = frequency_response(la.loop, w)
+    mag = 20 * np.log10(np.abs(L))
+    ph = _phase_deg(L, w, m.gain_crossover_rad_s)
+    axm.semilogx(w, mag, color=color, lw=1.5, label=label)
+    axp.semilogx(w, ph, color=color, lw=1.5, label=label)
+    if not m.stable:
+        return
+    ha = "left" if side > 0 else "right"
+    off = (6 * side, 0)
+
+    def ph_at(x: float) -> float:
+        return float(np.interp(np.log(x), np.log(w), ph))
+
+    def mag_at(x: float) -> float:
+        return float(20 * np.log10(abs(frequency_response(la.loop, x))))
+
+    if m.gain_crossover_rad_s is not None:
+        wc = m.gain_crossover_rad_s
+        p = ph_at(wc)
+        base = -180.0 + 360.0 * round((p + 180.0) / 360.0)  # the nearest -180 deg line
+        axp.annotate("", xy=(wc, p), xytext=(wc, base), arrowprops={"arrowstyle": "<->", "color": color, "lw": 1.2})
+        axp.plot([wc], [p], "o", color=color, ms=5)
+        axp.annotate(
+            f"PM {m.phase_margin_deg:.1f}\u00b0",
+            (wc, 0.5 * (p + base)),
+            textcoords="offset points",
+            xytext=off,
+            ha=ha,
+            va="center",
+            fontsize=8,
+            color=color,
+        )
+        axm.axvline(wc, color=color, lw=0.6, ls=":")
+    for kappa, wp, name in (
+        (m.gain_margin, m.phase_crossover_rad_s, "GM"),
+        (m.gain_margin_lower, m.phase_crossover_lower_rad_s, "GM lower"),
+    ):
+        if kappa is None or wp is None or wp <= 0:
+            continue  # no margin, or a real pole through s = 0 (stated in the summary)
+        mg = mag_at(wp)
+        axm.annotate("", xy=(wp, 0.0), xytext=(wp, mg), arrowprops={"arrowstyle": "<->", "color": color, "lw": 1.2})
+        axm.plot([wp], [mg], "o", color=color, ms=5)
+        axm.annotate(
+            f"{name} {20 * math.log10(kappa):+.2f} dB",
+            (wp, 0.5 * mg),
+            textcoords="offset points",
+            xytext=off,
+            ha=ha,
+            va="center",
+            fontsize=8,
+            color=color,
+        )
+        axp.axvline(wp, color=color, lw=0.6, ls=":")
+
+
+def _bode(a: Analysis, which: str) -> Figure:
+    cont = a.tilt if which == "tilt" else a.yaw
+    samp = a.tilt_sampled if which == "tilt" else a.yaw_sampled
+    fig = _new((9, 7.5))
+    axm, axp = fig.subplots(2, 1, sharex=True)
+    w = np.asarray(frequency_grid(cont.loop, 1500))
+    w = w[(w > w[0]) & (w < w[-1])]
+    _bode_loop(axm, axp, cont, w, _CONT, "continuous", -1)
+    texts = [(_summary(cont.margins, "continuous"), _CONT)]
+    if samp is not None:
+        ws = w[w < math.pi / samp.loop.dt]
+        lab = f"sampled, Ts = {a.sample_time:g} s, delay {a.delay:g} s"
+        _bode_loop(axm, axp, samp, ws, _SAMP, lab, +1)
+        texts.append((_summary(samp.margins, lab), _SAMP))
+        axm.axvline(math.pi / samp.loop.dt, color=_SAMP, lw=0.8, ls="--")
+        axp.axvline(math.pi / samp.loop.dt, color=_SAMP, lw=0.8, ls="--", label="Nyquist frequency")
+    axm.axhline(0.0, color="k", lw=0.8)
+    lo, hi = axp.get_ylim()
+    for k in range(math.floor((lo + 180) / 360), math.ceil((hi + 180) / 360) + 1):
+        axp.axhline(-180.0 + 360.0 * k, color="k", lw=0.8, ls="--")
+    axp.set_ylim(lo, hi)
+    axm.set_ylabel("|L| dB")
+    axp.set_ylabel("arg L, deg")
+    axp.set_xlabel("\u03c9, rad/s")
+    axm.grid(True, which="both", lw=0.3)
+    axp.grid(True, which="both", lw=0.3)
+    axm.legend(fontsize=8, loc="lower left")
+    y = 0.98
+    for txt, col in texts:
+        axm.text(
+            0.99,
+            y,
+            txt,
+            transform=axm.transAxes,
+            ha="right",
+            va="top",
+            fontsize=8,
+            color=col,
+            family="monospace",
+            bbox={"fc": "white", "ec": col, "alpha": 0.9},
+        )
+        y -= 0.27
+    where = "u2 (tilt/velocity loop)" if which == "tilt" else "u1 (yaw loop, L = k/s)"
+    axm.set_title(f"Bode plot of the loop broken at {where}", fontsize=10)
+    return fig
+
+
+# --------------------------------------------------------------------------- Nyquist
+
+
+def _compress(L: np.ndarray, R: float) -> np.ndarray:
+    """Radial compression: identity inside |L| <= R, ``2R - R^2/|L|`` outside (C1, < 2R)."""
+    r = np.abs(L)
+    out = np.where(r <= R, r, 2 * R - R * R / np.maximum(r, 1e-300))
+    return np.where(r > 0, L / np.maximum(r, 1e-300) * out, 0)
+
+
+def _nyquist_loop(ax, la: LoopAnalysis, R: float, color: str, label: str) -> int:
+    nc = nyquist_curve(la.loop)
+    vals = _compress(np.asarray(nc.values), R)
+    om = np.asarray(nc.omega)
+    pos = np.where(om > 0, 1.0, np.nan)
+    neg = np.where(om < 0, 1.0, np.nan)
+    ind = np.where(np.isnan(om), 1.0, np.nan)  # indentations around boundary poles, closing arc
+    ax.plot(vals.real * pos, vals.imag * pos, "-", color=color, lw=1.5, label=f"{label} (\u03c9 > 0)")
+    ax.plot(vals.real * neg, vals.imag * neg, "--", color=color, lw=1.0, label=f"{label} (\u03c9 < 0)")
+    if np.any(np.isfinite(ind)):
+        ax.plot(vals.real * ind, vals.imag * ind, ":", color=color, lw=1.0, label=f"{label} (indentation)")
+    # direction arrows on the positive-frequency branch
+    idx = np.nonzero(om > 0)[0]
+    for frac in (0.3, 0.6, 0.85):
+        if idx.size > 10:
+            i = idx[int(frac * (idx.size - 2))]
+            ax.annotate(
+                "",
+                xy=(vals[i + 1].real, vals[i + 1].imag),
+                xytext=(vals[i].real, vals[i].imag),
+                arrowprops={"arrowstyle": "->", "color": color, "lw": 1.5},
+            )
+    m = la.margins
+    for kappa in (m.gain_margin, m.gain_margin_lower):
+        if kappa is not None:
+            pt = _compress(np.array([-1.0 / kappa + 0j]), R)[0]
+            ax.plot([pt.real], [0.0], "D", color=color, ms=6, mec="k", mew=0.6)
+    return nc.encirclements
+
+
+def _nyquist_inset(ax, la: LoopAnalysis, color: str) -> None:
+    """Zoom on the origin, where a sampled loop crosses the real axis at -1/GM."""
+    m = la.margins
+    if m.gain_margin is None:
+        return
+    x = 1.0 / m.gain_margin
+    r = max(3.0 * x, 0.05)
+    ins = ax.inset_axes((0.04, 0.04, 0.3, 0.3))
+    nc = nyquist_curve(la.loop)
+    vals, om = np.asarray(nc.values), np.asarray(nc.omega)
+    sel = np.where(om > 0, 1.0, np.nan)
+    ins.plot(vals.real * sel, vals.imag * sel, "-", color=color, lw=1.2)
+    ins.plot([-x], [0.0], "D", color=color, ms=5, mec="k", mew=0.6)
+    ins.axhline(0, color="k", lw=0.5)
+    ins.axvline(0, color="k", lw=0.5)
+    ins.set_xlim(-r, r)
+    ins.set_ylim(-r, r)
+    ins.set_aspect("equal")
+    ins.tick_params(labelsize=6)
+    ins.set_title(f"zoom: -1/GM = {-x:.3g}", fontsize=7)
+
+
+def _nyquist(a: Analysis, which: str) -> Figure:
+    cont = a.tilt if which == "tilt" else a.yaw
+    samp = a.tilt_sampled if which == "tilt" else a.yaw_sampled
+    R = 3.0
+    fig = _new((7.5, 7.5))
+    ax = fig.subplots()
+    enc = _nyquist_loop(ax, cont, R, _CONT, "continuous")
+    lines = [
+        f"continuous: {enc} ccw encirclement(s) of -1, {cont.margins.open_loop_unstable_poles} unstable OL pole(s)"
+    ]
+    if samp is not None:
+        e2 = _nyquist_loop(ax, samp, R, _SAMP, f"sampled Ts = {a.sample_time:g} s")
+        lines.append(f"sampled: {e2} ccw encirclement(s), {samp.margins.open_loop_unstable_poles} unstable OL pole(s)")
+        _nyquist_inset(ax, samp, _SAMP)
+    th = np.linspace(0, 2 * math.pi, 400)
+    ax.plot(np.cos(th), np.sin(th), color="0.6", lw=0.8, ls=":", label="|L| = 1")
+    ax.plot(R * np.cos(th), R * np.sin(th), color="0.8", lw=0.8, ls="-.", label=f"|L| = {R:g}; compressed beyond")
+    ax.plot([-1], [0], "r+", ms=14, mew=2.5, label="-1")
+    ax.plot([], [], "D", color="0.5", mec="k", mew=0.6, label="-1/\u03ba at the gain margins")
+    ax.axhline(0, color="k", lw=0.5)
+    ax.axvline(0, color="k", lw=0.5)
+    ax.set_xlim(-2 * R, 2 * R)
+    ax.set_ylim(-2 * R, 2 * R)
+    ax.set_aspect("equal")
+    ax.grid(True, lw=0.3)
+    ax.set_xlabel("Re L")
+    ax.set_ylabel("Im L")
+    where = "u2 (tilt/velocity loop)" if which == "tilt" else "u1 (yaw loop)"
+    ax.set_title(f"Nyquist plot, loop broken at {where}\n" + "\n".join(lines), fontsize=9)
+    ax.legend(fontsize=7, loc="lower right")
+    return fig
+
+
+def make_figures(a: Analysis) -> dict[str, Figure]:
+    """All analysis figures, keyed by file name (see :data:`FIGURE_NAMES`)."""
+    return {
+        "root_locus_tilt.png": _root_locus_tilt(a),
+        "root_locus_yaw.png": _root_locus_yaw(a),
+        "bode_tilt.png": _bode(a, "tilt"),
+        "bode_yaw.png": _bode(a, "yaw"),
+        "nyquist_tilt.png": _nyquist(a, "tilt"),
+        "nyquist_yaw.png": _nyquist(a, "yaw"),
+    }

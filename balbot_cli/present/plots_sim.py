@@ -1,0 +1,84 @@
+"""The paper's three figures for a simulation run (Figs. 7-12 style).
+
+Actual trajectory red solid, reference black dashed, as in the paper. Deterministic
+output: Agg backend, fixed size and DPI, no timestamps in the files.
+"""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+
+from ..model import ALPHA, OMEGA4, X, Y
+from ..simulation import SimResult
+
+__all__ = ["SIM_FIGURES", "figure_bytes", "path_figure", "tilt_figure", "velocity_heading_figure"]
+
+ACTUAL = dict(color="#c0392b", lw=1.6, ls="-", label="actual")
+REFERENCE = dict(color="black", lw=1.2, ls="--", label="reference")
+
+
+def _fig(nrows: int = 1, size=(6.4, 4.2)):
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=size, dpi=100, layout="constrained")
+    axes = fig.subplots(nrows, 1, sharex=nrows > 1, squeeze=False)[:, 0]
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    return fig, axes
+
+
+def path_figure(res: SimResult):
+    """x-y path of the robot against the reference (Figs. 7 and 10)."""
+    fig, (ax,) = _fig(size=(5.6, 5.0))
+    ax.plot(res.signal("x_ref"), res.signal("y_ref"), **REFERENCE)
+    ax.plot(res.states[:, X], res.states[:, Y], **ACTUAL)
+    ax.plot(res.states[0, X], res.states[0, Y], "o", color=ACTUAL["color"], ms=5, label="start")
+    if res.metrics.fell:
+        ax.plot(res.states[-1, X], res.states[-1, Y], "x", color="black", ms=9, mew=2, label="fell")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x in m")
+    ax.set_ylabel("y in m")
+    ax.set_title(f"{res.scenario}: path")
+    ax.legend(loc="best", fontsize=8)
+    return fig
+
+
+def velocity_heading_figure(res: SimResult):
+    """Path velocity v and heading theta (degrees) over time (Figs. 8 and 11)."""
+    fig, (ax1, ax2) = _fig(2, size=(6.4, 5.0))
+    ax1.plot(res.t, res.signal("v_ref"), **REFERENCE)
+    ax1.plot(res.t, res.states[:, OMEGA4], **ACTUAL)
+    ax1.set_ylabel("v in m/s")
+    ax1.set_title(f"{res.scenario}: path velocity and heading")
+    ax1.legend(loc="best", fontsize=8)
+    ax2.plot(res.t, np.degrees(res.signal("theta_ref")), **REFERENCE)
+    ax2.plot(res.t, np.degrees(res.theta), **ACTUAL)
+    ax2.set_ylabel("theta in deg")
+    ax2.set_xlabel("t in s")
+    return fig
+
+
+def tilt_figure(res: SimResult):
+    """Tilt alpha (degrees) over time, reference 0 (Figs. 9 and 12)."""
+    fig, (ax,) = _fig(size=(6.4, 3.6))
+    ax.plot(res.t, np.zeros_like(res.t), **REFERENCE)
+    ax.plot(res.t, np.degrees(res.states[:, ALPHA]), **ACTUAL)
+    ax.set_xlabel("t in s")
+    ax.set_ylabel("alpha in deg")
+    ax.set_title(f"{res.scenario}: tilt (max {res.metrics.max_tilt_deg:.1f} deg)")
+    ax.legend(loc="best", fontsize=8)
+    return fig
+
+
+SIM_FIGURES = (("path", path_figure), ("velocity_heading", velocity_heading_figure), ("tilt", tilt_figure))
+"""(file stem, figure function) of the three figures, in the paper's order."""
+
+
+def figure_bytes(fig, fmt: str = "png") -> bytes:
+    """Render a figure to bytes; SVG/PNG metadata is stripped for reproducible files."""
+    buf = io.BytesIO()
+    meta = {"Software": None} if fmt == "png" else {"Date": None, "Creator": None}
+    fig.savefig(buf, format=fmt, metadata=meta)
+    return buf.getvalue()

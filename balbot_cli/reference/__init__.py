@@ -1,0 +1,21 @@
+"""Reference trajectories and the derivatives the controller needs, eqs. (14)-(16).
+
+A pure core layer. Each reference is a :class:`Reference`: ``ref(t)`` gives a
+:class:`RefSample`, ``ref.raw(t)`` the same as a plain tuple (the fast path).
+"""
+
+from .base import REF_FIELDS, REST_SPEED, Kinematics, Reference, RefSample
+from .shapes import circle_reference, figure8_reference, line_reference
+from .waypoints import waypoints_reference
+
+__all__ = [
+    "REF_FIELDS",
+    "REST_SPEED",
+    "Kinematics",
+    "RefSample",
+    "Reference",
+    "circle_reference",
+    "figure8_reference",
+    "line_reference",
+    "waypoints_reference",
+]

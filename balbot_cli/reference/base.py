@@ -1,0 +1,126 @@
+"""The reference trajectory P: t -> (x_r, y_r) with the derivatives the controller needs.
+
+Each reference is a callable ``ref(t) -> RefSample``. Besides position, velocity,
+acceleration and jerk it carries the reference heading and its first two derivatives,
+eqs. (14)-(16) of the paper (and the time derivative of eq. 16, for the optional
+feed-forward of theta''_d)::
+
+    v_r      = |p_r'|                                       (14)
+    theta_r  = atan2(y_r', x_r')                            (15), atan2 not arctan
+    theta_r' = (x_r' y_r'' - x_r'' y_r') / v_r^2            (16)
+
+A reference at rest (v_r = 0) has no heading of its own: it keeps the last heading it
+had while moving (the waypoint reference precomputes that), and theta_r' = 0.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["REF_FIELDS", "REST_SPEED", "Kinematics", "RefSample", "Reference"]
+
+REF_FIELDS: tuple[str, ...] = ("x", "y", "vx", "vy", "v", "theta", "theta_dot", "theta_ddot")
+"""Order of :meth:`Reference.raw`: position x_r, y_r (m), velocity (m/s), speed v_r
+(m/s, eq. 14), heading theta_r (rad, eq. 15) and its first two derivatives (rad/s,
+eq. 16; rad/s^2). The same fields, in the same order, as ``balbot_reference`` of the
+C export."""
+
+Kinematics = Callable[[float], tuple[float, float, float, float, float, float, float, float]]
+"""``t -> (x, y, vx, vy, ax, ay, jx, jy)``: position (m) and its first three time
+derivatives (m/s, m/s^2, m/s^3)."""
+
+REST_SPEED = 1e-9
+"""Speeds below this (m/s) count as a reference at rest."""
+
+
+@dataclass(frozen=True, slots=True)
+class RefSample:
+    """The reference and its derivatives at one time.
+
+    Attributes
+    ----------
+    pos, vel, acc, jerk : numpy.ndarray, shape (2,)
+        (x_r, y_r) in m and its first three time derivatives (m/s, m/s^2, m/s^3).
+    theta : float
+        Reference heading theta_r, rad in (-pi, pi] (eq. 15).
+    theta_dot : float
+        theta_r', rad/s (eq. 16).
+    theta_ddot : float
+        theta_r'', rad/s^2 (time derivative of eq. 16).
+    speed : float
+        v_r, m/s (eq. 14).
+    """
+
+    pos: np.ndarray
+    vel: np.ndarray
+    acc: np.ndarray
+    jerk: np.ndarray
+    theta: float
+    theta_dot: float
+    theta_ddot: float
+    speed: float
+
+
+def _heading_terms(
+    vx: float, vy: float, ax: float, ay: float, jx: float, jy: float, rest_heading: float
+) -> tuple[float, float, float, float]:
+    """(speed, theta_r, theta_r', theta_r'') from eqs. (14)-(16) and d/dt of (16)."""
+    v2 = vx * vx + vy * vy
+    speed = math.sqrt(v2)
+    if speed < REST_SPEED:
+        return speed, rest_heading, 0.0, 0.0
+    num = vx * ay - ax * vy
+    theta_dot = num / v2
+    dnum = vx * jy - jx * vy
+    dv2 = 2.0 * (vx * ax + vy * ay)
+    return speed, math.atan2(vy, vx), theta_dot, (dnum * v2 - num * dv2) / (v2 * v2)
+
+
+class Reference:
+    """A reference trajectory: ``ref(t) -> RefSample``; ``ref.raw(t)`` is the fast path.
+
+    Parameters
+    ----------
+    kinematics : callable
+        ``t -> (x, y, vx, vy, ax, ay, jx, jy)``: position (m) and its first three time
+        derivatives (m/s, m/s^2, m/s^3).
+    rest_heading : callable or None
+        ``t -> heading`` (rad) to use where the reference is at rest; default 0.
+    """
+
+    __slots__ = ("_kin", "_rest")
+
+    def __init__(self, kinematics: Kinematics, rest_heading: Callable[[float], float] | None = None) -> None:
+        self._kin = kinematics
+        self._rest = rest_heading
+
+    def raw(self, t: float) -> tuple[float, ...]:
+        """``(x_r, y_r, vx_r, vy_r, v_r, theta_r, theta_r_dot, theta_r_ddot)`` at t (SI, rad).
+
+        The order is :data:`REF_FIELDS`.
+        """
+        px, py, vx, vy, ax, ay, jx, jy = self._kin(t)
+        rest = self._rest(t) if self._rest is not None else 0.0
+        speed, th, thd, thdd = _heading_terms(vx, vy, ax, ay, jx, jy, rest)
+        return px, py, vx, vy, speed, th, thd, thdd
+
+    def __call__(self, t: float) -> RefSample:
+        px, py, vx, vy, ax, ay, jx, jy = (float(c) for c in self._kin(t))
+        rest = self._rest(t) if self._rest is not None else 0.0
+        speed, th, thd, thdd = _heading_terms(vx, vy, ax, ay, jx, jy, rest)
+        return RefSample(
+            pos=np.array([px, py]),
+            vel=np.array([vx, vy]),
+            acc=np.array([ax, ay]),
+            jerk=np.array([jx, jy]),
+            theta=th,
+            theta_dot=thd,
+            theta_ddot=thdd,
+            speed=speed,
+        )
+
+

@@ -1,0 +1,223 @@
+"""Closed-loop simulation of the cascade controller on the nonlinear model (section 4).
+
+The law is discontinuous where sgn(d_v) switches (eq. 23): each switch is located by a
+``solve_ivp`` event and the integration restarts there with the new sign, so the
+step-size control never has to cross the jump. A second, terminal event stops the run
+when |alpha| reaches the fall limit.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from ..controller import ControlLaw, inner_constants, inner_core, outer_core
+from ..errors import SimulationError
+from ..model import ALPHA, PHI1, PHI2, X, Y, dynamics_core, heading, model_constants
+from ..reference import Reference
+from .metrics import compute_metrics
+from .result import SimResult
+from .settings import SimulationSettings
+from .signals import SIGNAL_NAMES
+
+__all__ = ["MAX_SWITCHES", "SWITCH_HYSTERESIS", "closed_loop_rhs", "log_signals", "simulate"]
+
+MAX_SWITCHES = 10_000
+"""Guard against a chattering sgn(d_v) (sliding along d_v = 0)."""
+
+SWITCH_HYSTERESIS = 1e-9
+"""d_v (m) beyond zero at which a sgn(d_v) switch is located (keeps d_v = 0 from chattering)."""
+
+def closed_loop_rhs(
+    law: ControlLaw, reference: Reference, sgn_dv: float | None = None
+) -> Callable[[float, np.ndarray], np.ndarray]:
+    """Right-hand side ``f(t, state)`` of the closed loop (for solvers and linearisation).
+
+    ``sgn_dv`` fixes sgn(d_v) of eq. (23) (``None``: evaluated, sgn(0) = +1). This is
+    the fast path: the same law as :func:`balbot_cli.controller.control_torques` on plain
+    floats (a test checks that the two agree).
+    """
+    robot = law.robot
+    o = law.outer
+    a1, a2, a3, d0 = o.a1, o.a2, o.a3, o.d0
+    rb = robot.r / robot.b
+    raw = reference.raw
+    ci = inner_constants(law)
+    cm = model_constants(robot)
+
+    def rhs(t: float, state: np.ndarray) -> np.ndarray:
+        s = state.tolist()  # plain floats: math on them is several times faster
+        x, y, phi1, phi2, alpha, w3, v, w5 = s
+        out = outer_core(x, y, rb * (phi1 - phi2), v, w5, raw(t), a1, a2, a3, d0, sgn_dv)
+        tau = inner_core(alpha, w3, v, w5, out[6], out[7], out[8], ci)
+        return dynamics_core(s, tau[0], tau[1], cm)
+
+    return rhs
+
+
+def _dv(state: np.ndarray, ref_raw: tuple[float, ...], law: ControlLaw) -> float:
+    p = law.robot
+    th = p.r / p.b * (state[PHI1] - state[PHI2])
+    return (ref_raw[0] - state[X]) * math.cos(th) + (ref_raw[1] - state[Y]) * math.sin(th)
+
+
+def simulate(
+    *,
+    law: ControlLaw,
+    reference: Reference,
+    x0: np.ndarray,
+    duration: float,
+    settings: SimulationSettings,
+    name: str = "",
+) -> SimResult:
+    """Simulate the closed loop from ``x0`` for ``duration`` seconds.
+
+    Parameters
+    ----------
+    law : ControlLaw
+        Controller and robot.
+    reference : callable
+        ``t -> RefSample``.
+    x0 : numpy.ndarray, shape (8,)
+        Initial state.
+    duration : float
+        End time, s.
+    settings : SimulationSettings
+        Tolerances, method, fall limit, output spacing.
+    name : str
+        Scenario name for the result.
+
+    Raises
+    ------
+    SimulationError
+        When the solver fails (not when the robot falls: that is a result).
+    """
+    from scipy.integrate import solve_ivp
+
+    fall = math.radians(settings.fall_deg)
+    n_out = math.floor(duration / settings.output_dt + 1e-9) + 1
+    t_grid = np.linspace(0.0, (n_out - 1) * settings.output_dt, n_out)
+    t_grid[-1] = min(t_grid[-1], duration)  # round-off must not push the last sample past the end
+    if t_grid[-1] < duration - 1e-12:
+        t_grid = np.append(t_grid, duration)
+
+    def fell_event(t, s):
+        return fall - abs(s[ALPHA])
+
+    fell_event.terminal = True
+    fell_event.direction = -1.0  # only on the way out of the upright band
+
+    t0 = 0.0
+    x = np.asarray(x0, dtype=float).copy()
+    sgn = 1.0 if _dv(x, reference.raw(0.0), law) >= 0 else -1.0
+    ts: list[np.ndarray] = []
+    ys: list[np.ndarray] = []
+    sgns: list[np.ndarray] = []
+    switch_times: list[float] = []
+    fell_at = None
+    nfev = 0
+    if abs(x[ALPHA]) >= fall:  # starts beyond the fall limit: fallen at t = 0
+        ts, ys, sgns, fell_at = [np.array([0.0])], [x[None, :]], [np.array([sgn])], 0.0
+    while fell_at is None:
+        if len(switch_times) >= MAX_SWITCHES:
+            raise SimulationError(
+                f"{name or 'simulation'}: sgn(d_v) switched {MAX_SWITCHES} times by t = {t0:.4g} s "
+                "(the robot chatters along d_v = 0); stopped"
+            )
+        rhs = closed_loop_rhs(law, reference, sgn)
+        # leave the +1 side (d_v >= 0) downwards, the -1 side upwards; the hysteresis of
+        # SWITCH_HYSTERESIS keeps a robot that sits exactly on d_v = 0 (a reference at
+        # rest) from re-triggering at every step
+        offset = SWITCH_HYSTERESIS if sgn > 0 else -SWITCH_HYSTERESIS
+
+        def switch_event(t, s, _offset=offset):
+            return _dv(s, reference.raw(t), law) + _offset
+
+        switch_event.terminal = True
+        switch_event.direction = -1.0 if sgn > 0 else 1.0
+        mask = (t_grid >= t0) & (t_grid <= duration)
+        if ts and len(ts[-1]):
+            mask &= t_grid > ts[-1][-1]
+        sol = solve_ivp(
+            rhs,
+            (t0, duration),
+            x,
+            method=settings.method,
+            rtol=settings.rtol,
+            atol=settings.atol,
+            t_eval=t_grid[mask],
+            events=[fell_event, switch_event],
+        )
+        nfev += sol.nfev
+        if sol.status == -1:
+            raise SimulationError(f"{name or 'simulation'}: solver failed at t = {sol.t[-1]:.4g} s: {sol.message}")
+        ts.append(np.asarray(sol.t, dtype=float))
+        ys.append(sol.y.T if len(sol.t) else np.empty((0, 8)))
+        sgns.append(np.full(len(sol.t), sgn))
+        if sol.status == 0:
+            break
+        if len(sol.t_events[0]):  # fell
+            fell_at = float(sol.t_events[0][0])
+            if not len(sol.t) or fell_at > sol.t[-1]:
+                ts.append(np.array([fell_at]))
+                ys.append(sol.y_events[0][:1])
+                sgns.append(np.array([sgn]))
+            break
+        t0 = float(sol.t_events[1][0])
+        x = sol.y_events[1][0].copy()
+        switch_times.append(t0)
+        sgn = -sgn
+        if t0 >= duration:
+            break
+    t = np.concatenate(ts)
+    states = np.concatenate(ys)
+    sg = np.concatenate(sgns)
+    signals = log_signals(t, states, sg, law, reference)
+    theta = np.asarray(heading(states, law.robot), dtype=float)
+    metrics = compute_metrics(t, states, signals, fell_at=fell_at, switches=len(switch_times), dt=settings.output_dt)
+    for arr in (t, states, signals, theta):
+        arr.setflags(write=False)
+    return SimResult(
+        scenario=name,
+        t=t,
+        states=states,
+        theta=theta,
+        signals=signals,
+        switch_times=tuple(switch_times),
+        metrics=metrics,
+        nfev=nfev,
+    )
+
+
+def log_signals(
+    t: np.ndarray, states: np.ndarray, sgn: np.ndarray, law: ControlLaw, reference: Reference
+) -> np.ndarray:
+    """The controller signals of :data:`SIGNAL_NAMES` at each logged sample.
+
+    ``sgn`` is the sgn(d_v) in force at each sample (the segment's sign); the
+    reference heading is unwrapped onto the robot's branch at t = 0.
+    """
+    out = np.empty((len(t), len(SIGNAL_NAMES)))
+    o = law.outer
+    rb = law.robot.r / law.robot.b
+    ci = inner_constants(law)
+    for i, (ti, si) in enumerate(zip(t.tolist(), states.tolist(), strict=True)):
+        r = reference.raw(ti)
+        x, y, phi1, phi2, alpha, w3, v, w5 = si
+        d, d_v, d_n, e1, e2, e3, v_d, thd_d, thdd_d = outer_core(
+            x, y, rb * (phi1 - phi2), v, w5, r, o.a1, o.a2, o.a3, o.d0, float(sgn[i])
+        )
+        tau1, tau2, *_, sat = inner_core(alpha, w3, v, w5, v_d, thd_d, thdd_d, ci)
+        out[i] = (r[0], r[1], r[5], r[4], r[6], v_d, thd_d, tau1, tau2, d, d_v, d_n, e1, e2, e3, float(sat))
+    col = SIGNAL_NAMES.index("theta_ref")
+    if len(t):
+        # unwrap the reference heading and put it on the robot's branch at t = 0
+        unwrapped = np.unwrap(out[:, col])
+        theta0 = float(heading(states[0], law.robot))
+        unwrapped += 2 * math.pi * round((theta0 - unwrapped[0]) / (2 * math.pi))
+        out[:, col] = unwrapped
+    return out
+
+

@@ -1,0 +1,57 @@
+"""The result of one closed-loop run."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .metrics import Metrics
+from .signals import SIGNAL_NAMES
+
+__all__ = ["SimResult"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimResult:
+    """Result of one closed-loop run.
+
+    Attributes
+    ----------
+    scenario : str
+        Scenario name.
+    t : numpy.ndarray, shape (N,)
+        Sample times, s.
+    states : numpy.ndarray, shape (N, 8)
+        States in the model's order (:data:`balbot_cli.model.STATE_NAMES`).
+    theta : numpy.ndarray, shape (N,)
+        Heading, rad (continuous).
+    signals : numpy.ndarray, shape (N, len(SIGNAL_NAMES))
+        Logged controller signals; ``theta_ref`` is unwrapped.
+    switch_times : tuple of float
+        Times at which sgn(d_v) switched, s.
+    metrics : Metrics
+    nfev : int
+        Right-hand-side evaluations of the solver.
+    """
+
+    scenario: str
+    t: np.ndarray
+    states: np.ndarray
+    theta: np.ndarray
+    signals: np.ndarray
+    switch_times: tuple[float, ...]
+    metrics: Metrics
+    nfev: int
+    signal_names: tuple[str, ...] = field(default=SIGNAL_NAMES)
+
+    def signal(self, name: str) -> np.ndarray:
+        """One logged signal by name."""
+        return self.signals[:, self.signal_names.index(name)]
+
+    @property
+    def status(self) -> str:
+        """``"ok"`` or ``"fell at t = ... s"``."""
+        if self.metrics.fell:
+            return f"fell at t = {self.metrics.fell_at:.3f} s"
+        return "ok"
