@@ -32,9 +32,10 @@ def main() -> None:
         if proc.returncode not in (0, 1):
             sys.exit(f"balbot check failed: {proc.stderr}")
 
+    from balbot_cli.requirements import evaluate
+
     from balbot_cli.config import load_config
     from balbot_cli.pipeline import run_pipeline, summarize
-    from balbot_cli.requirements import evaluate
 
     cfg = load_config(config)
     run_pipeline(cfg)  # warm-up (imports)

@@ -42,9 +42,10 @@ def stages(config: Path) -> None:
     """Where the time of one report goes (in this process, modules imported once)."""
     t0 = time.perf_counter()
     from balbot_cli.commands.report import environment
+    from balbot_cli.report import build_context, render_figures, render_html
+
     from balbot_cli.config import load_config
     from balbot_cli.pipeline import run_pipeline
-    from balbot_cli.report import build_context, render_figures, render_html
 
     cfg = load_config(config)
     print(f"  import + load config        {time.perf_counter() - t0:7.3f} s")

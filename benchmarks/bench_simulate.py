@@ -25,11 +25,11 @@ def balbot_run(cfg):
 
 def python_control_run(cfg):
     import control as ct
-
     from balbot_cli.control import control_torques, law_from_config
-    from balbot_cli.model import dynamics
     from balbot_cli.simulate import scenario_initial_state
     from balbot_cli.trajectories import make_reference
+
+    from balbot_cli.model import dynamics
 
     scen = cfg.scenario("circle")
     law = law_from_config(cfg)

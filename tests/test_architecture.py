@@ -35,13 +35,32 @@ LAYERS: dict[str, set[str]] = {
     "gate": {"pipeline", "config", "analysis", "errors", "version"},
     # figures, report, gate outputs
     "present": {
-        "gate", "pipeline", "config", "analysis", "simulation", "design", "model", "controller", "errors", "version",
-    },  # fmt: skip
+        "gate",
+        "pipeline",
+        "config",
+        "analysis",
+        "simulation",
+        "design",
+        "model",
+        "controller",
+        "errors",
+        "version",
+    },
     # the command line
     "cli": {
-        "present", "gate", "pipeline", "config", "analysis", "simulation", "design", "model", "controller",
-        "reference", "errors", "version",
-    },  # fmt: skip
+        "present",
+        "gate",
+        "pipeline",
+        "config",
+        "analysis",
+        "simulation",
+        "design",
+        "model",
+        "controller",
+        "reference",
+        "errors",
+        "version",
+    },
     "main": {"cli"},
 }
 """Layer -> the layers it may import."""
@@ -195,7 +214,7 @@ def test_state_unpacking_matches_the_named_state():
             if not (isinstance(node, ast.Assign) and isinstance(node.targets[0], ast.Tuple)):
                 continue
             targets = [e.id if isinstance(e, ast.Name) else "?" for e in node.targets[0].elts]
-            if len(targets) != len(STATE_NAMES) or "phi1" not in targets and "phi2" not in targets:
+            if len(targets) != len(STATE_NAMES) or ("phi1" not in targets and "phi2" not in targets):
                 continue
             for i, (got, want) in enumerate(zip(targets, STATE_NAMES, strict=True)):
                 assert got == want or got in STATE_ALIASES[want], (

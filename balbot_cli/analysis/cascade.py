@@ -24,6 +24,7 @@ from .margins import LoopAnalysis, analyze_loop
 
 __all__ = ["CASCADE_STATES", "CascadeAnalysis", "cascade_analysis"]
 
+
 @dataclass(frozen=True, kw_only=True)
 class CascadeAnalysis:
     """Linearisation of the whole cascade about steady tracking of a straight line.
@@ -228,4 +229,3 @@ def cascade_analysis(
         loops=loop_results,
         along_track_coupling=float(np.max(np.abs(J[1:, 0]))),
     )
-

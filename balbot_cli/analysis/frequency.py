@@ -282,5 +282,3 @@ def _candidate_frequencies(loop: Loop, kind: str, grid: np.ndarray) -> np.ndarra
         extra = [0.0] + ([wmax] if loop.discrete else [])
         out = sorted(set(out) | set(extra))
     return np.array(out, dtype=float)
-
-

@@ -39,7 +39,6 @@ def _ro(a: Any, dtype: Any = None) -> np.ndarray:
     return arr
 
 
-
 @dataclass(frozen=True, kw_only=True)
 class Loop:
     """A single-input loop broken at a plant input: ``L = C (sI - A)^-1 B``, closed ``A - B C``.
@@ -140,6 +139,7 @@ class Loop:
         if self.dt is None:
             return control.ss(self.A, self.B, self.C, 0.0)
         return control.ss(self.A, self.B, self.C, 0.0, self.dt)
+
 
 def _pform(loop: Loop) -> tuple[np.ndarray, np.ndarray, np.ndarray, Any]:
     """``(Ap, Bp, C, plant)``: the loop in the frequency variable p (see above).
@@ -247,4 +247,3 @@ def _is_stable(loop: Loop, kappa: float = 1.0) -> bool:
 
 def _unstable_open_loop_poles(loop: Loop) -> int:
     return int(np.sum(_rate(loop, _p_eig(loop, 0.0)) > _stab_tol(loop)))
-

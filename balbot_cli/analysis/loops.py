@@ -22,6 +22,7 @@ from .kernel import Loop
 
 __all__ = ["tilt_gain_loop", "tilt_loop", "yaw_loop"]
 
+
 def tilt_loop(params: RobotParams, gains: InnerGains) -> Loop:
     """The tilt/velocity loop of eqs. (31)-(32) broken at the plant input u2.
 
@@ -94,4 +95,3 @@ def yaw_loop(k: float) -> Loop:
         B=np.ones((1, 1)),
         C=np.array([[float(k)]]),
     )
-

@@ -73,6 +73,7 @@ from .nyquist import nyquist_curve
 
 __all__ = ["Boundary", "LoopAnalysis", "Margins", "analyze_loop", "margins", "stability_boundaries"]
 
+
 @dataclass(frozen=True, kw_only=True)
 class Boundary:
     """A loop-gain scale at which a closed-loop pole lies on the stability boundary.
@@ -332,7 +333,6 @@ def margins(loop: Loop) -> Margins:
     )
 
 
-
 @dataclass(frozen=True, kw_only=True)
 class LoopAnalysis:
     """Everything computed for one loop.
@@ -361,4 +361,3 @@ def analyze_loop(loop: Loop) -> LoopAnalysis:
     poles, p = _sorted_poles(loop, 1.0)
     ps = _s_equiv(loop, p[np.abs(poles) > 1e-12]) if loop.discrete else poles
     return LoopAnalysis(loop=loop, margins=margins(loop), poles=_ro(poles, complex), poles_s=_ro(ps, complex))
-

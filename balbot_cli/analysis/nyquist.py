@@ -1,7 +1,4 @@
-"""The Nyquist curve of a loop, and its encirclements of -1 counted from the curve.
-
-
-"""
+"""The Nyquist curve of a loop, and its encirclements of -1 counted from the curve."""
 
 from __future__ import annotations
 
@@ -14,6 +11,7 @@ from .frequency import _axis_p, _loop_at, _point, frequency_grid
 from .kernel import STAB_TOL, Loop, _char_scale, _p_eig, _rate, _ro, _s_equiv, _z_of_p
 
 __all__ = ["NyquistCurve", "nyquist_curve"]
+
 
 @dataclass(frozen=True, kw_only=True)
 class NyquistCurve:
@@ -124,4 +122,3 @@ def nyquist_curve(loop: Loop, n: int = 4000, eps: float | None = None) -> Nyquis
         omega=_ro(omega),
         encirclements=round(float(turns)),
     )
-

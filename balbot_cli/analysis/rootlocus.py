@@ -1,7 +1,4 @@
-"""Root loci with pinned gains (python-control computes the loci; the boundaries are ours).
-
-
-"""
+"""Root loci with pinned gains (python-control computes the loci; the boundaries are ours)."""
 
 from __future__ import annotations
 
@@ -14,6 +11,7 @@ from .kernel import Loop, _is_stable, _ro, closed_loop_poles
 from .margins import Boundary, _stable_interval, stability_boundaries
 
 __all__ = ["RootLocus", "root_locus"]
+
 
 @dataclass(frozen=True, kw_only=True)
 class RootLocus:
@@ -101,4 +99,3 @@ def root_locus(loop: Loop, nominal_gain: float = 1.0, gains: np.ndarray | None =
         upper=upper,
         discrete=loop.discrete,
     )
-

@@ -1,7 +1,4 @@
-"""The whole linear analysis of a design: both loops, sampled loops, root loci, cascade.
-
-
-"""
+"""The whole linear analysis of a design: both loops, sampled loops, root loci, cascade."""
 
 from __future__ import annotations
 
@@ -15,6 +12,7 @@ from .rootlocus import RootLocus, root_locus
 from .sampled import sampled_loop
 
 __all__ = ["Analysis", "analyze"]
+
 
 @dataclass(frozen=True, kw_only=True)
 class Analysis:

@@ -184,4 +184,3 @@ def sampled_loop(loop: Loop, sample_time: float, delay: float = 0.0) -> Loop:
     plant = (_ro(Dx / Ts), _ro(C), tuple((lag, _ro(g[:, 0] / Ts)) for lag, g in sorted(taps.items())))
     out._cache["pform"] = (_ro(Dm / Ts), _ro(Bd / Ts), out.C, plant)
     return out
-

@@ -1,7 +1,4 @@
-"""The analysis as JSON-ready values (``balbot analyze --json``, ``analysis.json``).
-
-
-"""
+"""The analysis as JSON-ready values (``balbot analyze --json``, ``analysis.json``)."""
 
 from __future__ import annotations
 
@@ -16,6 +13,7 @@ from .rootlocus import RootLocus
 from .run import Analysis
 
 __all__ = ["as_dict", "cascade_dict", "loop_dict", "margins_dict"]
+
 
 def _num(x: float | None) -> float | None:
     """A finite float, or ``None`` (JSON null) for a missing or infinite value."""

@@ -181,5 +181,3 @@ def parse_complex(value: Any) -> complex:
     if not (math.isfinite(z.real) and math.isfinite(z.imag)):
         raise ValueError("not finite")
     return z
-
-

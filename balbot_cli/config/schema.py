@@ -197,5 +197,3 @@ class Config:
         known = ", ".join(s.name for s in self.scenarios) or "none"
         hint = did_you_mean(name, [s.name for s in self.scenarios])
         raise ConfigError(f"{self.source}: no scenario {name!r}{hint} (known: {known})")
-
-

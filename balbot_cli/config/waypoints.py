@@ -48,5 +48,3 @@ def load_waypoints(t: Table, base_dir: Path | None) -> tuple[tuple[float, float,
             f"{path}: the first waypoint is at t = {pts[0][0]:g} s; it must be at t <= 0 (the run starts at 0)"
         )
     return tuple(pts)  # type: ignore[return-value]
-
-

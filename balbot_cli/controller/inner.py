@@ -105,5 +105,3 @@ def inner_core(
     if lim is not None and (abs(raw1) > lim or abs(raw2) > lim):
         return min(max(raw1, -lim), lim), min(max(raw2, -lim), lim), raw1, raw2, u1, u2, w, True
     return raw1, raw2, raw1, raw2, u1, u2, w, False
-
-

@@ -36,7 +36,6 @@ def wrap_angle(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-
 @dataclass(frozen=True, slots=True)
 class OuterOutput:
     """Outer-loop signals (SI units, rad)."""
@@ -154,5 +153,3 @@ def outer_loop(
     """
     o = outer
     return OuterOutput(*outer_core(x, y, theta, v, theta_dot, _ref_raw(ref), o.a1, o.a2, o.a3, o.d0, sgn_dv))
-
-

@@ -265,5 +265,3 @@ def pole_info(poles: Iterable[complex]) -> tuple[PoleInfo, ...]:
         wn = abs(z)
         out.append(PoleInfo(pole=z, wn=wn, zeta=(-z.real / wn) if wn > 0 else 1.0))
     return tuple(out)
-
-

@@ -93,5 +93,3 @@ def separation(inner_poles: Iterable[complex], rate: float, *, required: float =
     inner = min(-complex(z).real for z in inner_poles)
     ratio = math.inf if rate == 0 else inner / rate
     return Separation(inner_rate=inner, outer_rate=float(rate), ratio=ratio, required=required)
-
-

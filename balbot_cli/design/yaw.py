@@ -17,5 +17,3 @@ def yaw_gain(pole: float) -> float:
     if not pole < 0:
         raise DesignError(f"yaw pole {pole:g} must be negative (the yaw loop has the single pole -k)")
     return -float(pole)
-
-

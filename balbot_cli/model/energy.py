@@ -40,5 +40,3 @@ def potential_energy(state: np.ndarray, params: RobotParams) -> float:
 def energy(state: np.ndarray, params: RobotParams) -> float:
     """Total mechanical energy T + U, J (conserved for zero wheel torque)."""
     return kinetic_energy(state, params) + potential_energy(state, params)
-
-

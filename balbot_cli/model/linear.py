@@ -39,5 +39,3 @@ def linearize(params: RobotParams) -> tuple[np.ndarray, np.ndarray]:
     )
     B = np.array([[0.0], [b_acc[0]], [b_acc[1]]])
     return A, B
-
-

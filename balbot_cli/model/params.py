@@ -43,4 +43,3 @@ class RobotParams:
     b: float
     g: float = 9.81
     tau_max: float | None = None
-

@@ -25,10 +25,12 @@ from __future__ import annotations
 
 __all__ = [
     "ALPHA",
-    "N_STATES", "OMEGA3",
+    "N_STATES",
+    "OMEGA3",
     "OMEGA4",
     "OMEGA5",
-    "PHI1", "PHI2",
+    "PHI1",
+    "PHI2",
     "STATE_ALIASES",
     "STATE_NAMES",
     "STATE_UNITS",

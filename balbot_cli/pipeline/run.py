@@ -56,6 +56,7 @@ def run_pipeline(
     loci : bool
         Compute the root loci (the report shows them; the gate does not need them).
     """
+
     def say(stage: str) -> None:
         if progress is not None:
             progress(stage)
@@ -69,5 +70,3 @@ def run_pipeline(
         say(f"scenario {scen.name}")
         runs.append(simulate_scenario(config, scen.name))
     return PipelineResult(config=config, design=design, analysis=analysis, runs=tuple(runs))
-
-

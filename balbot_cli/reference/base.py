@@ -122,5 +122,3 @@ class Reference:
             theta_ddot=thdd,
             speed=speed,
         )
-
-

@@ -71,5 +71,3 @@ def figure8_reference(center: tuple[float, float], size: float, period: float) -
         )
 
     return Reference(kin)
-
-

@@ -45,5 +45,3 @@ def waypoints_reference(points: Sequence[Sequence[float]]) -> Reference:
         return float(held[i])
 
     return Reference(kin, rest)
-
-

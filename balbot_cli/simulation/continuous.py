@@ -30,6 +30,7 @@ MAX_SWITCHES = 10_000
 SWITCH_HYSTERESIS = 1e-9
 """d_v (m) beyond zero at which a sgn(d_v) switch is located (keeps d_v = 0 from chattering)."""
 
+
 def closed_loop_rhs(
     law: ControlLaw, reference: Reference, sgn_dv: float | None = None
 ) -> Callable[[float, np.ndarray], np.ndarray]:
@@ -219,5 +220,3 @@ def log_signals(
         unwrapped += 2 * math.pi * round((theta0 - unwrapped[0]) / (2 * math.pi))
         out[:, col] = unwrapped
     return out
-
-

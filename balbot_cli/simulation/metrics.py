@@ -15,6 +15,7 @@ __all__ = ["SETTLE_RADIUS", "Metrics", "compute_metrics"]
 SETTLE_RADIUS = 0.05
 """Tracking error (m) within which the robot counts as settled."""
 
+
 @dataclass(frozen=True, kw_only=True)
 class Metrics:
     """Figures of merit of one run.
@@ -94,5 +95,3 @@ def compute_metrics(
         fell_at=fell_at,
         switches=switches,
     )
-
-

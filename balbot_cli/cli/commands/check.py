@@ -30,9 +30,7 @@ def check(
     config: ConfigOption = None,
     baseline: Annotated[
         Path | None,
-        typer.Option(
-            "--baseline", "-b", help="Older config (.toml) or saved `balbot check --json` to compare with."
-        ),
+        typer.Option("--baseline", "-b", help="Older config (.toml) or saved `balbot check --json` to compare with."),
     ] = None,
     baseline_ref: Annotated[
         str | None,

@@ -96,9 +96,7 @@ def summary_text(res) -> str:
 
 
 def simulate(
-    scenario: Annotated[
-        str | None, typer.Argument(help="Scenario name from the config (e.g. circle, line).")
-    ] = None,
+    scenario: Annotated[str | None, typer.Argument(help="Scenario name from the config (e.g. circle, line).")] = None,
     config: ConfigOption = None,
     out: Annotated[
         Path | None,
