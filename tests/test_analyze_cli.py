@@ -170,7 +170,7 @@ def test_out_errors(tmp_path):
     f = tmp_path / "file.txt"
     f.write_text("x")
     _one_line_error(_run("--out", str(f)), "not a folder")
-    _one_line_error(_run("--out", str(f / "sub")), "cannot write")
+    _one_line_error(_run("--out", str(f / "sub")), "is not a folder")
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root can write anywhere")
@@ -209,81 +209,23 @@ def test_out_into_existing_folder_replaces_files_and_keeps_others(tmp_path):
     assert all((target / n).stat().st_mode & 0o777 == 0o644 for n in PNGS)
 
 
-def test_out_failure_leaves_nothing(tmp_path, monkeypatch):
+def test_out_failure_while_drawing_is_one_line_and_leaves_nothing(tmp_path, monkeypatch):
+    """End to end; the writer's own rules are tested in test_output.py."""
     from balbot_cli.present import plots_analysis
 
     calls = []
+    real = plots_analysis.figure_png
 
-    def boom(fig, path):
-        calls.append(path)
+    def boom(fig):
+        calls.append(fig)
         if len(calls) == 2:
-            raise RuntimeError("disk on fire")
-        path.write_bytes(b"partial")
+            raise RuntimeError("renderer on fire")
+        return real(fig)
 
-    monkeypatch.setattr(plots_analysis, "save_figure", boom)
-    target = tmp_path / "figs"
-    res = _run("--out", str(target))
-    assert res.exit_code != 0
-    assert not target.exists()
+    monkeypatch.setattr(plots_analysis, "figure_png", boom)
+    target = tmp_path / "x" / "figs"
+    _one_line_error(_run("--out", str(target)), "--out", "cannot write", "renderer on fire")
     assert list(tmp_path.iterdir()) == []
-    # an existing folder is left as it was: nothing replaced, nothing added, no temp folder
-    target.mkdir()
-    (target / "keep.txt").write_text("mine")
-    (target / "analysis.json").write_text("old")
-    (target / "bode_tilt.png").write_bytes(b"old png")
-    calls.clear()
-    res = _run("--out", str(target))
-    assert res.exit_code != 0
-    assert sorted(p.name for p in target.iterdir()) == ["analysis.json", "bode_tilt.png", "keep.txt"]
-    assert (target / "analysis.json").read_text() == "old"
-    assert (target / "bode_tilt.png").read_bytes() == b"old png"
-    assert (target / "keep.txt").read_text() == "mine"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["figs"]
-    # new nested folders created for the output are removed again
-    calls.clear()
-    deep = tmp_path / "x" / "y" / "figs"
-    res = _run("--out", str(deep))
-    assert res.exit_code != 0
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["figs"]
-
-
-def test_out_temp_folder_is_inside_the_target_and_removed(tmp_path, monkeypatch):
-    """The files are staged inside DIR (same file system: every os.replace is a rename)."""
-    import tempfile
-
-    from balbot_cli.cli.commands import analyze as cmd
-
-    seen = []
-    real = tempfile.mkdtemp
-
-    def spy(*args, **kwargs):
-        seen.append(Path(kwargs["dir"]))
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(cmd.tempfile, "mkdtemp", spy)
-    target = tmp_path / "new" / "figs"
-    res = _run("--out", str(target))
-    assert res.exit_code == 0, res.stderr
-    assert seen == [target]
-    assert sorted(p.name for p in target.iterdir()) == sorted([*PNGS, "analysis.json"])
-    # a rename that fails half-way: one-line error, no temp folder, each file old or new
-    target2 = tmp_path / "figs2"
-    target2.mkdir()
-    (target2 / "analysis.json").write_text("old")
-    real_replace = os.replace
-    n = []
-
-    def flaky(src, dst):
-        n.append(dst)
-        if len(n) == 3:
-            raise OSError(28, "No space left on device")
-        real_replace(src, dst)
-
-    monkeypatch.setattr(cmd.os, "replace", flaky)
-    _one_line_error(_run("--out", str(target2)), "--out", "cannot write", "No space left")
-    names = sorted(p.name for p in target2.iterdir())
-    assert not any(name.startswith(".") for name in names)
-    assert set(names) <= {*PNGS, "analysis.json"} and "analysis.json" in names
 
 
 def test_config_file_and_sample_time_from_config(tmp_path):

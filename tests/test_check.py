@@ -157,10 +157,8 @@ def test_baseline_ref_outside_git_and_usage_errors(tmp_path):
     assert r.exit_code == 2 and "needs --config" in r.stderr
     r = runner.invoke(app, ["check", "--baseline", str(cfg), "--baseline-ref", "HEAD", "--config", str(cfg)])
     assert r.exit_code == 2 and "not both" in r.stderr
-    r = runner.invoke(app, ["check", "--junit", str(tmp_path / "missing" / "j.xml")])
-    assert r.exit_code == 2 and "does not exist" in r.stderr
     r = runner.invoke(app, ["check", "--junit", str(cfg / "j.xml")])  # a file as folder
-    assert r.exit_code == 2 and "does not exist" in r.stderr
+    assert r.exit_code == 2 and "is not a folder" in r.stderr
     r = runner.invoke(app, ["check", "--summary", str(tmp_path)])
     assert r.exit_code == 2 and "is a folder" in r.stderr
 
@@ -346,11 +344,11 @@ def test_sampled_loops_are_gated_when_the_config_has_a_sample_time(tmp_path):
 
 
 def test_outputs_are_written_through_a_symlink(tmp_path):
-    from balbot_cli.cli.common import atomic_write_text
+    from balbot_cli.cli.output import write_file
 
     real = tmp_path / "real.md"
     real.write_text("old")
     link = tmp_path / "link.md"
     link.symlink_to(real)
-    atomic_write_text(link, "new")
+    write_file(link, "new")
     assert link.is_symlink() and real.read_text() == "new"

@@ -47,7 +47,16 @@ def _new(figsize: tuple[float, float]) -> Figure:
 
 def save_figure(fig: Figure, path: Path) -> None:
     """Write a figure as PNG, without a timestamp or software tag (deterministic)."""
-    fig.savefig(path, format="png", dpi=110, metadata={"Software": None})
+    path.write_bytes(figure_png(fig))
+
+
+def figure_png(fig: Figure) -> bytes:
+    """A figure as PNG bytes (110 dpi), without a timestamp or software tag (deterministic)."""
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, metadata={"Software": None})
+    return buf.getvalue()
 
 
 # --------------------------------------------------------------------------- root locus

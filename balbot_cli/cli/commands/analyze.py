@@ -3,15 +3,13 @@
 from __future__ import annotations
 
 import math
-import os
-import shutil
-import tempfile
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
 from ..common import ConfigOption, JsonOption, fail, guarded
+from ..output import check_folder_target, write_folder
 
 OutOption = Annotated[
     str | None,
@@ -74,71 +72,24 @@ def analyze(
 def _check_out(out: str) -> Path:
     """Validate --out before anything is computed (exit 2 on a user error)."""
     p = Path(out)
-    if p.exists() and not p.is_dir():
-        fail(f"--out {out}: exists and is not a folder")
-    parent = p.absolute().parent
-    probe = parent
-    while not probe.exists():
-        probe = probe.parent
-    if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
-        fail(f"--out {out}: cannot write to {probe}")
-    if p.is_dir() and not os.access(p, os.W_OK | os.X_OK):
-        fail(f"--out {out}: folder is not writable")
+    check_folder_target("--out", p)
     return p
 
 
-def _missing_folders(path: Path) -> list[Path]:
-    """The folders from ``path`` up that do not exist yet, deepest first."""
-    out = []
-    p = path.absolute()
-    while not p.exists() and p != p.parent:
-        out.append(p)
-        p = p.parent
-    return out
-
-
 def _write_out(out_dir: Path, result: Any, text: str) -> None:
-    """Write all figures and analysis.json into ``out_dir``, every file atomically.
+    """Write all figures and analysis.json into ``out_dir``, all or nothing.
 
-    Every file is first written into a temporary folder inside ``out_dir`` (created if
-    needed); only when all of them exist are they moved into ``out_dir``, one
-    ``os.replace`` (an atomic rename within the folder) each, so no file is ever seen
-    half-written. Other files already in ``out_dir`` are kept. The temporary folder is
-    removed in every case. A failure while writing (a figure that cannot be drawn, a
-    full disk) replaces nothing and leaves ``out_dir`` as it was; folders that were
-    created for it and are still empty are removed again. Only a rename itself failing
-    part-way (the folder's permissions changed under it, say) leaves the files renamed
-    so far in place; each file is still either the old or the new one. The same
-    convention as ``balbot simulate --out``.
+    Other files in ``out_dir`` are kept (:func:`balbot_cli.cli.output.write_folder`).
     """
-    from ...present.plots_analysis import make_figures, save_figure
+    from ...present.plots_analysis import FIGURE_NAMES, figure_png, make_figures
 
-    created = _missing_folders(out_dir)
-    done = False
-    tmp: Path | None = None
-    try:
-        try:
-            out_dir.mkdir(parents=True, exist_ok=True)
-            tmp = Path(tempfile.mkdtemp(prefix=".balbot-", dir=out_dir))
-            names = []
-            for name, fig in make_figures(result).items():
-                save_figure(fig, tmp / name)
-                names.append(name)
-            (tmp / "analysis.json").write_text(text + "\n", encoding="utf-8")
-            names.append("analysis.json")
-            for name in names:
-                os.chmod(tmp / name, 0o644)
-            for name in names:
-                os.replace(tmp / name, out_dir / name)
-            done = True
-        except OSError as exc:
-            fail(f"--out {out_dir}: cannot write: {exc.strerror or exc}")
-    finally:
-        if tmp is not None:
-            shutil.rmtree(tmp, ignore_errors=True)
-        if not done:
-            for folder in created:  # deepest first; only while empty
-                try:
-                    folder.rmdir()
-                except OSError:
-                    break
+    figures: dict[str, Any] = {}
+
+    def draw(name: str) -> bytes:
+        if not figures:
+            figures.update(make_figures(result))
+        return figure_png(figures[name])
+
+    files: dict[str, Any] = {name: (lambda name=name: draw(name)) for name in FIGURE_NAMES}
+    files["analysis.json"] = text + "\n"
+    write_folder(out_dir, files, option="--out")

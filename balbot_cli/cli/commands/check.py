@@ -10,7 +10,8 @@ from typing import Annotated
 import typer
 
 from ...errors import EXIT_FAILURE, EXIT_OK
-from ..common import ConfigOption, JsonOption, atomic_write_text, check_writable, fail, guarded, is_tty
+from ..common import ConfigOption, JsonOption, fail, guarded, is_tty
+from ..output import check_file_target, write_file
 
 CHECK_FORMAT = "balbot-check/1"
 """Format tag of ``balbot check --json``."""
@@ -53,7 +54,7 @@ def check(
         if baseline_ref is not None and config is None:
             fail("--baseline-ref needs --config: the file to read at that revision")
         for opt, p in (("--junit", junit), ("--summary", summary), ("--report", report)):
-            check_writable(opt, p)
+            check_file_target(opt, p)
         t0 = time.perf_counter()
         cfg = load_config(config)
         progress = (lambda stage: typer.echo(f"balbot: {stage} ...", err=True)) if is_tty() else None
@@ -80,13 +81,13 @@ def check(
         elapsed = time.perf_counter() - t0
 
         if junit is not None:
-            atomic_write_text(junit, junit_xml(checks, cfg.source, elapsed))
+            write_file(junit, junit_xml(checks, cfg.source, elapsed), option="--junit")
         if summary is not None:
-            atomic_write_text(summary, markdown_summary(checks, cfg.source, changes, base_label))
+            write_file(summary, markdown_summary(checks, cfg.source, changes, base_label), option="--summary")
         if report is not None:
             from .report import write_report_for
 
-            write_report_for(result, report, baseline=base_summary, baseline_label=base_label)
+            write_report_for(result, report, baseline=base_summary, baseline_label=base_label, option="--report")
         if json_out:
             data = {
                 "format": CHECK_FORMAT,

@@ -11,7 +11,8 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from ...errors import ConfigError, DesignError
-from ..common import ConfigOption, JsonOption, atomic_write_text, guarded
+from ..common import ConfigOption, JsonOption, guarded
+from ..output import write_file
 
 if TYPE_CHECKING:  # the core imports numpy: keep ``balbot --help`` fast
     from ...config import Config
@@ -150,10 +151,7 @@ def _write(path: Path, result: DesignResult) -> None:
     g = new.controller.inner
     if (g.k10, g.k11, g.k20) != (result.gains.k10, result.gains.k11, result.gains.k20):
         raise DesignError(f"--write {path}: the gains did not survive the round trip through TOML")
-    try:
-        atomic_write_text(path, new_text)
-    except OSError as exc:
-        raise ConfigError(f"--write {path}: cannot write: {exc.strerror or exc}") from None
+    write_file(path, new_text, option="--write")
 
 
 def _fmt_z(z: complex, digits: int = 6) -> str:

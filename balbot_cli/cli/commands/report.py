@@ -18,7 +18,8 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 
 from ...errors import EXIT_OK, ConfigError
-from ..common import ConfigOption, atomic_write_text, guarded, is_tty
+from ..common import ConfigOption, guarded, is_tty
+from ..output import check_file_target, write_file
 
 if TYPE_CHECKING:
     from datetime import datetime
@@ -140,14 +141,7 @@ def check_out(out: Path) -> Path:
     out = Path(out)
     if out.is_dir():
         raise ConfigError(f"--out {out}: is a folder, expected a file path (e.g. {out / DEFAULT_OUT})")
-    parent = out.absolute().parent
-    probe = parent
-    while not probe.exists():
-        probe = probe.parent
-    if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
-        raise ConfigError(f"--out {out}: cannot write to {probe}")
-    if out.exists() and not os.access(out, os.W_OK):
-        raise ConfigError(f"--out {out}: the file is not writable")
+    check_file_target("--out", out)
     return out
 
 
@@ -158,6 +152,7 @@ def write_report_for(
     baseline: dict | None = None,
     baseline_label: str | None = None,
     progress: Callable[[str], None] | None = None,
+    option: str | None = "--out",
 ) -> Report:
     """Render the report of a computed pipeline and write it atomically to ``out``.
 
@@ -191,12 +186,7 @@ def write_report_for(
 
     env = environment(result.config.source)
     rep = make_report(result, env, baseline=baseline, baseline_label=baseline_label, progress=progress)
-    out = Path(out)
-    try:
-        out.absolute().parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(out, rep.html)
-    except OSError as exc:
-        raise ConfigError(f"{out}: cannot write the report: {exc.strerror or exc}") from None
+    write_file(out, rep.html, option=option)
     return rep
 
 

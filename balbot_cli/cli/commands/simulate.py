@@ -3,16 +3,14 @@
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import tempfile
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
-from ...errors import EXIT_FAILURE, EXIT_OK, ConfigError
+from ...errors import EXIT_FAILURE, EXIT_OK
 from ..common import ConfigOption, JsonOption, fail, guarded
+from ..output import check_folder_target, write_folder
 
 CSV_COLUMNS = (
     "t", "x", "y", "theta", "alpha", "alpha_dot", "v", "theta_dot",
@@ -43,37 +41,17 @@ def metrics_json(res) -> str:
 def write_run(res, out: Path) -> None:
     """Write trajectory.csv, metrics.json and the three PNG figures into ``out``.
 
-    Every file is first written into a temporary folder beside ``out``; only when all
-    of them exist are they moved into ``out`` (created if needed), one atomic rename
-    each. Other files already in ``out`` are left alone, and a failure never leaves a
-    half-written file.
+    All or nothing, other files in ``out`` kept (:func:`balbot_cli.cli.output.write_folder`).
     """
     from ...present.plots_sim import SIM_FIGURES, figure_bytes
 
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out}: exists and is not a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=".balbot-", dir=out))
-    except OSError as exc:
-        raise ConfigError(f"--out {out}: cannot write there: {exc.strerror}") from None
-    try:
-        files = {
-            "trajectory.csv": trajectory_csv(res).encode("utf-8"),
-            "metrics.json": metrics_json(res).encode("utf-8"),
-        }
-        for stem, make in SIM_FIGURES:
-            files[f"{stem}.png"] = figure_bytes(make(res), "png")
-        for name, data in files.items():
-            (tmp / name).write_bytes(data)
-            os.chmod(tmp / name, 0o644)
-        for name in files:
-            os.replace(tmp / name, out / name)
-    except OSError as exc:
-        raise ConfigError(f"--out {out}: cannot write: {exc.strerror}") from None
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    files: dict[str, Any] = {
+        "trajectory.csv": lambda: trajectory_csv(res),
+        "metrics.json": lambda: metrics_json(res),
+    }
+    for stem, make in SIM_FIGURES:
+        files[f"{stem}.png"] = lambda make=make: figure_bytes(make(res), "png")
+    write_folder(out, files, option="--out")
 
 
 def summary_text(res) -> str:
@@ -114,6 +92,7 @@ def simulate(
         from ...config import load_config
         from ...pipeline import simulate_scenario
 
+        check_folder_target("--out", out)
         cfg = load_config(config)
         if list_:
             for s in cfg.scenarios:
