@@ -47,12 +47,12 @@ BAD = [
     ("missing key", "Jz = 0.075 ", "#Jz = 0.075", r"robot\.Jz: missing key"),
     ("wrong type", "m0 = 8.0 ", 'm0 = "heavy" ', r"robot\.m0 = 'heavy': expected a number"),
     ("bool is not a number", "mw = 0.5 ", "mw = true ", r"robot\.mw = True: expected a number"),
-    ("negative mass", "m0 = 8.0 ", "m0 = -8.0 ", r"robot\.m0 = -8\.0: must be > 0 \(body mass, kg\)"),
-    ("zero inertia", "Jy = 0.255 ", "Jy = 0.0 ", r"robot\.Jy = 0\.0: must be > 0"),
+    ("negative mass", "m0 = 8.0 ", "m0 = -8.0 ", r"robot\.m0 = -8\.0: must be in \[0\.01, 1000\] kg \(body mass\)"),
+    ("zero inertia", "Jy = 0.255 ", "Jy = 0.0 ", r"robot\.Jy = 0\.0: must be in \[1e-09, 100000\] kg m\^2"),
     ("triangle inequality", "Jx = 0.300 ", "Jx = 0.500 ", r"robot\.Jx = 0\.5: violates the triangle inequality"),
-    ("r zero", "r = 0.10 ", "r = 0 ", r"robot\.r = 0\.0: must be > 0 \(wheel radius"),
-    ("b zero", "b = 0.40 ", "b = 0.0 ", r"robot\.b = 0\.0: must be > 0 \(axle length"),
-    ("l zero", "l = 0.30 ", "l = 0.0 ", r"robot\.l = 0\.0: must be > 0 .*no pendulum"),
+    ("r zero", "r = 0.10 ", "r = 0 ", r"robot\.r = 0\.0: must be in \[0\.001, 5\] m \(wheel radius"),
+    ("b zero", "b = 0.40 ", "b = 0.0 ", r"robot\.b = 0\.0: must be in \[0\.001, 10\] m \(axle length"),
+    ("l zero", "l = 0.30 ", "l = 0.0 ", r"robot\.l = 0\.0: must be in \[0\.001, 10\] m .*no pendulum"),
     (
         "pole count",
         "poles = [-4.0, -6.0, -8.0]",
@@ -68,7 +68,7 @@ BAD = [
         r"poles\[0\] = '-4\+x': cannot read",
     ),
     ("poles and gains", "poles = [-4.0, -6.0, -8.0]", "poles = [-4.0, -6.0, -8.0]\nk10 = 1.0", r"not both"),
-    ("negative yaw gain", "k = 8.0 ", "k = -8.0 ", r"controller\.yaw\.k = -8\.0: must be > 0"),
+    ("negative yaw gain", "k = 8.0 ", "k = -8.0 ", r"controller\.yaw\.k = -8\.0: must be in \[1e-06, 10000\] 1/s"),
     ("feedforward not bool", "feedforward = true", 'feedforward = "yes"', r"expected true or false"),
     ("unknown section", "[analysis]", "[analysys]", r"analysys: unknown key; did you mean 'analysis'\?"),
     (
@@ -113,15 +113,15 @@ BAD = [
     (
         "too many samples",
         "duration = 20.0\n\n# The paper's section 4, case 2",
-        "duration = 1e9\n\n#",
-        r"scenarios\.circle\.duration = 1000000000\.0: gives more than 1e\+07 samples",
+        "duration = 1e6\n\n#",
+        r"scenarios\.circle\.duration = 1000000\.0: gives more than 1e\+07 samples",
     ),
     ("coarse output", "output_dt = 0.01", "output_dt = 0.5", r"simulation\.output_dt = 0\.5: must be in \(0, 0\.02\]"),
     (
         "circle turn rate",
-        "speed = 1.0\ninitial = { x = 0.5",
-        "speed = 1e10\ninitial = { x = 0.5",
-        r"scenarios\.circle\.speed = 10000000000\.0: speed / radius must be <=",
+        "radius = 1.0\ncenter = [0.0, 1.0]\nspeed = 1.0\ninitial = { x = 0.5",
+        "radius = 0.05\ncenter = [0.0, 1.0]\nspeed = 100.0\ninitial = { x = 0.5",
+        r"scenarios\.circle\.speed = 100\.0: speed / radius must be <=",
     ),
 ]
 

@@ -284,16 +284,16 @@ def test_config_without_pendulum(tmp_path):
     r = invoke("--config", str(path), "--poles", "-5,-6,-7")
     assert r.exit_code == 2
     assert len(r.stderr.splitlines()) == 1
-    assert re.search(r"robot\.l = 0\.0: must be > 0 .*no pendulum", r.stderr), r.stderr
+    assert re.search(r"robot\.l = 0\.0: must be in \[0\.001, 10\] m .*no pendulum", r.stderr), r.stderr
 
 
 def test_config_with_numerically_no_pendulum(tmp_path):
-    """l = 1e-300 passes the loader (> 0) but makes eq. (39) singular."""
+    """l = 1e-300 is refused by the loader, with the file, the key and the range."""
     path = write_config(tmp_path, BASE.replace("l = 0.30 ", "l = 1e-300 "))
     r = invoke("--config", str(path))
     assert r.exit_code == 2
     assert len(r.stderr.splitlines()) == 1
-    assert re.search(r"balbot: error: eq\. \(39\) is singular .*no pendulum", r.stderr), r.stderr
+    assert r.stderr.startswith(f"balbot: error: {path}: robot.l = 1e-300: must be in [0.001, 10] m"), r.stderr
 
 
 def test_missing_config(tmp_path):

@@ -20,6 +20,7 @@ from ..design import check_poles
 from ..errors import ConfigError
 from ..model import RobotParams
 from ..simulation import SimulationSettings
+from .bounds import RANGES
 from .reader import Table, fmt_toml_value, parse_complex
 from .schema import (
     DEFAULT_CONFIG_NAME,
@@ -39,6 +40,9 @@ __all__ = ["config_mapping", "default_config_text", "load_config", "loads_config
 
 REFERENCE_KINDS = ("circle", "line", "figure8", "waypoints")
 
+REQUIRED_TABLES = ("robot", "controller.inner", "controller.yaw", "controller.outer")
+"""Tables every config must have (reported together when several are missing)."""
+
 MAX_OUTPUT_DT = 0.02
 """Largest logging step, s: the metrics (max tilt, peak torque, ...) come from the samples."""
 MAX_SAMPLES = 1e7
@@ -50,16 +54,16 @@ MAX_RATE = 1e3
 def _robot(t: Table) -> RobotParams:
     t.declare("m0", "mw", "Jx", "Jy", "Jz", "l", "r", "b", "g", "tau_max")
     p = dict(
-        m0=t.positive("m0", "body mass, kg"),
-        mw=t.positive("mw", "mass of one wheel, kg"),
-        Jx=t.positive("Jx", "body inertia about the forward axis, kg m^2"),
-        Jy=t.positive("Jy", "body inertia about the axle, kg m^2"),
-        Jz=t.positive("Jz", "body inertia about the vertical axis, kg m^2"),
-        l=t.positive("l", "CG height above the axle, m; l = 0 is no pendulum"),
-        r=t.positive("r", "wheel radius, m"),
-        b=t.positive("b", "axle length, m"),
-        g=t.positive("g", "gravity, m/s^2", default=9.81),
-        tau_max=t.positive("tau_max", "actuator limit per wheel, N m", default=None),
+        m0=t.ranged("m0", "body mass, kg", RANGES["robot.m0"]),
+        mw=t.ranged("mw", "mass of one wheel, kg", RANGES["robot.mw"]),
+        Jx=t.ranged("Jx", "body inertia about the forward axis, kg m^2", RANGES["robot.Jx"]),
+        Jy=t.ranged("Jy", "body inertia about the axle, kg m^2", RANGES["robot.Jy"]),
+        Jz=t.ranged("Jz", "body inertia about the vertical axis, kg m^2", RANGES["robot.Jz"]),
+        l=t.ranged("l", "CG height above the axle; l = 0 would be no pendulum", RANGES["robot.l"]),
+        r=t.ranged("r", "wheel radius, m", RANGES["robot.r"]),
+        b=t.ranged("b", "axle length, m", RANGES["robot.b"]),
+        g=t.ranged("g", "gravity, m/s^2", RANGES["robot.g"], default=9.81),
+        tau_max=t.ranged("tau_max", "actuator limit per wheel, N m", RANGES["robot.tau_max"], default=None),
     )
     t.finish()
     jx, jy, jz = p["Jx"], p["Jy"], p["Jz"]
@@ -111,16 +115,16 @@ def _controller(t: Table) -> Controller:
     t.declare("inner", "yaw", "outer")
     y = t.sub("yaw").declare("k", "feedforward")
     yaw = YawLoop(
-        k=y.positive("k", "yaw-rate gain of eq. 29, 1/s"),
+        k=y.ranged("k", "yaw-rate gain of eq. 29, 1/s", RANGES["controller.yaw.k"]),
         feedforward=y.boolean("feedforward", "feed theta''_d forward", default=True),
     )
     y.finish()
     o = t.sub("outer").declare("a1", "a2", "a3", "d0")
     outer = OuterLoop(
-        a1=o.positive("a1", "velocity gain of eq. 25, 1/s"),
-        a2=o.positive("a2", "lateral gain of eq. 25, rad/s"),
-        a3=o.positive("a3", "heading gain of eq. 25, 1/s"),
-        d0=o.positive("d0", "distance scale of eq. 24, m"),
+        a1=o.ranged("a1", "velocity gain of eq. 25, 1/s", RANGES["controller.outer.a1"]),
+        a2=o.ranged("a2", "lateral gain of eq. 25, rad/s", RANGES["controller.outer.a2"]),
+        a3=o.ranged("a3", "heading gain of eq. 25, 1/s", RANGES["controller.outer.a3"]),
+        d0=o.ranged("d0", "distance scale of eq. 24, m", RANGES["controller.outer.d0"]),
     )
     o.finish()
     t.finish()
@@ -150,44 +154,50 @@ def _scenario(t: Table, name: str, base_dir: Path | None, defaults: ScenarioLimi
     kind = t.string("reference", "reference trajectory", choices=REFERENCE_KINDS)
     opts: dict[str, Any] = {}
     if kind == "circle":
-        opts["radius"] = t.positive("radius", "circle radius, m")
-        opts["center"] = t.point("center", "circle centre, m")
-        opts["speed"] = t.number(
-            "speed", "path speed, m/s; negative = clockwise", check=lambda v: v != 0, expected="non-zero"
+        opts["radius"] = t.ranged("radius", "circle radius, m", RANGES["scenario.radius"])
+        opts["center"] = t.point("center", "circle centre, m", rng=RANGES["scenario.position"])
+        opts["speed"] = t.ranged(
+            "speed", "path speed, m/s; negative = clockwise", RANGES["scenario.speed"], nonzero=True
         )
         if abs(opts["speed"]) / opts["radius"] > MAX_RATE:
             raise t.error(
                 "speed", opts["speed"], f"speed / radius must be <= {MAX_RATE:g} rad/s (the reference's turn rate)"
             )
     elif kind == "line":
-        opts["start"] = t.point("start", "reference position at t = 0, m", default=(0.0, 0.0))
+        opts["start"] = t.point(
+            "start", "reference position at t = 0, m", default=(0.0, 0.0), rng=RANGES["scenario.position"]
+        )
         if t.has("heading_deg") and t.has("heading"):
             raise t.error("heading", t.data["heading"], "give heading or heading_deg, not both")
         if t.has("heading"):
-            opts["heading"] = t.number("heading", "line direction, rad")
+            opts["heading"] = t.ranged("heading", "line direction, rad", RANGES["scenario.heading"])
         else:
-            opts["heading"] = math.radians(t.number("heading_deg", "line direction, degrees", default=0.0))
-        opts["speed"] = t.number("speed", "path speed, m/s", check=lambda v: v != 0, expected="non-zero")
+            opts["heading"] = math.radians(
+                t.ranged("heading_deg", "line direction, degrees", RANGES["scenario.heading_deg"], default=0.0)
+            )
+        opts["speed"] = t.ranged("speed", "path speed, m/s", RANGES["scenario.speed"], nonzero=True)
     elif kind == "figure8":
-        opts["center"] = t.point("center", "centre of the lemniscate, m", default=(0.0, 0.0))
-        opts["size"] = t.positive("size", "half-width of the lemniscate, m")
-        opts["period"] = t.positive("period", "time for one full figure eight, s")
+        opts["center"] = t.point(
+            "center", "centre of the lemniscate, m", default=(0.0, 0.0), rng=RANGES["scenario.position"]
+        )
+        opts["size"] = t.ranged("size", "half-width of the lemniscate, m", RANGES["scenario.size"])
+        opts["period"] = t.ranged("period", "time for one full figure eight, s", RANGES["scenario.period"])
     else:
         opts["points"] = load_waypoints(t, base_dir)
     it = t.sub("initial").declare("x", "y", "theta", "alpha", "v", "theta_dot", "alpha_dot")
     initial = Initial(
-        x=it.number("x", "initial x, m"),
-        y=it.number("y", "initial y, m"),
-        theta=it.number("theta", "initial heading, rad", default=0.0),
+        x=it.ranged("x", "initial x, m", RANGES["initial.x"]),
+        y=it.ranged("y", "initial y, m", RANGES["initial.y"]),
+        theta=it.ranged("theta", "initial heading, rad", RANGES["initial.theta"], default=0.0),
         alpha=it.number(
             "alpha", "initial tilt, rad", default=0.0, check=lambda v: abs(v) < math.pi / 2, expected="in (-pi/2, pi/2)"
         ),
-        v=it.number("v", "initial path velocity, m/s", default=0.0),
-        theta_dot=it.number("theta_dot", "initial yaw rate, rad/s", default=0.0),
-        alpha_dot=it.number("alpha_dot", "initial tilt rate, rad/s", default=0.0),
+        v=it.ranged("v", "initial path velocity, m/s", RANGES["initial.v"], default=0.0),
+        theta_dot=it.ranged("theta_dot", "initial yaw rate, rad/s", RANGES["initial.theta_dot"], default=0.0),
+        alpha_dot=it.ranged("alpha_dot", "initial tilt rate, rad/s", RANGES["initial.alpha_dot"], default=0.0),
     )
     it.finish()
-    duration = t.positive("duration", "simulated time, s")
+    duration = t.ranged("duration", "simulated time, s", RANGES["scenario.duration"])
     if duration / output_dt > MAX_SAMPLES:
         raise t.error(
             "duration", duration, f"gives more than {MAX_SAMPLES:g} samples at simulation.output_dt = {output_dt:g} s"
@@ -213,8 +223,8 @@ def _simulation(t: Table | None) -> SimulationSettings:
         return SimulationSettings()
     d = SimulationSettings()
     s = SimulationSettings(
-        rtol=t.number("rtol", "relative tolerance", default=d.rtol, check=lambda v: 0 < v < 1, expected="in (0, 1)"),
-        atol=t.positive("atol", "absolute tolerance", default=d.atol),
+        rtol=t.ranged("rtol", "relative tolerance", RANGES["simulation.rtol"], default=d.rtol),
+        atol=t.ranged("atol", "absolute tolerance", RANGES["simulation.atol"], default=d.atol),
         method=t.string("method", "solve_ivp method", choices=("DOP853", "RK45", "Radau", "LSODA"), default=d.method),
         fall_deg=t.number(
             "fall_deg",
@@ -239,9 +249,9 @@ def _analysis(t: Table | None) -> AnalysisSettings:
     if t is None:
         return AnalysisSettings()
     a = AnalysisSettings(
-        v0=t.number("v0", "speed of the linearisation, m/s", default=0.0),
-        sample_time=t.positive("sample_time", "controller sample time, s", default=None),
-        delay=t.number("delay", "loop delay, s", default=0.0, check=lambda v: v >= 0, expected=">= 0"),
+        v0=t.ranged("v0", "speed of the linearisation, m/s", RANGES["analysis.v0"], default=0.0),
+        sample_time=t.ranged("sample_time", "controller sample time, s", RANGES["analysis.sample_time"], default=None),
+        delay=t.ranged("delay", "loop delay, s", RANGES["analysis.delay"], default=0.0),
     )
     t.finish()
     return a
@@ -316,6 +326,11 @@ def loads_config(text: str, source: str = DEFAULT_CONFIG_NAME, base_dir: Path | 
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{source}: not valid TOML: {exc}") from None
     top = Table(source, "", data).declare("robot", "controller", "simulation", "analysis", "requirements", "scenarios")
+    missing = top.missing_paths(REQUIRED_TABLES)
+    if missing:  # all at once, not one per round trip
+        raise ConfigError(
+            f"{source}: missing table{'s' if len(missing) > 1 else ''} {', '.join(dict.fromkeys(missing))}"
+        )
     robot = _robot(top.sub("robot"))
     controller = _controller(top.sub("controller"))
     simulation = _simulation(top.sub("simulation", required=False))

@@ -8,6 +8,7 @@ from collections.abc import Callable
 from typing import Any
 
 from ..errors import ConfigError
+from .bounds import Range
 
 __all__ = ["Table", "did_you_mean", "fmt_toml_value", "parse_complex"]
 
@@ -58,6 +59,29 @@ class Table:
             return ConfigError(f"{self.source}: {self.key(typo[0])}: unknown key; did you mean {name!r}?")
         return ConfigError(f"{self.source}: {self.key(name)}: missing key ({what})")
 
+    def missing_paths(self, paths: tuple[str, ...]) -> list[str]:
+        """Messages for each required (dotted) sub-table path absent below this table.
+
+        ``("robot", "controller.inner")`` checks ``robot`` and ``controller`` then
+        ``controller.inner``; a misspelt key present instead is named (``did you mean``).
+        """
+        out = []
+        for path in paths:
+            data: Any = self.data
+            prefix = self.path
+            for part in path.split("."):
+                if not isinstance(data, dict):
+                    break
+                if part not in data:
+                    full = f"{self.path}.{path}" if self.path else path
+                    typo = difflib.get_close_matches(part, [str(k) for k in data], n=1, cutoff=0.6)
+                    hint = f" (is {prefix + '.' if prefix else ''}{typo[0]} a misspelling?)" if typo else ""
+                    out.append(f"[{full}]{hint}")
+                    break
+                data = data[part]
+                prefix = f"{prefix}.{part}" if prefix else part
+        return out
+
     def raw(self, name: str) -> Any:
         self.used.add(name)
         return self.data[name]
@@ -90,6 +114,15 @@ class Table:
             raise self.error(name, value, f"must be {expected} ({what})")
         return value
 
+    def ranged(self, name: str, what: str, rng: Range, *, default: Any = ..., nonzero: bool = False) -> float | None:
+        """A number inside a physical range (:mod:`.bounds`); the message states the range."""
+        expected = rng.text() + (", non-zero" if nonzero else "")
+        if rng.unit:
+            what = what.removesuffix(", " + rng.unit)
+        return self.number(
+            name, what, default=default, check=lambda v: v in rng and (v != 0 or not nonzero), expected=expected
+        )
+
     def positive(self, name: str, what: str, *, default: Any = ...) -> float | None:
         return self.number(name, what, default=default, check=lambda v: v > 0, expected="> 0")
 
@@ -118,7 +151,8 @@ class Table:
             raise self.error(name, value, f"expected one of {', '.join(choices)}{hint}")
         return value
 
-    def point(self, name: str, what: str, *, default: Any = ...) -> tuple[float, float]:
+    def point(self, name: str, what: str, *, default: Any = ..., rng: Range | None = None) -> tuple[float, float]:
+        """``[x, y]``, two finite numbers (each inside ``rng`` when given)."""
         self.asked.add(name)
         if name not in self.data:
             if default is ...:
@@ -132,6 +166,8 @@ class Table:
             or not all(abs(c) < 1e300 and math.isfinite(c) for c in value)
         ):
             raise self.error(name, value, f"expected [x, y], two numbers ({what})")
+        if rng is not None and not all(float(c) in rng for c in value):
+            raise self.error(name, value, f"expected [x, y], each {rng.text()} ({what})")
         return float(value[0]), float(value[1])
 
     def sub(self, name: str, *, required: bool = True) -> Table | None:

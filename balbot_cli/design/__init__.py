@@ -5,22 +5,28 @@ A pure core layer: typed inputs (``RobotParams``, gains, poles), no config.
 """
 
 from .inner import (
+    MAX_POLE_RATE,
+    PLACEMENT_TOL,
     Coefficients,
     InnerGains,
     PoleInfo,
     characteristic_coefficients,
     characteristic_polynomial,
+    check_gains,
     check_poles,
     closed_loop_matrix,
     closed_loop_poles,
     inner_loop_gains,
     pole_info,
+    verify_placement,
 )
 from .result import DesignResult, judge_design
 from .separation import SEPARATION_FACTOR, Separation, outer_rate, separation
 from .yaw import yaw_gain, yaw_pole
 
 __all__ = [
+    "MAX_POLE_RATE",
+    "PLACEMENT_TOL",
     "SEPARATION_FACTOR",
     "Coefficients",
     "DesignResult",
@@ -29,6 +35,7 @@ __all__ = [
     "Separation",
     "characteristic_coefficients",
     "characteristic_polynomial",
+    "check_gains",
     "check_poles",
     "closed_loop_matrix",
     "closed_loop_poles",
@@ -37,6 +44,7 @@ __all__ = [
     "outer_rate",
     "pole_info",
     "separation",
+    "verify_placement",
     "yaw_gain",
     "yaw_pole",
 ]

@@ -30,6 +30,7 @@ python-control (closed-loop poles, ``place`` and ``acker``) on random robots.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -41,17 +42,31 @@ from ..errors import DesignError
 from ..model import RobotParams
 
 __all__ = [
+    "MAX_POLE_RATE",
+    "PLACEMENT_TOL",
     "Coefficients",
     "InnerGains",
     "PoleInfo",
     "characteristic_coefficients",
     "characteristic_polynomial",
+    "check_gains",
     "check_poles",
     "closed_loop_matrix",
     "closed_loop_poles",
     "inner_loop_gains",
     "pole_info",
+    "verify_placement",
 ]
+
+MAX_POLE_RATE = 1e4
+"""Largest |pole| (1/s) balbot places or accepts for the tilt/velocity loop.
+
+A time constant of 0.1 ms: beyond the torque bandwidth of any wheel motor and its
+current loop (about 1 kHz, 6e3 rad/s), and the stiffness limit of the simulation (an
+explicit solver needs about |pole| steps per simulated second)."""
+
+PLACEMENT_TOL = 1e-7
+"""Largest backward error of an achieved pole (see :func:`verify_placement`)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -127,6 +142,12 @@ def check_poles(poles: Iterable[complex], *, allow_unstable: bool = False) -> tu
         if not match:
             raise DesignError(f"complex pole {_fmt_pole(z)} has no conjugate {_fmt_pole(z.conjugate())} in the set")
         remaining.pop(match[0])
+    for z in poles:
+        if abs(z) > MAX_POLE_RATE:
+            raise DesignError(
+                f"pole {_fmt_pole(z)} is faster than {MAX_POLE_RATE:g} 1/s (a time constant below 0.1 ms, beyond "
+                "any wheel motor's torque bandwidth)"
+            )
     if not allow_unstable:
         for z in poles:
             if z.real >= 0:
@@ -183,7 +204,140 @@ def inner_loop_gains(params: RobotParams, poles: Iterable[complex], *, allow_uns
     )
     if not all(math.isfinite(k) for k in (gains.k10, gains.k11, gains.k20)):
         raise DesignError(f"eq. (39) gives non-finite gains for the poles {', '.join(map(_fmt_pole, poles))}")
+    verify_placement(params, poles, gains)
     return gains
+
+
+def _backward_error(z: complex, wanted: tuple[complex, ...]) -> float:
+    """Backward error of ``z`` as a root of ``prod(s - w)``: the smallest relative change
+    of that polynomial's coefficients (in the scale ``prod(s + |w|)`` of their terms)
+    that makes ``z`` an exact root."""
+    scale = max(abs(z), *(abs(w) for w in wanted))  # eta is homogeneous: scale to avoid overflow
+    if not math.isfinite(scale):
+        return math.inf
+    if scale == 0:
+        return 0.0
+    num = 1.0
+    den = 1.0
+    for w in wanted:
+        num *= abs(z - w) / scale
+        den *= (abs(z) + abs(w)) / scale
+    return num / den
+
+
+def _relative_tolerance(i: int, wanted: tuple[complex, ...], eps: float = PLACEMENT_TOL) -> float:
+    """How far (relative to |z_i|) pole i may move within backward error ``eps``:
+    ``(eps prod_j(|z_i| + |z_j|) / prod_{j not at z_i} |z_i - z_j|)^(1/m) / |z_i|`` for an
+    m-fold pole z_i (to first order; m = 1: eps times the root's condition number)."""
+    z = wanted[i]
+    size = max(abs(z), 1e-300)
+    ratio = eps
+    m = 0
+    for w in wanted:
+        ratio *= (abs(z) + abs(w)) / size
+        if abs(w - z) <= 1e-12 * size:
+            m += 1
+        else:
+            ratio /= abs(z - w) / size
+    return ratio ** (1.0 / m)
+
+
+def verify_placement(params: RobotParams, wanted: Iterable[complex], gains: InnerGains) -> None:
+    """Check that the closed loop with ``gains`` has the ``wanted`` poles; DesignError if not.
+
+    Parameters
+    ----------
+    params : RobotParams
+        Robot.
+    wanted : sequence of complex
+        The three requested poles, 1/s.
+    gains : InnerGains
+        The gains eq. (39) gave for them.
+
+    Raises
+    ------
+    DesignError
+        Naming the first requested pole that is not achieved, the pole found instead,
+        its relative error and the tolerance.
+
+    Notes
+    -----
+    The achieved poles are the roots of eq. (33) for the gains (:func:`closed_loop_poles`,
+    the forward map, whose agreement with ``det(sI - A + B K)`` the tests check in sympy),
+    paired with the requested ones by nearest relative distance. Each achieved pole ``s``
+    must have a small backward error::
+
+        eta(s) = prod_j |s - z_j| / prod_j (|s| + |z_j|)  <=  PLACEMENT_TOL = 1e-7
+
+    ``eta(s)`` is the smallest relative change of the requested polynomial's coefficients
+    (measured in the scale of their terms, ``prod(s + |z_j|)``) that makes ``s`` an exact
+    root: a componentwise backward error, as in the Oettli-Prager theorem. Unlike the
+    distance ``|s - z_i|`` it does not depend on how ill-conditioned the roots are, so
+    repeated and clustered poles need no special case. Round-off alone gives a few ulp
+    (u = 1.1e-16) per operation of ``np.poly``, eq. (39), eq. (33) and the companion-matrix
+    root finder, amplified by cancellation when the poles are much faster or slower than
+    the robot's own dynamics: over 3000 random robots inside the config's physical ranges,
+    with poles from 0.1 to 30 times the open-loop rate (distinct, triple, complex with
+    damping 0.1-1), the largest eta was 6e-10 (median 5e-16). 1e-7 leaves more than two
+    decades above that; a failed placement such as ``-1e300, -6, -8`` (the small poles
+    are lost against the large one: the roots come out as -1e300, -14, 0) has eta near 1.
+
+    As a tolerance on the pole itself: a simple pole z_i may move by the relative amount
+    ``1e-7 cond_i``, ``cond_i = prod_j(|z_i| + |z_j|) / (|z_i| prod_{j != i} |z_i - z_j|)``
+    (about 1e-6 for -4, -6, -8); an m-fold pole by about the m-th root of that (a triple
+    pole by ~1e-2: that is how far round-off alone splits a triple root). The message of
+    the error gives both numbers.
+    """
+    wanted = tuple(complex(z) for z in wanted)
+    got = [complex(z) for z in closed_loop_poles(params, gains)]
+    best: tuple[float, tuple[int, ...]] | None = None
+    for perm in itertools.permutations(range(len(got))):
+        worst = max(_distance(got[j], wanted[i]) for i, j in enumerate(perm))
+        if best is None or worst < best[0]:
+            best = (worst, perm)
+    assert best is not None
+    for i, j in enumerate(best[1]):
+        z, s = wanted[i], got[j]
+        if not _backward_error(s, wanted) <= PLACEMENT_TOL:  # also catches nan
+            raise DesignError(
+                f"pole {_fmt_pole(z)} of {', '.join(map(_fmt_pole, wanted))} is not achieved: with the gains of "
+                f"eq. (39) (k10 = {gains.k10:.4g}, k11 = {gains.k11:.4g}, k20 = {gains.k20:.4g}) the closed loop "
+                f"has {_fmt_pole(s)} instead, a relative error of {_distance(s, z):.2g} where round-off allows "
+                f"{_relative_tolerance(i, wanted):.2g}; choose poles of similar sizes, nearer the robot's own rate"
+            )
+
+
+def _distance(s: complex, z: complex) -> float:
+    """|s - z| / |z| (inf for a non-finite s)."""
+    d = abs(s - z) / max(abs(z), 1e-300)
+    return d if math.isfinite(d) else math.inf
+
+
+def check_gains(params: RobotParams, gains: InnerGains) -> np.ndarray:
+    """Check given gains: finite, with closed-loop poles a real loop can have.
+
+    Returns the achieved poles (roots of eq. 33, 1/s).
+
+    Raises
+    ------
+    DesignError
+        When the gains are not finite or give a pole faster than :data:`MAX_POLE_RATE`
+        (unstable poles are accepted: judging them is the analysis' job).
+    """
+    k = (gains.k10, gains.k11, gains.k20)
+    if not all(math.isfinite(float(v)) for v in k):
+        raise DesignError(f"the gains k10, k11, k20 = {', '.join(f'{float(v):g}' for v in k)} are not all finite")
+    with np.errstate(all="ignore"):
+        poly = characteristic_polynomial(params, gains)
+        got = np.roots(poly) if np.all(np.isfinite(poly)) else np.array([math.inf])
+    for s in got:
+        if not (math.isfinite(s.real) and math.isfinite(s.imag)) or abs(s) > MAX_POLE_RATE:
+            raise DesignError(
+                f"the gains k10 = {gains.k10:.4g}, k11 = {gains.k11:.4g}, k20 = {gains.k20:.4g} give a closed-loop "
+                f"pole at {_fmt_pole(complex(s))} 1/s, faster than {MAX_POLE_RATE:g} 1/s (a time constant below "
+                "0.1 ms, beyond any wheel motor's torque bandwidth)"
+            )
+    return got
 
 
 _SINGULAR_RTOL = 1e-12
@@ -207,8 +361,9 @@ def _check_regular(params: RobotParams, c: Coefficients) -> None:
         raise DesignError("eq. (39) cannot be evaluated: the robot has non-finite parameters")
     if abs(c.c0) <= _SINGULAR_RTOL * abs(p.g) * ml_scale:
         raise DesignError(
-            f"eq. (39) is singular for this robot (c0 = -m0 l g = {c.c0:g} N m): "
-            f"l = {p.l:g} m means there is no pendulum to balance, and alpha is not controllable"
+            f"eq. (39) is singular for this robot (c0 = -m0 l g = {c.c0:g} N m with m0 = {p.m0:g} kg, "
+            f"l = {p.l:g} m, g = {p.g:g} m/s^2): gravity exerts no torque on the body, there is no "
+            "pendulum to balance, and alpha is not controllable"
         )
     if abs(c.c1) <= _SINGULAR_RTOL * ml_scale:
         raise DesignError(

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 from ..controller import InnerGains, OuterLoop
 from ..model import RobotParams
-from .inner import Coefficients, characteristic_coefficients, closed_loop_poles, inner_loop_gains
+from .inner import Coefficients, characteristic_coefficients, check_gains, closed_loop_poles, inner_loop_gains
 from .separation import Separation, outer_rate, separation
 from .yaw import yaw_pole
 
@@ -93,7 +93,10 @@ def judge_design(
     Raises
     ------
     DesignError
-        When eq. (39) is singular for the robot or the pole set is malformed.
+        When eq. (39) is singular for the robot, the pole set is malformed, the
+        placement is not achieved (:func:`~balbot_cli.design.verify_placement`), or
+        given gains are not finite or give a pole faster than
+        :data:`~balbot_cli.design.MAX_POLE_RATE`.
     """
     if (gains is None) == (poles is None):
         raise ValueError("give exactly one of gains and poles")
@@ -101,7 +104,9 @@ def judge_design(
     if poles is not None:
         requested = tuple(complex(z) for z in poles)
         gains = inner_loop_gains(robot, requested, allow_unstable=True)
-    assert gains is not None
+    else:
+        assert gains is not None
+        check_gains(robot, gains)
     achieved = tuple(complex(z) for z in closed_loop_poles(robot, gains))
     yp = yaw_pole(yaw_k)
     sep = separation((*achieved, yp), outer_rate(outer.a1, outer.a2, outer.a3, outer.d0, v_r))

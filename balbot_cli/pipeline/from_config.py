@@ -6,14 +6,16 @@ gains, references and arrays; nothing below this layer sees a ``Config``.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 
 import numpy as np
 
 from ..analysis import Analysis, analyze
 from ..config import Config, Scenario
 from ..controller import ControlLaw, InnerGains
-from ..design import DesignResult, inner_loop_gains, judge_design
+from ..design import DesignResult, check_gains, inner_loop_gains, judge_design
+from ..errors import DesignError
 from ..model import initial_state
 from ..reference import Reference, circle_reference, figure8_reference, line_reference, waypoints_reference
 from ..simulation import SimResult, simulate
@@ -33,10 +35,33 @@ __all__ = [
 def resolve_gains(config: Config) -> InnerGains:
     """The inner-loop gains of a config: given directly, or placed from its poles (eq. 39)."""
     inner = config.controller.inner
-    if inner.poles is not None:
-        return inner_loop_gains(config.robot, inner.poles)
-    assert inner.k10 is not None and inner.k11 is not None and inner.k20 is not None
-    return InnerGains(k10=inner.k10, k11=inner.k11, k20=inner.k20)
+    with _inner_errors(config):
+        if inner.poles is not None:
+            return inner_loop_gains(config.robot, inner.poles)
+        assert inner.k10 is not None and inner.k11 is not None and inner.k20 is not None
+        gains = InnerGains(k10=inner.k10, k11=inner.k11, k20=inner.k20)
+        check_gains(config.robot, gains)
+        return gains
+
+
+@contextmanager
+def _inner_errors(config: Config, where: str | None = None) -> Iterator[None]:
+    """Prefix a DesignError with the file and the table (or option) it comes from."""
+    try:
+        yield
+    except DesignError as exc:
+        if where is None:
+            inner = config.controller.inner
+            if inner.poles is not None:
+                where = "controller.inner.poles = [" + ", ".join(_fmt_pole(z) for z in inner.poles) + "]"
+            else:
+                where = "controller.inner"
+            where = f"{config.source}: {where}"
+        raise DesignError(f"{where}: {exc}") from None
+
+
+def _fmt_pole(z: complex) -> str:
+    return f"{z.real:g}" if z.imag == 0 else f"'{z.real:g}{z.imag:+g}j'"
 
 
 def law_from_config(config: Config) -> ControlLaw:
@@ -79,9 +104,11 @@ def design_of(config: Config, poles: Iterable[complex] | None = None) -> DesignR
     c = config.controller
     common = dict(yaw_k=c.yaw.k, outer=c.outer, v_r=tracking_speed(config)[0], source=config.source)
     if poles is not None:
-        return judge_design(config.robot, poles=tuple(poles), **common)  # type: ignore[arg-type]
-    if c.inner.poles is not None:
-        return judge_design(config.robot, poles=c.inner.poles, **common)  # type: ignore[arg-type]
+        with _inner_errors(config, "--poles " + ",".join(_fmt_pole(complex(z)).strip("'") for z in poles)):
+            return judge_design(config.robot, poles=tuple(poles), **common)  # type: ignore[arg-type]
+    with _inner_errors(config):
+        if c.inner.poles is not None:
+            return judge_design(config.robot, poles=c.inner.poles, **common)  # type: ignore[arg-type]
     return judge_design(config.robot, gains=resolve_gains(config), **common)  # type: ignore[arg-type]
 
 
