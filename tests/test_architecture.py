@@ -28,7 +28,7 @@ LAYERS: dict[str, set[str]] = {
     "simulation": {"model", "controller", "reference", "errors"},
     "analysis": {"model", "controller", "design", "reference", "errors"},
     # the file format
-    "config": {"model", "controller", "design", "simulation", "errors"},
+    "config": {"model", "controller", "design", "reference", "simulation", "errors"},
     # the only layer that turns a Config into core inputs
     "pipeline": {"config", "model", "controller", "design", "reference", "simulation", "analysis", "errors", "version"},
     # requirement checks, baselines, diffs

@@ -182,6 +182,14 @@ def _scenario(t: Table, name: str, base_dir: Path | None, defaults: ScenarioLimi
         )
         opts["size"] = t.ranged("size", "half-width of the lemniscate, m", RANGES["scenario.size"])
         opts["period"] = t.ranged("period", "time for one full figure eight, s", RANGES["scenario.period"])
+        peak = math.sqrt(2.0) * 2.0 * math.pi * opts["size"] / opts["period"]  # at the crossing
+        if peak > RANGES["scenario.speed"].hi:
+            raise t.error(
+                "period",
+                opts["period"],
+                f"gives a peak speed of {peak:.4g} m/s (2 sqrt(2) pi size / period), more than "
+                f"{RANGES['scenario.speed'].hi:g} m/s",
+            )
     else:
         opts["points"] = load_waypoints(t, base_dir)
     it = t.sub("initial").declare("x", "y", "theta", "alpha", "v", "theta_dot", "alpha_dot")

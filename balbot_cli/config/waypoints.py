@@ -7,12 +7,22 @@ import math
 from pathlib import Path
 
 from ..errors import ConfigError
+from ..reference import WaypointError, waypoints_reference
+from .bounds import RANGES
 from .reader import Table
 
 __all__ = ["load_waypoints"]
 
+T_RANGE = RANGES["waypoints.t"]
+XY_RANGE = RANGES["waypoints.xy"]
+
 
 def load_waypoints(t: Table, base_dir: Path | None) -> tuple[tuple[float, float, float], ...]:
+    """The waypoints ``(t, x, y)`` of a scenario's CSV ``file`` (s, m, m), checked.
+
+    Repeated places are stops (see :mod:`balbot_cli.reference.waypoints`); a path whose
+    heading jumps between stops, or that is faster than the speed range, is refused.
+    """
     name = t.string("file", "CSV of t, x, y (s, m, m), relative to the config file")
     path = Path(name)
     if not path.is_absolute():
@@ -38,13 +48,20 @@ def load_waypoints(t: Table, base_dir: Path | None) -> tuple[tuple[float, float,
             raise ConfigError(f"{path}: line {i}: expected three numbers t, x, y, found {row!r}") from None
         if len(vals) != 3 or not all(math.isfinite(v) for v in vals):
             raise ConfigError(f"{path}: line {i}: expected three numbers t, x, y, found {row!r}")
+        for what, v, rng in (("t", vals[0], T_RANGE), ("x", vals[1], XY_RANGE), ("y", vals[2], XY_RANGE)):
+            if v not in rng:
+                raise ConfigError(f"{path}: line {i}: {what} = {v:g} must be {rng.text()}")
         if pts and vals[0] <= pts[-1][0]:
             raise ConfigError(f"{path}: line {i}: t = {vals[0]} must increase (previous {pts[-1][0]})")
         pts.append(tuple(vals))
-    if len(pts) < 4:
-        raise ConfigError(f"{path}: need at least 4 waypoints for a cubic spline, found {len(pts)}")
+    if len(pts) < 2:
+        raise ConfigError(f"{path}: need at least 2 waypoints, found {len(pts)}")
     if pts[0][0] > 0:
         raise ConfigError(
             f"{path}: the first waypoint is at t = {pts[0][0]:g} s; it must be at t <= 0 (the run starts at 0)"
         )
+    try:  # the path must be one a two-wheeled robot can follow (no heading jump between stops)
+        waypoints_reference(pts, max_speed=RANGES["scenario.speed"].hi)
+    except WaypointError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
     return tuple(pts)  # type: ignore[return-value]

@@ -6,14 +6,16 @@ A pure core layer. Each reference is a :class:`Reference`: ``ref(t)`` gives a
 
 from .base import REF_FIELDS, REST_SPEED, Kinematics, Reference, RefSample
 from .shapes import circle_reference, figure8_reference, line_reference
-from .waypoints import waypoints_reference
+from .waypoints import STOP_TOL, WaypointError, waypoints_reference
 
 __all__ = [
     "REF_FIELDS",
     "REST_SPEED",
+    "STOP_TOL",
     "Kinematics",
     "RefSample",
     "Reference",
+    "WaypointError",
     "circle_reference",
     "figure8_reference",
     "line_reference",

@@ -10,7 +10,8 @@ feed-forward of theta''_d)::
     theta_r' = (x_r' y_r'' - x_r'' y_r') / v_r^2            (16)
 
 A reference at rest (v_r = 0) has no heading of its own: it keeps the last heading it
-had while moving (the waypoint reference precomputes that), and theta_r' = 0.
+had while moving, with theta_r' = 0, or (the waypoint reference at a stop) turns in
+place towards the direction it leaves in, with its own theta_r' and theta_r''.
 """
 
 from __future__ import annotations
@@ -66,12 +67,14 @@ class RefSample:
 
 
 def _heading_terms(
-    vx: float, vy: float, ax: float, ay: float, jx: float, jy: float, rest_heading: float
+    vx: float, vy: float, ax: float, ay: float, jx: float, jy: float, rest_heading: float | tuple[float, float, float]
 ) -> tuple[float, float, float, float]:
     """(speed, theta_r, theta_r', theta_r'') from eqs. (14)-(16) and d/dt of (16)."""
     v2 = vx * vx + vy * vy
     speed = math.sqrt(v2)
     if speed < REST_SPEED:
+        if isinstance(rest_heading, tuple):  # a reference turning in place while it waits
+            return speed, rest_heading[0], rest_heading[1], rest_heading[2]
         return speed, rest_heading, 0.0, 0.0
     num = vx * ay - ax * vy
     theta_dot = num / v2
@@ -89,12 +92,18 @@ class Reference:
         ``t -> (x, y, vx, vy, ax, ay, jx, jy)``: position (m) and its first three time
         derivatives (m/s, m/s^2, m/s^3).
     rest_heading : callable or None
-        ``t -> heading`` (rad) to use where the reference is at rest; default 0.
+        ``t -> heading`` (rad), or ``t -> (heading, rate, acceleration)`` (rad, rad/s,
+        rad/s^2) for a reference that turns in place, used where the reference is at
+        rest; default 0.
     """
 
     __slots__ = ("_kin", "_rest")
 
-    def __init__(self, kinematics: Kinematics, rest_heading: Callable[[float], float] | None = None) -> None:
+    def __init__(
+        self,
+        kinematics: Kinematics,
+        rest_heading: Callable[[float], float | tuple[float, float, float]] | None = None,
+    ) -> None:
         self._kin = kinematics
         self._rest = rest_heading
 
