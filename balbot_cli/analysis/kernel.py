@@ -180,7 +180,9 @@ def _s_equiv(loop: Loop, p: np.ndarray) -> np.ndarray:
     x = loop.dt * p
     out = np.empty(x.shape, dtype=complex)
     with np.errstate(divide="ignore", invalid="ignore"):
-        out.real = 0.5 * np.log1p(2.0 * x.real + np.abs(x) ** 2) / loop.dt  # ln|1 + x| / Ts
+        near_one = 0.5 * np.log1p(2.0 * x.real + np.abs(x) ** 2)  # ln|1 + x|, accurate for z near 1
+        near_zero = np.log(np.abs(1.0 + x))  # no cancellation to fear for |z| < 1/2 (log1p would round to -inf)
+        out.real = np.where(np.abs(1.0 + x) < 0.5, near_zero, near_one) / loop.dt
     out.imag = np.arctan2(x.imag, 1.0 + x.real) / loop.dt
     return out
 

@@ -72,8 +72,8 @@ def _robot(t: Table) -> RobotParams:
             raise t.error(
                 name,
                 a,
-                "violates the triangle inequality of principal inertias "
-                f"(must be <= the sum of the other two, {others:g} kg m^2)",
+                f"violates the triangle inequality of principal inertias (Jx = {jx:g}, Jy = {jy:g}, Jz = {jz:g} "
+                f"kg m^2: each must be <= the sum of the other two, here {others:g} kg m^2)",
             )
     return RobotParams(**p)
 
