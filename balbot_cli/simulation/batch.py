@@ -1,0 +1,351 @@
+"""Batch closed-loop simulation: many robots through one scenario, compiled (numba).
+
+The same closed loop as :mod:`balbot_cli.simulation.continuous`: the outer law
+(:func:`~balbot_cli.controller.outer.outer_core`, eqs. 14-25), the inner law
+(:func:`~balbot_cli.controller.inner.inner_core`, eqs. 26-32 with the corrected 2r/b)
+and the plant (:func:`~balbot_cli.model.dynamics.dynamics_core`, eqs. 12-13) are the
+very functions the single run uses, compiled by ``numba.njit``; nothing is re-typed.
+Around them sits an adaptive Dormand-Prince 5(4) stepper (the coefficients, error norm
+and step-size rule of scipy's ``RK45``, with its free 4th-order dense output) with the
+same two events as the single run:
+
+* the sgn(d_v) switch of eq. (23): located where ``d_v + offset`` crosses zero in the
+  direction that leaves the current side (offset :data:`SWITCH_HYSTERESIS`, the single
+  run's constant), by bisection on the dense output; the integration restarts there
+  with the other sign, so no step straddles the jump;
+* the fall: ``|alpha|`` reaching the fall limit ends the run (terminal).
+
+The metrics are those of :func:`~balbot_cli.simulation.metrics.compute_metrics`, with
+the same definitions, taken from the same output grid (``output_dt``), so that a batch
+run agrees with the single run of the same robot to the solvers' accuracy (a test checks
+1e-6 on a random subset).
+
+numba is imported only when this module is (``balbot robust`` and the benchmarks), so
+``balbot --help`` and the other commands never pay for it. Compiled code is cached on
+disk (``cache=True``). numba invalidates a cache entry only when the file of the cached
+function changes, not when a function it calls does; the kernel is therefore built as a
+closure over a digest of the sources of every function it compiles (numba hashes
+closure variables into the cache key), so editing ``outer_core`` recompiles it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import inspect
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+
+from ..controller import ControlLaw, inner_constants
+from ..controller import inner as _inner_mod
+from ..controller import outer as _outer_mod
+from ..model import dynamics as _dynamics_mod
+from ..model import model_constants
+from ..reference import Reference, circle_reference, figure8_reference, line_reference, waypoints_reference
+from ..reference import base as _ref_base_mod
+from .continuous import MAX_SWITCHES, SWITCH_HYSTERESIS
+from .metrics import SETTLE_RADIUS, Metrics
+from .settings import SimulationSettings
+
+__all__ = [
+    "METRIC_COLUMNS",
+    "STATUS_CHATTER",
+    "STATUS_OK",
+    "STATUS_STEP",
+    "BatchResult",
+    "ReferenceSpec",
+    "batch_constants",
+    "output_grid",
+    "simulate_batch",
+    "simulate_batch_arrays",
+]
+
+STATUS_OK = 0
+"""The run ended normally (reached the end, or fell: a fall is a result)."""
+STATUS_CHATTER = 1
+"""sgn(d_v) switched :data:`MAX_SWITCHES` times (the single run raises SimulationError)."""
+STATUS_STEP = 2
+"""The step size fell below round-off (the single run's solver would fail)."""
+
+METRIC_COLUMNS = (
+    "max_tilt_deg",
+    "rms_error",
+    "final_error",
+    "settling_time",
+    "peak_torque",
+    "min_v",
+    "saturated_time",
+    "fell",
+    "fell_at",
+    "switches",
+    "status",
+    "nfev",
+)
+"""Columns of the kernel's metric table (``nan`` for ``None``; fell, switches, status, nfev as floats)."""
+
+_KINDS = {"circle": 0, "line": 1, "figure8": 2, "waypoints": 3}
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReferenceSpec:
+    """A reference trajectory described by its kind and numbers (what the kernel evaluates).
+
+    Attributes
+    ----------
+    kind : str
+        ``circle`` (center, radius m, speed m/s), ``line`` (start m, heading rad, speed
+        m/s; speed 0 holds a point), ``figure8`` (center m, size m, period s) or
+        ``waypoints`` (points ``(t, x, y)``, s, m, m).
+    options : tuple of (str, value)
+        The parameters, by the names of :mod:`balbot_cli.reference.shapes`.
+    """
+
+    kind: str
+    options: tuple[tuple[str, Any], ...]
+
+    def opt(self, key: str) -> Any:
+        """One parameter."""
+        return dict(self.options)[key]
+
+    def reference(self) -> Reference:
+        """The single-run :class:`~balbot_cli.reference.Reference` of the same trajectory."""
+        o = dict(self.options)
+        if self.kind == "circle":
+            return circle_reference(o["center"], o["radius"], o["speed"])
+        if self.kind == "line":
+            return line_reference(o["start"], o["heading"], o["speed"])
+        if self.kind == "figure8":
+            return figure8_reference(o["center"], o["size"], o["period"])
+        if self.kind == "waypoints":
+            return waypoints_reference(o["points"])
+        raise ValueError(f"unknown reference kind {self.kind!r}")
+
+    def arrays(self) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(kind code, params, breaks, coeffs, heading grid, held heading)`` for the kernel.
+
+        A waypoint reference is the not-a-knot cubic spline of
+        :func:`~balbot_cli.reference.waypoints_reference` as piecewise-polynomial
+        coefficients (``coeffs[k, i, xy]`` of ``(t - breaks[i])^(3 - k)``) and its
+        rest-heading table; the other kinds use ``params`` only.
+        """
+        o = dict(self.options)
+        empty1 = np.zeros(1)
+        empty3 = np.zeros((4, 1, 2))
+        if self.kind == "circle":
+            p = [o["center"][0], o["center"][1], o["radius"], o["speed"]]
+        elif self.kind == "line":
+            p = [o["start"][0], o["start"][1], o["heading"], o["speed"]]
+        elif self.kind == "figure8":
+            p = [o["center"][0], o["center"][1], o["size"], o["period"]]
+        elif self.kind == "waypoints":
+            from scipy.interpolate import CubicSpline
+
+            from ..reference import REST_SPEED
+
+            arr = np.asarray(o["points"], dtype=float)
+            t_pts, xy = arr[:, 0], arr[:, 1:3]
+            spline = CubicSpline(t_pts, xy, axis=0)
+            grid = np.linspace(t_pts[0], t_pts[-1], 20 * len(t_pts) + 1)
+            vg = spline.derivative(1)(grid)
+            sp = np.hypot(vg[:, 0], vg[:, 1])
+            hd = np.arctan2(vg[:, 1], vg[:, 0])
+            held = np.zeros_like(hd)
+            last = float(hd[np.argmax(sp > REST_SPEED)]) if np.any(sp > REST_SPEED) else 0.0
+            for i in range(len(grid)):
+                if sp[i] > REST_SPEED:
+                    last = float(hd[i])
+                held[i] = last
+            return (
+                _KINDS["waypoints"],
+                np.zeros(4),
+                np.ascontiguousarray(spline.x, dtype=float),
+                np.ascontiguousarray(spline.c, dtype=float),
+                grid,
+                held,
+            )
+        else:
+            raise ValueError(f"unknown reference kind {self.kind!r}")
+        return _KINDS[self.kind], np.asarray(p, dtype=float), empty1, empty3, empty1, empty1
+
+
+def output_grid(duration: float, output_dt: float) -> np.ndarray:
+    """The logged sample times of a run (the single run's rule): 0, dt, 2 dt, ..., duration."""
+    n_out = math.floor(duration / output_dt + 1e-9) + 1
+    t_grid = np.linspace(0.0, (n_out - 1) * output_dt, n_out)
+    t_grid[-1] = min(t_grid[-1], duration)
+    if t_grid[-1] < duration - 1e-12:
+        t_grid = np.append(t_grid, duration)
+    return t_grid
+
+
+def batch_constants(laws: Sequence[ControlLaw]) -> tuple[np.ndarray, np.ndarray]:
+    """Per-law constant tables ``(model, inner)`` from the single run's own constant builders.
+
+    Rows are :func:`~balbot_cli.model.model_constants` of each robot and
+    :func:`~balbot_cli.controller.inner_constants` of each law (``feedforward`` as 0/1,
+    an unlimited torque as ``inf``).
+    """
+    mc = np.empty((len(laws), 11))
+    ic = np.empty((len(laws), 12))
+    for i, law in enumerate(laws):
+        mc[i] = model_constants(law.robot)
+        c = inner_constants(law)
+        ic[i] = [*c[:-1], math.inf if c.lim is None else c.lim]
+    return mc, ic
+
+
+@dataclass(frozen=True, kw_only=True)
+class BatchResult:
+    """Metrics of many runs of one scenario (one row per robot).
+
+    Attributes
+    ----------
+    table : numpy.ndarray, shape (n, len(METRIC_COLUMNS))
+        The kernel's metric table (read-only); ``nan`` stands for ``None``.
+    final_state : numpy.ndarray, shape (n, 8)
+        State at the last logged sample (the fall point for a robot that fell).
+    """
+
+    table: np.ndarray
+    final_state: np.ndarray
+    columns: tuple[str, ...] = field(default=METRIC_COLUMNS)
+
+    def __len__(self) -> int:
+        return int(self.table.shape[0])
+
+    def column(self, name: str) -> np.ndarray:
+        """One metric for every robot."""
+        return self.table[:, self.columns.index(name)]
+
+    @property
+    def fell(self) -> np.ndarray:
+        """Whether each robot fell (bool)."""
+        return self.column("fell") != 0.0
+
+    @property
+    def status(self) -> np.ndarray:
+        """:data:`STATUS_OK`, :data:`STATUS_CHATTER` or :data:`STATUS_STEP` per robot."""
+        return self.column("status").astype(int)
+
+    def metrics(self, i: int) -> Metrics:
+        """Robot ``i``'s :class:`~balbot_cli.simulation.Metrics` (as the single run gives them)."""
+        row = dict(zip(self.columns, self.table[i].tolist(), strict=True))
+
+        def opt(v: float) -> float | None:
+            return None if math.isnan(v) else float(v)
+
+        return Metrics(
+            max_tilt_deg=row["max_tilt_deg"],
+            rms_error=row["rms_error"],
+            final_error=row["final_error"],
+            settling_time=opt(row["settling_time"]),
+            peak_torque=row["peak_torque"],
+            min_v=row["min_v"],
+            saturated_time=row["saturated_time"],
+            fell=row["fell"] != 0.0,
+            fell_at=opt(row["fell_at"]),
+            switches=int(row["switches"]),
+        )
+
+
+def simulate_batch(
+    *,
+    laws: Sequence[ControlLaw],
+    reference: ReferenceSpec,
+    x0: np.ndarray,
+    duration: float,
+    settings: SimulationSettings,
+) -> BatchResult:
+    """Simulate each law from its initial state through one reference (compiled).
+
+    Parameters
+    ----------
+    laws : sequence of ControlLaw
+        One robot and controller per run; all must share the outer gains.
+    reference : ReferenceSpec
+        The reference trajectory.
+    x0 : numpy.ndarray, shape (n, 8)
+        Initial states.
+    duration : float
+        End time, s.
+    settings : SimulationSettings
+        Tolerances, fall limit and output spacing (``method`` is not used: the batch
+        stepper is Dormand-Prince 5(4) at the same ``rtol``/``atol``).
+    """
+    if not laws:
+        return BatchResult(table=np.zeros((0, len(METRIC_COLUMNS))), final_state=np.zeros((0, 8)))
+    o = laws[0].outer
+    if any(law.outer != o for law in laws):
+        raise ValueError("every law of a batch must share the outer gains")
+    mc, ic = batch_constants(laws)
+    return simulate_batch_arrays(
+        mc=mc,
+        ic=ic,
+        outer=np.array([o.a1, o.a2, o.a3, o.d0], dtype=float),
+        reference=reference,
+        x0=x0,
+        duration=duration,
+        settings=settings,
+    )
+
+
+def simulate_batch_arrays(
+    *,
+    mc: np.ndarray,
+    ic: np.ndarray,
+    outer: np.ndarray,
+    reference: ReferenceSpec,
+    x0: np.ndarray,
+    duration: float,
+    settings: SimulationSettings,
+) -> BatchResult:
+    """:func:`simulate_batch` on constant tables (:func:`batch_constants`); the chunk API."""
+    kernel = _kernel()
+    kind, rp, wx, wc, hg, hv = reference.arrays()
+    t_grid = output_grid(duration, settings.output_dt)
+    x0 = np.ascontiguousarray(np.atleast_2d(np.asarray(x0, dtype=float)))
+    if x0.shape != (mc.shape[0], 8):
+        raise ValueError(f"x0 must have shape ({mc.shape[0]}, 8), got {x0.shape}")
+    table, final = kernel(
+        np.ascontiguousarray(mc, dtype=float),
+        np.ascontiguousarray(ic, dtype=float),
+        np.ascontiguousarray(outer, dtype=float),
+        kind,
+        rp,
+        wx,
+        wc,
+        hg,
+        hv,
+        x0,
+        t_grid,
+        float(duration),
+        float(settings.rtol),
+        float(settings.atol),
+        math.radians(settings.fall_deg),
+        SWITCH_HYSTERESIS,
+        MAX_SWITCHES,
+        SETTLE_RADIUS,
+    )
+    table.setflags(write=False)
+    final.setflags(write=False)
+    return BatchResult(table=table, final_state=final)
+
+
+def _source_digest() -> str:
+    """Digest of every source the kernel compiles (ties numba's cache entry to them)."""
+    h = hashlib.sha256()
+    for mod in (_outer_mod, _inner_mod, _dynamics_mod, _ref_base_mod):
+        h.update(inspect.getsource(mod).encode("utf-8"))
+    return h.hexdigest()
+
+
+@lru_cache(maxsize=1)
+def _kernel():
+    """The compiled batch kernel (built and loaded from numba's disk cache once per process)."""
+    from ._batch_kernel import make_kernel
+
+    return make_kernel(_source_digest())
