@@ -656,6 +656,7 @@ def test_templates_ship_in_the_wheel_and_load_installed(tmp_path):
     names = set(zipfile.ZipFile(wheel).namelist())
     assert {f"balbot_cli/_templates/{n}" for n in TEMPLATE_NAMES} <= names
     assert {"balbot_cli/present/report.py", "balbot_cli/gate/baseline.py", "balbot_cli/cli/commands/report.py"} <= names
+    assert "balbot_cli/py.typed" in names  # PEP 561: the type hints ship too
     site = tmp_path / "site"
     subprocess.run(
         [sys.executable, "-m", "pip", "install", "--no-deps", "--no-index", "-q", "--target", str(site), str(wheel)],

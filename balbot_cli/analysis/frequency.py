@@ -27,7 +27,7 @@ _LOW_FREQ = 1e-9  # crossovers below this x the frequency scale are round-off, d
 def _point(loop: Loop, w: np.ndarray | float) -> np.ndarray:
     """The complex frequency variable at w rad/s: ``j w`` or ``exp(j w Ts)``."""
     w = np.asarray(w, dtype=float)
-    return np.exp(1j * w * loop.dt) if loop.discrete else 1j * w
+    return np.exp(1j * w * loop.dt) if loop.dt is not None else 1j * w  # sampled / continuous
 
 
 def _axis_p(loop: Loop, w: np.ndarray | float) -> np.ndarray:
@@ -121,7 +121,7 @@ def frequency_grid(loop: Loop, n: int = 4000) -> np.ndarray:
     if mags.size and mags.max() > 0:
         mags = mags[mags > 1e-12 * mags.max()]
     lo, hi = (float(mags.min()), float(mags.max())) if mags.size else (1.0, 1.0)
-    if loop.discrete:
+    if loop.dt is not None:  # sampled
         wn = math.pi / loop.dt
         lo = min(lo / 300.0, wn * 1e-4)
         g = np.concatenate([np.logspace(np.log10(lo), np.log10(wn), n), np.linspace(wn / 2, wn, n // 4)])
@@ -133,7 +133,8 @@ def _jw_poly(coeffs: np.ndarray, w0: float) -> np.ndarray:
     """Lowest-first complex coefficients of ``p(j w0 x)`` as a polynomial in x."""
     low = np.asarray(coeffs, dtype=float)[::-1]
     k = np.arange(low.size)
-    return low * (1j * w0) ** k
+    coef: np.ndarray = low * (1j * w0) ** k
+    return coef
 
 
 def _real_roots(p: np.ndarray) -> np.ndarray:
@@ -196,7 +197,8 @@ def _poly_candidates(loop: Loop, kind: str) -> np.ndarray:
         mags = mags[mags > 1e-12 * max(1e-300, float(mags.max()))] if mags.size else mags
         q0 = float(np.exp(np.mean(np.log(mags)))) if mags.size else 1.0
         nu = _axis_roots(num, den, q0, kind)
-        return 2.0 * np.arctan(nu) / Ts
+        w: np.ndarray = 2.0 * np.arctan(nu) / Ts
+        return w
 
 
 def _crossing_function(loop: Loop, kind: str) -> Callable[[np.ndarray], np.ndarray]:
@@ -204,7 +206,8 @@ def _crossing_function(loop: Loop, kind: str) -> Callable[[np.ndarray], np.ndarr
 
     def gain(w: np.ndarray) -> np.ndarray:
         with np.errstate(divide="ignore"):
-            return np.log(np.abs(frequency_response(loop, w)))
+            lnL: np.ndarray = np.log(np.abs(frequency_response(loop, w)))
+            return lnL
 
     def phase(w: np.ndarray) -> np.ndarray:
         L = frequency_response(loop, w)
@@ -228,7 +231,7 @@ def _candidate_frequencies(loop: Loop, kind: str, grid: np.ndarray) -> np.ndarra
     from scipy.optimize import brentq
 
     f = _crossing_function(loop, kind)
-    wmax = math.pi / loop.dt if loop.discrete else math.inf
+    wmax = math.pi / loop.dt if loop.dt is not None else math.inf
 
     def f1(w: float) -> float:
         return float(f(np.array([w]))[0])

@@ -94,7 +94,8 @@ class Loop:
 
     def closed(self, kappa: float = 1.0) -> np.ndarray:
         """Closed-loop matrix ``A - kappa B C``."""
-        return self.A - kappa * (self.B @ self.C)
+        Acl: np.ndarray = self.A - kappa * (self.B @ self.C)
+        return Acl
 
     def polynomials(self) -> tuple[np.ndarray, np.ndarray]:
         """``(num, den)`` of L, highest power first, both of length n + 1.
@@ -151,12 +152,13 @@ def _pform(loop: Loop) -> tuple[np.ndarray, np.ndarray, np.ndarray, Any]:
     """
     c = loop._cache
     if "pform" not in c:
-        if loop.discrete:
+        if loop.dt is not None:  # sampled
             n = loop.order
             c["pform"] = (_ro((loop.A - np.eye(n)) / loop.dt), _ro(loop.B / loop.dt), loop.C, None)
         else:
             c["pform"] = (loop.A, loop.B, loop.C, None)
-    return c["pform"]
+    pform: tuple[np.ndarray, np.ndarray, np.ndarray, Any] = c["pform"]
+    return pform
 
 
 def _p_eig(loop: Loop, kappa: float = 1.0) -> np.ndarray:
@@ -191,7 +193,8 @@ def _rate(loop: Loop, p: np.ndarray) -> np.ndarray:
     if not loop.discrete:
         return p.real
     x = loop.dt * p
-    return (2.0 * x.real + np.abs(x) ** 2) / (np.abs(1.0 + x) + 1.0) / loop.dt
+    rate: np.ndarray = (2.0 * x.real + np.abs(x) ** 2) / (np.abs(1.0 + x) + 1.0) / loop.dt
+    return rate
 
 
 def _char_scale(loop: Loop) -> float:
@@ -207,7 +210,8 @@ def _char_scale(loop: Loop) -> float:
         if mags.size and mags.max() > 0:
             mags = mags[mags > 1e-12 * mags.max()]
         c["scale"] = float(np.exp(np.mean(np.log(mags)))) if mags.size else 1.0
-    return c["scale"]
+    scale: float = c["scale"]
+    return scale
 
 
 def _stab_tol(loop: Loop) -> float:

@@ -292,14 +292,17 @@ def margins(loop: Loop) -> Margins:
         dm, wc_dm = float(taus[j]), float(wc[j])
 
     def S(w: np.ndarray) -> np.ndarray:
-        return np.abs(_sens(frequency_response(loop, w))[0])
+        mag: np.ndarray = np.abs(_sens(frequency_response(loop, w))[0])
+        return mag
 
     def T(w: np.ndarray) -> np.ndarray:
-        return np.abs(_sens(frequency_response(loop, w))[1])
+        mag: np.ndarray = np.abs(_sens(frequency_response(loop, w))[1])
+        return mag
 
     def SmT(w: np.ndarray) -> np.ndarray:
         s_, t_ = _sens(frequency_response(loop, w))
-        return np.abs(s_ - t_)
+        mag: np.ndarray = np.abs(s_ - t_)
+        return mag
 
     inf_limit = None if loop.discrete else 1.0  # strictly proper: S -> 1, T -> 0, S - T -> 1
     s_pk, s_w = _sup(S, grid, inf_limit)

@@ -50,7 +50,7 @@ def nyquist_curve(loop: Loop, n: int = 4000, eps: float | None = None) -> Nyquis
     grid = frequency_grid(loop, n)
     scale = _char_scale(loop)
     tol = STAB_TOL * scale
-    if loop.discrete:
+    if loop.dt is not None:  # sampled
         wn = math.pi / loop.dt
     else:
         wn = float(grid[-1]) * 10.0
@@ -62,8 +62,8 @@ def nyquist_curve(loop: Loop, n: int = 4000, eps: float | None = None) -> Nyquis
     ]
     on = sorted({round(x, 12) for x in on if x <= wn * (1 + 1e-12)})
     if eps is None:
-        eps = 1e-4 * scale * (loop.dt if loop.discrete else 1.0)
-    weps = eps / loop.dt if loop.discrete else eps  # indentation radius in p (rad/s)
+        eps = 1e-4 * scale * (loop.dt if loop.dt is not None else 1.0)
+    weps = eps / loop.dt if loop.dt is not None else eps  # indentation radius in p (rad/s)
     ws = np.unique(np.concatenate([grid, np.linspace(0.0, wn, n)]))
     ws = ws[(ws >= 0) & (ws <= wn)]
     arc = np.linspace(-math.pi / 2, math.pi / 2, 201)

@@ -58,7 +58,7 @@ def _pinned_gains(bounds: Sequence[Boundary], n: int = 500) -> np.ndarray:
     ks = [b.kappa for b in bounds]
     lo = min([1e-2, *[k / 20 for k in ks]])
     hi = max([1e2, *[k * 20 for k in ks]])
-    g = [np.logspace(np.log10(lo), np.log10(hi), n), [1.0]]
+    g: list[np.ndarray | list[float]] = [np.logspace(np.log10(lo), np.log10(hi), n), [1.0]]
     for k in ks:
         g.append(k * (1.0 + np.array([-1e-2, -1e-3, 0.0, 1e-3, 1e-2])))
     g.append(np.geomspace(0.5, 2.0, 101))  # resolve the neighbourhood of the design

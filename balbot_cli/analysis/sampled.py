@@ -60,7 +60,9 @@ def _zoh_delta(A: np.ndarray, B: np.ndarray, t: float) -> tuple[np.ndarray, np.n
 
 def _check_sample_time(loop: Loop, Ts: float) -> None:
     """Refuse a sample time that is absurdly short for the loop (ConfigError)."""
-    ev = np.concatenate([np.linalg.eigvals(loop.A), np.linalg.eigvals(loop.closed(1.0))]) if loop.order else []
+    ev: np.ndarray | list[complex] = (
+        np.concatenate([np.linalg.eigvals(loop.A), np.linalg.eigvals(loop.closed(1.0))]) if loop.order else []
+    )
     mags = np.abs(np.asarray(ev))
     fastest = float(np.max(mags)) if len(mags) else 0.0
     if fastest > 0.0 and Ts * fastest < _MIN_TS_RATIO:

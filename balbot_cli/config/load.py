@@ -49,7 +49,7 @@ MAX_RATE = 1e3
 
 def _robot(t: Table) -> RobotParams:
     t.declare("m0", "mw", "Jx", "Jy", "Jz", "l", "r", "b", "g", "tau_max")
-    p = dict(
+    p: dict[str, Any] = dict(
         m0=t.positive("m0", "body mass, kg"),
         mw=t.positive("mw", "mass of one wheel, kg"),
         Jx=t.positive("Jx", "body inertia about the forward axis, kg m^2"),

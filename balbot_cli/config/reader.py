@@ -5,11 +5,13 @@ from __future__ import annotations
 import difflib
 import math
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Literal, TypeVar, overload
 
 from ..errors import ConfigError
 
 __all__ = ["Table", "did_you_mean", "fmt_toml_value", "parse_complex"]
+
+_D = TypeVar("_D")  # the type of a reader's `default` (returned when the key is absent)
 
 
 def did_you_mean(word: str, options: list[str]) -> str:
@@ -62,6 +64,14 @@ class Table:
         self.used.add(name)
         return self.data[name]
 
+    @overload
+    def number(
+        self, name: str, what: str, *, check: Callable[[float], bool] | None = None, expected: str = ""
+    ) -> float: ...
+    @overload
+    def number(
+        self, name: str, what: str, *, default: _D, check: Callable[[float], bool] | None = None, expected: str = ""
+    ) -> float | _D: ...
     def number(
         self,
         name: str,
@@ -70,7 +80,7 @@ class Table:
         default: Any = ...,
         check: Callable[[float], bool] | None = None,
         expected: str = "",
-    ) -> float | None:
+    ) -> Any:
         """A real number (int or float, not bool), optionally range-checked."""
         self.asked.add(name)
         if name not in self.data:
@@ -90,7 +100,11 @@ class Table:
             raise self.error(name, value, f"must be {expected} ({what})")
         return value
 
-    def positive(self, name: str, what: str, *, default: Any = ...) -> float | None:
+    @overload
+    def positive(self, name: str, what: str) -> float: ...
+    @overload
+    def positive(self, name: str, what: str, *, default: _D) -> float | _D: ...
+    def positive(self, name: str, what: str, *, default: Any = ...) -> Any:
         return self.number(name, what, default=default, check=lambda v: v > 0, expected="> 0")
 
     def boolean(self, name: str, what: str, *, default: Any = ...) -> bool:
@@ -134,6 +148,10 @@ class Table:
             raise self.error(name, value, f"expected [x, y], two numbers ({what})")
         return float(value[0]), float(value[1])
 
+    @overload
+    def sub(self, name: str, *, required: Literal[True] = True) -> Table: ...
+    @overload
+    def sub(self, name: str, *, required: bool) -> Table | None: ...
     def sub(self, name: str, *, required: bool = True) -> Table | None:
         self.asked.add(name)
         if name not in self.data:

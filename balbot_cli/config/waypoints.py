@@ -26,7 +26,7 @@ def load_waypoints(t: Table, base_dir: Path | None) -> tuple[tuple[float, float,
         raise t.error("file", name, f"cannot read: {exc.strerror}") from None
     except (UnicodeDecodeError, csv.Error) as exc:
         raise t.error("file", name, f"not a text CSV file: {exc}") from None
-    pts = []
+    pts: list[tuple[float, ...]] = []
     for i, row in enumerate(rows, start=1):
         if not row or all(not c.strip() for c in row) or row[0].lstrip().startswith("#"):
             continue
@@ -47,4 +47,4 @@ def load_waypoints(t: Table, base_dir: Path | None) -> tuple[tuple[float, float,
         raise ConfigError(
             f"{path}: the first waypoint is at t = {pts[0][0]:g} s; it must be at t <= 0 (the run starts at 0)"
         )
-    return tuple(pts)  # type: ignore[return-value]
+    return tuple(pts)  # type: ignore[arg-type]

@@ -242,7 +242,8 @@ def closed_loop_poles(params: RobotParams, gains: InnerGains) -> np.ndarray:
 
 def closed_loop_matrix(A: np.ndarray, B: np.ndarray, gains: InnerGains) -> np.ndarray:
     """``A - B K`` of eq. (31) closed by eq. (32), K = [k10, k11, k20]."""
-    return A - B @ gains.as_array()[None, :]
+    Acl: np.ndarray = A - B @ gains.as_array()[None, :]
+    return Acl
 
 
 @dataclass(frozen=True, kw_only=True)

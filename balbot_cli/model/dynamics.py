@@ -33,6 +33,7 @@ and checks energy conservation and the no-slip constraints along trajectories.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from functools import lru_cache
 from typing import NamedTuple
 
@@ -65,7 +66,8 @@ def heading(state: np.ndarray, params: RobotParams) -> np.ndarray | float:
         Robot parameters.
     """
     s = np.asarray(state, dtype=float)
-    return params.r / params.b * (s[..., PHI1] - s[..., PHI2])
+    theta: np.ndarray | float = params.r / params.b * (s[..., PHI1] - s[..., PHI2])
+    return theta
 
 
 def J5(alpha: float, params: RobotParams) -> float:
@@ -165,7 +167,7 @@ def model_constants(params: RobotParams) -> ModelConstants:
     )
 
 
-def dynamics_core(state, tau1: float, tau2: float, c: ModelConstants) -> np.ndarray:
+def dynamics_core(state: Sequence[float] | np.ndarray, tau1: float, tau2: float, c: ModelConstants) -> np.ndarray:
     """:func:`dynamics` on plain floats with :func:`model_constants` ``c`` (fast path).
 
     ``state`` is any sequence in the order of :data:`~balbot_cli.model.state.STATE_NAMES`.

@@ -21,12 +21,13 @@ def kinetic_energy(state: np.ndarray, params: RobotParams) -> float:
     """Kinetic energy on the constraint manifold, eq. (6) with omega1 = omega2 = 0, J."""
     p = params
     alpha, w3, w4, w5 = state[ALPHA], state[OMEGA3], state[OMEGA4], state[OMEGA5]
-    return (
+    T: float = (
         0.5 * (p.Jy + p.m0 * p.l**2) * w3 * w3
         + 0.5 * (p.m0 + 3.0 * p.mw) * w4 * w4
         + 0.5 * J5(alpha, p) * w5 * w5
         + p.m0 * p.l * w3 * w4 * math.cos(alpha)
     )
+    return T
 
 
 def potential_energy(state: np.ndarray, params: RobotParams) -> float:

@@ -71,7 +71,7 @@ def summarize(result: PipelineResult) -> dict[str, Any]:
     c = d.coefficients
     a = result.analysis
     casc = a.cascade
-    summary = {
+    summary: dict[str, Any] = {
         "format": SUMMARY_FORMAT,
         "balbot_version": __version__,
         "config": {"source": cfg.source, "sha256": hashlib.sha256(cfg.text.encode("utf-8")).hexdigest()},

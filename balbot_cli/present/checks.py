@@ -99,7 +99,7 @@ def _fmt_change_value(v: object, unit: str) -> str:
         return "–"
     if isinstance(v, bool) or isinstance(v, str):
         return str(v)
-    return fmt_value(float(v), unit)
+    return fmt_value(float(v), unit)  # type: ignore[arg-type]  # a number here
 
 
 def markdown_summary(

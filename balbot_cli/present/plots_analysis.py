@@ -240,6 +240,7 @@ def _bode(a: Analysis, which: str) -> Figure:
     _bode_loop(axm, axp, cont, w, _CONT, "continuous", -1)
     texts = [(_summary(cont.margins, "continuous"), _CONT)]
     if samp is not None:
+        assert samp.loop.dt is not None  # a sampled loop
         ws = w[w < math.pi / samp.loop.dt]
         lab = f"sampled, Ts = {a.sample_time:g} s, delay {a.delay:g} s"
         _bode_loop(axm, axp, samp, ws, _SAMP, lab, +1)

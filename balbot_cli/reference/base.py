@@ -29,7 +29,10 @@ REF_FIELDS: tuple[str, ...] = ("x", "y", "vx", "vy", "v", "theta", "theta_dot", 
 eq. 16; rad/s^2). The same fields, in the same order, as ``balbot_reference`` of the
 C export."""
 
-Kinematics = Callable[[float], tuple[float, float, float, float, float, float, float, float]]
+KinSample = tuple[float, float, float, float, float, float, float, float]
+"""``(x, y, vx, vy, ax, ay, jx, jy)`` at one time (m, m/s, m/s^2, m/s^3)."""
+
+Kinematics = Callable[[float], KinSample]
 """``t -> (x, y, vx, vy, ax, ay, jx, jy)``: position (m) and its first three time
 derivatives (m/s, m/s^2, m/s^3)."""
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from .base import Reference
+from .base import KinSample, Reference
 
 __all__ = ["circle_reference", "figure8_reference", "line_reference"]
 
@@ -18,7 +18,7 @@ def circle_reference(center: tuple[float, float], radius: float, speed: float) -
     cx, cy = center
     om = speed / radius  # rad/s
 
-    def kin(t: float):
+    def kin(t: float) -> KinSample:
         s, c = math.sin(om * t), math.cos(om * t)
         return (
             cx + radius * s,
@@ -40,7 +40,7 @@ def line_reference(start: tuple[float, float], heading: float, speed: float) -> 
     vx, vy = speed * ux, speed * uy
     x0, y0 = start
 
-    def kin(t: float):
+    def kin(t: float) -> KinSample:
         return x0 + vx * t, y0 + vy * t, vx, vy, 0.0, 0.0, 0.0, 0.0
 
     return Reference(kin)
@@ -56,7 +56,7 @@ def figure8_reference(center: tuple[float, float], size: float, period: float) -
     a = size
     w = 2.0 * math.pi / period
 
-    def kin(t: float):
+    def kin(t: float) -> KinSample:
         s1, c1 = math.sin(w * t), math.cos(w * t)
         s2, c2 = math.sin(2 * w * t), math.cos(2 * w * t)
         return (

@@ -6,7 +6,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .base import REST_SPEED, Reference
+from .base import REST_SPEED, KinSample, Reference
 
 __all__ = ["waypoints_reference"]
 
@@ -36,7 +36,7 @@ def waypoints_reference(points: Sequence[Sequence[float]]) -> Reference:
             last = float(hd[i])
         held[i] = last
 
-    def kin(t: float):
+    def kin(t: float) -> KinSample:
         p, v, a, j = spline(t), d1(t), d2(t), d3(t)
         return (float(p[0]), float(p[1]), float(v[0]), float(v[1]), float(a[0]), float(a[1]), float(j[0]), float(j[1]))
 

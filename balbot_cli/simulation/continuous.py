@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Literal, cast
 
 import numpy as np
 
@@ -23,6 +24,8 @@ from .settings import SimulationSettings
 from .signals import SIGNAL_NAMES
 
 __all__ = ["MAX_SWITCHES", "SWITCH_HYSTERESIS", "closed_loop_rhs", "log_signals", "simulate"]
+
+_IvpMethod = Literal["RK23", "RK45", "DOP853", "Radau", "BDF", "LSODA"]  # what SimulationSettings.method names
 
 MAX_SWITCHES = 10_000
 """Guard against a chattering sgn(d_v) (sliding along d_v = 0)."""
@@ -61,7 +64,8 @@ def closed_loop_rhs(
 def _dv(state: np.ndarray, ref_raw: tuple[float, ...], law: ControlLaw) -> float:
     p = law.robot
     th = p.r / p.b * (state[PHI1] - state[PHI2])
-    return (ref_raw[0] - state[X]) * math.cos(th) + (ref_raw[1] - state[Y]) * math.sin(th)
+    dv: float = (ref_raw[0] - state[X]) * math.cos(th) + (ref_raw[1] - state[Y]) * math.sin(th)
+    return dv
 
 
 def simulate(
@@ -104,11 +108,12 @@ def simulate(
     if t_grid[-1] < duration - 1e-12:
         t_grid = np.append(t_grid, duration)
 
-    def fell_event(t, s):
-        return fall - abs(s[ALPHA])
+    def fell_event(t: float, s: np.ndarray) -> float:
+        margin: float = fall - abs(s[ALPHA])
+        return margin
 
-    fell_event.terminal = True
-    fell_event.direction = -1.0  # only on the way out of the upright band
+    fell_event.terminal = True  # type: ignore[attr-defined]  # solve_ivp reads event attributes
+    fell_event.direction = -1.0  # type: ignore[attr-defined]  # only on the way out of the upright band
 
     t0 = 0.0
     x = np.asarray(x0, dtype=float).copy()
@@ -133,11 +138,11 @@ def simulate(
         # rest) from re-triggering at every step
         offset = SWITCH_HYSTERESIS if sgn > 0 else -SWITCH_HYSTERESIS
 
-        def switch_event(t, s, _offset=offset):
+        def switch_event(t: float, s: np.ndarray, _offset: float = offset) -> float:
             return _dv(s, reference.raw(t), law) + _offset
 
-        switch_event.terminal = True
-        switch_event.direction = -1.0 if sgn > 0 else 1.0
+        switch_event.terminal = True  # type: ignore[attr-defined]
+        switch_event.direction = -1.0 if sgn > 0 else 1.0  # type: ignore[attr-defined]
         mask = (t_grid >= t0) & (t_grid <= duration)
         if ts and len(ts[-1]):
             mask &= t_grid > ts[-1][-1]
@@ -145,12 +150,13 @@ def simulate(
             rhs,
             (t0, duration),
             x,
-            method=settings.method,
+            method=cast(_IvpMethod, settings.method),
             rtol=settings.rtol,
             atol=settings.atol,
             t_eval=t_grid[mask],
             events=[fell_event, switch_event],
         )
+        assert sol.t_events is not None and sol.y_events is not None  # events were given
         nfev += sol.nfev
         if sol.status == -1:
             raise SimulationError(f"{name or 'simulation'}: solver failed at t = {sol.t[-1]:.4g} s: {sol.message}")

@@ -70,6 +70,7 @@ def check(
             from ...gate.baseline import summary_of_config_text
             from ...gate.revision import config_at_revision
 
+            assert config is not None  # refused above without --config
             text, base_label, folder = config_at_revision(config, baseline_ref)
             base_summary = summary_of_config_text(text, base_label, folder, progress)
 
