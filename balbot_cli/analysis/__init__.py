@@ -16,7 +16,14 @@ files, no matplotlib. The modules, from the bottom up:
 ``serialize``  JSON-ready values
 """
 
-from .cascade import CASCADE_STATES, CascadeAnalysis, cascade_analysis
+from .cascade import (
+    ALONG_TRACK_STATES,
+    CASCADE_STATES,
+    CascadeAnalysis,
+    along_track_eigenvalues,
+    along_track_matrix,
+    cascade_analysis,
+)
 from .frequency import frequency_grid, frequency_response
 from .kernel import Loop, closed_loop_poles
 from .loops import tilt_gain_loop, tilt_loop, yaw_loop
@@ -28,6 +35,7 @@ from .sampled import sampled_loop
 from .serialize import as_dict, cascade_dict, loop_dict, margins_dict
 
 __all__ = [
+    "ALONG_TRACK_STATES",
     "CASCADE_STATES",
     "Analysis",
     "Boundary",
@@ -37,6 +45,8 @@ __all__ = [
     "Margins",
     "NyquistCurve",
     "RootLocus",
+    "along_track_eigenvalues",
+    "along_track_matrix",
     "analyze",
     "analyze_loop",
     "as_dict",

@@ -4,9 +4,22 @@ Cascade (:func:`cascade_analysis`): the whole nonlinear closed loop (outer law o
 23-25, inner laws 27-29 and 32, model of eq. 12) linearised numerically by central
 differences about steady tracking of a straight line at the reference speed, in error
 coordinates ``(along-track error, cross-track error, heading error, alpha, alpha',
-v - v_r, theta')``. The along-track error gets no linear feedback (``e1 = w1(d)
-sgn(d_v) d`` is quadratic in d near d = 0), so one eigenvalue is zero to first order:
-that mode is marginal in the linearisation and is reported as such.
+v - v_r, theta')``. Under the paper's outer law the along-track error gets no linear
+feedback (``e1 = w1(d) sgn(d_v) d`` is quadratic in d near d = 0), so one eigenvalue is
+zero to first order: that mode is marginal in the linearisation and is reported as such.
+
+Along-track term (:func:`along_track_eigenvalues`): with ``v_d = v_r + a1 e1 + a0 d_v``
+the along-track error e_a (= -d_v to first order) and the tilt/velocity states of eq.
+(31) form a closed subsystem of the linearisation (the yaw and cross-track states do not
+enter it to first order)::
+
+    e_a' = v - v_r,   [alpha, alpha', v]' = A x + B u2,
+    u2 = -k10 alpha - k11 alpha' + k20 (v_r - a0 e_a - v)              (32)
+
+whose characteristic polynomial is ``s p(s) + a0 q(s)`` with ``p`` the inner loop's, eq.
+(33), and ``q(s)/p(s) = T(s)`` the closed inner loop from v_d to v. ``T(0) = 1`` (at rest
+in steady state u2 = 0, so v = v_d), so the zero eigenvalue of the paper's law moves to
+``-a0 + O(a0^2)``.
 """
 
 from __future__ import annotations
@@ -16,13 +29,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..controller import ControlLaw, control_torques
-from ..model import dynamics
+from ..controller import ControlLaw, InnerGains, control_torques
+from ..model import RobotParams, dynamics, linearize
 from ..reference import line_reference
 from .kernel import Loop, _ro
 from .margins import LoopAnalysis, analyze_loop
 
-__all__ = ["CASCADE_STATES", "CascadeAnalysis", "cascade_analysis"]
+__all__ = [
+    "ALONG_TRACK_STATES",
+    "CASCADE_STATES",
+    "CascadeAnalysis",
+    "along_track_eigenvalues",
+    "along_track_matrix",
+    "cascade_analysis",
+]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -59,7 +79,14 @@ class CascadeAnalysis:
         error, which feeds nothing back to first order.
     along_track_coupling : float or None
         Largest entry of the along-track column of the Jacobian (O(step): zero to first
-        order), 1/s and similar units.
+        order under the paper's law), 1/s and similar units.
+    along_track_gain : float
+        The outer law's along-track gain a0, 1/s (0: the paper's law).
+    along_track_mode : complex or None
+        The eigenvalue of the along-track mode (the one the along-track error participates
+        in most), 1/s.
+    along_track_predicted : complex or None
+        That mode as predicted by :func:`along_track_eigenvalues` from eq. (31), 1/s.
     """
 
     available: bool
@@ -74,6 +101,9 @@ class CascadeAnalysis:
     separation: float | None = None
     loops: tuple[LoopAnalysis, ...] = ()
     along_track_coupling: float | None = None
+    along_track_gain: float = 0.0
+    along_track_mode: complex | None = None
+    along_track_predicted: complex | None = None
 
 
 CASCADE_STATES: tuple[str, ...] = (
@@ -85,6 +115,72 @@ CASCADE_STATES: tuple[str, ...] = (
     "v - v_r, m/s",
     "theta', rad/s",
 )
+
+
+ALONG_TRACK_STATES: tuple[str, ...] = ("along-track error, m", "alpha, rad", "alpha', rad/s", "v - v_r, m/s")
+
+
+def along_track_matrix(robot: RobotParams, gains: InnerGains, a0: float) -> np.ndarray:
+    """System matrix of the along-track subsystem of the linearised cascade.
+
+    Parameters
+    ----------
+    robot : RobotParams
+        Robot (eq. 31).
+    gains : InnerGains
+        k10, k11, k20 of eq. (32).
+    a0 : float
+        Along-track gain, 1/s.
+
+    Returns
+    -------
+    numpy.ndarray, shape (4, 4)
+        ``M`` with ``z' = M z`` for ``z`` = :data:`ALONG_TRACK_STATES` (m, rad, rad/s,
+        m/s): ``e_a' = v - v_r`` and eq. (31) closed by eq. (32) with
+        ``v_d = v_r - a0 e_a``.
+    """
+    A, B = linearize(robot)
+    K = gains.as_array()[None, :]
+    M = np.zeros((4, 4))
+    M[0, 3] = 1.0
+    M[1:, 1:] = A - B @ K
+    M[1:, 0] = -float(a0) * gains.k20 * B[:, 0]
+    return M
+
+
+def along_track_eigenvalues(robot: RobotParams, gains: InnerGains, a0: float) -> tuple[complex, np.ndarray]:
+    """Where the along-track term puts the cascade's zero eigenvalue (and the inner poles).
+
+    Parameters
+    ----------
+    robot : RobotParams
+        Robot (eq. 31).
+    gains : InnerGains
+        k10, k11, k20 of eq. (32).
+    a0 : float
+        Along-track gain, 1/s.
+
+    Returns
+    -------
+    along : complex
+        The along-track mode, 1/s: the eigenvalue of :func:`along_track_matrix` in which
+        the along-track error participates most; 0 for ``a0 = 0`` and ``-a0 + O(a0^2)``
+        for small ``a0``.
+    eigenvalues : numpy.ndarray of complex, shape (4,)
+        All four eigenvalues (the other three are the inner poles of eq. 33, moved by a0),
+        sorted by real part (descending).
+    """
+    M = along_track_matrix(robot, gains, a0)
+    ev, vec = np.linalg.eig(M)
+    order = np.argsort(-ev.real, kind="stable")
+    ev, vec = ev[order], vec[:, order]
+    part = np.abs(vec * np.linalg.pinv(vec).T)
+    return _upper(complex(ev[int(np.argmax(part[0]))])), _ro(ev, complex)
+
+
+def _upper(z: complex) -> complex:
+    """The member with Im >= 0 of a conjugate pair (a pair's participation is shared)."""
+    return z.conjugate() if z.imag < 0 else z
 
 
 def cascade_analysis(
@@ -122,10 +218,12 @@ def cascade_analysis(
     Returns
     -------
     CascadeAnalysis
-        ``available=False`` with the reason for a line at rest. The along-track error
-        has no linear feedback (``e1 = w1(d) sgn(d_v) d`` is quadratic in d), so one
-        eigenvalue is zero to first order (central differences of the quadratic term
-        give O(step)): it is listed in ``marginal``, not hidden.
+        ``available=False`` with the reason for a line at rest. Under the paper's law
+        (``a0 = 0``) the along-track error has no linear feedback (``e1 = w1(d) sgn(d_v)
+        d`` is quadratic in d), so one eigenvalue is zero to first order (central
+        differences of the quadratic term give O(step)): it is listed in ``marginal``,
+        not hidden. With an along-track gain ``a0 > 0`` that mode is an ordinary one
+        (near ``-a0``) and the along-track error is kept in the broken loops.
     """
     v_r, th_r = float(speed), float(heading)
     if v_r == 0.0:
@@ -182,10 +280,12 @@ def cascade_analysis(
     # Jacobian column is O(step) (no linear feedback), so its eigenvalue is too; only that
     # mode can be marginal, by an absolute tolerance of that order (not one that scales
     # with the fastest eigenvalue, which would take in real, well-damped modes).
+    a0 = float(law.outer.a0)
     tol = 100.0 * max(step, float(np.max(np.abs(J[:, 0]))))
     marginal = np.zeros(ev.size, dtype=bool)
     i_along = int(np.argmax(part[0]))
-    marginal[i_along] = abs(ev[i_along].real) <= tol
+    if a0 == 0.0:  # with a0 > 0 the along-track column carries the linear feedback
+        marginal[i_along] = abs(ev[i_along].real) <= tol
     outer_mask = outer_share > 0.5
     inner = ev[~outer_mask]
     outer = ev[outer_mask]
@@ -194,9 +294,10 @@ def cascade_analysis(
     sep = None
     if rates_in.size and rates_out.size and np.min(rates_in) > 0 and np.min(rates_out) > 0:
         sep = float(np.min(rates_in) / np.max(rates_out))
-    # loop-at-a-time margins of the cascade; the along-track error feeds nothing back to
-    # first order (its Jacobian column is O(step)), so it is dropped from these loops
-    keep = np.arange(1, n)
+    # loop-at-a-time margins of the cascade; under the paper's law the along-track error
+    # feeds nothing back to first order (its Jacobian column is O(step)), so it is dropped
+    # from these loops; with a0 > 0 it is a state of the loop like the others
+    keep = np.arange(1, n) if a0 == 0.0 else np.arange(n)
     loops = []
     for j, (name, what) in enumerate((("u1", "yaw input u1"), ("u2", "tilt/velocity input u2"))):
         A_open = J + np.outer(Bu[:, j], K[j])
@@ -228,4 +329,7 @@ def cascade_analysis(
         separation=sep,
         loops=loop_results,
         along_track_coupling=float(np.max(np.abs(J[1:, 0]))),
+        along_track_gain=a0,
+        along_track_mode=_upper(complex(ev[i_along])),
+        along_track_predicted=along_track_eigenvalues(p, law.gains, a0)[0],
     )

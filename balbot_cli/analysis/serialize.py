@@ -102,6 +102,14 @@ def cascade_dict(c: CascadeAnalysis) -> dict[str, Any]:
     for key, pick in _WORST.items():
         vals = [v[key] for v in loops.values() if v[key] is not None]
         flat[key] = pick(vals) if vals else None
+    extra: dict[str, Any] = {}
+    if c.along_track_gain != 0.0:  # the paper's law keeps its output as it was
+        z, zp = c.along_track_mode, c.along_track_predicted
+        extra["along_track"] = {
+            "a0_per_s": c.along_track_gain,
+            "mode": None if z is None else _pairs(np.array([z]))[0],
+            "predicted": None if zp is None else _pairs(np.array([zp]))[0],
+        }
     return {
         "available": True,
         "reason": c.reason,
@@ -115,6 +123,7 @@ def cascade_dict(c: CascadeAnalysis) -> dict[str, Any]:
         "along_track_coupling": _num(c.along_track_coupling),
         "margins_note": "flat margin keys: the worst of the loop-at-a-time margins at u1 and u2 (see loops)",
         **flat,
+        **extra,
         "loops": loops,
     }
 

@@ -115,12 +115,19 @@ def _controller(t: Table) -> Controller:
         feedforward=y.boolean("feedforward", "feed theta''_d forward", default=True),
     )
     y.finish()
-    o = t.sub("outer").declare("a1", "a2", "a3", "d0")
+    o = t.sub("outer").declare("a1", "a2", "a3", "d0", "a0")
     outer = OuterLoop(
         a1=o.positive("a1", "velocity gain of eq. 25, 1/s"),
         a2=o.positive("a2", "lateral gain of eq. 25, rad/s"),
         a3=o.positive("a3", "heading gain of eq. 25, 1/s"),
         d0=o.positive("d0", "distance scale of eq. 24, m"),
+        a0=o.number(
+            "a0",
+            "along-track gain on d_v, 1/s (0: the paper's law)",
+            default=0.0,
+            check=lambda v: v >= 0,
+            expected=">= 0",
+        ),
     )
     o.finish()
     t.finish()

@@ -6,7 +6,7 @@ simulators call the fast forms, the tests check they agree.
 """
 
 from .cascade import ControlOutput, control_torques
-from .gains import ControlLaw, InnerGains, OuterLoop, YawLoop
+from .gains import ControlLaw, InnerGains, OuterLoop, YawLoop, outer_law
 from .inner import InnerConstants, inner_constants, inner_core
 from .outer import OuterOutput, outer_core, outer_loop, wrap_angle
 
@@ -22,6 +22,7 @@ __all__ = [
     "inner_constants",
     "inner_core",
     "outer_core",
+    "outer_law",
     "outer_loop",
     "wrap_angle",
 ]

@@ -12,7 +12,7 @@ import numpy as np
 
 from ..model import RobotParams
 
-__all__ = ["ControlLaw", "InnerGains", "OuterLoop", "YawLoop"]
+__all__ = ["ControlLaw", "InnerGains", "OuterLoop", "YawLoop", "outer_law"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -56,7 +56,14 @@ class YawLoop:
 
 @dataclass(frozen=True, kw_only=True)
 class OuterLoop:
-    """Kinematic tracking law, eqs. (23)-(25).
+    """Kinematic tracking law, eqs. (23)-(25), with an optional along-track term.
+
+    With ``a0 = 0`` (the default) this is exactly the paper's law. With ``a0 > 0`` the
+    desired velocity gets the linear along-track feedback of Kanayama's tracking law,
+    ``v_d = v_r + a1 e1 + a0 d_v``: without it the along-track error d_v has only the
+    quadratic feedback ``e1 = w1(d) sgn(d_v) d`` and the linearised cascade has a zero
+    eigenvalue; with it that eigenvalue moves to ``-a0 + O(a0^2)`` (the root near 0 of
+    ``s p(s) + a0 q(s)``, :func:`balbot_cli.analysis.along_track_eigenvalues`).
 
     Attributes
     ----------
@@ -68,12 +75,27 @@ class OuterLoop:
         Gain from e3 to theta'_d, 1/s.
     d0 : float
         Distance scale of the weights w1, w2 of eq. (24), m.
+    a0 : float, default 0
+        Along-track gain from d_v (eq. 22) to v_d, 1/s; 0 is the paper's law.
     """
 
     a1: float
     a2: float
     a3: float
     d0: float
+    a0: float = 0.0
+
+    @property
+    def law(self) -> str:
+        """Which outer law is in use, in words (for reports): :func:`outer_law`."""
+        return outer_law(self.a0)
+
+
+def outer_law(a0: float) -> str:
+    """Which outer law an along-track gain ``a0`` (1/s) gives, in words (for reports)."""
+    if a0 == 0.0:
+        return "the paper's, eqs. (23)-(25) (no linear feedback on the along-track error)"
+    return f"eqs. (23)-(25) with the along-track term v_d += a0 d_v, a0 = {a0:g} 1/s (as in Kanayama's law)"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -89,7 +111,7 @@ class ControlLaw:
     yaw : YawLoop
         k of eq. (29) and the feed-forward switch.
     outer : OuterLoop
-        a1, a2, a3, d0 of eqs. (23)-(25).
+        a1, a2, a3, d0 of eqs. (23)-(25) and the along-track gain a0.
     """
 
     robot: RobotParams

@@ -6,7 +6,10 @@ From the robot's pose (x, y, theta) and the reference::
     d_n = (x - x_r) sin(theta) + (y_r - y) cos(theta)        (22)
     w1 = 2/pi atan(d / d0),  w2 = 1 - w1                     (24)
     e1 = w1 sgn(d_v) d,  e2 = w1 sin(delta) = w1 d_n / d,  e3 = w2 wrap(theta_r - theta)   (23)
-    v_d = v_r + a1 e1,  theta'_d = theta_r' + a2 e2 + a3 e3  (25)
+    v_d = v_r + a1 e1 [+ a0 d_v],  theta'_d = theta_r' + a2 e2 + a3 e3  (25)
+
+The bracketed along-track term (gain ``a0``, 1/s, as in Kanayama's tracking law) is not
+the paper's: with ``a0 = 0`` (the default) it is skipped and the law is exactly eq. (25).
 
 ``sin(delta) = d_n / d`` (eq. 18), and ``delta - delta_r`` is computed as the wrapped
 ``theta_r - theta`` (equal, as the paper notes after eq. 24), so nothing is singular at
@@ -14,7 +17,9 @@ d = 0: e2 is evaluated as ``(w1(d)/d) d_n`` with the smooth limit ``2/(pi d0)``.
 sgn(0) = +1 (``docs/errata.md``).
 
 The feed-forward theta''_d is the exact time derivative of theta'_d along the motion
-(theta_r'' plus a2 e2' + a3 e3', with e2', e3' from the robot's velocities).
+(theta_r'' plus a2 e2' + a3 e3', with e2', e3' from the robot's velocities). The
+along-track term changes v_d only: theta'_d does not depend on it, so neither does
+theta''_d, and the inner law (32) uses v_d itself, not its derivative.
 """
 
 from __future__ import annotations
@@ -62,12 +67,14 @@ def outer_core(
     a2: float,
     a3: float,
     d0: float,
+    a0: float,
     sgn_dv: float | None,
 ) -> tuple[float, float, float, float, float, float, float, float, float]:
     """Outer tracking law on plain floats (the fast path of :func:`outer_loop`).
 
     ``ref_raw`` is :meth:`balbot_cli.reference.Reference.raw` output, in the order of
-    :data:`balbot_cli.reference.REF_FIELDS`. Returns
+    :data:`balbot_cli.reference.REF_FIELDS`; ``a0`` is the along-track gain (1/s, 0 for
+    the paper's law). Returns
     ``(d, d_v, d_n, e1, e2, e3, v_d, theta_dot_d, theta_ddot_d)``.
     """
     px, py, vxr, vyr, speed, th_r, thd_r, thdd_r = ref_raw
@@ -90,6 +97,8 @@ def outer_core(
     e2 = f * d_n
     e3 = w2 * dtheta
     v_d = speed + a1 * e1
+    if a0 != 0.0:  # skipped for the paper's law: v_d stays bit for bit eq. (25)
+        v_d += a0 * d_v
     theta_dot_d = thd_r + a2 * e2 + a3 * e3
 
     # feed-forward: exact d/dt of theta_dot_d along the motion
@@ -145,11 +154,11 @@ def outer_loop(
     ref : RefSample
         Reference at this instant.
     outer : OuterLoop
-        Gains a1, a2, a3 and d0.
+        Gains a1, a2, a3, d0 and the along-track gain a0.
     sgn_dv : float or None
         sgn(d_v) to use (+1 or -1). ``None`` evaluates eq. (24) with sgn(0) = +1; the
         simulator passes the sign of the current integration segment, so that the
         switch happens exactly at the located event.
     """
     o = outer
-    return OuterOutput(*outer_core(x, y, theta, v, theta_dot, _ref_raw(ref), o.a1, o.a2, o.a3, o.d0, sgn_dv))
+    return OuterOutput(*outer_core(x, y, theta, v, theta_dot, _ref_raw(ref), o.a1, o.a2, o.a3, o.d0, o.a0, sgn_dv))

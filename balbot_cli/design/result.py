@@ -104,7 +104,7 @@ def judge_design(
     assert gains is not None
     achieved = tuple(complex(z) for z in closed_loop_poles(robot, gains))
     yp = yaw_pole(yaw_k)
-    sep = separation((*achieved, yp), outer_rate(outer.a1, outer.a2, outer.a3, outer.d0, v_r))
+    sep = separation((*achieved, yp), outer_rate(outer.a1, outer.a2, outer.a3, outer.d0, v_r, outer.a0))
     return DesignResult(
         source=source,
         robot=robot,

@@ -19,7 +19,7 @@ SEPARATION_FACTOR = 3.0
 """How much faster than the outer loop the slowest inner pole must be (|Re|, 1/s)."""
 
 
-def outer_rate(a1: float, a2: float, a3: float, d0: float, v_r: float) -> float:
+def outer_rate(a1: float, a2: float, a3: float, d0: float, v_r: float, a0: float = 0.0) -> float:
     """Fastest decay rate of the outer loop at small errors, eqs. (23)-(25), 1/s.
 
     Linearised about steady tracking at speed ``v_r``, the cross-track error d_n and
@@ -27,7 +27,9 @@ def outer_rate(a1: float, a2: float, a3: float, d0: float, v_r: float) -> float:
     has the slope ``2/(pi d0)`` at d = 0, w2 -> 1); the along-track error gets only
     feedback quadratic in d (e1 = w1 sgn(d_v) d) and decays at ``a1`` only for large
     errors (w1 -> 1). The rate is the largest of ``a1`` and ``-Re`` of the two roots;
-    the cascade linearisation of ``balbot analyze`` gives the same outer poles.
+    the cascade linearisation of ``balbot analyze`` gives the same outer poles. An
+    along-track gain ``a0`` gives the along-track error the rate ``a0`` (to first order),
+    which joins the maximum.
 
     Parameters
     ----------
@@ -41,9 +43,11 @@ def outer_rate(a1: float, a2: float, a3: float, d0: float, v_r: float) -> float:
         Distance scale of the weights, m.
     v_r : float
         Reference speed, m/s.
+    a0 : float, default 0
+        Along-track gain, 1/s (0: the paper's law).
     """
     roots = np.roots([1.0, float(a3), 2.0 / math.pi * float(a2) * abs(float(v_r)) / float(d0)])
-    return max(float(a1), float(max(-roots.real)))
+    return max(float(a1), float(a0), float(max(-roots.real)))
 
 
 @dataclass(frozen=True, kw_only=True)

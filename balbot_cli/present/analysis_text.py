@@ -8,6 +8,8 @@ from typing import Any
 
 import numpy as np
 
+from ..controller import outer_law
+
 __all__ = ["format_text"]
 
 
@@ -110,6 +112,7 @@ def format_text(source: str, a: Any, out_dir: Path | None = None) -> str:
     lines.append("")
     if c.available:
         lines.append(f"cascade: {c.reason}")
+        lines.append(f"  outer law: {outer_law(c.along_track_gain)}")
         lines.append("  eigenvalues (error coordinates): " + ", ".join(_z(z) for z in c.eigenvalues))
         lines.append(
             "  inner: "
@@ -122,6 +125,11 @@ def format_text(source: str, a: Any, out_dir: Path | None = None) -> str:
                 "  marginal to first order: "
                 + ", ".join(f"{z.real:.2e}" for z in c.marginal)
                 + " (along-track error: e1 = w1(d) sgn(d_v) d is quadratic in d, no linear feedback)"
+            )
+        if c.along_track_mode is not None and c.along_track_predicted is not None:
+            lines.append(
+                f"  along-track mode: {_z(c.along_track_mode)} 1/s (predicted from eq. 31 with a0 = "
+                f"{c.along_track_gain:g} 1/s: {_z(c.along_track_predicted)}; -a0 to first order)"
             )
         sep = "n/a (an unstable mode)" if c.separation is None else f"{c.separation:.3g}"
         lines.append(f"  time-scale separation (slowest inner / fastest outer decay rate): {sep}")

@@ -32,6 +32,7 @@ from typing import Any
 
 from .. import __version__
 from ..config import DEFAULT_CONFIG_NAME
+from ..controller import outer_law
 from ..errors import BalbotError
 
 __all__ = [
@@ -408,11 +409,17 @@ _GAINS = (
     ("k20", "N m s/m", "velocity error"),
 )
 _OUTER = (
+    ("a0", "1/s", "d_v \u2192 v_d, along-track term (not in the paper; as in Kanayama's law)"),
     ("a1", "1/s", "e1 \u2192 v_d, eq. (23)"),
     ("a2", "rad/s", "e2 \u2192 \u03b8'_d, eq. (25)"),
     ("a3", "1/s", "e3 \u2192 \u03b8'_d, eq. (25)"),
     ("d0", "m", "distance scale of the weights w1, w2, eq. (24)"),
 )
+
+
+def _a0(design_summary: dict) -> float:
+    """The along-track gain a0 of a summary's design (absent: 0, the paper's law), 1/s."""
+    return float(design_summary["outer"].get("a0", 0.0))
 
 
 def _design(result: Any, summary: dict) -> dict[str, Any]:
@@ -436,7 +443,9 @@ def _design(result: Any, summary: dict) -> dict[str, Any]:
     ]
     requested = None if d.requested is None else _fmt_list(d.requested)
     outer = [
-        {"name": k, "value": _cell(f"design.outer.{k}", sd["outer"][k]), "unit": u, "what": w} for k, u, w in _OUTER
+        {"name": k, "value": _cell(f"design.outer.{k}", sd["outer"][k]), "unit": u, "what": w}
+        for k, u, w in _OUTER
+        if k in sd["outer"]
     ]
     s = sd["separation"]
     separation = {
@@ -456,6 +465,8 @@ def _design(result: Any, summary: dict) -> dict[str, Any]:
         "yaw_pole": _cell("design.yaw_pole", sd["yaw_pole"]),
         "feedforward": "yes" if sd["feedforward"] else "no",
         "outer": outer,
+        # the paper's law keeps the heading "eqs. (23)-(25)" alone (and its report as it was)
+        "outer_law": None if _a0(sd) == 0 else outer_law(_a0(sd)),
         "separation": separation,
         "unstable": d.unstable,
     }

@@ -42,7 +42,7 @@ def closed_loop_rhs(
     """
     robot = law.robot
     o = law.outer
-    a1, a2, a3, d0 = o.a1, o.a2, o.a3, o.d0
+    a1, a2, a3, d0, a0 = o.a1, o.a2, o.a3, o.d0, o.a0
     rb = robot.r / robot.b
     raw = reference.raw
     ci = inner_constants(law)
@@ -51,7 +51,7 @@ def closed_loop_rhs(
     def rhs(t: float, state: np.ndarray) -> np.ndarray:
         s = state.tolist()  # plain floats: math on them is several times faster
         x, y, phi1, phi2, alpha, w3, v, w5 = s
-        out = outer_core(x, y, rb * (phi1 - phi2), v, w5, raw(t), a1, a2, a3, d0, sgn_dv)
+        out = outer_core(x, y, rb * (phi1 - phi2), v, w5, raw(t), a1, a2, a3, d0, a0, sgn_dv)
         tau = inner_core(alpha, w3, v, w5, out[6], out[7], out[8], ci)
         return dynamics_core(s, tau[0], tau[1], cm)
 
@@ -208,7 +208,7 @@ def log_signals(
         r = reference.raw(ti)
         x, y, phi1, phi2, alpha, w3, v, w5 = si
         d, d_v, d_n, e1, e2, e3, v_d, thd_d, thdd_d = outer_core(
-            x, y, rb * (phi1 - phi2), v, w5, r, o.a1, o.a2, o.a3, o.d0, float(sgn[i])
+            x, y, rb * (phi1 - phi2), v, w5, r, o.a1, o.a2, o.a3, o.d0, o.a0, float(sgn[i])
         )
         tau1, tau2, *_, sat = inner_core(alpha, w3, v, w5, v_d, thd_d, thdd_d, ci)
         out[i] = (r[0], r[1], r[5], r[4], r[6], v_d, thd_d, tau1, tau2, d, d_v, d_n, e1, e2, e3, float(sat))
