@@ -49,7 +49,7 @@ MAX_RATE = 1e3
 
 def _robot(t: Table) -> RobotParams:
     t.declare("m0", "mw", "Jx", "Jy", "Jz", "l", "r", "b", "g", "tau_max")
-    p = dict(
+    p: dict[str, Any] = dict(
         m0=t.positive("m0", "body mass, kg"),
         mw=t.positive("mw", "mass of one wheel, kg"),
         Jx=t.positive("Jx", "body inertia about the forward axis, kg m^2"),
@@ -115,12 +115,19 @@ def _controller(t: Table) -> Controller:
         feedforward=y.boolean("feedforward", "feed theta''_d forward", default=True),
     )
     y.finish()
-    o = t.sub("outer").declare("a1", "a2", "a3", "d0")
+    o = t.sub("outer").declare("a1", "a2", "a3", "d0", "a0")
     outer = OuterLoop(
         a1=o.positive("a1", "velocity gain of eq. 25, 1/s"),
         a2=o.positive("a2", "lateral gain of eq. 25, rad/s"),
         a3=o.positive("a3", "heading gain of eq. 25, 1/s"),
         d0=o.positive("d0", "distance scale of eq. 24, m"),
+        a0=o.number(
+            "a0",
+            "along-track gain on d_v, 1/s (0: the paper's law)",
+            default=0.0,
+            check=lambda v: v >= 0,
+            expected=">= 0",
+        ),
     )
     o.finish()
     t.finish()
