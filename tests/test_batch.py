@@ -86,12 +86,14 @@ def test_output_grid_is_the_single_runs(cfg):
     np.testing.assert_array_equal(output_grid(3.005, cfg.simulation.output_dt), res.t)
 
 
-@pytest.mark.parametrize("name", ["circle", "line"])
-def test_batch_equals_single_run(cfg, name):
-    """Random robots (some torque-limited, saturating) through the config's scenarios."""
+@pytest.mark.parametrize(("name", "a0"), [("circle", 0.0), ("line", 0.0), ("line", 0.4)])
+def test_batch_equals_single_run(cfg, name, a0):
+    """Random robots (some torque-limited, saturating) through the config's scenarios;
+    also with the along-track gain a0 of the outer law."""
     rng = np.random.default_rng(13 if name == "circle" else 14)
     sc = cfg.scenario(name)
     base = law_from_config(cfg)
+    base = dataclasses.replace(base, outer=dataclasses.replace(base.outer, a0=a0))
     laws = [perturbed(base, rng, tau_max) for tau_max in (None, 1.2, None, 2.0)]
     x0 = np.array([scenario_initial_state(dataclasses.replace(cfg, robot=law.robot), sc) for law in laws])
     spec = ReferenceSpec(kind=sc.reference, options=sc.options)

@@ -11,15 +11,21 @@ step of scipy's ``RK45``; events are located by bisection on its 4th-order dense
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba
 import numpy as np
+import numpy.typing as npt
 
 from ..controller.inner import inner_core
 from ..controller.outer import outer_core
 from ..model import ALPHA, OMEGA4, PHI1, PHI2, X, Y
 from ..model.dynamics import dynamics_core
 from ..reference.base import _heading_terms
+
+Arr = npt.NDArray[np.float64]
+Consts = Any  # ModelConstants / InnerConstants as plain tuples
+Ref8 = tuple[float, float, float, float, float, float, float, float]
 
 jit = numba.njit(nogil=True)
 """The kernel's helpers: compiled into the kernel, not cached on their own (a cached helper
@@ -61,7 +67,7 @@ EPS = float(np.finfo(float).eps)
 
 
 @jit
-def kin(kind, p, wx, wc, t):
+def kin(kind: int, p: Arr, wx: Arr, wc: Arr, t: float) -> Ref8:
     if kind == 0:  # circle_reference
         cx, cy, radius, speed = p[0], p[1], p[2], p[3]
         om = speed / radius
@@ -97,7 +103,7 @@ def kin(kind, p, wx, wc, t):
         )
     # waypoints: piecewise cubic, interval x[i] <= t < x[i+1] (last one closed)
     n = wx.shape[0] - 1
-    i = np.searchsorted(wx, t, side="right") - 1
+    i = int(np.searchsorted(wx, t, side="right")) - 1
     if i < 0:
         i = 0
     if i > n - 1:
@@ -118,11 +124,11 @@ def kin(kind, p, wx, wc, t):
 
 
 @jit
-def ref_raw(kind, p, wx, wc, hg, hv, t):
+def ref_raw(kind: int, p: Arr, wx: Arr, wc: Arr, hg: Arr, hv: Arr, t: float) -> Ref8:
     px, py, vx, vy, ax, ay, jx, jy = kin(kind, p, wx, wc, t)
     rest = 0.0
     if kind == 3:
-        i = np.searchsorted(hg, t, side="right") - 1
+        i = int(np.searchsorted(hg, t, side="right")) - 1
         if i < 0:
             i = 0
         if i > hg.shape[0] - 1:
@@ -133,23 +139,41 @@ def ref_raw(kind, p, wx, wc, hg, hv, t):
 
 
 @jit
-def rhs(t, s, mct, ict, a1, a2, a3, d0, sgn, kind, p, wx, wc, hg, hv):
+def rhs(
+    t: float,
+    s: Arr,
+    mct: Consts,
+    ict: Consts,
+    a1: float,
+    a2: float,
+    a3: float,
+    d0: float,
+    a0: float,
+    sgn: float,
+    kind: int,
+    p: Arr,
+    wx: Arr,
+    wc: Arr,
+    hg: Arr,
+    hv: Arr,
+) -> Arr:
     x, y, phi1, phi2, alpha, w3, v, w5 = s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7]
     r = ref_raw(kind, p, wx, wc, hg, hv, t)
-    out = outer_nb(x, y, mct[0] * (phi1 - phi2), v, w5, r, a1, a2, a3, d0, sgn)
+    out = outer_nb(x, y, mct[0] * (phi1 - phi2), v, w5, r, a1, a2, a3, d0, a0, sgn)
     tau = inner_nb(alpha, w3, v, w5, out[6], out[7], out[8], ict)
     return dyn_nb((x, y, phi1, phi2, alpha, w3, v, w5), tau[0], tau[1], mct)
 
 
 @jit
-def d_v(t, s, rb, kind, p, wx, wc, hg, hv):
+def d_v(t: float, s: Arr, rb: float, kind: int, p: Arr, wx: Arr, wc: Arr, hg: Arr, hv: Arr) -> float:
     r = ref_raw(kind, p, wx, wc, hg, hv, t)
     th = rb * (s[PHI1] - s[PHI2])
-    return (r[0] - s[X]) * math.cos(th) + (r[1] - s[Y]) * math.sin(th)
+    dv: float = (r[0] - s[X]) * math.cos(th) + (r[1] - s[Y]) * math.sin(th)
+    return dv
 
 
 @jit
-def dense(y0, K, h, theta, out):
+def dense(y0: Arr, K: Arr, h: float, theta: float, out: Arr) -> None:
     # y(t0 + theta h) = y0 + h K^T P [theta, theta^2, theta^3, theta^4]
     t1 = theta
     t2 = t1 * theta
@@ -163,7 +187,7 @@ def dense(y0, K, h, theta, out):
 
 
 @jit
-def err_norm(y, y_new, K, h, rtol, atol):
+def err_norm(y: Arr, y_new: Arr, K: Arr, h: float, rtol: float, atol: float) -> float:
     acc = 0.0
     for j in range(8):
         e = h * (e1 * K[0, j] + e3 * K[2, j] + e4 * K[3, j] + e5 * K[4, j] + e6 * K[5, j] + e7 * K[6, j])
@@ -173,18 +197,59 @@ def err_norm(y, y_new, K, h, rtol, atol):
 
 
 @jit
-def signals(t, s, mct, ict, a1, a2, a3, d0, sgn, kind, p, wx, wc, hg, hv):
+def signals(
+    t: float,
+    s: Arr,
+    mct: Consts,
+    ict: Consts,
+    a1: float,
+    a2: float,
+    a3: float,
+    d0: float,
+    a0: float,
+    sgn: float,
+    kind: int,
+    p: Arr,
+    wx: Arr,
+    wc: Arr,
+    hg: Arr,
+    hv: Arr,
+) -> tuple[float, float, float, bool]:
     """(d, tau1, tau2, saturated) at a logged sample, as log_signals computes them."""
     x, y, phi1, phi2, alpha, w3, v, w5 = s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7]
     r = ref_raw(kind, p, wx, wc, hg, hv, t)
-    out = outer_nb(x, y, mct[0] * (phi1 - phi2), v, w5, r, a1, a2, a3, d0, sgn)
+    out = outer_nb(x, y, mct[0] * (phi1 - phi2), v, w5, r, a1, a2, a3, d0, a0, sgn)
     tau = inner_nb(alpha, w3, v, w5, out[6], out[7], out[8], ict)
     return out[0], tau[0], tau[1], tau[7]
 
 
 @jit
-def run_one(mct, ict, a1, a2, a3, d0, kind, p, wx, wc, hg, hv, x0, tg, duration, rtol, atol, fall, hyst,
-            max_sw, settle_r, row, final):  # fmt: skip
+def run_one(
+    mct: Consts,
+    ict: Consts,
+    a1: float,
+    a2: float,
+    a3: float,
+    d0: float,
+    a0: float,
+    kind: int,
+    p: Arr,
+    wx: Arr,
+    wc: Arr,
+    hg: Arr,
+    hv: Arr,
+    x0: Arr,
+    tg: Arr,
+    duration: float,
+    rtol: float,
+    atol: float,
+    fall: float,
+    hyst: float,
+    max_sw: int,
+    settle_r: float,
+    row: Arr,
+    final: Arr,
+) -> None:
     nfev = 0
     # metric accumulators
     max_tilt = 0.0
@@ -216,7 +281,7 @@ def run_one(mct, ict, a1, a2, a3, d0, kind, p, wx, wc, hg, hv, x0, tg, duration,
     tmp = np.empty(8)
     done = False
     if abs(y[ALPHA]) >= fall:  # beyond the fall limit at t = 0
-        d, tau1, tau2, sat = signals(0.0, y, mct, ict, a1, a2, a3, d0, sgn, kind, p, wx, wc, hg, hv)
+        d, tau1, tau2, sat = signals(0.0, y, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv)
         row[0] = math.degrees(abs(y[ALPHA]))
         row[1] = d
         row[2] = d
@@ -233,7 +298,7 @@ def run_one(mct, ict, a1, a2, a3, d0, kind, p, wx, wc, hg, hv, x0, tg, duration,
         return
     while not done:
         # -- a new segment at (t, y) with sign sgn: scipy's initial step
-        f0 = rhs(t, y, mct, ict, a1, a2, a3, d0, sgn, kind, p, wx, wc, hg, hv)
+        f0 = rhs(t, y, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv)
         nfev += 1
         d0n = 0.0
         d1n = 0.0
@@ -247,7 +312,7 @@ def run_one(mct, ict, a1, a2, a3, d0, kind, p, wx, wc, hg, hv, x0, tg, duration,
         h0 = min(h0, duration - t)
         for j in range(8):
             tmp[j] = y[j] + h0 * f0[j]
-        f1 = rhs(t + h0, tmp, mct, ict, a1, a2, a3, d0, sgn, kind, p, wx, wc, hg, hv)
+        f1 = rhs(t + h0, tmp, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv)
         nfev += 1
         d2n = 0.0
         for j in range(8):
@@ -278,22 +343,22 @@ def run_one(mct, ict, a1, a2, a3, d0, kind, p, wx, wc, hg, hv, x0, tg, duration,
                 h = t_new - t
                 for j in range(8):
                     tmp[j] = y[j] + h * a21 * K[0, j]
-                K[1] = rhs(t + c2 * h, tmp, mct, ict, a1, a2, a3, d0, sgn, kind, p, wx, wc, hg, hv)
+                K[1] = rhs(t + c2 * h, tmp, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv)
                 for j in range(8):
                     tmp[j] = y[j] + h * (a31 * K[0, j] + a32 * K[1, j])
-                K[2] = rhs(t + c3 * h, tmp, mct, ict, a1, a2, a3, d0, sgn, kind, p, wx, wc, hg, hv)
+                K[2] = rhs(t + c3 * h, tmp, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv)
                 for j in range(8):
                     tmp[j] = y[j] + h * (a41 * K[0, j] + a42 * K[1, j] + a43 * K[2, j])
-                K[3] = rhs(t + c4 * h, tmp, mct, ict, a1, a2, a3, d0, sgn, kind, p, wx, wc, hg, hv)
+                K[3] = rhs(t + c4 * h, tmp, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv)
                 for j in range(8):
                     tmp[j] = y[j] + h * (a51 * K[0, j] + a52 * K[1, j] + a53 * K[2, j] + a54 * K[3, j])
-                K[4] = rhs(t + c5 * h, tmp, mct, ict, a1, a2, a3, d0, sgn, kind, p, wx, wc, hg, hv)
+                K[4] = rhs(t + c5 * h, tmp, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv)
                 for j in range(8):
                     tmp[j] = y[j] + h * (a61 * K[0, j] + a62 * K[1, j] + a63 * K[2, j] + a64 * K[3, j] + a65 * K[4, j])
-                K[5] = rhs(t + h, tmp, mct, ict, a1, a2, a3, d0, sgn, kind, p, wx, wc, hg, hv)
+                K[5] = rhs(t + h, tmp, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv)
                 for j in range(8):
                     y_new[j] = y[j] + h * (b1 * K[0, j] + b3 * K[2, j] + b4 * K[3, j] + b5 * K[4, j] + b6 * K[5, j])
-                K[6] = rhs(t_new, y_new, mct, ict, a1, a2, a3, d0, sgn, kind, p, wx, wc, hg, hv)
+                K[6] = rhs(t_new, y_new, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv)
                 nfev += 6
                 en = err_norm(y, y_new, K, h, rtol, atol)
                 if en < 1.0:
@@ -352,7 +417,7 @@ def run_one(mct, ict, a1, a2, a3, d0, kind, p, wx, wc, hg, hv, x0, tg, duration,
                         ys[j] = y[j]
                 else:
                     dense(y, K, h, (tk - t) / h, ys)
-                d, tau1, tau2, sat = signals(tk, ys, mct, ict, a1, a2, a3, d0, sgn, kind, p, wx, wc, hg, hv)
+                d, tau1, tau2, sat = signals(tk, ys, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv)
                 # --- the metrics of compute_metrics, accumulated sample by sample
                 max_tilt = max(max_tilt, abs(ys[ALPHA]))
                 peak = max(peak, abs(tau1), abs(tau2))
@@ -378,7 +443,7 @@ def run_one(mct, ict, a1, a2, a3, d0, kind, p, wx, wc, hg, hv, x0, tg, duration,
                 dense(y, K, h, best, ys)
                 fell_at = te
                 if n_log == 0 or te > t_prev:
-                    d, tau1, tau2, sat = signals(te, ys, mct, ict, a1, a2, a3, d0, sgn, kind, p, wx, wc, hg, hv)
+                    d, tau1, tau2, sat = signals(te, ys, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv)
                     max_tilt = max(max_tilt, abs(ys[ALPHA]))
                     peak = max(peak, abs(tau1), abs(tau2))
                     min_v = min(min_v, ys[OMEGA4])
@@ -437,23 +502,42 @@ def run_one(mct, ict, a1, a2, a3, d0, kind, p, wx, wc, hg, hv, x0, tg, duration,
     row[11] = nfev
 
 
-def make_kernel(digest: str):
+def make_kernel(digest: str) -> Any:
     """The batch kernel, a closure over ``digest`` (numba hashes closure variables into
     the cache key, so a change in any compiled source gives a new cache entry)."""
 
     @numba.njit(cache=True, nogil=True)
-    def kernel(mc, ic, outer, kind, p, wx, wc, hg, hv, x0, tg, duration, rtol, atol, fall, hyst, max_sw, settle_r):
+    def kernel(
+        mc: Arr,
+        ic: Arr,
+        outer: Arr,
+        kind: int,
+        p: Arr,
+        wx: Arr,
+        wc: Arr,
+        hg: Arr,
+        hv: Arr,
+        x0: Arr,
+        tg: Arr,
+        duration: float,
+        rtol: float,
+        atol: float,
+        fall: float,
+        hyst: float,
+        max_sw: int,
+        settle_r: float,
+    ) -> tuple[Arr, Arr]:
         _ = len(digest)  # the sources' digest is part of the cache key (see the module notes)
         n = mc.shape[0]
         table = np.empty((n, 12))
         final = np.empty((n, 8))
-        a1, a2, a3, d0 = outer[0], outer[1], outer[2], outer[3]
+        a1, a2, a3, d0, a0 = outer[0], outer[1], outer[2], outer[3], outer[4]
         for i in range(n):
             m = mc[i]
             mct = (m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8], m[9], m[10])
             c = ic[i]
             ict = (c[0], c[1] != 0.0, c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10], c[11])
-            run_one(mct, ict, a1, a2, a3, d0, kind, p, wx, wc, hg, hv, x0[i], tg, duration, rtol, atol, fall,
+            run_one(mct, ict, a1, a2, a3, d0, a0, kind, p, wx, wc, hg, hv, x0[i], tg, duration, rtol, atol, fall,
                     hyst, max_sw, settle_r, table[i], final[i])  # fmt: skip
         return table, final
 

@@ -219,12 +219,13 @@ class BatchResult:
 
     def column(self, name: str) -> np.ndarray:
         """One metric for every robot."""
-        return self.table[:, self.columns.index(name)]
+        col: np.ndarray = self.table[:, self.columns.index(name)]
+        return col
 
     @property
     def fell(self) -> np.ndarray:
         """Whether each robot fell (bool)."""
-        return self.column("fell") != 0.0
+        return np.asarray(self.column("fell") != 0.0, dtype=bool)
 
     @property
     def status(self) -> np.ndarray:
@@ -285,7 +286,7 @@ def simulate_batch(
     return simulate_batch_arrays(
         mc=mc,
         ic=ic,
-        outer=np.array([o.a1, o.a2, o.a3, o.d0], dtype=float),
+        outer=np.array([o.a1, o.a2, o.a3, o.d0, o.a0], dtype=float),
         reference=reference,
         x0=x0,
         duration=duration,
@@ -344,7 +345,7 @@ def _source_digest() -> str:
 
 
 @lru_cache(maxsize=1)
-def _kernel():
+def _kernel() -> Any:
     """The compiled batch kernel (built and loaded from numba's disk cache once per process)."""
     from ._batch_kernel import make_kernel
 
