@@ -59,6 +59,7 @@ RANGES: dict[str, Range] = {
     "controller.outer.a2": Range(1e-6, MAX_POLE_RATE, "rad/s"),
     "controller.outer.a3": _GAIN,
     "controller.outer.d0": Range(0.001, 1e4, "m"),
+    "controller.outer.a0": Range(0.0, MAX_POLE_RATE, "1/s"),
     # [simulation]
     "simulation.rtol": Range(1e-13, 0.1, ""),
     "simulation.atol": Range(1e-15, 0.1, ""),

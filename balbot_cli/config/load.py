@@ -53,7 +53,7 @@ MAX_RATE = 1e3
 
 def _robot(t: Table) -> RobotParams:
     t.declare("m0", "mw", "Jx", "Jy", "Jz", "l", "r", "b", "g", "tau_max")
-    p = dict(
+    p: dict[str, Any] = dict(
         m0=t.ranged("m0", "body mass, kg", RANGES["robot.m0"]),
         mw=t.ranged("mw", "mass of one wheel, kg", RANGES["robot.mw"]),
         Jx=t.ranged("Jx", "body inertia about the forward axis, kg m^2", RANGES["robot.Jx"]),
@@ -119,12 +119,15 @@ def _controller(t: Table) -> Controller:
         feedforward=y.boolean("feedforward", "feed theta''_d forward", default=True),
     )
     y.finish()
-    o = t.sub("outer").declare("a1", "a2", "a3", "d0")
+    o = t.sub("outer").declare("a1", "a2", "a3", "d0", "a0")
     outer = OuterLoop(
         a1=o.ranged("a1", "velocity gain of eq. 25, 1/s", RANGES["controller.outer.a1"]),
         a2=o.ranged("a2", "lateral gain of eq. 25, rad/s", RANGES["controller.outer.a2"]),
         a3=o.ranged("a3", "heading gain of eq. 25, 1/s", RANGES["controller.outer.a3"]),
         d0=o.ranged("d0", "distance scale of eq. 24, m", RANGES["controller.outer.d0"]),
+        a0=o.ranged(
+            "a0", "along-track gain on d_v, 1/s (0: the paper's law)", RANGES["controller.outer.a0"], default=0.0
+        ),
     )
     o.finish()
     t.finish()

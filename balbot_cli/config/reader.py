@@ -5,12 +5,14 @@ from __future__ import annotations
 import difflib
 import math
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Literal, TypeVar, overload
 
 from ..errors import ConfigError
 from .bounds import Range
 
 __all__ = ["Table", "did_you_mean", "fmt_toml_value", "parse_complex"]
+
+_D = TypeVar("_D")  # the type of a reader's `default` (returned when the key is absent)
 
 
 def did_you_mean(word: str, options: list[str]) -> str:
@@ -86,6 +88,14 @@ class Table:
         self.used.add(name)
         return self.data[name]
 
+    @overload
+    def number(
+        self, name: str, what: str, *, check: Callable[[float], bool] | None = None, expected: str = ""
+    ) -> float: ...
+    @overload
+    def number(
+        self, name: str, what: str, *, default: _D, check: Callable[[float], bool] | None = None, expected: str = ""
+    ) -> float | _D: ...
     def number(
         self,
         name: str,
@@ -94,7 +104,7 @@ class Table:
         default: Any = ...,
         check: Callable[[float], bool] | None = None,
         expected: str = "",
-    ) -> float | None:
+    ) -> Any:
         """A real number (int or float, not bool), optionally range-checked."""
         self.asked.add(name)
         if name not in self.data:
@@ -114,7 +124,11 @@ class Table:
             raise self.error(name, value, f"must be {expected} ({what})")
         return value
 
-    def ranged(self, name: str, what: str, rng: Range, *, default: Any = ..., nonzero: bool = False) -> float | None:
+    @overload
+    def ranged(self, name: str, what: str, rng: Range, *, nonzero: bool = False) -> float: ...
+    @overload
+    def ranged(self, name: str, what: str, rng: Range, *, default: _D, nonzero: bool = False) -> float | _D: ...
+    def ranged(self, name: str, what: str, rng: Range, *, default: Any = ..., nonzero: bool = False) -> Any:
         """A number inside a physical range (:mod:`.bounds`); the message states the range."""
         expected = rng.text() + (", non-zero" if nonzero else "")
         if rng.unit:
@@ -123,7 +137,11 @@ class Table:
             name, what, default=default, check=lambda v: v in rng and (v != 0 or not nonzero), expected=expected
         )
 
-    def positive(self, name: str, what: str, *, default: Any = ...) -> float | None:
+    @overload
+    def positive(self, name: str, what: str) -> float: ...
+    @overload
+    def positive(self, name: str, what: str, *, default: _D) -> float | _D: ...
+    def positive(self, name: str, what: str, *, default: Any = ...) -> Any:
         return self.number(name, what, default=default, check=lambda v: v > 0, expected="> 0")
 
     def boolean(self, name: str, what: str, *, default: Any = ...) -> bool:
@@ -170,6 +188,10 @@ class Table:
             raise self.error(name, value, f"expected [x, y], each {rng.text()} ({what})")
         return float(value[0]), float(value[1])
 
+    @overload
+    def sub(self, name: str, *, required: Literal[True] = True) -> Table: ...
+    @overload
+    def sub(self, name: str, *, required: bool) -> Table | None: ...
     def sub(self, name: str, *, required: bool = True) -> Table | None:
         self.asked.add(name)
         if name not in self.data:

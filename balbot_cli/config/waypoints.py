@@ -36,7 +36,7 @@ def load_waypoints(t: Table, base_dir: Path | None) -> tuple[tuple[float, float,
         raise t.error("file", name, f"cannot read: {exc.strerror}") from None
     except (UnicodeDecodeError, csv.Error) as exc:
         raise t.error("file", name, f"not a text CSV file: {exc}") from None
-    pts = []
+    pts: list[tuple[float, ...]] = []
     for i, row in enumerate(rows, start=1):
         if not row or all(not c.strip() for c in row) or row[0].lstrip().startswith("#"):
             continue
@@ -64,4 +64,4 @@ def load_waypoints(t: Table, base_dir: Path | None) -> tuple[tuple[float, float,
         waypoints_reference(pts, max_speed=RANGES["scenario.speed"].hi)
     except WaypointError as exc:
         raise ConfigError(f"{path}: {exc}") from None
-    return tuple(pts)  # type: ignore[return-value]
+    return tuple(pts)  # type: ignore[arg-type]

@@ -109,7 +109,7 @@ def judge_design(
         check_gains(robot, gains)
     achieved = tuple(complex(z) for z in closed_loop_poles(robot, gains))
     yp = yaw_pole(yaw_k)
-    sep = separation((*achieved, yp), outer_rate(outer.a1, outer.a2, outer.a3, outer.d0, v_r))
+    sep = separation((*achieved, yp), outer_rate(outer.a1, outer.a2, outer.a3, outer.d0, v_r, outer.a0))
     return DesignResult(
         source=source,
         robot=robot,

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import REST_SPEED, Reference
+from .base import REST_SPEED, KinSample, Reference
 
 __all__ = ["HEADING_JUMP_DEG", "STOP_TOL", "WaypointError", "waypoints_reference"]
 
@@ -175,7 +175,7 @@ def waypoints_reference(points: Sequence[Sequence[float]], *, max_speed: float =
             return items[k - 1]
         return items[k]
 
-    def kin(t: float):
+    def kin(t: float) -> KinSample:
         p = piece(t)
         if isinstance(p, _Stop):
             return (p.pos[0], p.pos[1], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
