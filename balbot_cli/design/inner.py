@@ -239,7 +239,7 @@ def _relative_tolerance(i: int, wanted: tuple[complex, ...], eps: float = PLACEM
             m += 1
         else:
             ratio /= abs(z - w) / size
-    return ratio ** (1.0 / m)
+    return float(ratio ** (1.0 / m))
 
 
 def verify_placement(params: RobotParams, wanted: Iterable[complex], gains: InnerGains) -> None:

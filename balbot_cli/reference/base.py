@@ -70,14 +70,12 @@ class RefSample:
 
 
 def _heading_terms(
-    vx: float, vy: float, ax: float, ay: float, jx: float, jy: float, rest_heading: float | tuple[float, float, float]
+    vx: float, vy: float, ax: float, ay: float, jx: float, jy: float, rest_heading: float
 ) -> tuple[float, float, float, float]:
     """(speed, theta_r, theta_r', theta_r'') from eqs. (14)-(16) and d/dt of (16)."""
     v2 = vx * vx + vy * vy
     speed = math.sqrt(v2)
     if speed < REST_SPEED:
-        if isinstance(rest_heading, tuple):  # a reference turning in place while it waits
-            return speed, rest_heading[0], rest_heading[1], rest_heading[2]
         return speed, rest_heading, 0.0, 0.0
     num = vx * ay - ax * vy
     theta_dot = num / v2
@@ -116,14 +114,23 @@ class Reference:
         The order is :data:`REF_FIELDS`.
         """
         px, py, vx, vy, ax, ay, jx, jy = self._kin(t)
-        rest = self._rest(t) if self._rest is not None else 0.0
-        speed, th, thd, thdd = _heading_terms(vx, vy, ax, ay, jx, jy, rest)
+        speed, th, thd, thdd = self._heading(t, vx, vy, ax, ay, jx, jy)
         return px, py, vx, vy, speed, th, thd, thdd
+
+    def _heading(
+        self, t: float, vx: float, vy: float, ax: float, ay: float, jx: float, jy: float
+    ) -> tuple[float, float, float, float]:
+        rest = self._rest(t) if self._rest is not None else 0.0
+        if isinstance(rest, tuple):  # a reference that turns in place while it waits
+            speed, th, thd, thdd = _heading_terms(vx, vy, ax, ay, jx, jy, rest[0])
+            if speed < REST_SPEED:
+                return speed, rest[0], rest[1], rest[2]
+            return speed, th, thd, thdd
+        return _heading_terms(vx, vy, ax, ay, jx, jy, rest)
 
     def __call__(self, t: float) -> RefSample:
         px, py, vx, vy, ax, ay, jx, jy = (float(c) for c in self._kin(t))
-        rest = self._rest(t) if self._rest is not None else 0.0
-        speed, th, thd, thdd = _heading_terms(vx, vy, ax, ay, jx, jy, rest)
+        speed, th, thd, thdd = self._heading(t, vx, vy, ax, ay, jx, jy)
         return RefSample(
             pos=np.array([px, py]),
             vel=np.array([vx, vy]),

@@ -23,17 +23,26 @@ refuses it (:class:`WaypointError`), as it refuses a path faster than ``max_spee
 
 from __future__ import annotations
 
-import bisect
 import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 from .base import REST_SPEED, KinSample, Reference
 
-__all__ = ["HEADING_JUMP_DEG", "STOP_TOL", "WaypointError", "waypoints_reference"]
+__all__ = [
+    "HEADING_JUMP_DEG",
+    "STOP_TOL",
+    "WaypointError",
+    "WaypointPath",
+    "stop_heading",
+    "waypoint_path",
+    "waypoints_reference",
+]
 
 STOP_TOL = 1e-9
 """Consecutive waypoints closer than this (m) are the same place: a stop."""
@@ -41,6 +50,9 @@ STOP_TOL = 1e-9
 HEADING_JUMP_DEG = 45.0
 """A heading change larger than this (degrees) between two neighbouring samples of a
 moving piece (64 per waypoint interval) is a jump: a reversal or cusp."""
+
+BC = Literal["not-a-knot", "natural"] | tuple[Literal[1], np.ndarray]
+"""A boundary condition of scipy's CubicSpline at one end."""
 
 _SAMPLES = 64
 """Samples per waypoint interval for the jump and speed checks."""
@@ -51,27 +63,10 @@ class WaypointError(ValueError):
 
 
 @dataclass(frozen=True)
-class _Stop:
+class _Move:
     t0: float
     t1: float
-    pos: tuple[float, float]
-    theta_in: float
-    turn: float  # rad, wrapped to [-pi, pi)
-
-    def heading(self, t: float) -> tuple[float, float, float]:
-        """(theta, theta', theta'') of the turn in place (quintic blend)."""
-        if self.turn == 0.0 or self.t1 <= self.t0:
-            return self.theta_in, 0.0, 0.0
-        T = self.t1 - self.t0
-        u = min(max((t - self.t0) / T, 0.0), 1.0)
-        s = u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
-        ds = 30.0 * u * u * (1.0 - u) ** 2
-        dds = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u)
-        return _wrap(self.theta_in + self.turn * s), self.turn * ds / T, self.turn * dds / (T * T)
-
-
-def _wrap(a: float) -> float:
-    return math.atan2(math.sin(a), math.cos(a))
+    spline: CubicSpline
 
 
 def _pieces(t: np.ndarray, xy: np.ndarray) -> list[tuple[str, int, int]]:
@@ -89,17 +84,85 @@ def _pieces(t: np.ndarray, xy: np.ndarray) -> list[tuple[str, int, int]]:
     return out
 
 
-def _direction(spline, t: float, h: float, sign: float) -> float | None:
+def _direction(spline: CubicSpline, t: float, h: float, sign: float) -> float | None:
     """Heading of the spline's velocity just inside an end (``sign`` = +1: after t)."""
     for frac in (1e-6, 1e-4, 1e-2, 0.25):
         v = spline(t + sign * frac * h, 1)
-        if math.hypot(v[0], v[1]) > 1e3 * REST_SPEED:
-            return math.atan2(v[1], v[0])
+        if math.hypot(float(v[0]), float(v[1])) > 1e3 * REST_SPEED:
+            return math.atan2(float(v[1]), float(v[0]))
     return None
 
 
-def waypoints_reference(points: Sequence[Sequence[float]], *, max_speed: float = math.inf) -> Reference:
-    """Reference through timed waypoints ``(t, x, y)`` (s, m, m), with stops.
+@dataclass(frozen=True)
+class WaypointPath:
+    """The waypoint reference as tables (what the single run and the batch kernel evaluate).
+
+    Attributes
+    ----------
+    breaks : numpy.ndarray, shape (n,)
+        The waypoint times, s.
+    coeffs : numpy.ndarray, shape (4, n - 1, 2)
+        Piecewise-cubic coefficients: on ``breaks[i] <= t < breaks[i + 1]`` (the last
+        interval closed, and extended beyond both ends) ``(x, y) = sum_k coeffs[k, i]
+        (t - breaks[i])^(3 - k)`` (m); a stop's intervals are constant.
+    stops : numpy.ndarray, shape (m, 4)
+        One row ``(t0, t1, theta_in, turn)`` per stop (s, s, rad, rad): the reference
+        waits from t0 to t1 and turns its heading from theta_in by turn.
+    grid, held : numpy.ndarray
+        Heading (rad) of the last moving instant on a fine time grid, for an instant at
+        rest outside a stop (a spline end with zero velocity).
+    """
+
+    breaks: np.ndarray
+    coeffs: np.ndarray
+    stops: np.ndarray
+    grid: np.ndarray
+    held: np.ndarray
+
+    def kinematics(self, t: float) -> KinSample:
+        """Position and its first three derivatives at t (the kernel's formula)."""
+        n = len(self.breaks) - 1
+        i = min(max(int(np.searchsorted(self.breaks, t, side="right")) - 1, 0), n - 1)
+        dt = t - float(self.breaks[i])
+        q0, q1, q2, q3 = (float(c) for c in self.coeffs[:, i, 0])
+        r0, r1, r2, r3 = (float(c) for c in self.coeffs[:, i, 1])
+        return (
+            ((q0 * dt + q1) * dt + q2) * dt + q3,
+            ((r0 * dt + r1) * dt + r2) * dt + r3,
+            (3.0 * q0 * dt + 2.0 * q1) * dt + q2,
+            (3.0 * r0 * dt + 2.0 * r1) * dt + r2,
+            6.0 * q0 * dt + 2.0 * q1,
+            6.0 * r0 * dt + 2.0 * r1,
+            6.0 * q0,
+            6.0 * r0,
+        )
+
+    def rest_heading(self, t: float) -> tuple[float, float, float]:
+        """(theta_r, theta_r', theta_r'') where the reference is at rest at time t."""
+        for t0, t1, theta_in, turn in self.stops.tolist():
+            if t0 <= t <= t1:
+                return stop_heading(t, t0, t1, theta_in, turn)
+        i = min(max(int(np.searchsorted(self.grid, t, side="right")) - 1, 0), len(self.grid) - 1)
+        return float(self.held[i]), 0.0, 0.0
+
+
+def stop_heading(t: float, t0: float, t1: float, theta_in: float, turn: float) -> tuple[float, float, float]:
+    """(theta, theta', theta'') of the turn in place during a stop: a quintic blend
+    ``theta_in + turn s(u)``, ``s = 10u^3 - 15u^4 + 6u^5``, ``u = (t - t0)/(t1 - t0)``,
+    with zero rate and acceleration at both ends (rad, rad/s, rad/s^2)."""
+    if turn == 0.0 or t1 <= t0:
+        return theta_in, 0.0, 0.0
+    T = t1 - t0
+    u = min(max((t - t0) / T, 0.0), 1.0)
+    s = u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
+    ds = 30.0 * u * u * (1.0 - u) * (1.0 - u)
+    dds = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u)
+    a = theta_in + turn * s
+    return math.atan2(math.sin(a), math.cos(a)), turn * ds / T, turn * dds / (T * T)
+
+
+def waypoint_path(points: Sequence[Sequence[float]], *, max_speed: float = math.inf) -> WaypointPath:
+    """The tables of the reference through timed waypoints ``(t, x, y)`` (s, m, m).
 
     Parameters
     ----------
@@ -114,98 +177,81 @@ def waypoints_reference(points: Sequence[Sequence[float]], *, max_speed: float =
         When the path between stops reverses or has a cusp (its heading jumps), or is
         faster than ``max_speed``; the message names the time.
     """
-    from scipy.interpolate import CubicSpline
-
     arr = np.asarray(points, dtype=float)
     t_pts, xy = arr[:, 0], arr[:, 1:3]
     n = len(t_pts)
     pieces = _pieces(t_pts, xy)
-    splines: list[tuple[float, float, object]] = []  # (t0, t1, spline) of the moving pieces
-    kinds: list[tuple[str, int, int]] = []
+    coeffs = np.zeros((4, n - 1, 2))
+    moves: list[_Move] = []
     for kind, i, j in pieces:
-        kinds.append((kind, i, j))
         if kind != "move":
+            coeffs[3, i:j, :] = xy[i]
             continue
-        free = "not-a-knot" if j - i + 1 >= 4 else "natural"
-        clamped = (1, np.zeros(2))
+        free: BC = "not-a-knot" if j - i + 1 >= 4 else "natural"
+        clamped: BC = (1, np.zeros(2))
         start = clamped if i > 0 else free
         end = clamped if j < n - 1 else free
         if j - i + 1 == 2 and start == "natural" and end == "natural":
             start = end = "not-a-knot"  # two points, no stop: a straight line at constant speed
         spl = CubicSpline(t_pts[i : j + 1], xy[i : j + 1], axis=0, bc_type=(start, end))
         _check_piece(spl, t_pts[i : j + 1], max_speed)
-        splines.append((float(t_pts[i]), float(t_pts[j]), spl))
+        coeffs[:, i:j, :] = spl.c
+        moves.append(_Move(float(t_pts[i]), float(t_pts[j]), spl))
 
     # headings in and out of each stop; a stop turns in place from one to the other
-    stops: list[_Stop] = []
-    for kind, i, j in kinds:
+    stops: list[tuple[float, float, float, float]] = []
+    for kind, i, j in pieces:
         if kind != "stop":
             continue
-        before = next((s for s in splines if s[1] == t_pts[i]), None)
-        after = next((s for s in splines if s[0] == t_pts[j]), None)
-        th_in = _direction(before[2], before[1], before[1] - before[0], -1.0) if before else None
-        th_out = _direction(after[2], after[0], after[1] - after[0], +1.0) if after else None
+        before = next((m for m in moves if m.t1 == t_pts[i]), None)
+        after = next((m for m in moves if m.t0 == t_pts[j]), None)
+        th_in = _direction(before.spline, before.t1, before.t1 - before.t0, -1.0) if before else None
+        th_out = _direction(after.spline, after.t0, after.t1 - after.t0, +1.0) if after else None
         if th_in is None and stops:
-            th_in = stops[-1].theta_in + stops[-1].turn
+            th_in = stops[-1][2] + stops[-1][3]
         if th_in is None:
             th_in = th_out if th_out is not None else 0.0
         if th_out is None:
             th_out = th_in
         turn = (th_out - th_in + math.pi) % (2.0 * math.pi) - math.pi
-        stops.append(_Stop(float(t_pts[i]), float(t_pts[j]), (float(xy[i, 0]), float(xy[i, 1])), th_in, turn))
+        stops.append((float(t_pts[i]), float(t_pts[j]), th_in, turn))
 
-    # a piece list sorted by start time for lookup
-    starts: list[float] = []
-    items: list[object] = []
-    for s in splines:
-        starts.append(s[0])
-        items.append(s)
-    for s in stops:
-        starts.append(s.t0)
-        items.append(s)
-    order = sorted(range(len(starts)), key=lambda q: (starts[q], isinstance(items[q], _Stop)))
-    starts = [starts[q] for q in order]
-    items = [items[q] for q in order]
-
-    def piece(t: float) -> object:
-        k = bisect.bisect_right(starts, t) - 1
-        k = min(max(k, 0), len(items) - 1)
-        # at a boundary between a moving piece and a stop, the stop wins (they agree there)
-        if k > 0 and isinstance(items[k - 1], _Stop) and t <= items[k - 1].t1:
-            return items[k - 1]
-        return items[k]
-
-    def kin(t: float) -> KinSample:
-        p = piece(t)
-        if isinstance(p, _Stop):
-            return (p.pos[0], p.pos[1], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        spl = p[2]
-        pos, v, a, j = spl(t), spl(t, 1), spl(t, 2), spl(t, 3)
-        return (
-            float(pos[0]),
-            float(pos[1]),
-            float(v[0]),
-            float(v[1]),
-            float(a[0]),
-            float(a[1]),
-            float(j[0]),
-            float(j[1]),
-        )
-
-    def rest(t: float) -> tuple[float, float, float]:
-        p = piece(t)
-        if isinstance(p, _Stop):
-            return p.heading(t)
-        t0, t1, spl = p
-        h = t1 - t0
-        near_start = t - t0 < t1 - t
-        th = _direction(spl, t0 if near_start else t1, h, 1.0 if near_start else -1.0)
-        return (th if th is not None else 0.0), 0.0, 0.0
-
-    return Reference(kin, rest)
+    # held heading (last moving heading) on a fine grid, for instants at rest outside stops
+    path = WaypointPath(breaks=t_pts.copy(), coeffs=coeffs, stops=np.zeros((0, 4)), grid=t_pts[:1], held=np.zeros(1))
+    grid = np.linspace(t_pts[0], t_pts[-1], 20 * n + 1)
+    vel = np.array([path.kinematics(float(t))[2:4] for t in grid])
+    sp = np.hypot(vel[:, 0], vel[:, 1])
+    hd = np.arctan2(vel[:, 1], vel[:, 0])
+    held = np.zeros_like(hd)
+    last = float(hd[np.argmax(sp > REST_SPEED)]) if np.any(sp > REST_SPEED) else 0.0
+    for k in range(len(grid)):
+        if sp[k] > REST_SPEED:
+            last = float(hd[k])
+        held[k] = last
+    out = WaypointPath(
+        breaks=t_pts.copy(), coeffs=coeffs, stops=np.array(stops, dtype=float).reshape(-1, 4), grid=grid, held=held
+    )
+    for a in (out.breaks, out.coeffs, out.stops, out.grid, out.held):
+        a.setflags(write=False)
+    return out
 
 
-def _check_piece(spl, t_pts: np.ndarray, max_speed: float) -> None:
+def waypoints_reference(points: Sequence[Sequence[float]], *, max_speed: float = math.inf) -> Reference:
+    """Reference through timed waypoints ``(t, x, y)`` (s, m, m), with stops.
+
+    See the module docstring; :func:`waypoint_path` builds the tables it evaluates.
+
+    Raises
+    ------
+    WaypointError
+        When the path between stops reverses or has a cusp, or is faster than
+        ``max_speed`` (m/s).
+    """
+    path = waypoint_path(points, max_speed=max_speed)
+    return Reference(path.kinematics, path.rest_heading)
+
+
+def _check_piece(spl: CubicSpline, t_pts: np.ndarray, max_speed: float) -> None:
     """Refuse a moving piece whose heading jumps or whose speed exceeds ``max_speed``."""
     grid = np.concatenate(
         [np.linspace(a, b, _SAMPLES, endpoint=False) for a, b in itertools.pairwise(t_pts)] + [t_pts[-1:]]

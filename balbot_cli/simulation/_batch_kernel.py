@@ -21,7 +21,8 @@ from ..controller.inner import inner_core
 from ..controller.outer import outer_core
 from ..model import ALPHA, OMEGA4, PHI1, PHI2, X, Y
 from ..model.dynamics import dynamics_core
-from ..reference.base import _heading_terms
+from ..reference.base import REST_SPEED, _heading_terms
+from ..reference.waypoints import stop_heading
 
 Arr = npt.NDArray[np.float64]
 Consts = Any  # ModelConstants / InnerConstants as plain tuples
@@ -34,6 +35,7 @@ outer_nb = numba.njit(outer_core, nogil=True)
 inner_nb = numba.njit(inner_core, nogil=True)
 dyn_nb = numba.njit(dynamics_core, nogil=True)
 heading_nb = numba.njit(_heading_terms, nogil=True)
+stop_nb = numba.njit(stop_heading, nogil=True)
 
 # Dormand-Prince 5(4) (the tableau of scipy's RK45), with its 4th-order dense output
 c2, c3, c4, c5 = 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0
@@ -135,6 +137,12 @@ def ref_raw(kind: int, p: Arr, wx: Arr, wc: Arr, hg: Arr, hv: Arr, t: float) -> 
             i = hg.shape[0] - 1
         rest = hv[i]
     speed, th, thd, thdd = heading_nb(vx, vy, ax, ay, jx, jy, rest)
+    if kind == 3 and speed < REST_SPEED:  # waiting at a stop: the turn in place (stop_heading)
+        for k in range(int(p[0])):
+            t0, t1, theta_in, turn = p[1 + 4 * k], p[2 + 4 * k], p[3 + 4 * k], p[4 + 4 * k]
+            if t0 <= t <= t1:
+                th, thd, thdd = stop_nb(t, t0, t1, theta_in, turn)
+                break
     return (px, py, vx, vy, speed, th, thd, thdd)
 
 

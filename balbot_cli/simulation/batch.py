@@ -45,7 +45,14 @@ from ..controller import inner as _inner_mod
 from ..controller import outer as _outer_mod
 from ..model import dynamics as _dynamics_mod
 from ..model import model_constants
-from ..reference import Reference, circle_reference, figure8_reference, line_reference, waypoints_reference
+from ..reference import (
+    Reference,
+    circle_reference,
+    figure8_reference,
+    line_reference,
+    waypoint_path,
+    waypoints_reference,
+)
 from ..reference import base as _ref_base_mod
 from .continuous import MAX_SWITCHES, SWITCH_HYSTERESIS
 from .metrics import SETTLE_RADIUS, Metrics
@@ -127,10 +134,11 @@ class ReferenceSpec:
     def arrays(self) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(kind code, params, breaks, coeffs, heading grid, held heading)`` for the kernel.
 
-        A waypoint reference is the not-a-knot cubic spline of
-        :func:`~balbot_cli.reference.waypoints_reference` as piecewise-polynomial
-        coefficients (``coeffs[k, i, xy]`` of ``(t - breaks[i])^(3 - k)``) and its
-        rest-heading table; the other kinds use ``params`` only.
+        A waypoint reference is the table of :func:`~balbot_cli.reference.waypoint_path`
+        (the one the single run evaluates): piecewise-polynomial coefficients
+        (``coeffs[k, i, xy]`` of ``(t - breaks[i])^(3 - k)``), its stops in ``params``
+        (count, then t0, t1, theta_in, turn per stop) and its rest-heading table; the
+        other kinds use ``params`` only.
         """
         o = dict(self.options)
         empty1 = np.zeros(1)
@@ -142,30 +150,15 @@ class ReferenceSpec:
         elif self.kind == "figure8":
             p = [o["center"][0], o["center"][1], o["size"], o["period"]]
         elif self.kind == "waypoints":
-            from scipy.interpolate import CubicSpline
-
-            from ..reference import REST_SPEED
-
-            arr = np.asarray(o["points"], dtype=float)
-            t_pts, xy = arr[:, 0], arr[:, 1:3]
-            spline = CubicSpline(t_pts, xy, axis=0)
-            grid = np.linspace(t_pts[0], t_pts[-1], 20 * len(t_pts) + 1)
-            vg = spline.derivative(1)(grid)
-            sp = np.hypot(vg[:, 0], vg[:, 1])
-            hd = np.arctan2(vg[:, 1], vg[:, 0])
-            held = np.zeros_like(hd)
-            last = float(hd[np.argmax(sp > REST_SPEED)]) if np.any(sp > REST_SPEED) else 0.0
-            for i in range(len(grid)):
-                if sp[i] > REST_SPEED:
-                    last = float(hd[i])
-                held[i] = last
+            path = waypoint_path(o["points"])
+            # params: the number of stops, then (t0, t1, theta_in, turn) of each
             return (
                 _KINDS["waypoints"],
-                np.zeros(4),
-                np.ascontiguousarray(spline.x, dtype=float),
-                np.ascontiguousarray(spline.c, dtype=float),
-                grid,
-                held,
+                np.concatenate([[float(len(path.stops))], path.stops.ravel()]),
+                np.ascontiguousarray(path.breaks, dtype=float),
+                np.ascontiguousarray(path.coeffs, dtype=float),
+                np.ascontiguousarray(path.grid, dtype=float),
+                np.ascontiguousarray(path.held, dtype=float),
             )
         else:
             raise ValueError(f"unknown reference kind {self.kind!r}")
