@@ -208,7 +208,7 @@ def test_analyze_shows_the_shift_and_the_law(tmp_path):
 def test_config_a0_default_and_errors():
     assert CFG.controller.outer.a0 == 0.0
     assert loads_config(config_text_with_a0(0.25)).controller.outer.a0 == 0.25
-    for bad, what in (("-0.1", "must be >= 0"), ('"x"', "expected a number")):
+    for bad, what in (("-0.1", "must be in [0, 10000] 1/s"), ('"x"', "expected a number")):
         with pytest.raises(Exception) as exc:
             loads_config(default_config_text().replace("\nd0 = 1.0", f"\na0 = {bad}\nd0 = 1.0", 1))
         assert "controller.outer.a0" in str(exc.value) and what in str(exc.value)

@@ -150,17 +150,18 @@ def _yaw_config(tmp_path, k: str) -> str:
 
 
 def test_extreme_yaw_gains(tmp_path):
-    big = _run("--config", _yaw_config(tmp_path, "1e9"))
+    """The ends of the physical range of controller.yaw.k (1e-6 .. 1e4 1/s)."""
+    big = _run("--config", _yaw_config(tmp_path, "1e4"))
     assert big.exit_code == 0, big.stderr
     assert "1 marginal (zero to first order) mode(s)" in big.stdout
     assert "n/a (an unstable mode)" not in big.stdout
     assert "time-scale separation (slowest inner / fastest outer decay rate): 2.5" in big.stdout
-    tiny = _run("--config", _yaw_config(tmp_path, "1e-9"), "--json")
+    tiny = _run("--config", _yaw_config(tmp_path, "1e-6"), "--json")
     assert tiny.exit_code == 0, tiny.stderr
     d = json.loads(tiny.stdout)
     y = d["yaw_loop"]
     assert y["stable"] and y["phase_margin_deg"] == pytest.approx(90.0)
-    assert y["gain_crossover_rad_s"] == pytest.approx(1e-9)
+    assert y["gain_crossover_rad_s"] == pytest.approx(1e-6)
     u1 = d["cascade"]["loops"]["u1"]
     assert u1["stable"] and min(u1["gain_crossovers_rad_s"]) > 1e-3  # no 7.8e-19 rad/s crossover
     assert u1["phase_margin_deg"] > 45

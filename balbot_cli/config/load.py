@@ -125,9 +125,7 @@ def _controller(t: Table) -> Controller:
         a2=o.ranged("a2", "lateral gain of eq. 25, rad/s", RANGES["controller.outer.a2"]),
         a3=o.ranged("a3", "heading gain of eq. 25, 1/s", RANGES["controller.outer.a3"]),
         d0=o.ranged("d0", "distance scale of eq. 24, m", RANGES["controller.outer.d0"]),
-        a0=o.ranged(
-            "a0", "along-track gain on d_v, 1/s (0: the paper's law)", RANGES["controller.outer.a0"], default=0.0
-        ),
+        a0=o.ranged("a0", "along-track gain on d_v (0: the paper's law)", RANGES["controller.outer.a0"], default=0.0),
     )
     o.finish()
     t.finish()
@@ -338,10 +336,10 @@ def loads_config(text: str, source: str = DEFAULT_CONFIG_NAME, base_dir: Path | 
         raise ConfigError(f"{source}: not valid TOML: {exc}") from None
     top = Table(source, "", data).declare("robot", "controller", "simulation", "analysis", "requirements", "scenarios")
     missing = top.missing_paths(REQUIRED_TABLES)
-    if missing:  # all at once, not one per round trip
-        raise ConfigError(
-            f"{source}: missing table{'s' if len(missing) > 1 else ''} {', '.join(dict.fromkeys(missing))}"
-        )
+    if missing and "robot" in data:  # the robot's own errors first, then every missing table at once
+        _robot(top.sub("robot"))
+    if missing:
+        raise ConfigError(f"{source}: missing table{'s' if len(missing) > 1 else ''} {', '.join(missing)}")
     robot = _robot(top.sub("robot"))
     controller = _controller(top.sub("controller"))
     simulation = _simulation(top.sub("simulation", required=False))

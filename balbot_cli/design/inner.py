@@ -212,17 +212,16 @@ def _backward_error(z: complex, wanted: tuple[complex, ...]) -> float:
     """Backward error of ``z`` as a root of ``prod(s - w)``: the smallest relative change
     of that polynomial's coefficients (in the scale ``prod(s + |w|)`` of their terms)
     that makes ``z`` an exact root."""
-    scale = max(abs(z), *(abs(w) for w in wanted))  # eta is homogeneous: scale to avoid overflow
-    if not math.isfinite(scale):
-        return math.inf
-    if scale == 0:
-        return 0.0
-    num = 1.0
-    den = 1.0
+    log_eta = 0.0  # in logarithms: the products over- or underflow for poles of very different sizes
     for w in wanted:
-        num *= abs(z - w) / scale
-        den *= (abs(z) + abs(w)) / scale
-    return num / den
+        num = abs(z - w)
+        if num == 0.0:
+            return 0.0
+        den = abs(z) + abs(w)
+        if not (math.isfinite(num) and math.isfinite(den)):
+            return math.inf
+        log_eta += math.log(num) - math.log(den)
+    return math.exp(log_eta)
 
 
 def _relative_tolerance(i: int, wanted: tuple[complex, ...], eps: float = PLACEMENT_TOL) -> float:
