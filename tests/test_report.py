@@ -285,7 +285,7 @@ def test_the_one_formatting_rule():
 def test_every_figure_decodes(default_report):
     html = default_report["html"]
     svgs = re.findall(r"<svg\b.*?</svg>", html, flags=re.S)
-    assert len(svgs) == 6 + 3 * 2  # root loci, Bode, Nyquist of both loops; three per scenario
+    assert len(svgs) == 6 + 4 * 2  # root loci, Bode, Nyquist of both loops; four per scenario (with the torques)
     ids: list[str] = []
     refs: set[str] = set()
     for text in svgs:
@@ -368,7 +368,7 @@ def test_accessibility_basics(default_report):
     html = default_report["html"]
     page = default_report["page"]
     assert all(img.get("alt") for img in page.imgs)
-    assert html.count("<figure") == html.count("<figcaption>") == 12
+    assert html.count("<figure") == html.count("<figcaption>") == 14
     tables = re.findall(r"<table.*?</table>", html, flags=re.S)
     assert tables and all("<th" in t for t in tables)
     for section in SECTIONS:
@@ -678,7 +678,7 @@ def test_templates_ship_in_the_wheel_and_load_installed(tmp_path):
     assert Path(module).is_relative_to(site) and Path(templates) == site / "balbot_cli" / "_templates"
     assert path == "installed.html" and verdict.startswith("verdict: ")
     html = (tmp_path / "installed.html").read_text(encoding="utf-8")
-    assert Page(html).sections == SECTIONS and html.count("<svg") == 6 + 3
+    assert Page(html).sections == SECTIONS and html.count("<svg") == 6 + 4
     # another process, another copy of balbot, the same input: the same bytes
     res = runner.invoke(app, ["report", "--config", str(cfg), "--out", str(tmp_path / "local.html")],
                         env={"SOURCE_DATE_EPOCH": EPOCH})  # fmt: skip

@@ -331,7 +331,7 @@ def test_report_in_chromium(chromium, report_file, tmp_path):
             assert info["sections"] == [
                 "verdict", "robot", "design", "analysis", "simulations", "changes", "provenance"
             ], info["sections"]  # fmt: skip
-            assert info["svgs"] + info["imgs"] == 9, info  # 6 analysis figures + 3 of the one scenario
+            assert info["svgs"] + info["imgs"] == 10, info  # 6 analysis figures + 4 of the one scenario
             assert info["empty"] == [], f"{label}: figures without a rendered size: {info['empty']}"
             assert info["too_wide"] == [], f"{label}: figures wider than the screen: {info['too_wide']}"
             assert info["overflow_x"] <= 0, f"{label}: the page scrolls sideways by {info['overflow_x']} px"

@@ -194,7 +194,7 @@ def test_cli_fall_exits_1_and_still_writes_the_run(tmp_path):
     assert r.exit_code == 1 and "fell at t =" in r.stderr
     assert json.loads((out / "metrics.json").read_text())["fell"] is True
     assert sorted(p.name for p in out.iterdir()) == sorted(
-        ["trajectory.csv", "metrics.json", "path.png", "velocity_heading.png", "tilt.png"]
+        ["trajectory.csv", "metrics.json", "path.png", "velocity_heading.png", "tilt.png", "torque.png"]
     )
 
 

@@ -20,6 +20,7 @@ from ..design import check_poles
 from ..errors import ConfigError
 from ..model import RobotParams
 from ..simulation import SimulationSettings
+from .firmware import read_firmware
 from .reader import Table, fmt_toml_value, parse_complex
 from .schema import (
     DEFAULT_CONFIG_NAME,
@@ -131,8 +132,17 @@ _SCENARIO_LIMIT_KEYS = {
     "max_tilt_deg": "max |alpha| in every scenario, degrees",
     "max_final_error": "final tracking error d, m",
     "max_settling_time": "time to stay within 5 cm, s",
-    "max_torque": "peak |tau| per wheel, N m",
+    "max_torque": "peak |tau| per wheel requested by the control law (before saturation), N m",
+    "max_saturated_time": "time with a torque at its limit, s (0: never saturate)",
 }
+_NON_NEGATIVE_LIMITS = ("max_saturated_time",)
+"""Scenario limits for which 0 is a meaningful value."""
+
+
+def _limit(t: Table, key: str, what: str, default):
+    if key in _NON_NEGATIVE_LIMITS:
+        return t.number(key, what, default=default, check=lambda v: v >= 0, expected=">= 0")
+    return t.positive(key, what, default=default)
 
 
 def _scenario_limits(t: Table | None, base: ScenarioLimits | None = None) -> ScenarioLimits:
@@ -141,7 +151,7 @@ def _scenario_limits(t: Table | None, base: ScenarioLimits | None = None) -> Sce
         return base
     vals = {}
     for key, what in _SCENARIO_LIMIT_KEYS.items():
-        vals[key] = t.positive(key, what, default=getattr(base, key))
+        vals[key] = _limit(t, key, what, getattr(base, key))
     t.finish()
     return ScenarioLimits(**vals)
 
@@ -273,7 +283,7 @@ def _requirements(t: Table | None) -> Requirements:
     )
     scen = {}
     for key, what in _SCENARIO_LIMIT_KEYS.items():
-        scen[key] = pos(key, what, default=None)
+        scen[key] = _limit(t, key, what, None)
     reg_t = t.sub("regression", required=False)
     reg = RegressionLimits()
     if reg_t is not None:
@@ -326,6 +336,7 @@ def loads_config(text: str, source: str = DEFAULT_CONFIG_NAME, base_dir: Path | 
     if st is not None:
         for name in st.data:
             scenarios.append(_scenario(st.sub(name), name, base_dir, requirements.scenario, simulation.output_dt))
+    firmware, sensors, motor, analysis = read_firmware(top, analysis, tuple(scenarios))
     top.finish()
     return Config(
         source=source,
@@ -336,6 +347,9 @@ def loads_config(text: str, source: str = DEFAULT_CONFIG_NAME, base_dir: Path | 
         simulation=simulation,
         analysis=analysis,
         requirements=requirements,
+        firmware=firmware,
+        sensors=sensors,
+        motor=motor,
     )
 
 

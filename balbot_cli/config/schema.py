@@ -14,7 +14,7 @@ from typing import Any
 from ..controller import OuterLoop, YawLoop
 from ..errors import ConfigError
 from ..model import RobotParams
-from ..simulation import SimulationSettings
+from ..simulation import FirmwareSettings, MotorModel, SensorModel, SimulationSettings
 from .reader import did_you_mean
 
 __all__ = [
@@ -85,12 +85,17 @@ class Initial:
 
 @dataclass(frozen=True, kw_only=True)
 class ScenarioLimits:
-    """Per-scenario requirements (all optional; ``None`` = not checked)."""
+    """Per-scenario requirements (all optional; ``None`` = not checked).
+
+    ``max_torque`` (N m) limits the torque the control law requests (before saturation),
+    ``max_saturated_time`` (s) the time with a torque at its limit.
+    """
 
     max_tilt_deg: float | None = None
     max_final_error: float | None = None
     max_settling_time: float | None = None
     max_torque: float | None = None
+    max_saturated_time: float | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -178,6 +183,13 @@ class Config:
         Path of the file, or :data:`DEFAULT_CONFIG_NAME`.
     text : str
         The file's text (for provenance hashes).
+    firmware : FirmwareSettings or None
+        ``[firmware]``: the scenarios run as the firmware runs them (``None``: the ideal
+        continuous loop).
+    sensors : SensorModel or None
+        ``[sensors]`` (``None``: the firmware sees the true state).
+    motor : MotorModel or None
+        ``[motor]``: the motors' torque-speed limit (``None``: none).
     """
 
     source: str
@@ -188,6 +200,9 @@ class Config:
     simulation: SimulationSettings
     analysis: AnalysisSettings
     requirements: Requirements
+    firmware: FirmwareSettings | None = None
+    sensors: SensorModel | None = None
+    motor: MotorModel | None = None
 
     def scenario(self, name: str) -> Scenario:
         """The scenario called ``name``; ConfigError with the known names otherwise."""

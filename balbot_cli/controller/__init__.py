@@ -9,19 +9,37 @@ from .cascade import ControlOutput, control_torques
 from .gains import ControlLaw, InnerGains, OuterLoop, YawLoop
 from .inner import InnerConstants, inner_constants, inner_core
 from .outer import OuterOutput, outer_core, outer_loop, wrap_angle
+from .sampled import (
+    MEASUREMENT_FIELDS,
+    SampledConstants,
+    SampledController,
+    SampledOutput,
+    filter_coefficient,
+    sampled_step,
+)
+from .switching import SWITCH_HYSTERESIS, initial_sign, switch_sign
 
 __all__ = [
+    "MEASUREMENT_FIELDS",
+    "SWITCH_HYSTERESIS",
     "ControlLaw",
     "ControlOutput",
     "InnerConstants",
     "InnerGains",
     "OuterLoop",
     "OuterOutput",
+    "SampledConstants",
+    "SampledController",
+    "SampledOutput",
     "YawLoop",
     "control_torques",
+    "filter_coefficient",
+    "initial_sign",
     "inner_constants",
     "inner_core",
     "outer_core",
     "outer_loop",
+    "sampled_step",
+    "switch_sign",
     "wrap_angle",
 ]

@@ -181,7 +181,8 @@ _SCEN = (
     ("max_tilt_deg", "max_tilt_deg", "deg"),
     ("max_final_error", "final_error", "m"),
     ("max_settling_time", "settling_time", "s"),
-    ("max_torque", "peak_torque", "N m"),
+    ("max_torque", "peak_torque_requested", "N m"),
+    ("max_saturated_time", "saturated_time", "s"),
 )
 
 

@@ -16,7 +16,7 @@ from ..controller import ControlLaw, InnerGains
 from ..design import DesignResult, inner_loop_gains, judge_design
 from ..model import initial_state
 from ..reference import Reference, circle_reference, figure8_reference, line_reference, waypoints_reference
-from ..simulation import SimResult, simulate
+from ..simulation import SampledControllerLike, SimResult, simulate, simulate_firmware
 
 __all__ = [
     "analyze_config",
@@ -146,14 +146,45 @@ def scenario_initial_state(config: Config, scenario: Scenario) -> np.ndarray:
     )
 
 
-def simulate_scenario(config: Config, name: str) -> SimResult:
-    """Simulate the named scenario of a config (continuous controller, exact state)."""
+def simulate_scenario(
+    config: Config, name: str, *, ideal: bool = False, controller: SampledControllerLike | None = None
+) -> SimResult:
+    """Simulate the named scenario of a config.
+
+    With a ``[firmware]`` table the loop runs as the firmware runs it
+    (:func:`balbot_cli.simulation.simulate_firmware`: sampled controller, delay, the
+    ``[sensors]`` and ``[motor]`` models); without one, or with ``ideal``, the
+    continuous controller with exact state (:func:`balbot_cli.simulation.simulate`).
+
+    Parameters
+    ----------
+    config : Config
+        A loaded config.
+    name : str
+        Scenario name.
+    ideal : bool
+        Run the ideal continuous loop even when the config has ``[firmware]``.
+    controller : SampledControllerLike or None
+        The sampled controller to run in the firmware loop (e.g. the compiled C export);
+        default the Python one.
+    """
     scenario = config.scenario(name)
-    return simulate(
+    common = dict(
         law=law_from_config(config),
         reference=make_reference(scenario),
         x0=scenario_initial_state(config, scenario),
         duration=scenario.duration,
         settings=config.simulation,
         name=name,
+    )
+    if config.firmware is None or ideal:
+        if controller is not None:
+            raise ValueError("a sampled controller runs only in the firmware loop")
+        return simulate(**common)  # type: ignore[arg-type]
+    return simulate_firmware(
+        firmware=config.firmware,
+        sensors=config.sensors,
+        motor=config.motor,
+        controller=controller,
+        **common,  # type: ignore[arg-type]
     )

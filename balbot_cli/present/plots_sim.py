@@ -13,10 +13,13 @@ import numpy as np
 from ..model import ALPHA, OMEGA4, X, Y
 from ..simulation import SimResult
 
-__all__ = ["SIM_FIGURES", "figure_bytes", "path_figure", "tilt_figure", "velocity_heading_figure"]
+__all__ = ["SIM_FIGURES", "figure_bytes", "path_figure", "tilt_figure", "torque_figure", "velocity_heading_figure"]
 
 ACTUAL = dict(color="#c0392b", lw=1.6, ls="-", label="actual")
 REFERENCE = dict(color="black", lw=1.2, ls="--", label="reference")
+MEASURED = dict(color="#2471a3", lw=0.8, ls="-", alpha=0.8, label="measured by the firmware")
+REQUESTED = dict(color="black", lw=1.0, ls="--", label="requested by the law")
+APPLIED = dict(color="#c0392b", lw=1.4, ls="-", label="applied to the wheel")
 
 
 def _fig(nrows: int = 1, size=(6.4, 4.2)):
@@ -64,6 +67,8 @@ def tilt_figure(res: SimResult):
     """Tilt alpha (degrees) over time, reference 0 (Figs. 9 and 12)."""
     fig, (ax,) = _fig(size=(6.4, 3.6))
     ax.plot(res.t, np.zeros_like(res.t), **REFERENCE)
+    if "alpha_measured" in res.signal_names:  # under the true tilt
+        ax.plot(res.t, np.degrees(res.signal("alpha_measured")), **MEASURED)
     ax.plot(res.t, np.degrees(res.states[:, ALPHA]), **ACTUAL)
     ax.set_xlabel("t in s")
     ax.set_ylabel("alpha in deg")
@@ -72,8 +77,35 @@ def tilt_figure(res: SimResult):
     return fig
 
 
-SIM_FIGURES = (("path", path_figure), ("velocity_heading", velocity_heading_figure), ("tilt", tilt_figure))
-"""(file stem, figure function) of the three figures, in the paper's order."""
+def torque_figure(res: SimResult):
+    """Wheel torques over time: what the law requested against what reached each wheel.
+
+    The two differ where the torque saturates at ``tau_max`` and, in a firmware run, by
+    the motors' torque-speed limit (the logged request is the command in force).
+    """
+    fig, axes = _fig(2, size=(6.4, 5.0))
+    m = res.metrics
+    for ax, wheel, side in zip(axes, ("1", "2"), ("right", "left"), strict=True):
+        ax.plot(res.t, res.signal(f"tau{wheel}_requested"), **REQUESTED)
+        ax.plot(res.t, res.signal(f"tau{wheel}"), **APPLIED)
+        ax.set_ylabel(f"tau{wheel} ({side}) in N m")
+    axes[0].set_title(
+        f"{res.scenario}: wheel torques (peak requested {m.peak_torque_requested:.2f} N m, "
+        f"applied {m.peak_torque:.2f} N m, {m.saturated_time:.2f} s limited)",
+        fontsize=9,
+    )
+    axes[0].legend(loc="best", fontsize=8)
+    axes[1].set_xlabel("t in s")
+    return fig
+
+
+SIM_FIGURES = (
+    ("path", path_figure),
+    ("velocity_heading", velocity_heading_figure),
+    ("tilt", tilt_figure),
+    ("torque", torque_figure),
+)
+"""(file stem, figure function) of the figures: the paper's three, then the torques."""
 
 
 def figure_bytes(fig, fmt: str = "png") -> bytes:

@@ -281,6 +281,7 @@ _SIM_CAPTIONS = {
     "path": "path x, y: actual (red) and reference (black dashed)",
     "velocity_heading": "path velocity v and heading \u03b8 over time",
     "tilt": "tilt \u03b1 over time",
+    "torque": "wheel torques: requested by the law (dashed) and applied (red)",
 }
 
 
@@ -626,7 +627,8 @@ _METRICS = (
     ("RMS tracking error d", "rms_error", "m"),
     ("final tracking error d", "final_error", "m"),
     ("settling time (d stays below 5 cm)", "settling_time", "s"),
-    ("peak |\u03c4| per wheel", "peak_torque", "N m"),
+    ("peak |\u03c4| per wheel, applied", "peak_torque", "N m"),
+    ("peak |\u03c4| per wheel, requested by the law", "peak_torque_requested", "N m"),
     ("minimum path velocity v", "min_v", "m/s"),
     ("time at the torque limit", "saturated_time", "s"),
     ("sgn(d_v) switches", "switches", ""),
@@ -645,6 +647,7 @@ _LIMITS = (
     ("max_final_error", "m"),
     ("max_settling_time", "s"),
     ("max_torque", "N m"),
+    ("max_saturated_time", "s"),
 )
 
 

@@ -13,7 +13,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..controller import ControlLaw, inner_constants, inner_core, outer_core
+from ..controller import SWITCH_HYSTERESIS, ControlLaw, initial_sign, inner_constants, inner_core, outer_core
 from ..errors import SimulationError
 from ..model import ALPHA, PHI1, PHI2, X, Y, dynamics_core, heading, model_constants
 from ..reference import Reference
@@ -27,8 +27,8 @@ __all__ = ["MAX_SWITCHES", "SWITCH_HYSTERESIS", "closed_loop_rhs", "log_signals"
 MAX_SWITCHES = 10_000
 """Guard against a chattering sgn(d_v) (sliding along d_v = 0)."""
 
-SWITCH_HYSTERESIS = 1e-9
-"""d_v (m) beyond zero at which a sgn(d_v) switch is located (keeps d_v = 0 from chattering)."""
+# SWITCH_HYSTERESIS (balbot_cli.controller.switching) is the one definition of the
+# hysteresis of the sgn(d_v) rule, shared with the sampled controller and its C export.
 
 
 def closed_loop_rhs(
@@ -112,7 +112,7 @@ def simulate(
 
     t0 = 0.0
     x = np.asarray(x0, dtype=float).copy()
-    sgn = 1.0 if _dv(x, reference.raw(0.0), law) >= 0 else -1.0
+    sgn = initial_sign(_dv(x, reference.raw(0.0), law))
     ts: list[np.ndarray] = []
     ys: list[np.ndarray] = []
     sgns: list[np.ndarray] = []
@@ -210,8 +210,8 @@ def log_signals(
         d, d_v, d_n, e1, e2, e3, v_d, thd_d, thdd_d = outer_core(
             x, y, rb * (phi1 - phi2), v, w5, r, o.a1, o.a2, o.a3, o.d0, float(sgn[i])
         )
-        tau1, tau2, *_, sat = inner_core(alpha, w3, v, w5, v_d, thd_d, thdd_d, ci)
-        out[i] = (r[0], r[1], r[5], r[4], r[6], v_d, thd_d, tau1, tau2, d, d_v, d_n, e1, e2, e3, float(sat))
+        tau1, tau2, raw1, raw2, *_, sat = inner_core(alpha, w3, v, w5, v_d, thd_d, thdd_d, ci)
+        out[i] = (r[0], r[1], r[5], r[4], r[6], v_d, thd_d, tau1, tau2, d, d_v, d_n, e1, e2, e3, float(sat), raw1, raw2)
     col = SIGNAL_NAMES.index("theta_ref")
     if len(t):
         # unwrap the reference heading and put it on the robot's branch at t = 0

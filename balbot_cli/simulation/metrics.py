@@ -31,11 +31,13 @@ class Metrics:
     settling_time : float or None
         First time after which d stays below 5 cm, s; ``None`` if it never does.
     peak_torque : float
-        max |tau_i| over both wheels, N m.
+        max |tau_i| applied, over both wheels, N m.
+    peak_torque_requested : float
+        max |tau_i| the control law asked for (before saturation and motor limits), N m.
     min_v : float
         Minimum path velocity, m/s (negative: the robot backed up).
     saturated_time : float
-        Time spent with a torque at its limit, s.
+        Time spent with a torque at its limit (applied differs from requested), s.
     fell : bool
         Whether |alpha| reached the fall limit.
     fell_at : float or None
@@ -49,6 +51,7 @@ class Metrics:
     final_error: float
     settling_time: float | None
     peak_torque: float
+    peak_torque_requested: float
     min_v: float
     saturated_time: float
     fell: bool
@@ -72,6 +75,7 @@ def compute_metrics(
     """Figures of merit from the logged run (see :class:`Metrics`)."""
     d = signals[:, SIGNAL_NAMES.index("d")]
     tau = signals[:, [SIGNAL_NAMES.index("tau1"), SIGNAL_NAMES.index("tau2")]]
+    req = signals[:, [SIGNAL_NAMES.index("tau1_requested"), SIGNAL_NAMES.index("tau2_requested")]]
     sat = signals[:, SIGNAL_NAMES.index("saturated")]
     outside = np.nonzero(d >= SETTLE_RADIUS)[0]
     if fell_at is not None:
@@ -89,6 +93,7 @@ def compute_metrics(
         final_error=float(d[-1]),
         settling_time=settling,
         peak_torque=float(np.max(np.abs(tau))),
+        peak_torque_requested=float(np.max(np.abs(req))),
         min_v=float(np.min(states[:, OMEGA4])),
         saturated_time=float(np.sum(sat[:-1] * np.diff(t))) if len(t) > 1 else 0.0,
         fell=fell_at is not None,

@@ -15,8 +15,10 @@ from ..output import check_folder_target, write_folder
 CSV_COLUMNS = (
     "t", "x", "y", "theta", "alpha", "alpha_dot", "v", "theta_dot",
     "x_ref", "y_ref", "theta_ref", "v_ref", "theta_dot_ref", "v_d", "theta_dot_d",
-    "tau1", "tau2", "d", "d_v", "d_n", "e1", "e2", "e3", "saturated",
+    "tau1", "tau2", "d", "d_v", "d_n", "e1", "e2", "e3", "saturated", "tau1_requested", "tau2_requested",
 )  # fmt: skip
+"""Columns of trajectory.csv; a firmware run adds the measurement its controller saw
+(:data:`balbot_cli.simulation.MEASURED_NAMES`)."""
 
 
 def trajectory_csv(res) -> str:
@@ -25,9 +27,11 @@ def trajectory_csv(res) -> str:
 
     cols = [res.t, res.states[:, 0], res.states[:, 1], res.theta, res.states[:, 4], res.states[:, 5],
             res.states[:, 6], res.states[:, 7]]  # fmt: skip
-    cols += [res.signal(n) for n in CSV_COLUMNS[8:]]
+    names = list(CSV_COLUMNS)
+    names += [n for n in res.signal_names if n not in CSV_COLUMNS and n not in names]
+    cols += [res.signal(n) for n in names[8:]]
     table = np.column_stack(cols)
-    lines = [",".join(CSV_COLUMNS)]
+    lines = [",".join(names)]
     lines += [",".join(f"{v:.10g}" for v in row) for row in table]
     return "\n".join(lines) + "\n"
 
@@ -39,7 +43,7 @@ def metrics_json(res) -> str:
 
 
 def write_run(res, out: Path) -> None:
-    """Write trajectory.csv, metrics.json and the three PNG figures into ``out``.
+    """Write trajectory.csv, metrics.json and the PNG figures into ``out``.
 
     All or nothing, other files in ``out`` kept (:func:`balbot_cli.cli.output.write_folder`).
     """
@@ -54,17 +58,18 @@ def write_run(res, out: Path) -> None:
     write_folder(out, files, option="--out")
 
 
-def summary_text(res) -> str:
-    """One screen of metrics."""
+def summary_text(res, model: str = "") -> str:
+    """One screen of metrics; ``model`` says which loop ran."""
     m = res.metrics
     settle = "never" if m.settling_time is None else f"{m.settling_time:.2f} s"
     rows = [
-        f"scenario {res.scenario}: {res.status}",
+        f"scenario {res.scenario}: {res.status}" + (f" ({model})" if model else ""),
         f"  max |alpha|        {m.max_tilt_deg:9.3f} deg",
         f"  RMS error d        {m.rms_error:9.4f} m",
         f"  final error d      {m.final_error:9.4f} m",
         f"  settling (5 cm)    {settle:>9}",
-        f"  peak |tau|         {m.peak_torque:9.3f} N m",
+        f"  peak |tau|         {m.peak_torque:9.3f} N m applied",
+        f"  peak |tau| asked   {m.peak_torque_requested:9.3f} N m requested by the law",
         f"  min v              {m.min_v:9.3f} m/s",
         f"  time saturated     {m.saturated_time:9.3f} s",
         f"  sgn(d_v) switches  {m.switches:9d}",
@@ -73,19 +78,42 @@ def summary_text(res) -> str:
     return "\n".join(rows)
 
 
+def model_text(cfg, ideal: bool, controller: str = "python") -> str:
+    """Which loop a run used, e.g. ``firmware loop, Ts = 0.01 s, delay 0.002 s``."""
+    fw = cfg.firmware
+    if fw is None or ideal:
+        return "ideal continuous loop"
+    parts = [f"firmware loop, Ts = {fw.sample_time:g} s, delay {fw.delay:g} s"]
+    parts.append("sensors modelled" if cfg.sensors is not None else "exact sensors")
+    if cfg.motor is not None:
+        parts.append("motor limit")
+    if controller != "python":
+        parts.append(f"{controller} controller")
+    return ", ".join(parts)
+
+
 def simulate(
     scenario: Annotated[str | None, typer.Argument(help="Scenario name from the config (e.g. circle, line).")] = None,
     config: ConfigOption = None,
     out: Annotated[
         Path | None,
-        typer.Option("--out", "-o", help="Folder for trajectory.csv, metrics.json and the three PNG figures."),
+        typer.Option(
+            "--out", "-o", help="Folder for trajectory.csv, metrics.json and the PNG figures (path, v, tilt, torque)."
+        ),
     ] = None,
     json_out: JsonOption = False,
     list_: Annotated[bool, typer.Option("--list", help="List the config's scenarios and exit.")] = False,
+    ideal: Annotated[
+        bool,
+        typer.Option("--ideal", help="Run the ideal continuous loop even when the config has a [firmware] table."),
+    ] = False,
 ) -> None:
     """Simulate a scenario: the full cascade controller on the nonlinear model.
 
-    Exit code 1 when the robot falls over (|alpha| beyond simulation.fall_deg).
+    With a [firmware] table the scenario runs as the firmware runs it: the sampled
+    controller at firmware.sample_time with its delay, the [sensors] and [motor] models;
+    --ideal runs the continuous controller with exact state instead. Exit code 1 when
+    the robot falls over (|alpha| beyond simulation.fall_deg).
     """
 
     def run() -> int:
@@ -101,13 +129,14 @@ def simulate(
         if scenario is None:
             names = ", ".join(s.name for s in cfg.scenarios) or "none"
             fail(f"name a scenario (known in {cfg.source}: {names}), or use --list")
-        res = simulate_scenario(cfg, scenario)
+        res = simulate_scenario(cfg, scenario, ideal=ideal)
+        model = model_text(cfg, ideal)
         if out is not None:
             write_run(res, out)
         if json_out:
             typer.echo(metrics_json(res), nl=False)
         elif out is None:
-            typer.echo(summary_text(res))
+            typer.echo(summary_text(res, model))
         else:
             typer.echo(f"{res.scenario}: {res.status}; wrote {out}/")
         if res.metrics.fell:
