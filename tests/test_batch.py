@@ -34,7 +34,9 @@ def assert_metrics_close(batch, single, label=""):
         if sv is None or bv is None:
             assert sv is None and bv is None, f"{label} {key}: batch {bv}, single {sv}"
             continue
-        assert abs(bv - sv) <= TOL * max(1.0, abs(sv)), f"{label} {key}: batch {bv!r}, single {sv!r}"
+        # the unclipped torque is the gains (|k10| ~ 20 N m/rad) times the state: 10 x TOL
+        tol = 10 * TOL if key == "peak_torque_requested" else TOL
+        assert abs(bv - sv) <= tol * max(1.0, abs(sv)), f"{label} {key}: batch {bv!r}, single {sv!r}"
 
 
 def perturbed(law: ControlLaw, rng: np.random.Generator, tau_max: float | None) -> ControlLaw:

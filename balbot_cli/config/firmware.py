@@ -27,7 +27,7 @@ MAX_FIRMWARE_SAMPLES = 1e7
 """Most controller samples a scenario may ask for."""
 
 
-def _integer(t: Table, name: str, what: str, *, minimum: int, default):
+def _integer(t: Table, name: str, what: str, *, minimum: int, default: int | None) -> int | None:
     t.asked.add(name)
     if not t.has(name):
         return default
@@ -62,16 +62,17 @@ def _firmware(t: Table) -> FirmwareSettings:
 
 def _sensors(t: Table) -> SensorModel:
     t.declare("tilt_noise_deg", "gyro_noise_dps", "gyro_bias_dps", "encoder_cpr", "yaw_rate", "seed")
-    nonneg = dict(check=lambda v: v >= 0, expected=">= 0")
+
+    def sd(name: str, what: str) -> float:
+        return math.radians(t.number(name, what, default=0.0, check=lambda v: v >= 0, expected=">= 0"))
+
     s = SensorModel(
-        tilt_noise=math.radians(t.number("tilt_noise_deg", "sd of the tilt estimate, degrees", default=0.0, **nonneg)),
-        gyro_noise=math.radians(
-            t.number("gyro_noise_dps", "sd of the gyro rate measurements, deg/s", default=0.0, **nonneg)
-        ),
+        tilt_noise=sd("tilt_noise_deg", "sd of the tilt estimate, degrees"),
+        gyro_noise=sd("gyro_noise_dps", "sd of the gyro rate measurements, deg/s"),
         gyro_bias=math.radians(t.number("gyro_bias_dps", "bias of the gyro rate measurements, deg/s", default=0.0)),
         encoder_cpr=_integer(t, "encoder_cpr", "encoder counts per wheel revolution", minimum=1, default=None),
         yaw_rate=t.string("yaw_rate", "source of theta'", choices=("encoders", "gyro"), default="encoders"),
-        seed=_integer(t, "seed", "seed of the sensor noise", minimum=0, default=0),
+        seed=_integer(t, "seed", "seed of the sensor noise", minimum=0, default=0) or 0,
     )
     t.finish()
     return s

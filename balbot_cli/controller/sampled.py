@@ -70,6 +70,8 @@ class SampledConstants(NamedTuple):
     a2: float
     a3: float
     d0: float
+    a0: float
+    """Along-track gain of the outer law, 1/s (0: the paper's eq. 25)."""
     inner: InnerConstants
     beta: float | None
     """Velocity-filter coefficient ``1 - exp(-2 pi f_c Ts)``; ``None``: no filter."""
@@ -103,7 +105,7 @@ def sampled_step(
         thd_f = thd_f + c.beta * (theta_dot - thd_f)
     d_v = (ref_raw[0] - x) * math.cos(theta) + (ref_raw[1] - y) * math.sin(theta)
     sgn = initial_sign(d_v) if sgn == 0.0 else switch_sign(sgn, d_v)
-    out = outer_core(x, y, theta, v_f, thd_f, ref_raw, c.a1, c.a2, c.a3, c.d0, sgn)
+    out = outer_core(x, y, theta, v_f, thd_f, ref_raw, c.a1, c.a2, c.a3, c.d0, c.a0, sgn)
     tau1, tau2, raw1, raw2, _, _, _, sat = inner_core(alpha, alpha_dot, v_f, thd_f, out[6], out[7], out[8], c.inner)
     return (sgn, v_f, thd_f), SampledOutput(tau1, tau2, raw1, raw2, sat)
 
@@ -128,7 +130,7 @@ class SampledController:
     def __init__(self, law: ControlLaw, sample_time: float, velocity_cutoff_hz: float | None = None) -> None:
         o = law.outer
         self.constants = SampledConstants(
-            o.a1, o.a2, o.a3, o.d0, inner_constants(law), filter_coefficient(sample_time, velocity_cutoff_hz)
+            o.a1, o.a2, o.a3, o.d0, o.a0, inner_constants(law), filter_coefficient(sample_time, velocity_cutoff_hz)
         )
 
     def initial(self) -> SampledState:

@@ -214,13 +214,13 @@ def signals(
     wc: Arr,
     hg: Arr,
     hv: Arr,
-) -> tuple[float, float, float, bool]:
-    """(d, tau1, tau2, saturated) at a logged sample, as log_signals computes them."""
+) -> tuple[float, float, float, bool, float]:
+    """(d, tau1, tau2, saturated, peak requested |tau|) at a logged sample, as log_signals computes them."""
     x, y, phi1, phi2, alpha, w3, v, w5 = s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7]
     r = ref_raw(kind, p, wx, wc, hg, hv, t)
     out = outer_nb(x, y, mct[0] * (phi1 - phi2), v, w5, r, a1, a2, a3, d0, a0, sgn)
     tau = inner_nb(alpha, w3, v, w5, out[6], out[7], out[8], ict)
-    return out[0], tau[0], tau[1], tau[7]
+    return out[0], tau[0], tau[1], tau[7], max(abs(tau[2]), abs(tau[3]))
 
 
 @jit
@@ -255,6 +255,7 @@ def run_one(
     max_tilt = 0.0
     trap = 0.0
     peak = 0.0
+    peak_req = 0.0
     min_v = np.inf
     sat_time = 0.0
     settle = 0.0
@@ -281,7 +282,7 @@ def run_one(
     tmp = np.empty(8)
     done = False
     if abs(y[ALPHA]) >= fall:  # beyond the fall limit at t = 0
-        d, tau1, tau2, sat = signals(0.0, y, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv)
+        d, tau1, tau2, sat, req = signals(0.0, y, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv)
         row[0] = math.degrees(abs(y[ALPHA]))
         row[1] = d
         row[2] = d
@@ -294,6 +295,7 @@ def run_one(
         row[9] = 0.0
         row[10] = 0.0
         row[11] = 0.0
+        row[12] = req
         final[:] = y
         return
     while not done:
@@ -417,10 +419,11 @@ def run_one(
                         ys[j] = y[j]
                 else:
                     dense(y, K, h, (tk - t) / h, ys)
-                d, tau1, tau2, sat = signals(tk, ys, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv)
+                d, tau1, tau2, sat, req = signals(tk, ys, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv)
                 # --- the metrics of compute_metrics, accumulated sample by sample
                 max_tilt = max(max_tilt, abs(ys[ALPHA]))
                 peak = max(peak, abs(tau1), abs(tau2))
+                peak_req = max(peak_req, req)
                 min_v = min(min_v, ys[OMEGA4])
                 if n_log == 0:
                     t_first = tk
@@ -443,9 +446,12 @@ def run_one(
                 dense(y, K, h, best, ys)
                 fell_at = te
                 if n_log == 0 or te > t_prev:
-                    d, tau1, tau2, sat = signals(te, ys, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv)
+                    d, tau1, tau2, sat, req = signals(
+                        te, ys, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv
+                    )
                     max_tilt = max(max_tilt, abs(ys[ALPHA]))
                     peak = max(peak, abs(tau1), abs(tau2))
+                    peak_req = max(peak_req, req)
                     min_v = min(min_v, ys[OMEGA4])
                     if n_log > 0:
                         trap += (te - t_prev) * (d * d + d_prev * d_prev) / 2.0
@@ -500,6 +506,7 @@ def run_one(
     row[9] = switches
     row[10] = status
     row[11] = nfev
+    row[12] = peak_req
 
 
 def make_kernel(digest: str) -> Any:
@@ -529,7 +536,7 @@ def make_kernel(digest: str) -> Any:
     ) -> tuple[Arr, Arr]:
         _ = len(digest)  # the sources' digest is part of the cache key (see the module notes)
         n = mc.shape[0]
-        table = np.empty((n, 12))
+        table = np.empty((n, 13))
         final = np.empty((n, 8))
         a1, a2, a3, d0, a0 = outer[0], outer[1], outer[2], outer[3], outer[4]
         for i in range(n):

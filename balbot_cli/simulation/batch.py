@@ -84,6 +84,7 @@ METRIC_COLUMNS = (
     "switches",
     "status",
     "nfev",
+    "peak_torque_requested",
 )
 """Columns of the kernel's metric table (``nan`` for ``None``; fell, switches, status, nfev as floats)."""
 
@@ -245,6 +246,7 @@ class BatchResult:
             final_error=row["final_error"],
             settling_time=opt(row["settling_time"]),
             peak_torque=row["peak_torque"],
+            peak_torque_requested=row["peak_torque_requested"],
             min_v=row["min_v"],
             saturated_time=row["saturated_time"],
             fell=row["fell"] != 0.0,

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -82,12 +83,15 @@ class SampledControllerLike(Protocol):
     def step(self, state: Any, meas: Any, ref_raw: Any) -> tuple[Any, Any]: ...
 
 
-def _plant(law: ControlLaw, motor: MotorModel | None):
+Rhs = Callable[[float, np.ndarray], np.ndarray]
+
+
+def _plant(law: ControlLaw, motor: MotorModel | None) -> Callable[[float, float], Rhs]:
     """``rhs(tau1, tau2) -> f(t, s)`` with the motors' torque-speed limit applied continuously."""
     cm = model_constants(law.robot)
     inv_r, b2r = cm.inv_r, cm.b2r
 
-    def make(tau1: float, tau2: float):
+    def make(tau1: float, tau2: float) -> Rhs:
         if motor is None:
 
             def rhs(t: float, s: np.ndarray) -> np.ndarray:
@@ -114,7 +118,9 @@ def wheel_speeds(states: np.ndarray, law: ControlLaw) -> tuple[np.ndarray, np.nd
     return fwd + half, fwd - half
 
 
-def _integrate(rhs, t0: float, t1: float, x: np.ndarray, grid: np.ndarray, fall: float, settings: SimulationSettings):
+def _integrate(
+    rhs: Rhs, t0: float, t1: float, x: np.ndarray, grid: np.ndarray, fall: float, settings: SimulationSettings
+) -> tuple[np.ndarray, list[float], list[np.ndarray], float | None, int]:
     """Integrate ``rhs`` over [t0, t1]; returns (x(t1), logged times, logged states, fall time, nfev).
 
     ``grid`` holds the output times in (t0, t1]; a fall (|alpha| reaching ``fall``) ends
@@ -128,9 +134,9 @@ def _integrate(rhs, t0: float, t1: float, x: np.ndarray, grid: np.ndarray, fall:
     lx: list[np.ndarray] = []
     gi = 0
     while solver.status == "running":
-        solver.step()
-        if solver.status == "failed":
-            raise SimulationError(f"solver failed at t = {solver.t:.4g} s: step size too small")
+        message = solver.step()
+        if message is not None:
+            raise SimulationError(f"solver failed at t = {solver.t:.4g} s: {message}")
         ta, tb = solver.t_old, solver.t
         end = tb >= t1
         dense = None
@@ -219,7 +225,7 @@ def simulate_firmware(
     cstate = controller.initial()
     zero = (0.0, 0.0, 0.0, 0.0, False)
     held = zero
-    pending: deque = deque()
+    pending: deque[tuple[float, tuple[Any, ...]]] = deque()
     # histories: samples (time, measurement, controller state after the step) and commands (apply time, output)
     samples: list[tuple[float, tuple[float, ...], Any]] = []
     commands: list[tuple[float, Any]] = [(-math.inf, zero)]
@@ -279,7 +285,16 @@ def simulate_firmware(
     )
 
 
-def _log(t, states, samples, commands, law, reference, motor, eps: float) -> np.ndarray:
+def _log(
+    t: np.ndarray,
+    states: np.ndarray,
+    samples: list[tuple[float, tuple[float, ...], Any]],
+    commands: list[tuple[float, Any]],
+    law: ControlLaw,
+    reference: Reference,
+    motor: MotorModel | None,
+    eps: float,
+) -> np.ndarray:
     """The signals of :data:`FIRMWARE_SIGNAL_NAMES` at the logged times (see the module notes)."""
     n = len(t)
     s_times = np.array([s[0] for s in samples]) if samples else np.zeros(0)
@@ -293,7 +308,7 @@ def _log(t, states, samples, commands, law, reference, motor, eps: float) -> np.
     out[:, : len(SIGNAL_NAMES)] = base
     col = {name: i for i, name in enumerate(FIRMWARE_SIGNAL_NAMES)}
     o = law.outer
-    w1, w2 = wheel_speeds(states, law) if motor is not None else (None, None)
+    w1, w2 = wheel_speeds(states, law)
     for i in range(n):
         cmd = commands[int(ci[i])][1]
         tau1, tau2, req1, req2 = cmd[0], cmd[1], cmd[2], cmd[3]
@@ -309,7 +324,7 @@ def _log(t, states, samples, commands, law, reference, motor, eps: float) -> np.
         mx, my, mth, malpha, malpha_dot, _, _ = meas
         c_sgn, v_f, thd_f = cstate[0], cstate[1], cstate[2]
         _, _, _, e1, e2, e3, v_d, thd_d, _ = outer_core(
-            mx, my, mth, v_f, thd_f, reference.raw(ts_k), o.a1, o.a2, o.a3, o.d0, c_sgn
+            mx, my, mth, v_f, thd_f, reference.raw(ts_k), o.a1, o.a2, o.a3, o.d0, o.a0, c_sgn
         )
         out[i, col["e1"]], out[i, col["e2"]], out[i, col["e3"]] = e1, e2, e3
         out[i, col["v_d"]], out[i, col["theta_dot_d"]] = v_d, thd_d
