@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from ..controller import OuterLoop, YawLoop
-from ..design import check_poles
+from ..design import check_lqr_weights, check_poles
 from ..errors import ConfigError
 from ..model import RobotParams
 from ..simulation import SimulationSettings
@@ -74,11 +74,38 @@ def _robot(t: Table) -> RobotParams:
     return RobotParams(**p)
 
 
+def _lqr(t: Table) -> InnerLoop:
+    t.declare("q", "r")
+    q = t.raw("q") if t.has("q") else None
+    if q is None:
+        raise t.missing("q", "state weights [q_alpha, q_alpha_dot, q_v]")
+    if not isinstance(q, list) or len(q) != 3 or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in q):
+        raise t.error("q", q, "expected three numbers [q_alpha, q_alpha_dot, q_v] (weights on eq. 31's states)")
+    r = t.number("r", "weight on u2^2, 1/(N m)^2")
+    try:
+        weights = check_lqr_weights(tuple(q), r)
+    except (ValueError, OverflowError) as exc:
+        bad = "r" if "r (the weight" in str(exc) else "q"
+        raise t.error(bad, t.data[bad], str(exc)) from None
+    t.finish()
+    return InnerLoop(lqr=weights)
+
+
 def _inner(t: Table) -> InnerLoop:
-    t.declare("poles", "k10", "k11", "k20")
+    t.declare("poles", "k10", "k11", "k20", "lqr")
     gains = [k for k in ("k10", "k11", "k20") if t.has(k)]
-    if t.has("poles") and gains:
-        raise t.error(gains[0], t.data[gains[0]], "give either poles or k10, k11, k20, not both")
+    given = [k for k in ("poles", "lqr") if t.has(k)] + gains[:1]
+    if len(given) > 1:
+        what = {"poles": "poles", "lqr": "lqr", **dict.fromkeys(gains, "k10, k11, k20")}
+        raise t.error(
+            given[1],
+            t.data[given[1]],
+            f"give one of poles, k10, k11, k20 or lqr, not both {what[given[0]]} and {what[given[1]]}",
+        )
+    if t.has("lqr"):
+        inner = _lqr(t.sub("lqr"))
+        t.finish()
+        return inner
     if t.has("poles"):
         raw = t.raw("poles")
         if not isinstance(raw, list):
@@ -96,7 +123,9 @@ def _inner(t: Table) -> InnerLoop:
         t.finish()
         return InnerLoop(poles=tuple(poles))
     if not gains:
-        raise ConfigError(f"{t.source}: {t.path}: missing key: give poles = [...] or k10, k11, k20")
+        raise ConfigError(
+            f"{t.source}: {t.path}: missing key: give poles = [...], k10, k11, k20 or lqr = {{ q = [...], r = ... }}"
+        )
     inner = InnerLoop(
         k10=t.number("k10", "tilt gain, N m/rad"),
         k11=t.number("k11", "tilt-rate gain, N m s/rad"),

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..controller import OuterLoop, YawLoop
+from ..design import LqrWeights
 from ..errors import ConfigError
 from ..model import RobotParams
 from ..simulation import SimulationSettings
@@ -39,9 +40,9 @@ DEFAULT_CONFIG_NAME = "<built-in default>"
 
 @dataclass(frozen=True, kw_only=True)
 class InnerLoop:
-    """Tilt/velocity law of eq. (32), given by its poles or by its gains.
+    """Tilt/velocity law of eq. (32), given by its poles, its gains or LQR weights.
 
-    Exactly one of ``poles`` and ``(k10, k11, k20)`` is set.
+    Exactly one of ``poles``, ``(k10, k11, k20)`` and ``lqr`` is set.
 
     Attributes
     ----------
@@ -53,12 +54,15 @@ class InnerLoop:
         Tilt-rate gain, N m s/rad.
     k20 : float or None
         Velocity-error gain, N m s/m.
+    lqr : LqrWeights or None
+        Weights of an LQR design on eq. (31) (``lqr = { q = [...], r = ... }``).
     """
 
     poles: tuple[complex, ...] | None = None
     k10: float | None = None
     k11: float | None = None
     k20: float | None = None
+    lqr: LqrWeights | None = None
 
 
 @dataclass(frozen=True, kw_only=True)

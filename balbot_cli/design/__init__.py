@@ -1,5 +1,6 @@
 """Choosing the controller's parameters: closed-form pole placement of the inner loop
-(eqs. 33-39), the yaw pole (eq. 30), and the inner/outer time-scale separation.
+(eqs. 33-39) or LQR on eq. (31), the yaw pole (eq. 30), and the inner/outer time-scale
+separation.
 
 A pure core layer: typed inputs (``RobotParams``, gains, poles), no config.
 """
@@ -16,6 +17,7 @@ from .inner import (
     inner_loop_gains,
     pole_info,
 )
+from .lqr import LqrDesign, LqrWeights, check_lqr_weights, lqr_design
 from .result import DesignResult, judge_design
 from .separation import SEPARATION_FACTOR, Separation, outer_rate, separation
 from .yaw import yaw_gain, yaw_pole
@@ -25,15 +27,19 @@ __all__ = [
     "Coefficients",
     "DesignResult",
     "InnerGains",
+    "LqrDesign",
+    "LqrWeights",
     "PoleInfo",
     "Separation",
     "characteristic_coefficients",
     "characteristic_polynomial",
+    "check_lqr_weights",
     "check_poles",
     "closed_loop_matrix",
     "closed_loop_poles",
     "inner_loop_gains",
     "judge_design",
+    "lqr_design",
     "outer_rate",
     "pole_info",
     "separation",

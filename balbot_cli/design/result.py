@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from ..controller import InnerGains, OuterLoop
 from ..model import RobotParams
 from .inner import Coefficients, characteristic_coefficients, closed_loop_poles, inner_loop_gains
+from .lqr import LqrWeights, lqr_design
 from .separation import Separation, outer_rate, separation
 from .yaw import yaw_pole
 
@@ -29,7 +30,8 @@ class DesignResult:
     robot : RobotParams
         The robot it was designed for.
     requested : tuple of complex or None
-        The poles that were placed (1/s); ``None`` when the gains were given.
+        The poles that were placed (1/s); ``None`` when the gains were given or came
+        from LQR.
     coefficients : Coefficients
         c0..c3, d1 of eq. (33).
     gains : InnerGains
@@ -42,6 +44,10 @@ class DesignResult:
         -k, 1/s (eq. 30).
     separation : Separation
         Inner over outer decay rate.
+    lqr : LqrWeights or None
+        The LQR weights the gains were computed from (``None``: not LQR).
+    lqr_residual : float or None
+        Relative residual of the Riccati equation of that design.
     """
 
     source: str
@@ -53,6 +59,8 @@ class DesignResult:
     yaw_k: float
     yaw_pole: float
     separation: Separation
+    lqr: LqrWeights | None = None
+    lqr_residual: float | None = None
 
     @property
     def unstable(self) -> bool:
@@ -65,6 +73,7 @@ def judge_design(
     *,
     gains: InnerGains | None = None,
     poles: Iterable[complex] | None = None,
+    lqr: LqrWeights | None = None,
     yaw_k: float,
     outer: OuterLoop,
     v_r: float,
@@ -81,6 +90,8 @@ def judge_design(
     poles : iterable of complex or None
         Poles to place by eq. (39) (already checked by the caller; unstable ones are
         placed as given).
+    lqr : LqrWeights or None
+        LQR weights to compute the gains from (:func:`~balbot_cli.design.lqr_design`).
     yaw_k : float
         Yaw gain, 1/s.
     outer : OuterLoop
@@ -93,11 +104,16 @@ def judge_design(
     Raises
     ------
     DesignError
-        When eq. (39) is singular for the robot or the pole set is malformed.
+        When eq. (39) is singular for the robot or the pole set is malformed, or the
+        LQR weights give no stabilising Riccati solution.
     """
-    if (gains is None) == (poles is None):
-        raise ValueError("give exactly one of gains and poles")
+    if sum(x is not None for x in (gains, poles, lqr)) != 1:
+        raise ValueError("give exactly one of gains, poles and lqr")
     requested = None
+    residual = None
+    if lqr is not None:
+        ld = lqr_design(robot, lqr)
+        gains, residual = ld.gains, ld.residual
     if poles is not None:
         requested = tuple(complex(z) for z in poles)
         gains = inner_loop_gains(robot, requested, allow_unstable=True)
@@ -115,4 +131,6 @@ def judge_design(
         yaw_k=yaw_k,
         yaw_pole=yp,
         separation=sep,
+        lqr=lqr,
+        lqr_residual=residual,
     )

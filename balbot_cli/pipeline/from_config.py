@@ -13,7 +13,7 @@ import numpy as np
 from ..analysis import Analysis, analyze
 from ..config import Config, Scenario
 from ..controller import ControlLaw, InnerGains
-from ..design import DesignResult, inner_loop_gains, judge_design
+from ..design import DesignResult, LqrWeights, inner_loop_gains, judge_design, lqr_design
 from ..model import initial_state
 from ..reference import Reference, circle_reference, figure8_reference, line_reference, waypoints_reference
 from ..simulation import SimResult, simulate
@@ -31,10 +31,12 @@ __all__ = [
 
 
 def resolve_gains(config: Config) -> InnerGains:
-    """The inner-loop gains of a config: given directly, or placed from its poles (eq. 39)."""
+    """The inner-loop gains of a config: given directly, placed from its poles (eq. 39), or by LQR."""
     inner = config.controller.inner
     if inner.poles is not None:
         return inner_loop_gains(config.robot, inner.poles)
+    if inner.lqr is not None:
+        return lqr_design(config.robot, inner.lqr).gains
     assert inner.k10 is not None and inner.k11 is not None and inner.k20 is not None
     return InnerGains(k10=inner.k10, k11=inner.k11, k20=inner.k20)
 
@@ -65,7 +67,7 @@ def tracking_speed(config: Config) -> tuple[float, float, str]:
     return 1.0, heading, "default 1 m/s (analysis.v0 = 0 and no line scenario)"
 
 
-def design_of(config: Config, poles: Iterable[complex] | None = None) -> DesignResult:
+def design_of(config: Config, poles: Iterable[complex] | None = None, *, lqr: LqrWeights | None = None) -> DesignResult:
     """The design of a config: gains, achieved poles, yaw pole and time-scale separation.
 
     Parameters
@@ -75,11 +77,19 @@ def design_of(config: Config, poles: Iterable[complex] | None = None) -> DesignR
     poles : iterable of complex or None
         Poles to place instead of the config's inner-loop table (already checked by
         the caller; unstable ones are placed as given).
+    lqr : LqrWeights or None
+        LQR weights to use instead of the config's inner-loop table.
     """
     c = config.controller
     common = dict(yaw_k=c.yaw.k, outer=c.outer, v_r=tracking_speed(config)[0], source=config.source)
+    if poles is not None and lqr is not None:
+        raise ValueError("give poles or lqr, not both")
     if poles is not None:
         return judge_design(config.robot, poles=tuple(poles), **common)  # type: ignore[arg-type]
+    if lqr is not None:
+        return judge_design(config.robot, lqr=lqr, **common)  # type: ignore[arg-type]
+    if c.inner.lqr is not None:
+        return judge_design(config.robot, lqr=c.inner.lqr, **common)  # type: ignore[arg-type]
     if c.inner.poles is not None:
         return judge_design(config.robot, poles=c.inner.poles, **common)  # type: ignore[arg-type]
     return judge_design(config.robot, gains=resolve_gains(config), **common)  # type: ignore[arg-type]

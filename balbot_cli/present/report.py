@@ -456,7 +456,9 @@ def _design(result: Any, summary: dict) -> dict[str, Any]:
         "ok": bool(s["ok"]),
     }
     return {
-        "source": "poles placed by eq. (39)" if d.requested is not None else "gains given in the config",
+        "source": "poles placed by eq. (39)"
+        if d.requested is not None
+        else (f"LQR on eq. (31), {d.lqr.text()}" if d.lqr is not None else "gains given in the config"),
         "requested": requested,
         "coefficients": coeffs,
         "gains": gains,

@@ -16,9 +16,9 @@ from ..output import write_file
 
 if TYPE_CHECKING:  # the core imports numpy: keep ``balbot --help`` fast
     from ...config import Config
-    from ...design import DesignResult, InnerGains
+    from ...design import DesignResult, InnerGains, LqrWeights
 
-__all__ = ["design", "parse_poles", "run_design", "with_gains"]
+__all__ = ["design", "parse_lqr", "parse_poles", "run_design", "with_gains"]
 
 _UNSTABLE_HINT = " (use --allow-unstable to place it anyway)"
 
@@ -45,9 +45,14 @@ HELP = (
     "stable) over the outer rate, "
     "which is the largest of a1 and the decay rates of s^2 + a3 s + 2/pi a2 v_r/d0 (the cross-track and heading "
     "errors linearised about tracking at v_r: analysis.v0, else the line scenario's speed), "
-    "all in 1/s. A warning goes to stderr (exit 0) when the inner loop is not at least 3x faster than "
+    "all in 1/s.\n\n"
+    "--lqr Q1,Q2,Q3 --r R computes the gains by LQR on eq. (31) instead (Riccati equation, scipy): "
+    "weights on alpha^2, alpha'^2, (v - v_d)^2 and on u2^2; K = [k10, k11, k20]; the same poles and "
+    "judgement are shown. The config may also hold controller.inner.lqr = { q = [...], r = ... }.\n\n"
+    "A warning goes to stderr (exit 0) when the inner loop is not at least 3x faster than "
     "the outer rate, or when the loop is unstable.\n\n"
-    "--write FILE replaces the poles (or gains) in FILE's controller.inner table by k10, k11, k20, keeps "
+    "--write FILE replaces the poles (or gains, or lqr weights) in FILE's controller.inner table by "
+    "k10, k11, k20, keeps "
     "every other line and comment, checks the new file and writes it atomically; without --config, FILE "
     "is also the config that is designed for. Bad input: one line on stderr, exit 2."
 )
@@ -74,17 +79,57 @@ def parse_poles(text: str) -> tuple[complex, ...]:
     return tuple(out)
 
 
-def run_design(cfg: Config, poles: Sequence[complex] | None = None, *, allow_unstable: bool = False) -> DesignResult:
-    """The design for a config, with the config's or the ``--poles`` given (no I/O).
+def parse_lqr(q_text: str, r: float | None) -> LqrWeights:
+    """Parse ``--lqr Q1,Q2,Q3`` and ``--r R`` into LQR weights.
+
+    Raises
+    ------
+    DesignError
+        Naming the option and what was expected.
+    """
+    from ...design import check_lqr_weights
+
+    items = q_text.split(",")
+    q = []
+    for i, item in enumerate(items, start=1):
+        try:
+            q.append(float(item))
+        except ValueError:
+            raise DesignError(
+                f"--lqr {q_text!r}: item {i} ({item.strip()!r}) is not a number (expected q_alpha,q_alpha_dot,q_v)"
+            ) from None
+    if r is None:
+        raise DesignError(f"--lqr {q_text!r}: needs --r R (the weight on u2^2, > 0)")
+    try:
+        return check_lqr_weights(tuple(q), r)
+    except ValueError as exc:
+        name = f"--r {r!r}" if "r (the weight" in str(exc) else f"--lqr {q_text!r}"
+        raise DesignError(f"{name}: {exc}") from None
+
+
+def run_design(
+    cfg: Config,
+    poles: Sequence[complex] | None = None,
+    *,
+    allow_unstable: bool = False,
+    lqr: LqrWeights | None = None,
+) -> DesignResult:
+    """The design for a config, with the config's, the ``--poles`` or the ``--lqr`` given (no I/O).
 
     Raises
     ------
     DesignError
         For a malformed or (unless ``allow_unstable``) unstable pole set, or a robot
-        for which eq. (39) is singular; messages name ``--poles``.
+        for which eq. (39) is singular; messages name ``--poles``. For LQR weights
+        without a stabilising Riccati solution.
     """
     from ...design import check_poles
     from ...pipeline import design_of
+
+    if poles is not None and lqr is not None:
+        raise DesignError("give --poles or --lqr, not both")
+    if lqr is not None:
+        return design_of(cfg, lqr=lqr)
 
     if poles is not None:
         try:
@@ -98,7 +143,7 @@ def run_design(cfg: Config, poles: Sequence[complex] | None = None, *, allow_uns
 def with_gains(text: str, gains: InnerGains, *, note: str = "") -> str:
     """TOML text with ``[controller.inner]`` set to the gains k10, k11, k20.
 
-    A ``poles`` key is removed (the config allows poles or gains, not both); existing
+    ``poles`` and ``lqr`` keys are removed (the config allows one of them or gains); existing
     gain keys are updated in place; every other line and comment is kept. Values are
     written with full (round-trip) precision, each with a comment naming its unit and
     ``note``.
@@ -120,8 +165,9 @@ def with_gains(text: str, gains: InnerGains, *, note: str = "") -> str:
         inner = doc["controller"]["inner"]
     except (KeyError, TypeError):
         raise ConfigError("no [controller.inner] table to write the gains into") from None
-    if "poles" in inner:
-        del inner["poles"]
+    for key in ("poles", "lqr"):
+        if key in inner:
+            del inner[key]
     for key, unit in GAIN_UNITS.items():
         value = float(getattr(gains, key))
         item = tomlkit.item(value)
@@ -146,6 +192,8 @@ def _write(path: Path, result: DesignResult) -> None:
     note = "balbot design"
     if result.requested is not None:
         note += " for poles " + ", ".join(_fmt_z(z) for z in result.requested)
+    elif result.lqr is not None:
+        note += f" by LQR {result.lqr.text()}"
     new_text = with_gains(target.text, result.gains, note=note)
     new = loads_config(new_text, str(path), path.parent)  # never write a file balbot would reject
     g = new.controller.inner
@@ -191,6 +239,9 @@ def result_json(result: DesignResult, written: Path | None = None) -> str:
             "ok": s.ok,
         },
         "requested_poles": None if result.requested is None else [[z.real, z.imag] for z in result.requested],
+        "lqr": None
+        if result.lqr is None
+        else {"q": list(result.lqr.q), "r": result.lqr.r, "riccati_residual": result.lqr_residual},
         "config": result.source,
         "written": None if written is None else str(written),
     }
@@ -206,6 +257,11 @@ def result_text(result: DesignResult) -> str:
     s = result.separation
     if result.requested is not None:
         head = "poles " + ", ".join(_fmt_z(z) for z in result.requested) + " placed by eq. (39)"
+    elif result.lqr is not None:
+        head = (
+            f"LQR on eq. (31), {result.lqr.text()} (weights on alpha^2, alpha'^2, (v - v_d)^2; u2^2); "
+            f"Riccati residual {result.lqr_residual:.1e}"
+        )
     else:
         head = "gains given in the config"
     lines = [f"{result.source}: {head}", "coefficients of eq. (33), eqs. (34)-(36):"]
@@ -261,6 +317,18 @@ def design(
         bool,
         typer.Option("--allow-unstable", help="Place poles with real part >= 0 too (warns instead of refusing)."),
     ] = False,
+    lqr: Annotated[
+        str | None,
+        typer.Option(
+            "--lqr",
+            help="LQR state weights q_alpha,q_alpha_dot,q_v on alpha^2, alpha'^2, (v - v_d)^2 (with --r); "
+            "instead of --poles.",
+        ),
+    ] = None,
+    r_weight: Annotated[
+        float | None,
+        typer.Option("--r", help="LQR weight on u2^2, 1/(N m)^2 (with --lqr)."),
+    ] = None,
     json_out: JsonOption = False,
     write: Annotated[
         Path | None,
@@ -275,9 +343,14 @@ def design(
     def run() -> None:
         from ...config import load_config
 
+        if lqr is not None and poles is not None:
+            raise DesignError("give --poles or --lqr, not both")
+        if r_weight is not None and lqr is None:
+            raise DesignError(f"--r {r_weight!r}: needs --lqr Q1,Q2,Q3")
         wanted = parse_poles(poles) if poles is not None else None
+        weights = parse_lqr(lqr, r_weight) if lqr is not None else None
         cfg = load_config(config if config is not None else write)
-        result = run_design(cfg, wanted, allow_unstable=allow_unstable)
+        result = run_design(cfg, wanted, allow_unstable=allow_unstable, lqr=weights)
         if write is not None:
             _write(write, result)
         if json_out:
