@@ -12,9 +12,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..controller import OuterLoop, YawLoop
+from ..design import LqrWeights
 from ..errors import ConfigError
 from ..model import RobotParams
-from ..simulation import SimulationSettings
+from ..simulation import FirmwareSettings, MotorModel, SensorModel, SimulationSettings
 from .reader import did_you_mean
 
 __all__ = [
@@ -39,9 +40,9 @@ DEFAULT_CONFIG_NAME = "<built-in default>"
 
 @dataclass(frozen=True, kw_only=True)
 class InnerLoop:
-    """Tilt/velocity law of eq. (32), given by its poles or by its gains.
+    """Tilt/velocity law of eq. (32), given by its poles, its gains or LQR weights.
 
-    Exactly one of ``poles`` and ``(k10, k11, k20)`` is set.
+    Exactly one of ``poles``, ``(k10, k11, k20)`` and ``lqr`` is set.
 
     Attributes
     ----------
@@ -53,12 +54,15 @@ class InnerLoop:
         Tilt-rate gain, N m s/rad.
     k20 : float or None
         Velocity-error gain, N m s/m.
+    lqr : LqrWeights or None
+        Weights of an LQR design on eq. (31) (``lqr = { q = [...], r = ... }``).
     """
 
     poles: tuple[complex, ...] | None = None
     k10: float | None = None
     k11: float | None = None
     k20: float | None = None
+    lqr: LqrWeights | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -85,12 +89,17 @@ class Initial:
 
 @dataclass(frozen=True, kw_only=True)
 class ScenarioLimits:
-    """Per-scenario requirements (all optional; ``None`` = not checked)."""
+    """Per-scenario requirements (all optional; ``None`` = not checked).
+
+    ``max_torque`` (N m) limits the torque the control law requests (before saturation),
+    ``max_saturated_time`` (s) the time with a torque at its limit.
+    """
 
     max_tilt_deg: float | None = None
     max_final_error: float | None = None
     max_settling_time: float | None = None
     max_torque: float | None = None
+    max_saturated_time: float | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -178,6 +187,13 @@ class Config:
         Path of the file, or :data:`DEFAULT_CONFIG_NAME`.
     text : str
         The file's text (for provenance hashes).
+    firmware : FirmwareSettings or None
+        ``[firmware]``: the scenarios run as the firmware runs them (``None``: the ideal
+        continuous loop).
+    sensors : SensorModel or None
+        ``[sensors]`` (``None``: the firmware sees the true state).
+    motor : MotorModel or None
+        ``[motor]``: the motors' torque-speed limit (``None``: none).
     """
 
     source: str
@@ -188,6 +204,9 @@ class Config:
     simulation: SimulationSettings
     analysis: AnalysisSettings
     requirements: Requirements
+    firmware: FirmwareSettings | None = None
+    sensors: SensorModel | None = None
+    motor: MotorModel | None = None
 
     def scenario(self, name: str) -> Scenario:
         """The scenario called ``name``; ConfigError with the known names otherwise."""
