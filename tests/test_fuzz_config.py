@@ -40,10 +40,10 @@ def base_config() -> dict[str, Any]:
     """The example robot with short scenarios of every kind (1 s each) and all optional keys."""
     cfg = tomllib.loads((ROOT / "examples" / "robot.toml").read_text(encoding="utf-8"))
     cfg["robot"]["tau_max"] = 6.0
-    cfg["analysis"].update(sample_time=0.01, delay=0.002)
     cfg["requirements"]["regression"].update(max_gain_margin_loss_db=3.0, max_final_error_increase=0.1)
     line = dict(cfg["scenarios"]["line"], duration=1.0)
     line["initial"] = dict(line["initial"], alpha=0.01, v=0.1, theta_dot=0.1, alpha_dot=0.1)
+    cfg["analysis"].update(sample_time=0.01, delay=0.002)
     cfg["scenarios"] = {
         "line": line,
         "circle": dict(cfg["scenarios"]["circle"], duration=1.0, requirements={"max_tilt_deg": 20.0}),
@@ -122,10 +122,38 @@ def run(config: Path, *args: str):
     return runner.invoke(app, [*args, "--config", str(config)])
 
 
+def lqr_config() -> dict[str, Any]:
+    """The base config with the inner loop designed by LQR."""
+    cfg = base_config()
+    cfg["controller"]["inner"] = {"lqr": {"q": [100.0, 1.0, 10.0], "r": 1.0}}
+    return cfg
+
+
+def firmware_config() -> dict[str, Any]:
+    """The base config run as the firmware runs it, with sensors and a motor model."""
+    cfg = base_config()
+    del cfg["analysis"]["sample_time"], cfg["analysis"]["delay"]  # [firmware] gives them
+    cfg["firmware"] = {"sample_time": 0.01, "delay": 0.002, "velocity_cutoff_hz": 20.0}
+    cfg["sensors"] = {"tilt_noise_deg": 0.1, "gyro_noise_dps": 0.1, "gyro_bias_dps": 0.05, "encoder_cpr": 2048}
+    cfg["motor"] = {"kt": 1.0, "resistance": 1.0, "supply_voltage": 24.0}
+    return cfg
+
+
+FIRMWARE_TABLES = ("firmware", "sensors", "motor")
+
+
+def config_for(path: tuple) -> dict[str, Any]:
+    if path[:3] == ("controller", "inner", "lqr"):
+        return lqr_config()
+    return firmware_config() if path[0] in FIRMWARE_TABLES else base_config()
+
+
 def cases() -> list[tuple[str, tuple, float]]:
-    base = base_config()
     out = []
-    for path in numeric_paths(base):
+    paths = numeric_paths(base_config())
+    paths += [p for p in numeric_paths(lqr_config()) if "lqr" in p]
+    paths += [p for p in numeric_paths(firmware_config()) if p[0] in FIRMWARE_TABLES]
+    for path in paths:
         values = list(EXTREMES)
         rng = range_of(path)
         if rng is not None:
@@ -140,8 +168,9 @@ CASES = cases()
 def test_the_grid_covers_every_kind_of_key():
     keys = {c[0] for c in CASES}
     for key in ("robot.m0", "robot.tau_max", "controller.inner.poles.0", "controller.outer.d0", "simulation.rtol",
-                "analysis.delay", "requirements.max_torque", "requirements.regression.max_tilt_increase_deg",
-                "scenarios.eight.period", "scenarios.circle.center.1", "scenarios.line.initial.alpha_dot"):  # fmt: skip
+                "analysis.v0", "requirements.max_torque", "requirements.regression.max_tilt_increase_deg",
+                "scenarios.eight.period", "scenarios.circle.center.1", "scenarios.line.initial.alpha_dot",
+                "firmware.sample_time", "sensors.encoder_cpr", "motor.kt", "controller.inner.lqr.q.2"):  # fmt: skip
         assert key in keys, key
 
 
@@ -152,7 +181,7 @@ def test_every_extreme_value_ends_cleanly(tmp_path):
     refused = 0
     seen: set[str] = set()
     for n, (key, path, value) in enumerate(CASES):
-        cfg_path = write_case(tmp_path / str(n), set_path(base_config(), path, value))
+        cfg_path = write_case(tmp_path / str(n), set_path(config_for(path), path, value))
         what = f"{key} = {value!r}"
         v = run(cfg_path, "validate")
         assert_clean(v, f"validate {what}")

@@ -317,3 +317,34 @@ def test_ranges_and_example_agree():
     data = tomllib.loads(EXAMPLE)
     for key, value in data["robot"].items():
         assert value in RANGES[f"robot.{key}"], key
+
+
+# --------------------------------------------------------------------------- item 14 (progress)
+
+
+@pytest.mark.parametrize("command", ["simulate", "check", "report"])
+def test_progress_is_shown_on_a_terminal_and_silent_otherwise(tmp_path, monkeypatch, command):
+    from balbot_cli.cli import common
+
+    text = EXAMPLE.replace("duration = 20.0", "duration = 2.0")
+    cfg = write(tmp_path, text)
+    args = [command, "--config", str(cfg)]
+    args += {"simulate": ["line"], "check": [], "report": ["--out", str(tmp_path / "r.html")]}[command]
+    quiet = run(*args)
+    assert quiet.exit_code == 0, quiet.output
+    assert quiet.stderr == ""  # CliRunner's stderr is not a terminal: no progress
+    monkeypatch.setattr(common, "is_tty", lambda: True)
+    loud = run(*args)
+    assert loud.exit_code == 0, loud.output
+    assert loud.stdout == quiet.stdout  # progress goes to stderr only
+    assert f"{command}: scenario line" in loud.stderr and "%" in loud.stderr, loud.stderr
+
+
+def test_simulation_reports_its_progress_to_the_end():
+    from balbot_cli.config import load_config as load
+    from balbot_cli.pipeline import simulate_scenario
+
+    cfg = load(None)
+    seen: list[float] = []
+    simulate_scenario(cfg, "line", progress=seen.append)
+    assert len(seen) >= 50 and seen == sorted(seen) and seen[0] < 0.05 and seen[-1] >= 0.99

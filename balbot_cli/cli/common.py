@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import os
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Annotated, Any, NoReturn
 
 import typer
@@ -24,17 +25,21 @@ def fail(message: str, code: int = EXIT_USAGE) -> NoReturn:
     raise typer.Exit(code)
 
 
-def guarded(fn: Callable[[], Any]) -> Any:
+def guarded(fn: Callable[..., Any], *, progress: str | None = None) -> Any:
     """Run ``fn``; turn a BalbotError into one line on stderr and its exit code.
 
     Ctrl-C and SIGTERM unwind normally (every temporary output is removed) and end in
-    one line with exit 130 or 143.
+    one line with exit 130 or 143. With ``progress`` (a label), ``fn`` is called with a
+    :class:`StageProgress` (a progress bar on a terminal) or ``None``.
     """
     from .output import Terminated, terminate_cleanly
 
     try:
         with terminate_cleanly():
-            return fn()
+            if progress is None:
+                return fn()
+            with progress_display(progress) as bar:
+                return fn(bar)
     except BalbotError as exc:
         fail(str(exc).replace("\n", " "), exc.exit_code)
     except KeyboardInterrupt:
@@ -46,3 +51,48 @@ def guarded(fn: Callable[[], Any]) -> Any:
 def is_tty() -> bool:
     """True when stderr is an interactive terminal (progress is shown only then)."""
     return sys.stderr.isatty() and os.environ.get("CI", "").lower() not in ("1", "true", "yes")
+
+
+class StageProgress:
+    """A progress bar on stderr for a run in stages (``stage``) with fractions (``tick``).
+
+    Made by :func:`progress_display`; each stage gets its own bar from 0 to 1.
+    """
+
+    def __init__(self, bar: Any, label: str) -> None:
+        self._bar = bar
+        self._label = label
+        self._task = bar.add_task(label, total=1.0)
+
+    def stage(self, name: str) -> None:
+        """Start a stage: its name is shown and the bar starts at 0."""
+        self._bar.update(self._task, description=f"{self._label}: {name}", completed=0.0)
+
+    def tick(self, fraction: float) -> None:
+        """The fraction (0..1) of the current stage done."""
+        self._bar.update(self._task, completed=min(max(fraction, 0.0), 1.0))
+
+
+@contextmanager
+def progress_display(label: str) -> Iterator[StageProgress | None]:
+    """A transient rich progress bar on stderr when it is a terminal (:func:`is_tty`), else ``None``.
+
+    The bar disappears when the run ends (or is interrupted); nothing is printed when
+    stderr is not a terminal or ``CI`` is set.
+    """
+    if not is_tty():
+        yield None
+        return
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, SpinnerColumn, TaskProgressColumn, TextColumn, TimeElapsedColumn
+
+    console = Console(file=sys.stderr, force_terminal=True)
+    columns = (
+        SpinnerColumn(),
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TaskProgressColumn(),
+        TimeElapsedColumn(),
+    )
+    with Progress(*columns, console=console, transient=True) as bar:
+        yield StageProgress(bar, label)

@@ -67,6 +67,14 @@ RANGES: dict[str, Range] = {
     "analysis.v0": _SPEED,
     "analysis.sample_time": Range(1e-6, 1.0, "s"),
     "analysis.delay": Range(0.0, 1.0, "s"),
+    # [firmware], [sensors], [motor] (the sample time and delay have their own limits)
+    "firmware.velocity_cutoff_hz": Range(1e-3, 1e5, "Hz"),
+    "sensors.tilt_noise_deg": Range(0.0, 90.0, "deg"),
+    "sensors.gyro_noise_dps": Range(0.0, 1e4, "deg/s"),
+    "sensors.gyro_bias_dps": Range(-1e4, 1e4, "deg/s"),
+    "motor.kt": Range(1e-4, 1e3, "N m/A"),
+    "motor.resistance": Range(1e-4, 1e4, "ohm"),
+    "motor.supply_voltage": Range(0.1, 1e4, "V"),
     # [scenarios.<name>]
     "scenario.speed": _SPEED,
     "scenario.radius": Range(0.01, 1e4, "m"),

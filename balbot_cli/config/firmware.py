@@ -14,6 +14,7 @@ from dataclasses import replace
 
 from ..errors import ConfigError
 from ..simulation import FirmwareSettings, MotorModel, SensorModel
+from .bounds import RANGES
 from .reader import Table
 from .schema import AnalysisSettings, Scenario
 
@@ -52,7 +53,12 @@ def _firmware(t: Table) -> FirmwareSettings:
         check=lambda v: 0 <= v <= MAX_DELAY_SAMPLES * ts,
         expected=f"in [0, {MAX_DELAY_SAMPLES} x sample_time = {MAX_DELAY_SAMPLES * ts:g}]",
     )
-    cutoff = t.positive("velocity_cutoff_hz", "cut-off of the filter on v and theta', Hz", default=None)
+    cutoff = t.ranged(
+        "velocity_cutoff_hz",
+        "cut-off of the filter on v and theta', Hz",
+        RANGES["firmware.velocity_cutoff_hz"],
+        default=None,
+    )
     if cutoff is not None and cutoff * ts >= 0.5:
         nyquist = f"{0.5 / ts:g} Hz"
         raise t.error("velocity_cutoff_hz", cutoff, f"must be below the Nyquist frequency {nyquist}")
@@ -64,12 +70,19 @@ def _sensors(t: Table) -> SensorModel:
     t.declare("tilt_noise_deg", "gyro_noise_dps", "gyro_bias_dps", "encoder_cpr", "yaw_rate", "seed")
 
     def sd(name: str, what: str) -> float:
-        return math.radians(t.number(name, what, default=0.0, check=lambda v: v >= 0, expected=">= 0"))
+        return math.radians(t.ranged(name, what, RANGES[f"sensors.{name}"], default=0.0))
 
     s = SensorModel(
         tilt_noise=sd("tilt_noise_deg", "sd of the tilt estimate, degrees"),
         gyro_noise=sd("gyro_noise_dps", "sd of the gyro rate measurements, deg/s"),
-        gyro_bias=math.radians(t.number("gyro_bias_dps", "bias of the gyro rate measurements, deg/s", default=0.0)),
+        gyro_bias=math.radians(
+            t.ranged(
+                "gyro_bias_dps",
+                "bias of the gyro rate measurements, deg/s",
+                RANGES["sensors.gyro_bias_dps"],
+                default=0.0,
+            )
+        ),
         encoder_cpr=_integer(t, "encoder_cpr", "encoder counts per wheel revolution", minimum=1, default=None),
         yaw_rate=t.string("yaw_rate", "source of theta'", choices=("encoders", "gyro"), default="encoders"),
         seed=_integer(t, "seed", "seed of the sensor noise", minimum=0, default=0) or 0,
@@ -81,9 +94,9 @@ def _sensors(t: Table) -> SensorModel:
 def _motor(t: Table) -> MotorModel:
     t.declare("kt", "resistance", "supply_voltage")
     m = MotorModel(
-        kt=t.positive("kt", "torque constant at the wheel, gear included, N m/A"),
-        resistance=t.positive("resistance", "winding resistance, ohm"),
-        supply_voltage=t.positive("supply_voltage", "supply voltage, V"),
+        kt=t.ranged("kt", "torque constant at the wheel, gear included, N m/A", RANGES["motor.kt"]),
+        resistance=t.ranged("resistance", "winding resistance, ohm", RANGES["motor.resistance"]),
+        supply_voltage=t.ranged("supply_voltage", "supply voltage, V", RANGES["motor.supply_voltage"]),
     )
     t.finish()
     return m

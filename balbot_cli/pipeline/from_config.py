@@ -6,7 +6,7 @@ gains, references and arrays; nothing below this layer sees a ``Config``.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 
 import numpy as np
@@ -188,7 +188,12 @@ def scenario_initial_state(config: Config, scenario: Scenario) -> np.ndarray:
 
 
 def simulate_scenario(
-    config: Config, name: str, *, ideal: bool = False, controller: SampledControllerLike | None = None
+    config: Config,
+    name: str,
+    *,
+    ideal: bool = False,
+    controller: SampledControllerLike | None = None,
+    progress: Callable[[float], None] | None = None,
 ) -> SimResult:
     """Simulate the named scenario of a config.
 
@@ -208,6 +213,8 @@ def simulate_scenario(
     controller : SampledControllerLike or None
         The sampled controller to run in the firmware loop (e.g. the compiled C export);
         default the Python one.
+    progress : callable or None
+        Called with the fraction of the run done (0..1), about every 1 %.
     """
     scenario = config.scenario(name)
     common = dict(
@@ -217,6 +224,7 @@ def simulate_scenario(
         duration=scenario.duration,
         settings=config.simulation,
         name=name,
+        progress=progress,
     )
     if config.firmware is None or ideal:
         if controller is not None:

@@ -39,6 +39,7 @@ def run_pipeline(
     config: Config,
     *,
     progress: Callable[[str], None] | None = None,
+    tick: Callable[[float], None] | None = None,
     cascade: bool = True,
     loci: bool = True,
 ) -> PipelineResult:
@@ -51,6 +52,8 @@ def run_pipeline(
     progress : callable or None
         Called with a stage name (``"design"``, ``"analysis"``, ``"scenario <name>"``)
         before each stage; the CLI shows it on a terminal.
+    tick : callable or None
+        Called during a scenario with the fraction of it simulated (0..1).
     cascade : bool
         Include the linearised cascade in the analysis.
     loci : bool
@@ -68,5 +71,5 @@ def run_pipeline(
     runs = []
     for scen in config.scenarios:
         say(f"scenario {scen.name}")
-        runs.append(simulate_scenario(config, scen.name))
+        runs.append(simulate_scenario(config, scen.name, progress=tick))
     return PipelineResult(config=config, design=design, analysis=analysis, runs=tuple(runs))

@@ -61,6 +61,22 @@ def closed_loop_rhs(
     return rhs
 
 
+def _reporting(
+    rhs: Callable[[float, np.ndarray], np.ndarray], progress: Callable[[float], None], duration: float
+) -> Callable[[float, np.ndarray], np.ndarray]:
+    """``rhs`` that also reports ``t / duration`` to ``progress`` whenever it grew by 1 %."""
+    last = [-1.0]
+
+    def wrapped(t: float, state: np.ndarray) -> np.ndarray:
+        fraction = min(t / duration, 1.0)
+        if fraction - last[0] >= 0.01:
+            last[0] = fraction
+            progress(fraction)
+        return rhs(t, state)
+
+    return wrapped
+
+
 def _dv(state: np.ndarray, ref_raw: tuple[float, ...], law: ControlLaw) -> float:
     p = law.robot
     th = p.r / p.b * (state[PHI1] - state[PHI2])
@@ -76,6 +92,7 @@ def simulate(
     duration: float,
     settings: SimulationSettings,
     name: str = "",
+    progress: Callable[[float], None] | None = None,
 ) -> SimResult:
     """Simulate the closed loop from ``x0`` for ``duration`` seconds.
 
@@ -93,6 +110,8 @@ def simulate(
         Tolerances, method, fall limit, output spacing.
     name : str
         Scenario name for the result.
+    progress : callable or None
+        Called with the fraction of ``duration`` simulated (0..1), at most every 1 %.
 
     Raises
     ------
@@ -133,6 +152,8 @@ def simulate(
                 "(the robot chatters along d_v = 0); stopped"
             )
         rhs = closed_loop_rhs(law, reference, sgn)
+        if progress is not None:
+            rhs = _reporting(rhs, progress, duration)
         # leave the +1 side (d_v >= 0) downwards, the -1 side upwards; the hysteresis of
         # SWITCH_HYSTERESIS keeps a robot that sits exactly on d_v = 0 (a reference at
         # rest) from re-triggering at every step

@@ -134,7 +134,10 @@ def _integrate(
     lx: list[np.ndarray] = []
     gi = 0
     while solver.status == "running":
-        message = solver.step()
+        # a trial step that overflows (a whole sample period on a stiff loop) gives a
+        # non-finite error estimate, which the step-size control rejects: not a warning
+        with np.errstate(over="ignore", invalid="ignore"):
+            message = solver.step()
         if message is not None:
             raise SimulationError(f"solver failed at t = {solver.t:.4g} s: {message}")
         ta, tb = solver.t_old, solver.t
@@ -174,6 +177,7 @@ def simulate_firmware(
     motor: MotorModel | None = None,
     controller: SampledControllerLike | None = None,
     name: str = "",
+    progress: Callable[[float], None] | None = None,
 ) -> SimResult:
     """Simulate the closed loop as the firmware runs it (see the module notes).
 
@@ -199,6 +203,8 @@ def simulate_firmware(
         The controller to run; default the Python :class:`~balbot_cli.controller.SampledController`.
     name : str
         Scenario name.
+    progress : callable or None
+        Called with the fraction of the controller samples done (0..1), about every 1 %.
 
     Raises
     ------
@@ -248,6 +254,8 @@ def simulate_firmware(
             samples.append((k * ts, tuple(meas), tuple(new_state)))
             pending.append((k * ts + delay, out))
             k += 1
+            if progress is not None and (k % max(1, n_samples // 100) == 0 or k == n_samples):
+                progress(min(k / n_samples, 1.0))
         while pending and pending[0][0] <= t + eps:
             at, held = pending.popleft()
             commands.append((at, held))

@@ -10,7 +10,7 @@ from typing import Annotated
 import typer
 
 from ...errors import EXIT_FAILURE, EXIT_OK
-from ..common import ConfigOption, JsonOption, fail, guarded, is_tty
+from ..common import ConfigOption, JsonOption, StageProgress, fail, guarded
 from ..output import check_file_target, write_file
 
 CHECK_FORMAT = "balbot-check/1"
@@ -42,7 +42,7 @@ def check(
     report: Annotated[Path | None, typer.Option("--report", help="Also write the HTML report of this run.")] = None,
     json_out: JsonOption = False,
 ) -> None:
-    def run() -> int:
+    def run(bar: StageProgress | None) -> int:
         from ...config import load_config
         from ...gate.diff import summary_diff
         from ...gate.requirements import evaluate
@@ -57,7 +57,7 @@ def check(
             check_file_target(opt, p)
         t0 = time.perf_counter()
         cfg = load_config(config)
-        progress = (lambda stage: typer.echo(f"balbot: {stage} ...", err=True)) if is_tty() else None
+        progress = bar.stage if bar is not None else None
 
         base_summary = None
         base_label = None
@@ -74,7 +74,7 @@ def check(
             text, base_label, folder = config_at_revision(config, baseline_ref)
             base_summary = summary_of_config_text(text, base_label, folder, progress)
 
-        result = run_pipeline(cfg, progress=progress)
+        result = run_pipeline(cfg, progress=progress, tick=bar.tick if bar is not None else None)
         summ = summarize(result)
         checks = evaluate(cfg.requirements, cfg.scenarios, summ, base_summary)
         ok = verdict(checks)
@@ -123,7 +123,7 @@ def check(
                 typer.echo(f"balbot: scenario {run_.scenario}: the robot {run_.status}", err=True)
         return EXIT_OK if ok else EXIT_FAILURE
 
-    raise typer.Exit(guarded(run))
+    raise typer.Exit(guarded(run, progress="check"))
 
 
 def _json_safe(obj):

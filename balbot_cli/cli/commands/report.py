@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 
 from ...errors import EXIT_OK, ConfigError
-from ..common import ConfigOption, guarded, is_tty
+from ..common import ConfigOption, StageProgress, guarded
 from ..output import check_file_target, write_file
 
 if TYPE_CHECKING:
@@ -190,10 +190,6 @@ def write_report_for(
     return rep
 
 
-def _progress(stage: str) -> None:
-    typer.echo(f"balbot: {stage} ...", err=True)
-
-
 def report(
     config: ConfigOption = None,
     out: Annotated[
@@ -209,7 +205,7 @@ def report(
         ),
     ] = None,
 ) -> None:
-    def run() -> int:
+    def run(bar: StageProgress | None) -> int:
         from ...config import load_config
         from ...gate.baseline import load_baseline
         from ...pipeline import run_pipeline
@@ -217,13 +213,13 @@ def report(
 
         target = check_out(out)
         report_time()  # a bad SOURCE_DATE_EPOCH is a usage error: fail before computing
-        progress = _progress if is_tty() else None
+        progress = bar.stage if bar is not None else None
         cfg = load_config(config)
         base = None
         if baseline is not None:
-            base_progress = (lambda stage: _progress(f"baseline {stage}")) if progress else None
+            base_progress = (lambda stage: bar.stage(f"baseline {stage}")) if bar is not None else None
             base = load_baseline(baseline, progress=base_progress)
-        result = run_pipeline(cfg, progress=progress)
+        result = run_pipeline(cfg, progress=progress, tick=bar.tick if bar is not None else None)
         rep = write_report_for(
             result,
             target,
@@ -235,4 +231,4 @@ def report(
         typer.echo(verdict_line(rep.checks))
         return EXIT_OK
 
-    raise typer.Exit(guarded(run))
+    raise typer.Exit(guarded(run, progress="report"))

@@ -9,7 +9,7 @@ from typing import Annotated, Any
 import typer
 
 from ...errors import EXIT_FAILURE, EXIT_OK
-from ..common import ConfigOption, JsonOption, fail, guarded
+from ..common import ConfigOption, JsonOption, StageProgress, fail, guarded
 from ..output import check_folder_target, write_folder
 
 CSV_COLUMNS = (
@@ -116,7 +116,7 @@ def simulate(
     the robot falls over (|alpha| beyond simulation.fall_deg).
     """
 
-    def run() -> int:
+    def run(bar: StageProgress | None) -> int:
         from ...config import load_config
         from ...pipeline import simulate_scenario
 
@@ -129,7 +129,11 @@ def simulate(
         if scenario is None:
             names = ", ".join(s.name for s in cfg.scenarios) or "none"
             fail(f"name a scenario (known in {cfg.source}: {names}), or use --list")
-        res = simulate_scenario(cfg, scenario, ideal=ideal)
+        if bar is not None:
+            bar.stage(f"scenario {scenario}")
+        res = simulate_scenario(cfg, scenario, ideal=ideal, progress=bar.tick if bar is not None else None)
+        if bar is not None and out is not None:
+            bar.stage(f"writing {out}/")
         model = model_text(cfg, ideal)
         if out is not None:
             write_run(res, out)
@@ -144,5 +148,5 @@ def simulate(
             return EXIT_FAILURE
         return EXIT_OK
 
-    code = guarded(run)
+    code = guarded(run, progress="simulate")
     raise typer.Exit(code)
