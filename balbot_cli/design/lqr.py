@@ -53,6 +53,11 @@ class LqrWeights:
         return "q = [" + ", ".join(f"{v:g}" for v in self.q) + f"], r = {self.r:g}"
 
 
+MAX_LQR_WEIGHT = 1e12
+"""Largest LQR weight, and 1 / the smallest non-zero one: by Bryson's rule a deviation of 1e-6 (rad,
+rad/s, m/s) or a torque of 1e-6 N m; beyond, the Riccati solution loses its accuracy."""
+
+
 def check_lqr_weights(q: tuple[float, ...], r: float) -> LqrWeights:
     """Validate LQR weights; ``ValueError`` saying what is expected otherwise."""
     q = tuple(float(v) for v in q)
@@ -67,6 +72,13 @@ def check_lqr_weights(q: tuple[float, ...], r: float) -> LqrWeights:
         raise ValueError("q_v must be > 0 (v is unobservable from alpha and alpha': no stabilising solution)")
     if r <= 0:
         raise ValueError("r (the weight on u2) must be > 0")
+    lo, hi = 1.0 / MAX_LQR_WEIGHT, MAX_LQR_WEIGHT
+    if not all(v == 0 or lo <= v <= hi for v in q):
+        raise ValueError(
+            f"each state weight must be 0 or in [{lo:g}, {hi:g}] (Bryson's rule: 1/q is a squared deviation)"
+        )
+    if not lo <= r <= hi:
+        raise ValueError(f"r (the weight on u2) must be in [{lo:g}, {hi:g}] (Bryson's rule: 1/r is a squared torque)")
     return LqrWeights(q=(q[0], q[1], q[2]), r=r)
 
 
