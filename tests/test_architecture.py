@@ -27,15 +27,28 @@ LAYERS: dict[str, set[str]] = {
     "design": {"model", "controller", "errors"},
     "simulation": {"model", "controller", "reference", "errors"},
     "analysis": {"model", "controller", "design", "reference", "errors"},
+    "robust": {"model", "controller", "reference", "simulation", "errors"},
     # the file format
-    "config": {"model", "controller", "design", "simulation", "errors"},
+    "config": {"model", "controller", "design", "simulation", "robust", "errors"},
     # the only layer that turns a Config into core inputs
-    "pipeline": {"config", "model", "controller", "design", "reference", "simulation", "analysis", "errors", "version"},
+    "pipeline": {
+        "config",
+        "model",
+        "controller",
+        "design",
+        "reference",
+        "simulation",
+        "analysis",
+        "robust",
+        "errors",
+        "version",
+    },
     # requirement checks, baselines, diffs
-    "gate": {"pipeline", "config", "analysis", "errors", "version"},
+    "gate": {"pipeline", "config", "analysis", "robust", "errors", "version"},
     # figures, report, gate outputs
     "present": {
         "gate",
+        "robust",
         "pipeline",
         "config",
         "analysis",
@@ -49,6 +62,7 @@ LAYERS: dict[str, set[str]] = {
     # the command line
     "cli": {
         "present",
+        "robust",
         "gate",
         "pipeline",
         "config",
@@ -65,7 +79,7 @@ LAYERS: dict[str, set[str]] = {
 }
 """Layer -> the layers it may import."""
 
-CORE = ("model", "reference", "controller", "design", "simulation", "analysis")
+CORE = ("model", "reference", "controller", "design", "simulation", "analysis", "robust")
 FORBIDDEN_IN_CORE = ("matplotlib", "jinja2", "typer", "click", "rich", "markupsafe", "tomlkit")
 NO_CONFIG = CORE
 """Layers that must not know the config (they take RobotParams, gains and arrays)."""

@@ -45,7 +45,7 @@ def _root(
 
 def _register() -> None:
     """Add every subcommand; the command functions live at module level in ``commands``."""
-    from .commands import analyze, check, design, report, simulate, validate
+    from .commands import analyze, check, design, report, robust, simulate, validate
 
     for module, fn in (
         (validate, validate.validate),
@@ -54,6 +54,7 @@ def _register() -> None:
         (analyze, analyze.analyze),
         (report, report.report),
         (check, check.check),
+        (robust, robust.robust),
     ):
         app.command(help=getattr(module, "HELP", None))(fn)
 

@@ -33,6 +33,7 @@ from .schema import (
     Scenario,
     ScenarioLimits,
 )
+from .uncertainty import parse_robust_tables, robust_requirement_limits
 from .waypoints import load_waypoints
 
 __all__ = ["config_mapping", "default_config_text", "load_config", "loads_config", "read_user_file"]
@@ -277,6 +278,7 @@ def _requirements(t: Table | None) -> Requirements:
         min_delay_margin_s=pos("min_delay_margin_s", "delay margin, s", default=None),
         max_pole_real=t.number("max_pole_real", "largest real part of any closed-loop pole, 1/s", default=None),
         max_sensitivity_db=pos("max_sensitivity_db", "peak |S| and |T|, dB", default=None),
+        **robust_requirement_limits(t),
     )
     scen = {}
     for key, what in _SCENARIO_LIMIT_KEYS.items():
@@ -328,6 +330,7 @@ def loads_config(text: str, source: str = DEFAULT_CONFIG_NAME, base_dir: Path | 
     simulation = _simulation(top.sub("simulation", required=False))
     analysis = _analysis(top.sub("analysis", required=False))
     requirements = _requirements(top.sub("requirements", required=False))
+    robust = parse_robust_tables(top, robot, simulation.fall_deg)
     scenarios = []
     st = top.sub("scenarios", required=False)
     if st is not None:
@@ -343,6 +346,7 @@ def loads_config(text: str, source: str = DEFAULT_CONFIG_NAME, base_dir: Path | 
         simulation=simulation,
         analysis=analysis,
         requirements=requirements,
+        **robust,
     )
 
 

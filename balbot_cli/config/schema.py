@@ -14,6 +14,7 @@ from typing import Any
 from ..controller import OuterLoop, YawLoop
 from ..errors import ConfigError
 from ..model import RobotParams
+from ..robust import RegionSettings, Uncertainty
 from ..simulation import SimulationSettings
 from .reader import did_you_mean
 
@@ -164,6 +165,8 @@ class Requirements:
     min_delay_margin_s: float | None = None
     max_pole_real: float | None = None
     max_sensitivity_db: float | None = None
+    min_robust_fraction: float | None = None
+    min_recoverable_tilt_deg: float | None = None
     scenario: ScenarioLimits = field(default_factory=ScenarioLimits)
     regression: RegressionLimits = field(default_factory=RegressionLimits)
 
@@ -178,6 +181,10 @@ class Config:
         Path of the file, or :data:`DEFAULT_CONFIG_NAME`.
     text : str
         The file's text (for provenance hashes).
+    uncertainty : Uncertainty or None
+        The ``[uncertainty]`` table (``balbot robust``).
+    region : RegionSettings or None
+        The ``[robust.region]`` table (region of attraction).
     """
 
     source: str
@@ -188,6 +195,8 @@ class Config:
     simulation: SimulationSettings
     analysis: AnalysisSettings
     requirements: Requirements
+    uncertainty: Uncertainty | None = None
+    region: RegionSettings | None = None
 
     def scenario(self, name: str) -> Scenario:
         """The scenario called ``name``; ConfigError with the known names otherwise."""

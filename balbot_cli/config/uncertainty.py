@@ -1,0 +1,244 @@
+"""The ``[uncertainty]`` and ``[robust.region]`` tables (``balbot robust``), and a sample's own config.
+
+``[uncertainty]``::
+
+    samples = 1000                      # robots drawn
+    seed = 1
+    m0 = "20%"                          # uniform on [0.8, 1.2] x nominal
+    Jy = { normal = "5%" }              # normal, sd 5 % of nominal, truncated to physical values
+    r  = { uniform = [0.098, 0.102] }   # uniform on absolute bounds (the key's unit)
+
+Any ``[robot]`` key may vary (``tau_max`` only when the robot has one). The semantics,
+and how the truncation to physical values works, are in :mod:`balbot_cli.robust.sampling`.
+
+``[robust.region]`` (the region of attraction, see :mod:`balbot_cli.robust.region`)::
+
+    tilt_deg = [-40.0, 40.0]            # initial tilt range, degrees
+    tilt_rate_deg_s = [-200.0, 200.0]   # initial tilt-rate range, degrees/s
+    points = [41, 41]                   # grid points (tilt, tilt rate)
+    speed = 0.0                         # initial path velocity, m/s
+    duration = 5.0                      # s per start
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from ..errors import ConfigError
+from ..model import RobotParams
+from ..robust import ROBOT_KEYS, Distribution, Normal, RegionSettings, Relative, Uncertainty, Uniform
+from .reader import Table, fmt_toml_value
+
+__all__ = [
+    "MAX_GRID",
+    "MAX_SAMPLES",
+    "parse_region",
+    "parse_robust_tables",
+    "parse_uncertainty",
+    "robust_requirement_limits",
+    "sample_config_text",
+]
+
+MAX_SAMPLES = 10_000_000
+"""Most samples a config may ask for."""
+MAX_GRID = 1_000_000
+"""Most grid points of a region of attraction."""
+
+_UNITS = {
+    "m0": "kg",
+    "mw": "kg",
+    "Jx": "kg m^2",
+    "Jy": "kg m^2",
+    "Jz": "kg m^2",
+    "l": "m",
+    "r": "m",
+    "b": "m",
+    "g": "m/s^2",
+    "tau_max": "N m",
+}
+
+
+def _percent(t: Table, key: str, value: Any, what: str) -> float:
+    """``"20%"`` -> 0.2, in (0, 1)."""
+    expected = f'expected a percentage such as "20%" in (0%, 100%) ({what})'
+    if not isinstance(value, str) or not value.strip().endswith("%"):
+        raise t.error(key, value, expected)
+    try:
+        f = float(value.strip()[:-1]) / 100.0
+    except ValueError:
+        raise t.error(key, value, expected) from None
+    if not (0.0 < f < 1.0):
+        raise t.error(key, value, expected)
+    return f
+
+
+def _distribution(t: Table, key: str) -> Distribution:
+    value = t.raw(key)
+    unit = _UNITS[key]
+    if isinstance(value, str):
+        return Relative(fraction=_percent(t, key, value, f"uniform +/- that fraction of the nominal {key}"))
+    if isinstance(value, dict):
+        if set(value) == {"normal"}:
+            return Normal(fraction=_percent(t, key, value["normal"], f"standard deviation of {key}"))
+        if set(value) == {"uniform"}:
+            b = value["uniform"]
+            ok = (
+                isinstance(b, list)
+                and len(b) == 2
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in b)
+            )
+            if not ok or not (0 < b[0] < b[1]):
+                raise ConfigError(
+                    f"{t.source}: {t.key(key)}.uniform = {fmt_toml_value(b)}: expected [low, high] with "
+                    f"0 < low < high ({key} in {unit})"
+                )
+            return Uniform(low=float(b[0]), high=float(b[1]))
+    raise t.error(
+        key, value, f'expected "P%" (uniform), {{ normal = "P%" }} or {{ uniform = [low, high] }} ({key} in {unit})'
+    )
+
+
+def parse_uncertainty(t: Table | None, robot: RobotParams) -> Uncertainty | None:
+    """The ``[uncertainty]`` table (``None`` when absent)."""
+    if t is None:
+        return None
+    t.declare("samples", "seed", *ROBOT_KEYS)
+    samples = t.number(
+        "samples",
+        "number of sampled robots",
+        default=1000,
+        check=lambda v: v == int(v) and 1 <= v <= MAX_SAMPLES,
+        expected=f"a whole number in [1, {MAX_SAMPLES:g}]",
+    )
+    seed = t.number(
+        "seed", "seed of the draw", default=1, check=lambda v: v == int(v) and v >= 0, expected="a whole number >= 0"
+    )
+    params: list[tuple[str, Distribution]] = []
+    for key in ROBOT_KEYS:
+        if not t.has(key):
+            continue
+        if getattr(robot, key) is None:
+            raise t.error(key, t.data[key], f"robot.{key} is not set: there is no nominal value to vary")
+        params.append((key, _distribution(t, key)))
+    t.finish()
+    assert samples is not None and seed is not None
+    return Uncertainty(samples=int(samples), seed=int(seed), parameters=tuple(params))
+
+
+def _range(t: Table, key: str, what: str, default: tuple[float, float]) -> tuple[float, float]:
+    if not t.has(key):
+        return default
+    v = t.raw(key)
+    if (
+        not isinstance(v, list)
+        or len(v) != 2
+        or any(isinstance(c, bool) or not isinstance(c, (int, float)) or not math.isfinite(c) for c in v)
+        or not v[0] < v[1]
+    ):
+        raise t.error(key, v, f"expected [low, high], two numbers with low < high ({what})")
+    return float(v[0]), float(v[1])
+
+
+def parse_region(t: Table | None, fall_deg: float) -> RegionSettings | None:
+    """``[robust.region]`` inside the ``[robust]`` table (``None`` when absent)."""
+    if t is None:
+        return None
+    t.declare("region")
+    r = t.sub("region", required=False)
+    if r is None:
+        t.finish()
+        return None
+    r.declare("tilt_deg", "tilt_rate_deg_s", "points", "speed", "duration")
+    d = RegionSettings()
+    tilt = _range(r, "tilt_deg", "initial tilt, degrees", d.tilt_deg)
+    if max(abs(tilt[0]), abs(tilt[1])) >= 90.0:
+        raise r.error("tilt_deg", list(tilt), "must lie inside (-90, 90) degrees")
+    rate = _range(r, "tilt_rate_deg_s", "initial tilt rate, degrees/s", d.tilt_rate_deg_s)
+    points = d.points
+    if r.has("points"):
+        p = r.raw("points")
+        if (
+            not isinstance(p, list)
+            or len(p) != 2
+            or any(isinstance(c, bool) or not isinstance(c, int) or c < 2 for c in p)
+            or p[0] * p[1] > MAX_GRID
+        ):
+            raise r.error(
+                "points", p, f"expected [n_tilt, n_rate], two whole numbers >= 2 with at most {MAX_GRID:g} in all"
+            )
+        points = (int(p[0]), int(p[1]))
+    speed = r.number("speed", "initial path velocity, m/s", default=d.speed)
+    duration = r.positive("duration", "simulated time per start, s", default=d.duration)
+    r.finish()
+    t.finish()
+    assert speed is not None and duration is not None
+    del fall_deg  # the fall limit of [simulation] applies as it is
+    return RegionSettings(tilt_deg=tilt, tilt_rate_deg_s=rate, points=points, speed=speed, duration=duration)
+
+
+def sample_config_text(text: str, robot: RobotParams, gains: tuple[float, float, float], note: str) -> str:
+    """A config's text with ``[robot]`` set to ``robot`` and the inner gains fixed, ``[uncertainty]`` dropped.
+
+    The nominal controller (gains designed on the nominal robot) is written as the
+    gains k10, k11, k20 themselves, so that the sample's config runs the same controller
+    as the sweep; every number is written with round-trip precision. Comments and the
+    other tables are kept.
+
+    Raises
+    ------
+    ConfigError
+        When the text cannot be edited as TOML.
+    """
+    import tomlkit
+    from tomlkit.exceptions import TOMLKitError
+
+    try:
+        doc = tomlkit.parse(text)
+    except TOMLKitError as exc:
+        raise ConfigError(f"cannot edit the TOML: {exc}") from None
+    rob = doc["robot"]
+    for key in ROBOT_KEYS:
+        value = getattr(robot, key)
+        if value is None:
+            continue
+        rob[key] = tomlkit.item(float(value))
+    inner = doc["controller"]["inner"]
+    for key in ("poles", "k10", "k11", "k20"):
+        if key in inner:
+            del inner[key]
+    for key, value in zip(("k10", "k11", "k20"), gains, strict=True):
+        inner[key] = float(value)
+    if "uncertainty" in doc:
+        del doc["uncertainty"]
+    out = f"# {note}\n" + tomlkit.dumps(doc)
+    return out
+
+
+def parse_robust_tables(top: Table, robot: RobotParams, fall_deg: float) -> dict[str, Any]:
+    """``uncertainty`` and ``region`` (the :class:`~balbot_cli.config.Config` fields) from the top-level table."""
+    top.declare("uncertainty", "robust")
+    return {
+        "uncertainty": parse_uncertainty(top.sub("uncertainty", required=False), robot),
+        "region": parse_region(top.sub("robust", required=False), fall_deg),
+    }
+
+
+def robust_requirement_limits(t: Table) -> dict[str, float | None]:
+    """``min_robust_fraction`` and ``min_recoverable_tilt_deg`` of ``[requirements]``."""
+    return {
+        "min_robust_fraction": t.number(
+            "min_robust_fraction",
+            "fraction of the [uncertainty] samples meeting every requirement (balbot robust)",
+            default=None,
+            check=lambda v: 0 < v <= 1,
+            expected="in (0, 1]",
+        ),
+        "min_recoverable_tilt_deg": t.number(
+            "min_recoverable_tilt_deg",
+            "largest initial tilt recovered from rest, degrees ([robust.region])",
+            default=None,
+            check=lambda v: 0 < v < 90,
+            expected="in (0, 90)",
+        ),
+    }

@@ -1,0 +1,314 @@
+"""Requirements over a robust sweep: each sample checked like ``balbot check``, then the fractions.
+
+Every sample is turned into the same result summary ``balbot check`` evaluates (its
+scenario metrics, its tilt loop's margins and poles, the robot-independent yaw loop),
+and :func:`balbot_cli.gate.requirements.evaluate` decides each requirement, so a sample
+passes here exactly when ``balbot check`` on its exported config would pass (its design
+checks aside: the sample keeps the nominal gains).
+
+``min_robust_fraction`` compares the fraction of samples meeting every requirement
+(the point estimate, not the confidence bound) with the limit; ``min_recoverable_tilt_deg``
+the largest tilt recovered from rest in the region of attraction. Both hold at equality.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..config import Config, Requirements
+from ..pipeline.robust import RobustRun
+from ..robust import failure_correlations, robot_of, wilson_interval
+from .requirements import Check, at_least, evaluate
+
+__all__ = ["ROBUST_FORMAT", "SampleVerdicts", "robust_requirement_checks", "robust_summary", "sample_verdicts"]
+
+ROBUST_FORMAT = "balbot-robust/1"
+"""Format tag of ``balbot robust --json``."""
+
+SCENARIO_METRICS = (
+    # (metric, worse is larger)
+    ("max_tilt_deg", True),
+    ("rms_error", True),
+    ("final_error", True),
+    ("settling_time", True),
+    ("peak_torque", True),
+    ("min_v", False),
+    ("saturated_time", True),
+)
+"""The scenario metrics whose worst sample is reported."""
+
+LOOP_METRICS = (
+    ("phase_margin_deg", False),
+    ("gain_margin_lower_db", True),  # negative dB: closer to 0 is worse
+    ("delay_margin_s", False),
+    ("disk_margin", False),
+    ("peak_sensitivity_db", True),
+    ("peak_complementary_db", True),
+    ("max_pole_real", True),
+)
+"""The tilt-loop figures whose worst sample is reported."""
+
+
+def _num(v: float | None) -> float | None:
+    if v is None:
+        return None
+    f = float(v)
+    return f if math.isfinite(f) else None
+
+
+def _sample_summary(run: RobustRun, i: int) -> dict[str, Any]:
+    """Sample ``i`` in the form of :func:`balbot_cli.pipeline.summarize` (the parts the checks read)."""
+    cfg = run.config
+    scen: dict[str, Any] = {}
+    for name, res in run.runs.items():
+        m = res.metrics(i).as_dict()
+        m["fall_deg"] = cfg.simulation.fall_deg
+        scen[name] = m
+    out: dict[str, Any] = {"scenarios": scen, "yaw_loop": run.yaw_loop}
+    if run.margins is not None:
+        row = run.margins.row(i)
+        poles = [complex(z) for z in run.margins.poles[i]]
+        tilt: dict[str, Any] = dict(row)
+        tilt["poles"] = [[z.real, z.imag] for z in poles]
+        tilt["max_pole_real"] = max(z.real for z in poles)
+        out["tilt_loop"] = tilt
+        out["design"] = {"poles": tilt["poles"], "yaw_pole": run.yaw_pole}
+    else:
+        out["design"] = {"poles": [], "yaw_pole": run.yaw_pole}
+    return out
+
+
+@dataclass(frozen=True, kw_only=True)
+class SampleVerdicts:
+    """Which sample meets which requirement.
+
+    Attributes
+    ----------
+    labels : tuple of str
+        Requirement labels (``scope: name`` of :class:`~balbot_cli.gate.requirements.Check`).
+    failed : numpy.ndarray of bool, shape (n, len(labels))
+        ``failed[i, j]``: sample i fails requirement j.
+    solver : numpy.ndarray of bool, shape (n,)
+        The batch engine could not finish a run of the sample (chattering sgn(d_v) or
+        a vanishing step): counted as failing.
+    """
+
+    labels: tuple[str, ...]
+    failed: np.ndarray
+    solver: np.ndarray
+
+    @property
+    def passed(self) -> np.ndarray:
+        """Samples meeting every requirement."""
+        return np.asarray(~self.failed.any(axis=1) & ~self.solver, dtype=bool)
+
+
+def sample_verdicts(run: RobustRun) -> SampleVerdicts:
+    """Evaluate the config's requirements on every sample (the regression limits need a baseline: not here)."""
+    cfg = run.config
+    req = cfg.requirements
+    if run.margins is None:  # loop limits are not checked without the margins
+        req = Requirements(scenario=req.scenario)
+    labels: list[str] = []
+    index: dict[str, int] = {}
+    rows: list[list[str]] = []
+    for i in range(run.samples):
+        failing = []
+        for c in evaluate(req, cfg.scenarios, _sample_summary(run, i)):
+            if c.label not in index:
+                index[c.label] = len(labels)
+                labels.append(c.label)
+            if not c.passed:
+                failing.append(c.label)
+        rows.append(failing)
+    failed = np.zeros((run.samples, len(labels)), dtype=bool)
+    for i, failing in enumerate(rows):
+        for lab in failing:
+            failed[i, index[lab]] = True
+    solver = np.zeros(run.samples, dtype=bool)
+    for res in run.runs.values():
+        solver |= res.status != 0
+    return SampleVerdicts(labels=tuple(labels), failed=failed, solver=solver)
+
+
+def _params(run: RobustRun, i: int) -> dict[str, float]:
+    return {name: float(v) for name, v in zip(run.names, run.values[i].tolist(), strict=True)}
+
+
+def _worst(run: RobustRun) -> list[dict[str, Any]]:
+    out: list[dict[str, Any]] = []
+    for name, res in run.runs.items():
+        for metric, larger in SCENARIO_METRICS:
+            col = np.array(res.column(metric), dtype=float)
+            if metric == "settling_time":
+                col = np.where(np.isnan(col), np.inf, col)  # never settled is the worst
+            if col.size == 0:
+                continue
+            i = int(np.argmax(col) if larger else np.argmin(col))
+            out.append(
+                {
+                    "scope": f"scenario:{name}",
+                    "metric": metric,
+                    "sample": i,
+                    "value": _num(col[i]),
+                    "parameters": _params(run, i),
+                }
+            )
+    if run.margins is not None and run.samples:
+        from ..analysis.batch_margins import FIELDS
+
+        vals = np.array(run.margins.values, dtype=float)
+        for metric, larger in LOOP_METRICS:
+            if metric == "max_pole_real":
+                col = np.max(run.margins.poles.real, axis=1)
+            else:
+                col = vals[:, FIELDS.index(metric)]
+                if metric == "gain_margin_lower_db":
+                    col = np.where(np.isnan(col), -np.inf, col)
+                elif larger:
+                    col = np.where(np.isnan(col), -np.inf, col)
+                else:
+                    col = np.where(np.isnan(col), np.inf, col)  # no margin (infinite) is the best
+            unstable = ~np.asarray(run.margins.stable)
+            if metric != "max_pole_real":
+                col = np.where(unstable, -np.inf if not larger else np.inf, col)
+            i = int(np.argmax(col) if larger else np.argmin(col))
+            out.append(
+                {
+                    "scope": "tilt_loop",
+                    "metric": metric,
+                    "sample": i,
+                    "value": _num(col[i]),
+                    "stable": bool(run.margins.stable[i]),
+                    "parameters": _params(run, i),
+                }
+            )
+    return out
+
+
+def robust_summary(run: RobustRun, verdicts: SampleVerdicts | None = None) -> dict[str, Any]:
+    """The JSON-ready result of a sweep (format :data:`ROBUST_FORMAT`)."""
+    v = sample_verdicts(run) if verdicts is None else verdicts
+    cfg = run.config
+    assert cfg.uncertainty is not None
+    n = run.samples
+    passed = v.passed
+    n_pass = int(passed.sum())
+    lo, hi = wilson_interval(n_pass, n)
+    failed_any = ~passed
+    correlations = failure_correlations(run.names, np.asarray(run.values), failed_any)
+    region = None
+    if run.region is not None:
+        r = run.region
+        region = {
+            "tilt_deg": r.tilt_deg.tolist(),
+            "tilt_rate_deg_s": r.tilt_rate_deg_s.tolist(),
+            "speed": r.speed,
+            "tau_max": r.tau_max,
+            "recovered": r.recovered.astype(int).tolist(),
+            "fraction_recovered": r.fraction,
+            "max_tilt_at_rest_deg": r.max_tilt_at_rest_deg,
+        }
+    return {
+        "format": ROBUST_FORMAT,
+        "config": cfg.source,
+        "samples": n,
+        "seed": cfg.uncertainty.seed,
+        "parameters": [
+            {"name": name, "nominal": getattr(cfg.robot, name), "distribution": dist.describe()}
+            for name, dist in cfg.uncertainty.parameters
+        ],
+        "margins_checked": run.margins is not None,
+        "passed": n_pass,
+        "fraction": n_pass / n if n else None,
+        "confidence_95": {"method": "Wilson score", "low": lo, "high": hi},
+        "solver_failures": int(v.solver.sum()),
+        "requirements": [
+            {"requirement": lab, "fraction_failing": float(v.failed[:, j].mean()) if n else 0.0}
+            for j, lab in enumerate(v.labels)
+        ],
+        "worst": _worst(run),
+        "correlations": [
+            {"parameter": c.parameter, "r": c.r, "mean_failing": c.mean_failing, "mean_passing": c.mean_passing}
+            for c in correlations
+        ],
+        "region": region,
+        "seconds": run.seconds,
+    }
+
+
+def samples_csv(run: RobustRun, verdicts: SampleVerdicts) -> str:
+    """One row per sample: index, parameters, pass, failed requirements, every scenario metric (and margins)."""
+    from ..analysis.batch_margins import FIELDS
+
+    head = ["sample", *run.names, "passed", "failed"]
+    cols = []
+    for name, res in run.runs.items():
+        for metric in res.columns:
+            if metric in ("status", "nfev"):
+                continue
+            head.append(f"{name}.{metric}")
+            cols.append(res.column(metric))
+    if run.margins is not None:
+        head.append("tilt_loop.stable")
+        cols.append(np.asarray(run.margins.stable, dtype=float))
+        head.append("tilt_loop.max_pole_real")
+        cols.append(np.max(run.margins.poles.real, axis=1))
+        for j, f in enumerate(FIELDS):
+            head.append(f"tilt_loop.{f}")
+            cols.append(run.margins.values[:, j])
+    lines = [",".join(head)]
+    passed = verdicts.passed
+    for i in range(run.samples):
+        failing = ";".join(lab for j, lab in enumerate(verdicts.labels) if verdicts.failed[i, j])
+        if verdicts.solver[i]:
+            failing = ";".join(x for x in (failing, "solver") if x)
+        row = [str(i), *(repr(float(x)) for x in run.values[i]), "1" if passed[i] else "0", f'"{failing}"']
+        row += ["" if math.isnan(float(c[i])) else repr(float(c[i])) for c in cols]
+        lines.append(",".join(row))
+    return "\n".join(lines) + "\n"
+
+
+def robust_requirement_checks(requirements: Requirements, summary: dict[str, Any]) -> tuple[Check, ...]:
+    """``min_robust_fraction`` and ``min_recoverable_tilt_deg`` on a :func:`robust_summary`."""
+    out = []
+    if requirements.min_robust_fraction is not None:
+        frac = summary["fraction"]
+        ci = summary["confidence_95"]
+        out.append(
+            Check(
+                name="min_robust_fraction",
+                scope="robust",
+                value=frac,
+                limit=requirements.min_robust_fraction,
+                unit="",
+                passed=frac is not None and at_least(frac, requirements.min_robust_fraction),
+                detail=f"{summary['passed']} of {summary['samples']} samples meet every requirement "
+                f"(95 % CI {ci['low']:.3f}-{ci['high']:.3f})",
+            )
+        )
+    if requirements.min_recoverable_tilt_deg is not None:
+        region = summary.get("region")
+        value = None if region is None else region["max_tilt_at_rest_deg"]
+        out.append(
+            Check(
+                name="min_recoverable_tilt_deg",
+                scope="robust",
+                value=value,
+                limit=requirements.min_recoverable_tilt_deg,
+                unit="deg",
+                passed=value is not None and at_least(value, requirements.min_recoverable_tilt_deg),
+                detail="largest initial tilt recovered from rest (region of attraction, nominal robot)",
+            )
+        )
+    return tuple(out)
+
+
+def sample_robot_values(run: RobustRun, i: int, config: Config) -> dict[str, Any]:
+    """The full robot of sample ``i`` (every [robot] key) for reports."""
+    robot = robot_of(config.robot, run.names, run.values[i])
+    return {k: getattr(robot, k) for k in ("m0", "mw", "Jx", "Jy", "Jz", "l", "r", "b", "g", "tau_max")}

@@ -1,0 +1,289 @@
+"""The ``balbot robust`` sweep: a config's uncertain robots through its loops and scenarios.
+
+The controller keeps the nominal design (gains placed on the nominal robot); only the
+plant varies. Work is cut into chunks of sample indices; each chunk draws its own
+samples (sample ``i`` from its own seeded stream), runs every scenario through the
+compiled batch engine and, when the requirements need them, the tilt-loop margins of
+all its robots at once. A chunk's result depends only on its indices, so the sweep is
+the same, bit for bit, in one process or spread over a Dask cluster.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..analysis import analyze_loop
+from ..analysis.batch_margins import BatchMargins, tilt_margins_batch
+from ..analysis.loops import yaw_loop
+from ..config import Config
+from ..controller import ControlLaw
+from ..errors import ConfigError
+from ..robust import RegionMap, draw_samples, region_of_attraction, robot_of
+from ..simulation.batch import BatchResult, ReferenceSpec, simulate_batch
+from .from_config import law_from_config, scenario_initial_state
+from .summary import _loop_summary
+
+__all__ = [
+    "DEFAULT_CHUNK",
+    "Chunk",
+    "RobustRun",
+    "needs_margins",
+    "run_chunk",
+    "run_robust",
+    "sample_config",
+]
+
+DEFAULT_CHUNK = 250
+"""Samples per chunk (the unit of work of a worker)."""
+
+_LOOP_LIMITS = (
+    "min_phase_margin_deg",
+    "min_gain_margin_db",
+    "min_disk_margin",
+    "min_delay_margin_s",
+    "max_sensitivity_db",
+    "max_pole_real",
+)
+
+
+def needs_margins(config: Config) -> bool:
+    """Whether the requirements need the tilt loop of every sample (a loop limit is set)."""
+    return any(getattr(config.requirements, k) is not None for k in _LOOP_LIMITS)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Chunk:
+    """The result for samples ``start .. stop - 1``.
+
+    Attributes
+    ----------
+    start, stop : int
+        Sample indices.
+    values : numpy.ndarray, shape (m, k)
+        The varying parameters of each sample.
+    runs : tuple of BatchResult
+        One per scenario (config order).
+    margins : BatchMargins or None
+        Tilt-loop margins, when the requirements need them.
+    seconds : dict of str to float
+        Wall time of the chunk's parts (simulation, margins), s.
+    """
+
+    start: int
+    stop: int
+    values: np.ndarray
+    runs: tuple[BatchResult, ...]
+    margins: BatchMargins | None
+    seconds: dict[str, float]
+
+
+def _laws(config: Config, values: np.ndarray) -> list[ControlLaw]:
+    assert config.uncertainty is not None
+    nominal = law_from_config(config)
+    names = config.uncertainty.names
+    return [dataclasses.replace(nominal, robot=robot_of(nominal.robot, names, row)) for row in values]
+
+
+def run_chunk(config: Config, start: int, stop: int, margins: bool) -> Chunk:
+    """Draw samples ``start .. stop - 1`` and run every scenario (and the margins if asked)."""
+    if config.uncertainty is None:
+        raise ConfigError(f"{config.source}: no [uncertainty] table: nothing varies")
+    try:
+        values = draw_samples(config.uncertainty, config.robot, start, stop)
+    except ValueError as exc:
+        raise ConfigError(f"{config.source}: [uncertainty]: {exc}") from None
+    laws = _laws(config, values)
+    t0 = time.perf_counter()
+    runs = []
+    for sc in config.scenarios:
+        x0 = np.array([scenario_initial_state(dataclasses.replace(config, robot=law.robot), sc) for law in laws])
+        spec = ReferenceSpec(kind=sc.reference, options=sc.options)
+        runs.append(simulate_batch(laws=laws, reference=spec, x0=x0, duration=sc.duration, settings=config.simulation))
+    t1 = time.perf_counter()
+    bm = tilt_margins_batch([law.robot for law in laws], laws[0].gains) if margins and laws else None
+    t2 = time.perf_counter()
+    values.setflags(write=False)
+    return Chunk(
+        start=start,
+        stop=stop,
+        values=values,
+        runs=tuple(runs),
+        margins=bm,
+        seconds={"simulation": t1 - t0, "margins": t2 - t1},
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class RobustRun:
+    """A whole sweep.
+
+    Attributes
+    ----------
+    config : Config
+    law : ControlLaw
+        The nominal law (its gains are used for every sample).
+    names : tuple of str
+        Varying parameters.
+    values : numpy.ndarray, shape (n, k)
+        Their values per sample.
+    runs : dict of str to BatchResult
+        Scenario name -> metrics of every sample.
+    margins : BatchMargins or None
+        Tilt-loop margins of every sample (when a loop requirement is set).
+    yaw_loop : dict
+        The yaw loop's summary (``L = k/s`` does not depend on the robot).
+    yaw_pole : float
+        The yaw error pole -k, 1/s.
+    region : RegionMap or None
+        Region of attraction of the nominal robot.
+    seconds : dict of str to float
+        Wall time by part, s (simulation and margins summed over chunks).
+    """
+
+    config: Config
+    law: ControlLaw
+    names: tuple[str, ...]
+    values: np.ndarray
+    runs: dict[str, BatchResult]
+    margins: BatchMargins | None
+    yaw_loop: dict[str, Any]
+    yaw_pole: float
+    region: RegionMap | None
+    seconds: dict[str, float]
+
+    @property
+    def samples(self) -> int:
+        """Number of samples."""
+        return int(self.values.shape[0])
+
+
+Executor = Callable[[Config, Sequence[tuple[int, int]], bool, Callable[[int], None] | None], list[Chunk]]
+"""``(config, [(start, stop), ...], margins, progress) -> chunks in order``; progress gets the samples done."""
+
+
+def in_process(
+    config: Config, bounds: Sequence[tuple[int, int]], margins: bool, progress: Callable[[int], None] | None
+) -> list[Chunk]:
+    """Run the chunks one after the other in this process (the default executor)."""
+    out = []
+    for a, b in bounds:
+        out.append(run_chunk(config, a, b, margins))
+        if progress is not None:
+            progress(b - a)
+    return out
+
+
+def _concat(parts: Sequence[BatchResult]) -> BatchResult:
+    table = np.concatenate([p.table for p in parts])
+    final = np.concatenate([p.final_state for p in parts])
+    table.setflags(write=False)
+    final.setflags(write=False)
+    return BatchResult(table=table, final_state=final)
+
+
+def _concat_margins(parts: Sequence[BatchMargins | None]) -> BatchMargins | None:
+    if not parts or any(p is None for p in parts):
+        return None
+    ps = [p for p in parts if p is not None]
+    arrays = [np.concatenate([getattr(p, f) for p in ps]) for f in ("stable", "poles", "values")]
+    for a in arrays:
+        a.setflags(write=False)
+    return BatchMargins(stable=arrays[0], poles=arrays[1], values=arrays[2])
+
+
+def run_robust(
+    config: Config,
+    *,
+    samples: int | None = None,
+    seed: int | None = None,
+    chunk: int = DEFAULT_CHUNK,
+    executor: Executor = in_process,
+    progress: Callable[[int], None] | None = None,
+    region: bool = True,
+    margins: bool | None = None,
+) -> RobustRun:
+    """The sweep of a config's ``[uncertainty]`` (and its ``[robust.region]``).
+
+    Parameters
+    ----------
+    config : Config
+        A loaded config with an ``[uncertainty]`` table.
+    samples, seed : int or None
+        Override ``[uncertainty] samples`` and ``seed``.
+    chunk : int
+        Samples per chunk.
+    executor : callable
+        Runs the chunks (:func:`in_process`, or the Dask executor of the CLI).
+    progress : callable or None
+        Called with the number of samples finished, after each chunk.
+    region : bool
+        Map the region of attraction when the config has ``[robust.region]``.
+    margins : bool or None
+        Compute the tilt-loop margins of every sample; default: when the requirements
+        have a loop limit.
+    """
+    unc = config.uncertainty
+    if unc is None:
+        raise ConfigError(f"{config.source}: no [uncertainty] table: nothing varies (see balbot robust --help)")
+    if samples is not None or seed is not None:
+        unc = dataclasses.replace(
+            unc, samples=unc.samples if samples is None else samples, seed=unc.seed if seed is None else seed
+        )
+        config = dataclasses.replace(config, uncertainty=unc)
+    need = needs_margins(config) if margins is None else margins
+    bounds = [(a, min(a + chunk, unc.samples)) for a in range(0, unc.samples, chunk)]
+    t0 = time.perf_counter()
+    chunks = executor(config, bounds, need, progress)
+    t1 = time.perf_counter()
+    law = law_from_config(config)
+    runs = {sc.name: _concat([c.runs[j] for c in chunks]) for j, sc in enumerate(config.scenarios)}
+    yaw = analyze_loop(yaw_loop(law.yaw.k))
+    rmap = None
+    if region and config.region is not None:
+        rmap = region_of_attraction(law, config.region, config.simulation)
+    t2 = time.perf_counter()
+    values = np.concatenate([c.values for c in chunks]) if chunks else np.zeros((0, len(unc.parameters)))
+    values.setflags(write=False)
+    return RobustRun(
+        config=config,
+        law=law,
+        names=unc.names,
+        values=values,
+        runs=runs,
+        margins=_concat_margins([c.margins for c in chunks]) if need else None,
+        yaw_loop=_loop_summary(yaw),
+        yaw_pole=-law.yaw.k,
+        region=rmap,
+        seconds={
+            "sweep": t1 - t0,
+            "simulation": sum(c.seconds["simulation"] for c in chunks),
+            "margins": sum(c.seconds["margins"] for c in chunks),
+            "region": t2 - t1,
+        },
+    )
+
+
+def sample_config(run: RobustRun, k: int) -> str:
+    """The config text of sample ``k``: its robot, the nominal gains, no ``[uncertainty]``.
+
+    ``balbot simulate --config`` on it reproduces sample ``k``'s runs (the single-run
+    simulator; the sweep's batch engine agrees with it to 1e-6).
+    """
+    from ..config.uncertainty import sample_config_text
+
+    if not 0 <= k < run.samples:
+        raise ConfigError(f"--export-sample {k}: expected a sample index in [0, {run.samples - 1}]")
+    robot = robot_of(run.config.robot, run.names, run.values[k])
+    g = run.law.gains
+    assert run.config.uncertainty is not None
+    note = (
+        f"sample {k} of balbot robust (seed {run.config.uncertainty.seed}) from {run.config.source}: "
+        "its robot, the nominal gains"
+    )
+    return sample_config_text(run.config.text, robot, (g.k10, g.k11, g.k20), note)

@@ -1,0 +1,41 @@
+"""Robustness of a design: uncertain robots (Monte Carlo) and the region of attraction.
+
+A pure core layer: distributions and the seeded draw of samples
+(:mod:`~balbot_cli.robust.sampling`), the statistics of a sweep
+(:mod:`~balbot_cli.robust.stats`) and the region of attraction
+(:mod:`~balbot_cli.robust.region`, on the compiled batch engine).
+"""
+
+from .region import UPRIGHT_DEG, RegionMap, RegionSettings, max_recoverable_tilt, region_of_attraction
+from .sampling import (
+    ROBOT_KEYS,
+    Distribution,
+    Normal,
+    Relative,
+    Uncertainty,
+    Uniform,
+    draw_samples,
+    is_physical,
+    robot_of,
+)
+from .stats import Correlation, failure_correlations, wilson_interval
+
+__all__ = [
+    "ROBOT_KEYS",
+    "UPRIGHT_DEG",
+    "Correlation",
+    "Distribution",
+    "Normal",
+    "RegionMap",
+    "RegionSettings",
+    "Relative",
+    "Uncertainty",
+    "Uniform",
+    "draw_samples",
+    "failure_correlations",
+    "is_physical",
+    "max_recoverable_tilt",
+    "region_of_attraction",
+    "robot_of",
+    "wilson_interval",
+]

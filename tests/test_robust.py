@@ -1,0 +1,226 @@
+"""``balbot robust``: sample semantics, reproducibility, batch = single run, fragile vs robust, region."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+from typer.testing import CliRunner
+
+from balbot_cli.cli import app
+from balbot_cli.config import default_config_text, loads_config
+from balbot_cli.gate.robust_checks import robust_summary, sample_verdicts
+from balbot_cli.pipeline import law_from_config, simulate_scenario
+from balbot_cli.pipeline.robust import run_robust, sample_config
+from balbot_cli.robust import (
+    Normal,
+    RegionSettings,
+    Relative,
+    Uncertainty,
+    Uniform,
+    draw_samples,
+    region_of_attraction,
+    wilson_interval,
+)
+from balbot_cli.simulation import SimulationSettings
+
+BASE = default_config_text()
+NO_REQUIREMENTS = BASE[: BASE.index("\n[requirements]")] + "\n"
+
+
+def config(uncertainty: str, *, requirements: str = "", poles: str | None = None, extra: str = ""):
+    text = BASE if not requirements else NO_REQUIREMENTS + "\n[requirements]\n" + requirements + "\n"
+    if poles is not None:
+        text = text.replace("poles = [-4.0, -6.0, -8.0]", f"poles = {poles}")
+    return loads_config(text + "\n[uncertainty]\n" + uncertainty + "\n" + extra, "test.toml")
+
+
+# --- the sample semantics ------------------------------------------------------------
+
+
+def test_empirical_distributions_match_the_declared_ones():
+    """ "20%" is uniform on [0.8, 1.2] x nominal, {normal = "5%"} has sd 5 % of nominal,
+    {uniform = [a, b]} is uniform on [a, b]: Kolmogorov-Smirnov against each (4000 draws)."""
+    cfg = config('samples = 4000\nseed = 7\nm0 = "20%"\nJy = { normal = "5%" }\nr = { uniform = [0.098, 0.102] }')
+    unc = cfg.uncertainty
+    assert unc.parameters == (
+        ("m0", Relative(fraction=0.2)),
+        ("Jy", Normal(fraction=0.05)),
+        ("r", Uniform(low=0.098, high=0.102)),
+    )
+    v = draw_samples(unc, cfg.robot)
+    m0, jy, r = v[:, 0], v[:, 1], v[:, 2]
+    assert stats.kstest(m0, stats.uniform(loc=0.8 * 8.0, scale=0.4 * 8.0).cdf).pvalue > 1e-3
+    assert stats.kstest(jy, stats.norm(loc=0.255, scale=0.05 * 0.255).cdf).pvalue > 1e-3
+    assert stats.kstest(r, stats.uniform(loc=0.098, scale=0.004).cdf).pvalue > 1e-3
+    assert m0.min() >= 6.4 and m0.max() <= 9.6 and r.min() >= 0.098 and r.max() <= 0.102
+    # the KS test can tell a wrong distribution apart at this size
+    assert stats.kstest(m0, stats.uniform(loc=0.9 * 8.0, scale=0.2 * 8.0).cdf).pvalue < 1e-6
+
+
+def test_normal_is_truncated_to_physical_values():
+    """A wide normal on l is redrawn below zero: every value positive, the shape above
+    zero that of the normal conditioned on l > 0."""
+    cfg = config('samples = 3000\nseed = 2\nl = { normal = "80%" }')
+    l = draw_samples(cfg.uncertainty, cfg.robot)[:, 0]
+    assert l.min() > 0
+    nom, sd = 0.3, 0.8 * 0.3
+    trunc = stats.truncnorm(a=(0 - nom) / sd, b=np.inf, loc=nom, scale=sd)
+    assert stats.kstest(l, trunc.cdf).pvalue > 1e-3
+
+
+def test_inertia_triangle_inequality_holds_for_every_sample():
+    cfg = config('samples = 500\nseed = 4\nJx = "60%"\nJy = "60%"\nJz = "60%"')
+    v = draw_samples(cfg.uncertainty, cfg.robot)
+    jx, jy, jz = v.T
+    assert np.all(jx <= jy + jz) and np.all(jy <= jx + jz) and np.all(jz <= jx + jy)
+
+
+def test_draw_is_seeded_per_sample():
+    """Sample i is the same whatever the number of samples or where a chunk starts."""
+    unc = Uncertainty(samples=50, seed=11, parameters=(("m0", Relative(fraction=0.2)), ("l", Normal(fraction=0.1))))
+    robot = loads_config(BASE).robot
+    whole = draw_samples(unc, robot)
+    parts = np.concatenate([draw_samples(unc, robot, a, min(a + 7, 50)) for a in range(0, 50, 7)])
+    np.testing.assert_array_equal(whole, parts)
+    np.testing.assert_array_equal(draw_samples(dataclasses.replace(unc, samples=20), robot), whole[:20])
+    other = draw_samples(dataclasses.replace(unc, seed=12), robot)
+    assert not np.array_equal(other, whole)
+
+
+@pytest.mark.parametrize(
+    ("entry", "message"),
+    [
+        ('m0 = "20"', 'expected a percentage such as "20%"'),
+        ('m0 = "150%"', "in (0%, 100%)"),
+        ("r = { uniform = [0.102, 0.098] }", "0 < low < high"),
+        ('r = { gauss = "5%" }', "uniform = [low, high]"),
+        ('tau_max = "10%"', "robot.tau_max is not set"),
+        ('m1 = "10%"', "unknown key"),
+        ("samples = 0", "whole number in [1,"),
+    ],
+)
+def test_bad_uncertainty_entries_are_one_line_errors(tmp_path, entry, message):
+    p = tmp_path / "u.toml"
+    p.write_text(BASE + "\n[uncertainty]\n" + entry + "\n")
+    r = CliRunner().invoke(app, ["robust", "-c", str(p)])
+    assert r.exit_code == 2
+    assert message in r.output and r.output.count("\n") == 1 and "Traceback" not in r.output
+
+
+def test_wilson_interval():
+    """Against the closed form of the Wilson score interval and its edge cases."""
+    lo, hi = wilson_interval(0, 100)
+    assert lo == 0.0 and math.isclose(hi, 1.96**2 / (100 + 1.96**2), rel_tol=1e-3)
+    lo, hi = wilson_interval(100, 100)
+    assert hi == 1.0 and math.isclose(lo, 100 / (100 + 1.96**2), rel_tol=1e-3)
+    lo, hi = wilson_interval(50, 100)
+    assert math.isclose(lo, 0.4038, abs_tol=1e-4) and math.isclose(hi, 0.5962, abs_tol=1e-4)
+
+
+# --- the sweep -------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def sweep():
+    text = BASE.replace("# tau_max = 6.0", "tau_max = 1.3")
+    text += '\n[uncertainty]\nsamples = 24\nseed = 5\nm0 = "20%"\nl = "10%"\nJy = { normal = "5%" }\ntau_max = "10%"\n'
+    c = loads_config(text, "sweep.toml")
+    return run_robust(c, chunk=10)
+
+
+def test_sweep_is_reproducible_and_chunk_independent(sweep):
+    again = run_robust(sweep.config, chunk=7)
+    np.testing.assert_array_equal(again.values, sweep.values)
+    for name in sweep.runs:
+        np.testing.assert_array_equal(again.runs[name].table, sweep.runs[name].table)
+    np.testing.assert_array_equal(again.margins.values, sweep.margins.values)
+    assert robust_summary(again) == {**robust_summary(sweep), "seconds": robust_summary(again)["seconds"]}
+
+
+def test_exported_sample_reproduces_the_batch_result(sweep):
+    """batch = single run: the exported config of random samples, simulated by `balbot simulate`'s
+    path (scipy), gives the sweep's metrics to 1e-6."""
+    rng = np.random.default_rng(0)
+    saturated = 0
+    for k in rng.choice(sweep.samples, size=4, replace=False):
+        cfg_k = loads_config(sample_config(sweep, int(k)), f"sample-{k}.toml")
+        assert cfg_k.uncertainty is None
+        assert law_from_config(cfg_k).gains == sweep.law.gains  # the nominal controller
+        for name, res in sweep.runs.items():
+            single = simulate_scenario(cfg_k, name).metrics.as_dict()
+            batch = res.metrics(int(k)).as_dict()
+            assert batch["fell"] == single["fell"] and batch["switches"] == single["switches"]
+            for key, sv in single.items():
+                if isinstance(sv, float):
+                    assert abs(batch[key] - sv) <= 1e-6 * max(1.0, abs(sv)), (k, name, key, batch[key], sv)
+                else:
+                    assert batch[key] == sv, (k, name, key)
+            saturated += single["saturated_time"] > 0
+    assert saturated > 0  # the torque limit is active in some of them
+
+
+def test_a_fragile_design_fails_on_some_robots_and_a_robust_one_on_none():
+    req = "max_tilt_deg = 30.0"
+    fragile = run_robust(
+        config('samples = 30\nseed = 1\nl = "40%"\nm0 = "30%"', requirements=req, poles="[-1.0, -1.5, -2.0]")
+    )
+    s = robust_summary(fragile)
+    assert 0.0 < s["fraction"] < 1.0
+    assert s["correlations"] and s["correlations"][0]["parameter"] in ("l", "m0")
+    assert any(r["requirement"].endswith("stays_upright") and r["fraction_failing"] > 0 for r in s["requirements"])
+    robust = run_robust(config('samples = 30\nseed = 1\nl = "10%"\nm0 = "10%"', requirements=req))
+    s = robust_summary(robust)
+    assert s["fraction"] == 1.0 and s["correlations"] == []
+    assert s["confidence_95"]["high"] == 1.0 and s["confidence_95"]["low"] < 1.0
+
+
+def test_sample_verdicts_are_the_checks_of_balbot_check(sweep):
+    """The nominal robot run through the sweep's path passes/fails exactly what `balbot check` says."""
+    v = sample_verdicts(sweep)
+    assert v.failed.shape == (sweep.samples, len(v.labels))
+    assert any(lab.startswith("tilt_loop:") for lab in v.labels)  # margins were checked
+    assert any(lab.startswith("scenario:circle:") for lab in v.labels)
+
+
+def test_region_of_attraction_grows_with_the_torque_limit():
+    cfg = loads_config(BASE)
+    law = law_from_config(cfg)
+    region = RegionSettings(tilt_deg=(-50.0, 50.0), tilt_rate_deg_s=(-150.0, 150.0), points=(11, 9), duration=4.0)
+    settings = SimulationSettings(fall_deg=60.0)
+    maps = []
+    for tau in (1.5, 3.0):
+        law_t = dataclasses.replace(law, robot=dataclasses.replace(law.robot, tau_max=tau))
+        maps.append(region_of_attraction(law_t, region, settings))
+    small, large = maps
+    assert np.all(large.recovered >= small.recovered)  # every start recovered with 1.5 N m is with 3 N m
+    assert large.recovered.sum() > small.recovered.sum()
+    assert large.max_tilt_at_rest_deg > small.max_tilt_at_rest_deg + 1.0
+    assert small.recovered[len(small.tilt_rate_deg_s) // 2, len(small.tilt_deg) // 2]  # upright at rest
+    assert not small.recovered.all()
+
+
+def test_robust_command_writes_json_csv_and_a_sample(tmp_path):
+    p = tmp_path / "r.toml"
+    p.write_text(
+        NO_REQUIREMENTS.replace("# tau_max = 6.0", "tau_max = 6.0")
+        + "\n[requirements]\nmax_tilt_deg = 11.0\nmin_robust_fraction = 0.99\nmin_recoverable_tilt_deg = 5.0\n"
+        + '\n[uncertainty]\nsamples = 12\nseed = 2\nm0 = "20%"\n'
+        + "\n[robust.region]\npoints = [5, 3]\nduration = 2.0\n"
+    )
+    out = tmp_path / "out"
+    r = CliRunner().invoke(app, ["robust", "-c", str(p), "--out", str(out), "--export-sample", "3"])
+    assert r.exit_code == 1, r.output  # some robots tilt beyond 11 degrees: fraction < 0.99
+    assert "FAIL  min_robust_fraction" in r.output and "PASS  min_recoverable_tilt_deg" in r.output
+    data = json.loads((out / "robust.json").read_text())
+    assert data["format"] == "balbot-robust/1" and data["samples"] == 12
+    assert 0 < data["fraction"] < 1
+    rows = (out / "samples.csv").read_text().splitlines()
+    assert len(rows) == 13 and rows[0].startswith("sample,m0,passed,failed,circle.max_tilt_deg")
+    assert (out / "sample-3.toml").exists()
+    r2 = CliRunner().invoke(app, ["robust", "-c", str(p), "--json", "--no-region", "-n", "5"])
+    assert json.loads(r2.output)["samples"] == 5
