@@ -204,7 +204,7 @@ def sample_config_text(text: str, robot: RobotParams, gains: tuple[float, float,
             continue
         rob[key] = tomlkit.item(float(value))
     inner = doc["controller"]["inner"]
-    for key in ("poles", "k10", "k11", "k20"):
+    for key in ("poles", "lqr", "k10", "k11", "k20"):
         if key in inner:
             del inner[key]
     for key, value in zip(("k10", "k11", "k20"), gains, strict=True):
