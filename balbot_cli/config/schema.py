@@ -16,7 +16,7 @@ from ..design import LqrWeights
 from ..errors import ConfigError
 from ..model import RobotParams
 from ..robust import RegionSettings, Uncertainty
-from ..simulation import SimulationSettings
+from ..simulation import FirmwareSettings, MotorModel, SensorModel, SimulationSettings
 from .reader import did_you_mean
 
 __all__ = [
@@ -90,12 +90,17 @@ class Initial:
 
 @dataclass(frozen=True, kw_only=True)
 class ScenarioLimits:
-    """Per-scenario requirements (all optional; ``None`` = not checked)."""
+    """Per-scenario requirements (all optional; ``None`` = not checked).
+
+    ``max_torque`` (N m) limits the torque the control law requests (before saturation),
+    ``max_saturated_time`` (s) the time with a torque at its limit.
+    """
 
     max_tilt_deg: float | None = None
     max_final_error: float | None = None
     max_settling_time: float | None = None
     max_torque: float | None = None
+    max_saturated_time: float | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -189,6 +194,13 @@ class Config:
         The ``[uncertainty]`` table (``balbot robust``).
     region : RegionSettings or None
         The ``[robust.region]`` table (region of attraction).
+    firmware : FirmwareSettings or None
+        ``[firmware]``: the scenarios run as the firmware runs them (``None``: the ideal
+        continuous loop).
+    sensors : SensorModel or None
+        ``[sensors]`` (``None``: the firmware sees the true state).
+    motor : MotorModel or None
+        ``[motor]``: the motors' torque-speed limit (``None``: none).
     """
 
     source: str
@@ -201,6 +213,9 @@ class Config:
     requirements: Requirements
     uncertainty: Uncertainty | None = None
     region: RegionSettings | None = None
+    firmware: FirmwareSettings | None = None
+    sensors: SensorModel | None = None
+    motor: MotorModel | None = None
 
     def scenario(self, name: str) -> Scenario:
         """The scenario called ``name``; ConfigError with the known names otherwise."""
