@@ -224,3 +224,28 @@ def test_robust_command_writes_json_csv_and_a_sample(tmp_path):
     assert (out / "sample-3.toml").exists()
     r2 = CliRunner().invoke(app, ["robust", "-c", str(p), "--json", "--no-region", "-n", "5"])
     assert json.loads(r2.output)["samples"] == 5
+
+
+def test_firmware_config_runs_the_firmware_loop_per_sample():
+    """With [firmware] each sample runs the firmware-faithful single run (what `balbot simulate` runs)."""
+    from pathlib import Path
+
+    text = (Path(__file__).parents[1] / "examples" / "firmware.toml").read_text()
+    text = text[: text.index("\n[scenarios.line]")] + text[text.index("\n[requirements]") :]  # one scenario
+    text = text.replace("duration = 20.0", "duration = 3.0")
+    cfg = loads_config(text + '\n[uncertainty]\nsamples = 2\nseed = 3\nl = "10%"\n', "fw.toml")
+    assert cfg.firmware is not None
+    run = run_robust(cfg, region=False)
+    assert run.model == "firmware" and robust_summary(run)["model"] == "firmware"
+    cfg_1 = loads_config(sample_config(run, 1), "sample-1.toml")
+    for name, res in run.runs.items():
+        assert res.metrics(1) == simulate_scenario(cfg_1, name).metrics
+
+
+def test_exported_sample_of_an_lqr_design_keeps_the_nominal_gains():
+    text = BASE.replace("poles = [-4.0, -6.0, -8.0]", "lqr = { q = [100.0, 1.0, 10.0], r = 1.0 }")
+    cfg = loads_config(text + '\n[uncertainty]\nsamples = 2\nm0 = "30%"\n', "lqr.toml")
+    run = run_robust(cfg, region=False)
+    exported = loads_config(sample_config(run, 0), "s.toml")
+    assert law_from_config(exported).gains == law_from_config(cfg).gains
+    assert exported.robot.m0 == run.values[0, 0]

@@ -36,6 +36,7 @@ SCENARIO_METRICS = (
     ("final_error", True),
     ("settling_time", True),
     ("peak_torque", True),
+    ("peak_torque_requested", True),
     ("min_v", False),
     ("saturated_time", True),
 )
@@ -222,6 +223,8 @@ def robust_summary(run: RobustRun, verdicts: SampleVerdicts | None = None) -> di
             {"name": name, "nominal": getattr(cfg.robot, name), "distribution": dist.describe()}
             for name, dist in cfg.uncertainty.parameters
         ],
+        "model": run.model,
+        "region_model": "continuous",
         "margins_checked": run.margins is not None,
         "passed": n_pass,
         "fraction": n_pass / n if n else None,

@@ -11,6 +11,7 @@ the same, bit for bit, in one process or spread over a Dask cluster.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -21,12 +22,13 @@ import numpy as np
 from ..analysis import analyze_loop
 from ..analysis.batch_margins import BatchMargins, tilt_margins_batch
 from ..analysis.loops import yaw_loop
-from ..config import Config
+from ..config import Config, Scenario
 from ..controller import ControlLaw
 from ..errors import ConfigError
 from ..robust import RegionMap, draw_samples, region_of_attraction, robot_of
-from ..simulation.batch import BatchResult, ReferenceSpec, simulate_batch
-from .from_config import law_from_config, scenario_initial_state
+from ..simulation import simulate_firmware
+from ..simulation.batch import METRIC_COLUMNS, BatchResult, ReferenceSpec, simulate_batch
+from .from_config import law_from_config, make_reference, scenario_initial_state
 from .summary import _loop_summary
 
 __all__ = [
@@ -103,6 +105,9 @@ def run_chunk(config: Config, start: int, stop: int, margins: bool) -> Chunk:
     runs = []
     for sc in config.scenarios:
         x0 = np.array([scenario_initial_state(dataclasses.replace(config, robot=law.robot), sc) for law in laws])
+        if config.firmware is not None:
+            runs.append(_firmware_runs(config, sc, laws, x0))
+            continue
         spec = ReferenceSpec(kind=sc.reference, options=sc.options)
         runs.append(simulate_batch(laws=laws, reference=spec, x0=x0, duration=sc.duration, settings=config.simulation))
     t1 = time.perf_counter()
@@ -117,6 +122,38 @@ def run_chunk(config: Config, start: int, stop: int, margins: bool) -> Chunk:
         margins=bm,
         seconds={"simulation": t1 - t0, "margins": t2 - t1},
     )
+
+
+def _firmware_runs(config: Config, scenario: Scenario, laws: Sequence[ControlLaw], x0: np.ndarray) -> BatchResult:
+    """The firmware-faithful loop of each sample (``[firmware]``): the single-run simulator, one run each.
+
+    The batch engine models the continuous controller only; with ``[firmware]`` every
+    sample runs :func:`~balbot_cli.simulation.simulate_firmware` (sampled controller,
+    delay, sensors, motor), exactly as ``balbot simulate`` does, at its speed.
+    """
+    assert config.firmware is not None
+    table = np.empty((len(laws), len(METRIC_COLUMNS)))
+    final = np.empty((len(laws), 8))
+    for i, law in enumerate(laws):
+        res = simulate_firmware(
+            law=law,
+            reference=make_reference(scenario),
+            x0=x0[i],
+            duration=scenario.duration,
+            settings=config.simulation,
+            firmware=config.firmware,
+            sensors=config.sensors,
+            motor=config.motor,
+            name=scenario.name,
+        )
+        m = res.metrics.as_dict()
+        row = {k: (math.nan if m.get(k) is None else float(m[k])) for k in METRIC_COLUMNS if k in m}
+        row.update(status=0.0, nfev=float(res.nfev))
+        table[i] = [row[k] for k in METRIC_COLUMNS]
+        final[i] = res.states[-1]
+    table.setflags(write=False)
+    final.setflags(write=False)
+    return BatchResult(table=table, final_state=final)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -141,7 +178,11 @@ class RobustRun:
     yaw_pole : float
         The yaw error pole -k, 1/s.
     region : RegionMap or None
-        Region of attraction of the nominal robot.
+        Region of attraction of the nominal robot (the continuous loop, also with
+        ``[firmware]``: the batch engine does not model the firmware yet).
+    model : str
+        ``"continuous"`` (batch engine) or ``"firmware"`` (the firmware-faithful single
+        run per sample).
     seconds : dict of str to float
         Wall time by part, s (simulation and margins summed over chunks).
     """
@@ -155,6 +196,7 @@ class RobustRun:
     yaw_loop: dict[str, Any]
     yaw_pole: float
     region: RegionMap | None
+    model: str
     seconds: dict[str, float]
 
     @property
@@ -260,6 +302,7 @@ def run_robust(
         yaw_loop=_loop_summary(yaw),
         yaw_pole=-law.yaw.k,
         region=rmap,
+        model="continuous" if config.firmware is None else "firmware",
         seconds={
             "sweep": t1 - t0,
             "simulation": sum(c.seconds["simulation"] for c in chunks),

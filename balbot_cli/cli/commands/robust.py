@@ -37,6 +37,11 @@ def summary_text(s: dict[str, Any]) -> str:
         f"  meet every requirement: {s['passed']} of {s['samples']} = {100 * (frac or 0):.1f} % "
         f"(95 % {ci['method']} interval {100 * ci['low']:.1f}-{100 * ci['high']:.1f} %)",
     ]
+    if s["model"] == "firmware":
+        lines.append(
+            "  scenarios: the firmware-faithful loop of [firmware], one single run per sample (no batch engine); "
+            "region of attraction: the continuous loop"
+        )
     if not s["margins_checked"]:
         lines.append("  (no loop limits in [requirements]: margins not computed)")
     if s["solver_failures"]:
