@@ -282,3 +282,46 @@ def test_simulate_cli_runs_the_firmware_loop_and_the_ideal_one(tmp_path):
     assert r.exit_code == 0, r.output
     header = (out / "trajectory.csv").read_text().split("\n")[0].split(",")
     assert {"tau1_requested", "alpha_measured", "v_measured"} <= set(header)
+
+
+def test_check_gates_the_firmware_runs_and_its_sampled_loops():
+    import json
+
+    from balbot_cli.pipeline import simulate_scenario
+
+    r = runner.invoke(app, ["check", "--config", str(FIRMWARE_TOML), "--json"])
+    assert r.exit_code == 0, r.output
+    names = {(c["scope"], c["name"]) for c in json.loads(r.stdout)["checks"]}
+    assert ("tilt_loop_sampled", "min_delay_margin_s") in names  # the firmware's Ts and delay are analysed
+    from balbot_cli.pipeline import run_pipeline, summarize
+
+    cfg = load_config(FIRMWARE_TOML)
+    summary = summarize(run_pipeline(cfg, cascade=False, loci=False))
+    assert summary["firmware"]["sample_time"] == 0.01 and summary["firmware"]["motor"]["kt"] == 0.5
+    assert (summary["sample_time"], summary["delay"]) == (0.01, 0.002)
+    fw = simulate_scenario(cfg, "line")
+    assert summary["scenarios"]["line"]["max_tilt_deg"] == fw.metrics.max_tilt_deg
+    assert fw.signal_names[-1] == "theta_dot_measured"  # it is the firmware run
+    assert (
+        summary["scenarios"]["line"]["max_tilt_deg"] != simulate_scenario(cfg, "line", ideal=True).metrics.max_tilt_deg
+    )
+    assert "firmware" not in summarize(run_pipeline(CFG, cascade=False, loci=False))
+
+
+def test_report_shows_the_firmware_runs_beside_the_ideal_ones(tmp_path, monkeypatch):
+    import re
+
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
+    out = tmp_path / "r.html"
+    r = runner.invoke(app, ["report", "--config", str(FIRMWARE_TOML), "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    html = out.read_text()
+    section = html[html.index('<section id="firmware"') :]
+    section = section[: section.index("</section>")]
+    assert '<a href="#firmware">6. Firmware</a>' in html
+    assert "2048 counts/rev" in section and "cut-off 20 Hz" in section
+    assert section.count("<svg") == 2 and section.count('<th scope="col" class="num">ideal</th>') == 2
+    rows = re.findall(
+        r'<th scope="row">max \|α\|</th><td class="num">([^<]+)</td><td class="num">([^<]+)</td>', section
+    )
+    assert len(rows) == 2 and all(a != b for a, b in rows)

@@ -26,13 +26,18 @@ class PipelineResult:
     analysis : balbot_cli.analysis.Analysis
         Linear loop analysis.
     runs : tuple of balbot_cli.simulation.SimResult
-        One run per scenario, in config order.
+        One run per scenario, in config order: as the firmware runs it when the config
+        has ``[firmware]``, else the ideal continuous loop.
+    ideal_runs : tuple of balbot_cli.simulation.SimResult
+        With ``[firmware]`` and ``run_pipeline(ideal=True)``: the same scenarios in the
+        ideal continuous loop, for comparison; else empty.
     """
 
     config: Config
     design: DesignResult
     analysis: Analysis
     runs: tuple[SimResult, ...]
+    ideal_runs: tuple[SimResult, ...] = ()
 
 
 def run_pipeline(
@@ -41,6 +46,7 @@ def run_pipeline(
     progress: Callable[[str], None] | None = None,
     cascade: bool = True,
     loci: bool = True,
+    ideal: bool = False,
 ) -> PipelineResult:
     """Design, analyse and simulate every scenario of a config.
 
@@ -55,6 +61,9 @@ def run_pipeline(
         Include the linearised cascade in the analysis.
     loci : bool
         Compute the root loci (the report shows them; the gate does not need them).
+    ideal : bool
+        With ``[firmware]``, also run every scenario in the ideal continuous loop (the
+        report shows both; the gate judges the firmware's runs only).
     """
 
     def say(stage: str) -> None:
@@ -69,4 +78,11 @@ def run_pipeline(
     for scen in config.scenarios:
         say(f"scenario {scen.name}")
         runs.append(simulate_scenario(config, scen.name))
-    return PipelineResult(config=config, design=design, analysis=analysis, runs=tuple(runs))
+    ideal_runs = []
+    if ideal and config.firmware is not None:
+        for scen in config.scenarios:
+            say(f"scenario {scen.name} (ideal loop)")
+            ideal_runs.append(simulate_scenario(config, scen.name, ideal=True))
+    return PipelineResult(
+        config=config, design=design, analysis=analysis, runs=tuple(runs), ideal_runs=tuple(ideal_runs)
+    )

@@ -56,6 +56,29 @@ def _loop_summary(la: LoopAnalysis) -> dict[str, Any]:
     return out
 
 
+def firmware_summary(cfg: Any) -> dict[str, Any]:
+    """How the scenarios were run: ``[firmware]``, ``[sensors]``, ``[motor]`` as plain values (SI)."""
+    fw, sn, mt = cfg.firmware, cfg.sensors, cfg.motor
+    return {
+        "sample_time": fw.sample_time,
+        "delay": fw.delay,
+        "velocity_cutoff_hz": fw.velocity_cutoff_hz,
+        "sensors": None
+        if sn is None
+        else {
+            "tilt_noise": sn.tilt_noise,
+            "gyro_noise": sn.gyro_noise,
+            "gyro_bias": sn.gyro_bias,
+            "encoder_cpr": sn.encoder_cpr,
+            "yaw_rate": sn.yaw_rate,
+            "seed": sn.seed,
+        },
+        "motor": None
+        if mt is None
+        else {"kt": mt.kt, "resistance": mt.resistance, "supply_voltage": mt.supply_voltage},
+    }
+
+
 def summarize(result: PipelineResult) -> dict[str, Any]:
     """The JSON-ready result summary (format :data:`SUMMARY_FORMAT`).
 
@@ -63,7 +86,8 @@ def summarize(result: PipelineResult) -> dict[str, Any]:
     outer gains, coefficients, separation), ``tilt_loop`` and ``yaw_loop`` (margins,
     poles, stability), ``tilt_loop_sampled`` and ``yaw_loop_sampled`` (the same for the
     loops sampled at ``[analysis] sample_time``, or ``None``), ``cascade`` (eigenvalues,
-    separation) and ``scenarios`` (the metrics of each run). Infinite or missing margins are ``None``.
+    separation), ``firmware`` (only for a config with ``[firmware]``: how the scenarios
+    ran) and ``scenarios`` (the metrics of each run). Infinite or missing margins are ``None``.
     """
     cfg = result.config
     d = result.design
@@ -112,6 +136,8 @@ def summarize(result: PipelineResult) -> dict[str, Any]:
         },
         "scenarios": {},
     }
+    if cfg.firmware is not None:  # only then: the summary of a config without one is unchanged
+        summary["firmware"] = firmware_summary(cfg)
     for run in result.runs:
         m = run.metrics.as_dict()
         summary["scenarios"][run.scenario] = {

@@ -13,7 +13,15 @@ import numpy as np
 from ..model import ALPHA, OMEGA4, X, Y
 from ..simulation import SimResult
 
-__all__ = ["SIM_FIGURES", "figure_bytes", "path_figure", "tilt_figure", "torque_figure", "velocity_heading_figure"]
+__all__ = [
+    "SIM_FIGURES",
+    "figure_bytes",
+    "firmware_comparison_figure",
+    "path_figure",
+    "tilt_figure",
+    "torque_figure",
+    "velocity_heading_figure",
+]
 
 ACTUAL = dict(color="#c0392b", lw=1.6, ls="-", label="actual")
 REFERENCE = dict(color="black", lw=1.2, ls="--", label="reference")
@@ -114,3 +122,20 @@ def figure_bytes(fig, fmt: str = "png") -> bytes:
     meta = {"Software": None} if fmt == "png" else {"Date": None, "Creator": None}
     fig.savefig(buf, format=fmt, metadata=meta)
     return buf.getvalue()
+
+
+def firmware_comparison_figure(firmware: SimResult, ideal: SimResult):
+    """One scenario as the firmware runs it beside the ideal continuous loop: tilt and tracking error."""
+    fig, (ax1, ax2) = _fig(2, size=(6.4, 5.0))
+    ideal_style = dict(color="black", lw=1.1, ls="--", label="ideal continuous loop")
+    fw_style = dict(color="#c0392b", lw=1.4, ls="-", label="as the firmware runs it")
+    ax1.plot(ideal.t, np.degrees(ideal.states[:, ALPHA]), **ideal_style)
+    ax1.plot(firmware.t, np.degrees(firmware.states[:, ALPHA]), **fw_style)
+    ax1.set_ylabel("alpha in deg")
+    ax1.set_title(f"{firmware.scenario}: firmware loop against the ideal loop")
+    ax1.legend(loc="best", fontsize=8)
+    ax2.semilogy(ideal.t, np.maximum(ideal.signal("d"), 1e-6), **ideal_style)
+    ax2.semilogy(firmware.t, np.maximum(firmware.signal("d"), 1e-6), **fw_style)
+    ax2.set_ylabel("tracking error d in m")
+    ax2.set_xlabel("t in s")
+    return fig

@@ -60,6 +60,7 @@ TEMPLATE_NAMES: tuple[str, ...] = (
     "_design.html.j2",
     "_analysis.html.j2",
     "_simulations.html.j2",
+    "_firmware.html.j2",
     "_changes.html.j2",
     "_provenance.html.j2",
     "report.css",
@@ -819,6 +820,19 @@ def _provenance(result: Any, env: ReportEnvironment, baseline_label: str | None,
 # --------------------------------------------------------------------------- context
 
 
+def _firmware_section(result: Any, figure_format: str) -> dict[str, Any] | None:
+    """The firmware partial's context (:func:`~balbot_cli.present.report_firmware.firmware_context`)."""
+    from markupsafe import Markup
+
+    from .report_firmware import firmware_context
+
+    def embed(fig: Any, key: str, caption: str) -> EmbeddedFigure:
+        markup = embed_figure(fig, figure_format, prefix=f"{key}-", title=caption)
+        return EmbeddedFigure(id=f"fig-{key}", markup=Markup(markup), caption=caption)
+
+    return firmware_context(result, embed, fmt_num)
+
+
 def build_context(
     result: Any,
     env: ReportEnvironment,
@@ -874,6 +888,9 @@ def build_context(
         ("analysis", "Analysis"),
         ("simulations", "Simulations"),
     ]
+    firmware = _firmware_section(result, figure_format)
+    if firmware is not None:
+        sections.append(("firmware", "Firmware"))
     if changes is not None:
         sections.append(("changes", "Changes"))
     sections.append(("provenance", "Provenance"))
@@ -889,6 +906,8 @@ def build_context(
         "analysis": _analysis(result, figures),
         "scenarios": _scenarios(result, figures),
         "changes": changes,
+        "firmware": firmware,
+        "firmware_number": next((i + 1 for i, (k, _) in enumerate(sections) if k == "firmware"), None),
         "provenance": prov,
         "checks": checks,
     }

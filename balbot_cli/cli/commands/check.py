@@ -74,7 +74,7 @@ def check(
             text, base_label, folder = config_at_revision(config, baseline_ref)
             base_summary = summary_of_config_text(text, base_label, folder, progress)
 
-        result = run_pipeline(cfg, progress=progress)
+        result = run_pipeline(cfg, progress=progress, ideal=report is not None)  # the report shows both loops
         summ = summarize(result)
         checks = evaluate(cfg.requirements, cfg.scenarios, summ, base_summary)
         ok = verdict(checks)

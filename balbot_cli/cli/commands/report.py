@@ -223,7 +223,7 @@ def report(
         if baseline is not None:
             base_progress = (lambda stage: _progress(f"baseline {stage}")) if progress else None
             base = load_baseline(baseline, progress=base_progress)
-        result = run_pipeline(cfg, progress=progress)
+        result = run_pipeline(cfg, progress=progress, ideal=True)  # the firmware's runs beside the ideal ones
         rep = write_report_for(
             result,
             target,
