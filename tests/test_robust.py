@@ -249,3 +249,52 @@ def test_exported_sample_of_an_lqr_design_keeps_the_nominal_gains():
     exported = loads_config(sample_config(run, 0), "s.toml")
     assert law_from_config(exported).gains == law_from_config(cfg).gains
     assert exported.robot.m0 == run.values[0, 0]
+
+
+def test_check_gates_on_the_robust_requirements(tmp_path):
+    p = tmp_path / "c.toml"
+    p.write_text(
+        BASE.replace("# tau_max = 6.0", "tau_max = 6.0").replace(
+            "\n[requirements.regression]",
+            "min_robust_fraction = 0.5\nmin_recoverable_tilt_deg = 89.0\n\n[requirements.regression]",
+        )
+        + '\n[uncertainty]\nsamples = 8\nseed = 1\nm0 = "10%"\n'
+    )
+    r = CliRunner().invoke(app, ["check", "-c", str(p)])
+    assert r.exit_code == 1
+    assert "PASS  robust: min_robust_fraction" in r.output
+    assert "FAIL  robust: min_recoverable_tilt_deg" in r.output  # below the fall limit of 60 degrees
+    bad = tmp_path / "bad.toml"
+    bad.write_text(
+        BASE.replace("\n[requirements.regression]", "min_robust_fraction = 0.5\n\n[requirements.regression]")
+    )
+    r = CliRunner().invoke(app, ["check", "-c", str(bad)])
+    assert r.exit_code == 2 and "needs an [uncertainty] table" in r.output
+
+
+def test_robust_requirement_boundary():
+    from balbot_cli.config import Requirements
+    from balbot_cli.gate.robust_checks import robust_requirement_checks
+
+    summ = {"fraction": 0.9, "passed": 9, "samples": 10, "confidence_95": {"low": 0.6, "high": 0.98}, "region": None}
+    (c,) = robust_requirement_checks(Requirements(min_robust_fraction=0.9), summ)
+    assert c.passed  # equality holds
+    (c,) = robust_requirement_checks(Requirements(min_robust_fraction=0.9000001), summ)
+    assert not c.passed
+
+
+def test_report_has_a_robustness_section(tmp_path):
+    p = tmp_path / "rep.toml"
+    p.write_text(
+        NO_REQUIREMENTS.replace("# tau_max = 6.0", "tau_max = 6.0")
+        + "\n[requirements]\nmax_tilt_deg = 11.0\n"
+        + '\n[uncertainty]\nsamples = 20\nseed = 2\nm0 = "20%"\nl = "10%"\n'
+        + "\n[robust.region]\npoints = [6, 5]\nduration = 2.0\n"
+    )
+    out = tmp_path / "r.html"
+    r = CliRunner().invoke(app, ["report", "-c", str(p), "--out", str(out)], env={"SOURCE_DATE_EPOCH": "1700000000"})
+    assert r.exit_code == 0, r.output
+    html = out.read_text()
+    assert 'id="robustness"' in html and "Region of attraction" in html
+    for fig in ("fig-rob-hist", "fig-rob-scatter", "fig-rob-region"):
+        assert f'id="{fig}"' in html

@@ -20,11 +20,21 @@ from typing import Any
 import numpy as np
 
 from ..config import Config, Requirements
-from ..pipeline.robust import RobustRun
-from ..robust import failure_correlations, robot_of, wilson_interval
+from ..errors import ConfigError
+from ..pipeline import law_from_config
+from ..pipeline.robust import RobustRun, run_robust
+from ..robust import RegionSettings, failure_correlations, max_recoverable_tilt, robot_of, wilson_interval
 from .requirements import Check, at_least, evaluate
 
-__all__ = ["ROBUST_FORMAT", "SampleVerdicts", "robust_requirement_checks", "robust_summary", "sample_verdicts"]
+__all__ = [
+    "ROBUST_FORMAT",
+    "SampleVerdicts",
+    "robust_gate",
+    "robust_requirement_checks",
+    "robust_summary",
+    "sample_verdicts",
+    "samples_csv",
+]
 
 ROBUST_FORMAT = "balbot-robust/1"
 """Format tag of ``balbot robust --json``."""
@@ -315,3 +325,32 @@ def sample_robot_values(run: RobustRun, i: int, config: Config) -> dict[str, Any
     """The full robot of sample ``i`` (every [robot] key) for reports."""
     robot = robot_of(config.robot, run.names, run.values[i])
     return {k: getattr(robot, k) for k in ("m0", "mw", "Jx", "Jy", "Jz", "l", "r", "b", "g", "tau_max")}
+
+
+def robust_gate(config: Config) -> tuple[tuple[Check, ...], dict[str, Any] | None]:
+    """The robust requirements of ``balbot check``: run what they need, check them.
+
+    ``min_robust_fraction`` runs the ``[uncertainty]`` sweep (an error without that
+    table); ``min_recoverable_tilt_deg`` maps ``[robust.region]`` when the config has one,
+    else finds only the largest tilt recovered from rest. Returns the checks and the
+    sweep's summary (``None`` when no robust requirement is set).
+    """
+    req = config.requirements
+    if req.min_robust_fraction is None and req.min_recoverable_tilt_deg is None:
+        return (), None
+    if req.min_robust_fraction is not None:
+        if config.uncertainty is None:
+            raise ConfigError(
+                f"{config.source}: requirements.min_robust_fraction = {req.min_robust_fraction:g}: "
+                "needs an [uncertainty] table (the robots to sample)"
+            )
+        run = run_robust(config, region=req.min_recoverable_tilt_deg is not None)
+        summary = robust_summary(run)
+    else:
+        summary = {"fraction": None, "region": None}
+    if req.min_recoverable_tilt_deg is not None and summary.get("region") is None:
+        tilt = max_recoverable_tilt(
+            law_from_config(config), config.simulation, (config.region or RegionSettings()).duration
+        )
+        summary["region"] = {"max_tilt_at_rest_deg": tilt}
+    return robust_requirement_checks(req, summary), summary

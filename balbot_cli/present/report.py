@@ -61,6 +61,7 @@ TEMPLATE_NAMES: tuple[str, ...] = (
     "_analysis.html.j2",
     "_simulations.html.j2",
     "_firmware.html.j2",
+    "_robustness.html.j2",
     "_changes.html.j2",
     "_provenance.html.j2",
     "report.css",
@@ -833,6 +834,19 @@ def _firmware_section(result: Any, figure_format: str) -> dict[str, Any] | None:
     return firmware_context(result, embed, fmt_num)
 
 
+def _robustness_section(result: Any, figure_format: str) -> dict[str, Any] | None:
+    """The robustness partial's context (:func:`~balbot_cli.present.report_robust.robustness_context`)."""
+    from markupsafe import Markup
+
+    from .report_robust import robustness_context
+
+    def embed(fig: Any, key: str, caption: str) -> EmbeddedFigure:
+        markup = embed_figure(fig, figure_format, prefix=f"{key}-", title=caption)
+        return EmbeddedFigure(id=f"fig-{key}", markup=Markup(markup), caption=caption, wide=True)
+
+    return robustness_context(result.config, embed, fmt_num)
+
+
 def build_context(
     result: Any,
     env: ReportEnvironment,
@@ -875,6 +889,9 @@ def build_context(
     cfg = result.config
     summary = summarize(result)
     checks = evaluate(cfg.requirements, cfg.scenarios, summary, baseline)
+    robustness = _robustness_section(result, figure_format)
+    if robustness is not None:
+        checks = checks + tuple(robustness["checks"])
     if figures is None:
         figures = render_figures(result, figure_format)
     changes = None
@@ -891,6 +908,8 @@ def build_context(
     firmware = _firmware_section(result, figure_format)
     if firmware is not None:
         sections.append(("firmware", "Firmware"))
+    if robustness is not None:
+        sections.append(("robustness", "Robustness"))
     if changes is not None:
         sections.append(("changes", "Changes"))
     sections.append(("provenance", "Provenance"))
@@ -908,6 +927,8 @@ def build_context(
         "changes": changes,
         "firmware": firmware,
         "firmware_number": next((i + 1 for i, (k, _) in enumerate(sections) if k == "firmware"), None),
+        "robustness": robustness,
+        "robustness_number": next((i + 1 for i, (k, _) in enumerate(sections) if k == "robustness"), None),
         "provenance": prov,
         "checks": checks,
     }

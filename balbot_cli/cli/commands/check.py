@@ -77,6 +77,10 @@ def check(
         result = run_pipeline(cfg, progress=progress, ideal=report is not None)  # the report shows both loops
         summ = summarize(result)
         checks = evaluate(cfg.requirements, cfg.scenarios, summ, base_summary)
+        if cfg.requirements.min_robust_fraction is not None or cfg.requirements.min_recoverable_tilt_deg is not None:
+            from ...gate.robust_checks import robust_gate
+
+            checks += robust_gate(cfg)[0]
         ok = verdict(checks)
         changes = summary_diff(base_summary, summ) if base_summary is not None else None
         elapsed = time.perf_counter() - t0

@@ -1,0 +1,135 @@
+"""The report's robustness section (a config with ``[uncertainty]``): the sweep, its failures, the region map.
+
+A context function for the partial ``_robustness.html.j2``; the report's embedding and
+number-formatting helpers are passed in (this module does not import the report).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+__all__ = ["robustness_context"]
+
+_HIST = (
+    # (scenario metric, label, unit, limit key of ScenarioLimits)
+    ("max_tilt_deg", "max |alpha|", "deg", "max_tilt_deg"),
+    ("final_error", "final error d", "m", "max_final_error"),
+    ("settling_time", "settling time", "s", "max_settling_time"),
+    ("peak_torque_requested", "peak |tau| requested", "N m", "max_torque"),
+)
+_LOOP_HIST = (
+    # (margin field, label, unit, requirement)
+    ("phase_margin_deg", "tilt loop: phase margin", "deg", "min_phase_margin_deg"),
+    ("disk_margin", "tilt loop: disk margin", "", "min_disk_margin"),
+    ("peak_complementary_db", "tilt loop: peak |T|", "dB", "max_sensitivity_db"),
+)
+
+
+def robustness_context(
+    config: Any, embed: Callable[[Any, str, str], Any], fmt: Callable[[Any], str]
+) -> dict[str, Any] | None:
+    """Context of the robustness section, or ``None`` for a config without ``[uncertainty]``.
+
+    Runs the sweep of :func:`balbot_cli.pipeline.robust.run_robust` (the config's samples
+    and seed) and its region of attraction.
+    """
+    from ..analysis.batch_margins import FIELDS
+    from ..gate.robust_checks import robust_requirement_checks, robust_summary, sample_verdicts
+    from ..pipeline.robust import run_robust
+    from .plots_robust import failure_scatter_figure, metric_histograms_figure, region_figure
+
+    if config.uncertainty is None:
+        return None
+    run = run_robust(config)
+    verdicts = sample_verdicts(run)
+    s = robust_summary(run, verdicts)
+    failed = ~verdicts.passed
+    panels = []
+    for name, res in run.runs.items():
+        sc = config.scenario(name)
+        for metric, label, unit, limit_key in _HIST:
+            panels.append((f"{name}: {label}", res.column(metric), getattr(sc.limits, limit_key), unit))
+    if run.margins is not None:
+        req = config.requirements
+        for field, label, unit, limit_key in _LOOP_HIST:
+            panels.append((label, run.margins.values[:, FIELDS.index(field)], getattr(req, limit_key), unit))
+    figures = [
+        embed(
+            metric_histograms_figure(panels),
+            "rob-hist",
+            "Key metrics over the samples; dashed red: the requirement's limit",
+        )
+    ]
+    corr = s["correlations"]
+    if len(corr) >= 1 and len(run.names) >= 2:
+        a = corr[0]["parameter"]
+        b = corr[1]["parameter"] if len(corr) > 1 else next(n for n in run.names if n != a)
+        ia, ib = run.names.index(a), run.names.index(b)
+        figures.append(
+            embed(
+                failure_scatter_figure(run.values[:, ia], run.values[:, ib], failed, a, b),
+                "rob-scatter",
+                f"Samples over {a} and {b}, the parameters failures correlate with most; crosses: failing",
+            )
+        )
+    region_fig = None
+    if run.region is not None:
+        r = run.region
+        tau = "unlimited" if r.tau_max is None else f"{r.tau_max:g} N m"
+        region_fig = embed(
+            region_figure(r.tilt_deg, r.tilt_rate_deg_s, r.recovered, r.max_tilt_at_rest_deg, tau),
+            "rob-region",
+            "Region of attraction of the nominal robot (continuous loop): recovered green, fell red",
+        )
+    ci = s["confidence_95"]
+    return {
+        "samples": s["samples"],
+        "seed": s["seed"],
+        "model": "the firmware-faithful loop" if s["model"] == "firmware" else "the continuous loop (batch engine)",
+        "parameters": [
+            {"name": p["name"], "nominal": fmt(p["nominal"]), "dist": p["distribution"]} for p in s["parameters"]
+        ],
+        "fraction": f"{100 * (s['fraction'] or 0.0):.1f} %",
+        "passed": s["passed"],
+        "ci": f"{100 * ci['low']:.1f}-{100 * ci['high']:.1f} %",
+        "all_passed": s["passed"] == s["samples"],
+        "margins_checked": s["margins_checked"],
+        "requirements": [
+            {"label": r["requirement"], "fraction": f"{100 * r['fraction_failing']:.1f} %"}
+            for r in sorted(s["requirements"], key=lambda r: -r["fraction_failing"])
+            if r["fraction_failing"] > 0
+        ],
+        "correlations": [
+            {
+                "parameter": c["parameter"],
+                "r": f"{c['r']:+.2f}",
+                "failing": fmt(c["mean_failing"]),
+                "passing": fmt(c["mean_passing"]),
+            }
+            for c in corr
+        ],
+        "worst": [
+            {
+                "scope": w["scope"],
+                "metric": w["metric"],
+                "value": "never" if w["value"] is None and w["metric"] == "settling_time" else fmt(w["value"]),
+                "sample": w["sample"],
+                "parameters": ", ".join(f"{k} = {fmt(v)}" for k, v in w["parameters"].items()),
+            }
+            for w in s["worst"]
+        ],
+        "figures": figures,
+        "region": None
+        if run.region is None
+        else {
+            "figure": region_fig,
+            "max_tilt": f"{run.region.max_tilt_at_rest_deg:.2f}",
+            "fraction": f"{100 * run.region.fraction:.1f} %",
+            "grid": f"{len(run.region.tilt_deg)} x {len(run.region.tilt_rate_deg_s)}",
+        },
+        "n_failed": int(np.sum(failed)),
+        "checks": robust_requirement_checks(config.requirements, s),
+    }
