@@ -1,0 +1,219 @@
+"""Benchmark of ``balbot robust``: every figure of issue 13, side by side in one run.
+
+1. ``balbot robust`` over 1000 samples x the 20 s circle, metrics included, requirements
+   on scenario metrics only, as a fresh process (start-up included): cold numba cache
+   (an empty ``NUMBA_CACHE_DIR``) and warm (the same cache again).
+2. The single-run simulation (scipy ``solve_ivp``, DOP853) looped over 20 of the same
+   samples, scaled to 1000; the speed-up of the warm batch run over it; the largest
+   metric difference batch vs single run on those 20.
+3. The tilt-loop margins of 1000 samples at once (what a config with loop limits adds),
+   beside the exact analysis of one loop.
+4. The region of attraction, 41 x 41 grid, holding a point under the torque limit.
+5. One ``balbot simulate`` circle run beside the same closed loop built from
+   python-control's ``nlsys`` + ``interconnect`` + ``input_output_response`` at the same
+   tolerances (a lean build: two blocks, the plant and a static controller, scalar math
+   on ``x.tolist()``, parameters from ``params``).
+6. Optionally (``--dask``) the 1000-sample sweep on a 2-worker LocalCluster.
+
+Run:  python benchmarks/bench_robust.py [--dask]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+UNCERTAINTY = """
+[uncertainty]
+samples = 1000
+seed = 1
+m0 = "20%"
+l = "10%"
+Jy = { normal = "5%" }
+r = { uniform = [0.098, 0.102] }
+tau_max = "10%"
+"""
+
+
+def bench_config_text() -> str:
+    """The default robot with tau_max, the circle only, requirements on scenario metrics only."""
+    from balbot_cli.config import default_config_text
+
+    text = default_config_text().replace("# tau_max = 6.0", "tau_max = 6.0")
+    head = text[: text.index("\n[scenarios.line]")]
+    return (
+        head
+        + "\n[requirements]\nmax_tilt_deg = 15.0\nmax_final_error = 0.05\nmax_settling_time = 15.0\nmax_torque = 5.0\n"
+        + UNCERTAINTY
+    )
+
+
+def run_cli(path: Path, cache: str, *extra: str) -> float:
+    env = {**os.environ, "NUMBA_CACHE_DIR": cache, "CI": "1"}
+    t0 = time.perf_counter()
+    subprocess.run(
+        [sys.executable, "-m", "balbot_cli", "robust", "-c", str(path), "--no-region", "--json", *extra],
+        check=True,
+        capture_output=True,
+        env=env,
+        cwd=ROOT,
+    )
+    return time.perf_counter() - t0
+
+
+def lean_python_control(cfg, law, scen, x0):
+    import control as ct
+
+    from balbot_cli.controller import inner_constants, inner_core, outer_core
+    from balbot_cli.model import dynamics_core, model_constants
+    from balbot_cli.pipeline import make_reference
+
+    ref = make_reference(scen)
+    o = law.outer
+    params = {"cm": model_constants(law.robot), "ci": inner_constants(law), "rb": law.robot.r / law.robot.b}
+
+    def plant_update(t, x, u, params):
+        return dynamics_core(x.tolist(), float(u[0]), float(u[1]), params["cm"])
+
+    def controller_output(t, x, u, params):
+        xx, y, phi1, phi2, alpha, w3, v, w5 = u.tolist()
+        out = outer_core(xx, y, params["rb"] * (phi1 - phi2), v, w5, ref.raw(t), o.a1, o.a2, o.a3, o.d0, o.a0, None)
+        tau = inner_core(alpha, w3, v, w5, out[6], out[7], out[8], params["ci"])
+        return np.array([tau[0], tau[1]])
+
+    states = [f"s{i}" for i in range(8)]
+    plant = ct.nlsys(plant_update, None, inputs=["tau1", "tau2"], outputs=states, states=8, name="plant", params=params)
+    controller = ct.nlsys(
+        None, controller_output, inputs=states, outputs=["tau1", "tau2"], name="controller", params=params
+    )
+    loop = ct.interconnect([plant, controller], inputs=[], outputs=states, name="loop", params=params)
+    t = np.arange(0.0, scen.duration + 1e-9, cfg.simulation.output_dt)
+    t0 = time.perf_counter()
+    ct.input_output_response(
+        loop,
+        t,
+        0,
+        x0,
+        solve_ivp_method="DOP853",
+        solve_ivp_kwargs={"rtol": cfg.simulation.rtol, "atol": cfg.simulation.atol},
+    )
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dask", action="store_true", help="also time the sweep on a 2-worker LocalCluster")
+    args = ap.parse_args()
+    cpu = platform.processor() or platform.machine()
+    print(f"machine: {cpu}, {os.cpu_count()} cores, python {platform.python_version()}")
+    print(f"load average at start: {os.getloadavg()[0]:.2f}")
+
+    from balbot_cli.config import loads_config
+    from balbot_cli.pipeline import law_from_config, scenario_initial_state, simulate_scenario
+    from balbot_cli.pipeline.robust import _laws
+    from balbot_cli.robust import draw_samples
+    from balbot_cli.simulation import simulate
+    from balbot_cli.simulation.batch import ReferenceSpec, simulate_batch
+
+    text = bench_config_text()
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "bench.toml"
+        path.write_text(text)
+        cache = str(Path(tmp) / "numba-cache")
+        cold = run_cli(path, cache)
+        warm = min(run_cli(path, cache) for _ in range(2))
+    print(f"1. balbot robust, 1000 samples x 20 s circle (fresh process): cold cache {cold:.2f} s, warm {warm:.2f} s")
+
+    cfg = loads_config(text, "bench.toml")
+    sc = cfg.scenario("circle")
+    values = draw_samples(cfg.uncertainty, cfg.robot, 0, 20)
+    laws = _laws(cfg, values)
+    x0 = np.array([scenario_initial_state(dataclasses.replace(cfg, robot=law.robot), sc) for law in laws])
+    from balbot_cli.pipeline import make_reference
+
+    t0 = time.perf_counter()
+    singles = [
+        simulate(law=law, reference=make_reference(sc), x0=x0[i], duration=sc.duration, settings=cfg.simulation)
+        for i, law in enumerate(laws)
+    ]
+    per_single = (time.perf_counter() - t0) / len(laws)
+    spec = ReferenceSpec(kind=sc.reference, options=sc.options)
+    simulate_batch(laws=laws[:1], reference=spec, x0=x0[:1], duration=sc.duration, settings=cfg.simulation)
+    t0 = time.perf_counter()
+    batch = simulate_batch(laws=laws, reference=spec, x0=x0, duration=sc.duration, settings=cfg.simulation)
+    per_batch = (time.perf_counter() - t0) / len(laws)
+    worst = 0.0
+    for i, s in enumerate(singles):
+        b = batch.metrics(i).as_dict()
+        for k, v in s.metrics.as_dict().items():
+            if isinstance(v, float):
+                worst = max(worst, abs(b[k] - v) / max(1.0, abs(v)))
+    loop_1000 = 1000 * per_single
+    print(
+        f"2. single run (solve_ivp) {1e3 * per_single:.1f} ms/run -> 1000 samples {loop_1000:.1f} s; "
+        f"batch kernel {1e3 * per_batch:.2f} ms/run; warm balbot robust is {loop_1000 / warm:.0f}x faster "
+        f"than the loop (kernel alone {per_single / per_batch:.0f}x); largest metric difference batch vs single "
+        f"run (relative, 20 samples) {worst:.1e}"
+    )
+
+    from balbot_cli.analysis.batch_margins import tilt_margins_batch
+    from balbot_cli.analysis.loops import tilt_loop
+    from balbot_cli.analysis.margins import margins
+
+    all_values = draw_samples(cfg.uncertainty, cfg.robot)
+    robots = [law.robot for law in _laws(cfg, all_values)]
+    t0 = time.perf_counter()
+    tilt_margins_batch(robots, laws[0].gains)
+    t_bm = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    margins(tilt_loop(robots[0], laws[0].gains))
+    t_one = time.perf_counter() - t0
+    print(
+        f"3. tilt-loop margins of 1000 samples at once {t_bm:.2f} s ({1e3 * t_bm / 1000:.2f} ms/sample); "
+        f"the exact analysis {t_one:.2f} s per loop ({1000 * t_one:.0f} s for 1000)"
+    )
+
+    from balbot_cli.robust import RegionSettings, region_of_attraction
+
+    law = law_from_config(cfg)
+    region = RegionSettings(tilt_deg=(-60.0, 60.0), tilt_rate_deg_s=(-300.0, 300.0), points=(41, 41), duration=5.0)
+    t0 = time.perf_counter()
+    m = region_of_attraction(law, region, cfg.simulation)
+    t_roa = time.perf_counter() - t0
+    print(
+        f"4. region of attraction 41 x 41 (5 s each, tau_max 6 N m) {t_roa:.2f} s, "
+        f"{100 * m.fraction:.1f} % recovered, largest tilt from rest {m.max_tilt_at_rest_deg:.2f} deg"
+    )
+
+    t0 = time.perf_counter()
+    simulate_scenario(cfg, "circle")
+    t_sim = time.perf_counter() - t0
+    t_pc = lean_python_control(cfg, law, sc, scenario_initial_state(cfg, sc))
+    print(
+        f"5. one balbot simulate circle run {t_sim:.3f} s; lean python-control nlsys+interconnect "
+        f"{t_pc:.3f} s: {t_pc / t_sim:.1f}x"
+    )
+
+    if args.dask:
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "bench.toml"
+            path.write_text(text)
+            t = run_cli(path, str(Path(tmp) / "c"), "--workers", "2")
+            t = run_cli(path, str(Path(tmp) / "c"), "--workers", "2")
+        print(f"6. the same sweep on a 2-worker LocalCluster (warm cache, start-up included) {t:.2f} s")
+    print(f"load average at the end: {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()
