@@ -10,7 +10,7 @@ files, no matplotlib. The modules, from the bottom up:
 ``frequency``  frequency responses, crossover frequencies
 ``nyquist``    Nyquist curve and encirclements
 ``margins``    gain, phase, delay and disk margins, peak |S|, |T|
-``rootlocus``  root loci with pinned gains (python-control)
+``rootlocus``  root loci with pinned gains (branches by python-control, on demand)
 ``cascade``    the whole nonlinear closed loop linearised about tracking a line
 ``run``        all of it for one design
 ``serialize``  JSON-ready values

@@ -64,13 +64,41 @@ def _loop_at(loop: Loop, p: np.ndarray) -> np.ndarray:
         b = rhs[i : i + step, :, None]
         try:
             out[i : i + step] = np.linalg.solve(M, b)[..., 0] @ c
-        except np.linalg.LinAlgError:  # an exact pole in this block: point by point
-            for k in range(M.shape[0]):
-                try:
-                    out[i + k] = np.linalg.solve(M[k], b[k])[:, 0] @ c
-                except np.linalg.LinAlgError:
-                    out[i + k] = complex(math.inf, 0.0)
+        except np.linalg.LinAlgError:  # an exact pole in this block
+            x, ok = _solve_masked(M, b, p[i : i + step], A)
+            # the digits of ``np.linalg.solve(M[k], b[k])[:, 0] @ c`` point by point
+            # (``vecdot(conj(x), c)`` is that dot product row by row)
+            out[i : i + step] = np.where(ok, np.vecdot(np.conj(x), c), complex(math.inf, 0.0))
     return out.reshape(shape)
+
+
+def _solve_masked(M: np.ndarray, b: np.ndarray, p: np.ndarray, A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Solve a stack ``M x = b``, ``M = p I - A``, that contains exactly singular matrices.
+
+    Returns ``(x, ok)``: ``x[k]`` (shape (n,)) solves ``M[k] x = b[k]`` wherever
+    ``ok[k]``; ``ok[k]`` is False (and ``x[k] = 0``) where LAPACK finds ``M[k]``
+    singular. The points p near an eigenvalue of A are solved apart from the others;
+    a stack that still fails is bisected until its singular matrices are isolated, so
+    a block with a pole costs a few batched solves instead of one per point. Each
+    matrix is factorised on its own either way: ``x`` has the digits of single solves.
+    """
+    x = np.zeros(b.shape[:-1], dtype=complex)
+    ok = np.zeros(M.shape[0], dtype=bool)
+    near = np.zeros(M.shape[0], dtype=bool)
+    for lam in np.linalg.eigvals(A):
+        near |= np.abs(p - lam) <= 1e-6 * (1.0 + abs(lam))
+    todo = [np.nonzero(near)[0], np.nonzero(~near)[0]]
+    while todo:
+        idx = todo.pop()
+        if idx.size == 0:
+            continue
+        try:
+            x[idx] = np.linalg.solve(M[idx], b[idx])[..., 0]
+            ok[idx] = True
+        except np.linalg.LinAlgError:
+            if idx.size > 1:
+                todo += [idx[idx.size // 2 :], idx[: idx.size // 2]]
+    return x, ok
 
 
 def frequency_response(loop: Loop, w: np.ndarray | float) -> np.ndarray:

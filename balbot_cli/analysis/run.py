@@ -87,8 +87,9 @@ def analyze(
     cascade_source : str
         Where the cascade speed comes from (for its summary line).
     loci : bool, default True
-        Compute the root loci (the only part that needs python-control); the gate does
-        not show them.
+        Compute the root loci (gains, boundary crossings, stable intervals; their
+        branches, the only part that needs python-control, only when first read, see
+        :class:`RootLocus`); the gate does not show them.
     """
     if delay and sample_time is None:
         raise ValueError("a delay needs a sample time: it is modelled in the sampled loop")

@@ -6,6 +6,7 @@ Heavy modules (scipy, control, matplotlib) are imported inside the commands, so 
 
 from __future__ import annotations
 
+import os
 import sys
 from typing import Annotated
 
@@ -61,8 +62,20 @@ def _register() -> None:
 _register()
 
 
+def _single_threaded_blas() -> None:
+    """One BLAS thread, unless the user set it (before numpy is imported by a command).
+
+    balbot's matrices are tiny (n <= 12); threaded BLAS only adds start-up and hand-off
+    costs, and on a busy 2-core CI runner a multi-threaded ``(2000, 6) @ (6,)`` takes
+    ~20 ms instead of ~20 us. The results are the same either way.
+    """
+    for var in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+
+
 def main() -> None:
     """Console-script entry point."""
+    _single_threaded_blas()
     try:
         app()
     except BalbotError as exc:  # pragma: no cover - commands guard themselves

@@ -86,7 +86,7 @@ def summary_of_config_text(
     except ConfigError as exc:
         raise ConfigError(f"baseline {_one_line(exc)}") from None
     try:
-        return summarize(run_pipeline(cfg, progress=progress))
+        return summarize(run_pipeline(cfg, progress=progress, loci=False))  # no root loci in a summary
     except BalbotError as exc:
         raise ConfigError(f"baseline {source}: {_one_line(exc)}") from None
 

@@ -73,7 +73,8 @@ def check(
             text, base_label, folder = config_at_revision(config, baseline_ref)
             base_summary = summary_of_config_text(text, base_label, folder, progress)
 
-        result = run_pipeline(cfg, progress=progress)
+        # the root loci are shown only by the report (they need python-control, ~1 s to import)
+        result = run_pipeline(cfg, progress=progress, loci=report is not None)
         summ = summarize(result)
         checks = evaluate(cfg.requirements, cfg.scenarios, summ, base_summary)
         ok = verdict(checks)
