@@ -116,7 +116,7 @@ def _one_line_error(res, *needles: str) -> None:
 @pytest.fixture
 def no_figures(monkeypatch):
     """Skip drawing the figures (the tests that use it are about something else)."""
-    monkeypatch.setattr("balbot_cli.present.report.render_figures", lambda result, fmt="svg": {})
+    monkeypatch.setattr("balbot_cli.present.report.render_figures", lambda result, fmt="svg", workers=None: {})
 
 
 # --------------------------------------------------------------------------- fixtures

@@ -16,7 +16,7 @@ from matplotlib.figure import Figure
 
 from ..analysis import Analysis, LoopAnalysis, RootLocus, frequency_grid, frequency_response, nyquist_curve
 
-__all__ = ["FIGURE_NAMES", "make_figures", "save_figure"]
+__all__ = ["FIGURE_NAMES", "figure_png", "make_figure", "make_figures", "save_figure"]
 
 FIGURE_NAMES: tuple[str, ...] = (
     "root_locus_tilt.png",
@@ -52,11 +52,9 @@ def save_figure(fig: Figure, path: Path) -> None:
 
 def figure_png(fig: Figure) -> bytes:
     """A figure as PNG bytes (110 dpi), without a timestamp or software tag (deterministic)."""
-    import io
+    from .render import savefig_bytes
 
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, metadata={"Software": None})
-    return buf.getvalue()
+    return savefig_bytes(fig, "png", dpi=110, metadata={"Software": None})
 
 
 # --------------------------------------------------------------------------- root locus
@@ -372,13 +370,24 @@ def _nyquist(a: Analysis, which: str) -> Figure:
     return fig
 
 
+def make_figure(a: Analysis, name: str) -> Figure:
+    """One analysis figure by file name (one of :data:`FIGURE_NAMES`).
+
+    Only the root-locus figures read the loci branches (python-control).
+    """
+    makers = {
+        "root_locus_tilt.png": lambda: _root_locus_tilt(a),
+        "root_locus_yaw.png": lambda: _root_locus_yaw(a),
+        "bode_tilt.png": lambda: _bode(a, "tilt"),
+        "bode_yaw.png": lambda: _bode(a, "yaw"),
+        "nyquist_tilt.png": lambda: _nyquist(a, "tilt"),
+        "nyquist_yaw.png": lambda: _nyquist(a, "yaw"),
+    }
+    if name not in makers:
+        raise ValueError(f"no analysis figure {name!r}; expected one of {', '.join(FIGURE_NAMES)}")
+    return makers[name]()
+
+
 def make_figures(a: Analysis) -> dict[str, Figure]:
     """All analysis figures, keyed by file name (see :data:`FIGURE_NAMES`)."""
-    return {
-        "root_locus_tilt.png": _root_locus_tilt(a),
-        "root_locus_yaw.png": _root_locus_yaw(a),
-        "bode_tilt.png": _bode(a, "tilt"),
-        "bode_yaw.png": _bode(a, "yaw"),
-        "nyquist_tilt.png": _nyquist(a, "tilt"),
-        "nyquist_yaw.png": _nyquist(a, "yaw"),
-    }
+    return {name: make_figure(a, name) for name in FIGURE_NAMES}

@@ -6,8 +6,6 @@ output: Agg backend, fixed size and DPI, no timestamps in the files.
 
 from __future__ import annotations
 
-import io
-
 import numpy as np
 
 from ..model import ALPHA, OMEGA4, X, Y
@@ -78,7 +76,7 @@ SIM_FIGURES = (("path", path_figure), ("velocity_heading", velocity_heading_figu
 
 def figure_bytes(fig, fmt: str = "png") -> bytes:
     """Render a figure to bytes; SVG/PNG metadata is stripped for reproducible files."""
-    buf = io.BytesIO()
+    from .render import savefig_bytes
+
     meta = {"Software": None} if fmt == "png" else {"Date": None, "Creator": None}
-    fig.savefig(buf, format=fmt, metadata=meta)
-    return buf.getvalue()
+    return savefig_bytes(fig, fmt, metadata=meta)

@@ -42,6 +42,8 @@ __all__ = [
     "ReportError",
     "build_context",
     "embed_figure",
+    "figure_data",
+    "figure_workers",
     "fmt_complex",
     "fmt_num",
     "make_report",
@@ -231,6 +233,32 @@ def _png_size(data: bytes) -> tuple[int, int]:
     return struct.unpack(">II", data[16:24])
 
 
+def figure_data(fig: Any, fmt: str) -> bytes:
+    """A figure as the SVG or PNG bytes the report embeds (fixed ids, no metadata, 150 dpi)."""
+    import matplotlib
+
+    from .plots_sim import figure_bytes
+
+    if fmt not in ("svg", "png"):
+        raise ValueError(f"figure format {fmt!r}: expected 'svg' or 'png'")
+    with matplotlib.rc_context({"svg.hashsalt": SVG_HASHSALT, "svg.fonttype": "path", "savefig.dpi": 150}):
+        return figure_bytes(fig, fmt)
+
+
+def _markup(data: bytes, fmt: str, *, prefix: str, title: str) -> str:
+    """The HTML of a figure's bytes (see :func:`embed_figure`)."""
+    from markupsafe import escape
+
+    if fmt == "svg":
+        return _inline_svg(data, prefix, title)
+    w, h = _png_size(data)
+    b64 = base64.b64encode(data).decode("ascii")
+    return (
+        f'<img class="plot" src="data:image/png;base64,{b64}" alt="{escape(title)}" '
+        f'width="{round(w * 96 / 150)}" height="{round(h * 96 / 150)}">'
+    )
+
+
 def embed_figure(fig: Any, fmt: str, *, prefix: str, title: str) -> str:
     """One matplotlib figure as HTML markup: inline SVG, or a PNG data URI.
 
@@ -250,23 +278,7 @@ def embed_figure(fig: Any, fmt: str, *, prefix: str, title: str) -> str:
     str
         The markup (trusted: the caller marks it safe).
     """
-    import matplotlib
-    from markupsafe import escape
-
-    from .plots_sim import figure_bytes
-
-    if fmt not in ("svg", "png"):
-        raise ValueError(f"figure format {fmt!r}: expected 'svg' or 'png'")
-    with matplotlib.rc_context({"svg.hashsalt": SVG_HASHSALT, "svg.fonttype": "path", "savefig.dpi": 150}):
-        data = figure_bytes(fig, fmt)
-    if fmt == "svg":
-        return _inline_svg(data, prefix, title)
-    w, h = _png_size(data)
-    b64 = base64.b64encode(data).decode("ascii")
-    return (
-        f'<img class="plot" src="data:image/png;base64,{b64}" alt="{escape(title)}" '
-        f'width="{round(w * 96 / 150)}" height="{round(h * 96 / 150)}">'
-    )
+    return _markup(figure_data(fig, fmt), fmt, prefix=prefix, title=title)
 
 
 _ANALYSIS_FIGURES = (
@@ -284,7 +296,57 @@ _SIM_CAPTIONS = {
 }
 
 
-def render_figures(result: Any, fmt: str = "svg") -> dict[str, EmbeddedFigure]:
+def _analysis_figure(analysis: Any, name: str, fmt: str) -> bytes:
+    """Job: draw one analysis figure (``root_locus_tilt``, ``bode_yaw``, ...) to bytes."""
+    from .plots_analysis import make_figure
+
+    return figure_data(make_figure(analysis, f"{name}.png"), fmt)
+
+
+def _scenario_figure(run: Any, stem: str, fmt: str) -> bytes:
+    """Job: draw one figure of a simulation run (``path``, ``velocity_heading``, ``tilt``) to bytes."""
+    from .plots_sim import SIM_FIGURES
+
+    return figure_data(dict(SIM_FIGURES)[stem](run), fmt)
+
+
+FIGURE_WORKER_PRELOAD: tuple[str, ...] = (
+    "numpy",
+    "scipy.linalg",
+    "scipy.optimize",
+    "scipy.integrate",
+    "matplotlib.figure",
+    "matplotlib.backends.backend_agg",
+    "matplotlib.backends.backend_svg",
+    "balbot_cli.present.plots_analysis",
+    "balbot_cli.present.plots_sim",
+)
+"""What drawing (and the pipeline) needs: imported by :func:`figure_workers` before the workers
+start, so that forked workers inherit it; the first worker then imports python-control
+(which builds on scipy and matplotlib) while this process computes the pipeline."""
+
+
+def figure_workers(n: int) -> Any:
+    """Start ``n`` worker processes for :func:`render_figures` (none for ``n < 1``).
+
+    Imports matplotlib and the plotting modules here first, so that forked workers
+    inherit them. The first worker imports python-control and draws the root loci
+    (the only figures that need it, ``control.root_locus_map``). Use the result as a
+    context manager, so that the workers always end.
+    """
+    import importlib
+
+    from .render import FigureWorkers
+
+    n = max(0, int(n))
+    if not n:
+        return FigureWorkers([])
+    for name in FIGURE_WORKER_PRELOAD:  # here first: forked workers inherit them
+        importlib.import_module(name)
+    return FigureWorkers([(*FIGURE_WORKER_PRELOAD, "control")] + [FIGURE_WORKER_PRELOAD] * (n - 1))
+
+
+def render_figures(result: Any, fmt: str = "svg", workers: Any = None) -> dict[str, EmbeddedFigure]:
     """Every figure of the report, embedded, keyed ``analysis/<name>`` and ``scenario/<i>/<stem>``.
 
     Parameters
@@ -293,27 +355,40 @@ def render_figures(result: Any, fmt: str = "svg") -> dict[str, EmbeddedFigure]:
         The computed pipeline.
     fmt : {"svg", "png"}
         Inline SVG (default) or PNG data URIs.
+    workers : FigureWorkers or None
+        Worker processes (:func:`figure_workers`) that draw alongside this process;
+        ``None``: draw here. The bytes are the same either way.
+
+    Raises
+    ------
+    balbot_cli.present.render.FigureError
+        When a figure cannot be drawn (one line).
     """
     from markupsafe import Markup
 
-    from .plots_analysis import make_figures
     from .plots_sim import SIM_FIGURES
+    from .render import Job, run_jobs
 
-    out: dict[str, EmbeddedFigure] = {}
-    n = 0
-
-    def add(key: str, fig: Any, caption: str, wide: bool = False) -> None:
-        nonlocal n
-        n += 1
-        markup = embed_figure(fig, fmt, prefix=f"f{n}-", title=caption)
-        out[key] = EmbeddedFigure(id=f"fig-{n}", markup=Markup(markup), caption=caption, wide=wide)
-
-    figs = make_figures(result.analysis)
+    if fmt not in ("svg", "png"):
+        raise ValueError(f"figure format {fmt!r}: expected 'svg' or 'png'")
+    entries: list[tuple[str, str, bool]] = []
+    jobs: list[Job] = []
     for stem, caption, wide in _ANALYSIS_FIGURES:
-        add(f"analysis/{stem}", figs[f"{stem}.png"], caption, wide)
+        key = f"analysis/{stem}"
+        entries.append((key, caption, wide))
+        pin = 0 if stem.startswith("root_locus") else None  # on the worker that imported python-control
+        jobs.append(Job(key, _analysis_figure, (result.analysis, stem, fmt), pin))
     for i, run in enumerate(result.runs):
-        for stem, make in SIM_FIGURES:
-            add(f"scenario/{i}/{stem}", make(run), f"Scenario {run.scenario}: {_SIM_CAPTIONS.get(stem, stem)}")
+        for stem, _ in SIM_FIGURES:
+            key = f"scenario/{i}/{stem}"
+            entries.append((key, f"Scenario {run.scenario}: {_SIM_CAPTIONS.get(stem, stem)}", False))
+            jobs.append(Job(key, _scenario_figure, (run, stem, fmt)))
+    jobs.sort(key=lambda job: (job.pin is None, not job.key.startswith("analysis/bode")))  # slowest first
+    data = run_jobs(jobs, workers)
+    out: dict[str, EmbeddedFigure] = {}
+    for n, (key, caption, wide) in enumerate(entries, start=1):
+        markup = _markup(data[key], fmt, prefix=f"f{n}-", title=caption)
+        out[key] = EmbeddedFigure(id=f"fig-{n}", markup=Markup(markup), caption=caption, wide=wide)
     return out
 
 
@@ -957,6 +1032,7 @@ def make_report(
     baseline_label: str | None = None,
     figure_format: str = "svg",
     progress: Callable[[str], None] | None = None,
+    workers: Any = None,
 ) -> Report:
     """Build the context and render the page (see :func:`build_context`).
 
@@ -964,8 +1040,18 @@ def make_report(
     ----------
     progress : callable or None
         Called with ``"rendering"`` before the figures are drawn.
+    workers : FigureWorkers or None
+        Worker processes that draw figures (:func:`render_figures`).
     """
     if progress is not None:
         progress("rendering")
-    ctx = build_context(result, env, baseline=baseline, baseline_label=baseline_label, figure_format=figure_format)
+    figures = None if workers is None else render_figures(result, figure_format, workers)
+    ctx = build_context(
+        result,
+        env,
+        baseline=baseline,
+        baseline_label=baseline_label,
+        figure_format=figure_format,
+        figures=figures,
+    )
     return Report(html=render_html(ctx), checks=tuple(ctx["checks"]))

@@ -26,7 +26,7 @@ if TYPE_CHECKING:
 
     from ...present.report import Report, ReportEnvironment
 
-__all__ = ["DEFAULT_OUT", "environment", "git_commit", "report", "report_time", "write_report_for"]
+__all__ = ["DEFAULT_OUT", "environment", "figure_workers", "git_commit", "report", "report_time", "write_report_for"]
 
 DEFAULT_OUT = Path("balbot-report.html")
 """Where the report goes without ``--out`` (the current folder)."""
@@ -153,6 +153,7 @@ def write_report_for(
     baseline_label: str | None = None,
     progress: Callable[[str], None] | None = None,
     option: str | None = "--out",
+    workers: Any = None,
 ) -> Report:
     """Render the report of a computed pipeline and write it atomically to ``out``.
 
@@ -170,6 +171,8 @@ def write_report_for(
         Its name in the report (the path).
     progress : callable or None
         Stage callback (``"rendering"``).
+    workers : FigureWorkers or None
+        Worker processes that draw the figures (:func:`figure_workers`); ``None``: here.
 
     Returns
     -------
@@ -185,9 +188,25 @@ def write_report_for(
     from ...present.report import make_report
 
     env = environment(result.config.source)
-    rep = make_report(result, env, baseline=baseline, baseline_label=baseline_label, progress=progress)
+    rep = make_report(result, env, baseline=baseline, baseline_label=baseline_label, progress=progress, workers=workers)
     write_file(out, rep.html, option=option)
     return rep
+
+
+def figure_workers() -> Any:
+    """Worker processes for the report's figures, started now: one per further core, at most 3.
+
+    They import matplotlib (the first also python-control) while this process computes
+    the pipeline, then draw the figures alongside it. None on a single core. A context
+    manager: the workers end with the block.
+    """
+    from ...present.report import figure_workers as start
+
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        cores = os.cpu_count() or 1
+    return start(min(cores - 1, 3))
 
 
 def _progress(stage: str) -> None:
@@ -219,18 +238,20 @@ def report(
         report_time()  # a bad SOURCE_DATE_EPOCH is a usage error: fail before computing
         progress = _progress if is_tty() else None
         cfg = load_config(config)
-        base = None
-        if baseline is not None:
-            base_progress = (lambda stage: _progress(f"baseline {stage}")) if progress else None
-            base = load_baseline(baseline, progress=base_progress)
-        result = run_pipeline(cfg, progress=progress)
-        rep = write_report_for(
-            result,
-            target,
-            baseline=base,
-            baseline_label=None if baseline is None else str(baseline),
-            progress=progress,
-        )
+        with figure_workers() as workers:  # they import matplotlib and python-control meanwhile
+            base = None
+            if baseline is not None:
+                base_progress = (lambda stage: _progress(f"baseline {stage}")) if progress else None
+                base = load_baseline(baseline, progress=base_progress)
+            result = run_pipeline(cfg, progress=progress)
+            rep = write_report_for(
+                result,
+                target,
+                baseline=base,
+                baseline_label=None if baseline is None else str(baseline),
+                progress=progress,
+                workers=workers,
+            )
         typer.echo(str(target))
         typer.echo(verdict_line(rep.checks))
         return EXIT_OK

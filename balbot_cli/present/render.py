@@ -1,0 +1,257 @@
+"""Figures to bytes: one layout pass per figure, and worker processes that draw in parallel.
+
+:func:`savefig_bytes` is ``Figure.savefig`` into memory, with the same bytes but about a
+quarter less work: for a figure with a layout engine, matplotlib's ``print_figure`` first
+draws the whole figure with the output switched off, only so that the constrained
+layout runs, then draws it again for real. Here that first pass runs only what changes
+the figure (``apply_aspect`` of the axes and the layout itself); the tests compare the
+bytes with plain ``savefig``.
+
+:class:`FigureWorkers` are worker processes that run drawing jobs (module-level
+functions returning bytes) for ``balbot report``. They are started before the pipeline,
+so that their imports (matplotlib, python-control) overlap with it, and they are
+always ended on leaving the ``with`` block (also on an error or SIGTERM). A job that
+fails, or a worker that dies, raises :class:`FigureError` with one line. Which worker
+draws which figure does not change a byte of it.
+"""
+
+from __future__ import annotations
+
+import io
+import multiprocessing
+import sys
+import traceback
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from multiprocessing.connection import Connection, wait
+from types import TracebackType
+from typing import Any
+
+from ..errors import BalbotError
+
+__all__ = ["FigureError", "FigureWorkers", "Job", "run_jobs", "savefig_bytes"]
+
+
+class FigureError(BalbotError):
+    """A figure could not be drawn (exit 2, one line)."""
+
+
+def savefig_bytes(fig: Any, fmt: str, **kwargs: Any) -> bytes:
+    """``fig.savefig`` into bytes, with one layout pass instead of a full extra draw.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    fmt : str
+        ``"svg"``, ``"png"``, ...
+    **kwargs
+        Passed to ``savefig`` (``dpi``, ``metadata``, ...).
+    """
+    buf = io.BytesIO()
+    cls_draw = type(fig).draw
+    if fig.get_layout_engine() is None or not hasattr(fig, "_get_draw_artists"):
+        fig.savefig(buf, format=fmt, **kwargs)
+        return buf.getvalue()
+    calls = 0
+
+    def draw(renderer: Any) -> None:
+        # print_figure calls draw twice: first with drawing disabled, only for the
+        # layout; then for real (with the layout engine switched off)
+        nonlocal calls
+        calls += 1
+        if calls == 1:
+            fig._get_draw_artists(renderer)  # apply_aspect of every axes, as Figure.draw does
+            fig.get_layout_engine().execute(fig)
+            return
+        cls_draw(fig, renderer)
+
+    fig.draw = draw
+    try:
+        fig.savefig(buf, format=fmt, **kwargs)
+    finally:
+        del fig.draw
+    return buf.getvalue()
+
+
+@dataclass(frozen=True)
+class Job:
+    """One drawing job: ``fn(*args) -> bytes``, its result stored under ``key``.
+
+    ``fn`` must be a module-level function (it is sent to a worker by reference);
+    ``pin`` names the worker that must run it (e.g. the one that imported python-control),
+    ``None`` for any.
+    """
+
+    key: str
+    fn: Callable[..., bytes]
+    args: tuple[Any, ...]
+    pin: int | None = None
+
+
+def _one_line(key: str, exc: BaseException) -> str:
+    text = str(exc).replace("\n", " ").strip()
+    return f"cannot draw the figure {key}: {type(exc).__name__}" + (f": {text}" if text else "")
+
+
+def run_jobs(jobs: Sequence[Job], workers: FigureWorkers | None = None) -> dict[str, bytes]:
+    """Run drawing jobs, in this process or on ``workers``; results keyed by :attr:`Job.key`.
+
+    Raises
+    ------
+    FigureError
+        When a job fails (one line: the figure and the exception).
+    """
+    if workers is not None:
+        return workers.run(jobs)
+    out: dict[str, bytes] = {}
+    for job in jobs:
+        try:
+            out[job.key] = job.fn(*job.args)
+        except Exception as exc:  # any failure while drawing: one line, exit 2
+            raise FigureError(_one_line(job.key, exc)) from None
+    return out
+
+
+def _serve(conn: Connection, preload: Sequence[str]) -> None:
+    """A worker's loop: import ``preload``, then run jobs until ``None`` or the parent goes."""
+    import importlib
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    for name in preload:
+        try:
+            importlib.import_module(name)
+        except ImportError:
+            pass  # the job that needs it reports the failure
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            return  # the parent is gone
+        if msg is None:
+            return
+        key, fn, args = msg
+        try:
+            reply = ("ok", key, fn(*args))
+        except Exception as exc:  # reported to the parent, which fails with one line
+            reply = ("error", key, _one_line(key, exc), traceback.format_exc())
+        try:
+            conn.send(reply)
+        except (OSError, ValueError):
+            return
+
+
+class FigureWorkers:
+    """Worker processes that draw figures; use as a context manager.
+
+    Parameters
+    ----------
+    preload : sequence of sequence of str
+        One entry per worker: the modules it imports right away (while the parent
+        computes the pipeline).
+    """
+
+    def __init__(self, preload: Sequence[Sequence[str]]) -> None:
+        method = "fork" if sys.platform.startswith("linux") else "spawn"
+        ctx = multiprocessing.get_context(method)
+        self._procs: list[Any] = []
+        self._conns: list[Connection] = []
+        try:
+            for mods in preload:
+                here, there = ctx.Pipe(duplex=True)
+                proc = ctx.Process(target=_serve, args=(there, tuple(mods)), name="balbot-figures", daemon=True)
+                proc.start()
+                there.close()
+                self._procs.append(proc)
+                self._conns.append(here)
+        except BaseException:
+            self.close()
+            raise
+
+    @property
+    def size(self) -> int:
+        """Number of workers."""
+        return len(self._procs)
+
+    def __enter__(self) -> FigureWorkers:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+    def run(self, jobs: Sequence[Job], *, local: bool = True) -> dict[str, bytes]:
+        """Run jobs on the workers and, with ``local``, in this process too.
+
+        Pinned jobs go to their worker; the others, in order, to whichever is free
+        first (this process takes the next one whenever every worker is busy).
+
+        Raises
+        ------
+        FigureError
+            When a job fails or a worker dies; the workers are ended then.
+        """
+        if not self._procs:
+            return run_jobs(jobs)
+        pinned: list[deque[Job]] = [deque() for _ in self._procs]
+        shared: deque[Job] = deque()
+        for job in jobs:
+            (pinned[job.pin % self.size] if job.pin is not None else shared).append(job)
+        out: dict[str, bytes] = {}
+        busy: dict[int, str] = {}
+
+        def feed() -> None:
+            for i in range(self.size):
+                queue = pinned[i] if pinned[i] else shared
+                if i not in busy and queue:
+                    job = queue.popleft()
+                    self._conns[i].send((job.key, job.fn, job.args))
+                    busy[i] = job.key
+
+        def collect(timeout: float | None) -> None:
+            for conn in wait([self._conns[i] for i in busy], timeout):
+                i = self._conns.index(conn)  # type: ignore[arg-type]
+                try:
+                    reply = conn.recv()  # type: ignore[union-attr]
+                except (EOFError, OSError):
+                    raise FigureError(f"cannot draw the figure {busy[i]}: its worker process died") from None
+                del busy[i]
+                if reply[0] != "ok":
+                    raise FigureError(reply[2])
+                out[reply[1]] = reply[2]
+
+        try:
+            while busy or shared or any(pinned):
+                feed()
+                if local and shared:
+                    out.update(run_jobs([shared.popleft()]))
+                    collect(0.0)
+                elif busy:
+                    collect(None)
+        except BaseException:
+            self.close()  # a worker may still be drawing: end it now
+            raise
+        return out
+
+    def close(self) -> None:
+        """End every worker (asked to stop, then terminated, then killed) and wait for it."""
+        for conn in self._conns:
+            try:
+                conn.send(None)
+            except (OSError, ValueError):
+                pass
+        for proc in self._procs:
+            proc.join(timeout=0.5)
+            if proc.is_alive():
+                proc.terminate()
+                proc.join(timeout=2.0)
+            if proc.is_alive():
+                proc.kill()
+                proc.join()
+        for conn in self._conns:
+            conn.close()
+        self._procs, self._conns = [], []

@@ -1,0 +1,192 @@
+"""What makes the everyday commands fast keeps them right (issue 12, "Speed").
+
+The timings themselves are a benchmark (benchmarks/bench_commands.py), not a test. Here:
+the gate and ``analyze`` never import python-control; the root-locus summaries made
+without it agree with python-control's branches; the masked solves at exact poles give
+the digits of point-by-point solves; one layout pass draws the same bytes as
+``savefig``; figure workers give the same bytes, fail in one line and never outlive
+their block.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import multiprocessing
+import os
+import subprocess
+import sys
+
+import matplotlib
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from balbot_cli import analysis as an
+from balbot_cli.analysis.frequency import _loop_at
+from balbot_cli.cli import app
+from balbot_cli.config import load_config
+from balbot_cli.pipeline import analyze_config, run_pipeline
+from balbot_cli.present import render
+from balbot_cli.present.render import FigureError, FigureWorkers, Job, run_jobs, savefig_bytes
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return load_config(None)
+
+
+@pytest.fixture(scope="module")
+def result(cfg):
+    return run_pipeline(cfg)
+
+
+# --------------------------------------------------------------------------- no python-control
+
+
+def test_check_and_analyze_do_not_import_python_control():
+    code = (
+        "import sys\n"
+        "from typer.testing import CliRunner\n"
+        "from balbot_cli.cli import app\n"
+        "for args in (['check'], ['analyze', '--json', '--sample-time', '0.01']):\n"
+        "    r = CliRunner().invoke(app, args)\n"
+        "    assert r.exit_code == 0, r.output\n"
+        "    print(args, sorted(m for m in ('control', 'matplotlib') if m in sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.splitlines() == [
+        "['check'] []",
+        "['analyze', '--json', '--sample-time', '0.01'] []",
+    ], out.stderr
+
+
+def test_root_locus_summary_without_control_agrees_with_its_branches(cfg):
+    """Crossings and stable interval (no python-control) against control.root_locus_map."""
+    a = analyze_config(cfg, sample_time=0.01, delay=0.002, cascade=False)
+    loops = [an.tilt_loop(cfg.robot, a.gains), an.sampled_loop(an.tilt_loop(cfg.robot, a.gains), 0.01, 0.002)]
+    loops.append(an.tilt_gain_loop(cfg.robot, a.gains, "k20"))  # a stable interval with both ends
+    for loop in loops:
+        rl = an.root_locus(loop)
+        assert "loci" not in rl.__dict__  # not computed yet
+        branches = rl.loci  # python-control, on first read
+        assert branches is rl.loci and branches.shape == (rl.gains.size, loop.order)
+        grow = np.abs(branches).max(axis=1) - 1.0 if loop.discrete else branches.real.max(axis=1)
+        lo = rl.lower.kappa if rl.lower else 0.0
+        hi = rl.upper.kappa if rl.upper else math.inf
+        for kappa, g in zip(rl.gains, grow, strict=True):
+            if any(abs(kappa - b.kappa) <= 2e-3 * b.kappa for b in rl.crossings):
+                continue  # at a crossing the branch sits on the boundary
+            assert (g < 0) == (lo < kappa < hi), (loop.name, kappa, g)
+        for b in rl.crossings:  # a branch passes through each crossing pole
+            i = int(np.argmin(np.abs(rl.gains - b.kappa)))
+            assert rl.gains[i] == b.kappa
+            assert np.min(np.abs(branches[i] - b.pole)) < 1e-6 * max(1.0, abs(b.pole))
+
+
+# --------------------------------------------------------------------------- exact poles
+
+
+def test_loop_at_exact_poles_has_the_digits_of_single_solves(cfg, monkeypatch):
+    a = analyze_config(cfg, cascade=False, loci=False)
+    for loop in (a.tilt.loop, a.yaw.loop):
+        w = np.concatenate([[0.0], np.asarray(an.frequency_grid(loop))])  # w = 0 is an open-loop pole
+        p = 1j * w
+        calls = []
+        real_solve = np.linalg.solve
+
+        def counting(*args, real_solve=real_solve, calls=calls):
+            calls.append(1)
+            return real_solve(*args)
+
+        monkeypatch.setattr(np.linalg, "solve", counting)
+        L = _loop_at(loop, p)
+        monkeypatch.undo()
+        assert len(calls) < 40  # not one per point (4001 points)
+        A, b, c = loop.A, loop.B, loop.C.ravel()
+        ref = np.empty(p.size, complex)
+        for k, pk in enumerate(p):  # the old fallback, point by point
+            try:
+                ref[k] = np.linalg.solve(pk * np.eye(loop.order) - A, b.astype(complex))[:, 0] @ c
+            except np.linalg.LinAlgError:
+                ref[k] = complex(math.inf, 0.0)
+        assert math.isinf(ref[0].real)
+        np.testing.assert_array_equal(L, ref)
+
+
+# --------------------------------------------------------------------------- drawing
+
+
+def _plain(fig, fmt: str, **kw) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format=fmt, **kw)
+    return buf.getvalue()
+
+
+@pytest.mark.parametrize(
+    ("fmt", "which"),
+    [("svg", "bode_yaw.png"), ("svg", "path"), ("png", "nyquist_yaw.png")],  # log axes, equal aspect, legends
+)
+def test_one_layout_pass_draws_the_same_bytes(result, fmt, which):
+    from balbot_cli.present.plots_analysis import make_figure
+    from balbot_cli.present.plots_sim import path_figure
+    from balbot_cli.present.report import SVG_HASHSALT
+
+    def make():
+        return path_figure(result.runs[0]) if which == "path" else make_figure(result.analysis, which)
+
+    meta = {"Software": None} if fmt == "png" else {"Date": None, "Creator": None}
+    with matplotlib.rc_context({"svg.hashsalt": SVG_HASHSALT, "svg.fonttype": "path", "savefig.dpi": 100}):
+        fast = savefig_bytes(make(), fmt, metadata=meta)
+        assert fast == _plain(make(), fmt, metadata=meta)  # constrained layout: two draws there, one here
+    assert len(fast) > 10_000
+
+
+def _square(x: int) -> bytes:
+    return str(x * x).encode()
+
+
+def _fail(x: int) -> bytes:
+    raise RuntimeError(f"renderer on fire {x}")
+
+
+def _die(x: int) -> bytes:
+    os._exit(3)
+
+
+def test_figure_workers_same_results_one_line_failures_and_no_leftovers():
+    jobs = [Job(f"k{i}", _square, (i,), pin=0 if i == 3 else None) for i in range(8)]
+    with FigureWorkers([(), ()]) as workers:
+        assert workers.size == 2
+        assert workers.run(jobs) == run_jobs(jobs) == {f"k{i}": str(i * i).encode() for i in range(8)}
+        procs = list(workers._procs)
+        assert all(p.is_alive() for p in procs)
+    assert not any(p.is_alive() for p in procs)
+    with pytest.raises(FigureError, match=r"^cannot draw the figure bad: RuntimeError: renderer on fire 5$"):
+        run_jobs([Job("bad", _fail, (5,))])
+    for fn, message in ((_fail, "RuntimeError: renderer on fire 1"), (_die, "its worker process died")):
+        with FigureWorkers([()]) as workers:
+            procs = list(workers._procs)
+            with pytest.raises(FigureError, match=f"^cannot draw the figure bad: {message}$"):
+                workers.run([Job("ok", _square, (2,)), Job("bad", fn, (1,))], local=False)
+            assert not any(p.is_alive() for p in procs)  # ended on the failure
+    assert multiprocessing.active_children() == []
+
+
+def test_report_drawing_failure_is_one_line_exit_2_and_leaves_nothing(tmp_path, monkeypatch):
+    """End to end, with the worker processes: a figure that cannot be drawn."""
+
+    def boom(fig, fmt, **kwargs):
+        raise RuntimeError("renderer on fire")
+
+    monkeypatch.setattr(render, "savefig_bytes", boom)  # forked workers inherit it
+    out = tmp_path / "r.html"
+    res = runner.invoke(app, ["report", "--out", str(out)])
+    assert res.exit_code == 2, res.output
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("balbot: error: cannot draw the figure "), res.stderr
+    assert lines[0].endswith(": RuntimeError: renderer on fire")
+    assert list(tmp_path.iterdir()) == []
+    assert multiprocessing.active_children() == []
