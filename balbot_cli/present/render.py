@@ -134,6 +134,7 @@ def _serve(conn: Connection, preload: Sequence[str]) -> None:
         if msg is None:
             return
         key, fn, args = msg
+        reply: tuple[Any, ...]
         try:
             reply = ("ok", key, fn(*args))
         except Exception as exc:  # reported to the parent, which fails with one line
@@ -156,7 +157,7 @@ class FigureWorkers:
 
     def __init__(self, preload: Sequence[Sequence[str]]) -> None:
         method = "fork" if sys.platform.startswith("linux") else "spawn"
-        ctx = multiprocessing.get_context(method)
+        ctx: Any = multiprocessing.get_context(method)
         self._procs: list[Any] = []
         self._conns: list[Connection] = []
         try:
@@ -213,10 +214,11 @@ class FigureWorkers:
                     busy[i] = job.key
 
         def collect(timeout: float | None) -> None:
-            for conn in wait([self._conns[i] for i in busy], timeout):
-                i = self._conns.index(conn)  # type: ignore[arg-type]
+            ready: list[Any] = wait([self._conns[i] for i in busy], timeout)
+            for conn in ready:
+                i = self._conns.index(conn)
                 try:
-                    reply = conn.recv()  # type: ignore[union-attr]
+                    reply: tuple[Any, ...] = conn.recv()
                 except (EOFError, OSError):
                     raise FigureError(f"cannot draw the figure {busy[i]}: its worker process died") from None
                 del busy[i]
