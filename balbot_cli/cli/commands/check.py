@@ -74,9 +74,20 @@ def check(
             text, base_label, folder = config_at_revision(config, baseline_ref)
             base_summary = summary_of_config_text(text, base_label, folder, progress)
 
-        result = run_pipeline(cfg, progress=progress, tick=bar.tick if bar is not None else None)
+        # the report shows the root loci (they need python-control, ~1 s to import) and the ideal loop too
+        result = run_pipeline(
+            cfg,
+            progress=progress,
+            tick=bar.tick if bar is not None else None,
+            loci=report is not None,
+            ideal=report is not None,
+        )
         summ = summarize(result)
         checks = evaluate(cfg.requirements, cfg.scenarios, summ, base_summary)
+        if cfg.requirements.min_robust_fraction is not None or cfg.requirements.min_recoverable_tilt_deg is not None:
+            from ...gate.robust_checks import robust_gate
+
+            checks += robust_gate(cfg)[0]
         ok = verdict(checks)
         changes = summary_diff(base_summary, summ) if base_summary is not None else None
         elapsed = time.perf_counter() - t0
