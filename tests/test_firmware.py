@@ -247,7 +247,7 @@ def test_firmware_config_tables():
         ("[firmware]\nvelocity_cutoff_hz = 60.0", "firmware.velocity_cutoff_hz = 60.0: must be below the Nyquist"),
         ("[sensors]\nencoder_cpr = 20.5", "sensors.encoder_cpr = 20.5: expected a whole number >= 1"),
         ("[sensors]\nyaw_rate = 'compass'", "sensors.yaw_rate = 'compass': expected one of encoders, gyro"),
-        ("[motor]\nkt = -1", "motor.kt = -1.0: must be > 0"),
+        ("[motor]\nkt = -1", "motor.kt = -1.0: must be in [0.0001, 1000] N m/A"),
         ("[firmware]\nsampletime = 0.01", "firmware.sampletime: unknown key; did you mean 'sample_time'"),
     ],
 )

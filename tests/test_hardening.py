@@ -348,3 +348,41 @@ def test_simulation_reports_its_progress_to_the_end():
     seen: list[float] = []
     simulate_scenario(cfg, "line", progress=seen.append)
     assert len(seen) >= 50 and seen == sorted(seen) and seen[0] < 0.05 and seen[-1] >= 0.99
+
+
+@pytest.mark.slow
+def test_sigterm_during_simulate_out_of_a_long_run_leaves_nothing(tmp_path):
+    """Item 14: ``simulate --out`` killed while it writes a long run: exit 143, one line, no staging folder."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    cfg = write(tmp_path, EXAMPLE.replace("duration = 20.0", "duration = 600.0"))
+    out = tmp_path / "run"
+    cmd = [
+        sys.executable,
+        "-c",
+        "from balbot_cli.cli import app; app()",
+        "simulate",
+        "line",
+        "-c",
+        str(cfg),
+        "-o",
+        str(out),
+    ]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    staged = False
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and proc.poll() is None:
+        if out.exists() and any(p.name.startswith(".balbot-") for p in out.iterdir()):
+            staged = True
+            break
+        time.sleep(0.01)
+    assert staged, "the run ended before it wrote anything"
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert err.strip() == "balbot: error: terminated"
+    assert not out.exists() or not any(p.name.startswith(".balbot-") for p in out.iterdir())
+    assert not out.exists() or not list(out.iterdir())  # nothing half-written

@@ -24,6 +24,8 @@ MAX_SAMPLE_TIME = 1.0
 """Longest controller period, s."""
 MAX_DELAY_SAMPLES = 200
 """Longest delay, in samples (the sampled analysis holds one state per sample)."""
+MAX_MOTOR_DAMPING = 1e4
+"""Largest back-EMF damping kt^2 / R of a wheel motor, N m s/rad (hub motors: about 1-100)."""
 MAX_FIRMWARE_SAMPLES = 1e7
 """Most controller samples a scenario may ask for."""
 
@@ -98,6 +100,14 @@ def _motor(t: Table) -> MotorModel:
         resistance=t.ranged("resistance", "winding resistance, ohm", RANGES["motor.resistance"]),
         supply_voltage=t.ranged("supply_voltage", "supply voltage, V", RANGES["motor.supply_voltage"]),
     )
+    damping = m.kt**2 / m.resistance
+    if damping > MAX_MOTOR_DAMPING:
+        raise t.error(
+            "kt",
+            m.kt,
+            f"with resistance = {m.resistance:g} ohm the motor's back-EMF damping kt^2/R = {damping:.3g} N m s/rad "
+            f"exceeds {MAX_MOTOR_DAMPING:g} (no real wheel motor; the simulation would be stiff beyond reach)",
+        )
     t.finish()
     return m
 
