@@ -33,6 +33,8 @@ LAYERS: dict[str, set[str]] = {
     "pipeline": {"config", "model", "controller", "design", "reference", "simulation", "analysis", "errors", "version"},
     # requirement checks, baselines, diffs
     "gate": {"pipeline", "config", "analysis", "errors", "version"},
+    # the verified controller as code for the firmware (C from Jinja templates, compiled via ctypes)
+    "export": {"pipeline", "config", "controller", "reference", "errors", "version"},
     # figures, report, gate outputs
     "present": {
         "gate",
@@ -48,6 +50,7 @@ LAYERS: dict[str, set[str]] = {
     },
     # the command line
     "cli": {
+        "export",
         "present",
         "gate",
         "pipeline",

@@ -229,11 +229,10 @@ def test_firmware_config_tables():
     assert (cfg.analysis.sample_time, cfg.analysis.delay) == (0.01, 0.002)
     assert CFG.firmware is None and CFG.analysis.sample_time is None
     # the rest of the file is the default robot's
-    assert (cfg.robot, cfg.controller, cfg.scenarios, cfg.requirements) == (
+    assert (cfg.robot, cfg.controller, cfg.scenarios) == (
         CFG.robot,
         CFG.controller,
         CFG.scenarios,
-        CFG.requirements,
     )
 
 

@@ -61,6 +61,16 @@ def _register() -> None:
 _register()
 
 
+def _register_groups() -> None:
+    """Add the command groups (``balbot export c``)."""
+    from .commands import export
+
+    app.add_typer(export.app, name="export", help=export.HELP)
+
+
+_register_groups()
+
+
 def main() -> None:
     """Console-script entry point."""
     try:

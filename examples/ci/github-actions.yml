@@ -4,12 +4,14 @@
 # adjust BALBOT_CONFIG otherwise. The check compares the pull request's config with
 # the same file on the target branch (regression limits of [requirements.regression]),
 # writes JUnit XML for the test panel, posts the Markdown summary to the job summary and
-# as a pull-request comment, and uploads the HTML report as an artifact.
+# as a pull-request comment, and uploads the HTML report as an artifact. A first step
+# checks that the controller compiled into the firmware (`balbot export c`, in
+# BALBOT_FIRMWARE_DIR) is what the reviewed config generates; it needs a [firmware] table.
 name: balbot check
 
 on:
   pull_request:
-    paths: ["balbot.toml"]
+    paths: ["balbot.toml", "firmware/balbot/**"]
   push:
     branches: [main]
 
@@ -19,6 +21,7 @@ permissions:
 
 env:
   BALBOT_CONFIG: balbot.toml
+  BALBOT_FIRMWARE_DIR: firmware/balbot   # where balbot_controller.h/.c are committed
 
 jobs:
   check:
@@ -34,6 +37,9 @@ jobs:
 
       - name: Install balbot
         run: pip install "balbot @ git+https://github.com/your-org/balbot.git"   # or: pip install balbot
+
+      - name: The firmware's controller is the reviewed config's
+        run: balbot export c --config "$BALBOT_CONFIG" --out "$BALBOT_FIRMWARE_DIR" --float float --check
 
       - name: Check the gains
         id: check

@@ -4,18 +4,22 @@
 # repository root. On a merge request the config is compared with the target branch;
 # the JUnit XML shows in the merge request's test report, the HTML report is kept as an
 # artifact, and the Markdown summary is posted as a merge-request note when the
-# BALBOT_NOTE_TOKEN variable (a project access token with api scope) is set.
+# BALBOT_NOTE_TOKEN variable (a project access token with api scope) is set. The first
+# step checks that the controller compiled into the firmware (`balbot export c`, in
+# BALBOT_FIRMWARE_DIR) is what the reviewed config generates; it needs a [firmware] table.
 balbot-check:
   image: python:3.11
   variables:
     BALBOT_CONFIG: balbot.toml
+    BALBOT_FIRMWARE_DIR: firmware/balbot   # where balbot_controller.h/.c are committed
     GIT_DEPTH: 0                      # the baseline revision must be in the clone
   rules:
     - if: $CI_PIPELINE_SOURCE == "merge_request_event"
-      changes: [balbot.toml]
+      changes: [balbot.toml, "firmware/balbot/**/*"]
     - if: $CI_COMMIT_BRANCH == $CI_DEFAULT_BRANCH
   script:
     - pip install balbot               # or: pip install "balbot @ git+https://your.gitlab/your-group/balbot.git"
+    - balbot export c --config "$BALBOT_CONFIG" --out "$BALBOT_FIRMWARE_DIR" --float float --check
     - |
       BASE=""
       if [ -n "$CI_MERGE_REQUEST_TARGET_BRANCH_NAME" ]; then

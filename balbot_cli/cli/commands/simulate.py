@@ -105,13 +105,21 @@ def simulate(
     list_: Annotated[bool, typer.Option("--list", help="List the config's scenarios and exit.")] = False,
     ideal: Annotated[
         bool,
-        typer.Option("--ideal", help="Run the ideal continuous loop even when the config has a [firmware] table."),
+        typer.Option("--ideal", help="Run the ideal continuous loop even when the config has a \\[firmware] table."),
     ] = False,
+    controller: Annotated[
+        str,
+        typer.Option(
+            "--controller",
+            help="Controller in the firmware loop: python, or c (the `balbot export c` code, compiled with cc "
+            "and called through ctypes).",
+        ),
+    ] = "python",
 ) -> None:
-    """Simulate a scenario: the full cascade controller on the nonlinear model.
+    r"""Simulate a scenario: the full cascade controller on the nonlinear model.
 
-    With a [firmware] table the scenario runs as the firmware runs it: the sampled
-    controller at firmware.sample_time with its delay, the [sensors] and [motor] models;
+    With a \[firmware] table the scenario runs as the firmware runs it: the sampled
+    controller at firmware.sample_time with its delay, the \[sensors] and \[motor] models;
     --ideal runs the continuous controller with exact state instead. Exit code 1 when
     the robot falls over (|alpha| beyond simulation.fall_deg).
     """
@@ -129,8 +137,20 @@ def simulate(
         if scenario is None:
             names = ", ".join(s.name for s in cfg.scenarios) or "none"
             fail(f"name a scenario (known in {cfg.source}: {names}), or use --list")
-        res = simulate_scenario(cfg, scenario, ideal=ideal)
-        model = model_text(cfg, ideal)
+        if controller not in ("python", "c"):
+            fail(f"--controller {controller}: expected python or c")
+        sampled = None
+        if controller == "c":
+            if cfg.firmware is None or ideal:
+                fail("--controller c runs the exported C controller in the firmware loop: it needs a [firmware] table"
+                     + (" and no --ideal" if ideal else f" in {cfg.source}"))  # fmt: skip
+            from ...export import CompiledController, find_compiler, render_c
+
+            find_compiler()
+            export = render_c(cfg, "double")
+            sampled = CompiledController(export.files, "double", [r.cname for r in export.references])
+        res = simulate_scenario(cfg, scenario, ideal=ideal, controller=sampled)
+        model = model_text(cfg, ideal, controller)
         if out is not None:
             write_run(res, out)
         if json_out:

@@ -1,0 +1,303 @@
+"""``balbot export c``: the sampled controller of a config as freestanding C99.
+
+The generated ``balbot_controller.c`` performs the operations of the Python sampled
+controller (:func:`balbot_cli.controller.sampled_step` with
+:func:`~balbot_cli.controller.outer.outer_core` and
+:func:`~balbot_cli.controller.inner.inner_core`) in the same order, with the constants
+Python computes (written with 17 significant digits, so each is the same double): in
+``double`` the two agree to rounding of the few library functions (sin, cos, atan,
+hypot, fmod). The reference generators of the config's circle, line and figure-8
+scenarios evaluate the closed forms of :mod:`balbot_cli.reference.shapes` the same way.
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .. import __version__
+from ..config import Config
+from ..controller import SWITCH_HYSTERESIS, filter_coefficient, inner_constants
+from ..errors import ConfigError
+from ..pipeline import law_from_config
+from ..reference import REST_SPEED
+
+__all__ = ["C_FILES", "CExport", "CReference", "check_export", "render_c"]
+
+C_FILES = ("balbot_controller.h", "balbot_controller.c")
+"""The files an export writes."""
+
+_FUNCS = ("sin", "cos", "atan", "atan2", "hypot", "fmod", "sqrt", "fabs")
+
+
+@dataclass(frozen=True)
+class CReference:
+    """One scenario's reference generator: C name, description, body lines."""
+
+    cname: str
+    description: str
+    body: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class CExport:
+    """The rendered files (name -> text) and what they hold."""
+
+    files: dict[str, str]
+    references: tuple[CReference, ...]
+    skipped: tuple[str, ...]
+
+
+class _Lit:
+    """Formats a constant as a C literal of the export's precision."""
+
+    def __init__(self, real: str) -> None:
+        self.real = real
+
+    def __call__(self, value: float) -> str:
+        value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(f"cannot export the non-finite constant {value!r} as C")
+        text = repr(value) if self.real == "double" else f"{value:.9g}"
+        if not re.search(r"[.e]", text):
+            text += ".0"
+        if self.real == "float":
+            text += "f"
+        return f"({text})" if text.startswith("-") else text
+
+
+def _cname(name: str) -> str:
+    c = re.sub(r"[^A-Za-z0-9_]", "_", name)
+    return c if re.match(r"[A-Za-z_]", c) else f"s_{c}"
+
+
+def _reference(scen: Any, lit: _Lit, real: str) -> CReference | None:
+    o = dict(scen.options)
+    kind = scen.reference
+    fn = "" if real == "double" else "f"
+    decl = f"const {real}"
+    body: tuple[str, ...]
+    if kind == "circle":
+        (cx, cy), radius, speed = o["center"], o["radius"], o["speed"]
+        om = speed / radius  # the expressions of circle_reference, constant parts first
+        body = (
+            f"{decl} s = sin{fn}({lit(om)} * t);",
+            f"{decl} c = cos{fn}({lit(om)} * t);",
+            f"px = {lit(cx)} + {lit(radius)} * s;",
+            f"py = {lit(cy)} - {lit(radius)} * c;",
+            f"vx = {lit(radius * om)} * c;",
+            f"vy = {lit(radius * om)} * s;",
+            f"ax = {lit(-radius * om**2)} * s;",
+            f"ay = {lit(radius * om**2)} * c;",
+            f"jx = {lit(-radius * om**3)} * c;",
+            f"jy = {lit(-radius * om**3)} * s;",
+        )
+        desc = f"scenario {scen.name!r}: circle of radius {radius:g} m about ({cx:g}, {cy:g}) at {speed:g} m/s"
+    elif kind == "line":
+        (x0, y0), heading, speed = o["start"], o["heading"], o["speed"]
+        vx, vy = speed * math.cos(heading), speed * math.sin(heading)
+        body = (
+            f"px = {lit(x0)} + {lit(vx)} * t;",
+            f"py = {lit(y0)} + {lit(vy)} * t;",
+            f"vx = {lit(vx)};",
+            f"vy = {lit(vy)};",
+            f"ax = {lit(0.0)};",
+            f"ay = {lit(0.0)};",
+            f"jx = {lit(0.0)};",
+            f"jy = {lit(0.0)};",
+        )
+        desc = f"scenario {scen.name!r}: line from ({x0:g}, {y0:g}), heading {math.degrees(heading):g} deg"
+        desc += f", {speed:g} m/s"
+    elif kind == "figure8":
+        (cx, cy), a, period = o["center"], o["size"], o["period"]
+        w = 2.0 * math.pi / period
+        body = (
+            f"{decl} s1 = sin{fn}({lit(w)} * t);",
+            f"{decl} c1 = cos{fn}({lit(w)} * t);",
+            f"{decl} s2 = sin{fn}({lit(2 * w)} * t);",
+            f"{decl} c2 = cos{fn}({lit(2 * w)} * t);",
+            f"px = {lit(cx)} + {lit(a)} * s1;",
+            f"py = {lit(cy)} + {lit(0.5 * a)} * s2;",
+            f"vx = {lit(a * w)} * c1;",
+            f"vy = {lit(a * w)} * c2;",
+            f"ax = {lit(-a * w * w)} * s1;",
+            f"ay = {lit(-2.0 * a * w * w)} * s2;",
+            f"jx = {lit(-a * w**3)} * c1;",
+            f"jy = {lit(-4.0 * a * w**3)} * c2;",
+        )
+        desc = f"scenario {scen.name!r}: figure eight of half-width {a:g} m about ({cx:g}, {cy:g}), period {period:g} s"
+    else:
+        return None
+    return CReference(cname=_cname(scen.name), description=desc, body=body)
+
+
+def _environment() -> Any:
+    import jinja2
+
+    return jinja2.Environment(
+        loader=jinja2.PackageLoader("balbot_cli.export", "templates"),
+        autoescape=False,
+        undefined=jinja2.StrictUndefined,
+        keep_trailing_newline=True,
+        trim_blocks=True,
+        lstrip_blocks=True,
+    )
+
+
+def render_c(config: Config, precision: str = "double") -> CExport:
+    """Render ``balbot_controller.h`` and ``balbot_controller.c`` for a config.
+
+    Parameters
+    ----------
+    config : Config
+        A loaded config with a ``[firmware]`` table (its sample time and velocity filter
+        are part of the controller).
+    precision : {"double", "float"}
+        The C type used throughout.
+
+    Raises
+    ------
+    ConfigError
+        Without ``[firmware]``, or when two scenarios map to the same C name.
+    """
+    if precision not in ("double", "float"):
+        raise ConfigError(f"--float {precision}: expected double or float")
+    fw = config.firmware
+    if fw is None:
+        raise ConfigError(
+            f"{config.source}: the C export needs a [firmware] table (sample_time, delay, velocity_cutoff_hz): "
+            "the controller it exports is the sampled one (see examples/firmware.toml)"
+        )
+    real = precision
+    lit = _Lit(real)
+    law = law_from_config(config)
+    ci = inner_constants(law)
+    o = law.outer
+    beta = filter_coefficient(fw.sample_time, fw.velocity_cutoff_hz)
+    two_over_pi = 2.0 / math.pi
+    sha = hashlib.sha256(config.text.encode("utf-8")).hexdigest()
+    name = Path(config.source).name if config.source.endswith(".toml") else config.source
+    constants = [
+        ("BALBOT_SAMPLE_TIME", lit(fw.sample_time), "s, call balbot_step at this period"),
+        ("BALBOT_DELAY", lit(fw.delay), "s, sensor-to-torque delay the config was verified with"),
+        ("BALBOT_K10", lit(ci.k10), "N m/rad, tilt gain (eq. 32)"),
+        ("BALBOT_K11", lit(ci.k11), "N m s/rad, tilt-rate gain"),
+        ("BALBOT_K20", lit(ci.k20), "N m s/m, velocity gain"),
+        ("BALBOT_YAW_K", lit(ci.k), "1/s, yaw-rate gain (eq. 29)"),
+        ("BALBOT_FEEDFORWARD", "1" if ci.feedforward else "0", "theta''_d fed forward"),
+        ("BALBOT_A1", lit(o.a1), "1/s, e1 -> v_d (eq. 25)"),
+        ("BALBOT_A2", lit(o.a2), "rad/s, e2 -> theta'_d"),
+        ("BALBOT_A3", lit(o.a3), "1/s, e3 -> theta'_d"),
+        ("BALBOT_D0", lit(o.d0), "m, distance scale of w1, w2 (eq. 24)"),
+        ("BALBOT_A0", lit(o.a0), "1/s, along-track gain (0: the paper's law)"),
+        ("BALBOT_SWITCH_HYSTERESIS", lit(SWITCH_HYSTERESIS), "m, sgn(d_v) hysteresis"),
+    ]
+    if beta is not None:
+        constants.append(
+            ("BALBOT_FILTER_BETA", lit(beta), f"1 - exp(-2 pi f_c Ts), f_c = {fw.velocity_cutoff_hz:g} Hz")
+        )
+    if ci.lim is not None:
+        constants.append(("BALBOT_TAU_MAX", lit(ci.lim), "N m, torque limit per wheel"))
+    refs: list[CReference] = []
+    skipped: list[str] = []
+    seen: dict[str, str] = {}
+    for scen in config.scenarios:
+        ref = _reference(scen, lit, real)
+        if ref is None:
+            skipped.append(f"scenario {scen.name!r} ({scen.reference}) has no closed-form generator: not exported")
+            continue
+        if ref.cname in seen:
+            raise ConfigError(
+                f"{config.source}: scenarios {seen[ref.cname]!r} and {scen.name!r} both become balbot_ref_{ref.cname}"
+            )
+        seen[ref.cname] = scen.name
+        refs.append(ref)
+    provenance = [
+        f"tilt/velocity gains (eq. 32): k10 = {float(ci.k10)!r} N m/rad, k11 = {float(ci.k11)!r} N m s/rad,",
+        f"    k20 = {float(ci.k20)!r} N m s/m",
+        f"yaw (eq. 29): k = {float(ci.k)!r} 1/s, feed-forward {'on' if ci.feedforward else 'off'}",
+        f"outer (eq. 25): a1 = {float(o.a1)!r} 1/s, a2 = {float(o.a2)!r} rad/s, a3 = {float(o.a3)!r} 1/s,",
+        f"    d0 = {float(o.d0)!r} m, a0 = {float(o.a0)!r} 1/s",
+        f"sample time {float(fw.sample_time)!r} s, delay {float(fw.delay)!r} s, velocity filter "
+        + ("none" if fw.velocity_cutoff_hz is None else f"{float(fw.velocity_cutoff_hz)!r} Hz"),
+        "torque limit " + ("none" if ci.lim is None else f"{float(ci.lim)!r} N m per wheel"),
+    ]
+    fns = {f: f if real == "double" else f + "f" for f in _FUNCS}
+    ctx = {
+        "version": __version__,
+        "config_name": name,
+        "sha256": sha,
+        "float_option": "" if real == "double" else " --float float",
+        "real": real,
+        "bits": 64 if real == "double" else 32,
+        "provenance": provenance,
+        "constants": constants,
+        "max_len": max(len(n) + len(v) for n, v, _ in constants),
+        "references": refs,
+        "skipped": skipped,
+        "beta": beta,
+        "a0": o.a0,
+        "feedforward": ci.feedforward,
+        "tau_max": ci.lim,
+        "f": fns,
+        "lit": lit,
+        "zero": lit(0.0),
+        "one": lit(1.0),
+        "pi": lit(math.pi),
+        "two_pi": lit(2.0 * math.pi),
+        "two_over_pi": lit(two_over_pi),
+        "rest_speed": REST_SPEED,
+        "c": {
+            "f0": lit(two_over_pi / o.d0),
+            "g0": lit(two_over_pi / o.d0**3),
+            "minus_k": lit(-ci.k),
+            "minus_k11": lit(-ci.k11),
+            "jx_ml2": lit(ci.jx_ml2),
+            "jz": lit(ci.jz),
+            "j5w": lit(ci.j5w),
+            "two_r_b": lit(ci.two_r_b),
+            "jxz": lit(ci.jxz),
+            "ml": lit(ci.ml),
+        },
+    }
+    env = _environment()
+    files = {fname: env.get_template(f"{fname}.j2").render(**ctx) for fname in C_FILES}
+    return CExport(files=files, references=tuple(refs), skipped=tuple(skipped))
+
+
+def check_export(export: CExport, folder: Path, max_lines: int = 20) -> list[str]:
+    """Differences between the rendered files and those in ``folder`` (empty: up to date).
+
+    Returns one line per missing file and the first ``max_lines`` lines of a unified diff
+    per differing file.
+    """
+    out: list[str] = []
+    for fname, text in export.files.items():
+        path = folder / fname
+        try:
+            have = path.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            out.append(f"{path}: missing")
+            continue
+        except (OSError, UnicodeDecodeError) as exc:
+            out.append(f"{path}: cannot read: {getattr(exc, 'strerror', None) or exc}")
+            continue
+        if have == text:
+            continue
+        diff = list(
+            difflib.unified_diff(
+                have.splitlines(),
+                text.splitlines(),
+                f"{path} (in the folder)",
+                f"{fname} (from the config)",
+                lineterm="",
+            )
+        )
+        out.append(f"{path}: differs from what the config generates:")
+        out += diff[:max_lines] + ([f"... ({len(diff) - max_lines} more diff lines)"] if len(diff) > max_lines else [])
+    return out
