@@ -98,12 +98,16 @@ def _plant(law: ControlLaw, motor: MotorModel | None) -> Callable[[float, float]
                 return dynamics_core(s.tolist(), tau1, tau2, cm)
 
         else:
+            k, volts, kt = motor.kt / motor.resistance, motor.supply_voltage, motor.kt  # MotorModel.limits inlined
 
             def rhs(t: float, s: np.ndarray) -> np.ndarray:
                 ls = s.tolist()
                 fwd = ls[OMEGA4] * inv_r - ls[OMEGA3]
                 half = b2r * ls[OMEGA5]
-                return dynamics_core(ls, motor.apply(tau1, fwd + half), motor.apply(tau2, fwd - half), cm)
+                b1, b2 = kt * (fwd + half), kt * (fwd - half)  # back-EMF of each motor, V
+                t1 = min(max(tau1, k * (-volts - b1)), k * (volts - b1))
+                t2 = min(max(tau2, k * (-volts - b2)), k * (volts - b2))
+                return dynamics_core(ls, t1, t2, cm)
 
         return rhs
 
