@@ -141,8 +141,17 @@ def frequency_grid(loop: Loop, n: int = 4000) -> np.ndarray:
 
     Continuous: log-spaced from 1/300 of the smallest to 300 times the largest nonzero
     pole/zero magnitude (open and closed loop). Sampled: log-spaced up to the Nyquist
-    frequency ``pi / Ts``, plus a linear grid near it.
+    frequency ``pi / Ts``, plus a linear grid near it. Read-only; computed once per loop
+    and ``n`` (the margins, the Nyquist curve and the boundaries share it).
     """
+    c = loop._cache
+    key = f"grid{n}"
+    if key not in c:
+        c[key] = _frequency_grid(loop, n)
+    return c[key]
+
+
+def _frequency_grid(loop: Loop, n: int) -> np.ndarray:
     roots = _s_equiv(loop, np.concatenate([_p_eig(loop, 0.0), _p_eig(loop, 1.0), _p_zeros(loop)]))
     mags = np.abs(roots)
     mags = mags[np.isfinite(mags)]

@@ -99,8 +99,16 @@ def stability_boundaries(loop: Loop) -> tuple[Boundary, ...]:
     These are the real-axis crossings of the Nyquist curve, ``kappa = -1 / L(j w)`` at
     each w where L (from the state space) is real and negative, sorted by kappa; each is
     checked by the eigenvalues of the scaled closed loop, which must have a pole at that
-    point of the boundary.
+    point of the boundary. Computed once per loop (the margins and the root locus share
+    them).
     """
+    c = loop._cache
+    if "boundaries" not in c:
+        c["boundaries"] = _stability_boundaries(loop)
+    return c["boundaries"]
+
+
+def _stability_boundaries(loop: Loop) -> tuple[Boundary, ...]:
     Ap, Bp, C, _ = _pform(loop)
     grid = frequency_grid(loop)
     scale = _char_scale(loop)
@@ -236,16 +244,19 @@ class Margins:
     peak_complementary_rad_s: float | None = None
 
 
-def _sup(f: Callable[[np.ndarray], np.ndarray], grid: np.ndarray, limit_inf: float | None) -> tuple[float, float]:
+def _sup(
+    f: Callable[[np.ndarray], np.ndarray], grid: np.ndarray, limit_inf: float | None, values: np.ndarray
+) -> tuple[float, float]:
     """Supremum of ``f`` over ``[0, grid[-1]]`` (plus an optional limit at w -> inf).
 
-    Dense grid (with w = 0) then a bounded scalar search around the best grid point.
-    Returns ``(value, where)``; ``where = inf`` when the limit at infinity is larger.
+    Dense grid (with w = 0; ``values`` is ``f`` there) then a bounded scalar search
+    around the best grid point. Returns ``(value, where)``; ``where = inf`` when the
+    limit at infinity is larger.
     """
     from scipy.optimize import minimize_scalar
 
     g = np.concatenate([[0.0], np.asarray(grid)])
-    v = f(g)
+    v = values
     i = int(np.argmax(v))
     best, where = float(v[i]), float(g[i])
     if 0 < i < g.size - 1:
@@ -305,9 +316,10 @@ def margins(loop: Loop) -> Margins:
         return mag
 
     inf_limit = None if loop.discrete else 1.0  # strictly proper: S -> 1, T -> 0, S - T -> 1
-    s_pk, s_w = _sup(S, grid, inf_limit)
-    t_pk, t_w = _sup(T, grid, None if loop.discrete else 0.0)
-    d_pk, _ = _sup(SmT, grid, inf_limit)
+    s_g, t_g = _sens(frequency_response(loop, np.concatenate([[0.0], np.asarray(grid)])))  # L once for all three
+    s_pk, s_w = _sup(S, grid, inf_limit, np.abs(s_g))
+    t_pk, t_w = _sup(T, grid, None if loop.discrete else 0.0, np.abs(t_g))
+    d_pk, _ = _sup(SmT, grid, inf_limit, np.abs(s_g - t_g))
     alpha = 2.0 / d_pk
     dgm = _db((2 + alpha) / (2 - alpha)) if alpha < 2 - 1e-9 else None
     return Margins(
