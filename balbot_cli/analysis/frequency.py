@@ -148,7 +148,8 @@ def frequency_grid(loop: Loop, n: int = 4000) -> np.ndarray:
     key = f"grid{n}"
     if key not in c:
         c[key] = _frequency_grid(loop, n)
-    return c[key]
+    grid: np.ndarray = c[key]
+    return grid
 
 
 def _frequency_grid(loop: Loop, n: int) -> np.ndarray:

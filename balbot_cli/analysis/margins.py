@@ -105,7 +105,8 @@ def stability_boundaries(loop: Loop) -> tuple[Boundary, ...]:
     c = loop._cache
     if "boundaries" not in c:
         c["boundaries"] = _stability_boundaries(loop)
-    return c["boundaries"]
+    bounds: tuple[Boundary, ...] = c["boundaries"]
+    return bounds
 
 
 def _stability_boundaries(loop: Loop) -> tuple[Boundary, ...]:
