@@ -9,6 +9,7 @@ and the pipeline alone in this process.
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import subprocess
 import sys
@@ -32,17 +33,18 @@ def main() -> None:
         if proc.returncode not in (0, 1):
             sys.exit(f"balbot check failed: {proc.stderr}")
 
-    from balbot_cli.requirements import evaluate
-
     from balbot_cli.config import load_config
+
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as the CLI (before numpy is imported)
+    from balbot_cli.gate.requirements import evaluate
     from balbot_cli.pipeline import run_pipeline, summarize
 
     cfg = load_config(config)
-    run_pipeline(cfg)  # warm-up (imports)
+    run_pipeline(cfg, loci=False)  # warm-up (imports)
     inner = []
     for _ in range(args.repeat):
         t0 = time.perf_counter()
-        s = summarize(run_pipeline(cfg))
+        s = summarize(run_pipeline(cfg, loci=False))
         evaluate(cfg.requirements, cfg.scenarios, s)
         inner.append(time.perf_counter() - t0)
     print(f"machine: {platform.machine()} {platform.processor() or ''}, python {platform.python_version()}")

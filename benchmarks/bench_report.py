@@ -41,11 +41,10 @@ def command_time(config: Path, runs: int = 3) -> tuple[float, int]:
 def stages(config: Path) -> None:
     """Where the time of one report goes (in this process, modules imported once)."""
     t0 = time.perf_counter()
-    from balbot_cli.commands.report import environment
-    from balbot_cli.report import build_context, render_figures, render_html
-
+    from balbot_cli.cli.commands.report import environment
     from balbot_cli.config import load_config
     from balbot_cli.pipeline import run_pipeline
+    from balbot_cli.present.report import build_context, render_figures, render_html
 
     cfg = load_config(config)
     print(f"  import + load config        {time.perf_counter() - t0:7.3f} s")

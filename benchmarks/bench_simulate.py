@@ -18,18 +18,17 @@ import numpy as np
 
 
 def balbot_run(cfg):
-    from balbot_cli.simulate import simulate_scenario
+    from balbot_cli.pipeline import simulate_scenario
 
     return simulate_scenario(cfg, "circle")
 
 
 def python_control_run(cfg):
     import control as ct
-    from balbot_cli.control import control_torques, law_from_config
-    from balbot_cli.simulate import scenario_initial_state
-    from balbot_cli.trajectories import make_reference
 
+    from balbot_cli.controller import control_torques
     from balbot_cli.model import dynamics
+    from balbot_cli.pipeline import law_from_config, make_reference, scenario_initial_state
 
     scen = cfg.scenario("circle")
     law = law_from_config(cfg)
