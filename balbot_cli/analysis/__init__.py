@@ -14,6 +14,7 @@ files, no matplotlib. The modules, from the bottom up:
 ``cascade``    the whole nonlinear closed loop linearised about tracking a line
 ``run``        all of it for one design
 ``serialize``  JSON-ready values
+``systems``    the loops as linear systems with named signals (``control.StateSpace``)
 """
 
 from .cascade import (
@@ -33,13 +34,16 @@ from .rootlocus import RootLocus, root_locus
 from .run import Analysis, analyze
 from .sampled import sampled_loop
 from .serialize import as_dict, cascade_dict, loop_dict, margins_dict
+from .systems import SYSTEMS_FORMAT, LinearSystem, as_statespace, loop_systems, statespaces
 
 __all__ = [
     "ALONG_TRACK_STATES",
     "CASCADE_STATES",
+    "SYSTEMS_FORMAT",
     "Analysis",
     "Boundary",
     "CascadeAnalysis",
+    "LinearSystem",
     "Loop",
     "LoopAnalysis",
     "Margins",
@@ -50,18 +54,21 @@ __all__ = [
     "analyze",
     "analyze_loop",
     "as_dict",
+    "as_statespace",
     "cascade_analysis",
     "cascade_dict",
     "closed_loop_poles",
     "frequency_grid",
     "frequency_response",
     "loop_dict",
+    "loop_systems",
     "margins",
     "margins_dict",
     "nyquist_curve",
     "root_locus",
     "sampled_loop",
     "stability_boundaries",
+    "statespaces",
     "tilt_gain_loop",
     "tilt_loop",
     "yaw_loop",

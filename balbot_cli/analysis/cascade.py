@@ -87,6 +87,11 @@ class CascadeAnalysis:
         in most), 1/s.
     along_track_predicted : complex or None
         That mode as predicted by :func:`along_track_eigenvalues` from eq. (31), 1/s.
+    input_matrix : numpy.ndarray, shape (7, 2)
+        d(error rate)/d(u1, u2) for torques added at the plant inputs (central
+        differences), so that the cascade with both inputs broken is ``J + B K``.
+    feedback : numpy.ndarray, shape (2, 7)
+        K with ``(u1, u2) = -K e`` of the controller, linearised.
     """
 
     available: bool
@@ -104,6 +109,8 @@ class CascadeAnalysis:
     along_track_gain: float = 0.0
     along_track_mode: complex | None = None
     along_track_predicted: complex | None = None
+    input_matrix: np.ndarray = field(default_factory=lambda: _ro(np.zeros((0, 2))))
+    feedback: np.ndarray = field(default_factory=lambda: _ro(np.zeros((2, 0))))
 
 
 CASCADE_STATES: tuple[str, ...] = (
@@ -332,4 +339,6 @@ def cascade_analysis(
         along_track_gain=a0,
         along_track_mode=_upper(complex(ev[i_along])),
         along_track_predicted=along_track_eigenvalues(p, law.gains, a0)[0],
+        input_matrix=_ro(Bu),
+        feedback=_ro(K),
     )

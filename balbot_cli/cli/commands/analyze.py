@@ -9,7 +9,7 @@ from typing import Annotated, Any
 import typer
 
 from ..common import ConfigOption, JsonOption, fail, guarded
-from ..output import check_folder_target, write_folder
+from ..output import check_file_target, check_folder_target, write_file, write_folder
 
 OutOption = Annotated[
     str | None,
@@ -28,6 +28,17 @@ DelayOption = Annotated[
     ),
 ]
 
+ExportOption = Annotated[
+    str | None,
+    typer.Option(
+        "--export",
+        help="Write the loops as linear systems (A, B, C, D, sample time, state/input/output names and units) "
+        "to this file: .json, .npz or .mat (MATLAB). Tilt loop at u2, yaw loop at u1, the sampled loops when "
+        "a sample time is set, the linearised cascade.",
+    ),
+]
+_EXPORT_SUFFIXES = (".json", ".npz", ".mat")
+
 
 def analyze(
     config: ConfigOption = None,
@@ -35,6 +46,7 @@ def analyze(
     as_json: JsonOption = False,
     sample_time: SampleTimeOption = None,
     delay: DelayOption = None,
+    export: ExportOption = None,
 ) -> None:
     """Margins (gain up/down, phase, delay, disk), |S|, |T|, poles and root loci of the loops."""
 
@@ -51,6 +63,7 @@ def analyze(
         if delay is not None and not (math.isfinite(delay) and delay >= 0):
             fail(f"--delay must be >= 0 s, got {delay:g}")
         out_dir = _check_out(out) if out is not None else None
+        export_path = _check_export(export) if export is not None else None
         cfg = load_config(config)
         ts = sample_time if sample_time is not None else cfg.analysis.sample_time
         dl = delay if delay is not None else cfg.analysis.delay
@@ -61,6 +74,9 @@ def analyze(
         text = json.dumps(data, indent=2, allow_nan=False)
         if out_dir is not None:
             _write_out(out_dir, result, text)
+        if export_path is not None:
+            n = _write_export(export_path, result, cfg.source)
+            typer.echo(f"balbot: exported {n} systems to {export_path}", err=True)
         if as_json:
             typer.echo(text)
         else:
@@ -74,6 +90,25 @@ def _check_out(out: str) -> Path:
     p = Path(out)
     check_folder_target("--out", p)
     return p
+
+
+def _check_export(export: str) -> Path:
+    """Validate --export (suffix and target) before anything is computed (exit 2)."""
+    p = Path(export)
+    if p.suffix.lower() not in _EXPORT_SUFFIXES:
+        fail(f"--export {export}: unknown format {p.suffix or '(none)'!r}: expected a .json, .npz or .mat file")
+    check_file_target("--export", p)
+    return p
+
+
+def _write_export(path: Path, result: Any, source: str) -> int:
+    """Write the systems of ``result`` to ``path`` (format from the suffix); their number."""
+    from ...analysis import loop_systems
+    from ...present.export import export_bytes
+
+    systems = loop_systems(result)
+    write_file(path, lambda: export_bytes(systems, path.suffix.lower(), source), option="--export")
+    return len(systems)
 
 
 def _write_out(out_dir: Path, result: Any, text: str) -> None:
