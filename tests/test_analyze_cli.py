@@ -53,11 +53,11 @@ def test_text_table():
     assert res.exit_code == 0, res.stderr
     out = res.stdout
     assert "v0 = 0 m/s" in out and "do not depend on v0" in out
-    assert "-7.05 dB" in out  # lower gain margin of the tilt loop
-    assert "59.03 deg" in out and "90.00 deg" in out
+    assert "-7.053 dB" in out  # lower gain margin of the tilt loop
+    assert "59.03 deg" in out and "90 deg" in out
     assert "196.3 ms" in out  # yaw delay margin pi / (2 k)
-    row = next(line for line in out.splitlines() if line.startswith("gain margin (upper)"))
-    assert row.split()[3:5] == ["inf", "inf"]  # a missing margin is shown as inf
+    row = next(line for line in out.splitlines() if line.startswith("gain margin, upper"))
+    assert row.split()[3:7] == ["inf", "dB", "inf", "dB"]  # a missing margin is shown as inf
     assert "marginal to first order" in out and "along-track" in out
     assert "tilt sampled" not in out  # no sample time: no sampled columns
 

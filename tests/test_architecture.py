@@ -16,10 +16,15 @@ import pytest
 
 PKG = Path(__file__).resolve().parents[1] / "balbot_cli"
 
+BASE = {"errors", "version", "numfmt", "figures"}
+"""Modules every layer may import (they import nothing of balbot's)."""
+
 LAYERS: dict[str, set[str]] = {
     # base
     "errors": set(),
     "version": set(),
+    "numfmt": set(),
+    "figures": set(),
     # pure core
     "model": {"errors"},
     "reference": {"errors"},
@@ -140,7 +145,7 @@ def test_imports_follow_the_layer_graph():
         mine = layer_of(name)
         for dep in deps:
             theirs = layer_of(dep)
-            if theirs != mine and theirs not in LAYERS[mine]:
+            if theirs != mine and theirs not in LAYERS[mine] and not (theirs in BASE and mine not in BASE):
                 bad.append(f"{name} ({mine}) imports {dep} ({theirs})")
     assert not bad, "imports against the layer graph:\n" + "\n".join(bad)
 

@@ -14,7 +14,8 @@ from typer.testing import CliRunner
 
 from balbot_cli.cli import app
 from balbot_cli.config import Requirements, ScenarioLimits, load_config
-from balbot_cli.gate.requirements import at_least, at_most, evaluate
+from balbot_cli.gate.requirements import GateResult, at_least, at_most, evaluate
+from balbot_cli.pipeline.gate_spec import limits_from
 from balbot_cli.present.checks import junit_xml, markdown_summary, verdict
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -192,10 +193,18 @@ def test_malformed_requirements_are_config_errors(tmp_path, old, new, pattern):
     import re
 
     cfg = write(tmp_path, "b.toml", EXAMPLE.replace(old, new))
-    r = runner.invoke(app, ["check", "--config", str(cfg), "--junit", str(tmp_path / "j.xml")])
+    junit, md = tmp_path / "j.xml", tmp_path / "s.md"
+    r = runner.invoke(app, ["check", "--config", str(cfg), "--junit", str(junit), "--summary", str(md)])
     assert r.exit_code == 2
     assert re.search(pattern, r.stderr), r.stderr
-    assert not (tmp_path / "j.xml").exists()
+    assert len(r.stderr.strip().splitlines()) == 1
+    # the CI steps still have something to show: one error testcase, a summary that states the error
+    root = ET.parse(junit).getroot()
+    assert root.get("errors") == "1" and root.get("failures") == "0"
+    (err,) = root.iter("error")
+    assert re.search(pattern, err.get("message"))
+    text = md.read_text()
+    assert "ERROR" in text and re.search(pattern, text)
 
 
 def test_scenario_override_of_a_limit(tmp_path):
@@ -255,9 +264,9 @@ SCEN = (replace(CFG.scenarios[0], name="s", limits=ScenarioLimits(max_tilt_deg=1
 
 def test_evaluate_at_the_boundary():
     req = Requirements(min_phase_margin_deg=40.0, min_gain_margin_db=7.0)
-    checks = evaluate(req, SCEN, _summary(pm=40.0, lower=-7.0))
+    checks = evaluate(limits_from(req, SCEN), _summary(pm=40.0, lower=-7.0))
     assert verdict(checks), [c for c in checks if not c.passed]
-    checks = evaluate(req, SCEN, _summary(pm=39.99))
+    checks = evaluate(limits_from(req, SCEN), _summary(pm=39.99))
     assert not verdict(checks)
 
 
@@ -265,33 +274,37 @@ def test_unstable_loop_fails_every_margin_even_if_margins_are_missing():
     req = Requirements(min_phase_margin_deg=30.0, min_disk_margin=0.3)
     s = _summary(pm=None, stable=False)
     s["tilt_loop"]["disk_margin"] = None
-    checks = evaluate(req, (), s)
+    checks = evaluate(limits_from(req), s)
     failed = {(c.scope, c.name) for c in checks if not c.passed}
     assert ("tilt_loop", "closed_loop_stable") in failed
     assert ("tilt_loop", "min_phase_margin_deg") in failed and ("tilt_loop", "min_disk_margin") in failed
 
 
 def test_fallen_robot_fails_its_scenario_and_never_settled_fails_settling():
-    checks = evaluate(Requirements(), SCEN, _summary(fell=True))
-    assert any(c.name == "stays_upright" and not c.passed and "fell at t = 1.500 s" in c.detail for c in checks)
+    checks = evaluate(limits_from(Requirements(), SCEN), _summary(fell=True))
+    assert any(c.name == "stays_upright" and not c.passed and "fell at t = 1.5 s" in c.detail for c in checks)
     assert all(not c.passed for c in checks if c.scope == "scenario:s")
-    checks = evaluate(Requirements(), SCEN, _summary(settle=None))
+    checks = evaluate(limits_from(Requirements(), SCEN), _summary(settle=None))
     (settle,) = [c for c in checks if c.name == "max_settling_time"]
     assert not settle.passed and "never settled" in settle.detail
 
 
 def test_strict_checks_show_a_strict_relation():
-    checks = evaluate(Requirements(), SCEN, _summary(fell=True))
+    checks = evaluate(limits_from(Requirements(), SCEN), _summary(fell=True))
     (upright,) = [c for c in checks if c.name == "stays_upright"]
-    assert upright.op == "<" and " < " in upright.describe()
-    assert "| < " in markdown_summary(checks, "x.toml")
+    # the row must not read as true while it fails: it says the robot fell, not "60 < 60"
+    assert upright.op == "<" and not upright.passed and upright.describe().startswith("fell at t = 1.5 s")
+    assert "| < 60 deg |" in markdown_summary(GateResult(checks=checks), "x.toml")
+    checks = evaluate(limits_from(Requirements(), SCEN), _summary())
+    (upright,) = [c for c in checks if c.name == "stays_upright"]
+    assert upright.passed and upright.describe() == "10 deg < 60 deg"
 
 
 def test_junit_and_markdown_of_no_requirements():
     assert verdict(()) is True
-    root = ET.fromstring(junit_xml((), "x.toml"))
+    root = ET.fromstring(junit_xml(GateResult(checks=()), "x.toml"))
     assert root.get("tests") == "0"
-    assert "PASS" in markdown_summary((), "x.toml")
+    assert "PASS" in markdown_summary(GateResult(checks=()), "x.toml")
 
 
 def test_ci_examples_use_real_options():
@@ -316,10 +329,10 @@ def test_regression_against_an_unstable_baseline_and_to_an_unstable_loop():
 
     req = Requirements(regression=RegressionLimits(max_phase_margin_loss_deg=5.0))
     good, bad = _summary(pm=60.0), _summary(pm=None, stable=False)
-    checks = evaluate(req, (), good, baseline=bad)
+    checks = evaluate(limits_from(req), good, baseline=bad)
     reg = [c for c in checks if c.name == "max_phase_margin_loss_deg"]
     assert reg and all(c.passed for c in reg) and "was unstable" in reg[0].detail
-    checks = evaluate(req, (), bad, baseline=good)
+    checks = evaluate(limits_from(req), bad, baseline=good)
     reg = [c for c in checks if c.name == "max_phase_margin_loss_deg" and c.scope == "tilt_loop"]
     assert not reg[0].passed and "unstable now" in reg[0].detail
 

@@ -172,18 +172,33 @@ def test_every_section_in_order(default_report):
 
 
 def test_verdict_lists_every_requirement(default_report):
-    from balbot_cli.gate.requirements import evaluate
+    from balbot_cli.gate.requirements import evaluate_gate
 
     cfg = default_report["result"].config
-    checks = evaluate(cfg.requirements, cfg.scenarios, default_report["summary"], None)
-    assert len(checks) == 23 and checks == default_report["checks"]
+    checks = evaluate_gate(default_report["summary"]).checks
+    # counted from the config: per loop its stability and the 7 margin limits it sets (GM up
+    # and down, PM, delay, disk, |S|, |T|); max_pole_real; per scenario stays_upright + its 4 limits
+    req = cfg.requirements
+    n_loop = 1 + sum(
+        2 if v is not None and k in ("min_gain_margin_db", "max_sensitivity_db") else int(v is not None)
+        for k, v in (
+            ("min_gain_margin_db", req.min_gain_margin_db),
+            ("min_phase_margin_deg", req.min_phase_margin_deg),
+            ("min_delay_margin_s", req.min_delay_margin_s),
+            ("min_disk_margin", req.min_disk_margin),
+            ("max_sensitivity_db", req.max_sensitivity_db),
+        )
+    )
+    n_scen = sum(1 + sum(v is not None for v in vars(s.limits).values()) for s in cfg.scenarios)
+    n = 2 * n_loop + int(req.max_pole_real is not None) + int(req.min_time_scale_separation is not None) + n_scen
+    assert len(checks) == n and checks == default_report["checks"]
     cells, html = default_report["page"].cells, default_report["html"]
     for i, c in enumerate(checks):
         assert cells[f"check.{i}.value"] == fmt_num(c.value)
         assert cells[f"check.{i}.limit"] == fmt_num(c.limit)
         assert f'<th scope="row" class="name line1">{c.name}</th>' in html.replace("&#39;", "'")
-    assert html.count('<span class="badge pass">pass</span>') == 23
-    assert "PASS: all 23 requirements hold" in html
+    assert html.count('<span class="badge pass">pass</span>') == n
+    assert f"PASS: all {n} requirements hold" in html
 
 
 def test_robot_parameters_with_units(default_report):
@@ -399,7 +414,8 @@ def test_default_run_writes_balbot_report_html_byte_identical(default_report, tm
     monkeypatch.chdir(tmp_path)
     res = runner.invoke(app, ["report"], env={"SOURCE_DATE_EPOCH": EPOCH})
     assert res.exit_code == 0, res.stderr
-    assert res.stdout.splitlines() == ["balbot-report.html", "verdict: PASS (23 of 23 requirements hold)"]
+    n = len(default_report["checks"])
+    assert res.stdout.splitlines() == ["balbot-report.html", f"verdict: PASS ({n} requirements hold)"]
     assert res.stderr == ""  # no terminal: no progress
     written = tmp_path / "balbot-report.html"
     assert written.read_bytes() == default_report["path"].read_bytes()  # same input, same bytes

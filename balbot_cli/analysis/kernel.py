@@ -26,6 +26,7 @@ import numpy as np
 __all__ = [
     "Loop",
     "closed_loop_poles",
+    "stability_tolerance",
 ]
 
 STAB_TOL = 1e-9
@@ -210,7 +211,7 @@ def _char_scale(loop: Loop) -> float:
     return c["scale"]
 
 
-def _stab_tol(loop: Loop) -> float:
+def stability_tolerance(loop: Loop) -> float:
     """Decay rate (1/s) that separates stable from marginal: relative to the loop's scale."""
     return STAB_TOL * _char_scale(loop)
 
@@ -242,8 +243,8 @@ def _stability_measure(loop: Loop, kappa: float) -> float:
 
 
 def _is_stable(loop: Loop, kappa: float = 1.0) -> bool:
-    return _stability_measure(loop, kappa) < -_stab_tol(loop)
+    return _stability_measure(loop, kappa) < -stability_tolerance(loop)
 
 
 def _unstable_open_loop_poles(loop: Loop) -> int:
-    return int(np.sum(_rate(loop, _p_eig(loop, 0.0)) > _stab_tol(loop)))
+    return int(np.sum(_rate(loop, _p_eig(loop, 0.0)) > stability_tolerance(loop)))

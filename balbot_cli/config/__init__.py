@@ -8,6 +8,7 @@ from .load import config_mapping, default_config_text, load_config, loads_config
 from .reader import parse_complex
 from .schema import (
     DEFAULT_CONFIG_NAME,
+    DEFAULT_REQUIREMENTS,
     AnalysisSettings,
     Config,
     Controller,
@@ -24,6 +25,7 @@ from .schema import (
 
 __all__ = [
     "DEFAULT_CONFIG_NAME",
+    "DEFAULT_REQUIREMENTS",
     "AnalysisSettings",
     "Config",
     "Controller",

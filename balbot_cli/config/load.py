@@ -23,6 +23,7 @@ from ..simulation import SimulationSettings
 from .reader import Table, fmt_toml_value, parse_complex
 from .schema import (
     DEFAULT_CONFIG_NAME,
+    DEFAULT_REQUIREMENTS,
     AnalysisSettings,
     Config,
     Controller,
@@ -33,7 +34,7 @@ from .schema import (
     Scenario,
     ScenarioLimits,
 )
-from .waypoints import load_waypoints
+from .waypoints import DataReader, load_waypoints
 
 __all__ = ["config_mapping", "default_config_text", "load_config", "loads_config", "read_user_file"]
 
@@ -146,7 +147,14 @@ def _scenario_limits(t: Table | None, base: ScenarioLimits | None = None) -> Sce
     return ScenarioLimits(**vals)
 
 
-def _scenario(t: Table, name: str, base_dir: Path | None, defaults: ScenarioLimits, output_dt: float) -> Scenario:
+def _scenario(
+    t: Table,
+    name: str,
+    base_dir: Path | None,
+    defaults: ScenarioLimits,
+    output_dt: float,
+    read_file: DataReader | None = None,
+) -> Scenario:
     kind = t.string("reference", "reference trajectory", choices=REFERENCE_KINDS)
     opts: dict[str, Any] = {}
     if kind == "circle":
@@ -173,7 +181,7 @@ def _scenario(t: Table, name: str, base_dir: Path | None, defaults: ScenarioLimi
         opts["size"] = t.positive("size", "half-width of the lemniscate, m")
         opts["period"] = t.positive("period", "time for one full figure eight, s")
     else:
-        opts["points"] = load_waypoints(t, base_dir)
+        opts["points"] = load_waypoints(t, base_dir, read_file)
     it = t.sub("initial").declare("x", "y", "theta", "alpha", "v", "theta_dot", "alpha_dot")
     initial = Initial(
         x=it.number("x", "initial x, m"),
@@ -249,7 +257,7 @@ def _analysis(t: Table | None) -> AnalysisSettings:
 
 def _requirements(t: Table | None) -> Requirements:
     if t is None:
-        return Requirements()
+        return DEFAULT_REQUIREMENTS
     pos = t.positive
     vals = dict(
         min_phase_margin_deg=t.number(
@@ -270,6 +278,9 @@ def _requirements(t: Table | None) -> Requirements:
         min_delay_margin_s=pos("min_delay_margin_s", "delay margin, s", default=None),
         max_pole_real=t.number("max_pole_real", "largest real part of any closed-loop pole, 1/s", default=None),
         max_sensitivity_db=pos("max_sensitivity_db", "peak |S| and |T|, dB", default=None),
+        min_time_scale_separation=pos(
+            "min_time_scale_separation", "slowest inner / outer decay rate (design), dimensionless", default=None
+        ),
     )
     scen = {}
     for key, what in _SCENARIO_LIMIT_KEYS.items():
@@ -294,7 +305,12 @@ def _requirements(t: Table | None) -> Requirements:
     return Requirements(**vals, scenario=ScenarioLimits(**scen), regression=reg)
 
 
-def loads_config(text: str, source: str = DEFAULT_CONFIG_NAME, base_dir: Path | None = None) -> Config:
+def loads_config(
+    text: str,
+    source: str = DEFAULT_CONFIG_NAME,
+    base_dir: Path | None = None,
+    read_file: DataReader | None = None,
+) -> Config:
     """Parse and validate the text of a ``balbot.toml``.
 
     Parameters
@@ -305,6 +321,9 @@ def loads_config(text: str, source: str = DEFAULT_CONFIG_NAME, base_dir: Path | 
         Name used in error messages (normally the file path).
     base_dir : pathlib.Path or None
         Folder relative to which data files (waypoints) are found.
+    read_file : callable or None
+        Reads a data file's text (default: from the file system); the baseline of
+        ``balbot check --baseline-ref`` reads them at the git revision.
 
     Raises
     ------
@@ -325,7 +344,9 @@ def loads_config(text: str, source: str = DEFAULT_CONFIG_NAME, base_dir: Path | 
     st = top.sub("scenarios", required=False)
     if st is not None:
         for name in st.data:
-            scenarios.append(_scenario(st.sub(name), name, base_dir, requirements.scenario, simulation.output_dt))
+            scenarios.append(
+                _scenario(st.sub(name), name, base_dir, requirements.scenario, simulation.output_dt, read_file)
+            )
     top.finish()
     return Config(
         source=source,

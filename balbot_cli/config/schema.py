@@ -19,6 +19,7 @@ from .reader import did_you_mean
 
 __all__ = [
     "DEFAULT_CONFIG_NAME",
+    "DEFAULT_REQUIREMENTS",
     "AnalysisSettings",
     "Config",
     "Controller",
@@ -164,8 +165,25 @@ class Requirements:
     min_delay_margin_s: float | None = None
     max_pole_real: float | None = None
     max_sensitivity_db: float | None = None
+    min_time_scale_separation: float | None = None
     scenario: ScenarioLimits = field(default_factory=ScenarioLimits)
     regression: RegressionLimits = field(default_factory=RegressionLimits)
+    defaulted: bool = False
+    """True when the config has no ``[requirements]`` table and :data:`DEFAULT_REQUIREMENTS` apply."""
+
+
+DEFAULT_REQUIREMENTS = Requirements(
+    min_phase_margin_deg=35.0,
+    min_gain_margin_db=6.0,
+    min_delay_margin_s=0.02,
+    max_sensitivity_db=6.0,
+    min_time_scale_separation=3.0,
+    defaulted=True,
+)
+"""The limits ``balbot check`` applies to a config without a ``[requirements]`` table
+(flight-control style: |GM| >= 6 dB up and down, PM >= 35 deg, 20 ms delay margin,
+peak |S| and |T| <= 6 dB, the inner loop 3x faster than the outer); every loop must be
+stable and no robot may fall in any scenario in every case."""
 
 
 @dataclass(frozen=True, kw_only=True)

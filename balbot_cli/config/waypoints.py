@@ -3,16 +3,31 @@
 from __future__ import annotations
 
 import csv
+import io
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 from ..errors import ConfigError
 from .reader import Table
 
-__all__ = ["load_waypoints"]
+__all__ = ["DataReader", "load_waypoints", "read_local"]
+
+DataReader = Callable[[Path], str]
+"""Reads a data file the config refers to (a path, absolute or relative to the config's
+folder) as text; raises OSError or UnicodeDecodeError. ``balbot check --baseline-ref``
+passes one that reads the file at the git revision."""
 
 
-def load_waypoints(t: Table, base_dir: Path | None) -> tuple[tuple[float, float, float], ...]:
+def read_local(path: Path) -> str:
+    """The file's text from the file system (the default :data:`DataReader`)."""
+    with open(path, newline="", encoding="utf-8") as fh:
+        return fh.read()
+
+
+def load_waypoints(
+    t: Table, base_dir: Path | None, read_file: DataReader | None = None
+) -> tuple[tuple[float, float, float], ...]:
     name = t.string("file", "CSV of t, x, y (s, m, m), relative to the config file")
     path = Path(name)
     if not path.is_absolute():
@@ -20,10 +35,9 @@ def load_waypoints(t: Table, base_dir: Path | None) -> tuple[tuple[float, float,
             raise t.error("file", name, "a relative path needs a config file to be relative to")
         path = base_dir / path
     try:
-        with open(path, newline="", encoding="utf-8") as fh:
-            rows = list(csv.reader(fh))
+        rows = list(csv.reader(io.StringIO((read_file or read_local)(path), newline="")))
     except OSError as exc:
-        raise t.error("file", name, f"cannot read: {exc.strerror}") from None
+        raise t.error("file", name, f"cannot read: {exc.strerror or exc}") from None
     except (UnicodeDecodeError, csv.Error) as exc:
         raise t.error("file", name, f"not a text CSV file: {exc}") from None
     pts = []

@@ -62,7 +62,11 @@ def load_baseline(path: str | Path, *, progress: Callable[[str], None] | None = 
 
 
 def summary_of_config_text(
-    text: str, source: str, folder: Path | None, progress: Callable[[str], None] | None = None
+    text: str,
+    source: str,
+    folder: Path | None,
+    progress: Callable[[str], None] | None = None,
+    read_file: Callable[[Path], str] | None = None,
 ) -> dict:
     """Run the pipeline on the text of a baseline config and summarise it.
 
@@ -74,6 +78,11 @@ def summary_of_config_text(
         Its name in messages (a path, or ``file@revision``).
     folder : pathlib.Path or None
         Folder relative to which its data files are found.
+    progress : callable or None
+        Stage callback of the pipeline.
+    read_file : callable or None
+        Reads its data files (default: the file system; at a git revision for
+        ``--baseline-ref``).
 
     Raises
     ------
@@ -82,11 +91,11 @@ def summary_of_config_text(
         ``baseline``.
     """
     try:
-        cfg = loads_config(text, source, folder)
+        cfg = loads_config(text, source, folder, read_file)
     except ConfigError as exc:
         raise ConfigError(f"baseline {_one_line(exc)}") from None
     try:
-        return summarize(run_pipeline(cfg, progress=progress))
+        return summarize(run_pipeline(cfg, progress=progress, loci=False))
     except BalbotError as exc:
         raise ConfigError(f"baseline {source}: {_one_line(exc)}") from None
 
@@ -192,6 +201,11 @@ def _validate(summary: dict, where: str, root: str) -> None:
             v = t.get(name)
             if v is not None and not _is_number(v):
                 raise bad(key(loop, name), v, "a number or null")
+    limits = summary.get("limits")
+    if limits is not None:
+        for name, v in table(limits, "limits").items():
+            if not isinstance(v, bool) and not _is_number(v):
+                raise bad(key("limits", name), v, "a number or true/false")
     scenarios = table(summary.get("scenarios", {}), "scenarios")
     for name, m in scenarios.items():
         m = table(m, "scenarios", name)
@@ -199,5 +213,8 @@ def _validate(summary: dict, where: str, root: str) -> None:
             if not _is_number(m.get(metric)):
                 raise bad(key("scenarios", name, metric), m.get(metric), "a number")
         for metric, v in m.items():
+            if metric == "definition":
+                table(v, "scenarios", name, "definition")
+                continue
             if v is not None and not isinstance(v, bool | str) and not _is_number(v):
                 raise bad(key("scenarios", name, metric), v, "a number, a boolean, a string or null")

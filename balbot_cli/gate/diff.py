@@ -1,33 +1,34 @@
-"""What changed between two result summaries (gains, poles, margins, metrics).
+"""What changed between two result summaries (gains, poles, margins, metrics), and whether
+each change is better or worse.
 
 Pure functions over the JSON-ready summaries of :func:`balbot_cli.pipeline.summarize`;
-used by ``balbot check --summary`` and by the report's baseline section.
+used by ``balbot check --summary`` and by the report's baseline section. Which direction
+is worse comes from the figure schema (:mod:`balbot_cli.figures`): a smaller margin is
+worse, a lower gain margin closer to 0 dB is worse, a larger tilt or error is worse.
+
+A change counts as ``unchanged`` when it is within :func:`tolerance` of the baseline:
+the larger of an absolute floor per unit (0.001 for deg and dB, 1e-6 otherwise) and
+1e-6 of the larger magnitude, so that round-off never reads as a change.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["LOOP_GROUPS", "Change", "summary_diff"]
+from ..figures import LOOP_FIGURES, SCENARIO_FIGURES, Figure
 
-_LOOP_FIELDS = (
-    ("phase_margin_deg", "deg"),
-    ("gain_margin_db", "dB"),
-    ("gain_margin_lower_db", "dB"),
-    ("delay_margin_s", "s"),
-    ("disk_margin", ""),
-    ("peak_sensitivity_db", "dB"),
-    ("peak_complementary_db", "dB"),
-)
-_METRIC_FIELDS = (
-    ("max_tilt_deg", "deg"),
-    ("rms_error", "m"),
-    ("final_error", "m"),
-    ("settling_time", "s"),
-    ("peak_torque", "N m"),
-    ("min_v", "m/s"),
-    ("fell", ""),
-)
+__all__ = ["LOOP_GROUPS", "Change", "summary_diff", "tolerance"]
+
+LOOP_GROUPS = ("tilt_loop", "yaw_loop", "tilt_loop_sampled", "yaw_loop_sampled")
+"""Summary keys of the loops that are compared (the sampled ones only when present)."""
+
+_ABS_FLOOR = {"deg": 1e-3, "dB": 1e-3}
+_COMPARED_LOOP_FIGURES = tuple(f for f in LOOP_FIGURES if f.parent is None)
+
+
+def tolerance(unit: str, old: float, new: float) -> float:
+    """The size of a change (in ``unit``) below which it reads ``unchanged``."""
+    return max(_ABS_FLOOR.get(unit, 1e-6), 1e-6 * max(abs(old), abs(new)))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -39,12 +40,14 @@ class Change:
     group : str
         ``gains``, ``poles``, a loop of :data:`LOOP_GROUPS` or ``scenario:<name>``.
     name : str
-        Figure name.
+        Figure name (its summary key).
     old, new : float, str, bool or None
         Baseline and current values (``None``: infinite margin / never settled / absent;
         ``"unstable"``: the loop has no margins because it is unstable).
     unit : str
         Unit.
+    figure : Figure or None
+        The figure's schema entry (``None`` for gains and poles: no better or worse).
     """
 
     group: str
@@ -52,33 +55,50 @@ class Change:
     old: object
     new: object
     unit: str
+    figure: Figure | None = None
 
     @property
     def changed(self) -> bool:
-        """Whether old and new differ beyond round-off."""
-        if isinstance(self.old, float) and isinstance(self.new, float):
-            return abs(self.old - self.new) > 1e-9 * max(1.0, abs(self.old), abs(self.new))
+        """Whether old and new differ beyond :func:`tolerance`."""
+        if _is_number(self.old) and _is_number(self.new):
+            a, b = float(self.old), float(self.new)  # type: ignore[arg-type]
+            return abs(a - b) > tolerance(self.unit, a, b)
         return self.old != self.new
 
     @property
     def delta(self) -> float | None:
         """new - old for two numbers, else None."""
-        if isinstance(self.old, (int, float)) and isinstance(self.new, (int, float)):
-            if isinstance(self.old, bool) or isinstance(self.new, bool):
-                return None
-            return float(self.new) - float(self.old)
+        if _is_number(self.old) and _is_number(self.new):
+            return float(self.new) - float(self.old)  # type: ignore[arg-type]
         return None
 
+    @property
+    def verdict(self) -> str:
+        """``better``, ``worse``, ``unchanged`` or ``changed`` (no direction: gains, poles)."""
+        if not self.changed:
+            return "unchanged"
+        if self.old == "unstable" or self.new == "unstable":
+            return "better" if self.old == "unstable" else "worse"
+        if self.name == "stable" and isinstance(self.old, bool) and isinstance(self.new, bool):
+            return "better" if self.new else "worse"
+        if self.name == "fell" and isinstance(self.old, bool) and isinstance(self.new, bool):
+            return "worse" if self.new else "better"
+        if self.figure is None or self.figure.worse == "none":
+            return "changed"
+        old = self.old if _is_number(self.old) else None
+        new = self.new if _is_number(self.new) else None
+        return self.figure.change(old, new)  # type: ignore[arg-type]
 
-LOOP_GROUPS = ("tilt_loop", "yaw_loop", "tilt_loop_sampled", "yaw_loop_sampled")
-"""Summary keys of the loops that are compared (the sampled ones only when present)."""
+
+def _is_number(v: object) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
 
 
-def _get(loop: dict | None, key: str):
+def _get(loop: dict | None, key: str) -> object:
     return None if loop is None else loop.get(key)
 
 
-def _margin(loop: dict | None, key: str):
+def _margin(loop: dict | None, key: str) -> object:
     """A loop figure; ``"unstable"`` when the loop has none because it is unstable."""
     if loop is None:
         return None
@@ -87,9 +107,10 @@ def _margin(loop: dict | None, key: str):
     return loop.get(key)
 
 
-def _pole_text(p) -> str:
-    re, im = p
-    return f"{re:.4g}" if abs(im) < 1e-12 else f"{re:.4g}{im:+.4g}j"
+def _pole_text(p: list[float]) -> str:
+    from ..numfmt import fmt_complex
+
+    return fmt_complex(p)
 
 
 def summary_diff(baseline: dict, summary: dict) -> tuple[Change, ...]:
@@ -116,13 +137,29 @@ def summary_diff(baseline: dict, summary: dict) -> tuple[Change, ...]:
         out.append(
             Change(group=loop, name="stable", old=_get(old_loop, "stable"), new=_get(new_loop, "stable"), unit="")
         )
-        for key, unit in _LOOP_FIELDS:
-            out.append(Change(group=loop, name=key, old=_margin(old_loop, key), new=_margin(new_loop, key), unit=unit))
+        for f in _COMPARED_LOOP_FIGURES:
+            out.append(
+                Change(
+                    group=loop,
+                    name=f.key,
+                    old=_margin(old_loop, f.key),
+                    new=_margin(new_loop, f.key),
+                    unit=f.unit,
+                    figure=f,
+                )
+            )
     names = list(summary.get("scenarios", {}))
     names += [n for n in baseline.get("scenarios", {}) if n not in names]
     for name in names:
         old = baseline.get("scenarios", {}).get(name, {})
         new = summary.get("scenarios", {}).get(name, {})
-        for key, unit in _METRIC_FIELDS:
-            out.append(Change(group=f"scenario:{name}", name=key, old=old.get(key), new=new.get(key), unit=unit))
+        for f in SCENARIO_FIGURES:
+            if f.key == "switches":  # a count of events, not a figure of merit
+                continue
+            out.append(
+                Change(
+                    group=f"scenario:{name}", name=f.key, old=old.get(f.key), new=new.get(f.key), unit=f.unit, figure=f
+                )
+            )
+        out.append(Change(group=f"scenario:{name}", name="fell", old=old.get("fell"), new=new.get("fell"), unit=""))
     return tuple(out)

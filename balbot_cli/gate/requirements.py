@@ -1,92 +1,61 @@
-"""Requirement checks of ``balbot check``: tiny pure functions over a result summary.
+"""Requirement checks of ``balbot check``: small pure functions over result summaries.
 
-The summary is the JSON-ready dict produced by :func:`balbot_cli.pipeline.summarize`
-(or loaded from a saved ``balbot check --json``), so a baseline can be either a config
-that is run again or a saved result.
+The summary is the JSON-ready dict of :func:`balbot_cli.pipeline.summarize` (or one
+loaded from a saved ``balbot check --json``), so a baseline can be a config that is run
+again, a saved result, or the config at a git revision.
 
-Boundary rule (written down because CI depends on it): a limit holds when the value
-equals it. ``min_*`` limits hold for ``value >= limit``, ``max_*`` limits for
-``value <= limit``; the comparison is on the unrounded value. A margin that does not
-exist because the loop tolerates any change (``None`` in the summary: infinite) meets
-every ``min_*`` margin limit. A settling time of ``None`` (never settled) fails any
-settling limit, and a robot that fell fails every scenario requirement.
+Rules (written down because CI depends on them):
+
+* A limit holds when the value equals it: ``min_*`` limits hold for ``value >= limit``,
+  ``max_*`` for ``value <= limit``, on the unrounded value.
+* A margin that does not exist because the loop tolerates any change (``None``:
+  infinite) meets every minimum; a figure's missing value is its best one unless the
+  schema says it means failure (never settled). An unstable closed loop fails its
+  stability check and every margin requirement of that loop.
+* The lower gain margin is negative in dB; ``min_gain_margin_db`` limits its size.
+* A robot that fell fails ``stays_upright``, and the other requirements of that scenario
+  are not measured (they fail, saying so, instead of showing a comparison that holds).
+* With a baseline, the limits applied are the stricter of the baseline's and the
+  candidate's for every key (:func:`balbot_cli.gate.limits.tighten`); a loosened limit, a
+  removed scenario and a scenario whose definition changed fail the gate unless the
+  user accepts them (``--accept-loosened``), and a changed scenario's regression checks
+  are not run (it is another experiment).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
 
-from ..config import Requirements, Scenario
+from ..figures import LOOP_FIGURES, SCENARIO_FIGURES, Figure
+from ..numfmt import fmt_quantity
+from .limits import Loosening, tighten
 
-__all__ = ["LOOPS", "Check", "evaluate"]
-
-STRICT = ("closed_loop_stable", "stays_upright")
-"""Checks whose relation is strict: a pole on the axis is not stable, |alpha| = fall limit has fallen."""
+__all__ = [
+    "LOOPS",
+    "Check",
+    "GateResult",
+    "ScenarioChange",
+    "at_least",
+    "at_most",
+    "evaluate",
+    "evaluate_gate",
+    "fmt_value",
+]
 
 LOOPS = ("tilt_loop", "yaw_loop", "tilt_loop_sampled", "yaw_loop_sampled")
 """Loops whose margins are checked (summary keys); the sampled ones when the config
 sets ``[analysis] sample_time`` (then the firmware's sampled loop must meet the limits too)."""
 
-
-@dataclass(frozen=True, kw_only=True)
-class Check:
-    """One requirement evaluated on one loop or scenario.
-
-    Attributes
-    ----------
-    name : str
-        Requirement key, e.g. ``min_phase_margin_deg``.
-    scope : str
-        ``tilt_loop``, ``yaw_loop``, ``design``, or ``scenario:<name>``.
-    value : float or None
-        Measured value (``None``: infinite margin, or not settled).
-    limit : float
-        The configured limit.
-    unit : str
-        Unit of value and limit.
-    passed : bool
-        Whether the requirement holds.
-    detail : str
-        Explanation for a failure (or extra context).
-    """
-
-    name: str
-    scope: str
-    value: float | None
-    limit: float
-    unit: str
-    passed: bool
-    detail: str = ""
-
-    @property
-    def label(self) -> str:
-        """``scope: name``."""
-        return f"{self.scope}: {self.name}"
-
-    @property
-    def op(self) -> str:
-        """The relation that must hold: ``>=`` for ``min_*``, ``<`` for the strict
-        stability and fall checks, ``<=`` otherwise."""
-        if self.name.startswith("min_"):
-            return ">="
-        if self.name in STRICT:
-            return "<"
-        return "<="
-
-    def describe(self) -> str:
-        """``value vs limit`` in words, e.g. ``42.1 deg >= 35 deg``."""
-        return f"{fmt_value(self.value, self.unit)} {self.op} {fmt_value(self.limit, self.unit)}"
+CHANGE_TOLERANCE = 1e-9
+"""Relative size below which a change of a figure counts as unchanged (round-off)."""
 
 
 def fmt_value(v: float | None, unit: str = "") -> str:
-    """Format a figure; ``None`` is shown as ``inf``."""
-    if v is None:
-        return "inf" + (f" {unit}" if unit else "")
-    if isinstance(v, bool):
-        return str(v)
-    text = f"{v:.4g}"
-    return text + (f" {unit}" if unit else "")
+    """A figure with its unit; ``None`` (infinite) reads ``inf``."""
+    return fmt_quantity(v, unit)
 
 
 def at_least(value: float | None, limit: float, none_passes: bool = True) -> bool:
@@ -103,212 +72,495 @@ def at_most(value: float | None, limit: float, none_passes: bool = False) -> boo
     return value <= limit
 
 
-_LOOP_LIMITS = (
-    # (requirement, summary key, label, unit, lower-is-better, compare |value|)
-    ("min_phase_margin_deg", "phase_margin_deg", None, "deg", False, False),
-    ("min_gain_margin_db", "gain_margin_db", "upper", "dB", False, True),
-    ("min_gain_margin_db", "gain_margin_lower_db", "lower", "dB", False, True),
-    ("min_disk_margin", "disk_margin", None, "", False, False),
-    ("min_delay_margin_s", "delay_margin_s", None, "s", False, False),
-    ("max_sensitivity_db", "peak_sensitivity_db", "|S|", "dB", True, False),
-    ("max_sensitivity_db", "peak_complementary_db", "|T|", "dB", True, False),
-)
-"""How each loop requirement reads the summary. The lower gain margin is negative in
-dB (a gain reduction); its size is compared with the positive limit."""
+@dataclass(frozen=True, kw_only=True)
+class Check:
+    """One requirement evaluated on one loop or scenario.
+
+    Attributes
+    ----------
+    name : str
+        Requirement key, e.g. ``min_phase_margin_deg`` (with the part of a shared
+        requirement in brackets: ``min_gain_margin_db (lower)``).
+    scope : str
+        ``tilt_loop``, ``yaw_loop``, ``design``, or ``scenario:<name>``.
+    value : float or None
+        Measured value (``None``: infinite margin, or never settled).
+    limit : float
+        The limit applied.
+    unit : str
+        Unit of value and limit.
+    passed : bool
+        Whether the requirement holds.
+    relation : str
+        ``>=``, ``<=``, ``<``, or ``|x| >=`` (the size of the value is compared).
+    measured : bool
+        False when the value could not be measured (the robot fell, the loop is
+        unstable): the check fails and :attr:`detail` says why.
+    detail : str
+        Context (``baseline 50.8 deg -> 35.1 deg``) or the reason it was not measured.
+    """
+
+    name: str
+    scope: str
+    value: float | None
+    limit: float
+    unit: str
+    passed: bool
+    relation: str = "<="
+    measured: bool = True
+    detail: str = ""
+
+    @property
+    def label(self) -> str:
+        """``scope: name``."""
+        return f"{self.scope}: {self.name}"
+
+    @property
+    def op(self) -> str:
+        """The relation that must hold."""
+        return self.relation
+
+    def describe(self) -> str:
+        """What was compared, in words that agree with the verdict."""
+        if not self.measured:
+            return self.detail
+        limit = fmt_value(self.limit, self.unit)
+        if self.relation == "|x| >=":
+            shown = f"-inf {self.unit}" if self.value is None else fmt_value(self.value, self.unit)
+            return f"|{shown}| >= {limit}"
+        return f"{fmt_value(self.value, self.unit)} {self.relation} {limit}"
 
 
-def _loop_checks(req: Requirements, summary: dict) -> list[Check]:
+@dataclass(frozen=True, kw_only=True)
+class ScenarioChange:
+    """A scenario whose definition differs from the baseline's (another experiment)."""
+
+    name: str
+    fields: tuple[str, ...]
+
+    def describe(self) -> str:
+        """One line for a reader."""
+        return (
+            f"scenario {self.name}: its definition changed ({', '.join(self.fields)}); "
+            "it is a different experiment, so its regression checks were not run"
+        )
+
+
+@dataclass(frozen=True, kw_only=True)
+class GateResult:
+    """Everything the gate decided.
+
+    Attributes
+    ----------
+    checks : tuple of Check
+        Every requirement, in a stable order: design, loops, scenarios, regression.
+    loosened : tuple of Loosening
+        Limits the candidate loosened against the baseline (the baseline's applied).
+    changed_scenarios : tuple of ScenarioChange
+        Scenarios redefined against the baseline.
+    accepted : bool
+        The user accepted the loosenings and changed scenarios (``--accept-loosened``).
+    defaulted : bool
+        The config has no ``[requirements]``: the documented defaults apply.
+    limits : dict
+        The flat limits that were applied.
+    """
+
+    checks: tuple[Check, ...]
+    loosened: tuple[Loosening, ...] = ()
+    changed_scenarios: tuple[ScenarioChange, ...] = ()
+    accepted: bool = False
+    defaulted: bool = False
+    limits: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def gate_weakened(self) -> bool:
+        """The pull request loosened a limit or changed what a scenario tests."""
+        return bool(self.loosened or self.changed_scenarios)
+
+    @property
+    def passed(self) -> bool:
+        """Every requirement holds, and the gate was not weakened (or that was accepted)."""
+        return all(c.passed for c in self.checks) and (self.accepted or not self.gate_weakened)
+
+    @property
+    def failed(self) -> tuple[Check, ...]:
+        """The checks that fail."""
+        return tuple(c for c in self.checks if not c.passed)
+
+
+# --------------------------------------------------------------------------- loops
+
+
+def _stability_check(loop: str, m: Mapping[str, Any]) -> Check:
+    rate = m.get("max_growth_rate", m.get("max_pole_real"))
+    tol = m.get("stability_tolerance") or 0.0
+    threshold = -float(tol)
+    stable = bool(m.get("stable", True))
+    detail = ""
+    if not stable:
+        detail = (
+            f"unstable: the slowest closed-loop mode grows at {fmt_value(rate, '1/s')} "
+            f"(stable needs < {fmt_value(threshold, '1/s')}); no margin exists"
+        )
+    return Check(
+        name="closed_loop_stable",
+        scope=loop,
+        value=rate,
+        limit=threshold,
+        unit="1/s",
+        passed=stable,
+        relation="<",
+        measured=stable,
+        detail=detail,
+    )
+
+
+def _figure_check(f: Figure, limit: float, raw: Any, scope: str, none_fails: bool = False) -> tuple[bool, str]:
+    """(passed, relation) of one figure against one limit."""
+    is_min = f.requirement is not None and f.requirement.startswith("min_")
+    relation = ("|x| >=" if f.worse == "toward_zero" else ">=") if is_min else "<="
+    if raw is None:
+        return (not none_fails), relation
+    v = f.magnitude(float(raw))
+    assert v is not None
+    return (v >= limit if is_min else v <= limit), relation
+
+
+def _loop_checks(limits: Mapping[str, Any], summary: Mapping[str, Any]) -> list[Check]:
     out: list[Check] = []
     for loop in LOOPS:
         m = summary.get(loop)
         if m is None:
             continue
-        stable = bool(m.get("stable", True))
-        if not stable:
-            # an unstable closed loop has no margins: every margin requirement fails
-            out.append(
-                Check(
-                    name="closed_loop_stable",
-                    scope=loop,
-                    value=m.get("max_pole_real"),
-                    limit=0.0,
-                    unit="1/s",
-                    passed=False,
-                    detail="the nominal closed loop is unstable: no margin exists",
-                )
-            )
-        for req_name, key, label, unit, is_max, magnitude in _LOOP_LIMITS:
-            limit = getattr(req, req_name)
-            if limit is None:
+        stability = _stability_check(loop, m)
+        out.append(stability)
+        for f in LOOP_FIGURES:
+            if f.requirement is None or limits.get(f.requirement) is None:
                 continue
-            raw = m.get(key)
-            v = abs(raw) if (magnitude and raw is not None) else raw
-            ok = at_most(v, limit) if is_max else at_least(v, limit)
-            detail = f"gain may change by {raw:+.3g} dB before instability" if magnitude and raw is not None else ""
+            limit = float(limits[f.requirement])
+            name = f.requirement if f.requirement_label is None else f"{f.requirement} ({f.requirement_label})"
+            raw = m.get(f.key)
+            if not stability.passed:
+                out.append(
+                    Check(
+                        name=name,
+                        scope=loop,
+                        value=None,
+                        limit=limit,
+                        unit=f.unit,
+                        passed=False,
+                        relation=">=",
+                        measured=False,
+                        detail="not measured: the closed loop is unstable",
+                    )
+                )
+                continue
+            ok, relation = _figure_check(f, limit, raw, loop)
+            out.append(Check(name=name, scope=loop, value=raw, limit=limit, unit=f.unit, passed=ok, relation=relation))
+    return out
+
+
+def _design_checks(limits: Mapping[str, Any], summary: Mapping[str, Any]) -> list[Check]:
+    out: list[Check] = []
+    design = summary["design"]
+    if limits.get("max_pole_real") is not None:
+        lim = float(limits["max_pole_real"])
+        poles = [complex(*p) for p in design["poles"]] + [complex(design["yaw_pole"], 0.0)]
+        worst = max(z.real for z in poles)
+        out.append(
+            Check(
+                name="max_pole_real",
+                scope="design",
+                value=worst,
+                limit=lim,
+                unit="1/s",
+                passed=at_most(worst, lim),
+                relation="<=",
+                detail="largest real part over the tilt/velocity poles and the yaw pole",
+            )
+        )
+    if limits.get("min_time_scale_separation") is not None:
+        lim = float(limits["min_time_scale_separation"])
+        ratio = design.get("separation", {}).get("ratio")
+        out.append(
+            Check(
+                name="min_time_scale_separation",
+                scope="design",
+                value=ratio,
+                limit=lim,
+                unit="x",
+                passed=at_least(ratio, lim),
+                relation=">=",
+                detail="slowest inner decay rate / outer rate",
+            )
+        )
+    return out
+
+
+# --------------------------------------------------------------------------- scenarios
+
+
+def _scenario_checks(limits: Mapping[str, Any], summary: Mapping[str, Any]) -> list[Check]:
+    out: list[Check] = []
+    for name, m in summary["scenarios"].items():
+        scope = f"scenario:{name}"
+        fall = float(limits.get("simulation.fall_deg", m.get("fall_deg", 60.0)))
+        fell = bool(m["fell"])
+        out.append(
+            Check(
+                name="stays_upright",
+                scope=scope,
+                value=m["max_tilt_deg"],
+                limit=fall,
+                unit="deg",
+                passed=not fell and m["max_tilt_deg"] < fall,
+                relation="<",
+                measured=not fell,
+                detail=f"fell at t = {fmt_value(m.get('fell_at'), 's')}: |alpha| reached the fall limit "
+                f"{fmt_value(fall, 'deg')}"
+                if fell
+                else "",
+            )
+        )
+        for f in SCENARIO_FIGURES:
+            if f.requirement is None:
+                continue
+            lim = limits.get(f"scenarios.{name}.{f.requirement}")
+            if lim is None:
+                continue
+            lim = float(lim)
+            if fell:
+                out.append(
+                    Check(
+                        name=f.requirement,
+                        scope=scope,
+                        value=m.get(f.key),
+                        limit=lim,
+                        unit=f.unit,
+                        passed=False,
+                        measured=False,
+                        detail=f"not measured: the robot fell at t = {fmt_value(m.get('fell_at'), 's')}",
+                    )
+                )
+                continue
+            raw = m.get(f.key)
+            ok, relation = _figure_check(f, lim, raw, scope, none_fails=f.none_text == "never")
+            detail = ""
+            if raw is None and f.none_text == "never":
+                detail = "never settled: d did not stay below 5 cm"
             out.append(
                 Check(
-                    name=req_name if label is None else f"{req_name} ({label})",
-                    scope=loop,
-                    value=v,
-                    limit=limit,
-                    unit=unit,
-                    passed=stable and ok,
+                    name=f.requirement,
+                    scope=scope,
+                    value=raw,
+                    limit=lim,
+                    unit=f.unit,
+                    passed=ok,
+                    relation=relation,
+                    measured=not (raw is None and f.none_text == "never"),
                     detail=detail,
                 )
             )
     return out
 
 
-def _pole_checks(req: Requirements, summary: dict) -> list[Check]:
-    if req.max_pole_real is None:
-        return []
-    poles = [complex(*p) for p in summary["design"]["poles"]] + [complex(summary["design"]["yaw_pole"], 0.0)]
-    worst = max(z.real for z in poles)
-    return [
-        Check(
-            name="max_pole_real",
-            scope="design",
-            value=worst,
-            limit=req.max_pole_real,
-            unit="1/s",
-            passed=at_most(worst, req.max_pole_real),
-            detail="largest real part over the tilt/velocity poles and the yaw pole",
-        )
-    ]
+# --------------------------------------------------------------------------- regression
 
 
-_SCEN = (
-    ("max_tilt_deg", "max_tilt_deg", "deg"),
-    ("max_final_error", "final_error", "m"),
-    ("max_settling_time", "settling_time", "s"),
-    ("max_torque", "peak_torque", "N m"),
-)
+def _loss(f: Figure, old: Any, new: Any) -> float | None:
+    """How much a margin shrank (old - new, in size); infinite margins count as very large."""
+    if new is None:
+        return 0.0 if old is None else -math.inf  # became infinite: a gain, not a loss
+    if old is None:
+        return math.inf  # was infinite, is finite now
+    a, b = f.magnitude(float(old)), f.magnitude(float(new))
+    assert a is not None and b is not None
+    return a - b
 
 
-def _scenario_checks(scenarios: tuple[Scenario, ...], summary: dict) -> list[Check]:
-    out: list[Check] = []
-    for scen in scenarios:
-        m = summary["scenarios"][scen.name]
-        scope = f"scenario:{scen.name}"
-        if m["fell"]:
-            out.append(
-                Check(
-                    name="stays_upright",
-                    scope=scope,
-                    value=m["max_tilt_deg"],
-                    limit=m.get("fall_deg", 60.0),
-                    unit="deg",
-                    passed=False,
-                    detail=f"the robot fell at t = {m['fell_at']:.3f} s",
-                )
-            )
-        for key, metric, unit in _SCEN:
-            limit = getattr(scen.limits, key)
-            if limit is None:
-                continue
-            v = m[metric]
-            ok = at_most(v, limit) and not m["fell"]
-            detail = ""
-            if m["fell"]:
-                detail = "the robot fell"
-            elif v is None:
-                detail = "never settled within 5 cm"
-            out.append(Check(name=key, scope=scope, value=v, limit=limit, unit=unit, passed=ok, detail=detail))
-    return out
+def _was(old: Any, new: Any, unit: str) -> str:
+    return f"baseline {fmt_value(old, unit)} -> now {fmt_value(new, unit)}"
 
 
-def _regression_checks(req: Requirements, summary: dict, baseline: dict) -> list[Check]:
-    reg = req.regression
+def _regression_checks(
+    limits: Mapping[str, Any], summary: Mapping[str, Any], baseline: Mapping[str, Any], skip: set[str]
+) -> list[Check]:
     out: list[Check] = []
     for loop in LOOPS:
         new_loop, old_loop = summary.get(loop), baseline.get(loop)
         if new_loop is None or old_loop is None:
             continue
-        for key, label, limit, unit in (
-            ("phase_margin_deg", None, reg.max_phase_margin_loss_deg, "deg"),
-            ("gain_margin_db", "upper", reg.max_gain_margin_loss_db, "dB"),
-            ("gain_margin_lower_db", "lower", reg.max_gain_margin_loss_db, "dB"),
-        ):
-            if limit is None:
+        for f in LOOP_FIGURES:
+            if f.regression is None or limits.get(f"regression.{f.regression}") is None:
                 continue
-            name = "max_phase_margin_loss_deg" if label is None else f"max_gain_margin_loss_db ({label})"
-            old, new = old_loop.get(key), new_loop.get(key)
+            lim = float(limits[f"regression.{f.regression}"])
+            name = f.regression if f.requirement_label is None else f"{f.regression} ({f.requirement_label})"
+            old, new = old_loop.get(f.key), new_loop.get(f.key)
             if not new_loop.get("stable", True):
-                loss, ok, detail = math.inf, False, "the closed loop is unstable now"
-            elif not old_loop.get("stable", True):
-                loss, ok, detail = None, True, "the baseline's closed loop was unstable: nothing to lose"
-            else:
-                if key != "phase_margin_deg":
-                    old, new = (None if old is None else abs(old)), (None if new is None else abs(new))
-                loss = _loss(old, new)
-                ok, detail = at_most(loss, limit), _was(old, new, unit)
-            out.append(Check(name=name, scope=loop, value=loss, limit=limit, unit=unit, passed=ok, detail=detail))
-    for name, m in summary["scenarios"].items():
-        old = baseline.get("scenarios", {}).get(name)
-        if old is None:
-            continue
-        scope = f"scenario:{name}"
-        for req_name, metric, unit in (
-            ("max_tilt_increase_deg", "max_tilt_deg", "deg"),
-            ("max_final_error_increase", "final_error", "m"),
-        ):
-            limit = getattr(reg, req_name)
-            if limit is None:
+                out.append(
+                    Check(
+                        name=name,
+                        scope=loop,
+                        value=None,
+                        limit=lim,
+                        unit=f.unit,
+                        passed=False,
+                        measured=False,
+                        detail="not measured: the closed loop is unstable now",
+                    )
+                )
                 continue
-            inc = m[metric] - old[metric]
+            if not old_loop.get("stable", True):
+                out.append(
+                    Check(
+                        name=name,
+                        scope=loop,
+                        value=None,
+                        limit=lim,
+                        unit=f.unit,
+                        passed=True,
+                        measured=False,
+                        detail="no loss to measure: the baseline's closed loop was unstable",
+                    )
+                )
+                continue
+            loss = _loss(f, old, new)
+            ok = loss is not None and loss <= lim
             out.append(
                 Check(
-                    name=req_name,
+                    name=name,
+                    scope=loop,
+                    value=loss,
+                    limit=lim,
+                    unit=f.unit,
+                    passed=ok,
+                    relation="<=",
+                    detail=_was(old, new, f.unit),
+                )
+            )
+    for name, m in summary["scenarios"].items():
+        old = baseline.get("scenarios", {}).get(name)
+        if old is None or name in skip:
+            continue
+        scope = f"scenario:{name}"
+        for f in SCENARIO_FIGURES:
+            if f.regression is None or limits.get(f"regression.{f.regression}") is None:
+                continue
+            lim = float(limits[f"regression.{f.regression}"])
+            if m["fell"]:
+                out.append(
+                    Check(
+                        name=f.regression,
+                        scope=scope,
+                        value=None,
+                        limit=lim,
+                        unit=f.unit,
+                        passed=False,
+                        measured=False,
+                        detail=f"not measured: the robot fell at t = {fmt_value(m.get('fell_at'), 's')}",
+                    )
+                )
+                continue
+            inc = float(m[f.key]) - float(old[f.key])
+            out.append(
+                Check(
+                    name=f.regression,
                     scope=scope,
                     value=inc,
-                    limit=limit,
-                    unit=unit,
-                    passed=at_most(inc, limit),
-                    detail=_was(old[metric], m[metric], unit),
+                    limit=lim,
+                    unit=f.unit,
+                    passed=inc <= lim,
+                    relation="<=",
+                    detail=_was(old[f.key], m[f.key], f.unit),
                 )
             )
     return out
 
 
-def _loss(old: float | None, new: float | None) -> float | None:
-    """How much a margin shrank (old - new); infinite margins count as very large."""
-    if new is None:
-        return 0.0 if old is None else -math.inf  # became infinite: a gain, not a loss
-    if old is None:
-        return math.inf  # was infinite, is finite now
-    return old - new
-
-
-def _was(old, new, unit: str) -> str:
-    return f"baseline {fmt_value(old, unit)} -> {fmt_value(new, unit)}"
+def _changed_scenarios(summary: Mapping[str, Any], baseline: Mapping[str, Any]) -> tuple[ScenarioChange, ...]:
+    out = []
+    for name, m in summary["scenarios"].items():
+        old = baseline.get("scenarios", {}).get(name)
+        if old is None:
+            continue
+        new_def, old_def = m.get("definition"), old.get("definition")
+        if new_def is None or old_def is None:
+            continue
+        if new_def != old_def:
+            fields = []
+            for key in ("reference", "options", "initial", "duration"):
+                a, b = old_def.get(key), new_def.get(key)
+                if isinstance(a, dict) and isinstance(b, dict):
+                    fields += [f"{key}.{k}" for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
+                elif a != b:
+                    fields.append(key)
+            out.append(ScenarioChange(name=name, fields=tuple(fields)))
+    return tuple(out)
 
 
 def evaluate(
-    requirements: Requirements,
-    scenarios: tuple[Scenario, ...],
-    summary: dict,
-    baseline: dict | None = None,
+    limits: Mapping[str, Any],
+    summary: Mapping[str, Any],
+    baseline: Mapping[str, Any] | None = None,
+    *,
+    skip_regression: Sequence[str] = (),
 ) -> tuple[Check, ...]:
-    """Evaluate every configured requirement on a result summary.
+    """Evaluate flat limits (:func:`balbot_cli.pipeline.gate_spec.gate_limits`) on a summary.
 
     Parameters
     ----------
-    requirements : Requirements
-        Limits from the config.
-    scenarios : tuple of Scenario
-        The config's scenarios (each carries its own scenario-level limits).
+    limits : mapping
+        The limits to apply.
     summary : dict
         Result summary (:func:`balbot_cli.pipeline.summarize`).
     baseline : dict or None
-        Summary of the baseline; enables the ``[requirements.regression]`` checks.
+        Summary of the baseline; enables the ``regression.*`` checks.
+    skip_regression : sequence of str
+        Scenarios whose regression checks are not run (redefined ones).
 
     Returns
     -------
     tuple of Check
         In a stable order: design, loops, scenarios, regression.
     """
-    checks = _pole_checks(requirements, summary) + _loop_checks(requirements, summary)
-    checks += _scenario_checks(scenarios, summary)
+    checks = _design_checks(limits, summary) + _loop_checks(limits, summary) + _scenario_checks(limits, summary)
     if baseline is not None:
-        checks += _regression_checks(requirements, summary, baseline)
+        checks += _regression_checks(limits, summary, baseline, set(skip_regression))
     return tuple(checks)
+
+
+def evaluate_gate(
+    summary: Mapping[str, Any],
+    baseline: Mapping[str, Any] | None = None,
+    *,
+    accept_loosened: bool = False,
+) -> GateResult:
+    """The whole gate: the stricter limits, every check, what the candidate loosened.
+
+    Parameters
+    ----------
+    summary : dict
+        The candidate's summary (carries its flat ``limits`` and scenario definitions).
+    baseline : dict or None
+        The baseline's summary. A saved result from before limits were recorded has no
+        ``limits``: then only the candidate's apply.
+    accept_loosened : bool
+        The user accepts loosened limits and changed scenarios (recorded in the outputs).
+    """
+    limits: dict[str, Any] = dict(summary.get("limits", {}))
+    loosened: tuple[Loosening, ...] = ()
+    changed: tuple[ScenarioChange, ...] = ()
+    if baseline is not None:
+        if baseline.get("limits") is not None:
+            limits, loosened = tighten(limits, baseline["limits"], set(summary["scenarios"]))
+        changed = _changed_scenarios(summary, baseline)
+    checks = evaluate(limits, summary, baseline, skip_regression=[c.name for c in changed])
+    return GateResult(
+        checks=checks,
+        loosened=loosened,
+        changed_scenarios=changed,
+        accepted=accept_loosened,
+        defaulted=bool(summary.get("requirements_defaulted", False)),
+        limits=limits,
+    )

@@ -1,8 +1,15 @@
-"""A config file as it was at a git revision (``balbot check --baseline-ref``)."""
+"""A config, and every data file it refers to, as they were at a git revision.
+
+``balbot check --baseline-ref REV`` judges a pull request against the config at REV. A
+waypoint file edited in the work tree but not committed must not leak into the
+baseline: :func:`config_at_revision` gives the config's text and a reader that takes
+every data file from the same revision (``git show REV:path``).
+"""
 
 from __future__ import annotations
 
 import subprocess
+from collections.abc import Callable
 from pathlib import Path
 
 from ..errors import ConfigError
@@ -10,34 +17,59 @@ from ..errors import ConfigError
 __all__ = ["config_at_revision"]
 
 
-def config_at_revision(config: str, ref: str) -> tuple[str, str, Path]:
-    """Text of ``config`` at git revision ``ref``: ``(text, label, folder)``.
+def _git(cwd: Path, ref: str, what: str, *args: str) -> str:
+    try:
+        proc = subprocess.run(["git", "-C", str(cwd), *args], capture_output=True, text=True, check=False)
+    except OSError as exc:
+        raise ConfigError(f"--baseline-ref {ref}: cannot run git: {exc.strerror or exc}") from None
+    if proc.returncode != 0:
+        msg = " ".join(line.strip() for line in proc.stderr.strip().splitlines()) or f"exit code {proc.returncode}"
+        raise ConfigError(f"--baseline-ref {ref}: {what}: git says: {msg}")
+    return proc.stdout
+
+
+def config_at_revision(config: str | Path, ref: str) -> tuple[str, str, Path, Callable[[Path], str]]:
+    """``(text, label, folder, read_file)`` of ``config`` at git revision ``ref``.
+
+    ``read_file(path)`` returns a data file's text at the same revision (paths as the
+    config loader builds them: absolute, or under ``folder``).
 
     Raises
     ------
     ConfigError
-        When the file is not in a git work tree, or the revision or the file at that
-        revision does not exist.
+        When the folder is not in a git work tree, the revision does not exist, or the
+        file is not in that revision; the message names the revision, the file and
+        what git said.
     """
     path = Path(config).resolve()
+    folder = path.parent
+    top = Path(_git(folder, ref, f"{folder} is not in a git work tree", "rev-parse", "--show-toplevel").strip())
+    top = top.resolve()
+    commit = _git(
+        folder,
+        ref,
+        f"no commit {ref!r} in the repository {top}",
+        "rev-parse",
+        "--verify",
+        "--quiet",
+        f"{ref}^{{commit}}",
+    ).strip()
+    if not commit:
+        raise ConfigError(f"--baseline-ref {ref}: no commit {ref!r} in the repository {top}")
 
-    def git(*args: str) -> str:
+    def show(p: Path) -> tuple[str, str]:
+        p = Path(p).resolve()
         try:
-            proc = subprocess.run(
-                ["git", "-C", str(path.parent), *args],
-                capture_output=True,
-                text=True,
-                check=False,
-            )
-        except OSError as exc:
-            raise ConfigError(f"--baseline-ref {ref}: cannot run git: {exc.strerror}") from None
-        if proc.returncode != 0:
-            msg = (proc.stderr.strip().splitlines() or ["git failed"])[-1]
-            raise ConfigError(f"--baseline-ref {ref}: {msg}")
-        return proc.stdout
+            rel = p.relative_to(top).as_posix()
+        except ValueError:
+            raise ConfigError(
+                f"--baseline-ref {ref}: {p} is outside the repository {top}, so it has no version at {ref}"
+            ) from None
+        return _git(folder, ref, f"{rel} does not exist at {ref} ({commit[:12]})", "show", f"{commit}:{rel}"), rel
 
-    top = Path(git("rev-parse", "--show-toplevel").strip())
-    rel = path.relative_to(top.resolve()).as_posix()
-    git("rev-parse", "--verify", "--quiet", f"{ref}^{{commit}}")
-    text = git("show", f"{ref}:{rel}")
-    return text, f"{rel}@{ref}", path.parent
+    text, rel = show(path)
+
+    def read_file(p: Path) -> str:
+        return show(p)[0]
+
+    return text, f"{rel}@{ref}", folder, read_file

@@ -13,6 +13,8 @@ from typing import Any
 
 from .. import __version__
 from ..analysis import LoopAnalysis
+from ..analysis.kernel import stability_tolerance
+from .gate_spec import gate_limits, scenario_definition
 from .run import PipelineResult
 
 __all__ = ["LOOP_KEYS", "SUMMARY_FORMAT", "summarize"]
@@ -53,6 +55,10 @@ def _loop_summary(la: LoopAnalysis) -> dict[str, Any]:
     poles = [complex(z) for z in la.poles]
     out["poles"] = [[z.real, z.imag] for z in poles]
     out["max_pole_real"] = max((z.real for z in poles), default=None)
+    # growth rate of the slowest closed-loop mode, 1/s (s-plane equivalent for a sampled
+    # loop) and the rate below which the analysis counts a loop as stable
+    out["max_growth_rate"] = max((complex(z).real for z in la.poles_s), default=None)
+    out["stability_tolerance"] = stability_tolerance(la.loop)
     return out
 
 
@@ -109,6 +115,8 @@ def summarize(result: PipelineResult) -> dict[str, Any]:
             "marginal": [[complex(z).real, complex(z).imag] for z in casc.marginal],
             "separation": _num(casc.separation),
         },
+        "limits": gate_limits(cfg),
+        "requirements_defaulted": cfg.requirements.defaulted,
         "scenarios": {},
     }
     for run in result.runs:
@@ -118,5 +126,6 @@ def summarize(result: PipelineResult) -> dict[str, Any]:
             "status": run.status,
             "fall_deg": cfg.simulation.fall_deg,
             "duration": float(run.t[-1]),
+            "definition": scenario_definition(cfg.scenario(run.scenario)),
         }
     return summary

@@ -8,55 +8,40 @@ from typing import Any
 
 import numpy as np
 
+from ..figures import LOOP_FIGURES, Figure
+from ..numfmt import fmt_complex, fmt_quantity
+
 __all__ = ["format_text"]
 
 
-def _f(x: float | None, fmt: str = ".4g", unit: str = "") -> str:
-    if x is None or not math.isfinite(x):
-        return "inf"
-    return f"{x:{fmt}}{(' ' + unit) if unit else ''}"
+def _f(x: float | None, unit: str = "") -> str:
+    return fmt_quantity(None if x is None or not math.isfinite(x) else x, unit)
 
 
 def _z(z: complex) -> str:
-    if abs(z.imag) < 1e-9 * max(1.0, abs(z)):
-        return f"{z.real:.4g}"
-    return f"{z.real:.4g}{z.imag:+.4g}j"
+    return fmt_complex(z)
+
+
+def _cell(m: Any, f: Figure) -> str:
+    value = getattr(m, f.key)
+    if f.parent is not None and getattr(m, f.parent) is None:
+        return "-"  # no crossover: the margin it qualifies does not exist
+    if value is None and f.worse == "toward_zero":
+        return f"-inf {f.shown_unit}"  # the gain may fall to zero
+    return _f(f.shown(value), f.shown_unit)
 
 
 def _rows(la: Any) -> list[str]:
     m = la.margins
+    nyquist = f"{m.encirclements} / {m.open_loop_unstable_poles}"
     if not m.stable:
-        return ["UNSTABLE"] + ["-"] * 10 + [f"{m.encirclements} / {m.open_loop_unstable_poles}"]
-    return [
-        "stable",
-        _f(m.gain_margin_db, ".2f", "dB"),
-        _f(m.phase_crossover_rad_s, ".4g", "rad/s") if m.gain_margin_db is not None else "-",
-        _f(m.gain_margin_lower_db, ".2f", "dB"),
-        _f(m.phase_crossover_lower_rad_s, ".4g", "rad/s") if m.gain_margin_lower_db is not None else "-",
-        _f(m.phase_margin_deg, ".2f", "deg"),
-        _f(m.gain_crossover_rad_s, ".4g", "rad/s") if m.phase_margin_deg is not None else "-",
-        _f(None if m.delay_margin_s is None else 1e3 * m.delay_margin_s, ".4g", "ms"),
-        _f(m.disk_margin, ".3f"),
-        _f(m.peak_sensitivity_db, ".2f", "dB"),
-        _f(m.peak_complementary_db, ".2f", "dB"),
-        f"{m.encirclements} / {m.open_loop_unstable_poles}",
-    ]
+        return ["UNSTABLE"] + ["-"] * len(LOOP_FIGURES) + [nyquist]
+    return ["stable"] + [_cell(m, f) for f in LOOP_FIGURES] + [nyquist]
 
 
-_LABELS = [
-    "closed loop",
-    "gain margin (upper)",
-    "  phase crossover",
-    "gain margin (lower)",
-    "  phase crossover",
-    "phase margin",
-    "  gain crossover",
-    "delay margin",
-    "disk margin (skew 0)",
-    "peak |S|",
-    "peak |T|",
-    "Nyquist ccw enc. / OL unstable",
-]
+_LABELS = (
+    ["closed loop"] + [("  " if f.parent else "") + f.label for f in LOOP_FIGURES] + ["Nyquist ccw enc. / OL unstable"]
+)
 
 
 def format_text(source: str, a: Any, out_dir: Path | None = None) -> str:
@@ -104,8 +89,8 @@ def format_text(source: str, a: Any, out_dir: Path | None = None) -> str:
             cross = ", ".join(f"{b.kappa:.4g}" for b in rl.crossings) or "none"
             lines.append(f"  {what}: UNSTABLE at kappa = 1 (axis crossings at kappa = {cross})")
             continue
-        lo = "0" if rl.lower is None else _f(rl.lower.kappa, ".4g")
-        hi = _f(rl.upper.kappa if rl.upper else None, ".4g")
+        lo = "0" if rl.lower is None else _f(rl.lower.kappa)
+        hi = _f(rl.upper.kappa if rl.upper else None)
         lines.append(f"  {what}: {lo} < kappa < {hi}")
     lines.append("")
     if c.available:

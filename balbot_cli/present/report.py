@@ -33,6 +33,8 @@ from typing import Any
 from .. import __version__
 from ..config import DEFAULT_CONFIG_NAME
 from ..errors import BalbotError
+from ..gate.requirements import GateResult
+from ..numfmt import INFINITE, NOT_APPLICABLE, fmt_complex, fmt_num
 
 __all__ = [
     "TEMPLATE_NAMES",
@@ -65,11 +67,6 @@ TEMPLATE_NAMES: tuple[str, ...] = (
 )
 """Every file of the template folder (the wheel must contain all of them)."""
 
-INFINITE = "\u221e"
-"""How a margin that does not exist (``None``: the loop tolerates any change) is shown."""
-NOT_APPLICABLE = "\u2013"
-"""How a figure that does not apply (no crossover, unstable loop) is shown."""
-
 SVG_HASHSALT = "balbot-report"
 """Fixed ``svg.hashsalt``: matplotlib's SVG ids are then the same on every run."""
 
@@ -79,59 +76,6 @@ class ReportError(BalbotError):
 
 
 # --------------------------------------------------------------------------- formatting
-
-
-def fmt_num(value: Any, *, none: str = INFINITE, digits: int = 4) -> str:
-    """Format a figure for the report: the one rule every table uses.
-
-    Parameters
-    ----------
-    value : float, int, bool or None
-        The figure. Floats get ``digits`` significant digits (``-0`` shows as ``0``),
-        ints are shown whole, bools as ``yes``/``no``.
-    none : str
-        Text for ``None`` (default: infinity, the meaning of a missing margin).
-    digits : int
-        Significant digits of a float.
-
-    Returns
-    -------
-    str
-    """
-    if value is None:
-        return none
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, int):
-        return str(value)
-    x = float(value)
-    if math.isnan(x):
-        return "nan"
-    if math.isinf(x):
-        return INFINITE if x > 0 else "-" + INFINITE
-    text = f"{x:.{digits}g}"
-    return "0" if text == "-0" else text
-
-
-def fmt_complex(z: complex | Sequence[float], *, digits: int = 4) -> str:
-    """A pole as ``re`` or ``re+imj`` with :func:`fmt_num`'s rule for both parts.
-
-    An imaginary part below ``1e-9`` of ``max(1, |z|)`` counts as zero.
-
-    Parameters
-    ----------
-    z : complex or (re, im)
-        The number (the summary stores poles as ``[re, im]`` pairs).
-    digits : int
-        Significant digits of each part.
-    """
-    if isinstance(z, Sequence):
-        z = complex(float(z[0]), float(z[1]))
-    z = complex(z)
-    if abs(z.imag) <= 1e-9 * max(1.0, abs(z)):
-        return fmt_num(z.real, digits=digits)
-    sign = "+" if z.imag >= 0 else "-"
-    return f"{fmt_num(z.real, digits=digits)}{sign}{fmt_num(abs(z.imag), digits=digits)}j"
 
 
 def _fmt_list(values: Iterable[Any]) -> str:
@@ -320,20 +264,22 @@ def render_figures(result: Any, fmt: str = "svg") -> dict[str, EmbeddedFigure]:
 # --------------------------------------------------------------------------- sections
 
 
-_OPS = {">=": "\u2265", "<=": "\u2264", "<": "<"}
+_OPS = {">=": "\u2265", "<=": "\u2264", "<": "<", "|x| >=": "|x| \u2265"}
 
 
-def _verdict(checks: Sequence[Any]) -> dict[str, Any]:
-    failed = [c for c in checks if not c.passed]
+def _verdict(gate: GateResult) -> dict[str, Any]:
+    checks = gate.checks
+    failed = gate.failed
     rows = []
     for i, c in enumerate(checks):
-        op = ">=" if c.name.startswith("min_") else "<" if c.name == "closed_loop_stable" else "<="
         rows.append(
             {
                 "scope": c.scope,
                 "name": c.name,
-                "value": _cell(f"check.{i}.value", c.value),
-                "op": _OPS[op],
+                "value": _cell(f"check.{i}.value", c.value)
+                if c.measured
+                else {"key": f"check.{i}.value", "text": NOT_APPLICABLE},
+                "op": _OPS[c.relation],
                 "limit": _cell(f"check.{i}.limit", c.limit),
                 "unit": c.unit,
                 "passed": c.passed,
@@ -343,28 +289,33 @@ def _verdict(checks: Sequence[Any]) -> dict[str, Any]:
         )
     if not checks:
         headline = "PASS: no requirements configured"
-    elif failed:
-        headline = f"FAIL: {len(failed)} of {len(checks)} requirements fail"
+    elif not gate.passed:
+        parts = []
+        if failed:
+            parts.append(f"{len(failed)} of {len(checks)} requirements fail")
+        if gate.gate_weakened and not gate.accepted:
+            parts.append("the config weakens the gate against the baseline")
+        headline = "FAIL: " + "; ".join(parts)
     else:
         headline = f"PASS: all {len(checks)} requirements hold"
+    weakened = [lo.describe() for lo in gate.loosened] + [ch.describe() for ch in gate.changed_scenarios]
     return {
-        "passed": not failed,
+        "passed": gate.passed,
         "headline": headline,
         "count": len(checks),
         "failed": [c.label for c in failed],
         "rows": rows,
+        "defaulted": gate.defaulted,
+        "weakened": weakened,
+        "accepted": gate.accepted,
     }
 
 
-def verdict_line(checks: Sequence[Any]) -> str:
+def verdict_line(gate: GateResult) -> str:
     """The one-line verdict printed after the report's path."""
-    failed = [c for c in checks if not c.passed]
-    if not checks:
-        return "verdict: PASS (no requirements configured)"
-    if failed:
-        names = ", ".join(c.label for c in failed)
-        return f"verdict: FAIL ({len(failed)} of {len(checks)} requirements fail: {names})"
-    return f"verdict: PASS ({len(checks)} of {len(checks)} requirements hold)"
+    from .checks import verdict_line as line
+
+    return line(gate)
 
 
 _ROBOT_ROWS = (
@@ -757,6 +708,7 @@ def _changes(changes: Sequence[Any], baseline: dict, label: str) -> dict[str, An
                 "delta": dtext,
                 "unit": ch.unit,
                 "changed": ch.changed,
+                "verdict": ch.verdict,
             }
         )
     n_changed = sum(1 for ch in changes if ch.changed)
@@ -811,6 +763,7 @@ def build_context(
     baseline_label: str | None = None,
     figure_format: str = "svg",
     figures: Mapping[str, EmbeddedFigure] | None = None,
+    gate: GateResult | None = None,
 ) -> dict[str, Any]:
     """The template context of a report: formatted strings and embedded figures.
 
@@ -829,6 +782,9 @@ def build_context(
         How figures are embedded.
     figures : mapping or None
         Pre-rendered figures (:func:`render_figures`); rendered here when ``None``.
+    gate : GateResult or None
+        The gate's verdict when the caller has it (``balbot check --report``);
+        evaluated here otherwise.
 
     Returns
     -------
@@ -839,12 +795,14 @@ def build_context(
         tuple).
     """
     from ..gate.diff import summary_diff
-    from ..gate.requirements import evaluate
+    from ..gate.requirements import evaluate_gate
     from ..pipeline import summarize
 
     cfg = result.config
     summary = summarize(result)
-    checks = evaluate(cfg.requirements, cfg.scenarios, summary, baseline)
+    if gate is None:
+        gate = evaluate_gate(summary, baseline)
+    checks = gate.checks
     if figures is None:
         figures = render_figures(result, figure_format)
     changes = None
@@ -867,7 +825,7 @@ def build_context(
         "version": __version__,
         "date": prov["date"],
         "sections": [{"id": i, "title": t} for i, t in sections],
-        "verdict": _verdict(checks),
+        "verdict": _verdict(gate),
         "robot": _robot(cfg),
         "design": _design(result, summary),
         "analysis": _analysis(result, figures),
@@ -875,6 +833,7 @@ def build_context(
         "changes": changes,
         "provenance": prov,
         "checks": checks,
+        "gate": gate,
     }
 
 
@@ -942,11 +901,12 @@ class Report:
 
     html: str
     checks: tuple
+    gate: GateResult
 
     @property
     def passed(self) -> bool:
-        """Every requirement holds."""
-        return all(c.passed for c in self.checks)
+        """Every requirement holds and the gate was not weakened."""
+        return self.gate.passed
 
 
 def make_report(
@@ -957,6 +917,7 @@ def make_report(
     baseline_label: str | None = None,
     figure_format: str = "svg",
     progress: Callable[[str], None] | None = None,
+    gate: GateResult | None = None,
 ) -> Report:
     """Build the context and render the page (see :func:`build_context`).
 
@@ -967,5 +928,7 @@ def make_report(
     """
     if progress is not None:
         progress("rendering")
-    ctx = build_context(result, env, baseline=baseline, baseline_label=baseline_label, figure_format=figure_format)
-    return Report(html=render_html(ctx), checks=tuple(ctx["checks"]))
+    ctx = build_context(
+        result, env, baseline=baseline, baseline_label=baseline_label, figure_format=figure_format, gate=gate
+    )
+    return Report(html=render_html(ctx), checks=tuple(ctx["checks"]), gate=ctx["gate"])

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from ...errors import ConfigError, DesignError
+from ...numfmt import fmt_complex, fmt_num
 from ..common import ConfigOption, JsonOption, guarded
 from ..output import write_file
 
@@ -159,8 +160,8 @@ def _fmt_z(z: complex, digits: int = 6) -> str:
     precision (relative to |z|) is not shown."""
     z = complex(z)
     if abs(z.imag) <= max(1e-12, 10.0 ** (1 - digits)) * max(1.0, abs(z)):
-        return f"{z.real:.{digits}g}"
-    return f"{z.real:.{digits}g}{z.imag:+.{digits}g}j"
+        z = complex(z.real, 0.0)
+    return fmt_complex(z, digits=digits)
 
 
 def _finite(x: float) -> float | None:
@@ -217,11 +218,11 @@ def result_text(result: DesignResult) -> str:
     lines.append("tilt/velocity poles (roots of eq. 33):")
     lines.append(f"  {'pole, 1/s':<22} {'wn, rad/s':>10} {'zeta':>8}")
     for i in pole_info(result.poles):
-        lines.append(f"  {_fmt_z(i.pole, 4):<22} {i.wn:>10.4g} {i.zeta:>8.4g}")
-    lines.append(f"yaw pole (eq. 30): {result.yaw_pole:g} 1/s (k = {result.yaw_k:g} 1/s)")
+        lines.append(f"  {_fmt_z(i.pole, 4):<22} {fmt_num(i.wn):>10} {fmt_num(i.zeta):>8}")
+    lines.append(f"yaw pole (eq. 30): {fmt_num(result.yaw_pole)} 1/s (k = {fmt_num(result.yaw_k)} 1/s)")
     lines.append(
-        f"separation: slowest inner -Re {s.inner_rate:.4g} 1/s / outer rate {s.outer_rate:.4g} 1/s "
-        f"= {s.ratio:.3g}x (want >= {s.required:g}x)"
+        f"separation: slowest inner -Re {fmt_num(s.inner_rate)} 1/s / outer rate {fmt_num(s.outer_rate)} 1/s "
+        f"= {fmt_num(s.ratio, digits=3)}x (want >= {fmt_num(s.required)}x)"
     )
     return "\n".join(lines)
 
@@ -238,9 +239,9 @@ def warnings_for(result: DesignResult) -> list[str]:
     s = result.separation
     if not s.ok:
         out.append(
-            f"time-scale separation {s.ratio:.3g}x < {s.required:g}x: the slowest inner pole "
-            f"(-Re = {s.inner_rate:.4g} 1/s) should be at least {s.required:g} times the outer rate "
-            f"{s.outer_rate:.4g} 1/s (max of a1 and the cross-track decay rates); make the inner poles "
+            f"time-scale separation {fmt_num(s.ratio, digits=3)}x < {fmt_num(s.required)}x: the slowest inner pole "
+            f"(-Re = {fmt_num(s.inner_rate)} 1/s) should be at least {fmt_num(s.required)} times the outer rate "
+            f"{fmt_num(s.outer_rate)} 1/s (max of a1 and the cross-track decay rates); make the inner poles "
             "faster or the outer gains smaller"
         )
     return out

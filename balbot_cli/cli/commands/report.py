@@ -24,6 +24,7 @@ from ..output import check_file_target, write_file
 if TYPE_CHECKING:
     from datetime import datetime
 
+    from ...gate.requirements import GateResult
     from ...present.report import Report, ReportEnvironment
 
 __all__ = ["DEFAULT_OUT", "environment", "git_commit", "report", "report_time", "write_report_for"]
@@ -153,6 +154,7 @@ def write_report_for(
     baseline_label: str | None = None,
     progress: Callable[[str], None] | None = None,
     option: str | None = "--out",
+    gate: GateResult | None = None,
 ) -> Report:
     """Render the report of a computed pipeline and write it atomically to ``out``.
 
@@ -185,7 +187,7 @@ def write_report_for(
     from ...present.report import make_report
 
     env = environment(result.config.source)
-    rep = make_report(result, env, baseline=baseline, baseline_label=baseline_label, progress=progress)
+    rep = make_report(result, env, baseline=baseline, baseline_label=baseline_label, progress=progress, gate=gate)
     write_file(out, rep.html, option=option)
     return rep
 
@@ -232,7 +234,7 @@ def report(
             progress=progress,
         )
         typer.echo(str(target))
-        typer.echo(verdict_line(rep.checks))
+        typer.echo(verdict_line(rep.gate))
         return EXIT_OK
 
     raise typer.Exit(guarded(run))

@@ -1,0 +1,112 @@
+"""The rule that a pull request cannot loosen the gate it is judged by.
+
+With a baseline, :func:`tighten` applies the stricter of the baseline's and the
+candidate's value for every flat limit (:mod:`balbot_cli.pipeline.gate_spec`) and lists
+every key the candidate loosened: a limit raised or lowered the easy way, a limit
+removed, a scenario removed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from ..pipeline.gate_spec import is_stricter, limit_kind
+
+__all__ = ["Loosening", "tighten"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Loosening:
+    """A limit the candidate made weaker than the baseline's.
+
+    Attributes
+    ----------
+    key : str
+        The flat limit key (or ``scenarios.<name>`` for a removed scenario).
+    baseline, candidate : Any
+        The two values (``None``: not set there).
+    applied : Any
+        The value the gate applies (the baseline's).
+    what : str
+        ``loosened``, ``removed`` or ``scenario removed``.
+    """
+
+    key: str
+    baseline: Any
+    candidate: Any
+    applied: Any
+    what: str
+
+    def describe(self) -> str:
+        """One line for a reader."""
+        if self.what == "scenario removed":
+            return f"{self.key}: scenario removed (its checks no longer run)"
+        if self.candidate is None:
+            return f"{self.key}: removed (baseline {_show(self.baseline)}); the baseline's limit is applied"
+        return (
+            f"{self.key}: loosened from {_show(self.baseline)} to {_show(self.candidate)}; "
+            f"the baseline's {_show(self.applied)} is applied"
+        )
+
+
+def _show(v: Any) -> str:
+    from ..numfmt import fmt_num
+
+    if isinstance(v, bool):
+        return "gated" if v else "not gated"
+    return fmt_num(v, none="none")
+
+
+def _scenario_of(key: str) -> str:
+    """The scenario of ``scenarios.<name>.<limit>`` (a name may contain dots)."""
+    return key[len("scenarios.") : key.rindex(".")]
+
+
+def tighten(
+    candidate: Mapping[str, Any], baseline: Mapping[str, Any], candidate_scenarios: set[str] | None = None
+) -> tuple[dict[str, Any], tuple[Loosening, ...]]:
+    """The stricter of two gates, and what the candidate loosened.
+
+    Parameters
+    ----------
+    candidate, baseline : mapping
+        Flat limits (:func:`gate_limits`) of the pull request and of the baseline.
+    candidate_scenarios : set of str or None
+        The candidate's scenario names; a baseline scenario missing there is a
+        loosening (``scenario removed``) and its limits are not applied.
+
+    Returns
+    -------
+    (dict, tuple of Loosening)
+        The limits to apply, and every loosening in key order.
+    """
+    names = set(candidate_scenarios or ())
+    removed = set()
+    if candidate_scenarios is not None:
+        for key in baseline:
+            if key.startswith("scenarios."):
+                scen = _scenario_of(key)
+                if scen not in names:
+                    removed.add(scen)
+    out: dict[str, Any] = dict(candidate)
+    loose: list[Loosening] = []
+    for scen in sorted(removed):
+        loose.append(
+            Loosening(key=f"scenarios.{scen}", baseline=None, candidate=None, applied=None, what="scenario removed")
+        )
+    for key in sorted(baseline):
+        if key.startswith("scenarios.") and _scenario_of(key) in removed:
+            continue
+        old = baseline[key]
+        new = candidate.get(key)
+        if new is None:
+            if limit_kind(key) == "flag" and not old:
+                continue
+            out[key] = old
+            loose.append(Loosening(key=key, baseline=old, candidate=None, applied=old, what="removed"))
+        elif is_stricter(key, old, new):
+            out[key] = old
+            loose.append(Loosening(key=key, baseline=old, candidate=new, applied=old, what="loosened"))
+    return out, tuple(loose)

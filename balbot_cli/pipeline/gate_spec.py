@@ -1,0 +1,111 @@
+"""What the gate checks, as flat data: a config's limits and its scenarios' definitions.
+
+A config's gate is flattened into a mapping ``key -> limit`` (:func:`gate_limits`):
+
+* ``<name>`` for every ``[requirements]`` limit (``min_phase_margin_deg``, ...),
+* ``scenarios.<scenario>.<name>`` for every per-scenario limit in force (after the
+  defaults of ``[requirements]``),
+* ``regression.<name>`` for every ``[requirements.regression]`` limit,
+* ``simulation.fall_deg`` (a higher fall limit lets a robot lean further before it
+  counts as fallen) and ``analysis.sampled_loops`` (whether the sampled loops of the
+  firmware's sample time are gated).
+
+Which value is stricter follows from the name (:func:`limit_kind`): a ``min_*`` limit is
+stricter when larger, a ``max_*`` limit when smaller, ``simulation.fall_deg`` when
+smaller, and gated ``analysis.sampled_loops`` is stricter than none. Every limit a later
+``[requirements]`` key adds is covered by the same rule. The summary of a run carries
+these (``limits``, and each scenario's ``definition``), so that a saved result can be a
+baseline; :mod:`balbot_cli.gate.limits` compares two of them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Iterable
+from typing import Any
+
+from ..config import Config, Requirements, Scenario
+
+__all__ = ["gate_limits", "is_stricter", "limit_kind", "limits_from", "scenario_definition"]
+
+_SPECIAL_KINDS = {"simulation.fall_deg": "max", "analysis.sampled_loops": "flag"}
+
+
+def limit_kind(key: str) -> str:
+    """``min`` (larger is stricter), ``max`` (smaller is stricter) or ``flag`` (True is stricter)."""
+    if key in _SPECIAL_KINDS:
+        return _SPECIAL_KINDS[key]
+    name = key.rsplit(".", 1)[-1]
+    if name.startswith("min_"):
+        return "min"
+    if name.startswith("max_"):
+        return "max"
+    raise ValueError(f"limit {key!r}: its name does not say which way is stricter")
+
+
+def is_stricter(key: str, a: Any, b: Any) -> bool:
+    """True when limit value ``a`` is strictly stricter than ``b`` for ``key``."""
+    kind = limit_kind(key)
+    if kind == "flag":
+        return bool(a) and not bool(b)
+    return float(a) > float(b) if kind == "min" else float(a) < float(b)
+
+
+def _limits_of(obj: Any, prefix: str) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        if (f.name.startswith(("min_", "max_"))) and isinstance(v, int | float) and not isinstance(v, bool):
+            out[prefix + f.name] = float(v)
+    return out
+
+
+def limits_from(
+    requirements: Requirements,
+    scenarios: Iterable[Scenario] = (),
+    *,
+    fall_deg: float = 60.0,
+    sampled_loops: bool = False,
+) -> dict[str, Any]:
+    """The flat limits of requirements, scenarios (their limits in force) and settings."""
+    out = _limits_of(requirements, "")
+    for scen in scenarios:
+        out.update(_limits_of(scen.limits, f"scenarios.{scen.name}."))
+    out.update(_limits_of(requirements.regression, "regression."))
+    out["simulation.fall_deg"] = float(fall_deg)
+    out["analysis.sampled_loops"] = bool(sampled_loops)
+    return out
+
+
+def gate_limits(config: Config) -> dict[str, Any]:
+    """The flat limits of a config's gate (see the module notes)."""
+    return limits_from(
+        config.requirements,
+        config.scenarios,
+        fall_deg=config.simulation.fall_deg,
+        sampled_loops=config.analysis.sample_time is not None,
+    )
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, tuple | list):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, complex):
+        return [v.real, v.imag]
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def scenario_definition(scenario: Scenario) -> dict[str, Any]:
+    """What makes a scenario the experiment it is: reference, its options, start, duration.
+
+    Its limits are not part of it (they are compared as limits).
+    """
+    return {
+        "reference": scenario.reference,
+        "options": {k: _jsonable(v) for k, v in scenario.options},
+        "initial": {k: _jsonable(v) for k, v in dataclasses.asdict(scenario.initial).items()},
+        "duration": scenario.duration,
+    }
