@@ -266,7 +266,7 @@ def _requirements(t: Table | None) -> Requirements:
     if t is None:
         return DEFAULT_REQUIREMENTS
     pos = t.positive
-    vals = dict(
+    vals: dict[str, Any] = dict(
         min_phase_margin_deg=t.number(
             "min_phase_margin_deg",
             "phase margin, degrees",

@@ -18,8 +18,9 @@ Rules (written down because CI depends on them):
 * With a baseline, the limits applied are the stricter of the baseline's and the
   candidate's for every key (:func:`balbot_cli.gate.limits.tighten`); a loosened limit, a
   removed scenario and a scenario whose definition changed fail the gate unless the
-  user accepts them (``--accept-loosened``), and a changed scenario's regression checks
-  are not run (it is another experiment).
+  user accepts them (``--accept-loosened``: then the candidate's own limits apply, and
+  every output says what was accepted), and a changed scenario's regression checks are
+  not run (it is another experiment).
 """
 
 from __future__ import annotations
@@ -546,14 +547,17 @@ def evaluate_gate(
         The baseline's summary. A saved result from before limits were recorded has no
         ``limits``: then only the candidate's apply.
     accept_loosened : bool
-        The user accepts loosened limits and changed scenarios (recorded in the outputs).
+        The user accepts loosened limits and changed scenarios: the candidate's own
+        limits apply (the loosenings are still listed, as accepted).
     """
     limits: dict[str, Any] = dict(summary.get("limits", {}))
     loosened: tuple[Loosening, ...] = ()
     changed: tuple[ScenarioChange, ...] = ()
     if baseline is not None:
         if baseline.get("limits") is not None:
-            limits, loosened = tighten(limits, baseline["limits"], set(summary["scenarios"]))
+            tightened, loosened = tighten(limits, baseline["limits"], set(summary["scenarios"]))
+            if not accept_loosened:
+                limits = tightened  # accepted: the candidate's own limits are the new gate
         changed = _changed_scenarios(summary, baseline)
     checks = evaluate(limits, summary, baseline, skip_regression=[c.name for c in changed])
     return GateResult(

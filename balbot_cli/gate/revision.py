@@ -43,19 +43,20 @@ def config_at_revision(config: str | Path, ref: str) -> tuple[str, str, Path, Ca
     """
     path = Path(config).resolve()
     folder = path.parent
-    top = Path(_git(folder, ref, f"{folder} is not in a git work tree", "rev-parse", "--show-toplevel").strip())
-    top = top.resolve()
+    where = f"cannot read {path.name} at {ref}"
+    top = Path(_git(folder, ref, f"{where}: {folder} is not in a git work tree", "rev-parse", "--show-toplevel"))
+    top = Path(str(top).strip()).resolve()
+    rel_config = path.relative_to(top).as_posix() if path.is_relative_to(top) else str(path)
+    where = f"cannot read {rel_config} at {ref}"
     commit = _git(
         folder,
         ref,
-        f"no commit {ref!r} in the repository {top}",
+        f"{where}: no such revision in the repository {top}",
         "rev-parse",
         "--verify",
-        "--quiet",
+        "--end-of-options",
         f"{ref}^{{commit}}",
     ).strip()
-    if not commit:
-        raise ConfigError(f"--baseline-ref {ref}: no commit {ref!r} in the repository {top}")
 
     def show(p: Path) -> tuple[str, str]:
         p = Path(p).resolve()

@@ -81,6 +81,8 @@ def text_report(gate: GateResult, source: str) -> str:
         lines += [f"  {tag}  {w}" for w in weak]
         if not gate.accepted:
             lines.append("  (the baseline's limits were applied; pass --accept-loosened to accept these changes)")
+        else:
+            lines.append("  (accepted with --accept-loosened: the config's own limits were applied)")
     lines.append(verdict_line(gate))
     return "\n".join(lines)
 

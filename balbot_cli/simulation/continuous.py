@@ -103,7 +103,9 @@ def simulate(
 
     fall = math.radians(settings.fall_deg)
     n_out = math.floor(duration / settings.output_dt + 1e-9) + 1
-    t_grid = np.linspace(0.0, (n_out - 1) * settings.output_dt, n_out)
+    # the sample times as the decimal multiples of output_dt a reader expects (16.99, not
+    # 16.990000000000002): rounded to 12 decimals, far below any solver tolerance
+    t_grid = np.round(np.arange(n_out) * settings.output_dt, 12)
     t_grid[-1] = min(t_grid[-1], duration)  # round-off must not push the last sample past the end
     if t_grid[-1] < duration - 1e-12:
         t_grid = np.append(t_grid, duration)
