@@ -68,7 +68,9 @@ def test_loosening_a_limit_in_the_same_pull_request_is_refused_and_listed(repo):
     junit, md = repo / "j.xml", repo / "s.md"
     code, out, _ = check(repo, "--junit", str(junit), "--summary", str(md))
     assert code == 1, out
-    listed = [line for line in out.splitlines() if line.startswith("  FAIL  ") and ("loosened" in line or "removed" in line)]
+    listed = [
+        line for line in out.splitlines() if line.startswith("  FAIL  ") and ("loosened" in line or "removed" in line)
+    ]
     text = "\n".join(listed)
     assert "min_disk_margin: loosened from 0.4 to 0.1" in text
     assert "scenarios.circle.max_tilt_deg: loosened from 15 to 40" in text
@@ -126,7 +128,9 @@ def test_a_worse_design_cannot_pass_by_relaxing_its_own_limits(repo):
 
 
 def test_a_redefined_scenario_is_reported_and_not_compared(repo):
-    edit(repo, ("radius = 1.0", "radius = 3.0"), ("speed = 1.0\ninitial = { x = 0.5", "speed = 0.5\ninitial = { x = 0.5"))
+    edit(
+        repo, ("radius = 1.0", "radius = 3.0"), ("speed = 1.0\ninitial = { x = 0.5", "speed = 0.5\ninitial = { x = 0.5")
+    )
     code, out, _ = check(repo, "--json")
     data = json.loads(out)
     assert code == 1
@@ -182,7 +186,7 @@ def test_baseline_ref_reads_data_files_at_the_revision(repo):
 
 
 def test_git_errors_name_the_revision_the_file_and_git(repo):
-    code, _, err = check(repo)
+    code, _, _ = check(repo)
     assert code == 0
     for ref in ("no-such-branch", "HEAD~5"):
         r = runner.invoke(app, ["check", "--config", str(repo / "balbot.toml"), "--baseline-ref", ref])
@@ -262,7 +266,9 @@ def test_every_row_agrees_with_its_verdict(tmp_path, change):
             assert c["detail"], c
     text = runner.invoke(app, ["check", "--config", str(cfg)]).stdout
     for line in text.splitlines():
-        m = re.match(r"  (PASS|FAIL)  \S+: \S+(?: \([^)]*\))? +(\|)?(-?[\d.e+-]+|inf|-inf) \S*\|? ?(>=|<=|<) (-?[\d.e+-]+)", line)
+        m = re.match(
+            r"  (PASS|FAIL)  \S+: \S+(?: \([^)]*\))? +(\|)?(-?[\d.e+-]+|inf|-inf) \S*\|? ?(>=|<=|<) (-?[\d.e+-]+)", line
+        )
         if m:
             value = None if m.group(3) in ("inf", "-inf") else float(m.group(3))
             rel = "|x| >=" if m.group(2) else m.group(4)
