@@ -47,7 +47,7 @@ from ..model import dynamics as _dynamics_mod
 from ..model import model_constants
 from ..reference import Reference, circle_reference, figure8_reference, line_reference, waypoints_reference
 from ..reference import base as _ref_base_mod
-from .continuous import MAX_SWITCHES, SWITCH_HYSTERESIS
+from .continuous import MAX_SWITCHES, SWITCH_HYSTERESIS, output_grid
 from .metrics import SETTLE_RADIUS, Metrics
 from .settings import SimulationSettings
 
@@ -170,16 +170,6 @@ class ReferenceSpec:
         else:
             raise ValueError(f"unknown reference kind {self.kind!r}")
         return _KINDS[self.kind], np.asarray(p, dtype=float), empty1, empty3, empty1, empty1
-
-
-def output_grid(duration: float, output_dt: float) -> np.ndarray:
-    """The logged sample times of a run (the single run's rule): 0, dt, 2 dt, ..., duration."""
-    n_out = math.floor(duration / output_dt + 1e-9) + 1
-    t_grid = np.linspace(0.0, (n_out - 1) * output_dt, n_out)
-    t_grid[-1] = min(t_grid[-1], duration)
-    if t_grid[-1] < duration - 1e-12:
-        t_grid = np.append(t_grid, duration)
-    return t_grid
 
 
 def batch_constants(laws: Sequence[ControlLaw]) -> tuple[np.ndarray, np.ndarray]:

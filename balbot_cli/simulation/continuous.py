@@ -23,7 +23,7 @@ from .result import SimResult
 from .settings import SimulationSettings
 from .signals import SIGNAL_NAMES
 
-__all__ = ["MAX_SWITCHES", "SWITCH_HYSTERESIS", "closed_loop_rhs", "log_signals", "simulate"]
+__all__ = ["MAX_SWITCHES", "SWITCH_HYSTERESIS", "closed_loop_rhs", "log_signals", "output_grid", "simulate"]
 
 _IvpMethod = Literal["RK23", "RK45", "DOP853", "Radau", "BDF", "LSODA"]  # what SimulationSettings.method names
 
@@ -32,6 +32,20 @@ MAX_SWITCHES = 10_000
 
 SWITCH_HYSTERESIS = 1e-9
 """d_v (m) beyond zero at which a sgn(d_v) switch is located (keeps d_v = 0 from chattering)."""
+
+
+def output_grid(duration: float, output_dt: float) -> np.ndarray:
+    """The logged sample times of a run, s: multiples of ``output_dt``, then ``duration``.
+
+    The multiples are rounded to 12 decimals, far below any solver tolerance, so that a
+    reader sees 16.99 s rather than 16.990000000000002 s; the last sample is the end.
+    """
+    n_out = math.floor(duration / output_dt + 1e-9) + 1
+    t_grid = np.round(np.arange(n_out) * output_dt, 12)
+    t_grid[-1] = min(t_grid[-1], duration)  # round-off must not push the last sample past the end
+    if t_grid[-1] < duration - 1e-12:
+        t_grid = np.append(t_grid, duration)
+    return t_grid
 
 
 def closed_loop_rhs(
@@ -102,13 +116,7 @@ def simulate(
     from scipy.integrate import solve_ivp
 
     fall = math.radians(settings.fall_deg)
-    n_out = math.floor(duration / settings.output_dt + 1e-9) + 1
-    # the sample times as the decimal multiples of output_dt a reader expects (16.99, not
-    # 16.990000000000002): rounded to 12 decimals, far below any solver tolerance
-    t_grid = np.round(np.arange(n_out) * settings.output_dt, 12)
-    t_grid[-1] = min(t_grid[-1], duration)  # round-off must not push the last sample past the end
-    if t_grid[-1] < duration - 1e-12:
-        t_grid = np.append(t_grid, duration)
+    t_grid = output_grid(duration, settings.output_dt)
 
     def fell_event(t: float, s: np.ndarray) -> float:
         margin: float = fall - abs(s[ALPHA])
