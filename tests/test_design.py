@@ -5,7 +5,7 @@
   ``control.acker`` find the same gains (sign convention of eq. 32);
 * sympy: eq. (33) re-derived from eq. (31), and eq. (39) solves it;
 * the nonlinear model: the gains balance the robot, and the yaw law of eq. (27) (as
-  corrected in ERRATA.md) makes theta'' = w, so that the yaw-rate error has the pole -k
+  corrected in docs/errata.md) makes theta'' = w, so that the yaw-rate error has the pole -k
   of eq. (30).
 """
 
@@ -169,7 +169,7 @@ def test_closed_loop_poles_round_trip_hypothesis(poles):
 
 
 def test_example_gains_are_negative():
-    """ERRATA.md: with the model's conventions all three stabilising gains are negative."""
+    """docs/errata.md: with the model's conventions all three stabilising gains are negative."""
     g = inner_loop_gains(EXAMPLE, [-5, -6, -7])
     assert g.k10 < 0 and g.k11 < 0 and g.k20 < 0
 
@@ -297,7 +297,7 @@ def test_yaw_pole_and_gain():
 
 
 def test_yaw_law_gives_the_pole_minus_k_on_the_nonlinear_model():
-    """Eq. (27) as corrected (ERRATA 3) makes theta'' = w exactly (eq. 28), so with eq. (29)
+    """Eq. (27) as corrected (docs/errata.md, item 3) makes theta'' = w exactly (eq. 28), so with eq. (29)
     the yaw-rate error decays as exp(-k t) (eq. 30), while the tilt loop balances."""
     p = EXAMPLE
     k = 8.0

@@ -79,7 +79,7 @@ def test_json_gains_place_exactly_the_requested_poles():
     assert data["separation"]["outer_rate"] == pytest.approx(1 + math.sqrt(1 - 2 / math.pi))
     assert data["separation"]["ratio"] == pytest.approx(5.0 / (1 + math.sqrt(1 - 2 / math.pi)))  # slowest inner: -5
     assert data["separation"]["ok"] is True  # 3.1x
-    assert data["k10"] < 0 and data["k11"] < 0 and data["k20"] < 0  # ERRATA.md
+    assert data["k10"] < 0 and data["k11"] < 0 and data["k20"] < 0  # docs/errata.md
     assert "warning" not in r.stderr
 
 
