@@ -229,9 +229,22 @@ SCENARIO_FIGURES: tuple[Figure, ...] = (
         requirement="max_settling_time",
         none_text="never",
     ),
-    Figure(key="peak_torque", label="peak |\u03c4| per wheel", unit="N m", worse="higher", requirement="max_torque"),
+    Figure(
+        key="peak_torque_requested",
+        label="peak |\u03c4| asked for by the controller, per wheel",
+        unit="N m",
+        worse="higher",
+        requirement="max_torque",
+    ),
+    Figure(key="peak_torque", label="peak |\u03c4| applied per wheel", unit="N m", worse="higher"),
     Figure(key="min_v", label="minimum path velocity v", unit="m/s", worse="none"),
-    Figure(key="saturated_time", label="time at the torque limit", unit="s", worse="higher"),
+    Figure(
+        key="saturated_time",
+        label="time at the torque limit",
+        unit="s",
+        worse="higher",
+        requirement="max_saturated_time",
+    ),
     Figure(key="switches", label="sgn(d_v) switches", unit="", worse="none"),
 )
 """Every figure of a scenario run (:class:`balbot_cli.simulation.Metrics`), in table order."""

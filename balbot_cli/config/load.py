@@ -16,10 +16,11 @@ from pathlib import Path
 from typing import Any
 
 from ..controller import OuterLoop, YawLoop
-from ..design import check_poles
+from ..design import check_lqr_weights, check_poles
 from ..errors import ConfigError
 from ..model import RobotParams
 from ..simulation import SimulationSettings
+from .firmware import read_firmware
 from .reader import Table, fmt_toml_value, parse_complex
 from .schema import (
     DEFAULT_CONFIG_NAME,
@@ -75,11 +76,38 @@ def _robot(t: Table) -> RobotParams:
     return RobotParams(**p)
 
 
+def _lqr(t: Table) -> InnerLoop:
+    t.declare("q", "r")
+    q = t.raw("q") if t.has("q") else None
+    if q is None:
+        raise t.missing("q", "state weights [q_alpha, q_alpha_dot, q_v]")
+    if not isinstance(q, list) or len(q) != 3 or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in q):
+        raise t.error("q", q, "expected three numbers [q_alpha, q_alpha_dot, q_v] (weights on eq. 31's states)")
+    r = t.number("r", "weight on u2^2, 1/(N m)^2")
+    try:
+        weights = check_lqr_weights(tuple(q), r)
+    except (ValueError, OverflowError) as exc:
+        bad = "r" if "r (the weight" in str(exc) else "q"
+        raise t.error(bad, t.data[bad], str(exc)) from None
+    t.finish()
+    return InnerLoop(lqr=weights)
+
+
 def _inner(t: Table) -> InnerLoop:
-    t.declare("poles", "k10", "k11", "k20")
+    t.declare("poles", "k10", "k11", "k20", "lqr")
     gains = [k for k in ("k10", "k11", "k20") if t.has(k)]
-    if t.has("poles") and gains:
-        raise t.error(gains[0], t.data[gains[0]], "give either poles or k10, k11, k20, not both")
+    given = [k for k in ("poles", "lqr") if t.has(k)] + gains[:1]
+    if len(given) > 1:
+        what = {"poles": "poles", "lqr": "lqr", **dict.fromkeys(gains, "k10, k11, k20")}
+        raise t.error(
+            given[1],
+            t.data[given[1]],
+            f"give one of poles, k10, k11, k20 or lqr, not both {what[given[0]]} and {what[given[1]]}",
+        )
+    if t.has("lqr"):
+        inner = _lqr(t.sub("lqr"))
+        t.finish()
+        return inner
     if t.has("poles"):
         raw = t.raw("poles")
         if not isinstance(raw, list):
@@ -97,7 +125,9 @@ def _inner(t: Table) -> InnerLoop:
         t.finish()
         return InnerLoop(poles=tuple(poles))
     if not gains:
-        raise ConfigError(f"{t.source}: {t.path}: missing key: give poles = [...] or k10, k11, k20")
+        raise ConfigError(
+            f"{t.source}: {t.path}: missing key: give poles = [...], k10, k11, k20 or lqr = {{ q = [...], r = ... }}"
+        )
     inner = InnerLoop(
         k10=t.number("k10", "tilt gain, N m/rad"),
         k11=t.number("k11", "tilt-rate gain, N m s/rad"),
@@ -139,8 +169,17 @@ _SCENARIO_LIMIT_KEYS = {
     "max_tilt_deg": "max |alpha| in every scenario, degrees",
     "max_final_error": "final tracking error d, m",
     "max_settling_time": "time to stay within 5 cm, s",
-    "max_torque": "peak |tau| per wheel, N m",
+    "max_torque": "peak |tau| per wheel requested by the control law (before saturation), N m",
+    "max_saturated_time": "time with a torque at its limit, s (0: never saturate)",
 }
+_NON_NEGATIVE_LIMITS = ("max_saturated_time",)
+"""Scenario limits for which 0 is a meaningful value."""
+
+
+def _limit(t: Table, key: str, what: str, default):
+    if key in _NON_NEGATIVE_LIMITS:
+        return t.number(key, what, default=default, check=lambda v: v >= 0, expected=">= 0")
+    return t.positive(key, what, default=default)
 
 
 def _scenario_limits(t: Table | None, base: ScenarioLimits | None = None) -> ScenarioLimits:
@@ -149,7 +188,7 @@ def _scenario_limits(t: Table | None, base: ScenarioLimits | None = None) -> Sce
         return base
     vals = {}
     for key, what in _SCENARIO_LIMIT_KEYS.items():
-        vals[key] = t.positive(key, what, default=getattr(base, key))
+        vals[key] = _limit(t, key, what, getattr(base, key))
     t.finish()
     return ScenarioLimits(**vals)
 
@@ -291,7 +330,7 @@ def _requirements(t: Table | None) -> Requirements:
     )
     scen = {}
     for key, what in _SCENARIO_LIMIT_KEYS.items():
-        scen[key] = pos(key, what, default=None)
+        scen[key] = _limit(t, key, what, None)
     reg_t = t.sub("regression", required=False)
     reg = RegressionLimits()
     if reg_t is not None:
@@ -354,6 +393,7 @@ def loads_config(
             scenarios.append(
                 _scenario(st.sub(name), name, base_dir, requirements.scenario, simulation.output_dt, read_file)
             )
+    firmware, sensors, motor, analysis = read_firmware(top, analysis, tuple(scenarios))
     top.finish()
     return Config(
         source=source,
@@ -364,6 +404,9 @@ def loads_config(
         simulation=simulation,
         analysis=analysis,
         requirements=requirements,
+        firmware=firmware,
+        sensors=sensors,
+        motor=motor,
     )
 
 

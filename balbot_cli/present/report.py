@@ -226,6 +226,7 @@ _SIM_CAPTIONS = {
     "path": "path x, y: actual (red) and reference (black dashed)",
     "velocity_heading": "path velocity v and heading \u03b8 over time",
     "tilt": "tilt \u03b1 over time",
+    "torque": "wheel torques: requested by the law (dashed) and applied (red)",
 }
 
 
@@ -407,7 +408,9 @@ def _design(result: Any, summary: dict) -> dict[str, Any]:
         "ok": bool(s["ok"]),
     }
     return {
-        "source": "poles placed by eq. (39)" if d.requested is not None else "gains given in the config",
+        "source": "poles placed by eq. (39)"
+        if d.requested is not None
+        else (f"LQR on eq. (31), {d.lqr.text()}" if d.lqr is not None else "gains given in the config"),
         "requested": requested,
         "coefficients": coeffs,
         "gains": gains,
@@ -588,7 +591,8 @@ _METRICS = (
     ("RMS tracking error d", "rms_error", "m"),
     ("final tracking error d", "final_error", "m"),
     ("settling time (d stays below 5 cm)", "settling_time", "s"),
-    ("peak |\u03c4| per wheel", "peak_torque", "N m"),
+    ("peak |\u03c4| per wheel, applied", "peak_torque", "N m"),
+    ("peak |\u03c4| per wheel, requested by the law", "peak_torque_requested", "N m"),
     ("minimum path velocity v", "min_v", "m/s"),
     ("time at the torque limit", "saturated_time", "s"),
     ("sgn(d_v) switches", "switches", ""),
@@ -607,6 +611,7 @@ _LIMITS = (
     ("max_final_error", "m"),
     ("max_settling_time", "s"),
     ("max_torque", "N m"),
+    ("max_saturated_time", "s"),
 )
 
 
