@@ -35,6 +35,7 @@ from .schema import (
     Scenario,
     ScenarioLimits,
 )
+from .uncertainty import parse_robust_tables, robust_requirement_limits
 from .waypoints import DataReader, load_waypoints
 
 __all__ = ["config_mapping", "default_config_text", "load_config", "loads_config", "read_user_file"]
@@ -327,6 +328,7 @@ def _requirements(t: Table | None) -> Requirements:
         min_time_scale_separation=pos(
             "min_time_scale_separation", "slowest inner / outer decay rate (design), dimensionless", default=None
         ),
+        **robust_requirement_limits(t),
     )
     scen = {}
     for key, what in _SCENARIO_LIMIT_KEYS.items():
@@ -386,6 +388,7 @@ def loads_config(
     simulation = _simulation(top.sub("simulation", required=False))
     analysis = _analysis(top.sub("analysis", required=False))
     requirements = _requirements(top.sub("requirements", required=False))
+    robust = parse_robust_tables(top, robot, simulation.fall_deg)
     scenarios = []
     st = top.sub("scenarios", required=False)
     if st is not None:
@@ -407,6 +410,7 @@ def loads_config(
         firmware=firmware,
         sensors=sensors,
         motor=motor,
+        **robust,
     )
 
 

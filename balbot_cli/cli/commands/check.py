@@ -128,7 +128,7 @@ def _check(
         text, base_label, folder, read_file = config_at_revision(config, baseline_ref)
         base_summary = summary_of_config_text(text, base_label, folder, progress, read_file)
 
-    result = run_pipeline(cfg, progress=progress)
+    result = run_pipeline(cfg, progress=progress, ideal=report is not None)  # the report shows both loops
     summ = summarize(result)
     gate = evaluate_gate(summ, base_summary, accept_loosened=accept_loosened)
     changes = summary_diff(base_summary, summ) if base_summary is not None else None
