@@ -6,8 +6,6 @@ output: Agg backend, fixed size and DPI, no timestamps in the files.
 
 from __future__ import annotations
 
-import io
-
 import numpy as np
 
 from ..model import ALPHA, OMEGA4, X, Y
@@ -118,10 +116,10 @@ SIM_FIGURES = (
 
 def figure_bytes(fig, fmt: str = "png") -> bytes:
     """Render a figure to bytes; SVG/PNG metadata is stripped for reproducible files."""
-    buf = io.BytesIO()
+    from .render import savefig_bytes
+
     meta = {"Software": None} if fmt == "png" else {"Date": None, "Creator": None}
-    fig.savefig(buf, format=fmt, metadata=meta)
-    return buf.getvalue()
+    return savefig_bytes(fig, fmt, metadata=meta)
 
 
 def firmware_comparison_figure(firmware: SimResult, ideal: SimResult):

@@ -128,7 +128,8 @@ def _check(
         text, base_label, folder, read_file = config_at_revision(config, baseline_ref)
         base_summary = summary_of_config_text(text, base_label, folder, progress, read_file)
 
-    result = run_pipeline(cfg, progress=progress, ideal=report is not None)  # the report shows both loops
+    # the report shows the root loci (they need python-control, ~1 s to import) and the ideal loop too
+    result = run_pipeline(cfg, progress=progress, loci=report is not None, ideal=report is not None)
     summ = summarize(result)
     gate = evaluate_gate(summ, base_summary, accept_loosened=accept_loosened)
     changes = summary_diff(base_summary, summ) if base_summary is not None else None
