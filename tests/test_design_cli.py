@@ -172,12 +172,22 @@ def test_write_replaces_poles_by_gains_and_keeps_the_rest(tmp_path):
     new = path.read_text(encoding="utf-8")
     inner = tomllib.loads(new)["controller"]["inner"]
     assert inner == {"k10": data["k10"], "k11": data["k11"], "k20": data["k20"]}  # round-trip exact, no poles
-    # only the poles line changed: it became three gain lines
+    # only the poles line changed: it became a comment that keeps it (and its own comment),
+    # then three gain lines
     old_lines, new_lines = BASE.splitlines(), new.splitlines()
     i = old_lines.index(next(x for x in old_lines if x.startswith("poles =")))
-    assert new_lines[:i] == old_lines[:i] and new_lines[i + 3 :] == old_lines[i + 1 :]
-    assert [x.split(" = ")[0] for x in new_lines[i : i + 3]] == ["k10", "k11", "k20"]
-    assert "# N m/rad" in new_lines[i] and "poles -5, -6, -7" in new_lines[i]
+    assert new_lines[:i] == old_lines[:i] and new_lines[i + 4 :] == old_lines[i + 1 :]
+    assert new_lines[i].startswith("# replaced by balbot design") and new_lines[i].endswith(old_lines[i])
+    assert [x.split(" = ")[0] for x in new_lines[i + 1 : i + 4]] == ["k10", "k11", "k20"]
+    assert "# N m/rad" in new_lines[i + 1] and "poles -5, -6, -7" in new_lines[i + 1]
+    # a gain line's own comment survives the next --write
+    own = new.replace(new_lines[i + 2], new_lines[i + 2].split(" = ")[0] + " = -2.5  # tuned on the bench")
+    path.write_text(own, encoding="utf-8")
+    r = invoke("--poles", "-5,-6,-7", "--write", str(path))
+    assert r.exit_code == 0, r.output
+    k11_line = next(x for x in path.read_text(encoding="utf-8").splitlines() if x.startswith("k11 ="))
+    assert "# tuned on the bench (N m s/rad, balbot design for poles -5, -6, -7)" in k11_line
+    path.write_text(new, encoding="utf-8")
     # the written file is valid and closes the loop at the requested poles
     cfg = load_config(path)
     k = cfg.controller.inner

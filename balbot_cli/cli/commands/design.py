@@ -145,9 +145,10 @@ def with_gains(text: str, gains: InnerGains, *, note: str = "") -> str:
     """TOML text with ``[controller.inner]`` set to the gains k10, k11, k20.
 
     ``poles`` and ``lqr`` keys are removed (the config allows one of them or gains); existing
-    gain keys are updated in place; every other line and comment is kept. Values are
-    written with full (round-trip) precision, each with a comment naming its unit and
-    ``note``.
+    gain keys are updated in place; every other line and comment is kept: a replaced
+    ``poles``/``lqr`` line stays as a comment (with its own comment), and a gain line's
+    own comment is kept beside the unit and ``note``. Values are written with full
+    (round-trip) precision.
 
     Raises
     ------
@@ -156,7 +157,7 @@ def with_gains(text: str, gains: InnerGains, *, note: str = "") -> str:
     """
     import tomlkit
     from tomlkit.exceptions import TOMLKitError
-    from tomlkit.items import InlineTable
+    from tomlkit.items import InlineTable, Whitespace
 
     try:
         doc = tomlkit.parse(text)
@@ -166,18 +167,43 @@ def with_gains(text: str, gains: InnerGains, *, note: str = "") -> str:
         inner = doc["controller"]["inner"]
     except (KeyError, TypeError):
         raise ConfigError("no [controller.inner] table to write the gains into") from None
+    replaced = []
     for key in ("poles", "lqr"):
         if key in inner:
+            old = inner[key]
+            comment = getattr(getattr(old, "trivia", None), "comment", "") or ""
+            gap = getattr(getattr(old, "trivia", None), "comment_ws", "  ") or "  "
+            replaced.append(f"{key} = {old.as_string().strip()}" + (f"{gap}{comment}" if comment else ""))
             del inner[key]
+    trailing = []
+    if replaced and not isinstance(inner, InlineTable):
+        # the new lines go where the old one was, before the blank lines that end the table
+        body = inner.value.body
+        while body and body[-1][0] is None and isinstance(body[-1][1], Whitespace):
+            trailing.append(body.pop()[1])
+        # the replaced line (with its comment) stays readable in the file
+        for line in replaced:
+            inner.add(tomlkit.comment(f"replaced by {note or 'balbot design'}: {line}"))
     for key, unit in GAIN_UNITS.items():
         value = float(getattr(gains, key))
         item = tomlkit.item(value)
         if not isinstance(inner, InlineTable):  # inline tables cannot hold comments
             old = inner.get(key)
+            mine = unit + (f", {note}" if note else "")
+            item.trivia.comment_ws = "  "
+            user = ""
             if old is not None and getattr(old, "trivia", None) is not None and old.trivia.comment:
                 item.trivia.comment_ws = old.trivia.comment_ws
-            item.comment(unit + (f", {note}" if note else ""))
+                user = old.trivia.comment.lstrip("#").strip()
+            ws = item.trivia.comment_ws
+            if user and "balbot design" not in user:
+                item.comment(f"{user} ({mine})")  # the user's own comment is kept
+            else:
+                item.comment(mine)
+            item.trivia.comment_ws = ws
         inner[key] = item
+    for ws in reversed(trailing):
+        inner.value.body.append((None, ws))
     return tomlkit.dumps(doc)
 
 
