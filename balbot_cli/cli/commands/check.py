@@ -132,6 +132,19 @@ def _check(
     result = run_pipeline(cfg, progress=progress, loci=report is not None, ideal=report is not None)
     summ = summarize(result)
     gate = evaluate_gate(summ, base_summary, accept_loosened=accept_loosened)
+    robust_keys = ("min_robust_fraction", "min_recoverable_tilt_deg")
+    if any(gate.limits.get(k) is not None for k in robust_keys):
+        from dataclasses import replace
+
+        from ...gate.robust_checks import robust_gate
+
+        # the robust requirements at the limits the gate applies (the stricter of the baseline's)
+        req = replace(
+            cfg.requirements,
+            min_robust_fraction=gate.limits.get("min_robust_fraction"),
+            min_recoverable_tilt_deg=gate.limits.get("min_recoverable_tilt_deg"),
+        )
+        gate = replace(gate, checks=gate.checks + robust_gate(replace(cfg, requirements=req))[0])
     changes = summary_diff(base_summary, summ) if base_summary is not None else None
     elapsed = time.perf_counter() - t0
 
