@@ -22,6 +22,7 @@ import numpy as np
 from ..config import Config, Requirements
 from ..errors import ConfigError
 from ..pipeline import law_from_config
+from ..pipeline.gate_spec import limits_from
 from ..pipeline.robust import RobustRun, run_robust
 from ..robust import RegionSettings, failure_correlations, max_recoverable_tilt, robot_of, wilson_interval
 from .requirements import Check, at_least, evaluate
@@ -124,12 +125,13 @@ def sample_verdicts(run: RobustRun) -> SampleVerdicts:
     req = cfg.requirements
     if run.margins is None:  # loop limits are not checked without the margins
         req = Requirements(scenario=req.scenario)
+    limits = limits_from(req, cfg.scenarios, fall_deg=cfg.simulation.fall_deg)
     labels: list[str] = []
     index: dict[str, int] = {}
     rows: list[list[str]] = []
     for i in range(run.samples):
         failing = []
-        for c in evaluate(req, cfg.scenarios, _sample_summary(run, i)):
+        for c in evaluate(limits, _sample_summary(run, i)):
             if c.label not in index:
                 index[c.label] = len(labels)
                 labels.append(c.label)
