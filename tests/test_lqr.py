@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+import tomllib
 
 import control
 import numpy as np
@@ -188,7 +189,9 @@ def test_design_lqr_write_round_trip(tmp_path):
     res = runner.invoke(app, ["design", "--lqr", "100,1,10", "--r", "1", "--write", str(f)])
     assert res.exit_code == 0, res.output
     text = f.read_text(encoding="utf-8")
-    assert "poles = [-4.0" not in text and "by LQR q = [100, 1, 10], r = 1" in text
+    inner = tomllib.loads(text)["controller"]["inner"]
+    assert "poles" not in inner and set(inner) == {"k10", "k11", "k20"}
+    assert "by LQR q = [100, 1, 10], r = 1" in text
     assert "# Tilt/velocity law u2" in text  # comments kept
     cfg = load_config(f)
     assert resolve_gains(cfg) == lqr_design(cfg.robot, check_lqr_weights((100, 1, 10), 1)).gains
@@ -197,5 +200,5 @@ def test_design_lqr_write_round_trip(tmp_path):
     g.write_text(lqr_text(), encoding="utf-8")
     res = runner.invoke(app, ["design", "--write", str(g)])
     assert res.exit_code == 0, res.output
-    assert "lqr = {" not in g.read_text(encoding="utf-8")
+    assert set(tomllib.loads(g.read_text(encoding="utf-8"))["controller"]["inner"]) == {"k10", "k11", "k20"}
     assert resolve_gains(load_config(g)) == resolve_gains(loads_config(lqr_text()))
