@@ -19,6 +19,7 @@ and the SVG/PNG files carry no date or software metadata.
 from __future__ import annotations
 
 import base64
+import dataclasses
 import hashlib
 import math
 import re
@@ -34,6 +35,8 @@ from .. import __version__
 from ..config import DEFAULT_CONFIG_NAME
 from ..controller import outer_law
 from ..errors import BalbotError
+from ..gate.requirements import GateResult
+from ..numfmt import INFINITE, NOT_APPLICABLE, fmt_complex, fmt_num
 
 __all__ = [
     "TEMPLATE_NAMES",
@@ -63,16 +66,12 @@ TEMPLATE_NAMES: tuple[str, ...] = (
     "_analysis.html.j2",
     "_simulations.html.j2",
     "_firmware.html.j2",
+    "_robustness.html.j2",
     "_changes.html.j2",
     "_provenance.html.j2",
     "report.css",
 )
 """Every file of the template folder (the wheel must contain all of them)."""
-
-INFINITE = "\u221e"
-"""How a margin that does not exist (``None``: the loop tolerates any change) is shown."""
-NOT_APPLICABLE = "\u2013"
-"""How a figure that does not apply (no crossover, unstable loop) is shown."""
 
 SVG_HASHSALT = "balbot-report"
 """Fixed ``svg.hashsalt``: matplotlib's SVG ids are then the same on every run."""
@@ -83,59 +82,6 @@ class ReportError(BalbotError):
 
 
 # --------------------------------------------------------------------------- formatting
-
-
-def fmt_num(value: Any, *, none: str = INFINITE, digits: int = 4) -> str:
-    """Format a figure for the report: the one rule every table uses.
-
-    Parameters
-    ----------
-    value : float, int, bool or None
-        The figure. Floats get ``digits`` significant digits (``-0`` shows as ``0``),
-        ints are shown whole, bools as ``yes``/``no``.
-    none : str
-        Text for ``None`` (default: infinity, the meaning of a missing margin).
-    digits : int
-        Significant digits of a float.
-
-    Returns
-    -------
-    str
-    """
-    if value is None:
-        return none
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, int):
-        return str(value)
-    x = float(value)
-    if math.isnan(x):
-        return "nan"
-    if math.isinf(x):
-        return INFINITE if x > 0 else "-" + INFINITE
-    text = f"{x:.{digits}g}"
-    return "0" if text == "-0" else text
-
-
-def fmt_complex(z: complex | Sequence[float], *, digits: int = 4) -> str:
-    """A pole as ``re`` or ``re+imj`` with :func:`fmt_num`'s rule for both parts.
-
-    An imaginary part below ``1e-9`` of ``max(1, |z|)`` counts as zero.
-
-    Parameters
-    ----------
-    z : complex or (re, im)
-        The number (the summary stores poles as ``[re, im]`` pairs).
-    digits : int
-        Significant digits of each part.
-    """
-    if isinstance(z, Sequence):
-        z = complex(float(z[0]), float(z[1]))
-    z = complex(z)
-    if abs(z.imag) <= 1e-9 * max(1.0, abs(z)):
-        return fmt_num(z.real, digits=digits)
-    sign = "+" if z.imag >= 0 else "-"
-    return f"{fmt_num(z.real, digits=digits)}{sign}{fmt_num(abs(z.imag), digits=digits)}j"
 
 
 def _fmt_list(values: Iterable[Any]) -> str:
@@ -398,20 +344,22 @@ def render_figures(result: Any, fmt: str = "svg", workers: Any = None) -> dict[s
 # --------------------------------------------------------------------------- sections
 
 
-_OPS = {">=": "\u2265", "<=": "\u2264", "<": "<"}
+_OPS = {">=": "\u2265", "<=": "\u2264", "<": "<", "|x| >=": "|x| \u2265"}
 
 
-def _verdict(checks: Sequence[Any]) -> dict[str, Any]:
-    failed = [c for c in checks if not c.passed]
+def _verdict(gate: GateResult) -> dict[str, Any]:
+    checks = gate.checks
+    failed = gate.failed
     rows = []
     for i, c in enumerate(checks):
-        op = ">=" if c.name.startswith("min_") else "<" if c.name == "closed_loop_stable" else "<="
         rows.append(
             {
                 "scope": c.scope,
                 "name": c.name,
-                "value": _cell(f"check.{i}.value", c.value),
-                "op": _OPS[op],
+                "value": _cell(f"check.{i}.value", c.value)
+                if c.measured
+                else {"key": f"check.{i}.value", "text": NOT_APPLICABLE},
+                "op": _OPS[c.relation],
                 "limit": _cell(f"check.{i}.limit", c.limit),
                 "unit": c.unit,
                 "passed": c.passed,
@@ -421,28 +369,33 @@ def _verdict(checks: Sequence[Any]) -> dict[str, Any]:
         )
     if not checks:
         headline = "PASS: no requirements configured"
-    elif failed:
-        headline = f"FAIL: {len(failed)} of {len(checks)} requirements fail"
+    elif not gate.passed:
+        parts = []
+        if failed:
+            parts.append(f"{len(failed)} of {len(checks)} requirements fail")
+        if gate.gate_weakened and not gate.accepted:
+            parts.append("the config weakens the gate against the baseline")
+        headline = "FAIL: " + "; ".join(parts)
     else:
         headline = f"PASS: all {len(checks)} requirements hold"
+    weakened = [lo.describe() for lo in gate.loosened] + [ch.describe() for ch in gate.changed_scenarios]
     return {
-        "passed": not failed,
+        "passed": gate.passed,
         "headline": headline,
         "count": len(checks),
         "failed": [c.label for c in failed],
         "rows": rows,
+        "defaulted": gate.defaulted,
+        "weakened": weakened,
+        "accepted": gate.accepted,
     }
 
 
-def verdict_line(checks: Sequence[Any]) -> str:
+def verdict_line(gate: GateResult) -> str:
     """The one-line verdict printed after the report's path."""
-    failed = [c for c in checks if not c.passed]
-    if not checks:
-        return "verdict: PASS (no requirements configured)"
-    if failed:
-        names = ", ".join(c.label for c in failed)
-        return f"verdict: FAIL ({len(failed)} of {len(checks)} requirements fail: {names})"
-    return f"verdict: PASS ({len(checks)} of {len(checks)} requirements hold)"
+    from .checks import verdict_line as line
+
+    return line(gate)
 
 
 _ROBOT_ROWS = (
@@ -849,6 +802,7 @@ def _changes(changes: Sequence[Any], baseline: dict, label: str) -> dict[str, An
                 "delta": dtext,
                 "unit": ch.unit,
                 "changed": ch.changed,
+                "verdict": ch.verdict,
             }
         )
     n_changed = sum(1 for ch in changes if ch.changed)
@@ -908,6 +862,19 @@ def _firmware_section(result: Any, figure_format: str) -> dict[str, Any] | None:
     return firmware_context(result, embed, fmt_num)
 
 
+def _robustness_section(result: Any, figure_format: str) -> dict[str, Any] | None:
+    """The robustness partial's context (:func:`~balbot_cli.present.report_robust.robustness_context`)."""
+    from markupsafe import Markup
+
+    from .report_robust import robustness_context
+
+    def embed(fig: Any, key: str, caption: str) -> EmbeddedFigure:
+        markup = embed_figure(fig, figure_format, prefix=f"{key}-", title=caption)
+        return EmbeddedFigure(id=f"fig-{key}", markup=Markup(markup), caption=caption, wide=True)
+
+    return robustness_context(result.config, embed, fmt_num)
+
+
 def build_context(
     result: Any,
     env: ReportEnvironment,
@@ -916,6 +883,7 @@ def build_context(
     baseline_label: str | None = None,
     figure_format: str = "svg",
     figures: Mapping[str, EmbeddedFigure] | None = None,
+    gate: GateResult | None = None,
 ) -> dict[str, Any]:
     """The template context of a report: formatted strings and embedded figures.
 
@@ -934,6 +902,9 @@ def build_context(
         How figures are embedded.
     figures : mapping or None
         Pre-rendered figures (:func:`render_figures`); rendered here when ``None``.
+    gate : GateResult or None
+        The gate's verdict when the caller has it (``balbot check --report``);
+        evaluated here otherwise.
 
     Returns
     -------
@@ -944,12 +915,17 @@ def build_context(
         tuple).
     """
     from ..gate.diff import summary_diff
-    from ..gate.requirements import evaluate
+    from ..gate.requirements import evaluate_gate
     from ..pipeline import summarize
 
     cfg = result.config
     summary = summarize(result)
-    checks = evaluate(cfg.requirements, cfg.scenarios, summary, baseline)
+    robustness = _robustness_section(result, figure_format)
+    if gate is None:
+        gate = evaluate_gate(summary, baseline)
+        if robustness is not None:  # the gate of `balbot check --report` has them already
+            gate = dataclasses.replace(gate, checks=gate.checks + tuple(robustness["checks"]))
+    checks = gate.checks
     if figures is None:
         figures = render_figures(result, figure_format)
     changes = None
@@ -966,6 +942,8 @@ def build_context(
     firmware = _firmware_section(result, figure_format)
     if firmware is not None:
         sections.append(("firmware", "Firmware"))
+    if robustness is not None:
+        sections.append(("robustness", "Robustness"))
     if changes is not None:
         sections.append(("changes", "Changes"))
     sections.append(("provenance", "Provenance"))
@@ -975,7 +953,7 @@ def build_context(
         "version": __version__,
         "date": prov["date"],
         "sections": [{"id": i, "title": t} for i, t in sections],
-        "verdict": _verdict(checks),
+        "verdict": _verdict(gate),
         "robot": _robot(cfg),
         "design": _design(result, summary),
         "analysis": _analysis(result, figures),
@@ -983,8 +961,11 @@ def build_context(
         "changes": changes,
         "firmware": firmware,
         "firmware_number": next((i + 1 for i, (k, _) in enumerate(sections) if k == "firmware"), None),
+        "robustness": robustness,
+        "robustness_number": next((i + 1 for i, (k, _) in enumerate(sections) if k == "robustness"), None),
         "provenance": prov,
         "checks": checks,
+        "gate": gate,
     }
 
 
@@ -1052,11 +1033,12 @@ class Report:
 
     html: str
     checks: tuple
+    gate: GateResult
 
     @property
     def passed(self) -> bool:
-        """Every requirement holds."""
-        return all(c.passed for c in self.checks)
+        """Every requirement holds and the gate was not weakened."""
+        return self.gate.passed
 
 
 def make_report(
@@ -1067,6 +1049,7 @@ def make_report(
     baseline_label: str | None = None,
     figure_format: str = "svg",
     progress: Callable[[str], None] | None = None,
+    gate: GateResult | None = None,
     workers: Any = None,
 ) -> Report:
     """Build the context and render the page (see :func:`build_context`).
@@ -1088,5 +1071,6 @@ def make_report(
         baseline_label=baseline_label,
         figure_format=figure_format,
         figures=figures,
+        gate=gate,
     )
-    return Report(html=render_html(ctx), checks=tuple(ctx["checks"]))
+    return Report(html=render_html(ctx), checks=tuple(ctx["checks"]), gate=ctx["gate"])
