@@ -46,7 +46,7 @@ def _root(
 
 def _register() -> None:
     """Add every subcommand; the command functions live at module level in ``commands``."""
-    from .commands import analyze, check, design, report, robust, simulate, validate
+    from .commands import analyze, check, design, report, robust, simulate, tune, validate
 
     for module, fn in (
         (validate, validate.validate),
@@ -56,6 +56,7 @@ def _register() -> None:
         (report, report.report),
         (check, check.check),
         (robust, robust.robust),
+        (tune, tune.tune),
     ):
         app.command(help=getattr(module, "HELP", None))(fn)
 

@@ -22,10 +22,12 @@ from .schema import (
     SimulationSettings,
     YawLoop,
 )
+from .tune import TUNE_GROUPS, TuneBounds, TuneObjective, TuneSettings
 
 __all__ = [
     "DEFAULT_CONFIG_NAME",
     "DEFAULT_REQUIREMENTS",
+    "TUNE_GROUPS",
     "AnalysisSettings",
     "Config",
     "Controller",
@@ -37,6 +39,9 @@ __all__ = [
     "Scenario",
     "ScenarioLimits",
     "SimulationSettings",
+    "TuneBounds",
+    "TuneObjective",
+    "TuneSettings",
     "YawLoop",
     "config_mapping",
     "default_config_text",

@@ -35,6 +35,7 @@ from .schema import (
     Scenario,
     ScenarioLimits,
 )
+from .tune import read_tune
 from .uncertainty import parse_robust_tables, robust_requirement_limits
 from .waypoints import DataReader, load_waypoints
 
@@ -397,6 +398,7 @@ def loads_config(
                 _scenario(st.sub(name), name, base_dir, requirements.scenario, simulation.output_dt, read_file)
             )
     firmware, sensors, motor, analysis = read_firmware(top, analysis, tuple(scenarios))
+    tune = read_tune(top.sub("tune", required=False))
     top.finish()
     return Config(
         source=source,
@@ -410,6 +412,7 @@ def loads_config(
         firmware=firmware,
         sensors=sensors,
         motor=motor,
+        tune=tune,
         **robust,
     )
 

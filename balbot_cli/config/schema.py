@@ -18,6 +18,7 @@ from ..model import RobotParams
 from ..robust import RegionSettings, Uncertainty
 from ..simulation import FirmwareSettings, MotorModel, SensorModel, SimulationSettings
 from .reader import did_you_mean
+from .tune import TuneSettings
 
 __all__ = [
     "DEFAULT_CONFIG_NAME",
@@ -208,6 +209,8 @@ class Config:
         Path of the file, or :data:`DEFAULT_CONFIG_NAME`.
     text : str
         The file's text (for provenance hashes).
+    tune : TuneSettings
+        ``[tune]``: defaults of ``balbot tune``.
     uncertainty : Uncertainty or None
         The ``[uncertainty]`` table (``balbot robust``).
     region : RegionSettings or None
@@ -234,6 +237,7 @@ class Config:
     firmware: FirmwareSettings | None = None
     sensors: SensorModel | None = None
     motor: MotorModel | None = None
+    tune: TuneSettings = field(default_factory=TuneSettings)
 
     def scenario(self, name: str) -> Scenario:
         """The scenario called ``name``; ConfigError with the known names otherwise."""

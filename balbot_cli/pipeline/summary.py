@@ -14,10 +14,18 @@ from typing import Any
 from .. import __version__
 from ..analysis import LoopAnalysis
 from ..analysis.kernel import stability_tolerance
+from ..simulation import run_status
 from .gate_spec import gate_limits, scenario_definition
 from .run import PipelineResult
 
-__all__ = ["LOOP_KEYS", "SUMMARY_FORMAT", "summarize"]
+__all__ = [
+    "LOOP_KEYS",
+    "SUMMARY_FORMAT",
+    "design_summary",
+    "loops_summary",
+    "scenario_summary",
+    "summarize",
+]
 
 SUMMARY_FORMAT = "balbot-result/1"
 """Format tag of the summary; a baseline with another tag is refused."""
@@ -85,48 +93,36 @@ def firmware_summary(cfg: Any) -> dict[str, Any]:
     }
 
 
-def summarize(result: PipelineResult) -> dict[str, Any]:
-    """The JSON-ready result summary (format :data:`SUMMARY_FORMAT`).
-
-    Keys: ``format``, ``balbot_version``, ``config``, ``design`` (gains, poles, yaw,
-    outer gains, coefficients, separation), ``tilt_loop`` and ``yaw_loop`` (margins,
-    poles, stability), ``tilt_loop_sampled`` and ``yaw_loop_sampled`` (the same for the
-    loops sampled at ``[analysis] sample_time``, or ``None``), ``cascade`` (eigenvalues,
-    separation), ``firmware`` (only for a config with ``[firmware]``: how the scenarios
-    ran) and ``scenarios`` (the metrics of each run). Infinite or missing margins are ``None``.
-    """
-    cfg = result.config
-    d = result.design
+def design_summary(cfg: Any, d: Any) -> dict[str, Any]:
+    """The ``design`` part of the summary: gains, poles, yaw, outer gains, coefficients, separation."""
     o = cfg.controller.outer
     c = d.coefficients
-    a = result.analysis
-    casc = a.cascade
-    summary: dict[str, Any] = {
-        "format": SUMMARY_FORMAT,
-        "balbot_version": __version__,
-        "config": {"source": cfg.source, "sha256": hashlib.sha256(cfg.text.encode("utf-8")).hexdigest()},
-        "design": {
-            "k10": d.gains.k10,
-            "k11": d.gains.k11,
-            "k20": d.gains.k20,
-            "poles": [[z.real, z.imag] for z in d.poles],
-            "requested_poles": None
-            if d.requested is None
-            else [[complex(z).real, complex(z).imag] for z in d.requested],
-            "yaw_k": d.yaw_k,
-            "yaw_pole": d.yaw_pole,
-            "feedforward": cfg.controller.yaw.feedforward,
-            # a0 only when the along-track term is on: the paper's law keeps its summary
-            "outer": {"a1": o.a1, "a2": o.a2, "a3": o.a3, "d0": o.d0, **({"a0": o.a0} if o.a0 else {})},
-            "coefficients": {"c0": c.c0, "c1": c.c1, "c2": c.c2, "c3": c.c3, "d1": c.d1},
-            "separation": {
-                "inner_rate": _num(d.separation.inner_rate),
-                "outer_rate": _num(d.separation.outer_rate),
-                "ratio": _num(d.separation.ratio),
-                "required": d.separation.required,
-                "ok": d.separation.ok,
-            },
+    return {
+        "k10": d.gains.k10,
+        "k11": d.gains.k11,
+        "k20": d.gains.k20,
+        "poles": [[z.real, z.imag] for z in d.poles],
+        "requested_poles": None if d.requested is None else [[complex(z).real, complex(z).imag] for z in d.requested],
+        "yaw_k": d.yaw_k,
+        "yaw_pole": d.yaw_pole,
+        "feedforward": cfg.controller.yaw.feedforward,
+        # a0 only when the along-track term is on: the paper's law keeps its summary
+        "outer": {"a1": o.a1, "a2": o.a2, "a3": o.a3, "d0": o.d0, **({"a0": o.a0} if o.a0 else {})},
+        "coefficients": {"c0": c.c0, "c1": c.c1, "c2": c.c2, "c3": c.c3, "d1": c.d1},
+        "separation": {
+            "inner_rate": _num(d.separation.inner_rate),
+            "outer_rate": _num(d.separation.outer_rate),
+            "ratio": _num(d.separation.ratio),
+            "required": d.separation.required,
+            "ok": d.separation.ok,
         },
+    }
+
+
+def loops_summary(a: Any) -> dict[str, Any]:
+    """The loop parts of the summary (``tilt_loop``, ``yaw_loop``, the sampled ones, ``cascade``) of an analysis."""
+    casc = a.cascade
+    return {
         "tilt_loop": _loop_summary(a.tilt),
         "yaw_loop": _loop_summary(a.yaw),
         "sample_time": a.sample_time,
@@ -140,6 +136,41 @@ def summarize(result: PipelineResult) -> dict[str, Any]:
             "marginal": [[complex(z).real, complex(z).imag] for z in casc.marginal],
             "separation": _num(casc.separation),
         },
+    }
+
+
+def scenario_summary(metrics: Any, duration: float, fall_deg: float) -> dict[str, Any]:
+    """One scenario's metrics in the summary (from its :class:`~balbot_cli.simulation.Metrics`).
+
+    ``duration`` is the last logged time (the fall time of a robot that fell), s. The
+    summary adds the scenario's ``definition``.
+    """
+    m = metrics.as_dict()
+    return {
+        **{k: _num(v) for k, v in m.items()},
+        "status": run_status(metrics),
+        "fall_deg": fall_deg,
+        "duration": float(duration),
+    }
+
+
+def summarize(result: PipelineResult) -> dict[str, Any]:
+    """The JSON-ready result summary (format :data:`SUMMARY_FORMAT`).
+
+    Keys: ``format``, ``balbot_version``, ``config``, ``design`` (gains, poles, yaw,
+    outer gains, coefficients, separation), ``tilt_loop`` and ``yaw_loop`` (margins,
+    poles, stability), ``tilt_loop_sampled`` and ``yaw_loop_sampled`` (the same for the
+    loops sampled at ``[analysis] sample_time``, or ``None``), ``cascade`` (eigenvalues,
+    separation), ``firmware`` (only for a config with ``[firmware]``: how the scenarios
+    ran) and ``scenarios`` (the metrics of each run). Infinite or missing margins are ``None``.
+    """
+    cfg = result.config
+    summary: dict[str, Any] = {
+        "format": SUMMARY_FORMAT,
+        "balbot_version": __version__,
+        "config": {"source": cfg.source, "sha256": hashlib.sha256(cfg.text.encode("utf-8")).hexdigest()},
+        "design": design_summary(cfg, result.design),
+        **loops_summary(result.analysis),
         "limits": gate_limits(cfg),
         "requirements_defaulted": cfg.requirements.defaulted,
         "scenarios": {},
@@ -147,12 +178,7 @@ def summarize(result: PipelineResult) -> dict[str, Any]:
     if cfg.firmware is not None:  # only then: the summary of a config without one is unchanged
         summary["firmware"] = firmware_summary(cfg)
     for run in result.runs:
-        m = run.metrics.as_dict()
-        summary["scenarios"][run.scenario] = {
-            **{k: _num(v) for k, v in m.items()},
-            "status": run.status,
-            "fall_deg": cfg.simulation.fall_deg,
-            "duration": float(run.t[-1]),
-            "definition": scenario_definition(cfg.scenario(run.scenario)),
-        }
+        entry = scenario_summary(run.metrics, float(run.t[-1]), cfg.simulation.fall_deg)
+        entry["definition"] = scenario_definition(cfg.scenario(run.scenario))
+        summary["scenarios"][run.scenario] = entry
     return summary

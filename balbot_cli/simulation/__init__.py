@@ -9,7 +9,7 @@ from .continuous import MAX_SWITCHES, SWITCH_HYSTERESIS, closed_loop_rhs, log_si
 from .firmware import FirmwareSettings, SampledControllerLike, simulate_firmware, wheel_speeds
 from .metrics import SETTLE_RADIUS, Metrics, compute_metrics
 from .motor import MotorModel
-from .result import SimResult
+from .result import SimResult, run_status
 from .sensors import IdealSensors, SensorModel, Sensors, make_sensors
 from .settings import SimulationSettings
 from .signals import FIRMWARE_SIGNAL_NAMES, MEASURED_NAMES, SIGNAL_NAMES
@@ -34,6 +34,7 @@ __all__ = [
     "compute_metrics",
     "log_signals",
     "make_sensors",
+    "run_status",
     "simulate",
     "simulate_firmware",
     "wheel_speeds",

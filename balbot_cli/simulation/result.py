@@ -9,7 +9,7 @@ import numpy as np
 from .metrics import Metrics
 from .signals import SIGNAL_NAMES
 
-__all__ = ["SimResult"]
+__all__ = ["SimResult", "run_status"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -51,7 +51,12 @@ class SimResult:
 
     @property
     def status(self) -> str:
-        """``"ok"`` or ``"fell at t = ... s"``."""
-        if self.metrics.fell:
-            return f"fell at t = {self.metrics.fell_at:.3f} s"
-        return "ok"
+        """``"ok"`` or ``"fell at t = ... s"`` (:func:`run_status`)."""
+        return run_status(self.metrics)
+
+
+def run_status(metrics: Metrics) -> str:
+    """``"ok"`` or ``"fell at t = ... s"`` for a run's metrics."""
+    if metrics.fell:
+        return f"fell at t = {metrics.fell_at:.3f} s"
+    return "ok"
