@@ -35,6 +35,7 @@ from .. import __version__
 from ..config import DEFAULT_CONFIG_NAME
 from ..controller import outer_law
 from ..errors import BalbotError
+from ..figures import LOOP_FIGURES, Figure
 from ..gate.requirements import GateResult
 from ..numfmt import INFINITE, NOT_APPLICABLE, fmt_complex, fmt_num
 
@@ -504,31 +505,19 @@ def _design(result: Any, summary: dict) -> dict[str, Any]:
     }
 
 
-_MARGIN_ROWS: tuple[tuple[str, str, str], ...] = (
-    ("gain margin, upper", "gain_margin_db", "dB"),
-    ("\u2003at phase crossover", "phase_crossover_rad_s", "rad/s"),
-    ("gain margin, lower", "gain_margin_lower_db", "dB"),
-    ("\u2003at phase crossover", "phase_crossover_lower_rad_s", "rad/s"),
-    ("phase margin", "phase_margin_deg", "deg"),
-    ("\u2003at gain crossover", "gain_crossover_rad_s", "rad/s"),
-    ("delay margin", "delay_margin_ms", "ms"),
-    ("disk margin \u03b1 (skew 0)", "disk_margin", ""),
-    ("\u2003disk gain margin", "disk_gain_margin_db", "\u00b1dB"),
-    ("\u2003disk phase margin", "disk_phase_margin_deg", "\u00b1deg"),
-    ("peak |S|", "peak_sensitivity_db", "dB"),
-    ("peak |T|", "peak_complementary_db", "dB"),
+_MARGIN_ROWS: tuple[tuple[str, Figure], ...] = tuple(
+    (("\u2003" if f.parent else "") + f.label, f) for f in LOOP_FIGURES
 )
-_CROSSOVER_OF = {
-    "phase_crossover_rad_s": "gain_margin_db",
-    "phase_crossover_lower_rad_s": "gain_margin_lower_db",
-    "gain_crossover_rad_s": "phase_margin_deg",
-}
+"""The analysis table's rows: every loop figure of the schema, qualifiers indented."""
 
 
-def _margin_value(m: Any, field: str) -> Any:
-    if field == "delay_margin_ms":
-        return None if m.delay_margin_s is None else 1e3 * m.delay_margin_s
-    return getattr(m, field)
+def _margin_text(m: Any, f: Figure) -> str:
+    value = getattr(m, f.key)
+    if f.worse == "none" and f.parent is not None:  # a crossover frequency
+        if getattr(m, f.parent) is None:
+            return NOT_APPLICABLE  # the margin it belongs to does not exist
+        return fmt_num(value, none=NOT_APPLICABLE)
+    return fmt_num(f.shown(value))
 
 
 def _loops(a: Any) -> list[tuple[str, str, Any]]:
@@ -570,20 +559,13 @@ def _analysis(result: Any, figures: Mapping[str, EmbeddedFigure]) -> dict[str, A
             ],
         }
     ]
-    for label, field, unit in _MARGIN_ROWS:
+    for label, f in _MARGIN_ROWS:
         cells = []
         for key, _, la in loops:
             m = la.margins
-            if not m.stable:
-                text = NOT_APPLICABLE
-            elif field in _CROSSOVER_OF:
-                text = fmt_num(getattr(m, field), none=NOT_APPLICABLE)
-                if getattr(m, _CROSSOVER_OF[field]) is None:
-                    text = NOT_APPLICABLE
-            else:
-                text = fmt_num(_margin_value(m, field))
-            cells.append({"key": f"{key}.{field}", "text": text})
-        rows.append({"label": label, "unit": unit, "bad": False, "cells": cells})
+            text = _margin_text(m, f) if m.stable else NOT_APPLICABLE
+            cells.append({"key": f"{key}.{f.shown_key}", "text": text})
+        rows.append({"label": label, "unit": f.shown_unit, "bad": False, "cells": cells})
     rows.append(
         {
             "label": "Nyquist: ccw encirclements of -1 / unstable open-loop poles",
