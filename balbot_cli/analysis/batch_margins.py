@@ -141,15 +141,12 @@ def _golden_max(
     return x, np.maximum(f1, f2)
 
 
-def _sup(
-    f: RowFunction,
-    grid: np.ndarray,
-    limit_inf: float | None,
-) -> np.ndarray:
-    """Per-row supremum of ``f(rows, w)`` over ``[0, grid]`` (as the exact analysis' ``_sup``)."""
-    n = grid.shape[0]
-    g = np.concatenate([np.zeros((n, 1)), grid], axis=1)
-    v = f(np.arange(n), g)
+def _sup(f: RowFunction, g: np.ndarray, v: np.ndarray, limit_inf: float | None) -> np.ndarray:
+    """Per-row supremum of ``f(rows, w)`` over ``[0, grid]`` (as the exact analysis' ``_sup``).
+
+    ``g`` is the grid with w = 0 first, ``v = f(rows, g)`` its values (computed once by the caller).
+    """
+    n = g.shape[0]
     i = np.argmax(v, axis=1)
     rows = np.arange(n)
     best = v[rows, i]
@@ -232,10 +229,20 @@ def tilt_margins_batch(robots: Sequence[RobotParams], gains: InnerGains) -> Batc
         def sub(fun: RowFunction) -> RowFunction:
             return lambda rows, w: fun(st[rows], w)
 
+        g0 = np.concatenate([np.zeros((st.size, 1)), g], axis=1)
         with np.errstate(divide="ignore", invalid="ignore"):
-            s_pk = _sup(sub(S), g, 1.0)
-            t_pk = _sup(sub(T), g, 0.0)
-            d_pk = _sup(sub(SmT), g, 1.0)
+            # |D|, |N|, |Dcl|, |D - N| on the grid once; S, T, S - T from them
+            dr, di = _parts(d[st], g0, True)
+            nr_, ni = _parts(nn[st], g0, False)
+            cr, ci = _parts(dcl[st], g0, True)
+            cl = cr * cr + ci * ci
+            v_s = np.sqrt((dr * dr + di * di) / cl)
+            v_t = np.sqrt((nr_ * nr_ + ni * ni) / cl)
+            v_d = np.sqrt(((dr - nr_) ** 2 + (di - ni) ** 2) / cl)
+            del dr, di, nr_, ni, cr, ci, cl
+            s_pk = _sup(sub(S), g0, v_s, 1.0)
+            t_pk = _sup(sub(T), g0, v_t, 0.0)
+            d_pk = _sup(sub(SmT), g0, v_d, 1.0)
         values[st, 7] = 2.0 / d_pk
         values[st, 8] = 20.0 * np.log10(s_pk)
         values[st, 9] = np.where(t_pk > 0, 20.0 * np.log10(np.where(t_pk > 0, t_pk, 1.0)), np.nan)

@@ -513,7 +513,9 @@ def make_kernel(digest: str) -> Any:
     """The batch kernel, a closure over ``digest`` (numba hashes closure variables into
     the cache key, so a change in any compiled source gives a new cache entry)."""
 
-    @numba.njit(cache=True, nogil=True)
+    # parallel: the samples are independent (each writes its own rows), so the result
+    # does not depend on the number of threads; prange spreads them over the cores.
+    @numba.njit(cache=True, nogil=True, parallel=True)
     def kernel(
         mc: Arr,
         ic: Arr,
@@ -539,7 +541,7 @@ def make_kernel(digest: str) -> Any:
         table = np.empty((n, 13))
         final = np.empty((n, 8))
         a1, a2, a3, d0, a0 = outer[0], outer[1], outer[2], outer[3], outer[4]
-        for i in range(n):
+        for i in numba.prange(n):
             m = mc[i]
             mct = (m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8], m[9], m[10])
             c = ic[i]
