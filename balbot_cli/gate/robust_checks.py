@@ -33,6 +33,7 @@ __all__ = [
     "robust_gate",
     "robust_requirement_checks",
     "robust_summary",
+    "sample_limits",
     "sample_verdicts",
     "samples_csv",
 ]
@@ -119,13 +120,26 @@ class SampleVerdicts:
         return np.asarray(~self.failed.any(axis=1) & ~self.solver, dtype=bool)
 
 
-def sample_verdicts(run: RobustRun) -> SampleVerdicts:
-    """Evaluate the config's requirements on every sample (the regression limits need a baseline: not here)."""
+def sample_limits(run: RobustRun) -> dict[str, Any]:
+    """The flat limits (:func:`~balbot_cli.pipeline.gate_spec.limits_from`) each sample is checked against.
+
+    Those of the config, less what a sample cannot change or the sweep does not compute:
+    the regression limits (no baseline), the time-scale separation (a design figure of
+    the nominal gains), the sampled loops, the robust limits themselves, and every loop
+    limit when the margins were not computed.
+    """
     cfg = run.config
     req = cfg.requirements
-    if run.margins is None:  # loop limits are not checked without the margins
+    if run.margins is None:
         req = Requirements(scenario=req.scenario)
-    limits = limits_from(req, cfg.scenarios, fall_deg=cfg.simulation.fall_deg)
+    limits = limits_from(req, cfg.scenarios, fall_deg=cfg.simulation.fall_deg, sampled_loops=False)
+    drop = ("min_time_scale_separation", "min_robust_fraction", "min_recoverable_tilt_deg")
+    return {k: v for k, v in limits.items() if k not in drop and not k.startswith("regression.")}
+
+
+def sample_verdicts(run: RobustRun) -> SampleVerdicts:
+    """Evaluate the config's requirements on every sample (:func:`sample_limits`)."""
+    limits = sample_limits(run)
     labels: list[str] = []
     index: dict[str, int] = {}
     rows: list[list[str]] = []
@@ -302,6 +316,7 @@ def robust_requirement_checks(requirements: Requirements, summary: dict[str, Any
                 limit=requirements.min_robust_fraction,
                 unit="",
                 passed=frac is not None and at_least(frac, requirements.min_robust_fraction),
+                relation=">=",
                 detail=f"{summary['passed']} of {summary['samples']} samples meet every requirement "
                 f"(95 % CI {ci['low']:.3f}-{ci['high']:.3f})",
             )
@@ -317,6 +332,7 @@ def robust_requirement_checks(requirements: Requirements, summary: dict[str, Any
                 limit=requirements.min_recoverable_tilt_deg,
                 unit="deg",
                 passed=value is not None and at_least(value, requirements.min_recoverable_tilt_deg),
+                relation=">=",
                 detail="largest initial tilt recovered from rest (region of attraction, nominal robot)",
             )
         )
