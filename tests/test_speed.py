@@ -190,3 +190,26 @@ def test_report_drawing_failure_is_one_line_exit_2_and_leaves_nothing(tmp_path, 
     assert lines[0].endswith(": RuntimeError: renderer on fire")
     assert list(tmp_path.iterdir()) == []
     assert multiprocessing.active_children() == []
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc and PR_SET_PDEATHSIG")
+def test_figure_workers_end_when_their_parent_is_killed():
+    import time
+    from pathlib import Path
+
+    code = (
+        "import os, sys\n"
+        "from balbot_cli.present.render import FigureWorkers\n"
+        "w = FigureWorkers([()])\n"
+        "print(w._procs[0].pid, flush=True)\n"
+        "os.kill(os.getpid(), 9)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert out.returncode == -9, out.stderr
+    status = Path(f"/proc/{int(out.stdout)}/status")
+    for _ in range(100):
+        if not status.exists() or "State:\tZ" in status.read_text():
+            break  # gone (or a zombie waiting for its new parent to reap it)
+        time.sleep(0.05)
+    else:
+        pytest.fail("the worker outlived its killed parent")

@@ -114,13 +114,37 @@ def run_jobs(jobs: Sequence[Job], workers: FigureWorkers | None = None) -> dict[
     return out
 
 
-def _serve(conn: Connection, preload: Sequence[str]) -> None:
-    """A worker's loop: import ``preload``, then run jobs until ``None`` or the parent goes."""
+def _end_with_parent() -> None:
+    """Linux: have the kernel send SIGTERM to this process when its parent dies (even by SIGKILL)."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+        import signal
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGTERM), 0, 0, 0)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass  # then the closed pipe ends the worker once it is idle
+
+
+def _serve(conn: Connection, preload: Sequence[str], inherited: Sequence[Connection] = ()) -> None:
+    """A worker's loop: import ``preload``, then run jobs until ``None`` or the parent goes.
+
+    ``inherited`` are the parent's ends of the pipes (a forked worker holds copies): they
+    are closed here, so that the parent's death closes this worker's pipe.
+    """
     import importlib
+    import os
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _end_with_parent()
+    for other in inherited:
+        other.close()
+    if os.getppid() == 1:  # the parent died before the line above took effect
+        return
     for name in preload:
         try:
             importlib.import_module(name)
@@ -163,7 +187,10 @@ class FigureWorkers:
         try:
             for mods in preload:
                 here, there = ctx.Pipe(duplex=True)
-                proc = ctx.Process(target=_serve, args=(there, tuple(mods)), name="balbot-figures", daemon=True)
+                inherited = [*self._conns, here] if method == "fork" else []
+                proc = ctx.Process(
+                    target=_serve, args=(there, tuple(mods), inherited), name="balbot-figures", daemon=True
+                )
                 proc.start()
                 there.close()
                 self._procs.append(proc)
