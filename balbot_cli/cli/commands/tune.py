@@ -23,15 +23,15 @@ TUNE_FORMAT = "balbot-tune/1"
 """Format tag of ``balbot tune --json``."""
 
 HELP = (
-    "Search the gains that meet every [requirements] limit and minimise an objective.\n\n"
+    "Search the gains that meet every \\[requirements] limit and minimise an objective.\n\n"
     "A seeded differential evolution (scipy) searches the groups of --vary: inner (three tilt/velocity "
     "poles, real or a conjugate pair plus a real one, placed by eq. 39), yaw (k of eq. 29), outer (a1, a2, "
     "a3 of eq. 25; a0 too when tune.bounds.a0 has an upper bound > 0). Every searched pole, the yaw pole "
-    "included, lies left of max_pole_real ([tune], else [requirements], else -0.5 1/s). Each candidate is "
+    "included, lies left of max_pole_real (\\[tune], else \\[requirements], else -0.5 1/s). Each candidate is "
     "judged by the checks of balbot check (scenarios on the compiled batch engine, or the firmware loop of "
-    "a [firmware] config; margins only for candidates that pass the rest). Objective J (default): the sum "
+    "a \\[firmware] config; margins only for candidates that pass the rest). Objective J (default): the sum "
     "over the scenarios of max tilt (deg) + settling time (s; the duration if it never settles) + peak "
-    "requested torque (N m), weights in [tune.objective]. A failing candidate scores 1e6 + 1e3 x its summed "
+    "requested torque (N m), weights in \\[tune.objective]. A failing candidate scores 1e6 + 1e3 x its summed "
     "relative violations, so feasibility comes first.\n\n"
     "The best candidates are re-run by the full pipeline (what balbot check runs); the first that passes "
     "is shown beside the starting gains with its requirement table and the binding requirements. "
@@ -290,15 +290,19 @@ def tune(
     config: ConfigOption = None,
     vary: Annotated[
         str | None,
-        typer.Option("--vary", help="Gain groups to search, comma-separated: inner, yaw, outer. Default: [tune] vary."),
+        typer.Option(
+            "--vary", help="Gain groups to search, comma-separated: inner, yaw, outer. Default: \\[tune] vary."
+        ),
     ] = None,
     budget: Annotated[
-        int | None, typer.Option("--budget", help="Most candidate evaluations. Default: [tune] budget (300).")
+        int | None, typer.Option("--budget", help="Most candidate evaluations. Default: \\[tune] budget (300).")
     ] = None,
-    seed: Annotated[int | None, typer.Option("--seed", help="Seed of the optimiser. Default: [tune] seed (0).")] = None,
+    seed: Annotated[
+        int | None, typer.Option("--seed", help="Seed of the optimiser. Default: \\[tune] seed (0).")
+    ] = None,
     time_limit: Annotated[
         float | None,
-        typer.Option("--time-limit", help="Wall-clock limit of the search, s. Default: [tune] time_limit (600)."),
+        typer.Option("--time-limit", help="Wall-clock limit of the search, s. Default: \\[tune] time_limit (600)."),
     ] = None,
     write: Annotated[
         Path | None,
@@ -312,13 +316,13 @@ def tune(
         bool,
         typer.Option(
             "--robust",
-            help="Judge each candidate that meets the requirements also on the [uncertainty] samples (as balbot "
+            help="Judge each candidate that meets the requirements also on the \\[uncertainty] samples (as balbot "
             "robust): the fraction meeting every requirement ranks first, the objective second.",
         ),
     ] = False,
     samples: Annotated[
         int | None,
-        typer.Option("--samples", help="With --robust: samples per candidate. Default: [uncertainty] samples."),
+        typer.Option("--samples", help="With --robust: samples per candidate. Default: \\[uncertainty] samples."),
     ] = None,
     json_out: JsonOption = False,
 ) -> None:
