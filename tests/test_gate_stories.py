@@ -293,3 +293,14 @@ def test_lower_gain_margin_has_one_sign_and_diffs_say_worse(tmp_path):
     assert ch["verdict"] == ("worse" if abs(ch["new"]) < abs(ch["old"]) else "better")
     row = next(line for line in md.read_text(encoding="utf-8").splitlines() if "| gain_margin_lower_db |" in line)
     assert ch["verdict"] in row
+
+
+def test_the_diff_shows_the_along_track_gain(tmp_path):
+    from balbot_cli.gate.diff import summary_diff
+
+    base = {"design": {"outer": {"a1": 0.5, "a2": 1.0, "a3": 2.0, "d0": 1.0}}}
+    pr = {"design": {"outer": {"a1": 0.5, "a2": 1.0, "a3": 2.0, "d0": 1.0, "a0": 0.3}}}
+    (a0,) = [c for c in summary_diff(base, pr) if c.name == "a0"]
+    assert a0.old == 0.0 and a0.new == 0.3 and a0.changed and a0.verdict == "changed"
+    (same,) = [c for c in summary_diff(base, base) if c.name == "a0"]
+    assert not same.changed

@@ -119,12 +119,16 @@ def summary_diff(baseline: dict, summary: dict) -> tuple[Change, ...]:
     bd, nd = baseline.get("design", {}), summary.get("design", {})
     for key, unit in (("k10", "N m/rad"), ("k11", "N m s/rad"), ("k20", "N m s/m"), ("yaw_k", "1/s")):
         out.append(Change(group="gains", name=key, old=bd.get(key), new=nd.get(key), unit=unit))
-    for key, unit in (("a1", "1/s"), ("a2", "rad/s"), ("a3", "1/s"), ("d0", "m")):
-        out.append(
-            Change(
-                group="gains", name=key, old=bd.get("outer", {}).get(key), new=nd.get("outer", {}).get(key), unit=unit
-            )
-        )
+    for key, unit, absent in (
+        ("a1", "1/s", None),
+        ("a2", "rad/s", None),
+        ("a3", "1/s", None),
+        ("d0", "m", None),
+        ("a0", "1/s", 0.0),
+    ):
+        # a0 (the along-track gain) is in a summary only when it is on: absent means 0
+        old, new = bd.get("outer", {}).get(key, absent), nd.get("outer", {}).get(key, absent)
+        out.append(Change(group="gains", name=key, old=old, new=new, unit=unit))
     bp, np_ = bd.get("poles", []), nd.get("poles", [])
     for i in range(max(len(bp), len(np_))):
         old = _pole_text(bp[i]) if i < len(bp) else None
