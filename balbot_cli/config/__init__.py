@@ -8,6 +8,7 @@ from .load import config_mapping, default_config_text, load_config, loads_config
 from .reader import parse_complex
 from .schema import (
     DEFAULT_CONFIG_NAME,
+    DEFAULT_REQUIREMENTS,
     AnalysisSettings,
     Config,
     Controller,
@@ -21,9 +22,12 @@ from .schema import (
     SimulationSettings,
     YawLoop,
 )
+from .tune import TUNE_GROUPS, TuneBounds, TuneObjective, TuneSettings
 
 __all__ = [
     "DEFAULT_CONFIG_NAME",
+    "DEFAULT_REQUIREMENTS",
+    "TUNE_GROUPS",
     "AnalysisSettings",
     "Config",
     "Controller",
@@ -35,6 +39,9 @@ __all__ = [
     "Scenario",
     "ScenarioLimits",
     "SimulationSettings",
+    "TuneBounds",
+    "TuneObjective",
+    "TuneSettings",
     "YawLoop",
     "config_mapping",
     "default_config_text",

@@ -19,6 +19,7 @@ and the SVG/PNG files carry no date or software metadata.
 from __future__ import annotations
 
 import base64
+import dataclasses
 import hashlib
 import math
 import re
@@ -34,6 +35,9 @@ from .. import __version__
 from ..config import DEFAULT_CONFIG_NAME
 from ..controller import outer_law
 from ..errors import BalbotError
+from ..figures import LOOP_FIGURES, Figure
+from ..gate.requirements import GateResult
+from ..numfmt import INFINITE, NOT_APPLICABLE, fmt_complex, fmt_num
 
 __all__ = [
     "TEMPLATE_NAMES",
@@ -70,11 +74,6 @@ TEMPLATE_NAMES: tuple[str, ...] = (
 )
 """Every file of the template folder (the wheel must contain all of them)."""
 
-INFINITE = "\u221e"
-"""How a margin that does not exist (``None``: the loop tolerates any change) is shown."""
-NOT_APPLICABLE = "\u2013"
-"""How a figure that does not apply (no crossover, unstable loop) is shown."""
-
 SVG_HASHSALT = "balbot-report"
 """Fixed ``svg.hashsalt``: matplotlib's SVG ids are then the same on every run."""
 
@@ -84,59 +83,6 @@ class ReportError(BalbotError):
 
 
 # --------------------------------------------------------------------------- formatting
-
-
-def fmt_num(value: Any, *, none: str = INFINITE, digits: int = 4) -> str:
-    """Format a figure for the report: the one rule every table uses.
-
-    Parameters
-    ----------
-    value : float, int, bool or None
-        The figure. Floats get ``digits`` significant digits (``-0`` shows as ``0``),
-        ints are shown whole, bools as ``yes``/``no``.
-    none : str
-        Text for ``None`` (default: infinity, the meaning of a missing margin).
-    digits : int
-        Significant digits of a float.
-
-    Returns
-    -------
-    str
-    """
-    if value is None:
-        return none
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, int):
-        return str(value)
-    x = float(value)
-    if math.isnan(x):
-        return "nan"
-    if math.isinf(x):
-        return INFINITE if x > 0 else "-" + INFINITE
-    text = f"{x:.{digits}g}"
-    return "0" if text == "-0" else text
-
-
-def fmt_complex(z: complex | Sequence[float], *, digits: int = 4) -> str:
-    """A pole as ``re`` or ``re+imj`` with :func:`fmt_num`'s rule for both parts.
-
-    An imaginary part below ``1e-9`` of ``max(1, |z|)`` counts as zero.
-
-    Parameters
-    ----------
-    z : complex or (re, im)
-        The number (the summary stores poles as ``[re, im]`` pairs).
-    digits : int
-        Significant digits of each part.
-    """
-    if isinstance(z, Sequence):
-        z = complex(float(z[0]), float(z[1]))
-    z = complex(z)
-    if abs(z.imag) <= 1e-9 * max(1.0, abs(z)):
-        return fmt_num(z.real, digits=digits)
-    sign = "+" if z.imag >= 0 else "-"
-    return f"{fmt_num(z.real, digits=digits)}{sign}{fmt_num(abs(z.imag), digits=digits)}j"
 
 
 def _fmt_list(values: Iterable[Any]) -> str:
@@ -399,20 +345,22 @@ def render_figures(result: Any, fmt: str = "svg", workers: Any = None) -> dict[s
 # --------------------------------------------------------------------------- sections
 
 
-_OPS = {">=": "\u2265", "<=": "\u2264", "<": "<"}
+_OPS = {">=": "\u2265", "<=": "\u2264", "<": "<", "|x| >=": "|x| \u2265"}
 
 
-def _verdict(checks: Sequence[Any]) -> dict[str, Any]:
-    failed = [c for c in checks if not c.passed]
+def _verdict(gate: GateResult) -> dict[str, Any]:
+    checks = gate.checks
+    failed = gate.failed
     rows = []
     for i, c in enumerate(checks):
-        op = ">=" if c.name.startswith("min_") else "<" if c.name == "closed_loop_stable" else "<="
         rows.append(
             {
                 "scope": c.scope,
                 "name": c.name,
-                "value": _cell(f"check.{i}.value", c.value),
-                "op": _OPS[op],
+                "value": _cell(f"check.{i}.value", c.value)
+                if c.measured
+                else {"key": f"check.{i}.value", "text": NOT_APPLICABLE},
+                "op": _OPS[c.relation],
                 "limit": _cell(f"check.{i}.limit", c.limit),
                 "unit": c.unit,
                 "passed": c.passed,
@@ -422,28 +370,33 @@ def _verdict(checks: Sequence[Any]) -> dict[str, Any]:
         )
     if not checks:
         headline = "PASS: no requirements configured"
-    elif failed:
-        headline = f"FAIL: {len(failed)} of {len(checks)} requirements fail"
+    elif not gate.passed:
+        parts = []
+        if failed:
+            parts.append(f"{len(failed)} of {len(checks)} requirements fail")
+        if gate.gate_weakened and not gate.accepted:
+            parts.append("the config weakens the gate against the baseline")
+        headline = "FAIL: " + "; ".join(parts)
     else:
         headline = f"PASS: all {len(checks)} requirements hold"
+    weakened = [lo.describe() for lo in gate.loosened] + [ch.describe() for ch in gate.changed_scenarios]
     return {
-        "passed": not failed,
+        "passed": gate.passed,
         "headline": headline,
         "count": len(checks),
         "failed": [c.label for c in failed],
         "rows": rows,
+        "defaulted": gate.defaulted,
+        "weakened": weakened,
+        "accepted": gate.accepted,
     }
 
 
-def verdict_line(checks: Sequence[Any]) -> str:
+def verdict_line(gate: GateResult) -> str:
     """The one-line verdict printed after the report's path."""
-    failed = [c for c in checks if not c.passed]
-    if not checks:
-        return "verdict: PASS (no requirements configured)"
-    if failed:
-        names = ", ".join(c.label for c in failed)
-        return f"verdict: FAIL ({len(failed)} of {len(checks)} requirements fail: {names})"
-    return f"verdict: PASS ({len(checks)} of {len(checks)} requirements hold)"
+    from .checks import verdict_line as line
+
+    return line(gate)
 
 
 _ROBOT_ROWS = (
@@ -552,31 +505,19 @@ def _design(result: Any, summary: dict) -> dict[str, Any]:
     }
 
 
-_MARGIN_ROWS: tuple[tuple[str, str, str], ...] = (
-    ("gain margin, upper", "gain_margin_db", "dB"),
-    ("\u2003at phase crossover", "phase_crossover_rad_s", "rad/s"),
-    ("gain margin, lower", "gain_margin_lower_db", "dB"),
-    ("\u2003at phase crossover", "phase_crossover_lower_rad_s", "rad/s"),
-    ("phase margin", "phase_margin_deg", "deg"),
-    ("\u2003at gain crossover", "gain_crossover_rad_s", "rad/s"),
-    ("delay margin", "delay_margin_ms", "ms"),
-    ("disk margin \u03b1 (skew 0)", "disk_margin", ""),
-    ("\u2003disk gain margin", "disk_gain_margin_db", "\u00b1dB"),
-    ("\u2003disk phase margin", "disk_phase_margin_deg", "\u00b1deg"),
-    ("peak |S|", "peak_sensitivity_db", "dB"),
-    ("peak |T|", "peak_complementary_db", "dB"),
+_MARGIN_ROWS: tuple[tuple[str, Figure], ...] = tuple(
+    (("\u2003" if f.parent else "") + f.label, f) for f in LOOP_FIGURES
 )
-_CROSSOVER_OF = {
-    "phase_crossover_rad_s": "gain_margin_db",
-    "phase_crossover_lower_rad_s": "gain_margin_lower_db",
-    "gain_crossover_rad_s": "phase_margin_deg",
-}
+"""The analysis table's rows: every loop figure of the schema, qualifiers indented."""
 
 
-def _margin_value(m: Any, field: str) -> Any:
-    if field == "delay_margin_ms":
-        return None if m.delay_margin_s is None else 1e3 * m.delay_margin_s
-    return getattr(m, field)
+def _margin_text(m: Any, f: Figure) -> str:
+    value = getattr(m, f.key)
+    if f.worse == "none" and f.parent is not None:  # a crossover frequency
+        if getattr(m, f.parent) is None:
+            return NOT_APPLICABLE  # the margin it belongs to does not exist
+        return fmt_num(value, none=NOT_APPLICABLE)
+    return fmt_num(f.shown(value))
 
 
 def _loops(a: Any) -> list[tuple[str, str, Any]]:
@@ -618,20 +559,13 @@ def _analysis(result: Any, figures: Mapping[str, EmbeddedFigure]) -> dict[str, A
             ],
         }
     ]
-    for label, field, unit in _MARGIN_ROWS:
+    for label, f in _MARGIN_ROWS:
         cells = []
         for key, _, la in loops:
             m = la.margins
-            if not m.stable:
-                text = NOT_APPLICABLE
-            elif field in _CROSSOVER_OF:
-                text = fmt_num(getattr(m, field), none=NOT_APPLICABLE)
-                if getattr(m, _CROSSOVER_OF[field]) is None:
-                    text = NOT_APPLICABLE
-            else:
-                text = fmt_num(_margin_value(m, field))
-            cells.append({"key": f"{key}.{field}", "text": text})
-        rows.append({"label": label, "unit": unit, "bad": False, "cells": cells})
+            text = _margin_text(m, f) if m.stable else NOT_APPLICABLE
+            cells.append({"key": f"{key}.{f.shown_key}", "text": text})
+        rows.append({"label": label, "unit": f.shown_unit, "bad": False, "cells": cells})
     rows.append(
         {
             "label": "Nyquist: ccw encirclements of -1 / unstable open-loop poles",
@@ -850,6 +784,7 @@ def _changes(changes: Sequence[Any], baseline: dict, label: str) -> dict[str, An
                 "delta": dtext,
                 "unit": ch.unit,
                 "changed": ch.changed,
+                "verdict": ch.verdict,
             }
         )
     n_changed = sum(1 for ch in changes if ch.changed)
@@ -930,6 +865,7 @@ def build_context(
     baseline_label: str | None = None,
     figure_format: str = "svg",
     figures: Mapping[str, EmbeddedFigure] | None = None,
+    gate: GateResult | None = None,
 ) -> dict[str, Any]:
     """The template context of a report: formatted strings and embedded figures.
 
@@ -948,6 +884,9 @@ def build_context(
         How figures are embedded.
     figures : mapping or None
         Pre-rendered figures (:func:`render_figures`); rendered here when ``None``.
+    gate : GateResult or None
+        The gate's verdict when the caller has it (``balbot check --report``);
+        evaluated here otherwise.
 
     Returns
     -------
@@ -958,15 +897,17 @@ def build_context(
         tuple).
     """
     from ..gate.diff import summary_diff
-    from ..gate.requirements import evaluate
+    from ..gate.requirements import evaluate_gate
     from ..pipeline import summarize
 
     cfg = result.config
     summary = summarize(result)
-    checks = evaluate(cfg.requirements, cfg.scenarios, summary, baseline)
     robustness = _robustness_section(result, figure_format)
-    if robustness is not None:
-        checks = checks + tuple(robustness["checks"])
+    if gate is None:
+        gate = evaluate_gate(summary, baseline)
+        if robustness is not None:  # the gate of `balbot check --report` has them already
+            gate = dataclasses.replace(gate, checks=gate.checks + tuple(robustness["checks"]))
+    checks = gate.checks
     if figures is None:
         figures = render_figures(result, figure_format)
     changes = None
@@ -994,7 +935,7 @@ def build_context(
         "version": __version__,
         "date": prov["date"],
         "sections": [{"id": i, "title": t} for i, t in sections],
-        "verdict": _verdict(checks),
+        "verdict": _verdict(gate),
         "robot": _robot(cfg),
         "design": _design(result, summary),
         "analysis": _analysis(result, figures),
@@ -1006,6 +947,7 @@ def build_context(
         "robustness_number": next((i + 1 for i, (k, _) in enumerate(sections) if k == "robustness"), None),
         "provenance": prov,
         "checks": checks,
+        "gate": gate,
     }
 
 
@@ -1073,11 +1015,12 @@ class Report:
 
     html: str
     checks: tuple
+    gate: GateResult
 
     @property
     def passed(self) -> bool:
-        """Every requirement holds."""
-        return all(c.passed for c in self.checks)
+        """Every requirement holds and the gate was not weakened."""
+        return self.gate.passed
 
 
 def make_report(
@@ -1088,6 +1031,7 @@ def make_report(
     baseline_label: str | None = None,
     figure_format: str = "svg",
     progress: Callable[[str], None] | None = None,
+    gate: GateResult | None = None,
     workers: Any = None,
 ) -> Report:
     """Build the context and render the page (see :func:`build_context`).
@@ -1109,5 +1053,6 @@ def make_report(
         baseline_label=baseline_label,
         figure_format=figure_format,
         figures=figures,
+        gate=gate,
     )
-    return Report(html=render_html(ctx), checks=tuple(ctx["checks"]))
+    return Report(html=render_html(ctx), checks=tuple(ctx["checks"]), gate=ctx["gate"])
