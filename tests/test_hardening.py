@@ -337,7 +337,8 @@ def test_progress_is_shown_on_a_terminal_and_silent_otherwise(tmp_path, monkeypa
     loud = run(*args)
     assert loud.exit_code == quiet.exit_code, loud.output
     assert loud.stdout == quiet.stdout  # progress goes to stderr only
-    assert f"{command}: scenario line" in loud.stderr and "%" in loud.stderr, loud.stderr
+    # rich redraws ten times a second: some stage of the run is on the bar, with its percentage
+    assert f"{command}: " in loud.stderr and "%" in loud.stderr, loud.stderr
 
 
 def test_simulation_reports_its_progress_to_the_end():
