@@ -469,7 +469,12 @@ def test_failing_requirements_still_exit_0_with_toml_baseline(tmp_path, monkeypa
     cfg = _fast_config(tmp_path, min_phase_margin_deg=80.0)
     base = _fast_config(tmp_path, "old.toml", poles='["-3+1j", "-3-1j", -7.0]')
     out = tmp_path / "sub" / "r.html"
-    monkeypatch.setattr("balbot_cli.cli.commands.report.is_tty", lambda: True)
+    from balbot_cli.cli import common
+
+    monkeypatch.setattr(common, "is_tty", lambda: True)
+    stages: list[str] = []
+    shown = common.StageProgress.stage
+    monkeypatch.setattr(common.StageProgress, "stage", lambda self, name: (stages.append(name), shown(self, name)))
     res = runner.invoke(
         app, ["report", "--config", str(cfg), "--out", str(out), "--baseline", str(base)],
         env={"SOURCE_DATE_EPOCH": EPOCH},
@@ -478,7 +483,7 @@ def test_failing_requirements_still_exit_0_with_toml_baseline(tmp_path, monkeypa
     lines = res.stdout.splitlines()
     assert lines[0] == str(out) and len(lines) == 2
     assert lines[1].startswith("verdict: FAIL (") and "tilt_loop: min_phase_margin_deg" in lines[1]
-    stages = [line.removeprefix("balbot: ").removesuffix(" ...") for line in res.stderr.splitlines()]
+    assert "report: " in res.stderr  # the progress bar (on stderr only)
     assert stages == ["baseline design", "baseline analysis", "baseline scenario circle",
                       "design", "analysis", "scenario circle", "rendering"]  # fmt: skip
     html = out.read_text(encoding="utf-8")
