@@ -1,8 +1,64 @@
-"""Shared test set-up: make the test-only helpers importable, pin the plot backend."""
+"""Shared test set-up: make the test-only helpers importable, pin the plot backend, and
+the fixtures more than one test module uses.
 
+Markers (registered in pyproject.toml, ``--strict-markers``): ``slow`` for the tests that
+take seconds (they still run by default; ``-m "not slow"`` leaves them out while you
+work), ``browser`` for the test that drives a real Chromium.
+"""
+
+import math
 import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
+
+import numpy as np
+import pytest
+
+from balbot_cli.model import RobotParams
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 sys.path.insert(0, str(Path(__file__).parent))
+
+
+def _random_robot(rng: np.random.Generator) -> RobotParams:
+    """One physically plausible robot, toy to heavy, drawn from ``rng``.
+
+    The distribution (SI units):
+
+    * body mass ``m0`` log-uniform in [0.5, 80] kg; one wheel ``mw = m0 * U(0.02, 0.3)``;
+    * CG height above the axle ``l`` in [0.03, 1.2] m;
+    * the body's inertias about its CG are those of a box of height ``h = 2 l U(0.2, 1)``
+      (from a compact mass on a stick to a body filling axle to top), width
+      ``w = b U(0.3, 1)`` between the wheels and a depth (front to back) scaled on
+      the smaller of the two, ``d = min(h, w) U(0.1, 1.5)``:
+      ``Jx = m0/12 (w^2 + h^2)``, ``Jy = m0/12 (d^2 + h^2)``, ``Jz = m0/12 (d^2 + w^2)``,
+      so the triangle inequality of principal inertias holds with margin, and
+      ``Jy / (m0 l^2)`` spans about 0.013 to 1.1 and ``Jx / Jy`` about 0.5 to 10^3;
+    * wheel radius ``r`` in [0.02, 0.4] m, axle length ``b`` in [0.1, 1] m;
+    * gravity ``g`` in [1.6, 24.8] m/s^2 (Moon to Jupiter).
+    """
+    m0 = math.exp(rng.uniform(math.log(0.5), math.log(80.0)))
+    l = rng.uniform(0.03, 1.2)
+    b = rng.uniform(0.1, 1.0)
+    h = 2.0 * l * rng.uniform(0.2, 1.0)
+    w = b * rng.uniform(0.3, 1.0)
+    d = min(h, w) * rng.uniform(0.1, 1.5)
+    return RobotParams(
+        m0=m0,
+        mw=m0 * rng.uniform(0.02, 0.3),
+        Jx=m0 / 12.0 * (w**2 + h**2),
+        Jy=m0 / 12.0 * (d**2 + h**2),
+        Jz=m0 / 12.0 * (d**2 + w**2),
+        l=l,
+        r=rng.uniform(0.02, 0.4),
+        b=b,
+        g=rng.uniform(1.6, 24.8),
+    )
+
+
+@pytest.fixture(scope="session")
+def random_robot() -> Callable[[np.random.Generator], RobotParams]:
+    """``random_robot(rng) -> RobotParams``: the one distribution of random robots of the
+    suite (see :func:`_random_robot`); seed ``rng`` in the test for reproducible cases."""
+    return _random_robot

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from independent import eq31_state_space, gain_crossovers_and_phase_margin, zoh_delay_loop
 
 from balbot_cli import analysis as an
 from balbot_cli.config import load_config
@@ -420,7 +421,11 @@ def test_slow_poles_with_fractional_delay_repro(cfg):
     m = an.margins(loop)
     wc, pm, dm, *_ = _ss_margins(loop)
     np.testing.assert_allclose(m.gain_crossovers_rad_s, wc, rtol=1e-7)
-    assert pm == pytest.approx(74.89, abs=0.01)
+    # the same loop built independently (ZOH + fractional delay from expm, python-control's evalfr)
+    A, B = eq31_state_space(cfg.robot)
+    wc_ref, pm_ref = gain_crossovers_and_phase_margin(zoh_delay_loop(A, B, g.as_array(), 0.002, 0.003))
+    np.testing.assert_allclose(m.gain_crossovers_rad_s, wc_ref, rtol=1e-9)  # both brentq-refined
+    assert pm == pytest.approx(pm_ref, abs=1e-6)
     assert m.phase_margin_deg == pytest.approx(pm, abs=1e-6)
     assert m.delay_margin_s == pytest.approx(dm, rel=1e-7)
     assert np.all(m.gain_crossovers_rad_s > 1.0)  # no crossover near 0.055 rad/s

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from independent import example_outer_rate, example_tilt_margins, example_toml, yaw_margins
 from typer.testing import CliRunner
 
 from balbot_cli.cli import app
@@ -53,9 +54,11 @@ def test_text_table():
     assert res.exit_code == 0, res.stderr
     out = res.stdout
     assert "v0 = 0 m/s" in out and "do not depend on v0" in out
-    assert "-7.05 dB" in out  # lower gain margin of the tilt loop
-    assert "59.03 deg" in out and "90.00 deg" in out
-    assert "196.3 ms" in out  # yaw delay margin pi / (2 k)
+    tilt = example_tilt_margins()  # python-control on eq. (31), independent of balbot's analysis
+    yaw_pm, yaw_dm = yaw_margins(example_toml()["controller"]["yaw"]["k"])  # closed form of k / s
+    assert f"{tilt.gain_margin_lower_db:.2f} dB" in out  # lower gain margin of the tilt loop, 2 decimals as printed
+    assert f"{tilt.phase_margin_deg:.2f} deg" in out and f"{yaw_pm:.2f} deg" in out
+    assert f"{1e3 * yaw_dm:.1f} ms" in out  # yaw delay margin pi / (2 k)
     row = next(line for line in out.splitlines() if line.startswith("gain margin (upper)"))
     assert row.split()[3:5] == ["inf", "inf"]  # a missing margin is shown as inf
     assert "marginal to first order" in out and "along-track" in out
@@ -77,18 +80,30 @@ def test_json_keys_and_nulls(json_default):
         assert all(len(p) == 2 for p in d[key]["poles"])
     t, y = d["tilt_loop"], d["yaw_loop"]
     assert t["gain_margin_db"] is None and y["gain_margin_db"] is None and y["gain_margin_lower_db"] is None
-    assert t["gain_margin_lower_db"] == pytest.approx(-7.0527, abs=1e-3)
-    assert y["delay_margin_s"] == pytest.approx(math.pi / 16, rel=1e-9)
-    assert y["phase_margin_deg"] == pytest.approx(90.0)
+    tilt = example_tilt_margins()
+    yaw_pm, yaw_dm = yaw_margins(example_toml()["controller"]["yaw"]["k"])
+    # both find the boundary gain to ~1e-9 relative; 1e-6 dB leaves room for round-off
+    assert t["gain_margin_lower_db"] == pytest.approx(tilt.gain_margin_lower_db, abs=1e-6)
+    assert t["phase_margin_deg"] == pytest.approx(tilt.phase_margin_deg, abs=1e-6)  # crossover solved to 1e-6
+    assert y["delay_margin_s"] == pytest.approx(yaw_dm, rel=1e-9)
+    assert y["phase_margin_deg"] == pytest.approx(yaw_pm, abs=1e-9)
     assert t["gain_crossover_rad_s"] > 0 and t["phase_crossover_lower_rad_s"] > 0
     s = t["sampled"]
     assert s["sample_time_s"] == 0.01 and s["poles_domain"] == "z"
-    assert s["gain_margin_db"] == pytest.approx(20.92, abs=0.01)  # 100 Hz costs the upper GM
+    sampled = example_tilt_margins(0.01)  # python-control's ZOH c2d of the same loop
+    assert sampled.gain_margin_db is not None and tilt.gain_margin_db is None  # 100 Hz costs the upper GM
+    assert s["gain_margin_db"] == pytest.approx(sampled.gain_margin_db, abs=1e-6)  # boundary gains to ~1e-9 rel.
+    assert s["gain_margin_lower_db"] == pytest.approx(sampled.gain_margin_lower_db, abs=1e-6)
+    assert s["phase_margin_deg"] == pytest.approx(sampled.phase_margin_deg, abs=1e-6)
     assert s["phase_margin_deg"] < t["phase_margin_deg"]
     assert all(math.hypot(*p) < 1 for p in s["poles"])
     c = d["cascade"]
     assert c["available"] and len(c["poles"]) == 7 and len(c["marginal_poles"]) == 1
-    assert c["time_scale_separation"] == pytest.approx(2.4956, abs=1e-3)
+    # slowest inner pole (the placed poles and the yaw pole -k) over the outer loop's closed-form
+    # rate; the cascade's Jacobian is central differences of the nonlinear loop: 1e-6 relative
+    ctl = example_toml()["controller"]
+    inner_rate = min(min(-p for p in ctl["inner"]["poles"]), ctl["yaw"]["k"])
+    assert c["time_scale_separation"] == pytest.approx(inner_rate / example_outer_rate(), rel=1e-6)
     assert set(c["loops"]) == {"u1", "u2"}
 
 
@@ -137,7 +152,8 @@ def test_fast_sample_times_give_the_continuous_figures():
         assert s["disk_margin"] == pytest.approx(cont["disk_margin"], rel=1e2 * ts)
         assert s["gain_crossovers_rad_s"] == [pytest.approx(cont["gain_crossover_rad_s"], rel=1e-4)]
     res = _run("--sample-time", "1e-6")
-    assert "UNSTABLE" not in res.stdout and "59.03 deg" in res.stdout
+    # at 1e-6 s the sampled PM is within ~1e-4 deg of the continuous one (python-control)
+    assert "UNSTABLE" not in res.stdout and f"{example_tilt_margins().phase_margin_deg:.2f} deg" in res.stdout
 
 
 def _yaw_config(tmp_path, k: str) -> str:
@@ -154,7 +170,9 @@ def test_extreme_yaw_gains(tmp_path):
     assert big.exit_code == 0, big.stderr
     assert "1 marginal (zero to first order) mode(s)" in big.stdout
     assert "n/a (an unstable mode)" not in big.stdout
-    assert "time-scale separation (slowest inner / fastest outer decay rate): 2.5" in big.stdout
+    # the yaw pole -1e9 no longer limits: slowest inner pole -4 over the closed-form outer rate
+    sep = f"time-scale separation (slowest inner / fastest outer decay rate): {4.0 / example_outer_rate():.3g}\n"
+    assert sep in big.stdout
     tiny = _run("--config", _yaw_config(tmp_path, "1e-9"), "--json")
     assert tiny.exit_code == 0, tiny.stderr
     d = json.loads(tiny.stdout)

@@ -19,6 +19,7 @@ import pytest
 import sympy as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from independent import eq31_state_space
 from scipy.integrate import solve_ivp
 
 from balbot_cli.design import (
@@ -48,18 +49,6 @@ RTOL = 1e-9
 # --------------------------------------------------------------------------- helpers
 
 
-def eq31_state_space(p: RobotParams) -> tuple[np.ndarray, np.ndarray]:
-    """A, B of eq. (31) for the states [alpha, alpha', v] and input u2, built here from the
-    printed equation (not from the package's ``linearize``)."""
-    M0 = np.array([[p.Jy + p.m0 * p.l**2, p.m0 * p.l], [p.m0 * p.l, p.m0 + 3 * p.mw]])
-    # M0 [alpha'', v']^T = [m0 l g alpha, 0]^T + [-1, 1/r]^T u2
-    grav = np.linalg.solve(M0, [p.m0 * p.l * p.g, 0.0])
-    inp = np.linalg.solve(M0, [-1.0, 1.0 / p.r])
-    A = np.array([[0.0, 1.0, 0.0], [grav[0], 0.0, 0.0], [grav[1], 0.0, 0.0]])
-    B = np.array([[0.0], [inp[0]], [inp[1]]])
-    return A, B
-
-
 def python_control_poles(p: RobotParams, gains: InnerGains) -> np.ndarray:
     """Closed-loop poles with python-control: plant of eq. (31), static feedback u2 = -K x."""
     A, B = eq31_state_space(p)
@@ -79,26 +68,6 @@ def max_rel_mismatch(wanted, got) -> float:
     return worst
 
 
-def random_robot(rng: np.random.Generator) -> RobotParams:
-    """A physically plausible robot: toy to heavy, with Jy up to a slender body's m0 l^2 / 2."""
-    m0 = rng.uniform(0.5, 80.0)
-    l = rng.uniform(0.03, 1.2)
-    Jy = m0 * l**2 * rng.uniform(0.02, 0.5)
-    Jx = Jy * rng.uniform(0.6, 1.4)
-    Jz = rng.uniform(0.05, 1.0) * min(Jx, Jy)  # satisfies the triangle inequality
-    return RobotParams(
-        m0=m0,
-        mw=m0 * rng.uniform(0.02, 0.3),
-        Jx=Jx,
-        Jy=Jy,
-        Jz=Jz,
-        l=l,
-        r=rng.uniform(0.02, 0.4),
-        b=rng.uniform(0.1, 1.0),
-        g=rng.uniform(1.6, 9.9),  # Moon to Earth
-    )
-
-
 def random_poles(rng: np.random.Generator) -> tuple[complex, ...]:
     """Well-conditioned wanted poles: three distinct reals at least 30 % apart, or a
     conjugate pair (damping 0.3-0.95) with a real pole; 1 to about 50 1/s."""
@@ -112,7 +81,8 @@ def random_poles(rng: np.random.Generator) -> tuple[complex, ...]:
     return (complex(re, im), complex(re, -im), complex(-wn * rng.uniform(0.4, 3.0)))
 
 
-def cases(seed: int, n: int = N_RANDOM):
+def cases(random_robot, seed: int, n: int = N_RANDOM):
+    """``n`` pairs (robot, wanted poles): robots from the suite's ``random_robot`` fixture."""
     rng = np.random.default_rng(seed)
     for _ in range(n):
         yield random_robot(rng), random_poles(rng)
@@ -121,17 +91,17 @@ def cases(seed: int, n: int = N_RANDOM):
 # --------------------------------------------------------------------------- state space
 
 
-def test_linearize_is_eq31():
-    for p, _ in cases(11, 50):
+def test_linearize_is_eq31(random_robot):
+    for p, _ in cases(random_robot, 11, 50):
         A, B = linearize(p)
         A31, B31 = eq31_state_space(p)
         np.testing.assert_allclose(A, A31, rtol=1e-13, atol=0)
         np.testing.assert_allclose(B, B31, rtol=1e-13, atol=0)
 
 
-def test_python_control_closed_loop_has_the_requested_poles():
+def test_python_control_closed_loop_has_the_requested_poles(random_robot):
     worst = 0.0
-    for p, P in cases(1):
+    for p, P in cases(random_robot, 1):
         gains = inner_loop_gains(p, P)
         worst = max(worst, max_rel_mismatch(P, python_control_poles(p, gains)))
         # the same through the package's own model and closed-loop matrix
@@ -140,17 +110,17 @@ def test_python_control_closed_loop_has_the_requested_poles():
     assert worst < RTOL, worst
 
 
-def test_place_and_acker_give_the_same_gains():
+def test_place_and_acker_give_the_same_gains(random_robot):
     """K of python-control (u = -K x) is [k10, k11, k20]: the sign convention of eq. (32)."""
-    for p, P in cases(2, 200):
+    for p, P in cases(random_robot, 2, 200):
         K = inner_loop_gains(p, P).as_array()
         A, B = eq31_state_space(p)
         np.testing.assert_allclose(np.ravel(control.place(A, B, list(P))), K, rtol=1e-9, atol=0)
         np.testing.assert_allclose(np.ravel(control.acker(A, B, list(P))), K, rtol=1e-9, atol=0)
 
 
-def test_closed_loop_poles_round_trip():
-    for p, P in cases(3):
+def test_closed_loop_poles_round_trip(random_robot):
+    for p, P in cases(random_robot, 3):
         got = closed_loop_poles(p, inner_loop_gains(p, P))
         assert max_rel_mismatch(P, got) < RTOL
         assert list(got) == sorted(got, key=lambda z: (z.real, z.imag))

@@ -12,6 +12,7 @@ import control
 import numpy as np
 import pytest
 import typer
+from independent import eq31_state_space, example_outer_rate
 from typer.testing import CliRunner
 
 from balbot_cli.cli import app
@@ -24,15 +25,6 @@ EXAMPLE = ROOT / "examples" / "robot.toml"
 BASE = EXAMPLE.read_text(encoding="utf-8")
 POLES_LINE = "poles = [-4.0, -6.0, -8.0]"
 runner = CliRunner()
-
-
-def eq31_state_space(p: RobotParams) -> tuple[np.ndarray, np.ndarray]:
-    """A, B of eq. (31), states [alpha, alpha', v], input u2, from the printed equation."""
-    M0 = np.array([[p.Jy + p.m0 * p.l**2, p.m0 * p.l], [p.m0 * p.l, p.m0 + 3 * p.mw]])
-    grav = np.linalg.solve(M0, [p.m0 * p.l * p.g, 0.0])
-    inp = np.linalg.solve(M0, [-1.0, 1.0 / p.r])
-    A = np.array([[0.0, 1.0, 0.0], [grav[0], 0.0, 0.0], [grav[1], 0.0, 0.0]])
-    return A, np.array([[0.0], [inp[0]], [inp[1]]])
 
 
 def closed_loop_poles_pc(p: RobotParams, k10: float, k11: float, k20: float) -> list[complex]:
@@ -106,17 +98,20 @@ def test_human_output_from_config_poles():
         assert text in out, text
     assert "poles -4, -6, -8 placed" in out
     assert "yaw pole (eq. 30): -8 1/s" in out
-    assert re.search(r"separation: .* = 2.5x \(want >= 3x\)", out)
+    # slowest inner pole -4 over the outer rate of eqs. (23)-(25) at the line speed, closed form
+    ratio = f"{4.0 / example_outer_rate():.3g}x"
+    assert re.search(rf"separation: .* = {re.escape(ratio)} \(want >= 3x\)", out)
     assert re.search(r"^  -4 +4 +1$", out, re.M)  # pole, wn, zeta
     # one warning line on stderr, exit 0
-    assert r.stderr.count("balbot: warning:") == 1 and "time-scale separation 2.5x < 3x" in r.stderr
+    assert r.stderr.count("balbot: warning:") == 1 and f"time-scale separation {ratio} < 3x" in r.stderr
 
 
 def test_fast_inner_poles_have_no_warning():
     r = invoke("--poles", "-10,-12,-14")
     assert r.exit_code == 0, r.output
     assert r.stderr == ""
-    assert "= 4.99x (want >= 3x)" in r.stdout  # the yaw pole -8 is now the slowest: 8 / 1.603
+    # the yaw pole -8 is now the slowest inner pole; the outer rate in closed form
+    assert f"= {8.0 / example_outer_rate():.3g}x (want >= 3x)" in r.stdout
 
 
 def test_config_with_gains_is_judged(tmp_path):

@@ -21,26 +21,6 @@ derivation = pytest.importorskip("derivation")
 BASE = RobotParams(m0=8.0, mw=0.5, Jx=0.30, Jy=0.255, Jz=0.075, l=0.3, r=0.1, b=0.4)
 
 
-def random_robot(rng: np.random.Generator) -> RobotParams:
-    """A physically valid random robot (inertias satisfy the triangle inequality)."""
-    m0 = rng.uniform(1.0, 50.0)
-    dims = rng.uniform(0.05, 1.0, size=3)  # box depth, width, height
-    jx = m0 / 12 * (dims[1] ** 2 + dims[2] ** 2)
-    jy = m0 / 12 * (dims[0] ** 2 + dims[2] ** 2)
-    jz = m0 / 12 * (dims[0] ** 2 + dims[1] ** 2)
-    return RobotParams(
-        m0=m0,
-        mw=rng.uniform(0.05, 5.0),
-        Jx=jx,
-        Jy=jy,
-        Jz=jz,
-        l=rng.uniform(0.02, 1.0),
-        r=rng.uniform(0.02, 0.5),
-        b=rng.uniform(0.1, 1.0),
-        g=rng.uniform(1.0, 25.0),
-    )
-
-
 def to_lagrange(state, dstate, p: RobotParams):
     """Map the paper's state to q = (x, y, theta, alpha, phi1, phi2) and qd."""
     th = heading(state, p)
@@ -53,7 +33,8 @@ def tup(p: RobotParams):
     return (p.m0, p.mw, p.Jx, p.Jy, p.Jz, p.l, p.r, p.b, p.g)
 
 
-def test_dynamics_matches_independent_lagrange_derivation():
+@pytest.mark.slow
+def test_dynamics_matches_independent_lagrange_derivation(random_robot):
     rng = np.random.default_rng(20261212)
     for _ in range(40):
         p = random_robot(rng)
@@ -110,7 +91,7 @@ def test_energy_conserved_without_torque(kw):
     assert np.ptp(sol.y[4]) > 1e-3
 
 
-def test_energy_changes_by_the_work_of_the_torques():
+def test_energy_changes_by_the_work_of_the_torques(random_robot):
     """dE/dt = tau1 phi1' + tau2 phi2' (the torques act between body and wheel)."""
     rng = np.random.default_rng(7)
     for _ in range(20):
@@ -160,7 +141,7 @@ def test_no_slip_constraints_hold_along_trajectory():
     assert np.abs(theta - sol9.y[8]).max() < 1e-8
 
 
-def test_mirror_symmetry():
+def test_mirror_symmetry(random_robot):
     """Swap wheels and negate yaw: the mirrored motion solves the same equations."""
     rng = np.random.default_rng(3)
     for _ in range(20):
@@ -180,7 +161,7 @@ def test_upright_at_rest_is_an_equilibrium():
     np.testing.assert_array_equal(ds, np.zeros(8))
 
 
-def test_linearize_matches_jacobian_of_dynamics():
+def test_linearize_matches_jacobian_of_dynamics(random_robot):
     """eq. (31) equals the Jacobian of eq. (12) about upright, at any constant speed."""
     rng = np.random.default_rng(11)
     for _ in range(10):

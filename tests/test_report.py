@@ -22,6 +22,7 @@ from html.parser import HTMLParser
 from pathlib import Path
 
 import pytest
+from independent import example_tilt_margins, example_toml, yaw_margins
 from typer.testing import CliRunner
 
 from balbot_cli.cli import app
@@ -241,7 +242,11 @@ def test_analysis_matches_analyze_json(default_report, cli_json):
     _check_loop(cells, "yaw_loop", a["yaw_loop"])
     for where in ("u1", "u2"):
         _check_loop(cells, f"cascade_{where}", a["cascade"]["loops"][where])
-    assert cells["tilt_loop.phase_margin_deg"] == "59.03" and cells["yaw_loop.delay_margin_ms"] == "196.3"
+    # the numbers themselves from python-control and the closed form of k / s, as the report rounds them
+    _, yaw_dm = yaw_margins(example_toml()["controller"]["yaw"]["k"])
+    assert cells["tilt_loop.phase_margin_deg"] == fmt_num(example_tilt_margins().phase_margin_deg)
+    assert cells["yaw_loop.delay_margin_ms"] == fmt_num(1e3 * yaw_dm)
+    assert example_tilt_margins().gain_margin_db is None
     assert cells["tilt_loop.gain_margin_db"] == "\u221e"  # no upper gain margin: shown as infinity
     c = a["cascade"]
     assert cells["cascade.eigenvalues"] == _fmt_list(c["poles"])
@@ -639,6 +644,7 @@ def test_unstable_design_and_fallen_robot_are_shown(tmp_path, no_figures):
 # --------------------------------------------------------------------------- packaging
 
 
+@pytest.mark.slow
 def test_templates_ship_in_the_wheel_and_load_installed(tmp_path):
     src = tmp_path / "src"
     src.mkdir()

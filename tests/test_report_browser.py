@@ -29,6 +29,8 @@ from typing import Any
 
 import pytest
 
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
+
 CHROMIUM = Path(os.environ.get("BALBOT_CHROMIUM", "/usr/bin/chromium"))
 FLAGS = (
     "--headless",
