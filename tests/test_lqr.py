@@ -8,7 +8,6 @@ import re
 import control
 import numpy as np
 import pytest
-from test_design import random_robot
 from typer.testing import CliRunner
 
 from balbot_cli.cli.app import app
@@ -36,7 +35,7 @@ def lqr_text(q="[100, 1, 10]", r="1") -> str:
     return text.replace(old, f"lqr = {{ q = {q}, r = {r} }}", 1)
 
 
-def test_gains_equal_control_lqr_on_random_robots():
+def test_gains_equal_control_lqr_on_random_robots(random_robot):
     rng = np.random.default_rng(14)
     for _ in range(N_ROBOTS):
         robot, w = random_robot(rng), random_weights(rng)
@@ -50,7 +49,7 @@ def test_gains_equal_control_lqr_on_random_robots():
         np.testing.assert_allclose(np.sort_complex(d.poles), np.sort_complex(np.asarray(E)), rtol=1e-6)
 
 
-def test_riccati_residual_and_closed_loop_stability():
+def test_riccati_residual_and_closed_loop_stability(random_robot):
     rng = np.random.default_rng(15)
     for _ in range(N_ROBOTS):
         robot, w = random_robot(rng), random_weights(rng)
