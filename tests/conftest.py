@@ -62,3 +62,35 @@ def random_robot() -> Callable[[np.random.Generator], RobotParams]:
     """``random_robot(rng) -> RobotParams``: the one distribution of random robots of the
     suite (see :func:`_random_robot`); seed ``rng`` in the test for reproducible cases."""
     return _random_robot
+
+
+@pytest.fixture(scope="session")
+def _pipeline_results() -> dict:
+    """Results of :func:`~balbot_cli.pipeline.run_pipeline` by (config, cascade, loci)."""
+    return {}
+
+
+@pytest.fixture(scope="module")
+def memo_pipeline(_pipeline_results):
+    """Run the pipeline once per config for the whole session (``usefixtures``).
+
+    For tests of the layers above the pipeline (the gate, the CLI, the report), which run
+    ``balbot check``/``report`` on the same configs again and again. The pipeline is
+    deterministic and tested on its own; a memoised result is the same object the first
+    run returned. Progress callbacks are not replayed for a memoised run.
+    """
+    from balbot_cli import pipeline
+    from balbot_cli.gate import baseline
+
+    real = pipeline.run_pipeline
+
+    def run_pipeline(config, *, progress=None, cascade=True, loci=True):
+        key = (config, cascade, loci)
+        if key not in _pipeline_results:
+            _pipeline_results[key] = real(config, progress=progress, cascade=cascade, loci=loci)
+        return _pipeline_results[key]
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(pipeline, "run_pipeline", run_pipeline)
+        mp.setattr(baseline, "run_pipeline", run_pipeline)
+        yield

@@ -522,6 +522,7 @@ def test_root_locus_matches_eigenvalues(tilt):
         np.testing.assert_allclose(np.sort_complex(row), np.sort_complex(ev), atol=1e-8)
 
 
+@pytest.mark.slow
 @settings(max_examples=15, deadline=None)
 @given(
     p1=st.floats(1.0, 10.0),
@@ -597,6 +598,7 @@ def test_cascade_marginal_mode_is_only_the_along_track_one(cfg, full, k):
     assert "1 marginal" in c.reason
 
 
+@pytest.mark.slow
 def test_tiny_yaw_gain_is_stable_on_its_own_scale(cfg):
     """L = 1e-9 / s: stable (was UNSTABLE from an absolute tolerance), PM 90 deg at 1e-9 rad/s."""
     k = 1e-9

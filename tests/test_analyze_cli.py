@@ -49,6 +49,14 @@ def json_default():
     return json.loads(res.stdout)
 
 
+@pytest.fixture(scope="module")
+def json_continuous():
+    """``balbot analyze --json`` of the default config (no sample time), run once."""
+    res = _run("--json")
+    assert res.exit_code == 0, res.stderr
+    return json.loads(res.stdout)
+
+
 def test_text_table():
     res = _run()
     assert res.exit_code == 0, res.stderr
@@ -137,14 +145,21 @@ def test_long_sample_time_is_one_line_error():
     _one_line_error(_run("--sample-time", "100", "--json"), "sample time 100 s")
 
 
-def test_fast_sample_times_give_the_continuous_figures():
+def test_fast_sample_times_give_the_continuous_figures(json_continuous):
     """1e-4: delay margin 34.49 ms before (false crossover); 1e-5: no lower GM and 2 encirclements;
-    1e-6: PM 0.14 deg, disk 0.017, -16 encirclements. Now they tend to the continuous loop."""
-    cont = json.loads(_run("--json").stdout)["tilt_loop"]
+    1e-6: PM 0.14 deg, disk 0.017, -16 encirclements. Now they tend to the continuous loop.
+
+    The figures at the analysis layer (the sampled tilt loop alone, as ``analyze --json``
+    serialises it); the command once, for the text."""
+    from balbot_cli import analysis as an
+    from balbot_cli.config import load_config
+    from balbot_cli.pipeline import law_from_config
+
+    law = law_from_config(load_config(None))
+    tilt = an.tilt_loop(law.robot, law.gains)
+    cont = json_continuous["tilt_loop"]
     for ts in (1e-4, 1e-5, 1e-6):
-        res = _run("--json", "--sample-time", f"{ts:g}")
-        assert res.exit_code == 0, res.stderr
-        s = json.loads(res.stdout)["tilt_loop"]["sampled"]
+        s = an.margins_dict(an.margins(an.sampled_loop(tilt, ts)))
         assert s["stable"] and s["encirclements"] == s["open_loop_unstable_poles"] == 1
         assert s["delay_margin_s"] == pytest.approx(cont["delay_margin_s"] - ts / 2, abs=1e-7)
         assert s["phase_margin_deg"] == pytest.approx(cont["phase_margin_deg"], abs=1e3 * ts)
@@ -199,8 +214,14 @@ def test_out_unwritable(tmp_path):  # pragma: no cover - CI runs as root
     _one_line_error(_run("--out", str(d / "figs")), "cannot write")
 
 
-def test_out_writes_all_figures_deterministically(tmp_path):
+@pytest.mark.slow
+def test_out_writes_all_figures_deterministically_and_keeps_other_files(tmp_path):
+    """Two runs: into a new folder, and into an existing one holding an old ``analysis.json``
+    and a file of the user's; the same bytes both times."""
     a, b = tmp_path / "a", tmp_path / "b"
+    b.mkdir()
+    (b / "keep.txt").write_text("mine")
+    (b / "analysis.json").write_text("old")
     for d in (a, b):
         res = _run("--out", str(d), "--sample-time", "0.01")
         assert res.exit_code == 0, res.stderr
@@ -210,21 +231,12 @@ def test_out_writes_all_figures_deterministically(tmp_path):
         assert data == (b / name).read_bytes(), name
     d = json.loads((a / "analysis.json").read_text())
     assert d["tilt_loop"]["sampled"] is not None
+    assert (b / "analysis.json").read_bytes() == (a / "analysis.json").read_bytes()  # the old one replaced
+    assert (b / "keep.txt").read_text() == "mine"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "b"]  # no temporary folders left
     assert sorted(p.name for p in a.iterdir()) == sorted([*PNGS, "analysis.json"])  # none inside either
-
-
-def test_out_into_existing_folder_replaces_files_and_keeps_others(tmp_path):
-    target = tmp_path / "figs"
-    target.mkdir()
-    (target / "keep.txt").write_text("mine")
-    (target / "analysis.json").write_text("old")
-    res = _run("--out", str(target))
-    assert res.exit_code == 0, res.stderr
-    assert (target / "keep.txt").read_text() == "mine"
-    assert json.loads((target / "analysis.json").read_text())["tilt_loop"]["stable"] is True
-    assert sorted(p.name for p in target.iterdir()) == sorted([*PNGS, "analysis.json", "keep.txt"])
-    assert all((target / n).stat().st_mode & 0o777 == 0o644 for n in PNGS)
+    assert sorted(p.name for p in b.iterdir()) == sorted([*PNGS, "analysis.json", "keep.txt"])
+    assert all((b / n).stat().st_mode & 0o777 == 0o644 for n in PNGS)
 
 
 def test_out_failure_while_drawing_is_one_line_and_leaves_nothing(tmp_path, monkeypatch):
@@ -246,7 +258,7 @@ def test_out_failure_while_drawing_is_one_line_and_leaves_nothing(tmp_path, monk
     assert list(tmp_path.iterdir()) == []
 
 
-def test_config_file_and_sample_time_from_config(tmp_path):
+def test_config_file_and_sample_time_from_config(tmp_path, json_continuous):
     text = EXAMPLE.read_text(encoding="utf-8").replace(
         "v0 = 0.0             # m/s, operating point of the linearisation",
         "v0 = 2.0\nsample_time = 0.005\ndelay = 0.005",
@@ -260,7 +272,7 @@ def test_config_file_and_sample_time_from_config(tmp_path):
     assert d["v0_m_s"] == 2.0 and d["sample_time_s"] == 0.005 and d["delay_s"] == 0.005
     assert d["cascade"]["speed_m_s"] == 2.0
     # eq. (31) does not depend on v0: the continuous tilt loop is unchanged
-    ref = json.loads(_run("--json").stdout)
+    ref = json_continuous
     assert d["tilt_loop"]["phase_margin_deg"] == pytest.approx(ref["tilt_loop"]["phase_margin_deg"], rel=1e-12)
     np.testing.assert_allclose(d["tilt_loop"]["poles"], ref["tilt_loop"]["poles"])
 

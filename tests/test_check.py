@@ -21,6 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = (ROOT / "examples" / "robot.toml").read_text()
 POLES = "poles = [-4.0, -6.0, -8.0]"
 runner = CliRunner()
+pytestmark = pytest.mark.usefixtures("memo_pipeline")  # one pipeline run per config (see conftest)
 
 # the example's gains (eq. 39 for poles -4, -6, -8), written out as a firmware repo would
 K10, K11, K20 = -17.550089552238806, -2.9178707380528546, -2.8562691131498466
@@ -92,6 +93,7 @@ def test_pole_in_the_right_half_plane_fails(tmp_path):
     assert "the robot fell at t =" in r.stderr
 
 
+@pytest.mark.slow
 def test_harmless_change_passes_and_the_diff_shows_it(tmp_path, shipped):
     cfg = write(tmp_path, "pr.toml", EXAMPLE.replace(POLES, "poles = [-4.2, -6.0, -8.0]"))
     md = tmp_path / "summary.md"
@@ -111,6 +113,7 @@ def test_harmless_change_passes_and_the_diff_shows_it(tmp_path, shipped):
     assert "max_phase_margin_loss_deg" in r2.stdout
 
 
+@pytest.mark.slow
 def test_regression_limit_catches_a_smaller_worsening(tmp_path, shipped):
     """Slower poles still meet the absolute limits but lose more phase margin than allowed."""
     text = EXAMPLE.replace(POLES, "poles = [-3.0, -6.0, -8.0]").replace(
@@ -125,6 +128,7 @@ def test_regression_limit_catches_a_smaller_worsening(tmp_path, shipped):
     assert plain.exit_code == 0, plain.output
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which("git") is None, reason="git not installed")
 def test_baseline_from_a_git_revision(tmp_path):
     repo = tmp_path / "firmware"
@@ -332,6 +336,7 @@ def test_diff_names_an_unstable_loop():
     assert changes[("tilt_loop", "stable")].old is False and changes[("tilt_loop", "stable")].new is True
 
 
+@pytest.mark.slow
 def test_sampled_loops_are_gated_when_the_config_has_a_sample_time(tmp_path):
     cfg = write(tmp_path, "ts.toml", EXAMPLE.replace("v0 = 0.0 ", "sample_time = 0.5\nv0 = 0.0 "))
     r = runner.invoke(app, ["check", "--config", str(cfg)])

@@ -400,6 +400,7 @@ def test_provenance(default_report):
 # --------------------------------------------------------------------------- the command
 
 
+@pytest.mark.slow
 def test_default_run_writes_balbot_report_html_byte_identical(default_report, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     res = runner.invoke(app, ["report"], env={"SOURCE_DATE_EPOCH": EPOCH})
@@ -454,11 +455,21 @@ def test_git_commit_of_the_config_folder(tmp_path, monkeypatch):
     assert git_commit(str(cfg_dir / "robot.toml")) is None  # no git at all
 
 
+@pytest.mark.slow
 def test_failing_requirements_still_exit_0_with_toml_baseline(tmp_path, monkeypatch, no_figures):
     cfg = _fast_config(tmp_path, min_phase_margin_deg=80.0)
     base = _fast_config(tmp_path, "old.toml", poles='["-3+1j", "-3-1j", -7.0]')
     out = tmp_path / "sub" / "r.html"
     monkeypatch.setattr("balbot_cli.cli.commands.report.is_tty", lambda: True)
+    from balbot_cli.gate import diff
+
+    diffs, real_diff = [], diff.summary_diff  # the changes the report computes (not both pipelines again here)
+
+    def spy(baseline, summary):
+        diffs.append(real_diff(baseline, summary))
+        return diffs[-1]
+
+    monkeypatch.setattr(diff, "summary_diff", spy)
     res = runner.invoke(
         app, ["report", "--config", str(cfg), "--out", str(out), "--baseline", str(base)],
         env={"SOURCE_DATE_EPOCH": EPOCH},
@@ -477,10 +488,8 @@ def test_failing_requirements_still_exit_0_with_toml_baseline(tmp_path, monkeypa
     assert "max_phase_margin_loss_deg" in html  # regression requirements come with a baseline
     old = json.loads(runner.invoke(app, ["design", "--json", "--config", str(base)]).stdout)
     new = json.loads(runner.invoke(app, ["design", "--json", "--config", str(cfg)]).stdout)
-    from balbot_cli.gate.diff import summary_diff
-    from balbot_cli.pipeline import run_pipeline, summarize
-
-    changes = summary_diff(summarize(run_pipeline(_load(base))), summarize(run_pipeline(_load(cfg))))
+    (changes,) = diffs
+    assert any(ch.group == "gains" for ch in changes) and any(ch.group == "poles" for ch in changes)
     for i, ch in enumerate(changes):
         if ch.group == "gains" and ch.name in ("k10", "k11", "k20"):
             assert page.cells[f"change.{i}.old"] == fmt_num(old[ch.name])
@@ -489,12 +498,6 @@ def test_failing_requirements_still_exit_0_with_toml_baseline(tmp_path, monkeypa
             assert page.cells[f"change.{i}.old"] == ch.old and page.cells[f"change.{i}.new"] == ch.new
     assert "k10</th>" in html and "-3+1j" in html and "&rarr;" in html
     assert f"of {len(changes)} compared figures changed" in html
-
-
-def _load(path: Path):
-    from balbot_cli.config import load_config
-
-    return load_config(path)
 
 
 def test_json_baseline_both_forms(tmp_path, no_figures):
@@ -581,6 +584,16 @@ def test_a_failure_never_leaves_a_half_written_file(tmp_path, monkeypatch, no_fi
     cfg = _fast_config(tmp_path)
     out = tmp_path / "r.html"
     out.write_text("the previous report")
+    from balbot_cli import pipeline
+
+    results, real_run = [], pipeline.run_pipeline  # both runs are of the same config: compute it once
+
+    def run_once(config, **kwargs):
+        if not results:
+            results.append(real_run(config, **kwargs))
+        return results[0]
+
+    monkeypatch.setattr(pipeline, "run_pipeline", run_once)
 
     def boom(*args, **kwargs):
         raise OSError(28, "No space left on device")
