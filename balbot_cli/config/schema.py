@@ -15,6 +15,7 @@ from ..controller import OuterLoop, YawLoop
 from ..design import LqrWeights
 from ..errors import ConfigError
 from ..model import RobotParams
+from ..robust import RegionSettings, Uncertainty
 from ..simulation import FirmwareSettings, MotorModel, SensorModel, SimulationSettings
 from .reader import did_you_mean
 
@@ -173,6 +174,8 @@ class Requirements:
     min_delay_margin_s: float | None = None
     max_pole_real: float | None = None
     max_sensitivity_db: float | None = None
+    min_robust_fraction: float | None = None
+    min_recoverable_tilt_deg: float | None = None
     scenario: ScenarioLimits = field(default_factory=ScenarioLimits)
     regression: RegressionLimits = field(default_factory=RegressionLimits)
 
@@ -187,6 +190,10 @@ class Config:
         Path of the file, or :data:`DEFAULT_CONFIG_NAME`.
     text : str
         The file's text (for provenance hashes).
+    uncertainty : Uncertainty or None
+        The ``[uncertainty]`` table (``balbot robust``).
+    region : RegionSettings or None
+        The ``[robust.region]`` table (region of attraction).
     firmware : FirmwareSettings or None
         ``[firmware]``: the scenarios run as the firmware runs them (``None``: the ideal
         continuous loop).
@@ -204,6 +211,8 @@ class Config:
     simulation: SimulationSettings
     analysis: AnalysisSettings
     requirements: Requirements
+    uncertainty: Uncertainty | None = None
+    region: RegionSettings | None = None
     firmware: FirmwareSettings | None = None
     sensors: SensorModel | None = None
     motor: MotorModel | None = None
