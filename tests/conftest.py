@@ -66,7 +66,7 @@ def random_robot() -> Callable[[np.random.Generator], RobotParams]:
 
 @pytest.fixture(scope="session")
 def _pipeline_results() -> dict:
-    """Results of :func:`~balbot_cli.pipeline.run_pipeline` by (config, cascade, loci)."""
+    """Results of :func:`~balbot_cli.pipeline.run_pipeline` by (config, its options but progress)."""
     return {}
 
 
@@ -84,10 +84,10 @@ def memo_pipeline(_pipeline_results):
 
     real = pipeline.run_pipeline
 
-    def run_pipeline(config, *, progress=None, cascade=True, loci=True):
-        key = (config, cascade, loci)
+    def run_pipeline(config, **options):
+        key = (config, tuple(sorted((k, v) for k, v in options.items() if k != "progress")))
         if key not in _pipeline_results:
-            _pipeline_results[key] = real(config, progress=progress, cascade=cascade, loci=loci)
+            _pipeline_results[key] = real(config, **options)
         return _pipeline_results[key]
 
     with pytest.MonkeyPatch.context() as mp:
