@@ -74,7 +74,8 @@ def check(
             text, base_label, folder = config_at_revision(config, baseline_ref)
             base_summary = summary_of_config_text(text, base_label, folder, progress)
 
-        result = run_pipeline(cfg, progress=progress, ideal=report is not None)  # the report shows both loops
+        # the report shows the root loci (they need python-control, ~1 s to import) and the ideal loop too
+        result = run_pipeline(cfg, progress=progress, loci=report is not None, ideal=report is not None)
         summ = summarize(result)
         checks = evaluate(cfg.requirements, cfg.scenarios, summ, base_summary)
         ok = verdict(checks)
