@@ -15,6 +15,7 @@ from independent import example_outer_rate, example_tilt_margins, example_toml, 
 from typer.testing import CliRunner
 
 from balbot_cli.cli import app
+from balbot_cli.numfmt import fmt_quantity
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "robot.toml"
@@ -64,11 +65,12 @@ def test_text_table():
     assert "v0 = 0 m/s" in out and "do not depend on v0" in out
     tilt = example_tilt_margins()  # python-control on eq. (31), independent of balbot's analysis
     yaw_pm, yaw_dm = yaw_margins(example_toml()["controller"]["yaw"]["k"])  # closed form of k / s
-    assert f"{tilt.gain_margin_lower_db:.2f} dB" in out  # lower gain margin of the tilt loop, 2 decimals as printed
-    assert f"{tilt.phase_margin_deg:.2f} deg" in out and f"{yaw_pm:.2f} deg" in out
-    assert f"{1e3 * yaw_dm:.1f} ms" in out  # yaw delay margin pi / (2 k)
-    row = next(line for line in out.splitlines() if line.startswith("gain margin (upper)"))
-    assert row.split()[3:5] == ["inf", "inf"]  # a missing margin is shown as inf
+    # shown through the one number formatter (4 significant digits)
+    assert fmt_quantity(tilt.gain_margin_lower_db, "dB") in out  # lower gain margin of the tilt loop
+    assert fmt_quantity(tilt.phase_margin_deg, "deg") in out and fmt_quantity(yaw_pm, "deg") in out
+    assert fmt_quantity(1e3 * yaw_dm, "ms") in out  # yaw delay margin pi / (2 k)
+    row = next(line for line in out.splitlines() if line.startswith("gain margin, upper"))
+    assert row.split()[3:7] == ["inf", "dB", "inf", "dB"]  # a missing margin is shown as inf
     assert "marginal to first order" in out and "along-track" in out
     assert "tilt sampled" not in out  # no sample time: no sampled columns
 

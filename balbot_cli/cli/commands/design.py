@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from ...errors import ConfigError, DesignError
+from ...numfmt import fmt_complex, fmt_num
 from ..common import ConfigOption, JsonOption, guarded
 from ..output import write_file
 
@@ -144,9 +145,10 @@ def with_gains(text: str, gains: InnerGains, *, note: str = "") -> str:
     """TOML text with ``[controller.inner]`` set to the gains k10, k11, k20.
 
     ``poles`` and ``lqr`` keys are removed (the config allows one of them or gains); existing
-    gain keys are updated in place; every other line and comment is kept. Values are
-    written with full (round-trip) precision, each with a comment naming its unit and
-    ``note``.
+    gain keys are updated in place; every other line and comment is kept: a replaced
+    ``poles``/``lqr`` line stays as a comment (with its own comment), and a gain line's
+    own comment is kept beside the unit and ``note``. Values are written with full
+    (round-trip) precision.
 
     Raises
     ------
@@ -155,7 +157,7 @@ def with_gains(text: str, gains: InnerGains, *, note: str = "") -> str:
     """
     import tomlkit
     from tomlkit.exceptions import TOMLKitError
-    from tomlkit.items import InlineTable
+    from tomlkit.items import InlineTable, Whitespace
 
     try:
         doc = tomlkit.parse(text)
@@ -165,18 +167,43 @@ def with_gains(text: str, gains: InnerGains, *, note: str = "") -> str:
         inner = doc["controller"]["inner"]
     except (KeyError, TypeError):
         raise ConfigError("no [controller.inner] table to write the gains into") from None
+    replaced = []
     for key in ("poles", "lqr"):
         if key in inner:
+            old = inner[key]
+            comment = getattr(getattr(old, "trivia", None), "comment", "") or ""
+            gap = getattr(getattr(old, "trivia", None), "comment_ws", "  ") or "  "
+            replaced.append(f"{key} = {old.as_string().strip()}" + (f"{gap}{comment}" if comment else ""))
             del inner[key]
+    trailing = []
+    if replaced and not isinstance(inner, InlineTable):
+        # the new lines go where the old one was, before the blank lines that end the table
+        body = inner.value.body
+        while body and body[-1][0] is None and isinstance(body[-1][1], Whitespace):
+            trailing.append(body.pop()[1])
+        # the replaced line (with its comment) stays readable in the file
+        for line in replaced:
+            inner.add(tomlkit.comment(f"replaced by {note or 'balbot design'}: {line}"))
     for key, unit in GAIN_UNITS.items():
         value = float(getattr(gains, key))
         item = tomlkit.item(value)
         if not isinstance(inner, InlineTable):  # inline tables cannot hold comments
             old = inner.get(key)
+            mine = unit + (f", {note}" if note else "")
+            item.trivia.comment_ws = "  "
+            user = ""
             if old is not None and getattr(old, "trivia", None) is not None and old.trivia.comment:
                 item.trivia.comment_ws = old.trivia.comment_ws
-            item.comment(unit + (f", {note}" if note else ""))
+                user = old.trivia.comment.lstrip("#").strip()
+            ws = item.trivia.comment_ws
+            if user and "balbot design" not in user:
+                item.comment(f"{user} ({mine})")  # the user's own comment is kept
+            else:
+                item.comment(mine)
+            item.trivia.comment_ws = ws
         inner[key] = item
+    for ws in reversed(trailing):
+        inner.value.body.append((None, ws))
     return tomlkit.dumps(doc)
 
 
@@ -207,8 +234,8 @@ def _fmt_z(z: complex, digits: int = 6) -> str:
     precision (relative to |z|) is not shown."""
     z = complex(z)
     if abs(z.imag) <= max(1e-12, 10.0 ** (1 - digits)) * max(1.0, abs(z)):
-        return f"{z.real:.{digits}g}"
-    return f"{z.real:.{digits}g}{z.imag:+.{digits}g}j"
+        z = complex(z.real, 0.0)
+    return fmt_complex(z, digits=digits)
 
 
 def _finite(x: float) -> float | None:
@@ -273,11 +300,11 @@ def result_text(result: DesignResult) -> str:
     lines.append("tilt/velocity poles (roots of eq. 33):")
     lines.append(f"  {'pole, 1/s':<22} {'wn, rad/s':>10} {'zeta':>8}")
     for i in pole_info(result.poles):
-        lines.append(f"  {_fmt_z(i.pole, 4):<22} {i.wn:>10.4g} {i.zeta:>8.4g}")
-    lines.append(f"yaw pole (eq. 30): {result.yaw_pole:g} 1/s (k = {result.yaw_k:g} 1/s)")
+        lines.append(f"  {_fmt_z(i.pole, 4):<22} {fmt_num(i.wn):>10} {fmt_num(i.zeta):>8}")
+    lines.append(f"yaw pole (eq. 30): {fmt_num(result.yaw_pole)} 1/s (k = {fmt_num(result.yaw_k)} 1/s)")
     lines.append(
-        f"separation: slowest inner -Re {s.inner_rate:.4g} 1/s / outer rate {s.outer_rate:.4g} 1/s "
-        f"= {s.ratio:.3g}x (want >= {s.required:g}x)"
+        f"separation: slowest inner -Re {fmt_num(s.inner_rate)} 1/s / outer rate {fmt_num(s.outer_rate)} 1/s "
+        f"= {fmt_num(s.ratio, digits=3)}x (want >= {fmt_num(s.required)}x)"
     )
     return "\n".join(lines)
 
@@ -294,9 +321,9 @@ def warnings_for(result: DesignResult) -> list[str]:
     s = result.separation
     if not s.ok:
         out.append(
-            f"time-scale separation {s.ratio:.3g}x < {s.required:g}x: the slowest inner pole "
-            f"(-Re = {s.inner_rate:.4g} 1/s) should be at least {s.required:g} times the outer rate "
-            f"{s.outer_rate:.4g} 1/s (max of a1 and the cross-track decay rates); make the inner poles "
+            f"time-scale separation {fmt_num(s.ratio, digits=3)}x < {fmt_num(s.required)}x: the slowest inner pole "
+            f"(-Re = {fmt_num(s.inner_rate)} 1/s) should be at least {fmt_num(s.required)} times the outer rate "
+            f"{fmt_num(s.outer_rate)} 1/s (max of a1 and the cross-track decay rates); make the inner poles "
             "faster or the outer gains smaller"
         )
     return out

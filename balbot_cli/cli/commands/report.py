@@ -24,6 +24,7 @@ from ..output import check_file_target, write_file
 if TYPE_CHECKING:
     from datetime import datetime
 
+    from ...gate.requirements import GateResult
     from ...present.report import Report, ReportEnvironment
 
 __all__ = ["DEFAULT_OUT", "environment", "figure_workers", "git_commit", "report", "report_time", "write_report_for"]
@@ -153,6 +154,7 @@ def write_report_for(
     baseline_label: str | None = None,
     progress: Callable[[str], None] | None = None,
     option: str | None = "--out",
+    gate: GateResult | None = None,
     workers: Any = None,
 ) -> Report:
     """Render the report of a computed pipeline and write it atomically to ``out``.
@@ -188,7 +190,15 @@ def write_report_for(
     from ...present.report import make_report
 
     env = environment(result.config.source)
-    rep = make_report(result, env, baseline=baseline, baseline_label=baseline_label, progress=progress, workers=workers)
+    rep = make_report(
+        result,
+        env,
+        baseline=baseline,
+        baseline_label=baseline_label,
+        progress=progress,
+        workers=workers,
+        gate=gate,
+    )
     write_file(out, rep.html, option=option)
     return rep
 
@@ -253,7 +263,7 @@ def report(
                 workers=workers,
             )
         typer.echo(str(target))
-        typer.echo(verdict_line(rep.checks))
+        typer.echo(verdict_line(rep.gate))
         return EXIT_OK
 
     raise typer.Exit(guarded(run))
