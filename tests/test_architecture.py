@@ -50,6 +50,8 @@ LAYERS: dict[str, set[str]] = {
     },
     # requirement checks, baselines, diffs
     "gate": {"pipeline", "config", "analysis", "robust", "errors", "version"},
+    # the verified controller as code for the firmware (C from Jinja templates, compiled via ctypes)
+    "export": {"pipeline", "config", "controller", "reference", "errors", "version"},
     # figures, report, gate outputs
     "present": {
         "gate",
@@ -66,6 +68,7 @@ LAYERS: dict[str, set[str]] = {
     },
     # the command line
     "cli": {
+        "export",
         "present",
         "robust",
         "gate",

@@ -64,6 +64,16 @@ def _register() -> None:
 _register()
 
 
+def _register_groups() -> None:
+    """Add the command groups (``balbot export c``)."""
+    from .commands import export
+
+    app.add_typer(export.app, name="export", help=export.HELP)
+
+
+_register_groups()
+
+
 def _single_threaded_blas() -> None:
     """One BLAS thread, unless the user set it (before numpy is imported by a command).
 
