@@ -11,9 +11,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from independent import example_outer_rate, example_tilt_margins, example_toml, yaw_margins
 from typer.testing import CliRunner
 
 from balbot_cli.cli import app
+from balbot_cli.numfmt import fmt_quantity
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "robot.toml"
@@ -48,14 +50,25 @@ def json_default():
     return json.loads(res.stdout)
 
 
+@pytest.fixture(scope="module")
+def json_continuous():
+    """``balbot analyze --json`` of the default config (no sample time), run once."""
+    res = _run("--json")
+    assert res.exit_code == 0, res.stderr
+    return json.loads(res.stdout)
+
+
 def test_text_table():
     res = _run()
     assert res.exit_code == 0, res.stderr
     out = res.stdout
     assert "v0 = 0 m/s" in out and "do not depend on v0" in out
-    assert "-7.053 dB" in out  # lower gain margin of the tilt loop
-    assert "59.03 deg" in out and "90 deg" in out
-    assert "196.3 ms" in out  # yaw delay margin pi / (2 k)
+    tilt = example_tilt_margins()  # python-control on eq. (31), independent of balbot's analysis
+    yaw_pm, yaw_dm = yaw_margins(example_toml()["controller"]["yaw"]["k"])  # closed form of k / s
+    # shown through the one number formatter (4 significant digits)
+    assert fmt_quantity(tilt.gain_margin_lower_db, "dB") in out  # lower gain margin of the tilt loop
+    assert fmt_quantity(tilt.phase_margin_deg, "deg") in out and fmt_quantity(yaw_pm, "deg") in out
+    assert fmt_quantity(1e3 * yaw_dm, "ms") in out  # yaw delay margin pi / (2 k)
     row = next(line for line in out.splitlines() if line.startswith("gain margin, upper"))
     assert row.split()[3:7] == ["inf", "dB", "inf", "dB"]  # a missing margin is shown as inf
     assert "marginal to first order" in out and "along-track" in out
@@ -77,18 +90,30 @@ def test_json_keys_and_nulls(json_default):
         assert all(len(p) == 2 for p in d[key]["poles"])
     t, y = d["tilt_loop"], d["yaw_loop"]
     assert t["gain_margin_db"] is None and y["gain_margin_db"] is None and y["gain_margin_lower_db"] is None
-    assert t["gain_margin_lower_db"] == pytest.approx(-7.0527, abs=1e-3)
-    assert y["delay_margin_s"] == pytest.approx(math.pi / 16, rel=1e-9)
-    assert y["phase_margin_deg"] == pytest.approx(90.0)
+    tilt = example_tilt_margins()
+    yaw_pm, yaw_dm = yaw_margins(example_toml()["controller"]["yaw"]["k"])
+    # both find the boundary gain to ~1e-9 relative; 1e-6 dB leaves room for round-off
+    assert t["gain_margin_lower_db"] == pytest.approx(tilt.gain_margin_lower_db, abs=1e-6)
+    assert t["phase_margin_deg"] == pytest.approx(tilt.phase_margin_deg, abs=1e-6)  # crossover solved to 1e-6
+    assert y["delay_margin_s"] == pytest.approx(yaw_dm, rel=1e-9)
+    assert y["phase_margin_deg"] == pytest.approx(yaw_pm, abs=1e-9)
     assert t["gain_crossover_rad_s"] > 0 and t["phase_crossover_lower_rad_s"] > 0
     s = t["sampled"]
     assert s["sample_time_s"] == 0.01 and s["poles_domain"] == "z"
-    assert s["gain_margin_db"] == pytest.approx(20.92, abs=0.01)  # 100 Hz costs the upper GM
+    sampled = example_tilt_margins(0.01)  # python-control's ZOH c2d of the same loop
+    assert sampled.gain_margin_db is not None and tilt.gain_margin_db is None  # 100 Hz costs the upper GM
+    assert s["gain_margin_db"] == pytest.approx(sampled.gain_margin_db, abs=1e-6)  # boundary gains to ~1e-9 rel.
+    assert s["gain_margin_lower_db"] == pytest.approx(sampled.gain_margin_lower_db, abs=1e-6)
+    assert s["phase_margin_deg"] == pytest.approx(sampled.phase_margin_deg, abs=1e-6)
     assert s["phase_margin_deg"] < t["phase_margin_deg"]
     assert all(math.hypot(*p) < 1 for p in s["poles"])
     c = d["cascade"]
     assert c["available"] and len(c["poles"]) == 7 and len(c["marginal_poles"]) == 1
-    assert c["time_scale_separation"] == pytest.approx(2.4956, abs=1e-3)
+    # slowest inner pole (the placed poles and the yaw pole -k) over the outer loop's closed-form
+    # rate; the cascade's Jacobian is central differences of the nonlinear loop: 1e-6 relative
+    ctl = example_toml()["controller"]
+    inner_rate = min(min(-p for p in ctl["inner"]["poles"]), ctl["yaw"]["k"])
+    assert c["time_scale_separation"] == pytest.approx(inner_rate / example_outer_rate(), rel=1e-6)
     assert set(c["loops"]) == {"u1", "u2"}
 
 
@@ -122,14 +147,21 @@ def test_long_sample_time_is_one_line_error():
     _one_line_error(_run("--sample-time", "100", "--json"), "sample time 100 s")
 
 
-def test_fast_sample_times_give_the_continuous_figures():
+def test_fast_sample_times_give_the_continuous_figures(json_continuous):
     """1e-4: delay margin 34.49 ms before (false crossover); 1e-5: no lower GM and 2 encirclements;
-    1e-6: PM 0.14 deg, disk 0.017, -16 encirclements. Now they tend to the continuous loop."""
-    cont = json.loads(_run("--json").stdout)["tilt_loop"]
+    1e-6: PM 0.14 deg, disk 0.017, -16 encirclements. Now they tend to the continuous loop.
+
+    The figures at the analysis layer (the sampled tilt loop alone, as ``analyze --json``
+    serialises it); the command once, for the text."""
+    from balbot_cli import analysis as an
+    from balbot_cli.config import load_config
+    from balbot_cli.pipeline import law_from_config
+
+    law = law_from_config(load_config(None))
+    tilt = an.tilt_loop(law.robot, law.gains)
+    cont = json_continuous["tilt_loop"]
     for ts in (1e-4, 1e-5, 1e-6):
-        res = _run("--json", "--sample-time", f"{ts:g}")
-        assert res.exit_code == 0, res.stderr
-        s = json.loads(res.stdout)["tilt_loop"]["sampled"]
+        s = an.margins_dict(an.margins(an.sampled_loop(tilt, ts)))
         assert s["stable"] and s["encirclements"] == s["open_loop_unstable_poles"] == 1
         assert s["delay_margin_s"] == pytest.approx(cont["delay_margin_s"] - ts / 2, abs=1e-7)
         assert s["phase_margin_deg"] == pytest.approx(cont["phase_margin_deg"], abs=1e3 * ts)
@@ -137,7 +169,8 @@ def test_fast_sample_times_give_the_continuous_figures():
         assert s["disk_margin"] == pytest.approx(cont["disk_margin"], rel=1e2 * ts)
         assert s["gain_crossovers_rad_s"] == [pytest.approx(cont["gain_crossover_rad_s"], rel=1e-4)]
     res = _run("--sample-time", "1e-6")
-    assert "UNSTABLE" not in res.stdout and "59.03 deg" in res.stdout
+    # at 1e-6 s the sampled PM is within ~1e-4 deg of the continuous one (python-control)
+    assert "UNSTABLE" not in res.stdout and f"{example_tilt_margins().phase_margin_deg:.2f} deg" in res.stdout
 
 
 def _yaw_config(tmp_path, k: str) -> str:
@@ -155,7 +188,9 @@ def test_extreme_yaw_gains(tmp_path):
     assert big.exit_code == 0, big.stderr
     assert "1 marginal (zero to first order) mode(s)" in big.stdout
     assert "n/a (an unstable mode)" not in big.stdout
-    assert "time-scale separation (slowest inner / fastest outer decay rate): 2.5" in big.stdout
+    # the yaw pole -1e4 no longer limits: slowest inner pole -4 over the closed-form outer rate
+    sep = f"time-scale separation (slowest inner / fastest outer decay rate): {4.0 / example_outer_rate():.3g}\n"
+    assert sep in big.stdout
     tiny = _run("--config", _yaw_config(tmp_path, "1e-6"), "--json")
     assert tiny.exit_code == 0, tiny.stderr
     d = json.loads(tiny.stdout)
@@ -182,8 +217,14 @@ def test_out_unwritable(tmp_path):  # pragma: no cover - CI runs as root
     _one_line_error(_run("--out", str(d / "figs")), "cannot write")
 
 
-def test_out_writes_all_figures_deterministically(tmp_path):
+@pytest.mark.slow
+def test_out_writes_all_figures_deterministically_and_keeps_other_files(tmp_path):
+    """Two runs: into a new folder, and into an existing one holding an old ``analysis.json``
+    and a file of the user's; the same bytes both times."""
     a, b = tmp_path / "a", tmp_path / "b"
+    b.mkdir()
+    (b / "keep.txt").write_text("mine")
+    (b / "analysis.json").write_text("old")
     for d in (a, b):
         res = _run("--out", str(d), "--sample-time", "0.01")
         assert res.exit_code == 0, res.stderr
@@ -193,21 +234,12 @@ def test_out_writes_all_figures_deterministically(tmp_path):
         assert data == (b / name).read_bytes(), name
     d = json.loads((a / "analysis.json").read_text())
     assert d["tilt_loop"]["sampled"] is not None
+    assert (b / "analysis.json").read_bytes() == (a / "analysis.json").read_bytes()  # the old one replaced
+    assert (b / "keep.txt").read_text() == "mine"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "b"]  # no temporary folders left
     assert sorted(p.name for p in a.iterdir()) == sorted([*PNGS, "analysis.json"])  # none inside either
-
-
-def test_out_into_existing_folder_replaces_files_and_keeps_others(tmp_path):
-    target = tmp_path / "figs"
-    target.mkdir()
-    (target / "keep.txt").write_text("mine")
-    (target / "analysis.json").write_text("old")
-    res = _run("--out", str(target))
-    assert res.exit_code == 0, res.stderr
-    assert (target / "keep.txt").read_text() == "mine"
-    assert json.loads((target / "analysis.json").read_text())["tilt_loop"]["stable"] is True
-    assert sorted(p.name for p in target.iterdir()) == sorted([*PNGS, "analysis.json", "keep.txt"])
-    assert all((target / n).stat().st_mode & 0o777 == 0o644 for n in PNGS)
+    assert sorted(p.name for p in b.iterdir()) == sorted([*PNGS, "analysis.json", "keep.txt"])
+    assert all((b / n).stat().st_mode & 0o777 == 0o644 for n in PNGS)
 
 
 def test_out_failure_while_drawing_is_one_line_and_leaves_nothing(tmp_path, monkeypatch):
@@ -229,7 +261,7 @@ def test_out_failure_while_drawing_is_one_line_and_leaves_nothing(tmp_path, monk
     assert list(tmp_path.iterdir()) == []
 
 
-def test_config_file_and_sample_time_from_config(tmp_path):
+def test_config_file_and_sample_time_from_config(tmp_path, json_continuous):
     text = EXAMPLE.read_text(encoding="utf-8").replace(
         "v0 = 0.0             # m/s, operating point of the linearisation",
         "v0 = 2.0\nsample_time = 0.005\ndelay = 0.005",
@@ -243,7 +275,7 @@ def test_config_file_and_sample_time_from_config(tmp_path):
     assert d["v0_m_s"] == 2.0 and d["sample_time_s"] == 0.005 and d["delay_s"] == 0.005
     assert d["cascade"]["speed_m_s"] == 2.0
     # eq. (31) does not depend on v0: the continuous tilt loop is unchanged
-    ref = json.loads(_run("--json").stdout)
+    ref = json_continuous
     assert d["tilt_loop"]["phase_margin_deg"] == pytest.approx(ref["tilt_loop"]["phase_margin_deg"], rel=1e-12)
     np.testing.assert_allclose(d["tilt_loop"]["poles"], ref["tilt_loop"]["poles"])
 

@@ -22,6 +22,7 @@ from html.parser import HTMLParser
 from pathlib import Path
 
 import pytest
+from independent import example_tilt_margins, example_toml, yaw_margins
 from typer.testing import CliRunner
 
 from balbot_cli.cli import app
@@ -256,7 +257,11 @@ def test_analysis_matches_analyze_json(default_report, cli_json):
     _check_loop(cells, "yaw_loop", a["yaw_loop"])
     for where in ("u1", "u2"):
         _check_loop(cells, f"cascade_{where}", a["cascade"]["loops"][where])
-    assert cells["tilt_loop.phase_margin_deg"] == "59.03" and cells["yaw_loop.delay_margin_ms"] == "196.3"
+    # the numbers themselves from python-control and the closed form of k / s, as the report rounds them
+    _, yaw_dm = yaw_margins(example_toml()["controller"]["yaw"]["k"])
+    assert cells["tilt_loop.phase_margin_deg"] == fmt_num(example_tilt_margins().phase_margin_deg)
+    assert cells["yaw_loop.delay_margin_ms"] == fmt_num(1e3 * yaw_dm)
+    assert example_tilt_margins().gain_margin_db is None
     assert cells["tilt_loop.gain_margin_db"] == "\u221e"  # no upper gain margin: shown as infinity
     c = a["cascade"]
     assert cells["cascade.eigenvalues"] == _fmt_list(c["poles"])
@@ -410,6 +415,7 @@ def test_provenance(default_report):
 # --------------------------------------------------------------------------- the command
 
 
+@pytest.mark.slow
 def test_default_run_writes_balbot_report_html_byte_identical(default_report, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     res = runner.invoke(app, ["report"], env={"SOURCE_DATE_EPOCH": EPOCH})
@@ -465,6 +471,7 @@ def test_git_commit_of_the_config_folder(tmp_path, monkeypatch):
     assert git_commit(str(cfg_dir / "robot.toml")) is None  # no git at all
 
 
+@pytest.mark.slow
 def test_failing_requirements_still_exit_0_with_toml_baseline(tmp_path, monkeypatch, no_figures):
     cfg = _fast_config(tmp_path, min_phase_margin_deg=80.0)
     base = _fast_config(tmp_path, "old.toml", poles='["-3+1j", "-3-1j", -7.0]')
@@ -475,6 +482,15 @@ def test_failing_requirements_still_exit_0_with_toml_baseline(tmp_path, monkeypa
     stages: list[str] = []
     shown = common.StageProgress.stage
     monkeypatch.setattr(common.StageProgress, "stage", lambda self, name: (stages.append(name), shown(self, name)))
+    from balbot_cli.gate import diff
+
+    diffs, real_diff = [], diff.summary_diff  # the changes the report computes (not both pipelines again here)
+
+    def spy(baseline, summary):
+        diffs.append(real_diff(baseline, summary))
+        return diffs[-1]
+
+    monkeypatch.setattr(diff, "summary_diff", spy)
     res = runner.invoke(
         app, ["report", "--config", str(cfg), "--out", str(out), "--baseline", str(base)],
         env={"SOURCE_DATE_EPOCH": EPOCH},
@@ -493,10 +509,8 @@ def test_failing_requirements_still_exit_0_with_toml_baseline(tmp_path, monkeypa
     assert "max_phase_margin_loss_deg" in html  # regression requirements come with a baseline
     old = json.loads(runner.invoke(app, ["design", "--json", "--config", str(base)]).stdout)
     new = json.loads(runner.invoke(app, ["design", "--json", "--config", str(cfg)]).stdout)
-    from balbot_cli.gate.diff import summary_diff
-    from balbot_cli.pipeline import run_pipeline, summarize
-
-    changes = summary_diff(summarize(run_pipeline(_load(base))), summarize(run_pipeline(_load(cfg))))
+    (changes,) = diffs
+    assert any(ch.group == "gains" for ch in changes) and any(ch.group == "poles" for ch in changes)
     for i, ch in enumerate(changes):
         if ch.group == "gains" and ch.name in ("k10", "k11", "k20"):
             assert page.cells[f"change.{i}.old"] == fmt_num(old[ch.name])
@@ -505,12 +519,6 @@ def test_failing_requirements_still_exit_0_with_toml_baseline(tmp_path, monkeypa
             assert page.cells[f"change.{i}.old"] == ch.old and page.cells[f"change.{i}.new"] == ch.new
     assert "k10</th>" in html and "-3+1j" in html and "&rarr;" in html
     assert f"of {len(changes)} compared figures changed" in html
-
-
-def _load(path: Path):
-    from balbot_cli.config import load_config
-
-    return load_config(path)
 
 
 def test_json_baseline_both_forms(tmp_path, no_figures):
@@ -597,6 +605,16 @@ def test_a_failure_never_leaves_a_half_written_file(tmp_path, monkeypatch, no_fi
     cfg = _fast_config(tmp_path)
     out = tmp_path / "r.html"
     out.write_text("the previous report")
+    from balbot_cli import pipeline
+
+    results, real_run = [], pipeline.run_pipeline  # both runs are of the same config: compute it once
+
+    def run_once(config, **kwargs):
+        if not results:
+            results.append(real_run(config, **kwargs))
+        return results[0]
+
+    monkeypatch.setattr(pipeline, "run_pipeline", run_once)
 
     def boom(*args, **kwargs):
         raise OSError(28, "No space left on device")
@@ -660,6 +678,7 @@ def test_unstable_design_and_fallen_robot_are_shown(tmp_path, no_figures):
 # --------------------------------------------------------------------------- packaging
 
 
+@pytest.mark.slow
 def test_templates_ship_in_the_wheel_and_load_installed(tmp_path):
     src = tmp_path / "src"
     src.mkdir()
