@@ -190,6 +190,31 @@ class GateResult:
         return tuple(c for c in self.checks if not c.passed)
 
 
+def _unmeasured(
+    *,
+    name: str,
+    scope: str,
+    limit: float,
+    unit: str,
+    detail: str,
+    value: float | None = None,
+    passed: bool = False,
+    relation: str = "<=",
+) -> Check:
+    """A check whose value could not be measured (unstable loop, fallen robot): it says why."""
+    return Check(
+        name=name,
+        scope=scope,
+        value=value,
+        limit=limit,
+        unit=unit,
+        passed=passed,
+        relation=relation,
+        measured=False,
+        detail=detail,
+    )
+
+
 # --------------------------------------------------------------------------- loops
 
 
@@ -244,16 +269,13 @@ def _loop_checks(limits: Mapping[str, Any], summary: Mapping[str, Any]) -> list[
             raw = m.get(f.key)
             if not stability.passed:
                 out.append(
-                    Check(
+                    _unmeasured(
                         name=name,
                         scope=loop,
-                        value=None,
                         limit=limit,
                         unit=f.unit,
-                        passed=False,
-                        relation=">=",
-                        measured=False,
                         detail="not measured: the closed loop is unstable",
+                        relation=">=",
                     )
                 )
                 continue
@@ -333,14 +355,12 @@ def _scenario_checks(limits: Mapping[str, Any], summary: Mapping[str, Any]) -> l
             lim = float(lim)
             if fell:
                 out.append(
-                    Check(
+                    _unmeasured(
                         name=f.requirement,
                         scope=scope,
                         value=m.get(f.key),
                         limit=lim,
                         unit=f.unit,
-                        passed=False,
-                        measured=False,
                         detail=f"not measured: the robot fell at t = {fmt_value(m.get('fell_at'), 's')}",
                     )
                 )
@@ -400,29 +420,24 @@ def _regression_checks(
             old, new = old_loop.get(f.key), new_loop.get(f.key)
             if not new_loop.get("stable", True):
                 out.append(
-                    Check(
+                    _unmeasured(
                         name=name,
                         scope=loop,
-                        value=None,
                         limit=lim,
                         unit=f.unit,
-                        passed=False,
-                        measured=False,
                         detail="not measured: the closed loop is unstable now",
                     )
                 )
                 continue
             if not old_loop.get("stable", True):
                 out.append(
-                    Check(
+                    _unmeasured(
                         name=name,
                         scope=loop,
-                        value=None,
                         limit=lim,
                         unit=f.unit,
-                        passed=True,
-                        measured=False,
                         detail="no loss to measure: the baseline's closed loop was unstable",
+                        passed=True,
                     )
                 )
                 continue
@@ -451,14 +466,11 @@ def _regression_checks(
             lim = float(limits[f"regression.{f.regression}"])
             if m["fell"]:
                 out.append(
-                    Check(
+                    _unmeasured(
                         name=f.regression,
                         scope=scope,
-                        value=None,
                         limit=lim,
                         unit=f.unit,
-                        passed=False,
-                        measured=False,
                         detail=f"not measured: the robot fell at t = {fmt_value(m.get('fell_at'), 's')}",
                     )
                 )
