@@ -3,31 +3,46 @@
 The test config is the default robot with slow inner poles (-1.5, -2, -2.5) that fail
 its requirements (the circle never settles within 5 cm, the line settles in 9.05 s > 9 s),
 12 s scenarios and a small budget, so that a search takes a few seconds.
+
+The ranking (nominal tier, then with --robust the samples failing, then J or the
+violations) is checked on made-up evaluations against the order it documents, and the
+float the optimiser minimises against that order (hypothesis).
 """
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import tomllib
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from typer.testing import CliRunner
 
 from balbot_cli.cli.app import app
-from balbot_cli.cli.commands.tune import robust_fraction
 from balbot_cli.config import default_config_text, loads_config
 from balbot_cli.gate.requirements import evaluate
+from balbot_cli.gate.robust_checks import RobustCount
 from balbot_cli.pipeline import run_pipeline
 from balbot_cli.pipeline.gate_spec import gate_limits
 from balbot_cli.pipeline.summary import summarize
 from balbot_cli.pipeline.tune import (
+    TIER_ERROR,
+    TIER_FAILS,
+    TIER_PASSES,
     Candidate,
+    Evaluation,
     candidate_config,
     evaluate_candidates,
+    evaluate_part,
+    fitness,
     pair_and_real,
+    rank_key,
     search_space,
+    split_parts,
     tune,
 )
 
@@ -130,12 +145,143 @@ def test_tune_finds_gains_that_pass_and_same_seed_same_result(cfg, nominal):
     assert other.best.candidate != nominal.best.candidate
 
 
-def test_robust_tuning_is_at_least_as_robust_as_the_nominal(cfg, nominal):
-    fraction = robust_fraction()
-    nominal_frac = fraction(candidate_config(cfg, nominal.best.candidate))
-    robust = tune(cfg, judge=evaluate, budget=BUDGET, seed=0, robust=fraction)
-    assert robust.best.passed and robust.best.robust_fraction is not None
+ROBUST_BUDGET = 160
+
+
+@pytest.mark.slow
+def test_robust_tuning_is_at_least_as_robust_as_the_nominal(cfg):
+    """The issue's requirement, on a config where the nominal optimum is not robust.
+
+    The nominal tuning's best gains meet every requirement on only part of the samples
+    (so the assertion can fail: a search that ranked by J alone would return them); the
+    robust tuning, same seed and budget, returns gains at least as robust, here strictly
+    more, and pays for it in J.
+    """
+    count = RobustCount()
+    n = count.size(cfg)
+    nominal = tune(cfg, judge=evaluate, budget=ROBUST_BUDGET, seed=0)
+    assert nominal.best.passed and nominal.confirmed
+    nominal_frac = count(candidate_config(cfg, nominal.best.candidate)) / n
+    assert nominal_frac < 1.0  # there is robustness to gain
+    robust = tune(cfg, judge=evaluate, budget=ROBUST_BUDGET, seed=0, robust=count)
+    assert robust.best.passed and robust.confirmed and robust.best.robust is not None
+    # the reported fraction is the sweep's, re-run independently on the written gains
+    assert robust.best.robust_fraction == count(candidate_config(cfg, robust.best.candidate)) / n
     assert robust.best.robust_fraction >= nominal_frac
+    assert robust.best.robust_fraction > nominal_frac
+    assert robust.best.objective >= nominal.best.objective  # the price: J
+
+
+def test_robust_judges_candidates_that_fail_nominally(cfg):
+    """With --robust every candidate that could be evaluated is judged on the samples, nominal failures too."""
+    count = RobustCount(samples=6)
+    start = Candidate(poles=None, yaw_k=cfg.controller.yaw.k, outer=cfg.controller.outer)
+    broken = Candidate(poles=(-1.0, -1.0, -1.0, -1.0), yaw_k=1.0, outer=cfg.controller.outer)  # four poles
+    ev, bad = evaluate_part(cfg, [start, broken], evaluate, robust=count)
+    assert ev.tier == TIER_FAILS and ev.robust == (count(candidate_config(cfg, start)), 6)
+    assert bad.tier == TIER_ERROR and bad.robust is None
+    assert ev.fitness == fitness(rank_key(ev, 6), 6) < bad.fitness
+
+
+# --------------------------------------------------------------------------- the ranking
+
+
+class _Check:
+    def __init__(self, passed: bool, value: float = 1.0, limit: float = 1.0):
+        self.name, self.scope, self.value, self.limit, self.passed = "x", "scenario:s", value, limit, passed
+
+    @property
+    def label(self) -> str:
+        return f"{self.scope}: {self.name}"
+
+
+def _ev(*, passes: bool | None, robust: tuple[int, int] | None, objective: float = 10.0, value: float = 2.0):
+    """A made-up evaluation: ``passes`` None is one that could not be evaluated."""
+    cand = Candidate(poles=None, yaw_k=1.0, outer=None)  # type: ignore[arg-type]
+    if passes is None:
+        return Evaluation(candidate=cand, gains=None, checks=(), complete=False, objective=math.inf, error="boom")
+    checks = (_Check(True), _Check(passes, value=value))
+    return Evaluation(candidate=cand, gains=None, checks=checks, complete=True, objective=objective, robust=robust)
+
+
+def test_ranking_is_the_documented_order():
+    n = 10
+    expected = [
+        ("passes, 9/10, J 20", _ev(passes=True, robust=(9, n), objective=20.0)),
+        ("passes, 9/10, J 30", _ev(passes=True, robust=(9, n), objective=30.0)),
+        ("passes, 5/10, J 1", _ev(passes=True, robust=(5, n), objective=1.0)),  # J never buys robustness
+        ("passes, 0/10, J 1", _ev(passes=True, robust=(0, n), objective=1.0)),
+        # fails nominally but passes every sample: below every nominally feasible candidate
+        ("fails, 10/10, big violation", _ev(passes=False, robust=(10, n), value=50.0)),
+        ("fails, 3/10, small violation", _ev(passes=False, robust=(3, n), value=1.01)),
+        ("fails, 3/10, bigger violation", _ev(passes=False, robust=(3, n), value=1.5)),
+        ("not evaluated", _ev(passes=None, robust=None)),
+    ]
+    tiers = [TIER_PASSES] * 4 + [TIER_FAILS] * 3 + [TIER_ERROR]
+    assert [e.tier for _, e in expected] == tiers
+    keys = [rank_key(e, n) for _, e in expected]
+    assert keys == sorted(keys)
+    f = [fitness(k, n) for k in keys]
+    assert all(a < b for a, b in itertools.pairwise(f)), f
+    # without --robust: tiers, then J / violations (the samples play no part)
+    nominal = {name: fitness(rank_key(e)) for name, e in expected}
+    order = sorted(nominal, key=nominal.__getitem__)
+    assert order[:2] == ["passes, 5/10, J 1", "passes, 0/10, J 1"] or order[:2] == [
+        "passes, 0/10, J 1",
+        "passes, 5/10, J 1",
+    ]
+    assert order[2:] == [
+        "passes, 9/10, J 20",
+        "passes, 9/10, J 30",
+        "fails, 3/10, small violation",
+        "fails, 3/10, bigger violation",
+        "fails, 10/10, big violation",
+        "not evaluated",
+    ]
+
+
+def test_fitness_is_exact_at_the_edges():
+    n = 100_000
+    # one more failing sample outweighs any J, even an infinite one; a failing tier any sample count
+    assert fitness((TIER_PASSES, 7, math.inf), n) < fitness((TIER_PASSES, 8, 0.0), n)
+    assert fitness((TIER_PASSES, n, math.inf), n) < fitness((TIER_FAILS, 0, 0.0), n)
+    assert fitness((TIER_FAILS, n, math.inf), n) < fitness((TIER_ERROR, 0, 0.0), n)
+    assert fitness((TIER_PASSES, 3, 20.0), n) < fitness((TIER_PASSES, 3, 20.001), n)
+    with pytest.raises(ValueError):
+        fitness((TIER_PASSES, 11, 0.0), 10)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    n=st.integers(0, 5000),
+    a=st.tuples(st.integers(0, 2), st.floats(0, 1), st.floats(0, 1e6, allow_nan=False)),
+    b=st.tuples(st.integers(0, 2), st.floats(0, 1), st.floats(0, 1e6, allow_nan=False)),
+)
+def test_fitness_never_inverts_the_ranking(n, a, b):
+    ka = (a[0], round(a[1] * n), a[2])
+    kb = (b[0], round(b[1] * n), b[2])
+    fa, fb = fitness(ka, n), fitness(kb, n)
+    if ka[:2] != kb[:2]:  # tier or samples differ: strictly in key order
+        assert (fa < fb) == (ka < kb)
+    elif fa < fb:  # same tier and count: by r, up to r's round-off (ties allowed, no inversions)
+        assert ka[2] < kb[2]
+
+
+def test_split_parts_keeps_order_and_sizes():
+    items = list(range(11))
+    for k in (1, 2, 3, 4, 11, 20):
+        parts = split_parts(items, k)
+        assert [x for p in parts for x in p] == items
+        assert len(parts) == min(k, 11) and max(map(len, parts)) - min(map(len, parts)) <= 1
+    assert split_parts([], 3) == []
+
+
+def test_parts_do_not_change_the_search_bit_for_bit(cfg, nominal):
+    """A generation cut into parts (as for Dask workers) gives the same search, every evaluation equal."""
+    cut = tune(cfg, judge=evaluate, budget=BUDGET, seed=0, parts=3)
+    assert cut.fitnesses == nominal.fitnesses and len(cut.fitnesses) == BUDGET
+    assert cut.history == nominal.history
+    assert cut.best.candidate == nominal.best.candidate and cut.best.gains == nominal.best.gains
 
 
 def test_cli_write_then_an_independent_balbot_check_passes(tmp_path):

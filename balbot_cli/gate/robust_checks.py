@@ -29,6 +29,7 @@ from .requirements import Check, at_least, evaluate
 
 __all__ = [
     "ROBUST_FORMAT",
+    "RobustCount",
     "SampleVerdicts",
     "robust_gate",
     "robust_requirement_checks",
@@ -372,3 +373,34 @@ def robust_gate(config: Config) -> tuple[tuple[Check, ...], dict[str, Any] | Non
         )
         summary["region"] = {"max_tilt_at_rest_deg": tilt}
     return robust_requirement_checks(req, summary), summary
+
+
+@dataclass(frozen=True)
+class RobustCount:
+    """``balbot tune --robust``'s judge: how many ``[uncertainty]`` samples meet every requirement.
+
+    The sweep of ``balbot robust`` (:func:`~balbot_cli.pipeline.robust.run_robust`, no
+    region of attraction) with the gains of the config it is called with, judged by
+    :func:`sample_verdicts` (a sample failing a solver run fails). Picklable: a Dask
+    worker runs it.
+
+    Attributes
+    ----------
+    samples : int or None
+        Samples per candidate (``None``: ``[uncertainty] samples``).
+    """
+
+    samples: int | None = None
+
+    def size(self, config: Config) -> int:
+        """Samples each candidate is judged on."""
+        if self.samples is not None:
+            return int(self.samples)
+        if config.uncertainty is None:
+            raise ConfigError(f"{config.source}: no [uncertainty] table: nothing varies (see balbot robust --help)")
+        return int(config.uncertainty.samples)
+
+    def __call__(self, config: Config) -> int:
+        """Samples meeting every requirement with the gains of ``config``."""
+        run = run_robust(config, samples=self.samples, region=False)
+        return int(np.count_nonzero(sample_verdicts(run).passed))

@@ -1,27 +1,49 @@
 """``balbot tune``: search the gains that meet every requirement and minimise an objective.
 
 The search (:func:`tune`) is scipy's seeded ``differential_evolution`` over a box of
-gains (:class:`SearchSpace`):
-
-* inner loop (``inner``): three poles of eq. (33), placed by eq. (39): a pair given by
-  the real part ``-sigma`` of its slower member and a damping ``zeta`` (``zeta < 1``: the
-  conjugate pair ``-sigma (1 +- j sqrt(1 - zeta^2)/zeta)``; ``zeta >= 1``: the real poles
-  ``-sigma`` and ``-sigma (zeta + sqrt(zeta^2 - 1))^2``; both meet at ``zeta = 1``), and
-  a real pole ``-sigma3``. Every ``sigma`` is at least ``-max_pole_real``, so every
-  searched pole lies left of ``max_pole_real``;
-* yaw loop (``yaw``): k of eq. (29), at least ``-max_pole_real``;
-* outer loop (``outer``): a1, a2, a3 of eq. (25) (and the along-track gain a0 when its
-  upper bound is above 0); d0 stays as configured.
+gains (:class:`~balbot_cli.pipeline.tune_space.SearchSpace`, its module notes: the inner
+poles, the yaw k, the outer a1, a2, a3 and a0; every searched pole left of
+``max_pole_real``).
 
 Each candidate is judged by the gate itself: the candidate's config goes through the
 pipeline's own design, the scenarios are simulated, and the requirement checks are those
 of ``balbot check`` (``judge``, normally :func:`balbot_cli.gate.requirements.evaluate`,
-passed in by the caller: the gate sits above this layer). Its fitness is lexicographic:
-a candidate that fails a requirement scores ``1e6 + 1e3 x`` the summed relative
-violations (so the search first looks for feasibility), one that meets all of them its
-objective J (:class:`~balbot_cli.config.TuneObjective`). The evaluation is staged: the
+passed in by the caller: the gate sits above this layer). The evaluation is staged: the
 linear analysis (margins, ~1 s) runs only for candidates that pass the design and
 scenario checks, and only when the config has a loop requirement or a sample time.
+
+Ranking (:func:`rank_key`, :func:`fitness`): lexicographic, smaller is better,
+
+1. the nominal tier: 0 meets every requirement, 1 fails one (or was stopped by a failing
+   stage), 2 could not be evaluated (the design or the engine failed);
+2. with ``robust`` only: the number of ``[uncertainty]`` samples that fail a requirement
+   (each candidate of tier 0 or 1 is judged on all of them, with its own gains);
+3. tier 0: the objective J (:class:`~balbot_cli.config.TuneObjective`); tier 1: the
+   summed relative violations of the failed checks (:func:`violation`).
+
+So with ``robust`` a candidate that fails nominally but passes most samples ranks below
+every candidate that meets the requirements nominally (whatever their fractions: the
+result must pass ``balbot check``, which judges the nominal robot, and under deferred
+updating a trial replaces its target only when it ranks better, so a nominal failure
+never pushes a feasible point out of the population), and above every nominal failure
+that passes fewer samples. Among nominally feasible candidates the fraction comes
+before J: the tuned gains do not trade robustness for nominal speed. The optimiser
+minimises the float :func:`fitness`, which encodes the key exactly: ``2 (tier (N + 1) +
+failing) + r / (1 + r)`` with N the number of samples (0 without ``robust``), ``r`` the
+third component (>= 0; ``r / (1 + r)`` < 1 is strictly increasing, and the factor 2
+keeps its round-off away from the next integer).
+
+Parallel evaluation: differential evolution runs with ``updating="deferred"`` and
+``vectorized=True``, so each generation is one call of the objective with the whole
+population (scipy's ``workers=`` map does the same with ``deferred`` updating; the
+vectorised call is used because it lets the batch engine run many candidates in one
+call and keeps the budget and time limit in one place). A generation is cut into
+``parts`` contiguous parts, each evaluated by :func:`evaluate_part` through an
+``executor`` (in this process by default; a Dask cluster with
+:func:`balbot_cli.pipeline.tune_dask.dask_tune_executor`). A candidate's evaluation
+depends on nothing but the candidate (the batch engine's rows are independent, the
+loop cache is a memo), so the result is the same, bit for bit, for any ``parts`` and
+any executor.
 
 Simulation engines (:data:`ENGINES`): ``batch`` runs the scenarios on the compiled batch
 engine (:mod:`balbot_cli.simulation.batch`, the ideal continuous loop, many candidates
@@ -41,36 +63,44 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ..config import Config, InnerLoop
+from ..config import Config
 from ..controller import InnerGains, OuterLoop
 from ..errors import BalbotError, ConfigError
 from .from_config import analyze_config, design_of, law_from_config, scenario_initial_state, simulate_scenario
 from .gate_spec import gate_limits
 from .run import run_pipeline
 from .summary import design_summary, loops_summary, scenario_summary, summarize
+from .tune_space import DEFAULT_MAX_POLE_REAL, Candidate, SearchSpace, candidate_config, pair_and_real, search_space
 
 __all__ = [
     "DEFAULT_MAX_POLE_REAL",
     "ENGINES",
+    "TIER_ERROR",
+    "TIER_FAILS",
+    "TIER_PASSES",
     "Candidate",
     "CheckLike",
     "Evaluation",
+    "Executor",
+    "RobustJudge",
     "SearchSpace",
     "TuneResult",
     "candidate_config",
     "evaluate_candidates",
+    "evaluate_part",
+    "fitness",
+    "in_process",
+    "pair_and_real",
+    "rank_key",
     "search_space",
+    "split_parts",
     "tune",
 ]
 
-DEFAULT_MAX_POLE_REAL = -0.5
-"""Searched poles lie left of this (1/s) when neither [tune] nor [requirements] says."""
 ENGINES = ("batch", "single")
 """Simulation engines of the evaluation."""
-INFEASIBLE = 1e6
-"""Fitness offset of a candidate that fails a requirement."""
-ROBUST_SCALE = 1e9
-"""With ``robust``: fitness ``ROBUST_SCALE (1 - fraction) + nominal fitness`` (fraction first)."""
+TIER_PASSES, TIER_FAILS, TIER_ERROR = 0, 1, 2
+"""Nominal tiers of the ranking (see the module notes)."""
 _LOOP_LIMITS = ("min_phase_margin_deg", "min_gain_margin_db", "min_disk_margin", "min_delay_margin_s")
 
 
@@ -91,23 +121,20 @@ Judge = Callable[..., Sequence[Any]]
 """``judge(limits, summary) -> checks`` (:func:`balbot_cli.gate.requirements.evaluate`)."""
 
 
-@dataclass(frozen=True, kw_only=True)
-class Candidate:
-    """One set of gains.
+class RobustJudge(Protocol):
+    """How ``--robust`` judges a candidate on the ``[uncertainty]`` samples.
 
-    Attributes
-    ----------
-    poles : tuple of complex or None
-        Inner poles placed by eq. (39), 1/s (``None``: the config's inner loop as it is).
-    yaw_k : float
-        Yaw gain of eq. (29), 1/s.
-    outer : OuterLoop
-        Outer gains.
+    :class:`balbot_cli.gate.robust_checks.RobustCount` (the sweep of ``balbot robust``
+    judged by its per-sample verdicts; the gate sits above this layer).
     """
 
-    poles: tuple[complex, ...] | None
-    yaw_k: float
-    outer: OuterLoop
+    def size(self, config: Config) -> int:
+        """Number of samples each candidate is judged on."""
+        ...
+
+    def __call__(self, config: Config) -> int:
+        """Number of samples meeting every requirement with the gains of ``config``."""
+        ...
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -130,9 +157,10 @@ class Evaluation:
         What the optimiser minimises (see the module notes).
     error : str
         Why the candidate could not be evaluated ("" otherwise).
-    robust_fraction : float or None
-        Fraction of the ``[uncertainty]`` samples meeting every requirement (``--robust``
-        only; ``None`` otherwise, and for a candidate failing the nominal requirements).
+    robust : tuple of (int, int) or None
+        ``(samples meeting every requirement, samples)`` of the ``[uncertainty]`` sweep
+        with this candidate's gains (``robust`` only; ``None`` otherwise and for a
+        candidate that could not be evaluated).
     """
 
     candidate: Candidate
@@ -140,9 +168,9 @@ class Evaluation:
     checks: tuple[Any, ...]
     complete: bool
     objective: float
-    fitness: float
+    fitness: float = math.nan
     error: str = ""
-    robust_fraction: float | None = None
+    robust: tuple[int, int] | None = None
 
     @property
     def passed(self) -> bool:
@@ -150,112 +178,24 @@ class Evaluation:
         return self.complete and not self.error and all(c.passed for c in self.checks)
 
     @property
+    def tier(self) -> int:
+        """:data:`TIER_PASSES`, :data:`TIER_FAILS` or :data:`TIER_ERROR` (nominal robot)."""
+        if self.error:
+            return TIER_ERROR
+        return TIER_PASSES if self.passed else TIER_FAILS
+
+    @property
+    def robust_fraction(self) -> float | None:
+        """Fraction of the samples meeting every requirement (``None`` without ``robust``)."""
+        if self.robust is None:
+            return None
+        passed, total = self.robust
+        return passed / total if total else 0.0
+
+    @property
     def failed(self) -> tuple[Any, ...]:
         """The checks that failed."""
         return tuple(c for c in self.checks if not c.passed)
-
-
-@dataclass(frozen=True, kw_only=True)
-class SearchSpace:
-    """The box the optimiser searches and how a point becomes a :class:`Candidate`.
-
-    Attributes
-    ----------
-    names : tuple of str
-        One per coordinate: ``sigma_pair``, ``zeta``, ``sigma3`` (1/s, -, 1/s), ``yaw_k``
-        (1/s), ``a1``, ``a2``, ``a3``, ``a0``.
-    bounds : tuple of (float, float)
-        The box.
-    base : Candidate
-        The gains that are not varied.
-    max_pole_real : float
-        Every searched pole is left of this, 1/s.
-    """
-
-    names: tuple[str, ...]
-    bounds: tuple[tuple[float, float], ...]
-    base: Candidate
-    max_pole_real: float
-
-    def decode(self, x: Sequence[float] | np.ndarray) -> Candidate:
-        """The candidate at point ``x``."""
-        v = dict(zip(self.names, (float(c) for c in x), strict=True))
-        poles = self.base.poles
-        if "sigma_pair" in v:
-            poles = pair_and_real(v["sigma_pair"], v["zeta"], v["sigma3"])
-        outer = self.base.outer
-        changes = {k: v[k] for k in ("a1", "a2", "a3", "a0") if k in v}
-        if changes:
-            outer = replace(outer, **changes)
-        return Candidate(poles=poles, yaw_k=v.get("yaw_k", self.base.yaw_k), outer=outer)
-
-
-def pair_and_real(sigma: float, zeta: float, sigma3: float) -> tuple[complex, complex, complex]:
-    """Three poles (1/s): a pair whose slower member has real part ``-sigma`` and damping ``zeta``, and ``-sigma3``."""
-    if zeta < 1.0:
-        im = sigma * math.sqrt(1.0 - zeta * zeta) / zeta
-        return complex(-sigma, im), complex(-sigma, -im), complex(-sigma3)
-    fast = sigma * (zeta + math.sqrt(zeta * zeta - 1.0)) ** 2
-    return complex(-sigma), complex(-fast), complex(-sigma3)
-
-
-def _max_pole_real(config: Config) -> float:
-    t = config.tune
-    if t.max_pole_real is not None:
-        return float(t.max_pole_real)
-    if config.requirements.max_pole_real is not None and config.requirements.max_pole_real < 0:
-        return float(config.requirements.max_pole_real)
-    return DEFAULT_MAX_POLE_REAL
-
-
-def search_space(config: Config, vary: Sequence[str]) -> SearchSpace:
-    """The search box of a config for the gain groups ``vary`` (``[tune.bounds]``).
-
-    Raises
-    ------
-    ConfigError
-        When a bound lies right of ``max_pole_real`` entirely, or nothing is varied.
-    """
-    c = config.controller
-    b = config.tune.bounds
-    mpr = _max_pole_real(config)
-    base = Candidate(poles=None, yaw_k=c.yaw.k, outer=c.outer)
-    names: list[str] = []
-    bounds: list[tuple[float, float]] = []
-
-    def rate(key: str, lo_hi: tuple[float, float]) -> tuple[float, float]:
-        lo, hi = max(lo_hi[0], -mpr), lo_hi[1]
-        if hi < lo:
-            raise ConfigError(
-                f"{config.source}: tune.bounds.{key} = {list(lo_hi)!r}: its upper bound must be >= "
-                f"-max_pole_real = {-mpr:g} 1/s (every searched pole lies left of max_pole_real)"
-            )
-        return lo, hi
-
-    if "inner" in vary:
-        r = rate("inner_rate", b.inner_rate)
-        names += ["sigma_pair", "zeta", "sigma3"]
-        bounds += [r, b.zeta, r]
-    if "yaw" in vary:
-        names.append("yaw_k")
-        bounds.append(rate("yaw_k", b.yaw_k))
-    if "outer" in vary:
-        names += ["a1", "a2", "a3"]
-        bounds += [b.a1, b.a2, b.a3]
-        if b.a0[1] > 0.0:
-            names.append("a0")
-            bounds.append(b.a0)
-    if not names:
-        raise ConfigError("tune: nothing to vary")
-    return SearchSpace(names=tuple(names), bounds=tuple(bounds), base=base, max_pole_real=mpr)
-
-
-def candidate_config(config: Config, cand: Candidate) -> Config:
-    """The config with a candidate's gains (the text and everything else unchanged)."""
-    c = config.controller
-    inner = c.inner if cand.poles is None else InnerLoop(poles=tuple(cand.poles))
-    controller = replace(c, inner=inner, yaw=replace(c.yaw, k=cand.yaw_k), outer=cand.outer)
-    return replace(config, controller=controller)
 
 
 def _needs_analysis(config: Config) -> bool:
@@ -299,10 +239,50 @@ def violation(checks: Sequence[CheckLike]) -> float:
     return total
 
 
-def _fitness(objective: float, checks: Sequence[CheckLike], complete: bool) -> float:
-    if complete and all(c.passed for c in checks):
-        return min(objective, INFEASIBLE / 2)
-    return INFEASIBLE + 1e3 * violation(checks)
+def rank_key(ev: Evaluation, samples: int = 0) -> tuple[int, int, float]:
+    """The ranking of ``ev``, lexicographic, smaller is better (see the module notes).
+
+    Parameters
+    ----------
+    ev : Evaluation
+        A judged candidate.
+    samples : int
+        Samples of the ``[uncertainty]`` sweep (0: nominal ranking); a candidate without
+        a sweep (``ev.robust is None``) counts all of them as failing.
+
+    Returns
+    -------
+    tuple of (int, int, float)
+        ``(tier, samples failing, r)``: r is J for tier 0, the summed relative
+        violations for tier 1, 0 for tier 2.
+    """
+    tier = ev.tier
+    failing = 0 if samples == 0 else (samples if ev.robust is None else ev.robust[1] - ev.robust[0])
+    if tier == TIER_PASSES:
+        r = ev.objective
+    elif tier == TIER_FAILS:
+        r = violation(ev.checks)
+    else:
+        r = 0.0
+    return tier, failing, r
+
+
+def fitness(key: tuple[int, int, float], samples: int = 0) -> float:
+    """The float the optimiser minimises: :func:`rank_key` ``key`` encoded in its order.
+
+    ``2 (tier (samples + 1) + failing) + r / (1 + r)``: the integer part is exact (up to
+    2^52), ``r / (1 + r)`` lies in [0, 1) and grows with r (an infinite r gives 1), so
+    ``fitness(a) < fitness(b)`` exactly when ``a`` ranks before ``b`` (up to r's round-off).
+    """
+    tier, failing, r = key
+    if not 0 <= failing <= samples:
+        raise ValueError(f"failing = {failing} outside [0, {samples}]")
+    r01 = r / (1.0 + r) if math.isfinite(r) else 1.0
+    return 2.0 * (tier * (samples + 1) + failing) + r01
+
+
+def _scored(ev: Evaluation, samples: int = 0) -> Evaluation:
+    return replace(ev, fitness=fitness(rank_key(ev, samples), samples))
 
 
 def _scenario_runs_batch(config: Config, cands: Sequence[Candidate], laws: Sequence[Any]) -> list[dict[str, dict]]:
@@ -390,7 +370,6 @@ def evaluate_candidates(
                 checks=(),
                 complete=False,
                 objective=math.inf,
-                fitness=2 * INFEASIBLE,
                 error=str(exc),
             )
             continue
@@ -412,7 +391,6 @@ def evaluate_candidates(
                     checks=(),
                     complete=False,
                     objective=math.inf,
-                    fitness=2 * INFEASIBLE,
                     error=str(exc),
                 )
                 pending.remove(bad)
@@ -434,7 +412,6 @@ def evaluate_candidates(
                     checks=(),
                     complete=False,
                     objective=math.inf,
-                    fitness=2 * INFEASIBLE,
                     error=str(exc),
                 )
     analyse = _needs_analysis(config)
@@ -460,7 +437,6 @@ def evaluate_candidates(
                     checks=checks,
                     complete=False,
                     objective=objective,
-                    fitness=2 * INFEASIBLE,
                     error=str(exc),
                 )
                 continue
@@ -473,10 +449,9 @@ def evaluate_candidates(
             checks=checks,
             complete=complete,
             objective=objective,
-            fitness=_fitness(objective, checks, complete),
         )
     assert all(r is not None for r in results)
-    return [r for r in results if r is not None]
+    return [_scored(r) for r in results if r is not None]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -503,6 +478,9 @@ class TuneResult:
     engine : str
     history : tuple of float
         Best fitness after each evaluation batch (a generation of the optimiser).
+    fitnesses : tuple of float
+        The fitness of every candidate evaluated, in the order of evaluation (the
+        fingerprint of the search: equal, bit for bit, for any executor and parts).
     """
 
     start: Evaluation
@@ -515,6 +493,7 @@ class TuneResult:
     seed: int
     engine: str
     history: tuple[float, ...] = field(default=())
+    fitnesses: tuple[float, ...] = field(default=())
 
     @property
     def evals_per_s(self) -> float:
@@ -538,28 +517,85 @@ def _full_evaluation(config: Config, cand: Candidate, judge: Judge) -> Evaluatio
             checks=(),
             complete=False,
             objective=math.inf,
-            fitness=2 * INFEASIBLE,
             error=str(exc),
         )
     summary = summarize(result)
     checks = tuple(judge(summary.get("limits", gate_limits(cfg)), summary))
     objective = objective_of(cfg, summary)
-    return Evaluation(
-        candidate=cand,
-        gains=result.design.gains,
-        checks=checks,
-        complete=True,
-        objective=objective,
-        fitness=_fitness(objective, checks, True),
+    return _scored(
+        Evaluation(
+            candidate=cand,
+            gains=result.design.gains,
+            checks=checks,
+            complete=True,
+            objective=objective,
+        )
     )
 
 
-def _with_robust(config: Config, ev: Evaluation, robust: Callable[[Config], float]) -> Evaluation:
-    """``ev`` judged on the uncertainty samples too (only when it meets the nominal requirements)."""
-    if not ev.passed:
-        return replace(ev, fitness=ROBUST_SCALE + ev.fitness)
-    frac = float(robust(candidate_config(config, ev.candidate)))
-    return replace(ev, robust_fraction=frac, fitness=ROBUST_SCALE * (1.0 - frac) + ev.fitness)
+def _with_robust(config: Config, ev: Evaluation, robust: RobustJudge) -> Evaluation:
+    """``ev`` judged on the ``[uncertainty]`` samples too (tiers 0 and 1; tier 2 counts all as failing)."""
+    cfg = candidate_config(config, ev.candidate)
+    n = int(robust.size(cfg))
+    if ev.tier == TIER_ERROR:
+        return _scored(replace(ev, robust=None), n)
+    passed = int(robust(cfg))
+    if not 0 <= passed <= n:
+        raise ValueError(f"robust judge: {passed} of {n} samples passed")
+    return _scored(replace(ev, robust=(passed, n)), n)
+
+
+def evaluate_part(
+    config: Config,
+    cands: Sequence[Candidate],
+    judge: Judge,
+    engine: str = "batch",
+    robust: RobustJudge | None = None,
+    cache: dict[Any, dict[str, Any]] | None = None,
+) -> list[Evaluation]:
+    """One unit of work of the search: :func:`evaluate_candidates`, then ``robust`` on each.
+
+    What a Dask worker runs (:mod:`balbot_cli.pipeline.tune_dask`); every argument is
+    picklable and the result depends on the candidates only (``cache`` is a memo).
+    """
+    evs = evaluate_candidates(config, cands, judge, engine=engine, cache=cache)
+    if robust is not None:
+        evs = [_with_robust(config, e, robust) for e in evs]
+    return evs
+
+
+Executor = Callable[[Config, Sequence[Sequence[Candidate]], Judge, str, RobustJudge | None], list[list[Evaluation]]]
+"""``(config, parts, judge, engine, robust) -> evaluations of each part, in order`` (:func:`evaluate_part` of each)."""
+
+
+def in_process(cache: dict[Any, dict[str, Any]] | None = None) -> Executor:
+    """The default executor: the parts one after the other in this process (sharing ``cache``)."""
+
+    def run(
+        config: Config,
+        parts: Sequence[Sequence[Candidate]],
+        judge: Judge,
+        engine: str,
+        robust: RobustJudge | None,
+    ) -> list[list[Evaluation]]:
+        return [evaluate_part(config, part, judge, engine, robust, cache) for part in parts]
+
+    return run
+
+
+def split_parts(items: Sequence[Any], parts: int) -> list[list[Any]]:
+    """``items`` cut into at most ``parts`` contiguous, non-empty parts of near-equal size (order kept)."""
+    n = len(items)
+    k = max(1, min(int(parts), n))
+    size, extra = divmod(n, k)
+    out: list[list[Any]] = []
+    i = 0
+    for j in range(k):
+        m = size + (1 if j < extra else 0)
+        if m:
+            out.append(list(items[i : i + m]))
+        i += m
+    return out
 
 
 def tune(
@@ -574,7 +610,9 @@ def tune(
     progress: Callable[[int, int, Evaluation | None], None] | None = None,
     clock: Callable[[], float] = time.monotonic,
     confirm: int = 5,
-    robust: Callable[[Config], float] | None = None,
+    robust: RobustJudge | None = None,
+    executor: Executor | None = None,
+    parts: int = 1,
 ) -> TuneResult:
     """Search the gains of ``config`` (see the module notes).
 
@@ -602,12 +640,21 @@ def tune(
     confirm : int
         How many of the best feasible candidates are re-run by the full pipeline, best
         first, until one passes there.
-    robust : callable or None
-        ``robust(config) -> fraction`` of the ``[uncertainty]`` samples meeting every
-        requirement (the gate's verdicts on :func:`~balbot_cli.pipeline.robust.run_robust`).
-        Each candidate that meets the nominal requirements is judged on them too, and
-        the fraction ranks first (``ROBUST_SCALE (1 - fraction)`` + the nominal fitness);
-        the others count as fraction 0.
+    robust : RobustJudge or None
+        Judge every candidate that could be evaluated also on the ``[uncertainty]``
+        samples (:class:`~balbot_cli.gate.robust_checks.RobustCount`). Ranking (module
+        notes): nominal tier first (meets every requirement / fails one / could not be
+        evaluated), then the number of samples failing a requirement, then J (tier 0)
+        or the violations (tier 1). A candidate failing nominally but passing most
+        samples thus ranks below every nominally feasible one, and above the nominal
+        failures that pass fewer samples; the result must pass nominally (``balbot
+        check``), and among those the most robust wins, J deciding between equals.
+    executor : Executor or None
+        Runs the parts of each generation (default :func:`in_process`; a Dask cluster:
+        :func:`~balbot_cli.pipeline.tune_dask.dask_tune_executor`).
+    parts : int
+        Parts each generation is cut into (:func:`split_parts`); the result does not
+        depend on it, nor on the executor.
     """
     from scipy.optimize import differential_evolution
 
@@ -626,7 +673,10 @@ def tune(
     )
     if robust is not None:
         start = _with_robust(config, start, robust)
-    cache: dict[Any, dict[str, Any]] = {}
+    if parts < 1:
+        raise ValueError(f"parts must be >= 1, got {parts}")
+    run_parts = executor if executor is not None else in_process({})
+    samples = 0 if robust is None else int(robust.size(config))
     seen: list[Evaluation] = []
     history: list[float] = []
     t0 = clock()
@@ -648,15 +698,15 @@ def tune(
             raise _Stop
         n = min(S, left)
         cands = [space.decode(X[:, j]) for j in range(n)]
-        evs = evaluate_candidates(config, cands, judge, engine=engine, cache=cache)
-        if robust is not None:
-            evs = [_with_robust(config, e, robust) for e in evs]
+        evs = [e for got in run_parts(config, split_parts(cands, parts), judge, engine, robust) for e in got]
+        if len(evs) != n:
+            raise RuntimeError(f"the executor returned {len(evs)} evaluations for {n} candidates")
         seen.extend(evs)
         b = best()
         history.append(b.fitness if b else math.inf)
         if progress is not None:
             progress(len(seen), budget, b)
-        f = np.full(S, 4 * INFEASIBLE)
+        f = np.full(S, fitness((TIER_ERROR, samples, 0.0), samples))
         f[:n] = [e.fitness for e in evs]
         if n < S:
             stopped = "budget"
@@ -688,7 +738,7 @@ def tune(
     for ev in [e for e in ranked if e.passed][: max(1, confirm)]:
         full = _full_evaluation(config, ev.candidate, judge)
         if full.passed:
-            chosen, confirmed = replace(full, robust_fraction=ev.robust_fraction, fitness=ev.fitness), True
+            chosen, confirmed = replace(full, robust=ev.robust, fitness=ev.fitness), True
             break
     if chosen is None:
         top = ranked[0] if ranked else start
@@ -708,4 +758,5 @@ def tune(
         seed=seed,
         engine="single" if config.firmware is not None else engine,
         history=tuple(history),
+        fitnesses=tuple(e.fitness for e in seen),
     )

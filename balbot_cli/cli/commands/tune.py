@@ -31,8 +31,14 @@ HELP = (
     "judged by the checks of balbot check (scenarios on the compiled batch engine, or the firmware loop of "
     "a \\[firmware] config; margins only for candidates that pass the rest). Objective J (default): the sum "
     "over the scenarios of max tilt (deg) + settling time (s; the duration if it never settles) + peak "
-    "requested torque (N m), weights in \\[tune.objective]. A failing candidate scores 1e6 + 1e3 x its summed "
-    "relative violations, so feasibility comes first.\n\n"
+    "requested torque (N m), weights in \\[tune.objective]. Ranking: candidates meeting every requirement "
+    "first (by J), then those failing one (by their summed relative violations), then those that could not be "
+    "evaluated. --robust judges every candidate also on the \\[uncertainty] samples (as balbot robust): within "
+    "each of those tiers the number of samples failing a requirement comes first, J or the violations second, "
+    "so the tuned gains do not trade robustness for nominal speed, and the result still passes balbot check "
+    "(docs/tune.md).\n\n"
+    "--workers N evaluates each generation on a local Dask cluster (127.0.0.1), --scheduler ADDRESS on an "
+    'existing one (pip install "balbot[distributed]"); the same seed gives the same result either way.\n\n'
     "The best candidates are re-run by the full pipeline (what balbot check runs); the first that passes "
     "is shown beside the starting gains with its requirement table and the binding requirements. "
     "--write FILE stores k10, k11, k20, the yaw k and the outer gains in FILE (comments kept; checked; "
@@ -268,24 +274,6 @@ def _write(path: Path, cfg: Config, result: TuneResult) -> None:
     write_file(path, new_text, option="--write")
 
 
-def robust_fraction(samples: int | None = None) -> Any:
-    """``fraction(config)``: the share of its ``[uncertainty]`` samples meeting every requirement.
-
-    The sweep of ``balbot robust`` (:func:`~balbot_cli.pipeline.robust.run_robust`, no
-    region of attraction) judged by its verdicts
-    (:func:`~balbot_cli.gate.robust_checks.sample_verdicts`).
-    """
-    from ...gate.robust_checks import sample_verdicts
-    from ...pipeline.robust import run_robust
-
-    def fraction(cfg: Config) -> float:
-        run = run_robust(cfg, samples=samples, region=False)
-        passed = sample_verdicts(run).passed
-        return float(passed.mean()) if passed.size else 0.0
-
-    return fraction
-
-
 def tune(
     config: ConfigOption = None,
     vary: Annotated[
@@ -316,8 +304,9 @@ def tune(
         bool,
         typer.Option(
             "--robust",
-            help="Judge each candidate that meets the requirements also on the \\[uncertainty] samples (as balbot "
-            "robust): the fraction meeting every requirement ranks first, the objective second.",
+            help="Judge each candidate also on the \\[uncertainty] samples (as balbot robust): among the candidates "
+            "meeting every requirement nominally, the fraction of samples meeting them ranks first, the objective "
+            "second.",
         ),
     ] = False,
     samples: Annotated[
@@ -325,13 +314,22 @@ def tune(
         typer.Option("--samples", help="With --robust: samples per candidate. Default: \\[uncertainty] samples."),
     ] = None,
     json_out: JsonOption = False,
+    workers: Annotated[
+        int | None, typer.Option("--workers", min=1, help="Evaluate on a local Dask cluster of N worker processes.")
+    ] = None,
+    scheduler: Annotated[
+        str | None, typer.Option("--scheduler", help="Evaluate on the Dask cluster at ADDRESS (e.g. tcp://host:8786).")
+    ] = None,
 ) -> None:
     def run() -> None:
         from ...config import load_config
         from ...config.tune import parse_vary
         from ...gate.requirements import evaluate
+        from ...gate.robust_checks import RobustCount
         from ...pipeline.tune import tune as search
 
+        if workers is not None and scheduler is not None:
+            fail("give --workers or --scheduler, not both")
         if samples is not None and (samples < 1 or not robust):
             fail(f"--samples {samples}: expected a whole number >= 1, with --robust")
         groups = parse_vary(vary, f"--vary {vary!r}") if vary is not None else None
@@ -345,7 +343,7 @@ def tune(
         cfg = load_config(config if config is not None else write)
         if robust and cfg.uncertainty is None:
             fail(f"--robust: {cfg.source} has no [uncertainty] table (see balbot robust --help)")
-        fraction = robust_fraction(samples) if robust else None
+        judge_samples = RobustCount(samples) if robust else None
         show = is_tty() and not json_out
 
         def progress(n: int, total: int, best: Any) -> None:
@@ -355,16 +353,27 @@ def tune(
             j = "" if best is None or not best.passed else f", J = {best.objective:.4g}"
             typer.echo(f"\rbalbot tune: {n}/{total} evaluations, best {state}{j}   ", err=True, nl=False)
 
-        result = search(
-            cfg,
-            judge=evaluate,
-            vary=groups,
-            budget=budget,
-            seed=seed,
-            time_limit=time_limit,
-            progress=progress,
-            robust=fraction,
-        )
+        def searched(executor: Any = None, parts: int = 1) -> TuneResult:
+            return search(
+                cfg,
+                judge=evaluate,
+                vary=groups,
+                budget=budget,
+                seed=seed,
+                time_limit=time_limit,
+                progress=progress,
+                robust=judge_samples,
+                executor=executor,
+                parts=parts,
+            )
+
+        if workers is not None or scheduler is not None:
+            from ...pipeline.tune_dask import dask_client, dask_parts, dask_tune_executor
+
+            with dask_client(workers=workers, scheduler=scheduler) as client:
+                result = searched(dask_tune_executor(client), dask_parts(client))
+        else:
+            result = searched()
         if show:
             typer.echo("", err=True)
         ok = result.best.passed and result.confirmed
