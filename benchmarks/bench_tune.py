@@ -1,23 +1,33 @@
 """Evaluations per second of ``balbot tune`` (the search only, start and confirmation excluded).
 
-Run: ``python benchmarks/bench_tune.py [budget]`` (default 100). Three cases on the
-default robot with its two 20 s scenarios and its requirements:
+Run: ``python benchmarks/bench_tune.py [budget] [workers]`` (defaults 100 and 2). Cases on
+the default robot with its two 20 s scenarios and its requirements:
 
 * ``batch, no loop limits``: the margin requirements removed, scenarios on the compiled
   batch engine (the first run compiles or loads numba's cache: a warm-up run comes first);
 * ``batch, with loop limits``: the default requirements (margins for every candidate that
   passes the scenario checks);
-* ``single``: the scenarios on the solve_ivp single run, no loop limits.
+* ``single``: the scenarios on the solve_ivp single run, no loop limits;
+* ``--robust``: no loop limits, every candidate also judged on 20 ``[uncertainty]``
+  samples (m0 20 %, l 10 %);
+
+the batch and robust cases again on a local Dask cluster of ``workers`` processes
+(``--workers``; skipped without the ``distributed`` extra), each checked to give the
+in-process search bit for bit. The cluster is started (and its workers warmed up) before
+the timing.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 import time
+from typing import Any
 
 from balbot_cli.config import default_config_text, loads_config
 from balbot_cli.gate.requirements import evaluate
-from balbot_cli.pipeline.tune import tune
+from balbot_cli.gate.robust_checks import RobustCount
+from balbot_cli.pipeline.tune import TuneResult, tune
 
 _LOOP_KEYS = (
     "min_phase_margin_deg",
@@ -26,31 +36,61 @@ _LOOP_KEYS = (
     "min_delay_margin_s",
     "max_sensitivity_db",
 )
+_UNCERTAINTY = '\n[uncertainty]\nsamples = 20\nseed = 1\nm0 = "20%"\nl = "10%"\n'
 
 
 def _without_loop_limits(text: str) -> str:
     return "\n".join(line for line in text.splitlines() if not line.startswith(_LOOP_KEYS)) + "\n"
 
 
+def _line(name: str, r: TuneResult, total: float) -> None:
+    print(
+        f"{name:<40} {r.evaluations:4d} evaluations  {r.evals_per_s:8.2f} per s  "
+        f"(search {r.elapsed:.2f} s, with start and confirmation {total:.2f} s; "
+        f"best {'passes' if r.best.passed else 'fails'}, J = {r.best.objective:.4g})",
+        flush=True,
+    )
+
+
+def _run(name: str, cfg: Any, **kw: Any) -> TuneResult:
+    t0 = time.perf_counter()
+    r = tune(cfg, judge=evaluate, seed=0, **kw)
+    _line(name, r, time.perf_counter() - t0)
+    return r
+
+
 def main() -> None:
     budget = int(sys.argv[1]) if len(sys.argv) > 1 else 100
+    workers = int(sys.argv[2]) if len(sys.argv) > 2 else 2
+    print(f"cpus {os.cpu_count()}, load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     text = default_config_text()
     plain = loads_config(_without_loop_limits(text))
     full = loads_config(text)
+    robust = loads_config(_without_loop_limits(text) + _UNCERTAINTY)
+    count = RobustCount()
     tune(plain, judge=evaluate, budget=5, seed=0)  # warm-up: numba's compile or cache load
-    for name, cfg, engine, n in (
-        ("batch, no loop limits", plain, "batch", budget),
-        ("batch, with loop limits", full, "batch", budget),
-        ("single (solve_ivp)", plain, "single", max(10, budget // 5)),
-    ):
-        t0 = time.perf_counter()
-        r = tune(cfg, judge=evaluate, budget=n, seed=0, engine=engine)
-        total = time.perf_counter() - t0
-        print(
-            f"{name:<26} {r.evaluations:4d} evaluations  {r.evals_per_s:8.2f} per s  "
-            f"(search {r.elapsed:.2f} s, with start and confirmation {total:.2f} s; "
-            f"best {'passes' if r.best.passed else 'fails'}, J = {r.best.objective:.4g})"
-        )
+    local = {
+        "plain": _run("batch, no loop limits", plain, budget=budget),
+        "full": _run("batch, with loop limits", full, budget=budget),
+    }
+    _run("single (solve_ivp)", plain, budget=max(10, budget // 5), engine="single")
+    local["robust"] = _run("--robust (20 samples)", robust, budget=max(10, budget // 4), robust=count)
+    try:
+        from balbot_cli.pipeline.tune_dask import dask_client, dask_parts, dask_tune_executor
+    except ImportError:  # pragma: no cover - the extra is missing
+        print("(no distributed extra: Dask cases skipped)")
+        return
+    with dask_client(workers=workers) as client:
+        ex, parts = dask_tune_executor(client), dask_parts(client)
+        tune(plain, judge=evaluate, budget=5, seed=0, executor=ex, parts=parts)  # warm up the workers
+        for key, name, cfg, kw in (
+            ("plain", "batch, no loop limits", plain, {"budget": budget}),
+            ("full", "batch, with loop limits", full, {"budget": budget}),
+            ("robust", "--robust (20 samples)", robust, {"budget": max(10, budget // 4), "robust": count}),
+        ):
+            r = _run(f"{name}, Dask {workers} workers", cfg, executor=ex, parts=parts, **kw)
+            assert r.fitnesses == local[key].fitnesses, f"{name}: Dask and in-process searches differ"
+    print(f"load average after {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 
 if __name__ == "__main__":
