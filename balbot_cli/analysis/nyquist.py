@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -75,8 +76,8 @@ def nyquist_curve(loop: Loop, n: int = 4000, eps: float | None = None) -> Nyquis
     def indent(w: float, phis: np.ndarray) -> np.ndarray:
         c = complex(axis(np.array(w)))
         if loop.discrete:  # z = zc (1 + eps e^{j phi}): outside the unit circle around zc
-            return c + complex(_point(loop, w)) * weps * np.exp(1j * phis)
-        return c + weps * np.exp(1j * phis)  # to the right of c
+            return cast(np.ndarray, c + complex(_point(loop, w)) * weps * np.exp(1j * phis))
+        return cast(np.ndarray, c + weps * np.exp(1j * phis))  # to the right of c
 
     pieces: list[np.ndarray] = []
     oms: list[np.ndarray] = []
