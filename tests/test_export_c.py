@@ -164,7 +164,7 @@ def test_c_reference_generators_equal_the_python_references():
     for scen, cname in zip(cfg.scenarios, names, strict=True):
         ref = make_reference(scen)
         for t in rng.uniform(0, 40, 300):
-            got, want = c.reference(cname, float(t)), ref.raw(float(t))
+            got, want = c.reference(cname, float(t)), ref.raw(float(t))[:8]  # C has no speed rates
             assert np.allclose(got, want, rtol=1e-12, atol=1e-12), (cname, t, got, want)
 
 

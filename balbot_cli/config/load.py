@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import tomllib
 from collections.abc import Mapping
+from dataclasses import replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -100,7 +101,14 @@ def _lqr(t: Table) -> InnerLoop:
 
 
 def _inner(t: Table) -> InnerLoop:
-    t.declare("poles", "k10", "k11", "k20", "lqr")
+    t.declare("poles", "k10", "k11", "k20", "lqr", "acceleration_feedforward")
+    ff = t.boolean(
+        "acceleration_feedforward", "feed the reference's acceleration forward (not the paper's)", default=False
+    )
+    return replace(_inner_law(t), acceleration_feedforward=ff)
+
+
+def _inner_law(t: Table) -> InnerLoop:
     gains = [k for k in ("k10", "k11", "k20") if t.has(k)]
     given = [k for k in ("poles", "lqr") if t.has(k)] + gains[:1]
     if len(given) > 1:

@@ -59,6 +59,10 @@ class InnerLoop:
         Velocity-error gain, N m s/m.
     lqr : LqrWeights or None
         Weights of an LQR design on eq. (31) (``lqr = { q = [...], r = ... }``).
+    acceleration_feedforward : bool
+        Regulate to the reference state (the lean and torque of the reference's
+        acceleration, :func:`balbot_cli.design.acceleration_feedforward`) instead of
+        upright; ``False`` (the default) is the paper's law (32).
     """
 
     poles: tuple[complex, ...] | None = None
@@ -66,6 +70,7 @@ class InnerLoop:
     k11: float | None = None
     k20: float | None = None
     lqr: LqrWeights | None = None
+    acceleration_feedforward: bool = False
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -6,7 +6,7 @@ simulators call the fast forms, the tests check they agree.
 """
 
 from .cascade import ControlOutput, control_torques
-from .gains import ControlLaw, InnerGains, OuterLoop, YawLoop, outer_law
+from .gains import AccelerationFeedforward, ControlLaw, InnerGains, OuterLoop, YawLoop, outer_law
 from .inner import InnerConstants, inner_constants, inner_core
 from .outer import OuterOutput, outer_core, outer_loop, wrap_angle
 from .sampled import (
@@ -22,6 +22,7 @@ from .switching import SWITCH_HYSTERESIS, initial_sign, switch_sign
 __all__ = [
     "MEASUREMENT_FIELDS",
     "SWITCH_HYSTERESIS",
+    "AccelerationFeedforward",
     "ControlLaw",
     "ControlOutput",
     "InnerConstants",

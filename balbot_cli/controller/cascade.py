@@ -15,7 +15,7 @@ import numpy as np
 from ..reference import RefSample
 from .gains import ControlLaw
 from .inner import inner_constants, inner_core
-from .outer import OuterOutput, outer_loop
+from .outer import OuterOutput, _ref_raw, outer_loop
 
 __all__ = ["ControlOutput", "control_torques"]
 
@@ -73,7 +73,7 @@ def control_torques(
     theta = p.r / p.b * (phi1 - phi2)
     out = outer_loop(x, y, theta, v, w5, ref, law.outer, sgn_dv)
     tau1, tau2, raw1, raw2, u1, u2, w, sat = inner_core(
-        alpha, w3, v, w5, out.v_d, out.theta_dot_d, out.theta_ddot_d, inner_constants(law)
+        alpha, w3, v, w5, out.v_d, out.theta_dot_d, out.theta_ddot_d, inner_constants(law), _ref_raw(ref)
     )
     return ControlOutput(
         tau=np.array([tau1, tau2]),

@@ -12,7 +12,7 @@ import numpy as np
 
 from ..model import RobotParams
 
-__all__ = ["ControlLaw", "InnerGains", "OuterLoop", "YawLoop", "outer_law"]
+__all__ = ["AccelerationFeedforward", "ControlLaw", "InnerGains", "OuterLoop", "YawLoop", "outer_law"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -99,6 +99,62 @@ def outer_law(a0: float) -> str:
 
 
 @dataclass(frozen=True, kw_only=True)
+class AccelerationFeedforward:
+    """The controller's model of the robot for the reference-state feedforward of the tilt law.
+
+    Not the paper's (``[controller.inner] acceleration_feedforward = true``). The tilt
+    law (:func:`balbot_cli.controller.inner.inner_core`, its module notes) regulates to
+    the lean that holds the reference's tangential acceleration v_r' at its yaw rate
+    theta_r' (eq. 12 with a constant lean, to first order in it), with its torque::
+
+        alpha_r = n v_r' / D,   D = mlg + q theta_r'^2,   u_r = rm v_r' - rml theta_r'^2 alpha_r
+
+    Built by :func:`balbot_cli.design.acceleration_feedforward` from the nominal robot
+    (a robust sample keeps it, as it keeps the gains).
+
+    Attributes
+    ----------
+    n : float
+        m0 l + r (m0 + 3 mw), kg m.
+    mlg : float
+        m0 l g, N m.
+    q : float
+        Jx - Jz + m0 l^2 + r m0 l, kg m^2 (how a yaw rate changes the tilt stiffness).
+    rm : float
+        r (m0 + 3 mw), kg m (torque per unit acceleration).
+    rml : float
+        r m0 l, kg m^2 (centrifugal torque per unit lean and squared yaw rate).
+    """
+
+    n: float
+    mlg: float
+    q: float
+    rm: float
+    rml: float
+
+    def reference_state(
+        self, v_dot: float, v_ddot: float, theta_dot: float, theta_ddot: float
+    ) -> tuple[float, float, float]:
+        """``(alpha_r, alpha_r', u_r)``: the lean (rad), its rate (rad/s) and the torque u2 (N m).
+
+        For the reference's v_r' (m/s^2), v_r'' (m/s^3), theta_r' (rad/s) and theta_r''
+        (rad/s^2); ``D = mlg + q theta_r'^2`` is kept at least ``mlg / 2``.
+        """
+        d = self.mlg + self.q * theta_dot**2
+        d_dot = 2.0 * self.q * theta_dot * theta_ddot
+        if d < 0.5 * self.mlg:
+            d, d_dot = 0.5 * self.mlg, 0.0
+        alpha_r = self.n * v_dot / d
+        alpha_r_dot = self.n * (v_ddot * d - v_dot * d_dot) / d**2
+        return alpha_r, alpha_r_dot, self.rm * v_dot - self.rml * theta_dot**2 * alpha_r
+
+    def torque(self, gains: InnerGains, v_dot: float, v_ddot: float, theta_dot: float, theta_ddot: float) -> float:
+        """What the feedforward adds to u2 of eq. (32): ``u_r + k10 alpha_r + k11 alpha_r'``, N m."""
+        alpha_r, alpha_r_dot, u_r = self.reference_state(v_dot, v_ddot, theta_dot, theta_ddot)
+        return u_r + gains.k10 * alpha_r + gains.k11 * alpha_r_dot
+
+
+@dataclass(frozen=True, kw_only=True)
 class ControlLaw:
     """Everything the cascade controller needs.
 
@@ -112,9 +168,13 @@ class ControlLaw:
         k of eq. (29) and the feed-forward switch.
     outer : OuterLoop
         a1, a2, a3, d0 of eqs. (23)-(25) and the along-track gain a0.
+    acceleration_ff : AccelerationFeedforward or None
+        The reference-state feedforward of the tilt law (``None``, the default: the
+        paper's law (32) exactly).
     """
 
     robot: RobotParams
     gains: InnerGains
     yaw: YawLoop
     outer: OuterLoop
+    acceleration_ff: AccelerationFeedforward | None = None

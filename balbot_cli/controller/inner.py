@@ -12,11 +12,32 @@ makes theta'' = w exactly, and the tilt/velocity law (32), in its expanded form
 
 is mapped to wheel torques by tau1 = (u2 + u1)/2, tau2 = (u2 - u1)/2 (eq. 26), each
 saturated at ``tau_max`` when the robot has one.
+
+Optional, not the paper's (``[controller.inner] acceleration_feedforward = true``): the
+tilt law regulates to the reference state instead of upright,
+
+    u2 = u_r - k11 (alpha' - alpha_r') - k10 (alpha - alpha_r) + k20 (v_d - v)
+
+where alpha_r and u_r are the lean and torque that hold the reference's tangential
+acceleration v_r' at its yaw rate theta_r' (eq. 12 with a constant lean, to first order
+in alpha; :class:`~balbot_cli.controller.gains.AccelerationFeedforward`)::
+
+    alpha_r = n v_r' / D,   D = m0 l g + q theta_r'^2,   u_r = r (m0 + 3 mw) v_r' - r m0 l theta_r'^2 alpha_r
+
+with alpha_r' its time derivative (from v_r'' and theta_r''). It is a function of time
+only (of the reference, not of the state): the closed loop's linearisation about any
+motion, hence its eigenvalues and margins, is that of eq. (32). On a straight reference
+and the linear model (31), (alpha_r, alpha_r', v_r) with u_r is an exact solution
+whenever the speed is quadratic in time, which the paper's law lags by a multiple of
+v_r' (the tilt/velocity loop is of type 1 in v_d), and the along-track lag of eq. (25)
+goes with it (``docs/tracking_lag.md``). D is kept at least m0 l g / 2 (a yaw rate that
+cancelled the pendulum's stiffness would leave no quasi-static lean to feed).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from functools import lru_cache
 from typing import NamedTuple
 
@@ -52,6 +73,16 @@ class InnerConstants(NamedTuple):
     """Velocity-error gain, N m s/m."""
     lim: float | None
     """Torque limit per wheel, N m (``None``: unlimited)."""
+    ff_n: float
+    """Acceleration feedforward: m0 l + r (m0 + 3 mw), kg m (0: no feedforward)."""
+    ff_mlg: float
+    """Acceleration feedforward: m0 l g, N m."""
+    ff_q: float
+    """Acceleration feedforward: Jx - Jz + m0 l^2 + r m0 l, kg m^2."""
+    ff_rm: float
+    """Acceleration feedforward: r (m0 + 3 mw), kg m."""
+    ff_rml: float
+    """Acceleration feedforward: r m0 l, kg m^2."""
 
 
 @lru_cache(maxsize=64)
@@ -60,6 +91,7 @@ def inner_constants(law: ControlLaw) -> InnerConstants:
     p = law.robot
     g = law.gains
     ml = p.m0 * p.l
+    ff = law.acceleration_ff
     return InnerConstants(
         k=law.yaw.k,
         feedforward=law.yaw.feedforward,
@@ -73,6 +105,11 @@ def inner_constants(law: ControlLaw) -> InnerConstants:
         k11=g.k11,
         k20=g.k20,
         lim=p.tau_max,
+        ff_n=0.0 if ff is None else ff.n,
+        ff_mlg=0.0 if ff is None else ff.mlg,
+        ff_q=0.0 if ff is None else ff.q,
+        ff_rm=0.0 if ff is None else ff.rm,
+        ff_rml=0.0 if ff is None else ff.rml,
     )
 
 
@@ -85,12 +122,16 @@ def inner_core(
     theta_dot_d: float,
     theta_ddot_d: float,
     c: InnerConstants,
+    ref_raw: Sequence[float],
 ) -> tuple[float, float, float, float, float, float, float, bool]:
     """Inner loop on plain floats with :func:`inner_constants` ``c``.
 
-    Returns ``(tau1, tau2, tau1_raw, tau2_raw, u1, u2, w, saturated)``.
+    ``ref_raw`` is the reference at this instant (:meth:`balbot_cli.reference.Reference.raw`);
+    only the acceleration feedforward reads it (theta_r', theta_r'', v_r', v_r''), as
+    :meth:`~balbot_cli.controller.gains.AccelerationFeedforward.torque` does. Returns
+    ``(tau1, tau2, tau1_raw, tau2_raw, u1, u2, w, saturated)``.
     """
-    k, feedforward, two_r_b, ml, jxz, jx_ml2, jz, j5w, k10, k11, k20, lim = c
+    k, feedforward, two_r_b, ml, jxz, jx_ml2, jz, j5w, k10, k11, k20, lim, ff_n, ff_mlg, ff_q, ff_rm, ff_rml = c
     w = -k * (theta_dot - theta_dot_d)
     if feedforward:
         w += theta_ddot_d
@@ -100,6 +141,15 @@ def inner_core(
     u1 = two_r_b * (j5 * w + jxz * alpha_dot * theta_dot * 2.0 * sa * ca + ml * v * theta_dot * sa)
     # tilt/velocity, eq. (32)
     u2 = -k11 * alpha_dot - k10 * alpha + k20 * (v_d - v)
+    if ff_n != 0.0:  # the reference-state feedforward; skipped for the paper's law (32)
+        thd_r, thdd_r, a_r, j_r = ref_raw[6], ref_raw[7], ref_raw[8], ref_raw[9]
+        d = ff_mlg + ff_q * thd_r * thd_r
+        d_dot = 2.0 * ff_q * thd_r * thdd_r
+        if d < 0.5 * ff_mlg:
+            d, d_dot = 0.5 * ff_mlg, 0.0
+        alpha_r = ff_n * a_r / d
+        alpha_r_dot = ff_n * (j_r * d - a_r * d_dot) / (d * d)
+        u2 += ff_rm * a_r - ff_rml * thd_r * thd_r * alpha_r + k10 * alpha_r + k11 * alpha_r_dot
     raw1 = 0.5 * (u2 + u1)
     raw2 = 0.5 * (u2 - u1)
     if lim is not None and (abs(raw1) > lim or abs(raw2) > lim):

@@ -77,7 +77,7 @@ def outer_core(
     the paper's law). Returns
     ``(d, d_v, d_n, e1, e2, e3, v_d, theta_dot_d, theta_ddot_d)``.
     """
-    px, py, vxr, vyr, speed, th_r, thd_r, thdd_r = ref_raw
+    px, py, vxr, vyr, speed, th_r, thd_r, thdd_r = ref_raw[:8]  # the speed's rates are the inner law's
     st, ct = math.sin(theta), math.cos(theta)
     dx = px - x
     dy = py - y
@@ -130,6 +130,8 @@ def _ref_raw(ref: RefSample) -> tuple[float, ...]:
         ref.theta,
         ref.theta_dot,
         ref.theta_ddot,
+        ref.speed_dot,
+        ref.speed_ddot,
     )
 
 

@@ -106,7 +106,9 @@ def sampled_step(
     d_v = (ref_raw[0] - x) * math.cos(theta) + (ref_raw[1] - y) * math.sin(theta)
     sgn = initial_sign(d_v) if sgn == 0.0 else switch_sign(sgn, d_v)
     out = outer_core(x, y, theta, v_f, thd_f, ref_raw, c.a1, c.a2, c.a3, c.d0, c.a0, sgn)
-    tau1, tau2, raw1, raw2, _, _, _, sat = inner_core(alpha, alpha_dot, v_f, thd_f, out[6], out[7], out[8], c.inner)
+    tau1, tau2, raw1, raw2, _, _, _, sat = inner_core(
+        alpha, alpha_dot, v_f, thd_f, out[6], out[7], out[8], c.inner, ref_raw
+    )
     return (sgn, v_f, thd_f), SampledOutput(tau1, tau2, raw1, raw2, sat)
 
 

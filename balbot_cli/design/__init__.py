@@ -5,6 +5,7 @@ separation.
 A pure core layer: typed inputs (``RobotParams``, gains, poles), no config.
 """
 
+from .feedforward import acceleration_feedforward
 from .inner import (
     MAX_POLE_RATE,
     PLACEMENT_TOL,
@@ -37,6 +38,7 @@ __all__ = [
     "LqrWeights",
     "PoleInfo",
     "Separation",
+    "acceleration_feedforward",
     "characteristic_coefficients",
     "characteristic_polynomial",
     "check_gains",

@@ -163,7 +163,8 @@ def render_c(config: Config, precision: str = "double") -> CExport:
     Raises
     ------
     ConfigError
-        Without ``[firmware]``, or when two scenarios map to the same C name.
+        Without ``[firmware]``, with the acceleration feedforward (not exported), or
+        when two scenarios map to the same C name.
     """
     if precision not in ("double", "float"):
         raise ConfigError(f"--float {precision}: expected double or float")
@@ -176,6 +177,11 @@ def render_c(config: Config, precision: str = "double") -> CExport:
     real = precision
     lit = _Lit(real)
     law = law_from_config(config)
+    if law.acceleration_ff is not None:
+        raise ConfigError(
+            f"{config.source}: controller.inner.acceleration_feedforward = true: the C export does not implement "
+            "the acceleration feedforward (set it to false to export the paper's law)"
+        )
     ci = inner_constants(law)
     o = law.outer
     beta = filter_coefficient(fw.sample_time, fw.velocity_cutoff_hz)

@@ -130,14 +130,14 @@ class CompiledController:
         """One ``balbot_step``; returns ``(new state, output)`` like the Python controller."""
         s = self._S(*state)
         m = self._M(*meas)
-        r = self._R(*ref_raw)
+        r = self._R(*ref_raw[:8])  # the C reference has no speed rates (no acceleration feedforward)
         o = self._O()
         self._lib.balbot_step(ctypes.byref(s), ctypes.byref(m), ctypes.byref(r), ctypes.byref(o))
         out = SampledOutput(o.tau1, o.tau2, o.tau1_requested, o.tau2_requested, bool(o.saturated))
         return (s.sgn, s.v_f, s.theta_dot_f), out
 
     def reference(self, cname: str, t: float) -> tuple[float, ...]:
-        """``balbot_ref_<cname>(t)`` as the tuple of :meth:`balbot_cli.reference.Reference.raw`."""
+        """``balbot_ref_<cname>(t)``: the first eight fields of :meth:`balbot_cli.reference.Reference.raw`."""
         r = self._R()
         self._refs[cname](t, ctypes.byref(r))
         return (r.x, r.y, r.vx, r.vy, r.v, r.theta, r.theta_dot, r.theta_ddot)

@@ -14,7 +14,15 @@ import numpy as np
 from ..analysis import Analysis, analyze
 from ..config import Config, Scenario
 from ..controller import ControlLaw, InnerGains
-from ..design import DesignResult, LqrWeights, check_gains, inner_loop_gains, judge_design, lqr_design
+from ..design import (
+    DesignResult,
+    LqrWeights,
+    acceleration_feedforward,
+    check_gains,
+    inner_loop_gains,
+    judge_design,
+    lqr_design,
+)
 from ..errors import DesignError
 from ..model import initial_state
 from ..reference import Reference, circle_reference, figure8_reference, line_reference, waypoints_reference
@@ -70,12 +78,16 @@ def _fmt_pole(z: complex) -> str:
 
 
 def law_from_config(config: Config) -> ControlLaw:
-    """The control law of a config (gains resolved from poles where given)."""
+    """The control law of a config (gains resolved from poles where given; the acceleration
+    feedforward's constants, when it is on, from the config's robot)."""
     return ControlLaw(
         robot=config.robot,
         gains=resolve_gains(config),
         yaw=config.controller.yaw,
         outer=config.controller.outer,
+        acceleration_ff=acceleration_feedforward(config.robot)
+        if config.controller.inner.acceleration_feedforward
+        else None,
     )
 
 

@@ -106,6 +106,8 @@ def design_summary(cfg: Any, d: Any) -> dict[str, Any]:
         "yaw_k": d.yaw_k,
         "yaw_pole": d.yaw_pole,
         "feedforward": cfg.controller.yaw.feedforward,
+        # only when on, as a0: the paper's law keeps its summary
+        **({"acceleration_feedforward": True} if cfg.controller.inner.acceleration_feedforward else {}),
         # a0 only when the along-track term is on: the paper's law keeps its summary
         "outer": {"a1": o.a1, "a2": o.a2, "a3": o.a3, "d0": o.d0, **({"a0": o.a0} if o.a0 else {})},
         "coefficients": {"c0": c.c0, "c1": c.c1, "c2": c.c2, "c3": c.c3, "d1": c.d1},

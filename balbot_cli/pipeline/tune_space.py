@@ -146,6 +146,10 @@ def search_space(config: Config, vary: Sequence[str]) -> SearchSpace:
 def candidate_config(config: Config, cand: Candidate) -> Config:
     """The config with a candidate's gains (the text and everything else unchanged)."""
     c = config.controller
-    inner = c.inner if cand.poles is None else InnerLoop(poles=tuple(cand.poles))
+    inner = (
+        c.inner
+        if cand.poles is None
+        else InnerLoop(poles=tuple(cand.poles), acceleration_feedforward=c.inner.acceleration_feedforward)
+    )
     controller = replace(c, inner=inner, yaw=replace(c.yaw, k=cand.yaw_k), outer=cand.outer)
     return replace(config, controller=controller)

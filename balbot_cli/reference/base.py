@@ -9,6 +9,13 @@ feed-forward of theta''_d)::
     theta_r  = atan2(y_r', x_r')                            (15), atan2 not arctan
     theta_r' = (x_r' y_r'' - x_r'' y_r') / v_r^2            (16)
 
+and the first two derivatives of the speed (for the optional acceleration feedforward of
+the tilt/velocity law, :func:`balbot_cli.controller.inner.inner_core`; not the
+paper's)::
+
+    v_r'  = (p_r' . p_r'') / v_r
+    v_r'' = (|p_r''|^2 + p_r' . p_r''') / v_r - (p_r' . p_r'')^2 / v_r^3
+
 A reference at rest (v_r = 0) has no heading of its own: it keeps the last heading it
 had while moving, with theta_r' = 0, or (the waypoint reference at a stop) turns in
 place towards the direction it leaves in, with its own theta_r' and theta_r''.
@@ -24,11 +31,12 @@ import numpy as np
 
 __all__ = ["REF_FIELDS", "REST_SPEED", "Kinematics", "RefSample", "Reference"]
 
-REF_FIELDS: tuple[str, ...] = ("x", "y", "vx", "vy", "v", "theta", "theta_dot", "theta_ddot")
+REF_FIELDS: tuple[str, ...] = ("x", "y", "vx", "vy", "v", "theta", "theta_dot", "theta_ddot", "v_dot", "v_ddot")
 """Order of :meth:`Reference.raw`: position x_r, y_r (m), velocity (m/s), speed v_r
 (m/s, eq. 14), heading theta_r (rad, eq. 15) and its first two derivatives (rad/s,
-eq. 16; rad/s^2). The same fields, in the same order, as ``balbot_reference`` of the
-C export."""
+eq. 16; rad/s^2), and the speed's first two derivatives v_r' (m/s^2) and v_r'' (m/s^3).
+The first eight are the fields, in the same order, of ``balbot_reference`` of the C
+export (which has no acceleration feedforward)."""
 
 KinSample = tuple[float, float, float, float, float, float, float, float]
 """``(x, y, vx, vy, ax, ay, jx, jy)`` at one time (m, m/s, m/s^2, m/s^3)."""
@@ -57,6 +65,8 @@ class RefSample:
         theta_r'', rad/s^2 (time derivative of eq. 16).
     speed : float
         v_r, m/s (eq. 14).
+    speed_dot, speed_ddot : float
+        v_r' (m/s^2) and v_r'' (m/s^3); 0 where the reference is at rest.
     """
 
     pos: np.ndarray
@@ -67,6 +77,8 @@ class RefSample:
     theta_dot: float
     theta_ddot: float
     speed: float
+    speed_dot: float = 0.0
+    speed_ddot: float = 0.0
 
 
 def _heading_terms(
@@ -82,6 +94,17 @@ def _heading_terms(
     dnum = vx * jy - jx * vy
     dv2 = 2.0 * (vx * ax + vy * ay)
     return speed, math.atan2(vy, vx), theta_dot, (dnum * v2 - num * dv2) / (v2 * v2)
+
+
+def _speed_rates(vx: float, vy: float, ax: float, ay: float, jx: float, jy: float) -> tuple[float, float]:
+    """(v_r', v_r''): the first two time derivatives of the speed |p_r'| (0, 0 at rest)."""
+    v2 = vx * vx + vy * vy
+    speed = math.sqrt(v2)
+    if speed < REST_SPEED:
+        return 0.0, 0.0
+    va = vx * ax + vy * ay
+    v_dot = va / speed
+    return v_dot, (ax * ax + ay * ay + vx * jx + vy * jy) / speed - va * va / (v2 * speed)
 
 
 class Reference:
@@ -109,13 +132,14 @@ class Reference:
         self._rest = rest_heading
 
     def raw(self, t: float) -> tuple[float, ...]:
-        """``(x_r, y_r, vx_r, vy_r, v_r, theta_r, theta_r_dot, theta_r_ddot)`` at t (SI, rad).
+        """``(x_r, y_r, vx_r, vy_r, v_r, theta_r, theta_r', theta_r'', v_r', v_r'')`` at t (SI, rad).
 
         The order is :data:`REF_FIELDS`.
         """
         px, py, vx, vy, ax, ay, jx, jy = self._kin(t)
         speed, th, thd, thdd = self._heading(t, vx, vy, ax, ay, jx, jy)
-        return px, py, vx, vy, speed, th, thd, thdd
+        v_dot, v_ddot = _speed_rates(vx, vy, ax, ay, jx, jy)
+        return px, py, vx, vy, speed, th, thd, thdd, v_dot, v_ddot
 
     def _heading(
         self, t: float, vx: float, vy: float, ax: float, ay: float, jx: float, jy: float
@@ -131,6 +155,7 @@ class Reference:
     def __call__(self, t: float) -> RefSample:
         px, py, vx, vy, ax, ay, jx, jy = (float(c) for c in self._kin(t))
         speed, th, thd, thdd = self._heading(t, vx, vy, ax, ay, jx, jy)
+        v_dot, v_ddot = _speed_rates(vx, vy, ax, ay, jx, jy)
         return RefSample(
             pos=np.array([px, py]),
             vel=np.array([vx, vy]),
@@ -140,4 +165,6 @@ class Reference:
             theta_dot=thd,
             theta_ddot=thdd,
             speed=speed,
+            speed_dot=v_dot,
+            speed_ddot=v_ddot,
         )

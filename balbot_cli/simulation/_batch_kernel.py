@@ -21,12 +21,13 @@ from ..controller.inner import inner_core
 from ..controller.outer import outer_core
 from ..model import ALPHA, OMEGA4, PHI1, PHI2, X, Y
 from ..model.dynamics import dynamics_core
-from ..reference.base import REST_SPEED, _heading_terms
+from ..reference.base import REST_SPEED, _heading_terms, _speed_rates
 from ..reference.waypoints import stop_heading
 
 Arr = npt.NDArray[np.float64]
 Consts = Any  # ModelConstants / InnerConstants as plain tuples
 Ref8 = tuple[float, float, float, float, float, float, float, float]
+Ref10 = tuple[float, float, float, float, float, float, float, float, float, float]
 
 jit = numba.njit(nogil=True)
 """The kernel's helpers: compiled into the kernel, not cached on their own (a cached helper
@@ -35,6 +36,7 @@ outer_nb = numba.njit(outer_core, nogil=True)
 inner_nb = numba.njit(inner_core, nogil=True)
 dyn_nb = numba.njit(dynamics_core, nogil=True)
 heading_nb = numba.njit(_heading_terms, nogil=True)
+rates_nb = numba.njit(_speed_rates, nogil=True)
 stop_nb = numba.njit(stop_heading, nogil=True)
 
 # Dormand-Prince 5(4) (the tableau of scipy's RK45), with its 4th-order dense output
@@ -126,7 +128,7 @@ def kin(kind: int, p: Arr, wx: Arr, wc: Arr, t: float) -> Ref8:
 
 
 @jit
-def ref_raw(kind: int, p: Arr, wx: Arr, wc: Arr, hg: Arr, hv: Arr, t: float) -> Ref8:
+def ref_raw(kind: int, p: Arr, wx: Arr, wc: Arr, hg: Arr, hv: Arr, t: float) -> Ref10:
     px, py, vx, vy, ax, ay, jx, jy = kin(kind, p, wx, wc, t)
     rest = 0.0
     if kind == 3:
@@ -143,7 +145,8 @@ def ref_raw(kind: int, p: Arr, wx: Arr, wc: Arr, hg: Arr, hv: Arr, t: float) -> 
             if t0 <= t <= t1:
                 th, thd, thdd = stop_nb(t, t0, t1, theta_in, turn)
                 break
-    return (px, py, vx, vy, speed, th, thd, thdd)
+    v_dot, v_ddot = rates_nb(vx, vy, ax, ay, jx, jy)
+    return (px, py, vx, vy, speed, th, thd, thdd, v_dot, v_ddot)
 
 
 @jit
@@ -168,7 +171,7 @@ def rhs(
     x, y, phi1, phi2, alpha, w3, v, w5 = s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7]
     r = ref_raw(kind, p, wx, wc, hg, hv, t)
     out = outer_nb(x, y, mct[0] * (phi1 - phi2), v, w5, r, a1, a2, a3, d0, a0, sgn)
-    tau = inner_nb(alpha, w3, v, w5, out[6], out[7], out[8], ict)
+    tau = inner_nb(alpha, w3, v, w5, out[6], out[7], out[8], ict, r)
     return dyn_nb((x, y, phi1, phi2, alpha, w3, v, w5), tau[0], tau[1], mct)
 
 
@@ -227,7 +230,7 @@ def signals(
     x, y, phi1, phi2, alpha, w3, v, w5 = s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7]
     r = ref_raw(kind, p, wx, wc, hg, hv, t)
     out = outer_nb(x, y, mct[0] * (phi1 - phi2), v, w5, r, a1, a2, a3, d0, a0, sgn)
-    tau = inner_nb(alpha, w3, v, w5, out[6], out[7], out[8], ict)
+    tau = inner_nb(alpha, w3, v, w5, out[6], out[7], out[8], ict, r)
     return out[0], tau[0], tau[1], tau[7], max(abs(tau[2]), abs(tau[3]))
 
 
@@ -553,7 +556,8 @@ def make_kernel(digest: str) -> Any:
             m = mc[i]
             mct = (m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8], m[9], m[10])
             c = ic[i]
-            ict = (c[0], c[1] != 0.0, c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10], c[11])
+            ict = (c[0], c[1] != 0.0, c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10], c[11],
+                   c[12], c[13], c[14], c[15], c[16])  # fmt: skip
             run_one(mct, ict, a1, a2, a3, d0, a0, kind, p, wx, wc, hg, hv, x0[i], tg, duration, rtol, atol, fall,
                     hyst, max_sw, settle_r, table[i], final[i])  # fmt: skip
         return table, final

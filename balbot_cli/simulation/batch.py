@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from ..controller import ControlLaw, inner_constants
+from ..controller import ControlLaw, InnerConstants, inner_constants
 from ..controller import inner as _inner_mod
 from ..controller import outer as _outer_mod
 from ..model import dynamics as _dynamics_mod
@@ -174,11 +174,12 @@ def batch_constants(laws: Sequence[ControlLaw]) -> tuple[np.ndarray, np.ndarray]
     an unlimited torque as ``inf``).
     """
     mc = np.empty((len(laws), 11))
-    ic = np.empty((len(laws), 12))
+    ic = np.empty((len(laws), len(InnerConstants._fields)))
+    lim = InnerConstants._fields.index("lim")
     for i, law in enumerate(laws):
         mc[i] = model_constants(law.robot)
         c = inner_constants(law)
-        ic[i] = [*c[:-1], math.inf if c.lim is None else c.lim]
+        ic[i] = [*c[:lim], math.inf if c.lim is None else c.lim, *c[lim + 1 :]]
     return mc, ic
 
 

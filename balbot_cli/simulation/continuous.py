@@ -68,8 +68,9 @@ def closed_loop_rhs(
     def rhs(t: float, state: np.ndarray) -> np.ndarray:
         s = state.tolist()  # plain floats: math on them is several times faster
         x, y, phi1, phi2, alpha, w3, v, w5 = s
-        out = outer_core(x, y, rb * (phi1 - phi2), v, w5, raw(t), a1, a2, a3, d0, a0, sgn_dv)
-        tau = inner_core(alpha, w3, v, w5, out[6], out[7], out[8], ci)
+        r = raw(t)
+        out = outer_core(x, y, rb * (phi1 - phi2), v, w5, r, a1, a2, a3, d0, a0, sgn_dv)
+        tau = inner_core(alpha, w3, v, w5, out[6], out[7], out[8], ci, r)
         return dynamics_core(s, tau[0], tau[1], cm)
 
     return rhs
@@ -247,7 +248,7 @@ def log_signals(
         d, d_v, d_n, e1, e2, e3, v_d, thd_d, thdd_d = outer_core(
             x, y, rb * (phi1 - phi2), v, w5, r, o.a1, o.a2, o.a3, o.d0, o.a0, float(sgn[i])
         )
-        tau1, tau2, raw1, raw2, *_, sat = inner_core(alpha, w3, v, w5, v_d, thd_d, thdd_d, ci)
+        tau1, tau2, raw1, raw2, *_, sat = inner_core(alpha, w3, v, w5, v_d, thd_d, thdd_d, ci, r)
         out[i] = (r[0], r[1], r[5], r[4], r[6], v_d, thd_d, tau1, tau2, d, d_v, d_n, e1, e2, e3, float(sat), raw1, raw2)
     col = SIGNAL_NAMES.index("theta_ref")
     if len(t):
