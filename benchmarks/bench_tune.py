@@ -8,8 +8,8 @@ the default robot with its two 20 s scenarios and its requirements:
 * ``batch, with loop limits``: the default requirements (margins for every candidate that
   passes the scenario checks);
 * ``single``: the scenarios on the solve_ivp single run, no loop limits;
-* ``--robust``: no loop limits, every candidate also judged on 20 ``[uncertainty]``
-  samples (m0 20 %, l 10 %);
+* ``--robust``: no loop limits, every nominally feasible candidate also judged on 20
+  ``[uncertainty]`` samples (m0 20 %, l 10 %; the line says how many were swept);
 
 the batch and robust cases again on a local Dask cluster of ``workers`` processes
 (``--workers``; skipped without the ``distributed`` extra), each checked to give the
@@ -44,10 +44,14 @@ def _without_loop_limits(text: str) -> str:
 
 
 def _line(name: str, r: TuneResult, total: float) -> None:
+    swept = ""
+    if r.best.robust is not None:  # tier 0 of the robust encoding: fitness below 2 (N + 1)
+        n = r.best.robust[1]
+        swept = f", {sum(f < 2 * (n + 1) for f in r.fitnesses)} swept"
     print(
         f"{name:<40} {r.evaluations:4d} evaluations  {r.evals_per_s:8.2f} per s  "
         f"(search {r.elapsed:.2f} s, with start and confirmation {total:.2f} s; "
-        f"best {'passes' if r.best.passed else 'fails'}, J = {r.best.objective:.4g})",
+        f"best {'passes' if r.best.passed else 'fails'}, J = {r.best.objective:.4g}{swept})",
         flush=True,
     )
 
@@ -74,7 +78,7 @@ def main() -> None:
         "full": _run("batch, with loop limits", full, budget=budget),
     }
     _run("single (solve_ivp)", plain, budget=max(10, budget // 5), engine="single")
-    local["robust"] = _run("--robust (20 samples)", robust, budget=max(10, budget // 4), robust=count)
+    local["robust"] = _run("--robust (20 samples)", robust, budget=budget, robust=count)
     try:
         from balbot_cli.pipeline.tune_dask import dask_client, dask_parts, dask_tune_executor
     except ImportError:  # pragma: no cover - the extra is missing
@@ -86,7 +90,7 @@ def main() -> None:
         for key, name, cfg, kw in (
             ("plain", "batch, no loop limits", plain, {"budget": budget}),
             ("full", "batch, with loop limits", full, {"budget": budget}),
-            ("robust", "--robust (20 samples)", robust, {"budget": max(10, budget // 4), "robust": count}),
+            ("robust", "--robust (20 samples)", robust, {"budget": budget, "robust": count}),
         ):
             r = _run(f"{name}, Dask {workers} workers", cfg, executor=ex, parts=parts, **kw)
             assert r.fitnesses == local[key].fitnesses, f"{name}: Dask and in-process searches differ"

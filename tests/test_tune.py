@@ -145,42 +145,64 @@ def test_tune_finds_gains_that_pass_and_same_seed_same_result(cfg, nominal):
     assert other.best.candidate != nominal.best.candidate
 
 
-ROBUST_BUDGET = 160
+ROBUST_BUDGET = 80
 
 
 @pytest.mark.slow
-def test_robust_tuning_is_at_least_as_robust_as_the_nominal(cfg):
-    """The issue's requirement, on a config where the nominal optimum is not robust.
+@pytest.mark.parametrize("seed", [1, 2])
+def test_robust_tuning_is_at_least_as_robust_as_the_nominal(cfg, seed):
+    """The issue's requirement: --robust returns gains at least as robust as the nominal tuning's.
 
-    The nominal tuning's best gains meet every requirement on only part of the samples
-    (so the assertion can fail: a search that ranked by J alone would return them); the
-    robust tuning, same seed and budget, returns gains at least as robust, here strictly
-    more, and pays for it in J.
+    Seed 1: the nominal optimum meets every requirement on 6 of the 12 samples (so the
+    assertion can fail: a search ranking feasible candidates by J alone returns it), the
+    robust tuning, same seed and budget, on more of them, paying for it in J. Seed 2: the
+    nominal optimum already passes every sample; ranking nominal failures by their
+    fraction (tried) made the robust search miss every feasible candidate there.
     """
     count = RobustCount()
     n = count.size(cfg)
-    nominal = tune(cfg, judge=evaluate, budget=ROBUST_BUDGET, seed=0)
+    nominal = tune(cfg, judge=evaluate, budget=ROBUST_BUDGET, seed=seed)
     assert nominal.best.passed and nominal.confirmed
     nominal_frac = count(candidate_config(cfg, nominal.best.candidate)) / n
-    assert nominal_frac < 1.0  # there is robustness to gain
-    robust = tune(cfg, judge=evaluate, budget=ROBUST_BUDGET, seed=0, robust=count)
+    robust = tune(cfg, judge=evaluate, budget=ROBUST_BUDGET, seed=seed, robust=count)
     assert robust.best.passed and robust.confirmed and robust.best.robust is not None
-    # the reported fraction is the sweep's, re-run independently on the written gains
+    # the reported fraction is the sweep's, re-run independently on the chosen gains
     assert robust.best.robust_fraction == count(candidate_config(cfg, robust.best.candidate)) / n
     assert robust.best.robust_fraction >= nominal_frac
-    assert robust.best.robust_fraction > nominal_frac
-    assert robust.best.objective >= nominal.best.objective  # the price: J
+    if seed == 1:
+        assert nominal_frac < 1.0  # there is robustness to gain, and it is gained
+        assert robust.best.robust_fraction > nominal_frac
+        assert robust.best.objective > nominal.best.objective  # the price: J
 
 
-def test_robust_judges_candidates_that_fail_nominally(cfg):
-    """With --robust every candidate that could be evaluated is judged on the samples, nominal failures too."""
+def test_robust_search_is_the_nominal_one_until_a_candidate_is_feasible(cfg):
+    """Nominal failures rank by their violations in both searches, so both evaluate the same candidates
+    until the first one that meets every requirement (the fitness differs by the tier offset only)."""
+    n = 6
+    nominal = tune(cfg, judge=evaluate, budget=40, seed=3)
+    robust = tune(cfg, judge=evaluate, budget=40, seed=3, robust=RobustCount(samples=n))
+    first = next(i for i, f in enumerate(nominal.fitnesses) if f < 2.0)  # tier 0 in the nominal encoding
+    assert first >= 20  # (35 for this seed)
+    for f_nom, f_rob in zip(nominal.fitnesses[: first + 1], robust.fitnesses[: first + 1], strict=True):
+        tier = int(f_nom // 2)
+        r_nom, r_rob = f_nom - 2 * tier, f_rob - 2 * tier * (n + 1)
+        if tier == TIER_PASSES:
+            r_rob = math.fmod(f_rob, 2.0)  # 2 x samples failing + r / (1 + r)
+        assert r_rob == pytest.approx(r_nom, abs=1e-9)
+    assert robust.fitnesses[: first + 1] != nominal.fitnesses[: first + 1]  # the encodings differ
+
+
+def test_robust_sweeps_the_nominally_feasible_candidates_only(cfg):
     count = RobustCount(samples=6)
     start = Candidate(poles=None, yaw_k=cfg.controller.yaw.k, outer=cfg.controller.outer)
+    good = tune(cfg, judge=evaluate, budget=BUDGET, seed=0).best.candidate
     broken = Candidate(poles=(-1.0, -1.0, -1.0, -1.0), yaw_k=1.0, outer=cfg.controller.outer)  # four poles
-    ev, bad = evaluate_part(cfg, [start, broken], evaluate, robust=count)
-    assert ev.tier == TIER_FAILS and ev.robust == (count(candidate_config(cfg, start)), 6)
+    ev, ok, bad = evaluate_part(cfg, [start, good, broken], evaluate, robust=count)
+    assert ev.tier == TIER_FAILS and ev.robust is None
+    assert ok.tier == TIER_PASSES and ok.robust == (count(candidate_config(cfg, good)), 6)
     assert bad.tier == TIER_ERROR and bad.robust is None
-    assert ev.fitness == fitness(rank_key(ev, 6), 6) < bad.fitness
+    assert ok.fitness < ev.fitness < bad.fitness
+    assert ev.fitness == fitness(rank_key(ev, 6), 6)
 
 
 # --------------------------------------------------------------------------- the ranking
@@ -211,33 +233,24 @@ def test_ranking_is_the_documented_order():
         ("passes, 9/10, J 30", _ev(passes=True, robust=(9, n), objective=30.0)),
         ("passes, 5/10, J 1", _ev(passes=True, robust=(5, n), objective=1.0)),  # J never buys robustness
         ("passes, 0/10, J 1", _ev(passes=True, robust=(0, n), objective=1.0)),
-        # fails nominally but passes every sample: below every nominally feasible candidate
-        ("fails, 10/10, big violation", _ev(passes=False, robust=(10, n), value=50.0)),
-        ("fails, 3/10, small violation", _ev(passes=False, robust=(3, n), value=1.01)),
-        ("fails, 3/10, bigger violation", _ev(passes=False, robust=(3, n), value=1.5)),
+        # nominal failures: by their violations; what the samples would say plays no part
+        ("fails, small violation, 0/10", _ev(passes=False, robust=(0, n), value=1.01)),
+        ("fails, bigger violation, 3/10", _ev(passes=False, robust=(3, n), value=1.5)),
+        ("fails, big violation, 10/10", _ev(passes=False, robust=(10, n), value=50.0)),
         ("not evaluated", _ev(passes=None, robust=None)),
     ]
     tiers = [TIER_PASSES] * 4 + [TIER_FAILS] * 3 + [TIER_ERROR]
     assert [e.tier for _, e in expected] == tiers
     keys = [rank_key(e, n) for _, e in expected]
     assert keys == sorted(keys)
+    assert [k[1] for k in keys[4:]] == [0] * 4
     f = [fitness(k, n) for k in keys]
     assert all(a < b for a, b in itertools.pairwise(f)), f
     # without --robust: tiers, then J / violations (the samples play no part)
     nominal = {name: fitness(rank_key(e)) for name, e in expected}
     order = sorted(nominal, key=nominal.__getitem__)
-    assert order[:2] == ["passes, 5/10, J 1", "passes, 0/10, J 1"] or order[:2] == [
-        "passes, 0/10, J 1",
-        "passes, 5/10, J 1",
-    ]
-    assert order[2:] == [
-        "passes, 9/10, J 20",
-        "passes, 9/10, J 30",
-        "fails, 3/10, small violation",
-        "fails, 3/10, bigger violation",
-        "fails, 10/10, big violation",
-        "not evaluated",
-    ]
+    assert set(order[:2]) == {"passes, 5/10, J 1", "passes, 0/10, J 1"}
+    assert order[2:] == [name for name, _ in expected[:2]] + [name for name, _ in expected[4:]]
 
 
 def test_fitness_is_exact_at_the_edges():

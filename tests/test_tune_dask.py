@@ -30,15 +30,16 @@ def test_dask_cluster_gives_the_in_process_search_bit_for_bit():
 
     cfg = loads_config(tune_text(), "tune-dask.toml")
     count = RobustCount(samples=6)
-    local = tune(cfg, judge=evaluate, budget=48, seed=2, robust=count)
+    local = tune(cfg, judge=evaluate, budget=48, seed=1, robust=count)
     with dask_client(workers=2) as client:
         assert all(addr.startswith("tcp://127.0.0.1:") for addr in client.scheduler_info()["workers"])
         parts = dask_parts(client)
         assert parts == 4
         remote = tune(
-            cfg, judge=evaluate, budget=48, seed=2, robust=count, executor=dask_tune_executor(client), parts=parts
+            cfg, judge=evaluate, budget=48, seed=1, robust=count, executor=dask_tune_executor(client), parts=parts
         )
     assert len(local.fitnesses) == 48
+    assert sum(f < 2 * (6 + 1) for f in local.fitnesses) >= 2  # feasible ones, swept on the workers
     assert remote.fitnesses == local.fitnesses
     assert remote.history == local.history
     assert remote.best.candidate == local.best.candidate and remote.best.gains == local.best.gains

@@ -12,26 +12,28 @@ passed in by the caller: the gate sits above this layer). The evaluation is stag
 linear analysis (margins, ~1 s) runs only for candidates that pass the design and
 scenario checks, and only when the config has a loop requirement or a sample time.
 
-Ranking (:func:`rank_key`, :func:`fitness`): lexicographic, smaller is better,
+Ranking (:func:`rank_key`, :func:`fitness`; ``docs/tune.md``): lexicographic, smaller is
+better, the feasibility rules of constrained evolutionary search with the robust
+fraction in the objective:
 
 1. the nominal tier: 0 meets every requirement, 1 fails one (or was stopped by a failing
    stage), 2 could not be evaluated (the design or the engine failed);
-2. with ``robust`` only: the number of ``[uncertainty]`` samples that fail a requirement
-   (each candidate of tier 0 or 1 is judged on all of them, with its own gains);
+2. tier 0 with ``robust``: the number of ``[uncertainty]`` samples failing a requirement
+   (each nominally feasible candidate is judged on all of them, with its own gains);
 3. tier 0: the objective J (:class:`~balbot_cli.config.TuneObjective`); tier 1: the
    summed relative violations of the failed checks (:func:`violation`).
 
-So with ``robust`` a candidate that fails nominally but passes most samples ranks below
-every candidate that meets the requirements nominally (whatever their fractions: the
-result must pass ``balbot check``, which judges the nominal robot, and under deferred
-updating a trial replaces its target only when it ranks better, so a nominal failure
-never pushes a feasible point out of the population), and above every nominal failure
-that passes fewer samples. Among nominally feasible candidates the fraction comes
-before J: the tuned gains do not trade robustness for nominal speed. The optimiser
-minimises the float :func:`fitness`, which encodes the key exactly: ``2 (tier (N + 1) +
-failing) + r / (1 + r)`` with N the number of samples (0 without ``robust``), ``r`` the
-third component (>= 0; ``r / (1 + r)`` < 1 is strictly increasing, and the factor 2
-keeps its round-off away from the next integer).
+So the tuned gains never trade robustness for nominal speed (among feasible candidates
+the fraction comes before J), and a candidate that fails nominally, however many samples
+it would pass, ranks as every nominal failure, by its violation, and is not swept: it
+cannot be the result (``balbot check`` judges the nominal robot), and its violation is
+what leads the search to feasible gains. Ranking nominal failures by their fraction
+first was tried and made the robust search miss feasible gains that the nominal search
+finds (``docs/tune.md``); with this ranking both searches are the same until the first
+feasible candidate. The optimiser minimises the float :func:`fitness`, which encodes
+the key exactly: ``2 (tier (N + 1) + failing) + r / (1 + r)`` with N the number of
+samples (0 without ``robust``), ``r`` the third component (>= 0; ``r / (1 + r)`` < 1 is
+strictly increasing, and the factor 2 keeps its round-off away from the next integer).
 
 Parallel evaluation: differential evolution runs with ``updating="deferred"`` and
 ``vectorized=True``, so each generation is one call of the objective with the whole
@@ -159,8 +161,8 @@ class Evaluation:
         Why the candidate could not be evaluated ("" otherwise).
     robust : tuple of (int, int) or None
         ``(samples meeting every requirement, samples)`` of the ``[uncertainty]`` sweep
-        with this candidate's gains (``robust`` only; ``None`` otherwise and for a
-        candidate that could not be evaluated).
+        with this candidate's gains (``robust`` only, and only for a candidate meeting
+        every requirement nominally; ``None`` otherwise).
     """
 
     candidate: Candidate
@@ -247,17 +249,20 @@ def rank_key(ev: Evaluation, samples: int = 0) -> tuple[int, int, float]:
     ev : Evaluation
         A judged candidate.
     samples : int
-        Samples of the ``[uncertainty]`` sweep (0: nominal ranking); a candidate without
-        a sweep (``ev.robust is None``) counts all of them as failing.
+        Samples of the ``[uncertainty]`` sweep (0: nominal ranking); a feasible
+        candidate without a sweep (``ev.robust is None``) counts all of them as failing.
 
     Returns
     -------
     tuple of (int, int, float)
-        ``(tier, samples failing, r)``: r is J for tier 0, the summed relative
-        violations for tier 1, 0 for tier 2.
+        ``(tier, samples failing, r)``: the samples count in tier 0 only (0 in the
+        others); r is J for tier 0, the summed relative violations for tier 1, 0 for
+        tier 2.
     """
     tier = ev.tier
-    failing = 0 if samples == 0 else (samples if ev.robust is None else ev.robust[1] - ev.robust[0])
+    failing = 0
+    if samples and tier == TIER_PASSES:
+        failing = samples if ev.robust is None else ev.robust[1] - ev.robust[0]
     if tier == TIER_PASSES:
         r = ev.objective
     elif tier == TIER_FAILS:
@@ -534,10 +539,10 @@ def _full_evaluation(config: Config, cand: Candidate, judge: Judge) -> Evaluatio
 
 
 def _with_robust(config: Config, ev: Evaluation, robust: RobustJudge) -> Evaluation:
-    """``ev`` judged on the ``[uncertainty]`` samples too (tiers 0 and 1; tier 2 counts all as failing)."""
+    """``ev`` judged on the ``[uncertainty]`` samples too, when it meets every requirement nominally."""
     cfg = candidate_config(config, ev.candidate)
     n = int(robust.size(cfg))
-    if ev.tier == TIER_ERROR:
+    if ev.tier != TIER_PASSES:
         return _scored(replace(ev, robust=None), n)
     passed = int(robust(cfg))
     if not 0 <= passed <= n:
@@ -641,14 +646,14 @@ def tune(
         How many of the best feasible candidates are re-run by the full pipeline, best
         first, until one passes there.
     robust : RobustJudge or None
-        Judge every candidate that could be evaluated also on the ``[uncertainty]``
-        samples (:class:`~balbot_cli.gate.robust_checks.RobustCount`). Ranking (module
-        notes): nominal tier first (meets every requirement / fails one / could not be
-        evaluated), then the number of samples failing a requirement, then J (tier 0)
-        or the violations (tier 1). A candidate failing nominally but passing most
-        samples thus ranks below every nominally feasible one, and above the nominal
-        failures that pass fewer samples; the result must pass nominally (``balbot
-        check``), and among those the most robust wins, J deciding between equals.
+        Judge every candidate that meets the requirements nominally also on the
+        ``[uncertainty]`` samples (:class:`~balbot_cli.gate.robust_checks.RobustCount`).
+        Ranking (module notes): nominal tier first (meets every requirement / fails one
+        / could not be evaluated); among the feasible, the number of samples failing a
+        requirement, then J; among the failures, their violations (a candidate failing
+        nominally but passing most samples ranks as any nominal failure). The result
+        passes nominally (``balbot check``) and is the most robust seen, J deciding
+        between equals.
     executor : Executor or None
         Runs the parts of each generation (default :func:`in_process`; a Dask cluster:
         :func:`~balbot_cli.pipeline.tune_dask.dask_tune_executor`).

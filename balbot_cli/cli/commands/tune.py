@@ -33,10 +33,10 @@ HELP = (
     "over the scenarios of max tilt (deg) + settling time (s; the duration if it never settles) + peak "
     "requested torque (N m), weights in \\[tune.objective]. Ranking: candidates meeting every requirement "
     "first (by J), then those failing one (by their summed relative violations), then those that could not be "
-    "evaluated. --robust judges every candidate also on the \\[uncertainty] samples (as balbot robust): within "
-    "each of those tiers the number of samples failing a requirement comes first, J or the violations second, "
-    "so the tuned gains do not trade robustness for nominal speed, and the result still passes balbot check "
-    "(docs/tune.md).\n\n"
+    "evaluated. --robust judges every candidate that meets the requirements also on the \\[uncertainty] "
+    "samples (as balbot robust): among those the number of samples failing a requirement comes first, J "
+    "second, so the tuned gains do not trade robustness for nominal speed; nominal failures rank by their "
+    "violations as before, and the result still passes balbot check (docs/tune.md).\n\n"
     "--workers N evaluates each generation on a local Dask cluster (127.0.0.1), --scheduler ADDRESS on an "
     'existing one (pip install "balbot[distributed]"); the same seed gives the same result either way.\n\n'
     "The best candidates are re-run by the full pipeline (what balbot check runs); the first that passes "
@@ -304,9 +304,8 @@ def tune(
         bool,
         typer.Option(
             "--robust",
-            help="Judge each candidate also on the \\[uncertainty] samples (as balbot robust): among the candidates "
-            "meeting every requirement nominally, the fraction of samples meeting them ranks first, the objective "
-            "second.",
+            help="Judge each candidate that meets the requirements also on the \\[uncertainty] samples (as balbot "
+            "robust): the fraction of samples meeting them ranks first, the objective second.",
         ),
     ] = False,
     samples: Annotated[
