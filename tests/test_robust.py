@@ -298,3 +298,84 @@ def test_report_has_a_robustness_section(tmp_path):
     assert 'id="robustness"' in html and "Region of attraction" in html
     for fig in ("fig-rob-hist", "fig-rob-scatter", "fig-rob-region"):
         assert f'id="{fig}"' in html
+
+
+# --- the firmware model's keys vary too ([uncertainty.motor|sensors|firmware]) ---------
+
+
+def _firmware_text(duration: float = 20.0) -> str:
+    from pathlib import Path
+
+    text = (Path(__file__).parents[1] / "examples" / "firmware.toml").read_text()
+    text = text[: text.index("\n[scenarios.line]")] + text[text.index("\n[requirements]") :]  # one scenario
+    return text.replace("duration = 20.0", f"duration = {duration}")
+
+
+def test_firmware_model_keys_follow_their_declared_distributions():
+    """kt "10%" is uniform on [0.9, 1.1] x 0.5; a zero-nominal bias takes absolute bounds, of
+    either sign; a normal delay is truncated to the range the config accepts ([0, 200 Ts])."""
+    unc_text = (
+        "\n[uncertainty]\nsamples = 3000\nseed = 5\n"
+        '[uncertainty.motor]\nkt = "10%"\n'
+        "[uncertainty.sensors]\ngyro_bias_dps = { uniform = [-0.5, 0.5] }\n"
+        '[uncertainty.firmware]\ndelay = { normal = "90%" }\n'
+    )
+    cfg = loads_config(_firmware_text() + unc_text, "fw.toml")
+    unc = cfg.uncertainty
+    assert unc.names == ("motor.kt", "sensors.gyro_bias_dps", "firmware.delay")
+    v = draw_samples(unc, cfg.robot)
+    kt, bias, delay = v.T
+    assert stats.kstest(kt, stats.uniform(loc=0.45, scale=0.1).cdf).pvalue > 1e-3
+    assert stats.kstest(bias, stats.uniform(loc=-0.5, scale=1.0).cdf).pvalue > 1e-3
+    assert bias.min() < 0 < bias.max()
+    nom, sd = 0.002, 0.9 * 0.002
+    trunc = stats.truncnorm(a=(0 - nom) / sd, b=(2.0 - nom) / sd, loc=nom, scale=sd)
+    assert delay.min() >= 0 and stats.kstest(delay, trunc.cdf).pvalue > 1e-3
+    # and the KS test tells the untruncated normal apart
+    assert stats.kstest(delay, stats.norm(loc=nom, scale=sd).cdf).pvalue < 1e-6
+
+
+@pytest.mark.parametrize(
+    ("tables", "entry", "message"),
+    [
+        ("", '[uncertainty.motor]\nkt = "10%"', "needs a [firmware] table"),
+        ("firmware", '[uncertainty.motor]\nkt = "10%"', "[motor] is not set"),
+        ("firmware", '[uncertainty.sensors]\ngyro_bias_dps = "10%"', "nominal sensors.gyro_bias_dps is 0"),
+        ("firmware", "[uncertainty.firmware]\ndelay = { uniform = [0.0, 5.0] }", "0 <= low < high <= 2"),
+        ("firmware", '[uncertainty.firmware]\nsample_time = "10%"', "unknown key"),
+        ("firmware", '[uncertainty.motors]\nkt = "10%"', "unknown key"),
+    ],
+)
+def test_bad_firmware_uncertainty_entries_are_one_line_errors(tmp_path, tables, entry, message):
+    text = BASE if not tables else BASE + "\n[firmware]\nsample_time = 0.01\n"
+    p = tmp_path / "u.toml"
+    p.write_text(text + "\n[uncertainty]\nsamples = 3\n" + entry + "\n")
+    r = CliRunner().invoke(app, ["robust", "-c", str(p), "--no-region"])
+    assert r.exit_code == 2, r.output
+    assert message in r.output and r.output.count("\n") == 1 and "Traceback" not in r.output
+
+
+def test_firmware_model_samples_run_their_own_values_and_export_them():
+    """Each sample's motor, sensor and delay values reach its firmware-faithful run: the
+    exported config of a sample carries them and `balbot simulate` reproduces its metrics
+    exactly; a sample with a different delay gives different metrics than the nominal."""
+    unc_text = (
+        "\n[uncertainty]\nsamples = 2\nseed = 8\n"
+        "[uncertainty.motor]\nkt = { uniform = [0.2, 0.25] }\n"
+        "[uncertainty.sensors]\ngyro_bias_dps = { uniform = [1.0, 2.0] }\n"
+        "[uncertainty.firmware]\ndelay = { uniform = [0.006, 0.009] }\n"
+    )
+    text = _firmware_text(duration=3.0)
+    cfg = loads_config(text + unc_text, "fw.toml")
+    run = run_robust(cfg, region=False)
+    nominal = simulate_scenario(loads_config(text, "nominal.toml"), "circle").metrics
+    for k in range(2):
+        exported = sample_config(run, k)
+        cfg_k = loads_config(exported, f"sample-{k}.toml")
+        kt, bias, delay = run.values[k]
+        assert cfg_k.motor.kt == kt and cfg_k.firmware.delay == delay
+        assert cfg_k.sensors.gyro_bias == math.radians(bias)
+        assert cfg_k.sensors.tilt_noise == cfg.sensors.tilt_noise  # what does not vary stays
+        m = simulate_scenario(cfg_k, "circle").metrics
+        assert run.runs["circle"].metrics(k) == m
+        assert m != nominal

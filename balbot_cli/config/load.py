@@ -406,7 +406,6 @@ def loads_config(
     simulation = _simulation(top.sub("simulation", required=False))
     analysis = _analysis(top.sub("analysis", required=False))
     requirements = _requirements(top.sub("requirements", required=False))
-    robust = parse_robust_tables(top, robot, simulation.fall_deg)
     scenarios = []
     st = top.sub("scenarios", required=False)
     if st is not None:
@@ -415,6 +414,7 @@ def loads_config(
                 _scenario(st.sub(name), name, base_dir, requirements.scenario, simulation.output_dt, read_file)
             )
     firmware, sensors, motor, analysis = read_firmware(top, analysis, tuple(scenarios))
+    robust = parse_robust_tables(top, robot, simulation.fall_deg, firmware, sensors, motor)
     tune = read_tune(top.sub("tune", required=False))
     top.finish()
     return Config(

@@ -8,8 +8,20 @@
     Jy = { normal = "5%" }              # normal, sd 5 % of nominal, truncated to physical values
     r  = { uniform = [0.098, 0.102] }   # uniform on absolute bounds (the key's unit)
 
-Any ``[robot]`` key may vary (``tau_max`` only when the robot has one). The semantics,
-and how the truncation to physical values works, are in :mod:`balbot_cli.robust.sampling`.
+Any ``[robot]`` key may vary (``tau_max`` only when the robot has one). So may the keys
+of the firmware model, in sub-tables named after their table and in the key's own unit::
+
+    [uncertainty.motor]                 # needs [motor]
+    kt = "10%"
+    [uncertainty.sensors]               # needs [firmware]; nominal [sensors] (or 0)
+    gyro_bias_dps = { uniform = [-0.5, 0.5] }
+    [uncertainty.firmware]              # needs [firmware]
+    delay = { uniform = [0.002, 0.006] }
+
+A key whose nominal value is 0 (no ``[sensors]`` table, ``delay = 0``) can only take
+absolute bounds. Absolute bounds of a firmware-model key must lie inside the range the
+config accepts for it; draws outside that range are redrawn. The semantics, and how the
+truncation to physical values works, are in :mod:`balbot_cli.robust.sampling`.
 
 ``[robust.region]`` (the region of attraction, see :mod:`balbot_cli.robust.region`)::
 
@@ -23,16 +35,21 @@ and how the truncation to physical values works, are in :mod:`balbot_cli.robust.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 from ..errors import ConfigError
 from ..model import RobotParams
-from ..robust import ROBOT_KEYS, Distribution, Normal, RegionSettings, Relative, Uncertainty, Uniform
+from ..robust import ROBOT_KEYS, Distribution, Normal, PlantParameter, RegionSettings, Relative, Uncertainty, Uniform
+from ..simulation import FirmwareSettings, MotorModel, SensorModel
+from .bounds import RANGES
+from .firmware import MAX_DELAY_SAMPLES
 from .reader import Table, fmt_toml_value
 
 __all__ = [
     "MAX_GRID",
     "MAX_SAMPLES",
+    "PLANT_KEYS",
     "parse_region",
     "parse_robust_tables",
     "parse_uncertainty",
@@ -59,6 +76,14 @@ _UNITS = {
 }
 
 
+PLANT_KEYS: dict[str, tuple[str, ...]] = {
+    "motor": ("kt", "resistance", "supply_voltage"),
+    "sensors": ("tilt_noise_deg", "gyro_noise_dps", "gyro_bias_dps"),
+    "firmware": ("delay",),
+}
+"""The firmware-model keys that may vary, by table (``[uncertainty.<table>]``)."""
+
+
 def _percent(t: Table, key: str, value: Any, what: str) -> float:
     """``"20%"`` -> 0.2, in (0, 1)."""
     expected = f'expected a percentage such as "20%" in (0%, 100%) ({what})'
@@ -73,9 +98,13 @@ def _percent(t: Table, key: str, value: Any, what: str) -> float:
     return f
 
 
-def _distribution(t: Table, key: str) -> Distribution:
+def _distribution(t: Table, key: str, plant: PlantParameter | None = None) -> Distribution:
     value = t.raw(key)
-    unit = _UNITS[key]
+    unit = _UNITS[key] if plant is None else RANGES.get(plant.name, _DELAY).unit
+    if plant is not None and plant.nominal == 0 and not (isinstance(value, dict) and set(value) == {"uniform"}):
+        raise t.error(
+            key, value, f"the nominal {plant.name} is 0, so a relative spread is 0: give {{ uniform = [low, high] }}"
+        )
     if isinstance(value, str):
         return Relative(fraction=_percent(t, key, value, f"uniform +/- that fraction of the nominal {key}"))
     if isinstance(value, dict):
@@ -88,7 +117,13 @@ def _distribution(t: Table, key: str) -> Distribution:
                 and len(b) == 2
                 and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in b)
             )
-            if not ok or not (0 < b[0] < b[1]):
+            if plant is not None:
+                if not ok or not (plant.low <= b[0] < b[1] <= plant.high):
+                    raise ConfigError(
+                        f"{t.source}: {t.key(key)}.uniform = {fmt_toml_value(b)}: expected [low, high] with "
+                        f"{plant.low:g} <= low < high <= {plant.high:g} ({plant.name} in {unit})"
+                    )
+            elif not ok or not (0 < b[0] < b[1]):
                 raise ConfigError(
                     f"{t.source}: {t.key(key)}.uniform = {fmt_toml_value(b)}: expected [low, high] with "
                     f"0 < low < high ({key} in {unit})"
@@ -99,11 +134,44 @@ def _distribution(t: Table, key: str) -> Distribution:
     )
 
 
-def parse_uncertainty(t: Table | None, robot: RobotParams) -> Uncertainty | None:
-    """The ``[uncertainty]`` table (``None`` when absent)."""
+_DELAY = RANGES["analysis.delay"]  # the unit of firmware.delay (its range is the firmware's own)
+
+
+def _plant_nominal(
+    t: Table,
+    table: str,
+    key: str,
+    firmware: FirmwareSettings | None,
+    sensors: SensorModel | None,
+    motor: MotorModel | None,
+) -> PlantParameter:
+    """Nominal value and accepted interval of ``[uncertainty.<table>] <key>``."""
+    name = f"{table}.{key}"
+    if firmware is None:
+        raise t.error(key, t.data[key], f"needs a [firmware] table: {name} varies the firmware-faithful loop")
+    if table == "firmware":
+        return PlantParameter(name=name, nominal=firmware.delay, low=0.0, high=MAX_DELAY_SAMPLES * firmware.sample_time)
+    rng = RANGES[name]
+    if table == "motor":
+        if motor is None:
+            raise t.error(key, t.data[key], "[motor] is not set: there is no nominal motor to vary")
+        return PlantParameter(name=name, nominal=float(getattr(motor, key)), low=rng.lo, high=rng.hi)
+    model = sensors if sensors is not None else SensorModel()
+    field = {"tilt_noise_deg": model.tilt_noise, "gyro_noise_dps": model.gyro_noise, "gyro_bias_dps": model.gyro_bias}
+    return PlantParameter(name=name, nominal=math.degrees(field[key]), low=rng.lo, high=rng.hi)
+
+
+def parse_uncertainty(
+    t: Table | None,
+    robot: RobotParams,
+    firmware: FirmwareSettings | None = None,
+    sensors: SensorModel | None = None,
+    motor: MotorModel | None = None,
+) -> Uncertainty | None:
+    """The ``[uncertainty]`` table (``None`` when absent), its firmware-model sub-tables included."""
     if t is None:
         return None
-    t.declare("samples", "seed", *ROBOT_KEYS)
+    t.declare("samples", "seed", *ROBOT_KEYS, *PLANT_KEYS)
     samples = t.number(
         "samples",
         "number of sampled robots",
@@ -121,9 +189,21 @@ def parse_uncertainty(t: Table | None, robot: RobotParams) -> Uncertainty | None
         if getattr(robot, key) is None:
             raise t.error(key, t.data[key], f"robot.{key} is not set: there is no nominal value to vary")
         params.append((key, _distribution(t, key)))
+    plant: list[PlantParameter] = []
+    for table, keys in PLANT_KEYS.items():
+        sub = t.sub(table, required=False)
+        if sub is None:
+            continue
+        sub.declare(*keys)
+        for key in keys:
+            if sub.has(key):
+                p = _plant_nominal(sub, table, key, firmware, sensors, motor)
+                plant.append(p)
+                params.append((p.name, _distribution(sub, key, p)))
+        sub.finish()
     t.finish()
     assert samples is not None and seed is not None
-    return Uncertainty(samples=int(samples), seed=int(seed), parameters=tuple(params))
+    return Uncertainty(samples=int(samples), seed=int(seed), parameters=tuple(params), plant=tuple(plant))
 
 
 def _range(t: Table, key: str, what: str, default: tuple[float, float]) -> tuple[float, float]:
@@ -177,8 +257,17 @@ def parse_region(t: Table | None, fall_deg: float) -> RegionSettings | None:
     return RegionSettings(tilt_deg=tilt, tilt_rate_deg_s=rate, points=points, speed=speed, duration=duration)
 
 
-def sample_config_text(text: str, robot: RobotParams, gains: tuple[float, float, float], note: str) -> str:
+def sample_config_text(
+    text: str,
+    robot: RobotParams,
+    gains: tuple[float, float, float],
+    note: str,
+    plant: Mapping[str, Mapping[str, float]] | None = None,
+) -> str:
     """A config's text with ``[robot]`` set to ``robot`` and the inner gains fixed, ``[uncertainty]`` dropped.
+
+    ``plant`` (:func:`~balbot_cli.robust.plant_of`) sets the sample's firmware-model keys
+    (``{"motor": {"kt": ...}}``) in their tables, creating ``[sensors]`` if needed.
 
     The nominal controller (gains designed on the nominal robot) is written as the
     gains k10, k11, k20 themselves, so that the sample's config runs the same controller
@@ -209,17 +298,29 @@ def sample_config_text(text: str, robot: RobotParams, gains: tuple[float, float,
             del inner[key]
     for key, value in zip(("k10", "k11", "k20"), gains, strict=True):
         inner[key] = float(value)
+    for table, values in (plant or {}).items():
+        if table not in doc:
+            doc[table] = tomlkit.table()
+        for key, value in values.items():
+            doc[table][key] = tomlkit.item(float(value))
     if "uncertainty" in doc:
         del doc["uncertainty"]
     out = f"# {note}\n" + tomlkit.dumps(doc)
     return out
 
 
-def parse_robust_tables(top: Table, robot: RobotParams, fall_deg: float) -> dict[str, Any]:
+def parse_robust_tables(
+    top: Table,
+    robot: RobotParams,
+    fall_deg: float,
+    firmware: FirmwareSettings | None = None,
+    sensors: SensorModel | None = None,
+    motor: MotorModel | None = None,
+) -> dict[str, Any]:
     """``uncertainty`` and ``region`` (the :class:`~balbot_cli.config.Config` fields) from the top-level table."""
     top.declare("uncertainty", "robust")
     return {
-        "uncertainty": parse_uncertainty(top.sub("uncertainty", required=False), robot),
+        "uncertainty": parse_uncertainty(top.sub("uncertainty", required=False), robot, firmware, sensors, motor),
         "region": parse_region(top.sub("robust", required=False), fall_deg),
     }
 

@@ -25,8 +25,8 @@ from ..analysis.loops import yaw_loop
 from ..config import Config, Scenario
 from ..controller import ControlLaw
 from ..errors import ConfigError
-from ..robust import RegionMap, draw_samples, region_of_attraction, robot_of
-from ..simulation import simulate_firmware
+from ..robust import RegionMap, draw_samples, plant_of, region_of_attraction, robot_of
+from ..simulation import FirmwareSettings, MotorModel, SensorModel, simulate_firmware
 from ..simulation.batch import METRIC_COLUMNS, BatchResult, ReferenceSpec, simulate_batch
 from .from_config import law_from_config, make_reference, scenario_initial_state
 from .summary import _loop_summary
@@ -36,6 +36,7 @@ __all__ = [
     "Chunk",
     "RobustRun",
     "needs_margins",
+    "plant_models",
     "run_chunk",
     "run_robust",
     "sample_config",
@@ -106,7 +107,7 @@ def run_chunk(config: Config, start: int, stop: int, margins: bool) -> Chunk:
     for sc in config.scenarios:
         x0 = np.array([scenario_initial_state(dataclasses.replace(config, robot=law.robot), sc) for law in laws])
         if config.firmware is not None:
-            runs.append(_firmware_runs(config, sc, laws, x0))
+            runs.append(_firmware_runs(config, sc, laws, x0, values))
             continue
         spec = ReferenceSpec(kind=sc.reference, options=sc.options)
         runs.append(simulate_batch(laws=laws, reference=spec, x0=x0, duration=sc.duration, settings=config.simulation))
@@ -124,26 +125,57 @@ def run_chunk(config: Config, start: int, stop: int, margins: bool) -> Chunk:
     )
 
 
-def _firmware_runs(config: Config, scenario: Scenario, laws: Sequence[ControlLaw], x0: np.ndarray) -> BatchResult:
+def plant_models(
+    config: Config, names: Sequence[str], row: Sequence[float]
+) -> tuple[FirmwareSettings, SensorModel | None, MotorModel | None]:
+    """The firmware, sensors and motor of one sample: the config's, with the sample's values.
+
+    The values are in the config's units (degrees for the sensor keys), converted as the
+    config loader converts them, so a sample exported as a config runs the same models.
+    """
+    assert config.firmware is not None
+    plant = plant_of(names, row)
+    firmware, sensors, motor = config.firmware, config.sensors, config.motor
+    if "firmware" in plant:
+        firmware = dataclasses.replace(firmware, **plant["firmware"])
+    if "sensors" in plant:
+        s, deg = sensors if sensors is not None else SensorModel(), plant["sensors"]
+        sensors = dataclasses.replace(
+            s,
+            tilt_noise=math.radians(deg["tilt_noise_deg"]) if "tilt_noise_deg" in deg else s.tilt_noise,
+            gyro_noise=math.radians(deg["gyro_noise_dps"]) if "gyro_noise_dps" in deg else s.gyro_noise,
+            gyro_bias=math.radians(deg["gyro_bias_dps"]) if "gyro_bias_dps" in deg else s.gyro_bias,
+        )
+    if "motor" in plant:
+        assert motor is not None  # the config refuses to vary a motor it does not have
+        motor = dataclasses.replace(motor, **plant["motor"])
+    return firmware, sensors, motor
+
+
+def _firmware_runs(
+    config: Config, scenario: Scenario, laws: Sequence[ControlLaw], x0: np.ndarray, values: np.ndarray
+) -> BatchResult:
     """The firmware-faithful loop of each sample (``[firmware]``): the single-run simulator, one run each.
 
     The batch engine models the continuous controller only; with ``[firmware]`` every
     sample runs :func:`~balbot_cli.simulation.simulate_firmware` (sampled controller,
-    delay, sensors, motor), exactly as ``balbot simulate`` does, at its speed.
+    delay, sensors, motor, with the sample's own firmware-model values), exactly as
+    ``balbot simulate`` does, at its speed.
     """
-    assert config.firmware is not None
+    assert config.firmware is not None and config.uncertainty is not None
     table = np.empty((len(laws), len(METRIC_COLUMNS)))
     final = np.empty((len(laws), 8))
     for i, law in enumerate(laws):
+        firmware, sensors, motor = plant_models(config, config.uncertainty.names, values[i])
         res = simulate_firmware(
             law=law,
             reference=make_reference(scenario),
             x0=x0[i],
             duration=scenario.duration,
             settings=config.simulation,
-            firmware=config.firmware,
-            sensors=config.sensors,
-            motor=config.motor,
+            firmware=firmware,
+            sensors=sensors,
+            motor=motor,
             name=scenario.name,
         )
         m = res.metrics.as_dict()
@@ -329,4 +361,5 @@ def sample_config(run: RobustRun, k: int) -> str:
         f"sample {k} of balbot robust (seed {run.config.uncertainty.seed}) from {run.config.source}: "
         "its robot, the nominal gains"
     )
-    return sample_config_text(run.config.text, robot, (g.k10, g.k11, g.k20), note)
+    plant = plant_of(run.names, run.values[k])
+    return sample_config_text(run.config.text, robot, (g.k10, g.k11, g.k20), note, plant)

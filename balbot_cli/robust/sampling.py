@@ -16,6 +16,13 @@ each declared distribution is conditioned on a physical robot (for the normal: a
 normal truncated to (0, inf) and to the inertia triangle; for a uniform range that
 lies inside the physical set nothing changes).
 
+Firmware-model parameters (``[uncertainty.motor]``, ``[uncertainty.sensors]``,
+``[uncertainty.firmware]``) vary the same way; they are :class:`PlantParameter` entries
+of :attr:`Uncertainty.plant`, named ``"table.key"`` in the key's config unit (e.g.
+``"sensors.gyro_bias_dps"``), each with its nominal value and the closed interval of
+values the config accepts for that key. A draw outside that interval is rejected like
+a non-physical robot.
+
 Reproducibility: sample ``i`` draws from its own generator ``default_rng([seed, i])``
 (a NumPy SeedSequence keyed by the seed and the sample index), so sample ``i`` is the
 same whatever the number of samples, chunks or workers.
@@ -36,11 +43,13 @@ __all__ = [
     "ROBOT_KEYS",
     "Distribution",
     "Normal",
+    "PlantParameter",
     "Relative",
     "Uncertainty",
     "Uniform",
     "draw_samples",
     "is_physical",
+    "plant_of",
     "robot_of",
 ]
 
@@ -110,6 +119,27 @@ Distribution = Relative | Normal | Uniform
 
 
 @dataclass(frozen=True, kw_only=True)
+class PlantParameter:
+    """A varying parameter of the firmware model (motor, sensors, firmware), not of the robot.
+
+    Attributes
+    ----------
+    name : str
+        ``"table.key"`` as in the config (``"motor.kt"``, ``"sensors.gyro_bias_dps"``,
+        ``"firmware.delay"``), in the key's config unit.
+    nominal : float
+        The config's value (the reference of the relative distributions).
+    low, high : float
+        The closed interval the config accepts for the key; draws outside it are redrawn.
+    """
+
+    name: str
+    nominal: float
+    low: float
+    high: float
+
+
+@dataclass(frozen=True, kw_only=True)
 class Uncertainty:
     """What varies and how (the ``[uncertainty]`` table).
 
@@ -120,12 +150,16 @@ class Uncertainty:
     seed : int
         Seed of the draw (sample ``i`` uses ``default_rng([seed, i])``).
     parameters : tuple of (str, Distribution)
-        Varying parameters (names of :data:`ROBOT_KEYS`) in the order they are drawn.
+        Varying parameters (names of :data:`ROBOT_KEYS`, or of :attr:`plant`) in the
+        order they are drawn.
+    plant : tuple of PlantParameter
+        Nominal values and accepted intervals of the varying firmware-model parameters.
     """
 
     samples: int
     seed: int
     parameters: tuple[tuple[str, Distribution], ...]
+    plant: tuple[PlantParameter, ...] = ()
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -133,11 +167,19 @@ class Uncertainty:
         return tuple(name for name, _ in self.parameters)
 
 
-def is_physical(values: Mapping[str, float | None]) -> bool:
-    """Whether a robot's parameters are physical: all positive, inertias obey the triangle inequality."""
+def is_physical(values: Mapping[str, float | None], plant: Sequence[PlantParameter] = ()) -> bool:
+    """Whether a sample is physical.
+
+    Every robot parameter positive, the inertias obeying the triangle inequality, and
+    each firmware-model parameter of ``plant`` inside its accepted interval.
+    """
     for key in ROBOT_KEYS:
         v = values.get(key)
         if v is not None and not (v > 0.0 and math.isfinite(v)):
+            return False
+    for p in plant:
+        v = values[p.name]
+        if v is None or not (p.low <= v <= p.high):
             return False
     jx, jy, jz = values["Jx"], values["Jy"], values["Jz"]
     assert jx is not None and jy is not None and jz is not None
@@ -145,8 +187,10 @@ def is_physical(values: Mapping[str, float | None]) -> bool:
     return jx <= (jy + jz) * tol and jy <= (jx + jz) * tol and jz <= (jx + jy) * tol
 
 
-def _nominal_values(robot: RobotParams) -> dict[str, float | None]:
-    return {key: getattr(robot, key) for key in ROBOT_KEYS}
+def _nominal_values(robot: RobotParams, plant: Sequence[PlantParameter]) -> dict[str, float | None]:
+    values: dict[str, float | None] = {key: getattr(robot, key) for key in ROBOT_KEYS}
+    values.update((p.name, p.nominal) for p in plant)
+    return values
 
 
 def draw_samples(uncertainty: Uncertainty, robot: RobotParams, start: int = 0, stop: int | None = None) -> np.ndarray:
@@ -173,7 +217,7 @@ def draw_samples(uncertainty: Uncertainty, robot: RobotParams, start: int = 0, s
         distributions lie mostly outside the physical set).
     """
     stop = uncertainty.samples if stop is None else stop
-    nominal = _nominal_values(robot)
+    nominal = _nominal_values(robot, uncertainty.plant)
     out = np.empty((max(stop - start, 0), len(uncertainty.parameters)))
     for row, i in enumerate(range(start, stop)):
         rng = np.random.default_rng([uncertainty.seed, i])
@@ -183,17 +227,31 @@ def draw_samples(uncertainty: Uncertainty, robot: RobotParams, start: int = 0, s
                 nom = nominal[name]
                 assert nom is not None  # the config refuses to vary an unset parameter
                 values[name] = dist.draw(rng, nom)
-            if is_physical(values):
+            if is_physical(values, uncertainty.plant):
                 break
         else:
             raise ValueError(
                 f"sample {i}: no physical robot in {MAX_REDRAWS} draws (the distributions lie mostly outside "
-                "positive values and the inertia triangle inequality)"
+                "positive values, the inertia triangle inequality and the accepted ranges of the firmware keys)"
             )
         out[row] = [values[name] for name, _ in uncertainty.parameters]
     return out
 
 
 def robot_of(robot: RobotParams, names: Sequence[str], values: Sequence[float]) -> RobotParams:
-    """The nominal robot with the named parameters replaced by ``values``."""
-    return replace(robot, **{name: float(v) for name, v in zip(names, values, strict=True)})
+    """The nominal robot with the named robot parameters replaced by ``values`` (others ignored)."""
+    pairs = zip(names, values, strict=True)
+    return replace(robot, **{name: float(v) for name, v in pairs if name in ROBOT_KEYS})
+
+
+def plant_of(names: Sequence[str], values: Sequence[float]) -> dict[str, dict[str, float]]:
+    """The firmware-model values of a sample, by table: ``{"motor": {"kt": 0.41}, ...}``.
+
+    Config units (as written in the config); robot parameters are left out.
+    """
+    out: dict[str, dict[str, float]] = {}
+    for name, v in zip(names, values, strict=True):
+        if name not in ROBOT_KEYS:
+            table, key = name.split(".", 1)
+            out.setdefault(table, {})[key] = float(v)
+    return out
