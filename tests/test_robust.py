@@ -97,7 +97,8 @@ def test_draw_is_seeded_per_sample():
     [
         ('m0 = "20"', 'expected a percentage such as "20%"'),
         ('m0 = "150%"', "in (0%, 100%)"),
-        ("r = { uniform = [0.102, 0.098] }", "0 < low < high"),
+        ("r = { uniform = [0.102, 0.098] }", "0.001 <= low < high <= 5 (r in m)"),
+        ("m0 = { uniform = [1.0, 1e300] }", "0.01 <= low < high <= 1000 (m0 in kg)"),
         ('r = { gauss = "5%" }', "uniform = [low, high]"),
         ('tau_max = "10%"', "robot.tau_max is not set"),
         ('m1 = "10%"', "unknown key"),
@@ -379,3 +380,52 @@ def test_firmware_model_samples_run_their_own_values_and_export_them():
         m = simulate_scenario(cfg_k, "circle").metrics
         assert run.runs["circle"].metrics(k) == m
         assert m != nominal
+
+
+def test_samples_stay_inside_the_ranges_the_config_accepts():
+    """A relative spread around a nominal near the edge of [robot] m0's range (0.01..1000 kg)
+    is conditioned on that range: uniform on [720, 1000] for 900 kg +/- 20 %, so every
+    sample's exported config loads."""
+    text = BASE.replace("m0 = 8.0", "m0 = 900.0")
+    cfg = loads_config(text + '\n[uncertainty]\nsamples = 2000\nseed = 3\nm0 = "20%"\n', "big.toml")
+    m0 = draw_samples(cfg.uncertainty, cfg.robot)[:, 0]
+    assert m0.max() <= 1000.0 and m0.min() >= 720.0
+    assert stats.kstest(m0, stats.uniform(loc=720.0, scale=280.0).cdf).pvalue > 1e-3
+
+
+EXTREME_ENTRIES = [
+    f"{key} = {value}"
+    for key in ("m0", "Jx", "l", "r", "g")
+    for value in (
+        '"1e-300%"',
+        '"99.99999999%"',
+        '"nan%"',
+        '"inf%"',
+        '{ normal = "99.9%" }',
+        "{ uniform = [1e-300, 1e-299] }",
+        "{ uniform = [1e299, 1e300] }",
+        "{ uniform = [0.001, inf] }",
+        "{ uniform = [nan, 1.0] }",
+    )
+] + [
+    "samples = 1e300",
+    "samples = nan",
+    "seed = -1",
+    "seed = 1e300",
+    "seed = 1.5",
+    "[uncertainty.motor]\nkt = { uniform = [1e-300, 1e300] }",
+]
+
+
+@pytest.mark.parametrize("entry", EXTREME_ENTRIES)
+def test_extreme_uncertainty_entries_end_cleanly(tmp_path, entry):
+    """Like the config fuzz of issue 10: every extreme [uncertainty] entry ends in exit 0, 1
+    or 2, never a traceback, and an exit 2 is one line."""
+    p = tmp_path / "u.toml"
+    head = "samples = 2\n" if not entry.startswith("samples") else ""
+    p.write_text(NO_REQUIREMENTS + "\n[uncertainty]\n" + head + entry + "\n")
+    r = CliRunner().invoke(app, ["robust", "-c", str(p), "--no-region", "--json"])
+    assert r.exit_code in (0, 1, 2), (entry, r.output, r.exception)
+    assert r.exception is None or isinstance(r.exception, SystemExit), (entry, r.exception)
+    if r.exit_code == 2:
+        assert r.output.count("\n") == 1 and r.output.startswith("balbot: error:"), (entry, r.output)

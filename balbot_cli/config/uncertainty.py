@@ -117,21 +117,22 @@ def _distribution(t: Table, key: str, plant: PlantParameter | None = None) -> Di
                 and len(b) == 2
                 and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in b)
             )
-            if plant is not None:
-                if not ok or not (plant.low <= b[0] < b[1] <= plant.high):
-                    raise ConfigError(
-                        f"{t.source}: {t.key(key)}.uniform = {fmt_toml_value(b)}: expected [low, high] with "
-                        f"{plant.low:g} <= low < high <= {plant.high:g} ({plant.name} in {unit})"
-                    )
-            elif not ok or not (0 < b[0] < b[1]):
+            lo, hi, name = (plant.low, plant.high, plant.name) if plant else (*_robot_range(key), key)
+            if not ok or not (lo <= b[0] < b[1] <= hi):
                 raise ConfigError(
                     f"{t.source}: {t.key(key)}.uniform = {fmt_toml_value(b)}: expected [low, high] with "
-                    f"0 < low < high ({key} in {unit})"
+                    f"{lo:g} <= low < high <= {hi:g} ({name} in {unit})"
                 )
             return Uniform(low=float(b[0]), high=float(b[1]))
     raise t.error(
         key, value, f'expected "P%" (uniform), {{ normal = "P%" }} or {{ uniform = [low, high] }} ({key} in {unit})'
     )
+
+
+def _robot_range(key: str) -> tuple[float, float]:
+    """The interval ``[robot] key`` must lie in (:mod:`.bounds`)."""
+    rng = RANGES[f"robot.{key}"]
+    return rng.lo, rng.hi
 
 
 _DELAY = RANGES["analysis.delay"]  # the unit of firmware.delay (its range is the firmware's own)
@@ -203,7 +204,10 @@ def parse_uncertainty(
         sub.finish()
     t.finish()
     assert samples is not None and seed is not None
-    return Uncertainty(samples=int(samples), seed=int(seed), parameters=tuple(params), plant=tuple(plant))
+    ranges = tuple((name, *_robot_range(name)) for name, _ in params if name in ROBOT_KEYS)
+    return Uncertainty(
+        samples=int(samples), seed=int(seed), parameters=tuple(params), plant=tuple(plant), robot_ranges=ranges
+    )
 
 
 def _range(t: Table, key: str, what: str, default: tuple[float, float]) -> tuple[float, float]:

@@ -154,12 +154,17 @@ class Uncertainty:
         order they are drawn.
     plant : tuple of PlantParameter
         Nominal values and accepted intervals of the varying firmware-model parameters.
+    robot_ranges : tuple of (str, float, float)
+        The closed interval the config accepts for each varying robot parameter (name,
+        low, high); a draw outside it is redrawn, so every sample is a robot the config
+        would accept (its exported config loads).
     """
 
     samples: int
     seed: int
     parameters: tuple[tuple[str, Distribution], ...]
     plant: tuple[PlantParameter, ...] = ()
+    robot_ranges: tuple[tuple[str, float, float], ...] = ()
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -167,19 +172,25 @@ class Uncertainty:
         return tuple(name for name, _ in self.parameters)
 
 
-def is_physical(values: Mapping[str, float | None], plant: Sequence[PlantParameter] = ()) -> bool:
+def is_physical(
+    values: Mapping[str, float | None],
+    plant: Sequence[PlantParameter] = (),
+    ranges: Sequence[tuple[str, float, float]] = (),
+) -> bool:
     """Whether a sample is physical.
 
-    Every robot parameter positive, the inertias obeying the triangle inequality, and
-    each firmware-model parameter of ``plant`` inside its accepted interval.
+    Every robot parameter positive, the inertias obeying the triangle inequality, each
+    firmware-model parameter of ``plant`` inside its accepted interval and each named
+    parameter of ``ranges`` (name, low, high) inside its interval.
     """
     for key in ROBOT_KEYS:
         v = values.get(key)
         if v is not None and not (v > 0.0 and math.isfinite(v)):
             return False
-    for p in plant:
-        v = values[p.name]
-        if v is None or not (p.low <= v <= p.high):
+    limits = [(p.name, p.low, p.high) for p in plant] + list(ranges)
+    for name, low, high in limits:
+        v = values[name]
+        if v is None or not (low <= v <= high):
             return False
     jx, jy, jz = values["Jx"], values["Jy"], values["Jz"]
     assert jx is not None and jy is not None and jz is not None
@@ -227,7 +238,7 @@ def draw_samples(uncertainty: Uncertainty, robot: RobotParams, start: int = 0, s
                 nom = nominal[name]
                 assert nom is not None  # the config refuses to vary an unset parameter
                 values[name] = dist.draw(rng, nom)
-            if is_physical(values, uncertainty.plant):
+            if is_physical(values, uncertainty.plant, uncertainty.robot_ranges):
                 break
         else:
             raise ValueError(
