@@ -429,3 +429,20 @@ def test_extreme_uncertainty_entries_end_cleanly(tmp_path, entry):
     assert r.exception is None or isinstance(r.exception, SystemExit), (entry, r.exception)
     if r.exit_code == 2:
         assert r.output.count("\n") == 1 and r.output.startswith("balbot: error:"), (entry, r.output)
+
+
+def test_a_tilt_recovered_up_to_the_fall_limit_is_reported_as_that_limit():
+    """Without a torque limit the example robot recovers from any tilt below the fall limit:
+    the bisection ends at the limit, and the map says so (the number is the limit's, not the
+    robot's); under a small torque limit it does not."""
+    from balbot_cli.robust import reaches_fall_limit
+
+    region = RegionSettings(tilt_deg=(-20.0, 20.0), tilt_rate_deg_s=(-50.0, 50.0), points=(3, 3), duration=3.0)
+    law = law_from_config(loads_config(BASE))
+    for fall in (30.0, 45.0):
+        m = region_of_attraction(law, region, SimulationSettings(fall_deg=fall))
+        assert m.at_fall_limit and fall - 0.01 <= m.max_tilt_at_rest_deg < fall
+    weak = dataclasses.replace(law, robot=dataclasses.replace(law.robot, tau_max=1.0))
+    m = region_of_attraction(weak, region, SimulationSettings(fall_deg=45.0))
+    assert not m.at_fall_limit and m.max_tilt_at_rest_deg < 44.0
+    assert not reaches_fall_limit(m.max_tilt_at_rest_deg, 45.0)

@@ -24,12 +24,20 @@ from ..errors import ConfigError
 from ..pipeline import law_from_config
 from ..pipeline.gate_spec import limits_from
 from ..pipeline.robust import RobustRun, run_robust
-from ..robust import RegionSettings, failure_correlations, max_recoverable_tilt, robot_of, wilson_interval
+from ..robust import (
+    RegionSettings,
+    failure_correlations,
+    max_recoverable_tilt,
+    reaches_fall_limit,
+    robot_of,
+    wilson_interval,
+)
 from .requirements import Check, at_least, evaluate
 
 __all__ = [
     "ROBUST_FORMAT",
     "SampleVerdicts",
+    "fall_limit_note",
     "robust_gate",
     "robust_requirement_checks",
     "robust_summary",
@@ -239,6 +247,8 @@ def robust_summary(run: RobustRun, verdicts: SampleVerdicts | None = None) -> di
             "recovered": r.recovered.astype(int).tolist(),
             "fraction_recovered": r.fraction,
             "max_tilt_at_rest_deg": r.max_tilt_at_rest_deg,
+            "at_fall_limit": r.at_fall_limit,
+            "fall_deg": cfg.simulation.fall_deg,
         }
     return {
         "format": ROBUST_FORMAT,
@@ -246,7 +256,7 @@ def robust_summary(run: RobustRun, verdicts: SampleVerdicts | None = None) -> di
         "samples": n,
         "seed": cfg.uncertainty.seed,
         "parameters": [
-            {"name": name, "nominal": getattr(cfg.robot, name), "distribution": dist.describe()}
+            {"name": name, "nominal": cfg.uncertainty.nominal(cfg.robot, name), "distribution": dist.describe()}
             for name, dist in cfg.uncertainty.parameters
         ],
         "model": run.model,
@@ -333,10 +343,21 @@ def robust_requirement_checks(requirements: Requirements, summary: dict[str, Any
                 unit="deg",
                 passed=value is not None and at_least(value, requirements.min_recoverable_tilt_deg),
                 relation=">=",
-                detail="largest initial tilt recovered from rest (region of attraction, nominal robot)",
+                detail="largest initial tilt recovered from rest (region of attraction, nominal robot)"
+                + fall_limit_note(region),
             )
         )
     return tuple(out)
+
+
+def fall_limit_note(region: dict[str, Any] | None) -> str:
+    """``"; every tilt below the fall limit ..."`` when the largest recovered tilt is the fall limit."""
+    if not region or not region.get("at_fall_limit"):
+        return ""
+    return (
+        f"; recovered up to the fall limit itself ([simulation] fall_deg = {region['fall_deg']:g} deg): "
+        "the robot may recover from more; raise fall_deg to look further"
+    )
 
 
 def sample_robot_values(run: RobustRun, i: int, config: Config) -> dict[str, Any]:
@@ -370,5 +391,10 @@ def robust_gate(config: Config) -> tuple[tuple[Check, ...], dict[str, Any] | Non
         tilt = max_recoverable_tilt(
             law_from_config(config), config.simulation, (config.region or RegionSettings()).duration
         )
-        summary["region"] = {"max_tilt_at_rest_deg": tilt}
+        fall = config.simulation.fall_deg
+        summary["region"] = {
+            "max_tilt_at_rest_deg": tilt,
+            "at_fall_limit": reaches_fall_limit(tilt, fall),
+            "fall_deg": fall,
+        }
     return robust_requirement_checks(req, summary), summary

@@ -127,6 +127,8 @@ def robustness_context(
         else {
             "figure": region_fig,
             "max_tilt": f"{run.region.max_tilt_at_rest_deg:.2f}",
+            "at_fall_limit": run.region.at_fall_limit,
+            "fall_deg": f"{config.simulation.fall_deg:g}",
             "fraction": f"{100 * run.region.fraction:.1f} %",
             "grid": f"{len(run.region.tilt_deg)} x {len(run.region.tilt_rate_deg_s)}",
         },

@@ -6,7 +6,14 @@ A pure core layer: distributions and the seeded draw of samples
 (:mod:`~balbot_cli.robust.region`, on the compiled batch engine).
 """
 
-from .region import UPRIGHT_DEG, RegionMap, RegionSettings, max_recoverable_tilt, region_of_attraction
+from .region import (
+    UPRIGHT_DEG,
+    RegionMap,
+    RegionSettings,
+    max_recoverable_tilt,
+    reaches_fall_limit,
+    region_of_attraction,
+)
 from .sampling import (
     ROBOT_KEYS,
     Distribution,
@@ -39,6 +46,7 @@ __all__ = [
     "is_physical",
     "max_recoverable_tilt",
     "plant_of",
+    "reaches_fall_limit",
     "region_of_attraction",
     "robot_of",
     "wilson_interval",

@@ -19,10 +19,21 @@ from ..model import ALPHA, initial_state
 from ..simulation import SimulationSettings
 from ..simulation.batch import ReferenceSpec, simulate_batch
 
-__all__ = ["UPRIGHT_DEG", "RegionMap", "RegionSettings", "max_recoverable_tilt", "region_of_attraction"]
+__all__ = [
+    "TILT_RESOLUTION_DEG",
+    "UPRIGHT_DEG",
+    "RegionMap",
+    "RegionSettings",
+    "max_recoverable_tilt",
+    "reaches_fall_limit",
+    "region_of_attraction",
+]
 
 UPRIGHT_DEG = 1.0
 """|alpha| at the end (degrees) below which a start counts as recovered."""
+
+TILT_RESOLUTION_DEG = 0.01
+"""Resolution of the bisection for the largest tilt recovered from rest, degrees."""
 
 HOLD = ReferenceSpec(kind="line", options=(("start", (0.0, 0.0)), ("heading", 0.0), ("speed", 0.0)))
 """A reference at rest at the origin: the robot holds a point."""
@@ -68,6 +79,9 @@ class RegionMap:
     max_tilt_at_rest_deg : float
         Largest initial tilt (either sign, degrees) recovered from rest (alpha'0 = 0,
         v0 = 0), to 0.01 degree; 0 if not even the smallest tilt is recovered.
+    at_fall_limit : bool
+        Whether that tilt is the fall limit itself (every tilt below ``fall_deg`` is
+        recovered): then the number says more about the fall limit than the robot.
     speed : float
         Initial path velocity of the map, m/s.
     tau_max : float or None
@@ -80,6 +94,7 @@ class RegionMap:
     max_tilt_at_rest_deg: float
     speed: float
     tau_max: float | None
+    at_fall_limit: bool = False
 
     @property
     def fraction(self) -> float:
@@ -93,13 +108,20 @@ def _recovered(law: ControlLaw, x0: np.ndarray, duration: float, settings: Simul
     return np.asarray(~res.fell & upright & (res.status == 0), dtype=bool)
 
 
+def reaches_fall_limit(tilt_deg: float, fall_deg: float, resolution_deg: float = TILT_RESOLUTION_DEG) -> bool:
+    """Whether a result of :func:`max_recoverable_tilt` is the fall limit (the bisection's upper end)."""
+    return fall_deg - tilt_deg <= resolution_deg
+
+
 def max_recoverable_tilt(
-    law: ControlLaw, settings: SimulationSettings, duration: float, resolution_deg: float = 0.01
+    law: ControlLaw, settings: SimulationSettings, duration: float, resolution_deg: float = TILT_RESOLUTION_DEG
 ) -> float:
     """Largest initial tilt (degrees) from rest that the robot recovers, on both sides.
 
     Bisection on |alpha0| in (0, fall limit), the positive and negative tilt together
     (the smaller of the two is returned; the robot is symmetric, the check is cheap).
+    A start beyond the fall limit counts as fallen, so the result cannot exceed it:
+    :func:`reaches_fall_limit` tells when it is the limit itself.
     """
     lo, hi = 0.0, settings.fall_deg
     robot = law.robot
@@ -129,11 +151,13 @@ def region_of_attraction(law: ControlLaw, region: RegionSettings, settings: Simu
     rec.setflags(write=False)
     tilts.setflags(write=False)
     rates.setflags(write=False)
+    tilt = max_recoverable_tilt(law, settings, region.duration)
     return RegionMap(
         tilt_deg=tilts,
         tilt_rate_deg_s=rates,
         recovered=rec,
-        max_tilt_at_rest_deg=max_recoverable_tilt(law, settings, region.duration),
+        max_tilt_at_rest_deg=tilt,
         speed=region.speed,
         tau_max=robot.tau_max,
+        at_fall_limit=reaches_fall_limit(tilt, settings.fall_deg),
     )

@@ -171,6 +171,13 @@ class Uncertainty:
         """The varying parameters' names."""
         return tuple(name for name, _ in self.parameters)
 
+    def nominal(self, robot: RobotParams, name: str) -> float | None:
+        """The nominal value of a varying parameter (the robot's, or the firmware model's)."""
+        if name in ROBOT_KEYS:
+            value: float | None = getattr(robot, name)
+            return value
+        return next(p.nominal for p in self.plant if p.name == name)
+
 
 def is_physical(
     values: Mapping[str, float | None],

@@ -29,6 +29,8 @@ HELP = (
 
 def summary_text(s: dict[str, Any]) -> str:
     """One screen of results."""
+    from ...gate.robust_checks import fall_limit_note
+
     ci = s["confidence_95"]
     frac = s["fraction"]
     lines = [
@@ -68,7 +70,7 @@ def summary_text(s: dict[str, Any]) -> str:
         tau = "unlimited" if r["tau_max"] is None else f"{r['tau_max']:g} N m"
         lines.append(
             f"  region of attraction (torque {tau}): {100 * r['fraction_recovered']:.1f} % of the grid recovered; "
-            f"largest tilt recovered from rest {r['max_tilt_at_rest_deg']:.2f} deg"
+            f"largest tilt recovered from rest {r['max_tilt_at_rest_deg']:.2f} deg" + fall_limit_note(r)
         )
     sec = s["seconds"]
     lines.append(
