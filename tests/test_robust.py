@@ -446,3 +446,40 @@ def test_a_tilt_recovered_up_to_the_fall_limit_is_reported_as_that_limit():
     m = region_of_attraction(weak, region, SimulationSettings(fall_deg=45.0))
     assert not m.at_fall_limit and m.max_tilt_at_rest_deg < 44.0
     assert not reaches_fall_limit(m.max_tilt_at_rest_deg, 45.0)
+
+
+def test_firmware_samples_are_gated_on_their_own_sampled_loops():
+    """With [firmware] and loop limits each sample's sampled loops (ZOH at Ts, its own delay)
+    are checked, as `balbot check` checks the nominal robot: a delay spread towards the
+    delay margin (~0.06 s) fails some samples on the sampled loop's phase margin only, and
+    each sample's sampled figures equal the full analysis of its exported config."""
+    from balbot_cli.analysis import analyze_loop
+    from balbot_cli.analysis.loops import tilt_loop
+    from balbot_cli.analysis.sampled import sampled_loop
+    from balbot_cli.pipeline import summarize
+    from balbot_cli.pipeline.run import run_pipeline
+
+    text = _firmware_text(duration=2.0)
+    text = text.replace("min_phase_margin_deg = 35.0", "min_phase_margin_deg = 30.0")
+    for key in ("max_tilt_deg", "max_final_error", "max_settling_time", "max_torque"):
+        text = "\n".join(line for line in text.splitlines() if not line.startswith(key)) + "\n"
+    unc = "\n[uncertainty]\nsamples = 6\nseed = 4\n[uncertainty.firmware]\ndelay = { uniform = [0.0, 0.04] }\n"
+    cfg = loads_config(text + unc, "fw.toml")
+    run = run_robust(cfg, region=False)
+    assert run.sampled is not None and len(run.sampled) == 6
+    verdicts = sample_verdicts(run)
+    label = "tilt_loop_sampled: min_phase_margin_deg"
+    col = verdicts.failed[:, verdicts.labels.index(label)]
+    delays = run.values[:, 0]
+    pm = [s["tilt_loop_sampled"]["phase_margin_deg"] for s in run.sampled]
+    # the independent figure: the exact analysis of the sampled loop at each delay
+    law = law_from_config(cfg)
+    for d, p in zip(delays, pm, strict=True):
+        ref = analyze_loop(sampled_loop(tilt_loop(law.robot, law.gains), 0.01, float(d))).margins.phase_margin_deg
+        assert p == ref
+    assert np.array_equal(col, np.array(pm) < 30.0) and 0 < col.sum() < 6
+    assert not verdicts.failed[:, verdicts.labels.index("tilt_loop: min_phase_margin_deg")].any()
+    assert robust_summary(run)["sampled_loops_checked"]
+    k = int(np.argmax(delays))
+    s_k = summarize(run_pipeline(loads_config(sample_config(run, k), "k.toml"), cascade=False, loci=False))
+    assert s_k["tilt_loop_sampled"]["phase_margin_deg"] == pm[k]

@@ -100,6 +100,8 @@ def _sample_summary(run: RobustRun, i: int) -> dict[str, Any]:
         out["design"] = {"poles": tilt["poles"], "yaw_pole": run.yaw_pole}
     else:
         out["design"] = {"poles": [], "yaw_pole": run.yaw_pole}
+    if run.sampled is not None:
+        out.update(run.sampled[i])
     return out
 
 
@@ -133,14 +135,17 @@ def sample_limits(run: RobustRun) -> dict[str, Any]:
 
     Those of the config, less what a sample cannot change or the sweep does not compute:
     the regression limits (no baseline), the time-scale separation (a design figure of
-    the nominal gains), the sampled loops, the robust limits themselves, and every loop
-    limit when the margins were not computed.
+    the nominal gains), the robust limits themselves, and every loop limit when the
+    margins were not computed. The sampled loops are checked when the sweep computed
+    them (``[firmware]``, each sample at its own delay); with only ``[analysis]
+    sample_time`` they are not (the batch margins are those of the continuous loop).
     """
     cfg = run.config
     req = cfg.requirements
     if run.margins is None:
         req = Requirements(scenario=req.scenario)
-    limits = limits_from(req, cfg.scenarios, fall_deg=cfg.simulation.fall_deg, sampled_loops=False)
+    sampled = run.sampled is not None
+    limits = limits_from(req, cfg.scenarios, fall_deg=cfg.simulation.fall_deg, sampled_loops=sampled)
     drop = ("min_time_scale_separation", "min_robust_fraction", "min_recoverable_tilt_deg")
     return {k: v for k, v in limits.items() if k not in drop and not k.startswith("regression.")}
 
@@ -262,6 +267,7 @@ def robust_summary(run: RobustRun, verdicts: SampleVerdicts | None = None) -> di
         "model": run.model,
         "region_model": "continuous",
         "margins_checked": run.margins is not None,
+        "sampled_loops_checked": run.sampled is not None,
         "passed": n_pass,
         "fraction": n_pass / n if n else None,
         "confidence_95": {"method": "Wilson score", "low": lo, "high": hi},

@@ -21,7 +21,8 @@ import numpy as np
 
 from ..analysis import analyze_loop
 from ..analysis.batch_margins import BatchMargins, tilt_margins_batch
-from ..analysis.loops import yaw_loop
+from ..analysis.loops import tilt_loop, yaw_loop
+from ..analysis.sampled import sampled_loop
 from ..config import Config, Scenario
 from ..controller import ControlLaw
 from ..errors import ConfigError
@@ -74,6 +75,10 @@ class Chunk:
         One per scenario (config order).
     margins : BatchMargins or None
         Tilt-loop margins, when the requirements need them.
+    sampled : tuple of dict or None
+        With ``[firmware]`` and the margins: each sample's sampled loops at the firmware's
+        sample time and the sample's own delay (``tilt_loop_sampled``,
+        ``yaw_loop_sampled``, as in :func:`balbot_cli.pipeline.summarize`).
     seconds : dict of str to float
         Wall time of the chunk's parts (simulation, margins), s.
     """
@@ -84,6 +89,7 @@ class Chunk:
     runs: tuple[BatchResult, ...]
     margins: BatchMargins | None
     seconds: dict[str, float]
+    sampled: tuple[dict[str, Any], ...] | None = None
 
 
 def _laws(config: Config, values: np.ndarray) -> list[ControlLaw]:
@@ -113,6 +119,9 @@ def run_chunk(config: Config, start: int, stop: int, margins: bool) -> Chunk:
         runs.append(simulate_batch(laws=laws, reference=spec, x0=x0, duration=sc.duration, settings=config.simulation))
     t1 = time.perf_counter()
     bm = tilt_margins_batch([law.robot for law in laws], laws[0].gains) if margins and laws else None
+    sampled = None
+    if bm is not None and config.firmware is not None:
+        sampled = tuple(_sampled_loops(config, law, row) for law, row in zip(laws, values, strict=True))
     t2 = time.perf_counter()
     values.setflags(write=False)
     return Chunk(
@@ -122,7 +131,25 @@ def run_chunk(config: Config, start: int, stop: int, margins: bool) -> Chunk:
         runs=tuple(runs),
         margins=bm,
         seconds={"simulation": t1 - t0, "margins": t2 - t1},
+        sampled=sampled,
     )
+
+
+def _sampled_loops(config: Config, law: ControlLaw, row: Sequence[float]) -> dict[str, Any]:
+    """A sample's loops as its firmware samples them: ZOH at the sample time, its own delay.
+
+    The exact analysis of :func:`balbot_cli.analysis.analyze` (what ``balbot check`` gates
+    on for the nominal robot), one sample at a time (about 0.1 s each).
+    """
+    assert config.uncertainty is not None
+    firmware, _, _ = plant_models(config, config.uncertainty.names, row)
+    ts, delay = firmware.sample_time, firmware.delay
+    tilt = sampled_loop(tilt_loop(law.robot, law.gains), ts, delay)
+    yaw = sampled_loop(yaw_loop(law.yaw.k), ts, delay)
+    return {
+        "tilt_loop_sampled": _loop_summary(analyze_loop(tilt)),
+        "yaw_loop_sampled": _loop_summary(analyze_loop(yaw)),
+    }
 
 
 def plant_models(
@@ -205,6 +232,8 @@ class RobustRun:
         Scenario name -> metrics of every sample.
     margins : BatchMargins or None
         Tilt-loop margins of every sample (when a loop requirement is set).
+    sampled : tuple of dict or None
+        With ``[firmware]`` and the margins: each sample's sampled loops (see :class:`Chunk`).
     yaw_loop : dict
         The yaw loop's summary (``L = k/s`` does not depend on the robot).
     yaw_pole : float
@@ -230,6 +259,7 @@ class RobustRun:
     region: RegionMap | None
     model: str
     seconds: dict[str, float]
+    sampled: tuple[dict[str, Any], ...] | None = None
 
     @property
     def samples(self) -> int:
@@ -331,6 +361,7 @@ def run_robust(
         values=values,
         runs=runs,
         margins=_concat_margins([c.margins for c in chunks]) if need else None,
+        sampled=None if any(c.sampled is None for c in chunks) else tuple(x for c in chunks for x in (c.sampled or ())),
         yaw_loop=_loop_summary(yaw),
         yaw_pole=-law.yaw.k,
         region=rmap,
