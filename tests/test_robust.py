@@ -479,7 +479,10 @@ def test_firmware_samples_are_gated_on_their_own_sampled_loops():
         assert p == ref
     assert np.array_equal(col, np.array(pm) < 30.0) and 0 < col.sum() < 6
     assert not verdicts.failed[:, verdicts.labels.index("tilt_loop: min_phase_margin_deg")].any()
-    assert robust_summary(run)["sampled_loops_checked"]
+    summary = robust_summary(run)
+    assert summary["sampled_loops_checked"]
+    worst = {w["metric"]: w for w in summary["worst"] if w["scope"] == "tilt_loop_sampled"}
+    assert worst["phase_margin_deg"]["sample"] == int(np.argmin(pm)) and worst["phase_margin_deg"]["value"] == min(pm)
     k = int(np.argmax(delays))
     s_k = summarize(run_pipeline(loads_config(sample_config(run, k), "k.toml"), cascade=False, loci=False))
     assert s_k["tilt_loop_sampled"]["phase_margin_deg"] == pm[k]

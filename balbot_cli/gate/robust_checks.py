@@ -227,6 +227,39 @@ def _worst(run: RobustRun) -> list[dict[str, Any]]:
                     "parameters": _params(run, i),
                 }
             )
+    if run.sampled is not None and run.samples:
+        out.extend(_worst_sampled(run))
+    return out
+
+
+def _worst_sampled(run: RobustRun) -> list[dict[str, Any]]:
+    """The worst sample of each figure of the sampled tilt loop (``[firmware]`` sweeps).
+
+    As for the continuous loop, with ``max_growth_rate`` (1/s, the s-plane growth rate of
+    the slowest mode) in place of the z-plane pole; an unstable sample is the worst of
+    every margin, a missing margin (infinite) the best.
+    """
+    assert run.sampled is not None
+    loops = [s["tilt_loop_sampled"] for s in run.sampled]
+    stable = np.array([bool(lp["stable"]) for lp in loops])
+    out: list[dict[str, Any]] = []
+    metrics = [(m, larger) for m, larger in LOOP_METRICS if m != "max_pole_real"] + [("max_growth_rate", True)]
+    for metric, larger in metrics:
+        missing = -np.inf if larger else np.inf
+        col = np.array([missing if lp[metric] is None else float(lp[metric]) for lp in loops])
+        if metric != "max_growth_rate":
+            col = np.where(stable, col, np.inf if larger else -np.inf)
+        i = int(np.argmax(col) if larger else np.argmin(col))
+        out.append(
+            {
+                "scope": "tilt_loop_sampled",
+                "metric": metric,
+                "sample": i,
+                "value": _num(col[i]),
+                "stable": bool(stable[i]),
+                "parameters": _params(run, i),
+            }
+        )
     return out
 
 
