@@ -301,6 +301,9 @@ def robust_summary(run: RobustRun, verdicts: SampleVerdicts | None = None) -> di
         "region_model": "continuous",
         "margins_checked": run.margins is not None,
         "sampled_loops_checked": run.sampled is not None,
+        "sampled_loops_skipped": run.sampled is None
+        and run.margins is not None
+        and cfg.analysis.sample_time is not None,
         "passed": n_pass,
         "fraction": n_pass / n if n else None,
         "confidence_95": {"method": "Wilson score", "low": lo, "high": hi},

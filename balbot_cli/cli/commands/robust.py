@@ -48,6 +48,11 @@ def summary_text(s: dict[str, Any]) -> str:
         lines.append("  (no loop limits in [requirements]: margins not computed)")
     elif s.get("sampled_loops_checked"):
         lines.append("  loops: continuous, and sampled at the firmware's sample time with each sample's own delay")
+    elif s.get("sampled_loops_skipped"):
+        lines.append(
+            "  loops: continuous only per sample (the sampled loops of [analysis] sample_time are checked per sample "
+            "only with [firmware])"
+        )
     if s["solver_failures"]:
         lines.append(f"  batch engine could not finish {s['solver_failures']} samples (counted as failing)")
     failing = [r for r in s["requirements"] if r["fraction_failing"] > 0]
