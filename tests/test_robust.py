@@ -97,7 +97,8 @@ def test_draw_is_seeded_per_sample():
     [
         ('m0 = "20"', 'expected a percentage such as "20%"'),
         ('m0 = "150%"', "in (0%, 100%)"),
-        ("r = { uniform = [0.102, 0.098] }", "0 < low < high"),
+        ("r = { uniform = [0.102, 0.098] }", "0.001 <= low < high <= 5 (r in m)"),
+        ("m0 = { uniform = [1.0, 1e300] }", "0.01 <= low < high <= 1000 (m0 in kg)"),
         ('r = { gauss = "5%" }', "uniform = [low, high]"),
         ('tau_max = "10%"', "robot.tau_max is not set"),
         ('m1 = "10%"', "unknown key"),
@@ -298,3 +299,190 @@ def test_report_has_a_robustness_section(tmp_path):
     assert 'id="robustness"' in html and "Region of attraction" in html
     for fig in ("fig-rob-hist", "fig-rob-scatter", "fig-rob-region"):
         assert f'id="{fig}"' in html
+
+
+# --- the firmware model's keys vary too ([uncertainty.motor|sensors|firmware]) ---------
+
+
+def _firmware_text(duration: float = 20.0) -> str:
+    from pathlib import Path
+
+    text = (Path(__file__).parents[1] / "examples" / "firmware.toml").read_text()
+    text = text[: text.index("\n[scenarios.line]")] + text[text.index("\n[requirements]") :]  # one scenario
+    return text.replace("duration = 20.0", f"duration = {duration}")
+
+
+def test_firmware_model_keys_follow_their_declared_distributions():
+    """kt "10%" is uniform on [0.9, 1.1] x 0.5; a zero-nominal bias takes absolute bounds, of
+    either sign; a normal delay is truncated to the range the config accepts ([0, 200 Ts])."""
+    unc_text = (
+        "\n[uncertainty]\nsamples = 3000\nseed = 5\n"
+        '[uncertainty.motor]\nkt = "10%"\n'
+        "[uncertainty.sensors]\ngyro_bias_dps = { uniform = [-0.5, 0.5] }\n"
+        '[uncertainty.firmware]\ndelay = { normal = "90%" }\n'
+    )
+    cfg = loads_config(_firmware_text() + unc_text, "fw.toml")
+    unc = cfg.uncertainty
+    assert unc.names == ("motor.kt", "sensors.gyro_bias_dps", "firmware.delay")
+    v = draw_samples(unc, cfg.robot)
+    kt, bias, delay = v.T
+    assert stats.kstest(kt, stats.uniform(loc=0.45, scale=0.1).cdf).pvalue > 1e-3
+    assert stats.kstest(bias, stats.uniform(loc=-0.5, scale=1.0).cdf).pvalue > 1e-3
+    assert bias.min() < 0 < bias.max()
+    nom, sd = 0.002, 0.9 * 0.002
+    trunc = stats.truncnorm(a=(0 - nom) / sd, b=(2.0 - nom) / sd, loc=nom, scale=sd)
+    assert delay.min() >= 0 and stats.kstest(delay, trunc.cdf).pvalue > 1e-3
+    # and the KS test tells the untruncated normal apart
+    assert stats.kstest(delay, stats.norm(loc=nom, scale=sd).cdf).pvalue < 1e-6
+
+
+@pytest.mark.parametrize(
+    ("tables", "entry", "message"),
+    [
+        ("", '[uncertainty.motor]\nkt = "10%"', "needs a [firmware] table"),
+        ("firmware", '[uncertainty.motor]\nkt = "10%"', "[motor] is not set"),
+        ("firmware", '[uncertainty.sensors]\ngyro_bias_dps = "10%"', "nominal sensors.gyro_bias_dps is 0"),
+        ("firmware", "[uncertainty.firmware]\ndelay = { uniform = [0.0, 5.0] }", "0 <= low < high <= 2"),
+        ("firmware", '[uncertainty.firmware]\nsample_time = "10%"', "unknown key"),
+        ("firmware", '[uncertainty.motors]\nkt = "10%"', "unknown key"),
+    ],
+)
+def test_bad_firmware_uncertainty_entries_are_one_line_errors(tmp_path, tables, entry, message):
+    text = BASE if not tables else BASE + "\n[firmware]\nsample_time = 0.01\n"
+    p = tmp_path / "u.toml"
+    p.write_text(text + "\n[uncertainty]\nsamples = 3\n" + entry + "\n")
+    r = CliRunner().invoke(app, ["robust", "-c", str(p), "--no-region"])
+    assert r.exit_code == 2, r.output
+    assert message in r.output and r.output.count("\n") == 1 and "Traceback" not in r.output
+
+
+def test_firmware_model_samples_run_their_own_values_and_export_them():
+    """Each sample's motor, sensor and delay values reach its firmware-faithful run: the
+    exported config of a sample carries them and `balbot simulate` reproduces its metrics
+    exactly; a sample with a different delay gives different metrics than the nominal."""
+    unc_text = (
+        "\n[uncertainty]\nsamples = 2\nseed = 8\n"
+        "[uncertainty.motor]\nkt = { uniform = [0.2, 0.25] }\n"
+        "[uncertainty.sensors]\ngyro_bias_dps = { uniform = [1.0, 2.0] }\n"
+        "[uncertainty.firmware]\ndelay = { uniform = [0.006, 0.009] }\n"
+    )
+    text = _firmware_text(duration=3.0)
+    cfg = loads_config(text + unc_text, "fw.toml")
+    run = run_robust(cfg, region=False)
+    nominal = simulate_scenario(loads_config(text, "nominal.toml"), "circle").metrics
+    for k in range(2):
+        exported = sample_config(run, k)
+        cfg_k = loads_config(exported, f"sample-{k}.toml")
+        kt, bias, delay = run.values[k]
+        assert cfg_k.motor.kt == kt and cfg_k.firmware.delay == delay
+        assert cfg_k.sensors.gyro_bias == math.radians(bias)
+        assert cfg_k.sensors.tilt_noise == cfg.sensors.tilt_noise  # what does not vary stays
+        m = simulate_scenario(cfg_k, "circle").metrics
+        assert run.runs["circle"].metrics(k) == m
+        assert m != nominal
+
+
+def test_samples_stay_inside_the_ranges_the_config_accepts():
+    """A relative spread around a nominal near the edge of [robot] m0's range (0.01..1000 kg)
+    is conditioned on that range: uniform on [720, 1000] for 900 kg +/- 20 %, so every
+    sample's exported config loads."""
+    text = BASE.replace("m0 = 8.0", "m0 = 900.0")
+    cfg = loads_config(text + '\n[uncertainty]\nsamples = 2000\nseed = 3\nm0 = "20%"\n', "big.toml")
+    m0 = draw_samples(cfg.uncertainty, cfg.robot)[:, 0]
+    assert m0.max() <= 1000.0 and m0.min() >= 720.0
+    assert stats.kstest(m0, stats.uniform(loc=720.0, scale=280.0).cdf).pvalue > 1e-3
+
+
+EXTREME_ENTRIES = [
+    f"{key} = {value}"
+    for key in ("m0", "Jx", "l", "r", "g")
+    for value in (
+        '"1e-300%"',
+        '"99.99999999%"',
+        '"nan%"',
+        '"inf%"',
+        '{ normal = "99.9%" }',
+        "{ uniform = [1e-300, 1e-299] }",
+        "{ uniform = [1e299, 1e300] }",
+        "{ uniform = [0.001, inf] }",
+        "{ uniform = [nan, 1.0] }",
+    )
+] + [
+    "samples = 1e300",
+    "samples = nan",
+    "seed = -1",
+    "seed = 1e300",
+    "seed = 1.5",
+    "[uncertainty.motor]\nkt = { uniform = [1e-300, 1e300] }",
+]
+
+
+@pytest.mark.parametrize("entry", EXTREME_ENTRIES)
+def test_extreme_uncertainty_entries_end_cleanly(tmp_path, entry):
+    """Like the config fuzz of issue 10: every extreme [uncertainty] entry ends in exit 0, 1
+    or 2, never a traceback, and an exit 2 is one line."""
+    p = tmp_path / "u.toml"
+    head = "samples = 2\n" if not entry.startswith("samples") else ""
+    p.write_text(NO_REQUIREMENTS + "\n[uncertainty]\n" + head + entry + "\n")
+    r = CliRunner().invoke(app, ["robust", "-c", str(p), "--no-region", "--json"])
+    assert r.exit_code in (0, 1, 2), (entry, r.output, r.exception)
+    assert r.exception is None or isinstance(r.exception, SystemExit), (entry, r.exception)
+    if r.exit_code == 2:
+        assert r.output.count("\n") == 1 and r.output.startswith("balbot: error:"), (entry, r.output)
+
+
+def test_a_tilt_recovered_up_to_the_fall_limit_is_reported_as_that_limit():
+    """Without a torque limit the example robot recovers from any tilt below the fall limit:
+    the bisection ends at the limit, and the map says so (the number is the limit's, not the
+    robot's); under a small torque limit it does not."""
+    from balbot_cli.robust import reaches_fall_limit
+
+    region = RegionSettings(tilt_deg=(-20.0, 20.0), tilt_rate_deg_s=(-50.0, 50.0), points=(3, 3), duration=3.0)
+    law = law_from_config(loads_config(BASE))
+    for fall in (30.0, 45.0):
+        m = region_of_attraction(law, region, SimulationSettings(fall_deg=fall))
+        assert m.at_fall_limit and fall - 0.01 <= m.max_tilt_at_rest_deg < fall
+    weak = dataclasses.replace(law, robot=dataclasses.replace(law.robot, tau_max=1.0))
+    m = region_of_attraction(weak, region, SimulationSettings(fall_deg=45.0))
+    assert not m.at_fall_limit and m.max_tilt_at_rest_deg < 44.0
+    assert not reaches_fall_limit(m.max_tilt_at_rest_deg, 45.0)
+
+
+def test_firmware_samples_are_gated_on_their_own_sampled_loops():
+    """With [firmware] and loop limits each sample's sampled loops (ZOH at Ts, its own delay)
+    are checked, as `balbot check` checks the nominal robot: a delay spread towards the
+    delay margin (~0.06 s) fails some samples on the sampled loop's phase margin only, and
+    each sample's sampled figures equal the full analysis of its exported config."""
+    from balbot_cli.analysis import analyze_loop
+    from balbot_cli.analysis.loops import tilt_loop
+    from balbot_cli.analysis.sampled import sampled_loop
+    from balbot_cli.pipeline import summarize
+    from balbot_cli.pipeline.run import run_pipeline
+
+    text = _firmware_text(duration=2.0)
+    text = text.replace("min_phase_margin_deg = 35.0", "min_phase_margin_deg = 30.0")
+    for key in ("max_tilt_deg", "max_final_error", "max_settling_time", "max_torque"):
+        text = "\n".join(line for line in text.splitlines() if not line.startswith(key)) + "\n"
+    unc = "\n[uncertainty]\nsamples = 6\nseed = 4\n[uncertainty.firmware]\ndelay = { uniform = [0.0, 0.04] }\n"
+    cfg = loads_config(text + unc, "fw.toml")
+    run = run_robust(cfg, region=False)
+    assert run.sampled is not None and len(run.sampled) == 6
+    verdicts = sample_verdicts(run)
+    label = "tilt_loop_sampled: min_phase_margin_deg"
+    col = verdicts.failed[:, verdicts.labels.index(label)]
+    delays = run.values[:, 0]
+    pm = [s["tilt_loop_sampled"]["phase_margin_deg"] for s in run.sampled]
+    # the independent figure: the exact analysis of the sampled loop at each delay
+    law = law_from_config(cfg)
+    for d, p in zip(delays, pm, strict=True):
+        ref = analyze_loop(sampled_loop(tilt_loop(law.robot, law.gains), 0.01, float(d))).margins.phase_margin_deg
+        assert p == ref
+    assert np.array_equal(col, np.array(pm) < 30.0) and 0 < col.sum() < 6
+    assert not verdicts.failed[:, verdicts.labels.index("tilt_loop: min_phase_margin_deg")].any()
+    summary = robust_summary(run)
+    assert summary["sampled_loops_checked"]
+    worst = {w["metric"]: w for w in summary["worst"] if w["scope"] == "tilt_loop_sampled"}
+    assert worst["phase_margin_deg"]["sample"] == int(np.argmin(pm)) and worst["phase_margin_deg"]["value"] == min(pm)
+    k = int(np.argmax(delays))
+    s_k = summarize(run_pipeline(loads_config(sample_config(run, k), "k.toml"), cascade=False, loci=False))
+    assert s_k["tilt_loop_sampled"]["phase_margin_deg"] == pm[k]

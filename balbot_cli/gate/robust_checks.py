@@ -24,13 +24,21 @@ from ..errors import ConfigError
 from ..pipeline import law_from_config
 from ..pipeline.gate_spec import limits_from
 from ..pipeline.robust import RobustRun, run_robust
-from ..robust import RegionSettings, failure_correlations, max_recoverable_tilt, robot_of, wilson_interval
+from ..robust import (
+    RegionSettings,
+    failure_correlations,
+    max_recoverable_tilt,
+    reaches_fall_limit,
+    robot_of,
+    wilson_interval,
+)
 from .requirements import Check, at_least, evaluate
 
 __all__ = [
     "ROBUST_FORMAT",
     "RobustCount",
     "SampleVerdicts",
+    "fall_limit_note",
     "robust_gate",
     "robust_requirement_checks",
     "robust_summary",
@@ -93,6 +101,8 @@ def _sample_summary(run: RobustRun, i: int) -> dict[str, Any]:
         out["design"] = {"poles": tilt["poles"], "yaw_pole": run.yaw_pole}
     else:
         out["design"] = {"poles": [], "yaw_pole": run.yaw_pole}
+    if run.sampled is not None:
+        out.update(run.sampled[i])
     return out
 
 
@@ -126,14 +136,17 @@ def sample_limits(run: RobustRun) -> dict[str, Any]:
 
     Those of the config, less what a sample cannot change or the sweep does not compute:
     the regression limits (no baseline), the time-scale separation (a design figure of
-    the nominal gains), the sampled loops, the robust limits themselves, and every loop
-    limit when the margins were not computed.
+    the nominal gains), the robust limits themselves, and every loop limit when the
+    margins were not computed. The sampled loops are checked when the sweep computed
+    them (``[firmware]``, each sample at its own delay); with only ``[analysis]
+    sample_time`` they are not (the batch margins are those of the continuous loop).
     """
     cfg = run.config
     req = cfg.requirements
     if run.margins is None:
         req = Requirements(scenario=req.scenario)
-    limits = limits_from(req, cfg.scenarios, fall_deg=cfg.simulation.fall_deg, sampled_loops=False)
+    sampled = run.sampled is not None
+    limits = limits_from(req, cfg.scenarios, fall_deg=cfg.simulation.fall_deg, sampled_loops=sampled)
     drop = ("min_time_scale_separation", "min_robust_fraction", "min_recoverable_tilt_deg")
     return {k: v for k, v in limits.items() if k not in drop and not k.startswith("regression.")}
 
@@ -215,6 +228,39 @@ def _worst(run: RobustRun) -> list[dict[str, Any]]:
                     "parameters": _params(run, i),
                 }
             )
+    if run.sampled is not None and run.samples:
+        out.extend(_worst_sampled(run))
+    return out
+
+
+def _worst_sampled(run: RobustRun) -> list[dict[str, Any]]:
+    """The worst sample of each figure of the sampled tilt loop (``[firmware]`` sweeps).
+
+    As for the continuous loop, with ``max_growth_rate`` (1/s, the s-plane growth rate of
+    the slowest mode) in place of the z-plane pole; an unstable sample is the worst of
+    every margin, a missing margin (infinite) the best.
+    """
+    assert run.sampled is not None
+    loops = [s["tilt_loop_sampled"] for s in run.sampled]
+    stable = np.array([bool(lp["stable"]) for lp in loops])
+    out: list[dict[str, Any]] = []
+    metrics = [(m, larger) for m, larger in LOOP_METRICS if m != "max_pole_real"] + [("max_growth_rate", True)]
+    for metric, larger in metrics:
+        missing = -np.inf if larger else np.inf
+        col = np.array([missing if lp[metric] is None else float(lp[metric]) for lp in loops])
+        if metric != "max_growth_rate":
+            col = np.where(stable, col, np.inf if larger else -np.inf)
+        i = int(np.argmax(col) if larger else np.argmin(col))
+        out.append(
+            {
+                "scope": "tilt_loop_sampled",
+                "metric": metric,
+                "sample": i,
+                "value": _num(col[i]),
+                "stable": bool(stable[i]),
+                "parameters": _params(run, i),
+            }
+        )
     return out
 
 
@@ -240,6 +286,8 @@ def robust_summary(run: RobustRun, verdicts: SampleVerdicts | None = None) -> di
             "recovered": r.recovered.astype(int).tolist(),
             "fraction_recovered": r.fraction,
             "max_tilt_at_rest_deg": r.max_tilt_at_rest_deg,
+            "at_fall_limit": r.at_fall_limit,
+            "fall_deg": cfg.simulation.fall_deg,
         }
     return {
         "format": ROBUST_FORMAT,
@@ -247,12 +295,16 @@ def robust_summary(run: RobustRun, verdicts: SampleVerdicts | None = None) -> di
         "samples": n,
         "seed": cfg.uncertainty.seed,
         "parameters": [
-            {"name": name, "nominal": getattr(cfg.robot, name), "distribution": dist.describe()}
+            {"name": name, "nominal": cfg.uncertainty.nominal(cfg.robot, name), "distribution": dist.describe()}
             for name, dist in cfg.uncertainty.parameters
         ],
         "model": run.model,
         "region_model": "continuous",
         "margins_checked": run.margins is not None,
+        "sampled_loops_checked": run.sampled is not None,
+        "sampled_loops_skipped": run.sampled is None
+        and run.margins is not None
+        and cfg.analysis.sample_time is not None,
         "passed": n_pass,
         "fraction": n_pass / n if n else None,
         "confidence_95": {"method": "Wilson score", "low": lo, "high": hi},
@@ -334,10 +386,21 @@ def robust_requirement_checks(requirements: Requirements, summary: dict[str, Any
                 unit="deg",
                 passed=value is not None and at_least(value, requirements.min_recoverable_tilt_deg),
                 relation=">=",
-                detail="largest initial tilt recovered from rest (region of attraction, nominal robot)",
+                detail="largest initial tilt recovered from rest (region of attraction, nominal robot)"
+                + fall_limit_note(region),
             )
         )
     return tuple(out)
+
+
+def fall_limit_note(region: dict[str, Any] | None) -> str:
+    """``"; every tilt below the fall limit ..."`` when the largest recovered tilt is the fall limit."""
+    if not region or not region.get("at_fall_limit"):
+        return ""
+    return (
+        f"; recovered up to the fall limit itself ([simulation] fall_deg = {region['fall_deg']:g} deg): "
+        "the robot may recover from more; raise fall_deg to look further"
+    )
 
 
 def sample_robot_values(run: RobustRun, i: int, config: Config) -> dict[str, Any]:
@@ -371,7 +434,12 @@ def robust_gate(config: Config) -> tuple[tuple[Check, ...], dict[str, Any] | Non
         tilt = max_recoverable_tilt(
             law_from_config(config), config.simulation, (config.region or RegionSettings()).duration
         )
-        summary["region"] = {"max_tilt_at_rest_deg": tilt}
+        fall = config.simulation.fall_deg
+        summary["region"] = {
+            "max_tilt_at_rest_deg": tilt,
+            "at_fall_limit": reaches_fall_limit(tilt, fall),
+            "fall_deg": fall,
+        }
     return robust_requirement_checks(req, summary), summary
 
 

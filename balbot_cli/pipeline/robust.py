@@ -21,12 +21,13 @@ import numpy as np
 
 from ..analysis import analyze_loop
 from ..analysis.batch_margins import BatchMargins, tilt_margins_batch
-from ..analysis.loops import yaw_loop
+from ..analysis.loops import tilt_loop, yaw_loop
+from ..analysis.sampled import sampled_loop
 from ..config import Config, Scenario
 from ..controller import ControlLaw
 from ..errors import ConfigError
-from ..robust import RegionMap, draw_samples, region_of_attraction, robot_of
-from ..simulation import simulate_firmware
+from ..robust import RegionMap, draw_samples, plant_of, region_of_attraction, robot_of
+from ..simulation import FirmwareSettings, MotorModel, SensorModel, simulate_firmware
 from ..simulation.batch import METRIC_COLUMNS, BatchResult, ReferenceSpec, simulate_batch
 from .from_config import law_from_config, make_reference, scenario_initial_state
 from .summary import _loop_summary
@@ -36,6 +37,7 @@ __all__ = [
     "Chunk",
     "RobustRun",
     "needs_margins",
+    "plant_models",
     "run_chunk",
     "run_robust",
     "sample_config",
@@ -73,6 +75,10 @@ class Chunk:
         One per scenario (config order).
     margins : BatchMargins or None
         Tilt-loop margins, when the requirements need them.
+    sampled : tuple of dict or None
+        With ``[firmware]`` and the margins: each sample's sampled loops at the firmware's
+        sample time and the sample's own delay (``tilt_loop_sampled``,
+        ``yaw_loop_sampled``, as in :func:`balbot_cli.pipeline.summarize`).
     seconds : dict of str to float
         Wall time of the chunk's parts (simulation, margins), s.
     """
@@ -83,6 +89,7 @@ class Chunk:
     runs: tuple[BatchResult, ...]
     margins: BatchMargins | None
     seconds: dict[str, float]
+    sampled: tuple[dict[str, Any], ...] | None = None
 
 
 def _laws(config: Config, values: np.ndarray) -> list[ControlLaw]:
@@ -106,12 +113,15 @@ def run_chunk(config: Config, start: int, stop: int, margins: bool) -> Chunk:
     for sc in config.scenarios:
         x0 = np.array([scenario_initial_state(dataclasses.replace(config, robot=law.robot), sc) for law in laws])
         if config.firmware is not None:
-            runs.append(_firmware_runs(config, sc, laws, x0))
+            runs.append(_firmware_runs(config, sc, laws, x0, values))
             continue
         spec = ReferenceSpec(kind=sc.reference, options=sc.options)
         runs.append(simulate_batch(laws=laws, reference=spec, x0=x0, duration=sc.duration, settings=config.simulation))
     t1 = time.perf_counter()
     bm = tilt_margins_batch([law.robot for law in laws], laws[0].gains) if margins and laws else None
+    sampled = None
+    if bm is not None and config.firmware is not None:
+        sampled = tuple(_sampled_loops(config, law, row) for law, row in zip(laws, values, strict=True))
     t2 = time.perf_counter()
     values.setflags(write=False)
     return Chunk(
@@ -121,29 +131,78 @@ def run_chunk(config: Config, start: int, stop: int, margins: bool) -> Chunk:
         runs=tuple(runs),
         margins=bm,
         seconds={"simulation": t1 - t0, "margins": t2 - t1},
+        sampled=sampled,
     )
 
 
-def _firmware_runs(config: Config, scenario: Scenario, laws: Sequence[ControlLaw], x0: np.ndarray) -> BatchResult:
+def _sampled_loops(config: Config, law: ControlLaw, row: Sequence[float]) -> dict[str, Any]:
+    """A sample's loops as its firmware samples them: ZOH at the sample time, its own delay.
+
+    The exact analysis of :func:`balbot_cli.analysis.analyze` (what ``balbot check`` gates
+    on for the nominal robot), one sample at a time (about 0.1 s each).
+    """
+    assert config.uncertainty is not None
+    firmware, _, _ = plant_models(config, config.uncertainty.names, row)
+    ts, delay = firmware.sample_time, firmware.delay
+    tilt = sampled_loop(tilt_loop(law.robot, law.gains), ts, delay)
+    yaw = sampled_loop(yaw_loop(law.yaw.k), ts, delay)
+    return {
+        "tilt_loop_sampled": _loop_summary(analyze_loop(tilt)),
+        "yaw_loop_sampled": _loop_summary(analyze_loop(yaw)),
+    }
+
+
+def plant_models(
+    config: Config, names: Sequence[str], row: Sequence[float]
+) -> tuple[FirmwareSettings, SensorModel | None, MotorModel | None]:
+    """The firmware, sensors and motor of one sample: the config's, with the sample's values.
+
+    The values are in the config's units (degrees for the sensor keys), converted as the
+    config loader converts them, so a sample exported as a config runs the same models.
+    """
+    assert config.firmware is not None
+    plant = plant_of(names, row)
+    firmware, sensors, motor = config.firmware, config.sensors, config.motor
+    if "firmware" in plant:
+        firmware = dataclasses.replace(firmware, **plant["firmware"])
+    if "sensors" in plant:
+        s, deg = sensors if sensors is not None else SensorModel(), plant["sensors"]
+        sensors = dataclasses.replace(
+            s,
+            tilt_noise=math.radians(deg["tilt_noise_deg"]) if "tilt_noise_deg" in deg else s.tilt_noise,
+            gyro_noise=math.radians(deg["gyro_noise_dps"]) if "gyro_noise_dps" in deg else s.gyro_noise,
+            gyro_bias=math.radians(deg["gyro_bias_dps"]) if "gyro_bias_dps" in deg else s.gyro_bias,
+        )
+    if "motor" in plant:
+        assert motor is not None  # the config refuses to vary a motor it does not have
+        motor = dataclasses.replace(motor, **plant["motor"])
+    return firmware, sensors, motor
+
+
+def _firmware_runs(
+    config: Config, scenario: Scenario, laws: Sequence[ControlLaw], x0: np.ndarray, values: np.ndarray
+) -> BatchResult:
     """The firmware-faithful loop of each sample (``[firmware]``): the single-run simulator, one run each.
 
     The batch engine models the continuous controller only; with ``[firmware]`` every
     sample runs :func:`~balbot_cli.simulation.simulate_firmware` (sampled controller,
-    delay, sensors, motor), exactly as ``balbot simulate`` does, at its speed.
+    delay, sensors, motor, with the sample's own firmware-model values), exactly as
+    ``balbot simulate`` does, at its speed.
     """
-    assert config.firmware is not None
+    assert config.firmware is not None and config.uncertainty is not None
     table = np.empty((len(laws), len(METRIC_COLUMNS)))
     final = np.empty((len(laws), 8))
     for i, law in enumerate(laws):
+        firmware, sensors, motor = plant_models(config, config.uncertainty.names, values[i])
         res = simulate_firmware(
             law=law,
             reference=make_reference(scenario),
             x0=x0[i],
             duration=scenario.duration,
             settings=config.simulation,
-            firmware=config.firmware,
-            sensors=config.sensors,
-            motor=config.motor,
+            firmware=firmware,
+            sensors=sensors,
+            motor=motor,
             name=scenario.name,
         )
         m = res.metrics.as_dict()
@@ -173,6 +232,8 @@ class RobustRun:
         Scenario name -> metrics of every sample.
     margins : BatchMargins or None
         Tilt-loop margins of every sample (when a loop requirement is set).
+    sampled : tuple of dict or None
+        With ``[firmware]`` and the margins: each sample's sampled loops (see :class:`Chunk`).
     yaw_loop : dict
         The yaw loop's summary (``L = k/s`` does not depend on the robot).
     yaw_pole : float
@@ -198,6 +259,7 @@ class RobustRun:
     region: RegionMap | None
     model: str
     seconds: dict[str, float]
+    sampled: tuple[dict[str, Any], ...] | None = None
 
     @property
     def samples(self) -> int:
@@ -299,6 +361,7 @@ def run_robust(
         values=values,
         runs=runs,
         margins=_concat_margins([c.margins for c in chunks]) if need else None,
+        sampled=None if any(c.sampled is None for c in chunks) else tuple(x for c in chunks for x in (c.sampled or ())),
         yaw_loop=_loop_summary(yaw),
         yaw_pole=-law.yaw.k,
         region=rmap,
@@ -329,4 +392,5 @@ def sample_config(run: RobustRun, k: int) -> str:
         f"sample {k} of balbot robust (seed {run.config.uncertainty.seed}) from {run.config.source}: "
         "its robot, the nominal gains"
     )
-    return sample_config_text(run.config.text, robot, (g.k10, g.k11, g.k20), note)
+    plant = plant_of(run.names, run.values[k])
+    return sample_config_text(run.config.text, robot, (g.k10, g.k11, g.k20), note, plant)

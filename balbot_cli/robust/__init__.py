@@ -6,16 +6,25 @@ A pure core layer: distributions and the seeded draw of samples
 (:mod:`~balbot_cli.robust.region`, on the compiled batch engine).
 """
 
-from .region import UPRIGHT_DEG, RegionMap, RegionSettings, max_recoverable_tilt, region_of_attraction
+from .region import (
+    UPRIGHT_DEG,
+    RegionMap,
+    RegionSettings,
+    max_recoverable_tilt,
+    reaches_fall_limit,
+    region_of_attraction,
+)
 from .sampling import (
     ROBOT_KEYS,
     Distribution,
     Normal,
+    PlantParameter,
     Relative,
     Uncertainty,
     Uniform,
     draw_samples,
     is_physical,
+    plant_of,
     robot_of,
 )
 from .stats import Correlation, failure_correlations, wilson_interval
@@ -26,6 +35,7 @@ __all__ = [
     "Correlation",
     "Distribution",
     "Normal",
+    "PlantParameter",
     "RegionMap",
     "RegionSettings",
     "Relative",
@@ -35,6 +45,8 @@ __all__ = [
     "failure_correlations",
     "is_physical",
     "max_recoverable_tilt",
+    "plant_of",
+    "reaches_fall_limit",
     "region_of_attraction",
     "robot_of",
     "wilson_interval",

@@ -29,6 +29,8 @@ HELP = (
 
 def summary_text(s: dict[str, Any]) -> str:
     """One screen of results."""
+    from ...gate.robust_checks import fall_limit_note
+
     ci = s["confidence_95"]
     frac = s["fraction"]
     lines = [
@@ -44,6 +46,13 @@ def summary_text(s: dict[str, Any]) -> str:
         )
     if not s["margins_checked"]:
         lines.append("  (no loop limits in [requirements]: margins not computed)")
+    elif s.get("sampled_loops_checked"):
+        lines.append("  loops: continuous, and sampled at the firmware's sample time with each sample's own delay")
+    elif s.get("sampled_loops_skipped"):
+        lines.append(
+            "  loops: continuous only per sample (the sampled loops of [analysis] sample_time are checked per sample "
+            "only with [firmware])"
+        )
     if s["solver_failures"]:
         lines.append(f"  batch engine could not finish {s['solver_failures']} samples (counted as failing)")
     failing = [r for r in s["requirements"] if r["fraction_failing"] > 0]
@@ -68,7 +77,7 @@ def summary_text(s: dict[str, Any]) -> str:
         tau = "unlimited" if r["tau_max"] is None else f"{r['tau_max']:g} N m"
         lines.append(
             f"  region of attraction (torque {tau}): {100 * r['fraction_recovered']:.1f} % of the grid recovered; "
-            f"largest tilt recovered from rest {r['max_tilt_at_rest_deg']:.2f} deg"
+            f"largest tilt recovered from rest {r['max_tilt_at_rest_deg']:.2f} deg" + fall_limit_note(r)
         )
     sec = s["seconds"]
     lines.append(
