@@ -27,10 +27,12 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
-from scipy.interpolate import CubicSpline
+
+if TYPE_CHECKING:  # imported where a spline is made: scipy.interpolate costs ~0.5 s to import
+    from scipy.interpolate import CubicSpline
 
 from .base import REST_SPEED, KinSample, Reference
 
@@ -193,6 +195,8 @@ def waypoint_path(points: Sequence[Sequence[float]], *, max_speed: float = math.
         end = clamped if j < n - 1 else free
         if j - i + 1 == 2 and start == "natural" and end == "natural":
             start = end = "not-a-knot"  # two points, no stop: a straight line at constant speed
+        from scipy.interpolate import CubicSpline
+
         spl = CubicSpline(t_pts[i : j + 1], xy[i : j + 1], axis=0, bc_type=(start, end))
         _check_piece(spl, t_pts[i : j + 1], max_speed)
         coeffs[:, i:j, :] = spl.c
