@@ -19,7 +19,7 @@ from ..controller import OuterLoop, YawLoop
 from ..design import check_lqr_weights, check_poles
 from ..errors import ConfigError
 from ..model import RobotParams
-from ..simulation import SimulationSettings
+from ..simulation import COMPILED_METHODS, ENGINES, SimulationSettings
 from .bounds import RANGES
 from .firmware import read_firmware
 from .reader import Table, fmt_toml_value, parse_complex
@@ -298,7 +298,15 @@ def _simulation(t: Table | None) -> SimulationSettings:
             check=lambda v: 0 < v <= MAX_OUTPUT_DT,
             expected=f"in (0, {MAX_OUTPUT_DT:g}]",
         ),
+        engine=t.string("engine", "simulation engine", choices=ENGINES, default=d.engine),
     )
+    if s.engine == "compiled" and s.method not in COMPILED_METHODS:
+        raise t.error(
+            "engine",
+            s.engine,
+            f"the compiled engine is explicit Runge-Kutta (Dormand-Prince 5(4)); simulation.method = {s.method} "
+            "(a stiff solver) needs engine = scipy or auto",
+        )
     t.finish()
     return s
 

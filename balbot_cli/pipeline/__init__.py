@@ -13,6 +13,7 @@ from .from_config import (
     resolve_gains,
     scenario_initial_state,
     simulate_scenario,
+    simulation_engine,
     tracking_speed,
 )
 from .run import PipelineResult, run_pipeline
@@ -30,6 +31,7 @@ __all__ = [
     "run_pipeline",
     "scenario_initial_state",
     "simulate_scenario",
+    "simulation_engine",
     "summarize",
     "tracking_speed",
 ]

@@ -15,10 +15,11 @@ from ..analysis import Analysis, analyze
 from ..config import Config, Scenario
 from ..controller import ControlLaw, InnerGains
 from ..design import DesignResult, LqrWeights, check_gains, inner_loop_gains, judge_design, lqr_design
-from ..errors import DesignError
+from ..errors import ConfigError, DesignError
 from ..model import initial_state
 from ..reference import Reference, circle_reference, figure8_reference, line_reference, waypoints_reference
-from ..simulation import SampledControllerLike, SimResult, simulate, simulate_firmware
+from ..simulation import COMPILED_METHODS, ENGINES, SampledControllerLike, SimResult, simulate, simulate_firmware
+from ..simulation.engine import choose_engine
 
 __all__ = [
     "analyze_config",
@@ -28,6 +29,7 @@ __all__ = [
     "resolve_gains",
     "scenario_initial_state",
     "simulate_scenario",
+    "simulation_engine",
     "tracking_speed",
 ]
 
@@ -187,6 +189,51 @@ def scenario_initial_state(config: Config, scenario: Scenario) -> np.ndarray:
     )
 
 
+def simulation_engine(
+    config: Config, *, ideal: bool = False, engine: str | None = None, seconds: float | None = None
+) -> str:
+    """The engine a run of the config takes: ``"scipy"`` or ``"compiled"``.
+
+    ``engine`` (``auto``, ``scipy`` or ``compiled``; default ``[simulation] engine``)
+    chooses for the continuous loop (:func:`~balbot_cli.simulation.engine.choose_engine`:
+    ``auto`` takes the compiled kernel where it is loaded already, or cached on disk and
+    ``seconds`` of simulated time repay loading it); the firmware-faithful loop
+    (``[firmware]`` and not ``ideal``) always runs its own stepper (``"scipy"``).
+
+    Parameters
+    ----------
+    seconds : float or None
+        Simulated time of the runs ahead on this engine, s; default the longest scenario.
+
+    Raises
+    ------
+    ConfigError
+        ``engine = "compiled"`` given here for a run it cannot do: the firmware loop, or
+        a stiff ``simulation.method`` (the config's own ``engine`` is checked on load).
+    """
+    sim = config.simulation
+    choice = sim.engine if engine is None else engine
+    if choice not in ENGINES:
+        raise ConfigError(f"--engine {choice}: expected one of {', '.join(ENGINES)}")
+    firmware_loop = config.firmware is not None and not ideal
+    if engine == "compiled":
+        if firmware_loop:
+            raise ConfigError(
+                f"--engine compiled: {config.source} has a [firmware] table and its loop (sampled controller, "
+                "delay, sensors, motor) has no compiled engine; add --ideal for the continuous loop"
+            )
+        if sim.method not in COMPILED_METHODS:
+            raise ConfigError(
+                f"--engine compiled: the compiled engine is explicit Runge-Kutta; {config.source}: "
+                f"simulation.method = {sim.method} (a stiff solver) needs the scipy engine"
+            )
+    if firmware_loop:
+        return "scipy"
+    if seconds is None:
+        seconds = max((s.duration for s in config.scenarios), default=0.0)
+    return choose_engine(choice, method=sim.method, seconds=seconds)
+
+
 def simulate_scenario(
     config: Config,
     name: str,
@@ -194,13 +241,17 @@ def simulate_scenario(
     ideal: bool = False,
     controller: SampledControllerLike | None = None,
     progress: Callable[[float], None] | None = None,
+    engine: str | None = None,
 ) -> SimResult:
     """Simulate the named scenario of a config.
 
     With a ``[firmware]`` table the loop runs as the firmware runs it
     (:func:`balbot_cli.simulation.simulate_firmware`: sampled controller, delay, the
     ``[sensors]`` and ``[motor]`` models); without one, or with ``ideal``, the
-    continuous controller with exact state (:func:`balbot_cli.simulation.simulate`).
+    continuous controller with exact state, on the engine of :func:`simulation_engine`
+    (:func:`balbot_cli.simulation.simulate`, scipy, or
+    :func:`balbot_cli.simulation.compiled.simulate_compiled`); the result's ``engine``
+    says which ran.
 
     Parameters
     ----------
@@ -215,11 +266,13 @@ def simulate_scenario(
         default the Python one.
     progress : callable or None
         Called with the fraction of the run done (0..1), about every 1 %.
+    engine : str or None
+        ``auto``, ``scipy`` or ``compiled`` instead of ``[simulation] engine``.
     """
     scenario = config.scenario(name)
+    which = simulation_engine(config, ideal=ideal, engine=engine, seconds=scenario.duration)
     common = dict(
         law=law_from_config(config),
-        reference=make_reference(scenario),
         x0=scenario_initial_state(config, scenario),
         duration=scenario.duration,
         settings=config.simulation,
@@ -229,11 +282,18 @@ def simulate_scenario(
     if config.firmware is None or ideal:
         if controller is not None:
             raise ValueError("a sampled controller runs only in the firmware loop")
-        return simulate(**common)  # type: ignore[arg-type]
+        if which == "compiled":
+            from ..simulation.batch import ReferenceSpec
+            from ..simulation.compiled import simulate_compiled
+
+            spec = ReferenceSpec(kind=scenario.reference, options=scenario.options)
+            return simulate_compiled(reference=spec, **common)  # type: ignore[arg-type]
+        return simulate(reference=make_reference(scenario), **common)  # type: ignore[arg-type]
     return simulate_firmware(
         firmware=config.firmware,
         sensors=config.sensors,
         motor=config.motor,
         controller=controller,
+        reference=make_reference(scenario),
         **common,  # type: ignore[arg-type]
     )

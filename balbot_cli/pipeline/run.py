@@ -9,7 +9,7 @@ from ..analysis import Analysis
 from ..config import Config
 from ..design import DesignResult
 from ..simulation import SimResult
-from .from_config import analyze_config, design_of, simulate_scenario
+from .from_config import analyze_config, design_of, simulate_scenario, simulation_engine
 
 __all__ = ["PipelineResult", "run_pipeline"]
 
@@ -77,15 +77,23 @@ def run_pipeline(
     design = design_of(config)
     say("analysis")
     analysis = analyze_config(config, gains=design.gains, cascade=cascade, loci=loci)
+    # one engine for all the continuous-loop runs: auto weighs loading the compiled kernel
+    # against their simulated time together
+    both = ideal and config.firmware is not None
+    seconds = sum(s.duration for s in config.scenarios) if (config.firmware is None or both) else 0.0
+    engine = simulation_engine(config, ideal=True, seconds=seconds)
     runs = []
     for scen in config.scenarios:
         say(f"scenario {scen.name}")
-        runs.append(simulate_scenario(config, scen.name, progress=tick))
+        # (a firmware run takes the firmware loop's stepper whatever the engine)
+        runs.append(
+            simulate_scenario(config, scen.name, progress=tick, engine=engine if config.firmware is None else None)
+        )
     ideal_runs = []
-    if ideal and config.firmware is not None:
+    if both:
         for scen in config.scenarios:
             say(f"scenario {scen.name} (ideal loop)")
-            ideal_runs.append(simulate_scenario(config, scen.name, ideal=True, progress=tick))
+            ideal_runs.append(simulate_scenario(config, scen.name, ideal=True, progress=tick, engine=engine))
     return PipelineResult(
         config=config, design=design, analysis=analysis, runs=tuple(runs), ideal_runs=tuple(ideal_runs)
     )

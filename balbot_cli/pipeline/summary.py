@@ -162,7 +162,8 @@ def summarize(result: PipelineResult) -> dict[str, Any]:
     poles, stability), ``tilt_loop_sampled`` and ``yaw_loop_sampled`` (the same for the
     loops sampled at ``[analysis] sample_time``, or ``None``), ``cascade`` (eigenvalues,
     separation), ``firmware`` (only for a config with ``[firmware]``: how the scenarios
-    ran) and ``scenarios`` (the metrics of each run). Infinite or missing margins are ``None``.
+    ran) and ``scenarios`` (the metrics of each run, its ``definition`` and the ``engine``
+    that integrated it). Infinite or missing margins are ``None``.
     """
     cfg = result.config
     summary: dict[str, Any] = {
@@ -180,5 +181,6 @@ def summarize(result: PipelineResult) -> dict[str, Any]:
     for run in result.runs:
         entry = scenario_summary(run.metrics, float(run.t[-1]), cfg.simulation.fall_deg)
         entry["definition"] = scenario_definition(cfg.scenario(run.scenario))
+        entry["engine"] = run.engine
         summary["scenarios"][run.scenario] = entry
     return summary

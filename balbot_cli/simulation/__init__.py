@@ -11,10 +11,12 @@ from .metrics import SETTLE_RADIUS, Metrics, compute_metrics
 from .motor import MotorModel
 from .result import SimResult, run_status
 from .sensors import IdealSensors, SensorModel, Sensors, make_sensors
-from .settings import SimulationSettings
+from .settings import COMPILED_METHODS, ENGINES, SimulationSettings
 from .signals import FIRMWARE_SIGNAL_NAMES, MEASURED_NAMES, SIGNAL_NAMES
 
 __all__ = [
+    "COMPILED_METHODS",
+    "ENGINES",
     "FIRMWARE_SIGNAL_NAMES",
     "MAX_SWITCHES",
     "MEASURED_NAMES",

@@ -5,7 +5,8 @@ loop is the single run's: ``outer_core``, ``inner_core``, ``dynamics_core`` and 
 reference's ``_heading_terms`` are compiled as they are. The stepper is Dormand-Prince
 5(4) with the tableau, error norm (RMS over the 8 states of ``err / (atol + rtol
 max(|y|, |y_new|))``), step-size rule (safety 0.9, factors in [0.2, 10]) and initial
-step of scipy's ``RK45``; events are located by bisection on its 4th-order dense output.
+step of scipy's ``RK45``; events are located by bisection on its 4th-order dense output,
+which also gives the state at the logged samples (the output grid).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from ..model import ALPHA, OMEGA4, PHI1, PHI2, X, Y
 from ..model.dynamics import dynamics_core
 from ..reference.base import REST_SPEED, _heading_terms
 from ..reference.waypoints import stop_heading
+from .signals import SIGNAL_NAMES
 
 Arr = npt.NDArray[np.float64]
 Consts = Any  # ModelConstants / InnerConstants as plain tuples
@@ -66,6 +68,27 @@ P = np.array(
 )
 SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
 EPS = float(np.finfo(float).eps)
+
+# the columns of SIGNAL_NAMES (module globals: numba freezes them into the compiled code)
+NSIG = len(SIGNAL_NAMES)
+S_X_REF = SIGNAL_NAMES.index("x_ref")
+S_Y_REF = SIGNAL_NAMES.index("y_ref")
+S_THETA_REF = SIGNAL_NAMES.index("theta_ref")
+S_V_REF = SIGNAL_NAMES.index("v_ref")
+S_THETA_DOT_REF = SIGNAL_NAMES.index("theta_dot_ref")
+S_V_D = SIGNAL_NAMES.index("v_d")
+S_THETA_DOT_D = SIGNAL_NAMES.index("theta_dot_d")
+S_TAU1 = SIGNAL_NAMES.index("tau1")
+S_TAU2 = SIGNAL_NAMES.index("tau2")
+S_D = SIGNAL_NAMES.index("d")
+S_D_V = SIGNAL_NAMES.index("d_v")
+S_D_N = SIGNAL_NAMES.index("d_n")
+S_E1 = SIGNAL_NAMES.index("e1")
+S_E2 = SIGNAL_NAMES.index("e2")
+S_E3 = SIGNAL_NAMES.index("e3")
+S_SATURATED = SIGNAL_NAMES.index("saturated")
+S_TAU1_REQ = SIGNAL_NAMES.index("tau1_requested")
+S_TAU2_REQ = SIGNAL_NAMES.index("tau2_requested")
 
 
 @jit
@@ -205,7 +228,7 @@ def err_norm(y: Arr, y_new: Arr, K: Arr, h: float, rtol: float, atol: float) -> 
 
 
 @jit
-def signals(
+def signal_row(
     t: float,
     s: Arr,
     mct: Consts,
@@ -222,13 +245,109 @@ def signals(
     wc: Arr,
     hg: Arr,
     hv: Arr,
-) -> tuple[float, float, float, bool, float]:
-    """(d, tau1, tau2, saturated, peak requested |tau|) at a logged sample, as log_signals computes them."""
+    out: Arr,
+) -> None:
+    """The controller signals of SIGNAL_NAMES at a logged sample, into ``out`` (as log_signals
+    computes them; theta_ref is unwrapped afterwards, outside the kernel)."""
     x, y, phi1, phi2, alpha, w3, v, w5 = s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7]
     r = ref_raw(kind, p, wx, wc, hg, hv, t)
-    out = outer_nb(x, y, mct[0] * (phi1 - phi2), v, w5, r, a1, a2, a3, d0, a0, sgn)
-    tau = inner_nb(alpha, w3, v, w5, out[6], out[7], out[8], ict)
-    return out[0], tau[0], tau[1], tau[7], max(abs(tau[2]), abs(tau[3]))
+    o = outer_nb(x, y, mct[0] * (phi1 - phi2), v, w5, r, a1, a2, a3, d0, a0, sgn)
+    tau = inner_nb(alpha, w3, v, w5, o[6], o[7], o[8], ict)
+    out[S_X_REF] = r[0]
+    out[S_Y_REF] = r[1]
+    out[S_THETA_REF] = r[5]
+    out[S_V_REF] = r[4]
+    out[S_THETA_DOT_REF] = r[6]
+    out[S_V_D] = o[6]
+    out[S_THETA_DOT_D] = o[7]
+    out[S_TAU1] = tau[0]
+    out[S_TAU2] = tau[1]
+    out[S_D] = o[0]
+    out[S_D_V] = o[1]
+    out[S_D_N] = o[2]
+    out[S_E1] = o[3]
+    out[S_E2] = o[4]
+    out[S_E3] = o[5]
+    out[S_SATURATED] = 1.0 if tau[7] else 0.0
+    out[S_TAU1_REQ] = tau[2]
+    out[S_TAU2_REQ] = tau[3]
+
+
+# the running metrics of one run (compute_metrics, accumulated sample by sample)
+A_MAX_TILT, A_TRAP, A_PEAK, A_PEAK_REQ, A_MIN_V, A_SAT_TIME, A_SETTLE, A_PENDING = 0, 1, 2, 3, 4, 5, 6, 7
+A_N, A_T_FIRST, A_D_FIRST, A_T_PREV, A_D_PREV, A_SAT_PREV = 8, 9, 10, 11, 12, 13
+N_ACC = 14
+
+
+@jit
+def new_acc() -> Arr:
+    acc = np.zeros(N_ACC)
+    acc[A_MIN_V] = np.inf
+    return acc
+
+
+@jit
+def add_sample(acc: Arr, tk: float, ys: Arr, sig: Arr, settle_r: float) -> None:
+    """One logged sample into the running metrics (the definitions of compute_metrics)."""
+    d = sig[S_D]
+    acc[A_MAX_TILT] = max(acc[A_MAX_TILT], abs(ys[ALPHA]))
+    acc[A_PEAK] = max(acc[A_PEAK], abs(sig[S_TAU1]), abs(sig[S_TAU2]))
+    acc[A_PEAK_REQ] = max(acc[A_PEAK_REQ], abs(sig[S_TAU1_REQ]), abs(sig[S_TAU2_REQ]))
+    acc[A_MIN_V] = min(acc[A_MIN_V], ys[OMEGA4])
+    if acc[A_N] == 0.0:
+        acc[A_T_FIRST] = tk
+        acc[A_D_FIRST] = d
+    else:
+        t_prev, d_prev = acc[A_T_PREV], acc[A_D_PREV]
+        acc[A_TRAP] += (tk - t_prev) * (d * d + d_prev * d_prev) / 2.0
+        if acc[A_SAT_PREV] != 0.0:
+            acc[A_SAT_TIME] += tk - t_prev
+    # settling: the sample after the last one outside SETTLE_RADIUS (0 if none is)
+    if d >= settle_r:
+        acc[A_PENDING] = 1.0
+    elif acc[A_PENDING] != 0.0:
+        acc[A_PENDING] = 0.0
+        acc[A_SETTLE] = tk
+    acc[A_T_PREV] = tk
+    acc[A_D_PREV] = d
+    acc[A_SAT_PREV] = sig[S_SATURATED]
+    acc[A_N] += 1.0
+
+
+@jit
+def log_sample(acc: Arr, tk: float, ys: Arr, sig: Arr, log_t: Arr, log_y: Arr, log_s: Arr, final: Arr) -> None:
+    """Keep the sample as the run's last state and, when the run is logged, in the log."""
+    k = int(acc[A_N]) - 1  # add_sample has counted it
+    for j in range(8):
+        final[j] = ys[j]
+    if k < log_t.shape[0]:
+        log_t[k] = tk
+        for j in range(8):
+            log_y[k, j] = ys[j]
+        for j in range(NSIG):
+            log_s[k, j] = sig[j]
+
+
+@jit
+def finish(acc: Arr, fell_at: float, switches: int, status: int, nfev: int, row: Arr) -> None:
+    """The metric row (METRIC_COLUMNS) from the running metrics."""
+    fell = not math.isnan(fell_at)
+    row[0] = math.degrees(acc[A_MAX_TILT])
+    if acc[A_N] > 1 and acc[A_T_PREV] > acc[A_T_FIRST]:
+        row[1] = math.sqrt(acc[A_TRAP] / (acc[A_T_PREV] - acc[A_T_FIRST]))
+    else:
+        row[1] = acc[A_D_FIRST]
+    row[2] = acc[A_D_PREV]
+    row[3] = np.nan if (fell or acc[A_PENDING] != 0.0) else acc[A_SETTLE]
+    row[4] = acc[A_PEAK]
+    row[5] = acc[A_MIN_V]
+    row[6] = acc[A_SAT_TIME]
+    row[7] = 1.0 if fell else 0.0
+    row[8] = fell_at
+    row[9] = switches
+    row[10] = status
+    row[11] = nfev
+    row[12] = acc[A_PEAK_REQ]
 
 
 @jit
@@ -257,23 +376,18 @@ def run_one(
     settle_r: float,
     row: Arr,
     final: Arr,
+    info: Arr,
+    log_t: Arr,
+    log_y: Arr,
+    log_s: Arr,
+    sw_t: Arr,
 ) -> None:
+    """One run: its metric row, last state and ``info = (samples logged, time reached)``; with
+    log arrays of room for them (shape (m,), (m, 8), (m, NSIG)), the logged samples, and with
+    ``sw_t`` of room, the switch times."""
     nfev = 0
-    # metric accumulators
-    max_tilt = 0.0
-    trap = 0.0
-    peak = 0.0
-    peak_req = 0.0
-    min_v = np.inf
-    sat_time = 0.0
-    settle = 0.0
-    pending = False
-    n_log = 0
-    t_first = 0.0
-    t_prev = 0.0
-    d_first = 0.0
-    d_prev = 0.0
-    sat_prev = False
+    acc = new_acc()
+    sig = np.empty(NSIG)
     fell_at = np.nan
     status = 0
     switches = 0
@@ -289,22 +403,13 @@ def run_one(
     y_new = np.empty(8)
     tmp = np.empty(8)
     done = False
-    if abs(y[ALPHA]) >= fall:  # beyond the fall limit at t = 0
-        d, tau1, tau2, sat, req = signals(0.0, y, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv)
-        row[0] = math.degrees(abs(y[ALPHA]))
-        row[1] = d
-        row[2] = d
-        row[3] = np.nan
-        row[4] = max(abs(tau1), abs(tau2))
-        row[5] = y[OMEGA4]
-        row[6] = 0.0
-        row[7] = 1.0
-        row[8] = 0.0
-        row[9] = 0.0
-        row[10] = 0.0
-        row[11] = 0.0
-        row[12] = req
-        final[:] = y
+    if abs(y[ALPHA]) >= fall:  # beyond the fall limit at t = 0: the one sample, fallen
+        signal_row(0.0, y, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv, sig)
+        add_sample(acc, 0.0, y, sig, settle_r)
+        log_sample(acc, 0.0, y, sig, log_t, log_y, log_s, final)
+        finish(acc, 0.0, 0, 0, 0, row)
+        info[0] = acc[A_N]
+        info[1] = 0.0
         return
     while not done:
         # -- a new segment at (t, y) with sign sgn: scipy's initial step
@@ -383,6 +488,7 @@ def run_one(
             g_fall_new = fall - abs(y_new[ALPHA])
             ev = 0  # 0 none, 1 fall, 2 switch
             te = t_new
+            best = 1.0
             if g_fall >= 0.0 and g_fall_new <= 0.0:
                 ev = 1
             sw = (g_sw >= 0.0 and g_sw_new <= 0.0) if sgn > 0 else (g_sw <= 0.0 and g_sw_new >= 0.0)
@@ -427,50 +533,18 @@ def run_one(
                         ys[j] = y[j]
                 else:
                     dense(y, K, h, (tk - t) / h, ys)
-                d, tau1, tau2, sat, req = signals(tk, ys, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv)
-                # --- the metrics of compute_metrics, accumulated sample by sample
-                max_tilt = max(max_tilt, abs(ys[ALPHA]))
-                peak = max(peak, abs(tau1), abs(tau2))
-                peak_req = max(peak_req, req)
-                min_v = min(min_v, ys[OMEGA4])
-                if n_log == 0:
-                    t_first = tk
-                    d_first = d
-                else:
-                    trap += (tk - t_prev) * (d * d + d_prev * d_prev) / 2.0
-                    if sat_prev:
-                        sat_time += tk - t_prev
-                if d >= settle_r:
-                    pending = True
-                elif pending:
-                    pending = False
-                    settle = tk
-                t_prev, d_prev, sat_prev = tk, d, sat
-                for j in range(8):
-                    final[j] = ys[j]
-                n_log += 1
+                signal_row(tk, ys, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv, sig)
+                add_sample(acc, tk, ys, sig, settle_r)
+                log_sample(acc, tk, ys, sig, log_t, log_y, log_s, final)
                 ig += 1
             if ev == 1:  # fell: the fall point is the last sample
                 dense(y, K, h, best, ys)
                 fell_at = te
-                if n_log == 0 or te > t_prev:
-                    d, tau1, tau2, sat, req = signals(
-                        te, ys, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv
-                    )
-                    max_tilt = max(max_tilt, abs(ys[ALPHA]))
-                    peak = max(peak, abs(tau1), abs(tau2))
-                    peak_req = max(peak_req, req)
-                    min_v = min(min_v, ys[OMEGA4])
-                    if n_log > 0:
-                        trap += (te - t_prev) * (d * d + d_prev * d_prev) / 2.0
-                        if sat_prev:
-                            sat_time += te - t_prev
-                    else:
-                        t_first, d_first = te, d
-                    t_prev, d_prev = te, d
-                    for j in range(8):
-                        final[j] = ys[j]
-                    n_log += 1
+                if acc[A_N] == 0.0 or te > acc[A_T_PREV]:
+                    signal_row(te, ys, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv, sig)
+                    add_sample(acc, te, ys, sig, settle_r)
+                    log_sample(acc, te, ys, sig, log_t, log_y, log_s, final)
+                t = te
                 done = True
                 seg_end = True
             elif ev == 2:  # sgn(d_v) switches: restart at te with the other sign
@@ -478,6 +552,8 @@ def run_one(
                 for j in range(8):
                     y[j] = ys[j]
                 t = te
+                if switches < sw_t.shape[0]:
+                    sw_t[switches] = te
                 switches += 1
                 sgn = -sgn
                 seg_end = True
@@ -498,28 +574,20 @@ def run_one(
                     seg_end = True
         if status != 0:
             done = True
-    fell = not math.isnan(fell_at)
-    row[0] = math.degrees(max_tilt)
-    if n_log > 1 and t_prev > t_first:
-        row[1] = math.sqrt(trap / (t_prev - t_first))
-    else:
-        row[1] = d_first
-    row[2] = d_prev
-    row[3] = np.nan if (fell or pending) else settle
-    row[4] = peak
-    row[5] = min_v
-    row[6] = sat_time
-    row[7] = 1.0 if fell else 0.0
-    row[8] = fell_at
-    row[9] = switches
-    row[10] = status
-    row[11] = nfev
-    row[12] = peak_req
+    finish(acc, fell_at, switches, status, nfev, row)
+    info[0] = acc[A_N]
+    info[1] = t
 
 
 def make_kernel(digest: str) -> Any:
-    """The batch kernel, a closure over ``digest`` (numba hashes closure variables into
-    the cache key, so a change in any compiled source gives a new cache entry)."""
+    """The kernel, a closure over ``digest`` (numba hashes closure variables into the cache
+    key, so a change in any compiled source gives a new cache entry).
+
+    One kernel serves the batch (``log`` false: metrics and last states only) and the single
+    run of :func:`~balbot_cli.simulation.compiled.simulate_compiled` (``log`` true: every
+    logged sample and switch time as well), so that warming its cache once (``balbot
+    robust``, or ``balbot simulate --engine compiled``) serves both.
+    """
 
     # parallel: the samples are independent (each writes its own rows), so the result
     # does not depend on the number of threads; prange spreads them over the cores.
@@ -543,19 +611,28 @@ def make_kernel(digest: str) -> Any:
         hyst: float,
         max_sw: int,
         settle_r: float,
-    ) -> tuple[Arr, Arr]:
+        log: bool,
+    ) -> tuple[Arr, Arr, Arr, Arr, Arr, Arr, Arr]:
         _ = len(digest)  # the sources' digest is part of the cache key (see the module notes)
         n = mc.shape[0]
+        m = tg.shape[0] + 1 if log else 0  # the grid and a fall point between two samples
+        n_sw = max_sw if log else 0
         table = np.empty((n, 13))
         final = np.empty((n, 8))
+        info = np.empty((n, 2))
+        log_t = np.empty((n, m))
+        log_y = np.empty((n, m, 8))
+        log_s = np.empty((n, m, NSIG))
+        sw_t = np.empty((n, n_sw))
         a1, a2, a3, d0, a0 = outer[0], outer[1], outer[2], outer[3], outer[4]
         for i in numba.prange(n):
-            m = mc[i]
-            mct = (m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8], m[9], m[10])
+            m_ = mc[i]
+            mct = (m_[0], m_[1], m_[2], m_[3], m_[4], m_[5], m_[6], m_[7], m_[8], m_[9], m_[10])
             c = ic[i]
             ict = (c[0], c[1] != 0.0, c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10], c[11])
             run_one(mct, ict, a1, a2, a3, d0, a0, kind, p, wx, wc, hg, hv, x0[i], tg, duration, rtol, atol, fall,
-                    hyst, max_sw, settle_r, table[i], final[i])  # fmt: skip
-        return table, final
+                    hyst, max_sw, settle_r, table[i], final[i], info[i], log_t[i], log_y[i], log_s[i],
+                    sw_t[i])  # fmt: skip
+        return table, final, info, log_t, log_y, log_s, sw_t
 
     return kernel

@@ -33,9 +33,12 @@ from __future__ import annotations
 import hashlib
 import inspect
 import math
+import os
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -45,6 +48,7 @@ from ..controller import inner as _inner_mod
 from ..controller import outer as _outer_mod
 from ..model import dynamics as _dynamics_mod
 from ..model import model_constants
+from ..model import state as _state_mod
 from ..reference import (
     Reference,
     circle_reference,
@@ -54,6 +58,8 @@ from ..reference import (
     waypoints_reference,
 )
 from ..reference import base as _ref_base_mod
+from ..reference import waypoints as _waypoints_mod
+from . import signals as _signals_mod
 from .continuous import MAX_SWITCHES, SWITCH_HYSTERESIS, output_grid
 from .metrics import SETTLE_RADIUS, Metrics
 from .settings import SimulationSettings
@@ -66,6 +72,9 @@ __all__ = [
     "BatchResult",
     "ReferenceSpec",
     "batch_constants",
+    "kernel_args",
+    "kernel_cached",
+    "kernel_loaded",
     "output_grid",
     "simulate_batch",
     "simulate_batch_arrays",
@@ -290,43 +299,143 @@ def simulate_batch_arrays(
     settings: SimulationSettings,
 ) -> BatchResult:
     """:func:`simulate_batch` on constant tables (:func:`batch_constants`); the chunk API."""
-    kernel = _kernel()
-    kind, rp, wx, wc, hg, hv = reference.arrays()
-    t_grid = output_grid(duration, settings.output_dt)
-    x0 = np.ascontiguousarray(np.atleast_2d(np.asarray(x0, dtype=float)))
-    if x0.shape != (mc.shape[0], 8):
-        raise ValueError(f"x0 must have shape ({mc.shape[0]}, 8), got {x0.shape}")
-    table, final = kernel(
-        np.ascontiguousarray(mc, dtype=float),
-        np.ascontiguousarray(ic, dtype=float),
-        np.ascontiguousarray(outer, dtype=float),
-        kind,
-        rp,
-        wx,
-        wc,
-        hg,
-        hv,
-        x0,
-        t_grid,
-        float(duration),
-        float(settings.rtol),
-        float(settings.atol),
-        math.radians(settings.fall_deg),
-        SWITCH_HYSTERESIS,
-        MAX_SWITCHES,
-        SETTLE_RADIUS,
+    args = kernel_args(
+        mc=mc, ic=ic, outer=outer, reference=reference, x0=x0, duration=duration, settings=settings, log=False
     )
+    table, final, *_ = _kernel()(*args)
     table.setflags(write=False)
     final.setflags(write=False)
     return BatchResult(table=table, final_state=final)
 
 
+def kernel_args(
+    *,
+    mc: np.ndarray,
+    ic: np.ndarray,
+    outer: np.ndarray,
+    reference: ReferenceSpec,
+    x0: np.ndarray,
+    duration: float,
+    settings: SimulationSettings,
+    log: bool,
+) -> tuple[Any, ...]:
+    """The kernel's arguments, always of the same types (fresh writable C-contiguous float
+    arrays, Python floats and ints): one compiled signature serves every call, and
+    :func:`kernel_cached` can ask numba's cache for exactly that signature."""
+
+    def arr(a: Any) -> np.ndarray:
+        return np.array(a, dtype=float, order="C")  # a copy: writable (numba types read-only arrays apart)
+
+    kind, rp, wx, wc, hg, hv = reference.arrays()
+    x0 = arr(np.atleast_2d(np.asarray(x0, dtype=float)))
+    if x0.shape != (mc.shape[0], 8):
+        raise ValueError(f"x0 must have shape ({mc.shape[0]}, 8), got {x0.shape}")
+    return (
+        arr(mc),
+        arr(ic),
+        arr(outer),
+        int(kind),
+        arr(rp),
+        arr(wx),
+        arr(wc),
+        arr(hg),
+        arr(hv),
+        x0,
+        arr(output_grid(duration, settings.output_dt)),
+        float(duration),
+        float(settings.rtol),
+        float(settings.atol),
+        math.radians(settings.fall_deg),
+        float(SWITCH_HYSTERESIS),
+        int(MAX_SWITCHES),
+        float(SETTLE_RADIUS),
+        bool(log),
+    )
+
+
+_DIGEST_MODULES = (_outer_mod, _inner_mod, _dynamics_mod, _state_mod, _ref_base_mod, _waypoints_mod, _signals_mod)
+"""The modules whose functions or constants the kernel compiles in (besides its own file)."""
+
+
 def _source_digest() -> str:
     """Digest of every source the kernel compiles (ties numba's cache entry to them)."""
     h = hashlib.sha256()
-    for mod in (_outer_mod, _inner_mod, _dynamics_mod, _ref_base_mod):
+    for mod in _DIGEST_MODULES:
         h.update(inspect.getsource(mod).encode("utf-8"))
     return h.hexdigest()
+
+
+KERNEL_INDEX_PATTERN = "_batch_kernel.make_kernel.locals.kernel-*.py{major}{minor}*.nbi"
+"""numba's index file of the kernel (``<module>.<qualname>-<line>.py<version><abiflags>.nbi``)."""
+
+
+def _cache_folder() -> Path | None:
+    """The folder numba caches the kernel in, found as numba finds it but without importing it.
+
+    numba takes the first locator that works: ``NUMBA_CACHE_DIR`` (a sub-folder named
+    after the source folder and the SHA-1 of its path), else ``__pycache__`` beside the
+    source when writable, else the user-wide cache folder (Linux and macOS here; ``None``
+    elsewhere: ask numba). A folder this gets wrong can only make :func:`kernel_cached`
+    answer "not cached", never "cached" (numba itself has the last word).
+    """
+    src = os.path.abspath(os.path.join(os.path.dirname(__file__), "_batch_kernel.py"))
+    folder = os.path.dirname(src)
+    sub = "_".join([os.path.basename(folder), hashlib.sha1(folder.encode()).hexdigest()])
+    env = os.environ.get("NUMBA_CACHE_DIR", "")
+    if env:
+        return Path(env) / sub
+    pycache = Path(folder) / "__pycache__"
+    if os.access(pycache if pycache.exists() else folder, os.W_OK):
+        return pycache
+    if sys.platform.startswith("linux"):
+        base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    elif sys.platform == "darwin":
+        base = Path.home() / "Library" / "Caches"
+    else:
+        return None
+    return base / "numba" / sub
+
+
+def kernel_loaded() -> bool:
+    """Whether the kernel is compiled or loaded in this process already (a call costs no start-up)."""
+    return "numba" in sys.modules and _kernel.cache_info().currsize > 0 and bool(_kernel().signatures)
+
+
+def kernel_cached() -> bool:
+    """Whether calling the kernel now costs no compilation (numba's disk cache has it).
+
+    True when the kernel was compiled or loaded in this process, or numba's cache index
+    holds an entry for the kernel's one signature (:func:`kernel_args`) on this machine
+    (CPU name and features, numba version, the kernel's code and the digest of the sources
+    it compiles). Nothing is compiled or loaded; without an index file at all, numba is not
+    even imported (importing it costs ~0.3 s). Any surprise (a numba whose internals
+    differ) answers False: the caller then takes the scipy path, never a compilation.
+    """
+    if kernel_loaded():
+        return True
+    folder = _cache_folder()
+    pattern = KERNEL_INDEX_PATTERN.format(major=sys.version_info[0], minor=sys.version_info[1])
+    if "numba" not in sys.modules and folder is not None and not any(folder.glob(pattern)):
+        return False
+    try:
+        kernel = _kernel()
+        probe = kernel_args(
+            mc=np.zeros((1, 11)),
+            ic=np.zeros((1, 12)),
+            outer=np.zeros(5),
+            reference=ReferenceSpec(kind="circle", options=(("center", (0.0, 0.0)), ("radius", 1.0), ("speed", 1.0))),
+            x0=np.zeros((1, 8)),
+            duration=1.0,
+            settings=SimulationSettings(),
+            log=True,
+        )
+        sig = tuple(kernel.typeof_pyval(a) for a in probe)
+        cache = kernel._cache
+        key = cache._index_key(sig, kernel.targetctx.codegen())
+        name = cache._cache_file._load_index().get(key)
+        return name is not None and os.path.isfile(os.path.join(cache.cache_path, name))
+    except Exception:  # numba internals moved: say "not cached" (the safe answer)
+        return False
 
 
 @lru_cache(maxsize=1)

@@ -16,14 +16,22 @@ import numpy as np
 
 from ..controller import SWITCH_HYSTERESIS, ControlLaw, initial_sign, inner_constants, inner_core, outer_core
 from ..errors import SimulationError
-from ..model import ALPHA, PHI1, PHI2, X, Y, dynamics_core, heading, model_constants
+from ..model import ALPHA, PHI1, PHI2, RobotParams, X, Y, dynamics_core, heading, model_constants
 from ..reference import Reference
 from .metrics import compute_metrics
 from .result import SimResult
 from .settings import SimulationSettings
 from .signals import SIGNAL_NAMES
 
-__all__ = ["MAX_SWITCHES", "SWITCH_HYSTERESIS", "closed_loop_rhs", "log_signals", "output_grid", "simulate"]
+__all__ = [
+    "MAX_SWITCHES",
+    "SWITCH_HYSTERESIS",
+    "closed_loop_rhs",
+    "log_signals",
+    "output_grid",
+    "simulate",
+    "unwrap_theta_ref",
+]
 
 _IvpMethod = Literal["RK23", "RK45", "DOP853", "Radau", "BDF", "LSODA"]  # what SimulationSettings.method names
 
@@ -249,11 +257,15 @@ def log_signals(
         )
         tau1, tau2, raw1, raw2, *_, sat = inner_core(alpha, w3, v, w5, v_d, thd_d, thdd_d, ci)
         out[i] = (r[0], r[1], r[5], r[4], r[6], v_d, thd_d, tau1, tau2, d, d_v, d_n, e1, e2, e3, float(sat), raw1, raw2)
-    col = SIGNAL_NAMES.index("theta_ref")
-    if len(t):
-        # unwrap the reference heading and put it on the robot's branch at t = 0
-        unwrapped = np.unwrap(out[:, col])
-        theta0 = float(heading(states[0], law.robot))
-        unwrapped += 2 * math.pi * round((theta0 - unwrapped[0]) / (2 * math.pi))
-        out[:, col] = unwrapped
+    unwrap_theta_ref(out, states, law.robot)
     return out
+
+
+def unwrap_theta_ref(signals: np.ndarray, states: np.ndarray, robot: RobotParams) -> None:
+    """Unwrap the ``theta_ref`` column of ``signals`` in place, onto the robot's branch at t = 0."""
+    col = SIGNAL_NAMES.index("theta_ref")
+    if len(signals):
+        unwrapped = np.unwrap(signals[:, col])
+        theta0 = float(heading(states[0], robot))
+        unwrapped += 2 * math.pi * round((theta0 - unwrapped[0]) / (2 * math.pi))
+        signals[:, col] = unwrapped

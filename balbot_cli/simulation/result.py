@@ -33,6 +33,10 @@ class SimResult:
     metrics : Metrics
     nfev : int
         Right-hand-side evaluations of the solver.
+    engine : str
+        What integrated the run: ``"scipy"`` (``solve_ivp``, or the firmware loop's
+        stepper) or ``"compiled"`` (the numba kernel,
+        :func:`~balbot_cli.simulation.compiled.simulate_compiled`).
     """
 
     scenario: str
@@ -44,6 +48,7 @@ class SimResult:
     metrics: Metrics
     nfev: int
     signal_names: tuple[str, ...] = field(default=SIGNAL_NAMES)
+    engine: str = "scipy"
 
     def signal(self, name: str) -> np.ndarray:
         """One logged signal by name."""

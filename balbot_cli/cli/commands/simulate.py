@@ -38,7 +38,7 @@ def trajectory_csv(res) -> str:
 
 def metrics_json(res) -> str:
     """The run's metrics as pretty JSON."""
-    data = {"scenario": res.scenario, "status": res.status, **res.metrics.as_dict()}
+    data = {"scenario": res.scenario, "status": res.status, **res.metrics.as_dict(), "engine": res.engine}
     return json.dumps(data, indent=2, sort_keys=False) + "\n"
 
 
@@ -78,11 +78,23 @@ def summary_text(res, model: str = "") -> str:
     return "\n".join(rows)
 
 
-def model_text(cfg, ideal: bool, controller: str = "python") -> str:
-    """Which loop a run used, e.g. ``firmware loop, Ts = 0.01 s, delay 0.002 s``."""
+ENGINE_TEXT = {
+    "scipy": "scipy solve_ivp",
+    "compiled": "compiled engine, Dormand-Prince 5(4)",
+}
+"""How :func:`model_text` names the engine of a continuous-loop run."""
+
+
+def model_text(cfg, ideal: bool, controller: str = "python", engine: str | None = None) -> str:
+    """Which loop a run used, e.g. ``firmware loop, Ts = 0.01 s, delay 0.002 s`` or
+    ``ideal continuous loop, compiled engine, Dormand-Prince 5(4)``."""
     fw = cfg.firmware
     if fw is None or ideal:
-        return "ideal continuous loop"
+        text = "ideal continuous loop"
+        if engine is not None:
+            method = f" {cfg.simulation.method}" if engine == "scipy" else ""
+            text += f", {ENGINE_TEXT.get(engine, engine)}{method}"
+        return text
     parts = [f"firmware loop, Ts = {fw.sample_time:g} s, delay {fw.delay:g} s"]
     parts.append("sensors modelled" if cfg.sensors is not None else "exact sensors")
     if cfg.motor is not None:
@@ -115,6 +127,15 @@ def simulate(
             "and called through ctypes).",
         ),
     ] = "python",
+    engine: Annotated[
+        str | None,
+        typer.Option(
+            "--engine",
+            help="What integrates the continuous loop: auto (the compiled kernel when numba's cache already "
+            "holds it, else scipy), scipy (solve_ivp), or compiled (the numba kernel; compiles it the first "
+            "time, ~20 s, then cached). Default: \\[simulation] engine, else auto.",
+        ),
+    ] = None,
 ) -> None:
     r"""Simulate a scenario: the full cascade controller on the nonlinear model.
 
@@ -139,6 +160,9 @@ def simulate(
             fail(f"name a scenario (known in {cfg.source}: {names}), or use --list")
         if controller not in ("python", "c"):
             fail(f"--controller {controller}: expected python or c")
+        from ...pipeline import simulation_engine
+
+        which = simulation_engine(cfg, ideal=ideal, engine=engine)  # usage errors before any work
         sampled = None
         if controller == "c":
             if cfg.firmware is None or ideal:
@@ -151,11 +175,16 @@ def simulate(
             sampled = CompiledController(export.files, "double", [r.cname for r in export.references])
         if bar is not None:
             bar.stage(f"scenario {scenario}")
+        if which == "compiled" and engine == "compiled":
+            from ...simulation.batch import kernel_cached
+
+            if not kernel_cached():
+                typer.echo("balbot: compiling the simulation kernel (once, ~20 s; then cached by numba)", err=True)
         tick = bar.tick if bar is not None else None
-        res = simulate_scenario(cfg, scenario, ideal=ideal, controller=sampled, progress=tick)
+        res = simulate_scenario(cfg, scenario, ideal=ideal, controller=sampled, progress=tick, engine=which)
         if bar is not None and out is not None:
             bar.stage(f"writing {out}/")
-        model = model_text(cfg, ideal, controller)
+        model = model_text(cfg, ideal, controller, res.engine)
         if out is not None:
             write_run(res, out)
         if json_out:

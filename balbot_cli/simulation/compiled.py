@@ -1,0 +1,119 @@
+"""One closed-loop run on the compiled kernel: the single run of :mod:`.continuous`, at batch speed.
+
+The kernel of :mod:`balbot_cli.simulation.batch` (the same ``outer_core``,
+``inner_core`` and ``dynamics_core`` compiled by numba, adaptive Dormand-Prince 5(4)
+with scipy's ``RK45`` step control, the sgn(d_v) switch and the fall as located events)
+run for one robot with its log switched on: the state at every sample of the output
+grid (from the stepper's 4th-order dense output, as scipy's ``t_eval``), the controller
+signals there (computed in the kernel by the functions :func:`~.continuous.log_signals`
+calls) and the switch times. The result is a :class:`~balbot_cli.simulation.SimResult`
+like :func:`~balbot_cli.simulation.simulate` gives, its metrics computed from the log by
+the same :func:`~balbot_cli.simulation.compute_metrics`.
+
+It differs from the scipy path in the integrator only: Dormand-Prince 5(4) at the
+configured ``rtol``/``atol`` whatever ``method`` says (both are accurate to those
+tolerances; tests hold the two engines to 1e-6 in every metric). Whether to use it is
+the caller's choice (:func:`~balbot_cli.simulation.batch.kernel_cached` tells whether it
+would compile first: ~20 s once, then cached on disk).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from ..controller import ControlLaw
+from ..errors import SimulationError
+from ..model import heading
+from .batch import STATUS_CHATTER, STATUS_STEP, ReferenceSpec, _kernel, batch_constants, kernel_args
+from .continuous import MAX_SWITCHES, unwrap_theta_ref
+from .metrics import compute_metrics
+from .result import SimResult
+from .settings import SimulationSettings
+
+__all__ = ["simulate_compiled"]
+
+
+def simulate_compiled(
+    *,
+    law: ControlLaw,
+    reference: ReferenceSpec,
+    x0: np.ndarray,
+    duration: float,
+    settings: SimulationSettings,
+    name: str = "",
+    progress: Callable[[float], None] | None = None,
+) -> SimResult:
+    """Simulate the closed loop from ``x0`` for ``duration`` seconds on the compiled kernel.
+
+    Parameters
+    ----------
+    law : ControlLaw
+        Controller and robot.
+    reference : ReferenceSpec
+        The reference trajectory by kind and numbers (the kernel evaluates it itself).
+    x0 : numpy.ndarray, shape (8,)
+        Initial state.
+    duration : float
+        End time, s.
+    settings : SimulationSettings
+        Tolerances, fall limit, output spacing (``method`` is not used).
+    name : str
+        Scenario name for the result.
+    progress : callable or None
+        Called with 1.0 when the run is done (it takes milliseconds).
+
+    Raises
+    ------
+    SimulationError
+        When sgn(d_v) chatters (:data:`~.continuous.MAX_SWITCHES` switches) or the step
+        size falls below round-off, as the scipy path raises them.
+    """
+    mc, ic = batch_constants([law])
+    o = law.outer
+    args = kernel_args(
+        mc=mc,
+        ic=ic,
+        outer=np.array([o.a1, o.a2, o.a3, o.d0, o.a0]),
+        reference=reference,
+        x0=np.asarray(x0, dtype=float)[None, :],
+        duration=duration,
+        settings=settings,
+        log=True,
+    )
+    table, _final, info, log_t, log_y, log_s, sw_t = _kernel()(*args)
+    row = table[0]
+    status = int(row[10])
+    n_log, t_end = int(info[0, 0]), float(info[0, 1])
+    switches = int(row[9])
+    label = name or "simulation"
+    if status == STATUS_CHATTER:
+        raise SimulationError(
+            f"{label}: sgn(d_v) switched {MAX_SWITCHES} times by t = {t_end:.4g} s "
+            "(the robot chatters along d_v = 0); stopped"
+        )
+    if status == STATUS_STEP:
+        raise SimulationError(f"{label}: solver failed at t = {t_end:.4g} s: the step size fell below round-off")
+    t = log_t[0, :n_log].copy()
+    states = log_y[0, :n_log].copy()
+    signals = log_s[0, :n_log].copy()
+    unwrap_theta_ref(signals, states, law.robot)
+    theta = np.asarray(heading(states, law.robot), dtype=float)
+    fell_at = None if np.isnan(row[8]) else float(row[8])
+    metrics = compute_metrics(t, states, signals, fell_at=fell_at, switches=switches, dt=settings.output_dt)
+    for arr in (t, states, signals, theta):
+        arr.setflags(write=False)
+    if progress is not None:
+        progress(1.0)
+    return SimResult(
+        scenario=name,
+        t=t,
+        states=states,
+        theta=theta,
+        signals=signals,
+        switch_times=tuple(float(v) for v in sw_t[0, :switches]),
+        metrics=metrics,
+        nfev=int(row[11]),
+        engine="compiled",
+    )
