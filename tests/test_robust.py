@@ -272,6 +272,47 @@ def test_check_gates_on_the_robust_requirements(tmp_path):
     assert r.exit_code == 2 and "needs an [uncertainty] table" in r.output
 
 
+def test_check_report_runs_the_sweep_once(tmp_path, monkeypatch):
+    """``balbot check --report`` with robust requirements: one sweep (and one region map)
+    serves the gate and the report's robustness section, and both show the same verdict."""
+    from balbot_cli.pipeline import robust as robust_mod
+
+    sweeps, maps = [], []
+    real_chunk, real_map = robust_mod.run_chunk, robust_mod.region_of_attraction
+
+    def chunk(config, start, stop, margins):
+        if start == 0:  # the first chunk of a sweep
+            sweeps.append(config.uncertainty.samples)
+        return real_chunk(config, start, stop, margins)
+
+    def region(*args, **kwargs):
+        maps.append(1)
+        return real_map(*args, **kwargs)
+
+    monkeypatch.setattr(robust_mod, "run_chunk", chunk)
+    monkeypatch.setattr(robust_mod, "region_of_attraction", region)
+    p = tmp_path / "c.toml"
+    p.write_text(
+        BASE.replace("# tau_max = 6.0", "tau_max = 6.0").replace(
+            "\n[requirements.regression]",
+            "min_robust_fraction = 0.5\nmin_recoverable_tilt_deg = 10.0\n\n[requirements.regression]",
+        )
+        + '\n[uncertainty]\nsamples = 12\nseed = 3\nm0 = "10%"\n'
+        + "\n[robust.region]\npoints = [5, 4]\nduration = 2.0\n"
+    )
+    out = tmp_path / "r.html"
+    r = CliRunner().invoke(app, ["check", "-c", str(p), "--report", str(out)], env={"SOURCE_DATE_EPOCH": "1700000000"})
+    assert r.exit_code in (0, 1), r.output
+    assert sweeps == [12] and len(maps) == 1
+    assert "robust: min_robust_fraction" in r.output and "robust: min_recoverable_tilt_deg" in r.output
+    html = out.read_text()
+    assert 'id="robustness"' in html and 'id="fig-rob-region"' in html
+    assert html.count("min_robust_fraction") >= 1
+    sweeps.clear(), maps.clear()
+    r = CliRunner().invoke(app, ["check", "-c", str(p)])  # the gate alone: one sweep too
+    assert sweeps == [12] and len(maps) == 1
+
+
 def test_robust_requirement_boundary():
     from balbot_cli.config import Requirements
     from balbot_cli.gate.robust_checks import robust_requirement_checks

@@ -345,13 +345,14 @@ def sample_robot_values(run: RobustRun, i: int, config: Config) -> dict[str, Any
     return {k: getattr(robot, k) for k in ("m0", "mw", "Jx", "Jy", "Jz", "l", "r", "b", "g", "tau_max")}
 
 
-def robust_gate(config: Config) -> tuple[tuple[Check, ...], dict[str, Any] | None]:
+def robust_gate(config: Config, run: RobustRun | None = None) -> tuple[tuple[Check, ...], dict[str, Any] | None]:
     """The robust requirements of ``balbot check``: run what they need, check them.
 
     ``min_robust_fraction`` runs the ``[uncertainty]`` sweep (an error without that
-    table); ``min_recoverable_tilt_deg`` maps ``[robust.region]`` when the config has one,
-    else finds only the largest tilt recovered from rest. Returns the checks and the
-    sweep's summary (``None`` when no robust requirement is set).
+    table) unless ``run`` is that sweep already (``balbot check --report`` runs it once
+    for the gate and the report); ``min_recoverable_tilt_deg`` maps ``[robust.region]``
+    when the config has one, else finds only the largest tilt recovered from rest.
+    Returns the checks and the sweep's summary (``None`` when no robust requirement is set).
     """
     req = config.requirements
     if req.min_robust_fraction is None and req.min_recoverable_tilt_deg is None:
@@ -362,7 +363,8 @@ def robust_gate(config: Config) -> tuple[tuple[Check, ...], dict[str, Any] | Non
                 f"{config.source}: requirements.min_robust_fraction = {req.min_robust_fraction:g}: "
                 "needs an [uncertainty] table (the robots to sample)"
             )
-        run = run_robust(config, region=req.min_recoverable_tilt_deg is not None)
+        if run is None:
+            run = run_robust(config, region=req.min_recoverable_tilt_deg is not None)
         summary = robust_summary(run)
     else:
         summary = {"fraction": None, "region": None}

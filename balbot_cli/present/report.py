@@ -854,7 +854,7 @@ def _robustness_section(result: Any, figure_format: str) -> dict[str, Any] | Non
         markup = embed_figure(fig, figure_format, prefix=f"{key}-", title=caption)
         return EmbeddedFigure(id=f"fig-{key}", markup=Markup(markup), caption=caption, wide=True)
 
-    return robustness_context(result.config, embed, fmt_num)
+    return robustness_context(result.config, embed, fmt_num, getattr(result, "robust", None))
 
 
 def build_context(

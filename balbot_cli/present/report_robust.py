@@ -29,12 +29,14 @@ _LOOP_HIST = (
 
 
 def robustness_context(
-    config: Any, embed: Callable[[Any, str, str], Any], fmt: Callable[[Any], str]
+    config: Any, embed: Callable[[Any, str, str], Any], fmt: Callable[[Any], str], run: Any = None
 ) -> dict[str, Any] | None:
     """Context of the robustness section, or ``None`` for a config without ``[uncertainty]``.
 
-    Runs the sweep of :func:`balbot_cli.pipeline.robust.run_robust` (the config's samples
-    and seed) and its region of attraction.
+    Shows ``run`` (a :class:`~balbot_cli.pipeline.robust.RobustRun` of this config, e.g.
+    the one ``balbot check --report`` gated on), else runs the sweep of
+    :func:`balbot_cli.pipeline.robust.run_robust` (the config's samples and seed) and its
+    region of attraction.
     """
     from ..analysis.batch_margins import FIELDS
     from ..gate.robust_checks import robust_requirement_checks, robust_summary, sample_verdicts
@@ -43,7 +45,8 @@ def robustness_context(
 
     if config.uncertainty is None:
         return None
-    run = run_robust(config)
+    if run is None:
+        run = run_robust(config)
     verdicts = sample_verdicts(run)
     s = robust_summary(run, verdicts)
     failed = ~verdicts.passed

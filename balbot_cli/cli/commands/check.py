@@ -146,7 +146,16 @@ def _check(
             min_robust_fraction=gate.limits.get("min_robust_fraction"),
             min_recoverable_tilt_deg=gate.limits.get("min_recoverable_tilt_deg"),
         )
-        gate = replace(gate, checks=gate.checks + robust_gate(replace(cfg, requirements=req))[0])
+        run = None
+        if report is not None and req.min_robust_fraction is not None and cfg.uncertainty is not None:
+            # one sweep for the gate and the report's robustness section (it would run its own)
+            from ...pipeline.robust import run_robust
+
+            if progress is not None:
+                progress("robust sweep")
+            run = run_robust(cfg)
+            result = replace(result, robust=run)
+        gate = replace(gate, checks=gate.checks + robust_gate(replace(cfg, requirements=req), run=run)[0])
     changes = summary_diff(base_summary, summ) if base_summary is not None else None
     elapsed = time.perf_counter() - t0
 
