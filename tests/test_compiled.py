@@ -346,7 +346,7 @@ def test_the_config_chooses_the_engine_and_refuses_what_cannot_run(monkeypatch):
     assert simulate_scenario(fw, "line").engine == "scipy"
 
 
-@pytest.mark.parametrize("duration", [20.0, 50.0])
+@pytest.mark.parametrize("duration", [20.0, 70.0])
 def test_the_pipeline_runs_every_scenario_on_one_engine(monkeypatch, duration):
     """run_pipeline weighs loading the kernel against all its runs together (2 scenarios)."""
     from balbot_cli.pipeline import run_pipeline, summarize
@@ -356,7 +356,7 @@ def test_the_pipeline_runs_every_scenario_on_one_engine(monkeypatch, duration):
     calls = fake_cache(monkeypatch, loaded=False, cached=True)
     res = run_pipeline(cfg, cascade=False, loci=False)
     enough = sum(s.duration for s in cfg.scenarios) >= engine_mod.AUTO_MIN_SECONDS
-    assert enough == (duration == 50.0)
+    assert enough == (duration == 70.0)
     want = "compiled" if enough else "scipy"
     assert {r.engine for r in res.runs} == {want}
     assert calls.count("cached") == (1 if enough else 0)

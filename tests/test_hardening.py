@@ -347,8 +347,11 @@ def test_simulation_reports_its_progress_to_the_end():
 
     cfg = load(None)
     seen: list[float] = []
-    simulate_scenario(cfg, "line", progress=seen.append)
+    simulate_scenario(cfg, "line", progress=seen.append, engine="scipy")
     assert len(seen) >= 50 and seen == sorted(seen) and seen[0] < 0.05 and seen[-1] >= 0.99
+    seen.clear()
+    simulate_scenario(cfg, "line", progress=seen.append, engine="compiled")  # milliseconds: done at once
+    assert seen == [1.0]
 
 
 @pytest.mark.slow

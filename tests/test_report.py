@@ -90,14 +90,19 @@ def _fmt_list(pairs) -> str:
     return ", ".join(fmt_complex(p) for p in pairs) or "none"
 
 
-def _fast_config(tmp: Path, name: str = "fast.toml", poles: str = "[-4.0, -6.0, -8.0]", **requirements) -> Path:
-    """The example robot with one 4 s scenario (fast to run), optionally other poles/limits."""
+def _fast_config(
+    tmp: Path, name: str = "fast.toml", poles: str = "[-4.0, -6.0, -8.0]", engine: str | None = None, **requirements
+) -> Path:
+    """The example robot with one 4 s scenario (fast to run), optionally other poles/limits
+    and a pinned ``[simulation] engine``."""
     import tomlkit
 
     doc = tomlkit.parse(EXAMPLE.read_text(encoding="utf-8"))
     doc["controller"]["inner"]["poles"] = tomlkit.parse(f"p = {poles}")["p"]
     del doc["scenarios"]["line"]
     doc["scenarios"]["circle"]["duration"] = 4.0
+    if engine is not None:
+        doc["simulation"]["engine"] = engine
     for key, value in requirements.items():
         doc["requirements"][key] = value
     path = tmp / name
@@ -702,7 +707,9 @@ def test_templates_ship_in_the_wheel_and_load_installed(tmp_path):
         [sys.executable, "-m", "pip", "install", "--no-deps", "--no-index", "-q", "--target", str(site), str(wheel)],
         check=True, capture_output=True,
     )  # fmt: skip
-    cfg = _fast_config(tmp_path)
+    # the engine pinned: with auto this test process (which has the compiled kernel loaded)
+    # would take it, the fresh one scipy, and their runs differ in the 8th digit
+    cfg = _fast_config(tmp_path, engine="scipy")
     script = (
         "import sys; import balbot_cli, balbot_cli.present.report as r; "
         "print(balbot_cli.__file__); print(r.template_dir()); "

@@ -10,7 +10,8 @@ start-up*, and never when it would have to compile (~20 s the first time):
   files, nothing compiled) and the runs ahead simulate at least :data:`AUTO_MIN_SECONDS`
   seconds: loading it into a fresh process (importing numba, which imports
   ``scipy.linalg`` for its BLAS check, and the cached machine code) costs about what
-  scipy needs for that much simulated time, so below it the scipy path finishes first.
+  scipy needs for that much simulated time, so below it the scipy path finishes first
+  (a single 20 s ``balbot simulate`` is ~0.3 s slower compiled, start-up included).
 
 Otherwise scipy. A stiff ``method`` (Radau, LSODA) always stays on scipy: the kernel
 is explicit Runge-Kutta.
@@ -22,14 +23,16 @@ from .settings import COMPILED_METHODS, ENGINES
 
 __all__ = ["AUTO_MIN_SECONDS", "choose_engine"]
 
-AUTO_MIN_SECONDS = 90.0
+AUTO_MIN_SECONDS = 120.0
 """Simulated time, s, from which ``auto`` loads a cached kernel into a fresh process.
 
-Measured by ``benchmarks/bench_robust.py`` (item 5): loading the kernel from a warm cache
-into a fresh process costs ~0.5-0.7 s, the scipy path ~7 ms per simulated second of the
-default robot at the default tolerances (the kernel ~0.5 ms), so the load pays for
-itself after ~80-100 simulated seconds; stiffer robots or tighter tolerances make scipy
-slower per second and the kernel pay off sooner, so the threshold errs towards scipy.
+Measured by ``benchmarks/bench_robust.py`` (item 5) on the 2-core machine: a fresh
+``balbot simulate circle`` (20 s) takes ~0.3 s longer on the compiled engine than on
+scipy (importing numba and loading the cached kernel, ~0.5 s, against scipy's import
+of ``scipy.integrate`` and its 0.08 s run); scipy then costs ~2-4 ms per simulated
+second of the default robot at the default tolerances, the kernel ~0.1-0.3 ms, so the
+load pays for itself after ~100-160 simulated seconds. Stiffer robots or tighter
+tolerances make scipy slower per second and the kernel pay off sooner.
 """
 
 
