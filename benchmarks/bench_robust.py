@@ -9,10 +9,15 @@
 3. The tilt-loop margins of 1000 samples at once (what a config with loop limits adds),
    beside the exact analysis of one loop.
 4. The region of attraction, 41 x 41 grid, holding a point under the torque limit.
-5. One ``balbot simulate`` circle run beside the same closed loop built from
-   python-control's ``nlsys`` + ``interconnect`` + ``input_output_response`` at the same
-   tolerances (a lean build: two blocks, the plant and a static controller, scalar math
-   on ``x.tolist()``, parameters from ``params``).
+5. One ``balbot simulate`` circle run on each engine (scipy, and the compiled kernel
+   already loaded) beside the same closed loop built from python-control's ``nlsys`` +
+   ``interconnect`` + ``input_output_response`` at the same tolerances (a lean build: two
+   blocks, the plant and a static controller, scalar math on ``x.tolist()``, parameters
+   from ``params``); in-process, best of several runs. Then the one-time cost of loading
+   the cached kernel into a fresh process (importing numba, loading the machine code), and
+   the wall time of the command ``balbot simulate circle`` as a fresh process: ``--engine
+   scipy``, ``--engine compiled`` (warm cache), the default ``auto`` with a warm and with a
+   cold cache.
 6. Optionally (``--dask``) the 1000-sample sweep on a 2-worker LocalCluster.
 
 Run:  python benchmarks/bench_robust.py [--dask]
@@ -22,8 +27,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
+import math
 import os
 import platform
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -70,6 +78,46 @@ def run_cli(path: Path, cache: str, *extra: str) -> float:
         cwd=ROOT,
     )
     return time.perf_counter() - t0
+
+
+def run_simulate(cache: str, *extra: str) -> float:
+    """Wall time of ``balbot simulate circle`` (default robot) as a fresh process."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": cache, "CI": "1"}
+    t0 = time.perf_counter()
+    subprocess.run(
+        [sys.executable, "-m", "balbot_cli", "simulate", "circle", *extra],
+        check=True,
+        capture_output=True,
+        env=env,
+        cwd=ROOT,
+    )
+    return time.perf_counter() - t0
+
+
+LOAD_PROBE = """
+import json, time
+from balbot_cli.config import load_config
+from balbot_cli.pipeline import simulate_scenario
+from balbot_cli.simulation.batch import kernel_cached
+cfg = load_config(None)
+t0 = time.perf_counter(); warm = kernel_cached(); t1 = time.perf_counter()
+simulate_scenario(cfg, "circle", engine="compiled"); t2 = time.perf_counter()
+simulate_scenario(cfg, "circle", engine="compiled"); t3 = time.perf_counter()
+assert warm
+print(json.dumps({"probe": t1 - t0, "first": t2 - t1, "second": t3 - t2}))
+"""
+
+
+def fresh_process_load(cache: str) -> dict[str, float]:
+    """The one-time cost of the compiled engine in a fresh process with a warm cache (best of 3)."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+    runs = []
+    for _ in range(3):
+        out = subprocess.run(
+            [sys.executable, "-c", LOAD_PROBE], check=True, capture_output=True, text=True, env=env, cwd=ROOT
+        )
+        runs.append(json.loads(out.stdout))
+    return min(runs, key=lambda r: r["probe"] + r["first"])
 
 
 def lean_python_control(cfg, law, scen, x0):
@@ -127,12 +175,12 @@ def main() -> None:
     from balbot_cli.simulation.batch import ReferenceSpec, simulate_batch
 
     text = bench_config_text()
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "bench.toml"
-        path.write_text(text)
-        cache = str(Path(tmp) / "numba-cache")
-        cold = run_cli(path, cache)
-        warm = min(run_cli(path, cache) for _ in range(2))
+    tmp = tempfile.mkdtemp(prefix="bench-robust-")
+    path = Path(tmp) / "bench.toml"
+    path.write_text(text)
+    cache = str(Path(tmp) / "numba-cache")  # cold now, warm after the first run (item 5 uses it too)
+    cold = run_cli(path, cache)
+    warm = min(run_cli(path, cache) for _ in range(2))
     print(f"1. balbot robust, 1000 samples x 20 s circle (fresh process): cold cache {cold:.2f} s, warm {warm:.2f} s")
 
     cfg = loads_config(text, "bench.toml")
@@ -196,14 +244,41 @@ def main() -> None:
         f"{100 * m.fraction:.1f} % recovered, largest tilt from rest {m.max_tilt_at_rest_deg:.2f} deg"
     )
 
-    t0 = time.perf_counter()
-    simulate_scenario(cfg, "circle")
-    t_sim = time.perf_counter() - t0
-    t_pc = lean_python_control(cfg, law, sc, scenario_initial_state(cfg, sc))
+    def best(engine: str, n: int) -> float:
+        times = []
+        for _ in range(n):
+            t0 = time.perf_counter()
+            simulate_scenario(cfg, "circle", engine=engine)
+            times.append(time.perf_counter() - t0)
+        return min(times)
+
+    t_scipy, t_comp = best("scipy", 5), best("compiled", 20)  # the kernel is loaded (item 2)
+    t_pc = min(lean_python_control(cfg, law, sc, scenario_initial_state(cfg, sc)) for _ in range(3))
     print(
-        f"5. one balbot simulate circle run {t_sim:.3f} s; lean python-control nlsys+interconnect "
-        f"{t_pc:.3f} s: {t_pc / t_sim:.1f}x"
+        f"5. one balbot simulate circle run, in-process (best of 5 / 20 / 3): scipy engine {t_scipy:.3f} s, "
+        f"compiled engine {1e3 * t_comp:.1f} ms; lean python-control nlsys+interconnect {t_pc:.3f} s: "
+        f"scipy {t_pc / t_scipy:.1f}x, compiled {t_pc / t_comp:.0f}x faster"
     )
+    load = fresh_process_load(cache)
+    print(
+        f"   one-time cost in a fresh process, warm cache: import numba + find the cache entry "
+        f"{load['probe']:.2f} s, load the kernel {load['first'] - load['second']:.2f} s "
+        f"(first compiled run {load['first']:.2f} s, second {1e3 * load['second']:.1f} ms)"
+    )
+    cli = {}
+    for _ in range(3):  # interleaved, best of 3
+        for label, extra, where in (
+            ("--engine scipy", ["--engine", "scipy"], cache),
+            ("--engine compiled", ["--engine", "compiled"], cache),
+            ("auto, warm cache", [], cache),
+            ("auto, cold cache", [], str(Path(tmp) / "empty-cache")),
+        ):
+            cli[label] = min(cli.get(label, math.inf), run_simulate(where, *extra))
+    print(
+        "   balbot simulate circle as a fresh process (best of 3): "
+        + ", ".join(f"{k} {v:.2f} s" for k, v in cli.items())
+    )
+    shutil.rmtree(tmp, ignore_errors=True)
 
     if args.dask:
         with tempfile.TemporaryDirectory() as tmp:
