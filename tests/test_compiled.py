@@ -212,14 +212,15 @@ def test_kernel_metrics_are_compute_metrics_of_its_log(random_robot):
                 mc=mc, ic=ic, outer=np.array([o.a1, o.a2, o.a3, o.d0, o.a0]), reference=spec, x0=x0s[i],
                 duration=8.0, settings=CFG.simulation, log=True,
             )  # fmt: skip
-            table, final, info, log_t, log_y, log_s, _ = kernel(*args)
+            table, final, info, rows, _ = kernel(*args)
             np.testing.assert_array_equal(table[0], batch.table[i])
             np.testing.assert_array_equal(final[0], batch.final_state[i])
             n = int(info[0, 0])
             single = BatchResult(table=table, final_state=final).metrics(0)
             from_log = compute_metrics(
-                log_t[0, :n], log_y[0, :n], log_s[0, :n], fell_at=single.fell_at, switches=single.switches, dt=0.01
-            )
+                rows[0, :n, 0], rows[0, :n, 1:9], rows[0, :n, 9:], fell_at=single.fell_at, switches=single.switches,
+                dt=0.01,
+            )  # fmt: skip
             for key, v in single.as_dict().items():
                 w = from_log.as_dict()[key]
                 if isinstance(w, float):

@@ -89,6 +89,8 @@ S_E3 = SIGNAL_NAMES.index("e3")
 S_SATURATED = SIGNAL_NAMES.index("saturated")
 S_TAU1_REQ = SIGNAL_NAMES.index("tau1_requested")
 S_TAU2_REQ = SIGNAL_NAMES.index("tau2_requested")
+LOG_COLUMNS = 1 + 8 + NSIG
+"""A logged row: t, the state, the signals."""
 
 
 @jit
@@ -315,17 +317,19 @@ def add_sample(acc: Arr, tk: float, ys: Arr, sig: Arr, settle_r: float) -> None:
 
 
 @jit
-def log_sample(acc: Arr, tk: float, ys: Arr, sig: Arr, log_t: Arr, log_y: Arr, log_s: Arr, final: Arr) -> None:
-    """Keep the sample as the run's last state and, when the run is logged, in the log."""
+def log_sample(acc: Arr, tk: float, ys: Arr, sig: Arr, log: Arr, final: Arr) -> None:
+    """Keep the sample as the run's last state and, when the run is logged, in the log
+    (a row ``t, state (8), signals (NSIG)``: one array, not three; three arrays live in
+    the stepping loop cost it a quarter of its speed, though their writes never run there)."""
     k = int(acc[A_N]) - 1  # add_sample has counted it
     for j in range(8):
         final[j] = ys[j]
-    if k < log_t.shape[0]:
-        log_t[k] = tk
+    if k < log.shape[0]:
+        log[k, 0] = tk
         for j in range(8):
-            log_y[k, j] = ys[j]
+            log[k, 1 + j] = ys[j]
         for j in range(NSIG):
-            log_s[k, j] = sig[j]
+            log[k, 9 + j] = sig[j]
 
 
 @jit
@@ -377,14 +381,12 @@ def run_one(
     row: Arr,
     final: Arr,
     info: Arr,
-    log_t: Arr,
-    log_y: Arr,
-    log_s: Arr,
+    log: Arr,
     sw_t: Arr,
 ) -> None:
     """One run: its metric row, last state and ``info = (samples logged, time reached)``; with
-    log arrays of room for them (shape (m,), (m, 8), (m, NSIG)), the logged samples, and with
-    ``sw_t`` of room, the switch times."""
+    a log of room for them (shape (m, LOG_COLUMNS)), the logged samples, and with ``sw_t`` of
+    room, the switch times."""
     nfev = 0
     acc = new_acc()
     sig = np.empty(NSIG)
@@ -406,7 +408,7 @@ def run_one(
     if abs(y[ALPHA]) >= fall:  # beyond the fall limit at t = 0: the one sample, fallen
         signal_row(0.0, y, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv, sig)
         add_sample(acc, 0.0, y, sig, settle_r)
-        log_sample(acc, 0.0, y, sig, log_t, log_y, log_s, final)
+        log_sample(acc, 0.0, y, sig, log, final)
         finish(acc, 0.0, 0, 0, 0, row)
         info[0] = acc[A_N]
         info[1] = 0.0
@@ -535,7 +537,7 @@ def run_one(
                     dense(y, K, h, (tk - t) / h, ys)
                 signal_row(tk, ys, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv, sig)
                 add_sample(acc, tk, ys, sig, settle_r)
-                log_sample(acc, tk, ys, sig, log_t, log_y, log_s, final)
+                log_sample(acc, tk, ys, sig, log, final)
                 ig += 1
             if ev == 1:  # fell: the fall point is the last sample
                 dense(y, K, h, best, ys)
@@ -543,7 +545,7 @@ def run_one(
                 if acc[A_N] == 0.0 or te > acc[A_T_PREV]:
                     signal_row(te, ys, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv, sig)
                     add_sample(acc, te, ys, sig, settle_r)
-                    log_sample(acc, te, ys, sig, log_t, log_y, log_s, final)
+                    log_sample(acc, te, ys, sig, log, final)
                 t = te
                 done = True
                 seg_end = True
@@ -612,7 +614,7 @@ def make_kernel(digest: str) -> Any:
         max_sw: int,
         settle_r: float,
         log: bool,
-    ) -> tuple[Arr, Arr, Arr, Arr, Arr, Arr, Arr]:
+    ) -> tuple[Arr, Arr, Arr, Arr, Arr]:
         _ = len(digest)  # the sources' digest is part of the cache key (see the module notes)
         n = mc.shape[0]
         m = tg.shape[0] + 1 if log else 0  # the grid and a fall point between two samples
@@ -620,9 +622,7 @@ def make_kernel(digest: str) -> Any:
         table = np.empty((n, 13))
         final = np.empty((n, 8))
         info = np.empty((n, 2))
-        log_t = np.empty((n, m))
-        log_y = np.empty((n, m, 8))
-        log_s = np.empty((n, m, NSIG))
+        rows = np.empty((n, m, LOG_COLUMNS))
         sw_t = np.empty((n, n_sw))
         a1, a2, a3, d0, a0 = outer[0], outer[1], outer[2], outer[3], outer[4]
         for i in numba.prange(n):
@@ -631,8 +631,7 @@ def make_kernel(digest: str) -> Any:
             c = ic[i]
             ict = (c[0], c[1] != 0.0, c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10], c[11])
             run_one(mct, ict, a1, a2, a3, d0, a0, kind, p, wx, wc, hg, hv, x0[i], tg, duration, rtol, atol, fall,
-                    hyst, max_sw, settle_r, table[i], final[i], info[i], log_t[i], log_y[i], log_s[i],
-                    sw_t[i])  # fmt: skip
-        return table, final, info, log_t, log_y, log_s, sw_t
+                    hyst, max_sw, settle_r, table[i], final[i], info[i], rows[i], sw_t[i])  # fmt: skip
+        return table, final, info, rows, sw_t
 
     return kernel

@@ -82,7 +82,7 @@ def simulate_compiled(
         settings=settings,
         log=True,
     )
-    table, _final, info, log_t, log_y, log_s, sw_t = _kernel()(*args)
+    table, _final, info, rows, sw_t = _kernel()(*args)
     row = table[0]
     status = int(row[10])
     n_log, t_end = int(info[0, 0]), float(info[0, 1])
@@ -95,9 +95,9 @@ def simulate_compiled(
         )
     if status == STATUS_STEP:
         raise SimulationError(f"{label}: solver failed at t = {t_end:.4g} s: the step size fell below round-off")
-    t = log_t[0, :n_log].copy()
-    states = log_y[0, :n_log].copy()
-    signals = log_s[0, :n_log].copy()
+    t = rows[0, :n_log, 0].copy()
+    states = rows[0, :n_log, 1:9].copy()
+    signals = rows[0, :n_log, 9:].copy()
     unwrap_theta_ref(signals, states, law.robot)
     theta = np.asarray(heading(states, law.robot), dtype=float)
     fell_at = None if np.isnan(row[8]) else float(row[8])
