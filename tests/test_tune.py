@@ -15,6 +15,7 @@ import itertools
 import json
 import math
 import tomllib
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -24,8 +25,9 @@ from typer.testing import CliRunner
 
 from balbot_cli.cli.app import app
 from balbot_cli.config import default_config_text, loads_config
+from balbot_cli.gate import robust_checks
 from balbot_cli.gate.requirements import evaluate
-from balbot_cli.gate.robust_checks import RobustCount
+from balbot_cli.gate.robust_checks import RobustCount, RobustRequirements, robust_gate
 from balbot_cli.pipeline import run_pipeline
 from balbot_cli.pipeline.gate_spec import gate_limits
 from balbot_cli.pipeline.summary import summarize
@@ -33,6 +35,7 @@ from balbot_cli.pipeline.tune import (
     TIER_ERROR,
     TIER_FAILS,
     TIER_PASSES,
+    TIER_ROBUST,
     Candidate,
     Evaluation,
     candidate_config,
@@ -217,13 +220,24 @@ class _Check:
         return f"{self.scope}: {self.name}"
 
 
-def _ev(*, passes: bool | None, robust: tuple[int, int] | None, objective: float = 10.0, value: float = 2.0):
-    """A made-up evaluation: ``passes`` None is one that could not be evaluated."""
+def _ev(
+    *,
+    passes: bool | None,
+    robust: tuple[int, int] | None,
+    objective: float = 10.0,
+    value: float = 2.0,
+    robust_value: float | None = None,
+):
+    """A made-up evaluation: ``passes`` None is one that could not be evaluated; ``robust_value``
+    the value of a robust requirement ``>= 1`` (none when ``None``)."""
     cand = Candidate(poles=None, yaw_k=1.0, outer=None)  # type: ignore[arg-type]
     if passes is None:
         return Evaluation(candidate=cand, gains=None, checks=(), complete=False, objective=math.inf, error="boom")
     checks = (_Check(True), _Check(passes, value=value))
-    return Evaluation(candidate=cand, gains=None, checks=checks, complete=True, objective=objective, robust=robust)
+    rc = () if robust_value is None else (_Check(robust_value >= 1.0, value=robust_value),)
+    return Evaluation(
+        candidate=cand, gains=None, checks=checks, complete=True, objective=objective, robust=robust, robust_checks=rc
+    )
 
 
 def test_ranking_is_the_documented_order():
@@ -233,17 +247,21 @@ def test_ranking_is_the_documented_order():
         ("passes, 9/10, J 30", _ev(passes=True, robust=(9, n), objective=30.0)),
         ("passes, 5/10, J 1", _ev(passes=True, robust=(5, n), objective=1.0)),  # J never buys robustness
         ("passes, 0/10, J 1", _ev(passes=True, robust=(0, n), objective=1.0)),
+        # meets the nominal requirements, misses a robust one: by how far it misses
+        ("robust miss, small, 10/10", _ev(passes=True, robust=(10, n), objective=1.0, robust_value=0.99)),
+        ("robust miss, bigger, 10/10", _ev(passes=True, robust=(10, n), objective=0.5, robust_value=0.5)),
         # nominal failures: by their violations; what the samples would say plays no part
         ("fails, small violation, 0/10", _ev(passes=False, robust=(0, n), value=1.01)),
         ("fails, bigger violation, 3/10", _ev(passes=False, robust=(3, n), value=1.5)),
         ("fails, big violation, 10/10", _ev(passes=False, robust=(10, n), value=50.0)),
         ("not evaluated", _ev(passes=None, robust=None)),
     ]
-    tiers = [TIER_PASSES] * 4 + [TIER_FAILS] * 3 + [TIER_ERROR]
+    tiers = [TIER_PASSES] * 4 + [TIER_ROBUST] * 2 + [TIER_FAILS] * 3 + [TIER_ERROR]
     assert [e.tier for _, e in expected] == tiers
+    assert [e.passed for _, e in expected] == [True] * 4 + [False] * 6
     keys = [rank_key(e, n) for _, e in expected]
     assert keys == sorted(keys)
-    assert [k[1] for k in keys[4:]] == [0] * 4
+    assert [k[1] for k in keys[4:]] == [0] * 6
     f = [fitness(k, n) for k in keys]
     assert all(a < b for a, b in itertools.pairwise(f)), f
     # without --robust: tiers, then J / violations (the samples play no part)
@@ -251,6 +269,10 @@ def test_ranking_is_the_documented_order():
     order = sorted(nominal, key=nominal.__getitem__)
     assert set(order[:2]) == {"passes, 5/10, J 1", "passes, 0/10, J 1"}
     assert order[2:] == [name for name, _ in expected[:2]] + [name for name, _ in expected[4:]]
+    # a robust requirement judged nowhere (the config sets one): never feasible, after every judged miss
+    unjudged = replace(expected[0][1], robust_checks=None)
+    assert unjudged.tier == TIER_ROBUST and not unjudged.passed
+    assert rank_key(expected[5][1], n) < rank_key(unjudged, n) < rank_key(expected[6][1], n)
 
 
 def test_fitness_is_exact_at_the_edges():
@@ -368,3 +390,98 @@ def test_tune_table_sets_the_defaults():
     assert (t.vary, t.budget, t.seed, t.objective.peak_torque, t.objective.max_tilt_deg) == (("outer",), 7, 4, 0.0, 1.0)
     r = tune(cfg, judge=evaluate)
     assert r.evaluations == 7 and r.seed == 4 and r.space.names == ("a1", "a2", "a3")
+
+
+# --------------------------------------------------------------------------- robust requirements
+
+
+def robust_req_text(line: str) -> str:
+    return tune_text().replace("max_torque = 5.0\n", f"max_torque = 5.0\n{line}\n", 1)
+
+
+def _robust_check(cfg, cand, name):
+    return next(c for c in robust_gate(candidate_config(cfg, cand))[0] if c.name == name)
+
+
+def test_tune_meets_min_robust_fraction_and_balbot_check_passes(tmp_path):
+    """The tuner judges min_robust_fraction as balbot check does: after --write an independent check passes.
+
+    The assertion can fail: for this seed and budget the nominal optimum (what the tuner returned
+    before it judged the robust requirements) meets every requirement on 6 of the 12 samples only.
+    """
+    f = tmp_path / "robust.toml"
+    f.write_text(robust_req_text("min_robust_fraction = 0.9"), encoding="utf-8")
+    cfg = loads_config(f.read_text(encoding="utf-8"))
+    plain = tune(loads_config(tune_text()), judge=evaluate, budget=BUDGET, seed=1)
+    assert plain.best.passed and not _robust_check(cfg, plain.best.candidate, "min_robust_fraction").passed
+    res = runner.invoke(app, ["check", "--config", str(f)])
+    assert res.exit_code == 1 and "min_robust_fraction" in res.stdout
+    res = runner.invoke(
+        app, ["tune", "--config", str(f), "--budget", str(BUDGET), "--seed", "1", "--json", "-w", str(f)]
+    )
+    assert res.exit_code == 0, res.output
+    data = json.loads(res.stdout)
+    start = {c["label"]: c for c in data["start"]["checks"]}
+    best = {c["label"]: c for c in data["best"]["checks"]}
+    assert start["robust: min_robust_fraction"]["passed"] is False
+    assert best["robust: min_robust_fraction"]["passed"] is True and best["robust: min_robust_fraction"]["value"] >= 0.9
+    assert data["passed"] is True and data["written"] == str(f)
+    res = runner.invoke(app, ["check", "--config", str(f), "--json"])  # independent: the written file alone
+    assert res.exit_code == 0, res.output
+    checked = {f"{c['scope']}: {c['name']}": c for c in json.loads(res.stdout)["checks"]}
+    assert checked["robust: min_robust_fraction"]["value"] == best["robust: min_robust_fraction"]["value"]
+
+
+def test_robust_requirement_reuses_the_robust_sweep(cfg, monkeypatch):
+    """With --robust on the same samples, min_robust_fraction reads the ranking's sweep: one sweep a candidate."""
+    robust_cfg = loads_config(robust_req_text("min_robust_fraction = 0.9"))
+    calls = []
+    real = robust_checks.run_robust
+
+    def counted(config, **kw):
+        calls.append(kw)
+        return real(config, **kw)
+
+    monkeypatch.setattr(robust_checks, "run_robust", counted)
+    count = RobustCount()
+    r = tune(robust_cfg, judge=evaluate, budget=40, seed=1, robust=count, robust_gate=RobustRequirements())
+    judged = [f for f in r.fitnesses if f < 2 * (TIER_ROBUST + 1) * (12 + 1)]  # tiers 0 and 1: swept
+    assert judged and len(calls) == len(judged) + 1  # and the starting gains' (shown beside the best)
+    assert r.best.robust is not None and r.best.robust_checks
+    frac = next(c for c in r.best.robust_checks if c.name == "min_robust_fraction")
+    monkeypatch.undo()
+    again = count(candidate_config(robust_cfg, r.best.candidate))  # the count, swept independently
+    assert r.best.robust == (again, 12) and frac.value == again / 12
+
+
+def test_a_candidate_failing_a_robust_requirement_is_not_feasible(cfg):
+    robust_cfg = loads_config(robust_req_text("min_robust_fraction = 0.9"))
+    good = tune(cfg, judge=evaluate, budget=BUDGET, seed=1).best.candidate  # 6 of 12 samples
+    (ev,) = evaluate_part(robust_cfg, [good], evaluate, gate=RobustRequirements())
+    assert ev.nominal_passed and ev.tier == TIER_ROBUST and not ev.passed
+    assert [c.label for c in ev.failed] == ["robust: min_robust_fraction"]
+    assert ev.failed[0].value == pytest.approx(0.5)
+    (bare,) = evaluate_candidates(robust_cfg, [good], evaluate)  # not judged: not feasible either
+    assert bare.robust_checks is None and bare.tier == TIER_ROBUST and bare.fitness > ev.fitness
+    with pytest.raises(ValueError, match="min_robust_fraction"):
+        tune(robust_cfg, judge=evaluate, budget=1)
+
+
+def test_cli_unmeetable_robust_requirement_exits_1_naming_it(tmp_path):
+    """No gains recover from more than the fall limit (60 deg): min_recoverable_tilt_deg = 70 cannot be met."""
+    f = tmp_path / "tilt.toml"
+    f.write_text(robust_req_text("min_recoverable_tilt_deg = 70.0"), encoding="utf-8")
+    before = f.read_text(encoding="utf-8")
+    res = runner.invoke(
+        app, ["tune", "--config", str(f), "--budget", str(BUDGET), "--seed", "1", "--json", "-w", str(f)]
+    )
+    assert res.exit_code == 1
+    data = json.loads(res.stdout)
+    assert data["passed"] is False and data["could_not_meet"] == ["robust: min_recoverable_tilt_deg"]
+    best = {c["label"]: c for c in data["best"]["checks"]}
+    assert all(c["passed"] for lab, c in best.items() if not lab.startswith("robust:"))  # it got that far
+    assert 0 < best["robust: min_recoverable_tilt_deg"]["value"] <= 60.0
+    assert "could not meet: robust: min_recoverable_tilt_deg" in res.stderr and "nothing written" in res.stderr
+    assert f.read_text(encoding="utf-8") == before
+    text = runner.invoke(app, ["tune", "--config", str(f), "--budget", "20", "--seed", "1"])
+    assert text.exit_code == 1 and "min_recoverable_tilt_deg" in text.stdout

@@ -37,6 +37,7 @@ from .requirements import Check, at_least, evaluate
 __all__ = [
     "ROBUST_FORMAT",
     "RobustCount",
+    "RobustRequirements",
     "SampleVerdicts",
     "fall_limit_note",
     "robust_gate",
@@ -409,13 +410,17 @@ def sample_robot_values(run: RobustRun, i: int, config: Config) -> dict[str, Any
     return {k: getattr(robot, k) for k in ("m0", "mw", "Jx", "Jy", "Jz", "l", "r", "b", "g", "tau_max")}
 
 
-def robust_gate(config: Config) -> tuple[tuple[Check, ...], dict[str, Any] | None]:
+def robust_gate(config: Config, run: RobustRun | None = None) -> tuple[tuple[Check, ...], dict[str, Any] | None]:
     """The robust requirements of ``balbot check``: run what they need, check them.
 
     ``min_robust_fraction`` runs the ``[uncertainty]`` sweep (an error without that
     table); ``min_recoverable_tilt_deg`` maps ``[robust.region]`` when the config has one,
     else finds only the largest tilt recovered from rest. Returns the checks and the
     sweep's summary (``None`` when no robust requirement is set).
+
+    ``run``: that sweep, already run (``balbot tune``: :class:`RobustRequirements`); the
+    checks are the same (the largest tilt from rest is the region map's, found alone
+    when ``run`` has no region).
     """
     req = config.requirements
     if req.min_robust_fraction is None and req.min_recoverable_tilt_deg is None:
@@ -426,7 +431,8 @@ def robust_gate(config: Config) -> tuple[tuple[Check, ...], dict[str, Any] | Non
                 f"{config.source}: requirements.min_robust_fraction = {req.min_robust_fraction:g}: "
                 "needs an [uncertainty] table (the robots to sample)"
             )
-        run = run_robust(config, region=req.min_recoverable_tilt_deg is not None)
+        if run is None:
+            run = run_robust(config, region=req.min_recoverable_tilt_deg is not None)
         summary = robust_summary(run)
     else:
         summary = {"fraction": None, "region": None}
@@ -472,3 +478,27 @@ class RobustCount:
         """Samples meeting every requirement with the gains of ``config``."""
         run = run_robust(config, samples=self.samples, region=False)
         return int(np.count_nonzero(sample_verdicts(run).passed))
+
+
+@dataclass(frozen=True)
+class RobustRequirements:
+    """``balbot tune``'s judge of ``min_robust_fraction`` and ``min_recoverable_tilt_deg``.
+
+    :func:`robust_gate` on a candidate's config, so a candidate passes here exactly when
+    ``balbot check``'s robust gate passes with its gains. The ``[uncertainty]`` sweep is
+    run without the region map (the largest tilt from rest, which the requirement
+    reads, is found alone: the same figure). When ``--robust``'s :class:`RobustCount`
+    sweeps the same samples, that sweep is run once and serves both: the returned count
+    is its samples meeting every requirement. Picklable: a Dask worker runs it.
+    """
+
+    def __call__(self, config: Config, count: Any = None) -> tuple[int | None, tuple[Check, ...]]:
+        """The robust checks of ``config`` and, when the sweep is ``count``'s, its passing samples (else ``None``)."""
+        req = config.requirements
+        run = None
+        if req.min_robust_fraction is not None and config.uncertainty is not None:
+            run = run_robust(config, region=False)
+        checks, summary = robust_gate(config, run=run)
+        if run is None or summary is None or not isinstance(count, RobustCount) or count.size(config) != run.samples:
+            return None, checks
+        return int(summary["passed"]), checks

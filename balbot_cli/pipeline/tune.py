@@ -16,12 +16,17 @@ Ranking (:func:`rank_key`, :func:`fitness`; ``docs/tune.md``): lexicographic, sm
 better, the feasibility rules of constrained evolutionary search with the robust
 fraction in the objective:
 
-1. the nominal tier: 0 meets every requirement, 1 fails one (or was stopped by a failing
-   stage), 2 could not be evaluated (the design or the engine failed);
+1. the tier: 0 meets every requirement, 1 meets the nominal ones but fails a robust one
+   (:data:`ROBUST_REQUIREMENTS`, judged by ``robust_gate`` as ``balbot check`` judges
+   them, only for candidates meeting every nominal requirement), 2 fails a nominal one
+   (or was stopped by a failing stage), 3 could not be evaluated (the design or the
+   engine failed);
 2. tier 0 with ``robust``: the number of ``[uncertainty]`` samples failing a requirement
-   (each nominally feasible candidate is judged on all of them, with its own gains);
+   (each nominally feasible candidate is judged on all of them, with its own gains; the
+   sweep of ``min_robust_fraction`` when it is the same one);
 3. tier 0: the objective J (:class:`~balbot_cli.config.TuneObjective`); tier 1: the
-   summed relative violations of the failed checks (:func:`violation`).
+   summed relative violations of the failed robust checks, tier 2 of the failed nominal
+   checks (:func:`violation`).
 
 So the tuned gains never trade robustness for nominal speed (among feasible candidates
 the fraction comes before J), and a candidate that fails nominally, however many samples
@@ -80,10 +85,12 @@ __all__ = [
     "TIER_ERROR",
     "TIER_FAILS",
     "TIER_PASSES",
+    "TIER_ROBUST",
     "Candidate",
     "CheckLike",
     "Evaluation",
     "Executor",
+    "RobustGate",
     "RobustJudge",
     "SearchSpace",
     "TuneResult",
@@ -94,6 +101,7 @@ __all__ = [
     "in_process",
     "pair_and_real",
     "rank_key",
+    "robust_requirements",
     "search_space",
     "split_parts",
     "tune",
@@ -101,8 +109,10 @@ __all__ = [
 
 ENGINES = ("batch", "single")
 """Simulation engines of the evaluation."""
-TIER_PASSES, TIER_FAILS, TIER_ERROR = 0, 1, 2
-"""Nominal tiers of the ranking (see the module notes)."""
+TIER_PASSES, TIER_ROBUST, TIER_FAILS, TIER_ERROR = 0, 1, 2, 3
+"""Tiers of the ranking (see the module notes)."""
+ROBUST_REQUIREMENTS = ("min_robust_fraction", "min_recoverable_tilt_deg")
+"""The ``[requirements]`` judged on more than the nominal run (:class:`RobustGate`)."""
 _LOOP_LIMITS = ("min_phase_margin_deg", "min_gain_margin_db", "min_disk_margin", "min_delay_margin_s")
 
 
@@ -139,6 +149,25 @@ class RobustJudge(Protocol):
         ...
 
 
+class RobustGate(Protocol):
+    """How a candidate is judged on the robust requirements (:data:`ROBUST_REQUIREMENTS`).
+
+    :class:`balbot_cli.gate.robust_checks.RobustRequirements` (``balbot check``'s robust
+    gate with the candidate's gains; the gate sits above this layer).
+    """
+
+    def __call__(self, config: Config, count: RobustJudge | None = None) -> tuple[int | None, Sequence[Any]]:
+        """The checks of the robust requirements of ``config`` (with its gains), and the
+        samples ``count`` would count as passing when the requirements ran its very
+        sweep (``None`` otherwise: ``count`` runs its own)."""
+        ...
+
+
+def robust_requirements(config: Config) -> tuple[str, ...]:
+    """The robust requirements (:data:`ROBUST_REQUIREMENTS`) ``config`` sets."""
+    return tuple(k for k in ROBUST_REQUIREMENTS if getattr(config.requirements, k) is not None)
+
+
 @dataclass(frozen=True, kw_only=True)
 class Evaluation:
     """A judged candidate.
@@ -149,10 +178,10 @@ class Evaluation:
     gains : InnerGains or None
         k10, k11, k20 (``None`` when the design failed).
     checks : tuple
-        The requirement checks evaluated (all of them when ``complete``).
+        The nominal requirement checks evaluated (all of them when ``complete``).
     complete : bool
-        Every requirement was evaluated (the staged evaluation stops at the first stage
-        that fails).
+        Every nominal requirement was evaluated (the staged evaluation stops at the
+        first stage that fails).
     objective : float
         J (``inf`` when the scenarios could not be run).
     fitness : float
@@ -163,6 +192,11 @@ class Evaluation:
         ``(samples meeting every requirement, samples)`` of the ``[uncertainty]`` sweep
         with this candidate's gains (``robust`` only, and only for a candidate meeting
         every requirement nominally; ``None`` otherwise).
+    robust_checks : tuple or None
+        The checks of the robust requirements (:data:`ROBUST_REQUIREMENTS`, judged as
+        ``balbot check`` judges them, only for a candidate meeting every nominal
+        requirement); ``None`` when the config sets one and it was not judged, ``()``
+        when it sets none.
     """
 
     candidate: Candidate
@@ -173,18 +207,31 @@ class Evaluation:
     fitness: float = math.nan
     error: str = ""
     robust: tuple[int, int] | None = None
+    robust_checks: tuple[Any, ...] | None = ()
 
     @property
-    def passed(self) -> bool:
-        """Every requirement evaluated and met."""
+    def nominal_passed(self) -> bool:
+        """Every nominal requirement evaluated and met."""
         return self.complete and not self.error and all(c.passed for c in self.checks)
 
     @property
+    def passed(self) -> bool:
+        """Every requirement evaluated and met, the robust ones included (what ``balbot check`` asks)."""
+        return self.nominal_passed and self.robust_checks is not None and all(c.passed for c in self.robust_checks)
+
+    @property
     def tier(self) -> int:
-        """:data:`TIER_PASSES`, :data:`TIER_FAILS` or :data:`TIER_ERROR` (nominal robot)."""
+        """:data:`TIER_PASSES`, :data:`TIER_ROBUST`, :data:`TIER_FAILS` or :data:`TIER_ERROR`."""
         if self.error:
             return TIER_ERROR
-        return TIER_PASSES if self.passed else TIER_FAILS
+        if not self.nominal_passed:
+            return TIER_FAILS
+        return TIER_PASSES if self.passed else TIER_ROBUST
+
+    @property
+    def all_checks(self) -> tuple[Any, ...]:
+        """The nominal checks, then the robust ones."""
+        return self.checks + (self.robust_checks or ())
 
     @property
     def robust_fraction(self) -> float | None:
@@ -196,8 +243,8 @@ class Evaluation:
 
     @property
     def failed(self) -> tuple[Any, ...]:
-        """The checks that failed."""
-        return tuple(c for c in self.checks if not c.passed)
+        """The checks that failed (nominal, then robust)."""
+        return tuple(c for c in self.all_checks if not c.passed)
 
 
 def _needs_analysis(config: Config) -> bool:
@@ -256,8 +303,9 @@ def rank_key(ev: Evaluation, samples: int = 0) -> tuple[int, int, float]:
     -------
     tuple of (int, int, float)
         ``(tier, samples failing, r)``: the samples count in tier 0 only (0 in the
-        others); r is J for tier 0, the summed relative violations for tier 1, 0 for
-        tier 2.
+        others); r is J for tier 0, the summed relative violations of the failed robust
+        checks for tier 1 (infinite when they were not judged), of the failed nominal
+        checks for tier 2, 0 for tier 3.
     """
     tier = ev.tier
     failing = 0
@@ -265,6 +313,8 @@ def rank_key(ev: Evaluation, samples: int = 0) -> tuple[int, int, float]:
         failing = samples if ev.robust is None else ev.robust[1] - ev.robust[0]
     if tier == TIER_PASSES:
         r = ev.objective
+    elif tier == TIER_ROBUST:
+        r = math.inf if ev.robust_checks is None else violation(ev.robust_checks)
     elif tier == TIER_FAILS:
         r = violation(ev.checks)
     else:
@@ -456,7 +506,8 @@ def evaluate_candidates(
             objective=objective,
         )
     assert all(r is not None for r in results)
-    return [_scored(r) for r in results if r is not None]
+    unjudged = None if robust_requirements(config) else ()  # judged by evaluate_part's robust stage
+    return [_scored(replace(r, robust_checks=unjudged)) for r in results if r is not None]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -534,20 +585,30 @@ def _full_evaluation(config: Config, cand: Candidate, judge: Judge) -> Evaluatio
             checks=checks,
             complete=True,
             objective=objective,
+            robust_checks=None if robust_requirements(config) else (),
         )
     )
 
 
-def _with_robust(config: Config, ev: Evaluation, robust: RobustJudge) -> Evaluation:
-    """``ev`` judged on the ``[uncertainty]`` samples too, when it meets every requirement nominally."""
+def _with_robust(config: Config, ev: Evaluation, robust: RobustJudge | None, gate: RobustGate | None) -> Evaluation:
+    """``ev`` judged on the robust requirements (``gate``) and the ``[uncertainty]`` samples
+    (``robust``) too, when it meets every nominal requirement; one sweep when ``gate``
+    runs ``robust``'s."""
     cfg = candidate_config(config, ev.candidate)
-    n = int(robust.size(cfg))
-    if ev.tier != TIER_PASSES:
+    n = 0 if robust is None else int(robust.size(cfg))
+    if not ev.nominal_passed:
         return _scored(replace(ev, robust=None), n)
-    passed = int(robust(cfg))
+    counted: int | None = None
+    checks = ev.robust_checks
+    if gate is not None and robust_requirements(config):
+        counted, got = gate(cfg, robust)
+        checks = tuple(got)
+    if robust is None:
+        return _scored(replace(ev, robust_checks=checks), n)
+    passed = int(robust(cfg)) if counted is None else int(counted)
     if not 0 <= passed <= n:
         raise ValueError(f"robust judge: {passed} of {n} samples passed")
-    return _scored(replace(ev, robust=(passed, n)), n)
+    return _scored(replace(ev, robust=(passed, n), robust_checks=checks), n)
 
 
 def evaluate_part(
@@ -557,20 +618,27 @@ def evaluate_part(
     engine: str = "batch",
     robust: RobustJudge | None = None,
     cache: dict[Any, dict[str, Any]] | None = None,
+    gate: RobustGate | None = None,
 ) -> list[Evaluation]:
-    """One unit of work of the search: :func:`evaluate_candidates`, then ``robust`` on each.
+    """One unit of work of the search: :func:`evaluate_candidates`, then ``gate`` and ``robust`` on each.
 
     What a Dask worker runs (:mod:`balbot_cli.pipeline.tune_dask`); every argument is
     picklable and the result depends on the candidates only (``cache`` is a memo).
+    Only candidates meeting every nominal requirement are judged by ``gate`` (the
+    robust requirements) and ``robust`` (the samples).
     """
     evs = evaluate_candidates(config, cands, judge, engine=engine, cache=cache)
-    if robust is not None:
-        evs = [_with_robust(config, e, robust) for e in evs]
+    if robust is not None or gate is not None:
+        evs = [_with_robust(config, e, robust, gate) for e in evs]
     return evs
 
 
-Executor = Callable[[Config, Sequence[Sequence[Candidate]], Judge, str, RobustJudge | None], list[list[Evaluation]]]
-"""``(config, parts, judge, engine, robust) -> evaluations of each part, in order`` (:func:`evaluate_part` of each)."""
+Executor = Callable[
+    [Config, Sequence[Sequence[Candidate]], Judge, str, RobustJudge | None, RobustGate | None],
+    list[list[Evaluation]],
+]
+"""``(config, parts, judge, engine, robust, gate) -> evaluations of each part, in order``
+(:func:`evaluate_part` of each)."""
 
 
 def in_process(cache: dict[Any, dict[str, Any]] | None = None) -> Executor:
@@ -582,8 +650,9 @@ def in_process(cache: dict[Any, dict[str, Any]] | None = None) -> Executor:
         judge: Judge,
         engine: str,
         robust: RobustJudge | None,
+        gate: RobustGate | None,
     ) -> list[list[Evaluation]]:
-        return [evaluate_part(config, part, judge, engine, robust, cache) for part in parts]
+        return [evaluate_part(config, part, judge, engine, robust, cache, gate) for part in parts]
 
     return run
 
@@ -618,6 +687,7 @@ def tune(
     robust: RobustJudge | None = None,
     executor: Executor | None = None,
     parts: int = 1,
+    robust_gate: RobustGate | None = None,
 ) -> TuneResult:
     """Search the gains of ``config`` (see the module notes).
 
@@ -660,6 +730,13 @@ def tune(
     parts : int
         Parts each generation is cut into (:func:`split_parts`); the result does not
         depend on it, nor on the executor.
+    robust_gate : RobustGate or None
+        Judges the robust requirements (``min_robust_fraction``,
+        ``min_recoverable_tilt_deg``) of every candidate meeting the nominal ones
+        (:class:`~balbot_cli.gate.robust_checks.RobustRequirements`); required when the
+        config sets one. A candidate failing one is not feasible: it ranks after every
+        feasible candidate and before every nominal failure, by its robust violation.
+        With ``robust`` sweeping the same samples, the sweep runs once per candidate.
     """
     from scipy.optimize import differential_evolution
 
@@ -673,11 +750,18 @@ def tune(
     if not config.scenarios:
         raise ConfigError(f"{config.source}: tune needs at least one scenario (the objective is taken from them)")
     space = search_space(config, vary)
+    needed = robust_requirements(config)
+    if needed and robust_gate is None:
+        raise ValueError(f"{config.source}: requirements.{needed[0]} is set: tune needs a robust_gate")
+    gate = robust_gate if needed else None
     start = _full_evaluation(
         config, Candidate(poles=None, yaw_k=config.controller.yaw.k, outer=config.controller.outer), judge
     )
-    if robust is not None:
-        start = _with_robust(config, start, robust)
+    if robust is not None or gate is not None:
+        start = _with_robust(config, start, robust, gate)
+    if gate is not None and start.robust_checks is None and not start.error:
+        # shown beside the best (the ranking of a nominal failure does not read them)
+        start = replace(start, robust_checks=tuple(gate(config)[1]))
     if parts < 1:
         raise ValueError(f"parts must be >= 1, got {parts}")
     run_parts = executor if executor is not None else in_process({})
@@ -703,7 +787,7 @@ def tune(
             raise _Stop
         n = min(S, left)
         cands = [space.decode(X[:, j]) for j in range(n)]
-        evs = [e for got in run_parts(config, split_parts(cands, parts), judge, engine, robust) for e in got]
+        evs = [e for got in run_parts(config, split_parts(cands, parts), judge, engine, robust, gate) for e in got]
         if len(evs) != n:
             raise RuntimeError(f"the executor returned {len(evs)} evaluations for {n} candidates")
         seen.extend(evs)
@@ -742,14 +826,18 @@ def tune(
     confirmed = False
     for ev in [e for e in ranked if e.passed][: max(1, confirm)]:
         full = _full_evaluation(config, ev.candidate, judge)
-        if full.passed:
-            chosen, confirmed = replace(full, robust=ev.robust, fitness=ev.fitness), True
+        if full.nominal_passed:
+            # the robust judgement depends on the candidate's config only: the search's stands
+            chosen = replace(full, robust=ev.robust, robust_checks=ev.robust_checks, fitness=ev.fitness)
+            confirmed = True
             break
     if chosen is None:
         top = ranked[0] if ranked else start
         chosen = _full_evaluation(config, top.candidate, judge) if ranked else start
-        if robust is not None and ranked:
-            chosen = _with_robust(config, chosen, robust)
+        if ranked and chosen.nominal_passed and top.nominal_passed and (robust is None or top.robust is not None):
+            chosen = _scored(replace(chosen, robust=top.robust, robust_checks=top.robust_checks), samples)
+        elif ranked and (robust is not None or gate is not None):
+            chosen = _with_robust(config, chosen, robust, gate)
     if start.passed and (not confirmed or start.fitness <= chosen.fitness):
         chosen, confirmed = start, True  # nothing found beats the starting gains
     return TuneResult(

@@ -3,7 +3,8 @@
 ``pip install "balbot[distributed]"``. Each part of a generation
 (:func:`~balbot_cli.pipeline.tune.split_parts`) is one task,
 :func:`~balbot_cli.pipeline.tune.evaluate_part` with the config (sent once, scattered),
-the part's candidates, the judge, the engine and the ``--robust`` judge. A candidate's
+the part's candidates, the judge, the engine, the ``--robust`` judge and the judge of
+the robust requirements. A candidate's
 evaluation depends only on the candidate, so the search is the same, bit for bit, as in
 one process, whatever the number of workers or parts; only the memo of loop analyses
 is not shared between the workers (they may analyse the same loops again).
@@ -16,7 +17,7 @@ from typing import Any
 
 from ..config import Config
 from .robust_dask import _distributed, dask_client
-from .tune import Candidate, Evaluation, Executor, Judge, RobustJudge, evaluate_part
+from .tune import Candidate, Evaluation, Executor, Judge, RobustGate, RobustJudge, evaluate_part
 
 __all__ = ["dask_client", "dask_parts", "dask_tune_executor"]
 
@@ -37,6 +38,7 @@ def dask_tune_executor(client: Any) -> Executor:
         judge: Judge,
         engine: str,
         robust: RobustJudge | None,
+        gate: RobustGate | None,
     ) -> list[list[Evaluation]]:
         _distributed()
         got = scattered.get(id(config))
@@ -44,7 +46,9 @@ def dask_tune_executor(client: Any) -> Executor:
             got = (config, client.scatter(config, broadcast=True))
             scattered[id(config)] = got
         cfg = got[1]
-        futures = [client.submit(evaluate_part, cfg, list(p), judge, engine, robust, pure=False) for p in parts]
+        futures = [
+            client.submit(evaluate_part, cfg, list(p), judge, engine, robust, None, gate, pure=False) for p in parts
+        ]
         out: list[list[Evaluation]] = client.gather(futures)
         return out
 

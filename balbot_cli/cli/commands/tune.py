@@ -33,7 +33,10 @@ HELP = (
     "over the scenarios of max tilt (deg) + settling time (s; the duration if it never settles) + peak "
     "requested torque (N m), weights in \\[tune.objective]. Ranking: candidates meeting every requirement "
     "first (by J), then those failing one (by their summed relative violations), then those that could not be "
-    "evaluated. --robust judges every candidate that meets the requirements also on the \\[uncertainty] "
+    "evaluated. The robust requirements (min_robust_fraction, min_recoverable_tilt_deg) are judged as "
+    "balbot check judges them on every candidate meeting the others: one failing them is not feasible, it ranks "
+    "after the feasible ones by how far it misses and before the nominal failures. --robust judges every "
+    "candidate that meets the requirements also on the \\[uncertainty] "
     "samples (as balbot robust): among those the number of samples failing a requirement comes first, J "
     "second, so the tuned gains do not trade robustness for nominal speed; nominal failures rank by their "
     "violations as before, and the result still passes balbot check (docs/tune.md).\n\n"
@@ -79,7 +82,7 @@ def _check_dict(c: Any) -> dict[str, Any]:
 def binding(ev: Evaluation, within: float = 0.05) -> list[Any]:
     """The checks of ``ev`` within ``within`` (relative) of their limit, tightest first (at least one)."""
     rows = []
-    for c in ev.checks:
+    for c in ev.all_checks:
         if c.value is None or not c.passed or isinstance(c.value, bool):
             continue
         slack = abs(c.value - c.limit) / max(abs(c.limit), 1e-9)
@@ -97,7 +100,7 @@ def result_json(result: TuneResult, written: Path | None = None) -> str:
             **_gain_rows(ev),
             "objective": None if not math.isfinite(ev.objective) else ev.objective,
             "passed": ev.passed,
-            "checks": [_check_dict(c) for c in ev.checks],
+            "checks": [_check_dict(c) for c in ev.all_checks],
             "error": ev.error or None,
             "robust_fraction": ev.robust_fraction,
         }
@@ -188,9 +191,9 @@ def result_text(result: TuneResult, source: str) -> str:
         lines.append(f"{'robust frac.':<12}{rs:>24}{rb:>24}")
     lines.append("")
     lines.append("requirements (start | best):")
-    by_label = {c.label: c for c in b.checks}
-    labels = [c.label for c in s.checks] + [c.label for c in b.checks if c.label not in {x.label for x in s.checks}]
-    start_by = {c.label: c for c in s.checks}
+    by_label = {c.label: c for c in b.all_checks}
+    start_by = {c.label: c for c in s.all_checks}
+    labels = list(start_by) + [lab for lab in by_label if lab not in start_by]
     width = max((len(x) for x in labels), default=10) + 2
     for label in labels:
         cs, cb = start_by.get(label), by_label.get(label)
@@ -324,7 +327,7 @@ def tune(
         from ...config import load_config
         from ...config.tune import parse_vary
         from ...gate.requirements import evaluate
-        from ...gate.robust_checks import RobustCount
+        from ...gate.robust_checks import RobustCount, RobustRequirements
         from ...pipeline.tune import tune as search
 
         if workers is not None and scheduler is not None:
@@ -364,6 +367,7 @@ def tune(
                 robust=judge_samples,
                 executor=executor,
                 parts=parts,
+                robust_gate=RobustRequirements(),
             )
 
         if workers is not None or scheduler is not None:
