@@ -34,10 +34,12 @@ from .switching import initial_sign, switch_sign
 
 __all__ = [
     "MEASUREMENT_FIELDS",
+    "NO_FILTER",
     "SampledConstants",
     "SampledController",
     "SampledOutput",
     "filter_coefficient",
+    "sampled_core",
     "sampled_step",
 ]
 
@@ -96,18 +98,53 @@ def sampled_step(
     state: SampledState, meas: Sequence[float], ref_raw: Sequence[float], c: SampledConstants
 ) -> tuple[SampledState, SampledOutput]:
     """One controller step (see the module notes); returns ``(new state, output)``."""
-    sgn, v_f, thd_f = state
     x, y, theta, alpha, alpha_dot, v, theta_dot = meas
-    if sgn == 0.0 or c.beta is None:
+    sgn, v_f, thd_f, tau1, tau2, raw1, raw2, sat = sampled_core(
+        state[0], state[1], state[2], x, y, theta, alpha, alpha_dot, v, theta_dot, ref_raw, c.a1, c.a2, c.a3, c.d0,
+        c.a0, c.inner, NO_FILTER if c.beta is None else c.beta,
+    )  # fmt: skip
+    return (sgn, v_f, thd_f), SampledOutput(tau1, tau2, raw1, raw2, sat)
+
+
+NO_FILTER = -1.0
+"""The ``beta`` of :func:`sampled_core` for a controller without velocity filter."""
+
+
+def sampled_core(
+    sgn: float,
+    v_f: float,
+    thd_f: float,
+    x: float,
+    y: float,
+    theta: float,
+    alpha: float,
+    alpha_dot: float,
+    v: float,
+    theta_dot: float,
+    ref_raw: Sequence[float],
+    a1: float,
+    a2: float,
+    a3: float,
+    d0: float,
+    a0: float,
+    ci: InnerConstants,
+    beta: float,
+) -> tuple[float, float, float, float, float, float, float, bool]:
+    """:func:`sampled_step` on plain floats (the compiled firmware batch runs this very function).
+
+    ``beta`` is the filter coefficient, or :data:`NO_FILTER` (negative) for none. Returns
+    ``(sgn, v_f, theta_dot_f, tau1, tau2, tau1_requested, tau2_requested, saturated)``.
+    """
+    if sgn == 0.0 or beta < 0.0:
         v_f, thd_f = v, theta_dot
     else:
-        v_f = v_f + c.beta * (v - v_f)
-        thd_f = thd_f + c.beta * (theta_dot - thd_f)
+        v_f = v_f + beta * (v - v_f)
+        thd_f = thd_f + beta * (theta_dot - thd_f)
     d_v = (ref_raw[0] - x) * math.cos(theta) + (ref_raw[1] - y) * math.sin(theta)
     sgn = initial_sign(d_v) if sgn == 0.0 else switch_sign(sgn, d_v)
-    out = outer_core(x, y, theta, v_f, thd_f, ref_raw, c.a1, c.a2, c.a3, c.d0, c.a0, sgn)
-    tau1, tau2, raw1, raw2, _, _, _, sat = inner_core(alpha, alpha_dot, v_f, thd_f, out[6], out[7], out[8], c.inner)
-    return (sgn, v_f, thd_f), SampledOutput(tau1, tau2, raw1, raw2, sat)
+    out = outer_core(x, y, theta, v_f, thd_f, ref_raw, a1, a2, a3, d0, a0, sgn)
+    tau1, tau2, raw1, raw2, _, _, _, sat = inner_core(alpha, alpha_dot, v_f, thd_f, out[6], out[7], out[8], ci)
+    return sgn, v_f, thd_f, tau1, tau2, raw1, raw2, sat
 
 
 class SampledController:

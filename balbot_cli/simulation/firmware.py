@@ -44,7 +44,7 @@ from .sensors import SensorModel, make_sensors
 from .settings import SimulationSettings
 from .signals import FIRMWARE_SIGNAL_NAMES, SIGNAL_NAMES
 
-__all__ = ["FirmwareSettings", "SampledControllerLike", "simulate_firmware", "wheel_speeds"]
+__all__ = ["FirmwareSettings", "SampledControllerLike", "firmware_grid", "simulate_firmware", "wheel_speeds"]
 
 _EPS = 1e-9
 """Instants closer than this fraction of Ts are the same instant."""
@@ -169,6 +169,16 @@ def _integrate(
     return solver.y.copy(), lt, lx, None, solver.nfev
 
 
+def firmware_grid(duration: float, output_dt: float) -> np.ndarray:
+    """The logged times of a firmware run, s: ``output_dt`` apart from 0, then ``duration``."""
+    n_out = math.floor(duration / output_dt + 1e-9) + 1
+    t_grid = np.linspace(0.0, (n_out - 1) * output_dt, n_out)
+    t_grid[-1] = min(t_grid[-1], duration)
+    if t_grid[-1] < duration - 1e-12:
+        t_grid = np.append(t_grid, duration)
+    return t_grid
+
+
 def simulate_firmware(
     *,
     law: ControlLaw,
@@ -220,11 +230,7 @@ def simulate_firmware(
         controller = SampledController(law, ts, firmware.velocity_cutoff_hz)
     p = law.robot
     fall = math.radians(settings.fall_deg)
-    n_out = math.floor(duration / settings.output_dt + 1e-9) + 1
-    t_grid = np.linspace(0.0, (n_out - 1) * settings.output_dt, n_out)
-    t_grid[-1] = min(t_grid[-1], duration)
-    if t_grid[-1] < duration - 1e-12:
-        t_grid = np.append(t_grid, duration)
+    t_grid = firmware_grid(duration, settings.output_dt)
     n_samples = math.floor(duration / ts + 1e-9) + 1
     eps = _EPS * ts
     make_rhs = _plant(law, motor)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["MotorModel"]
+__all__ = ["MotorModel", "motor_torque"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -54,5 +54,12 @@ class MotorModel:
 
     def apply(self, tau: float, omega: float) -> float:
         """The torque the motor delivers for the command ``tau`` (N m) at ``omega`` (rad/s)."""
-        lo, hi = self.limits(omega)
-        return min(max(tau, lo), hi)
+        return motor_torque(tau, omega, self.kt, self.resistance, self.supply_voltage)
+
+
+def motor_torque(tau: float, omega: float, kt: float, resistance: float, supply_voltage: float) -> float:
+    """:meth:`MotorModel.apply` on plain floats: ``tau`` clipped to the band of :meth:`MotorModel.limits`
+    (the firmware batch kernel compiles this function)."""
+    k = kt / resistance
+    back = kt * omega
+    return min(max(tau, k * (-supply_voltage - back)), k * (supply_voltage - back))

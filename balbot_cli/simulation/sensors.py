@@ -23,13 +23,23 @@ sample), for comparison with the continuous run.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..model import ALPHA, OMEGA3, OMEGA4, OMEGA5, PHI1, PHI2, X, Y
 
-__all__ = ["IdealSensors", "SensorModel", "Sensors", "make_sensors"]
+__all__ = [
+    "IdealSensors",
+    "SensorModel",
+    "Sensors",
+    "initial_odometry",
+    "make_sensors",
+    "measure_core",
+    "noise_draws",
+    "sensor_constants",
+]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -89,46 +99,81 @@ class Sensors:
 
     def __init__(self, model: SensorModel, r: float, b: float, sample_time: float, x0: np.ndarray) -> None:
         self.model = model
-        self._r, self._rb, self._ts = r, r / b, sample_time
-        self._quantum = None if model.encoder_cpr is None else 2.0 * math.pi / model.encoder_cpr
         self._rng = np.random.default_rng(model.seed)
-        s = np.asarray(x0, dtype=float).tolist()
-        self._phi0 = (s[PHI1], s[PHI2])
-        self._theta0 = self._rb * (s[PHI1] - s[PHI2])
-        self._x, self._y = s[X], s[Y]
-        self._prev: tuple[float, float, float] | None = None  # (phi_avg, alpha, theta) measured
-        self._v0, self._w0 = s[OMEGA4], s[OMEGA5]
-
-    def _angle(self, phi: float, phi0: float) -> float:
-        rel = phi - phi0
-        if self._quantum is None:
-            return rel
-        return math.floor(rel / self._quantum) * self._quantum
+        self.constants = sensor_constants(model, r, b, sample_time, x0)
+        self._odometry = initial_odometry(x0)
 
     def measure(self, state: np.ndarray) -> tuple[float, ...]:
         """The measurement of one sample from the true state (advances the odometry)."""
-        m = self.model
-        s = state.tolist()
-        n_tilt, n_rate, n_yaw = self._rng.standard_normal(3).tolist()  # always three draws: reproducible
-        alpha = s[ALPHA] + m.tilt_noise * n_tilt
-        alpha_dot = s[OMEGA3] + m.gyro_bias + m.gyro_noise * n_rate
-        q1, q2 = self._angle(s[PHI1], self._phi0[0]), self._angle(s[PHI2], self._phi0[1])
-        theta = self._theta0 + self._rb * (q1 - q2)
-        phi_avg = 0.5 * (q1 + q2)
-        if self._prev is None:
-            v, theta_dot = self._v0, self._w0
-        else:
-            p_avg, p_alpha, p_theta = self._prev
-            ds = self._r * ((phi_avg - p_avg) + (alpha - p_alpha))
-            mid = 0.5 * (theta + p_theta)
-            self._x += ds * math.cos(mid)
-            self._y += ds * math.sin(mid)
-            v = ds / self._ts
-            theta_dot = (theta - p_theta) / self._ts
-        if m.yaw_rate == "gyro":
-            theta_dot = s[OMEGA5] + m.gyro_bias + m.gyro_noise * n_yaw
-        self._prev = (phi_avg, alpha, theta)
-        return (self._x, self._y, theta, alpha, alpha_dot, v, theta_dot)
+        noise = self._rng.standard_normal(3).tolist()  # always three draws: reproducible
+        meas, self._odometry = measure_core(state.tolist(), noise, self._odometry, self.constants)
+        return meas
+
+
+def noise_draws(model: SensorModel, n: int) -> np.ndarray:
+    """The standard normal draws of ``n`` samples, shape (n, 3): those :class:`Sensors` takes
+    one sample at a time (tilt, tilt rate, yaw rate) from its generator."""
+    return np.random.default_rng(model.seed).standard_normal((n, 3))
+
+
+SensorConstants = tuple[float, float, float, float, bool, float, float, float, float, float, float, float, float]
+"""``(tilt_noise, gyro_noise, gyro_bias, quantum (0: none), yaw_gyro, r, rb, Ts, phi1_0, phi2_0,
+theta_0, v_0, theta_dot_0)`` of :func:`measure_core`."""
+
+Odometry = tuple[float, float, float, float, float, bool]
+"""``(x, y, phi_avg, alpha, theta, has_previous)``: the estimate and the previous sample's readings."""
+
+
+def sensor_constants(model: SensorModel, r: float, b: float, sample_time: float, x0: np.ndarray) -> SensorConstants:
+    """The constants of :func:`measure_core` for a model, a robot's wheels and its start."""
+    s = np.asarray(x0, dtype=float).tolist()
+    quantum = 0.0 if model.encoder_cpr is None else 2.0 * math.pi / model.encoder_cpr
+    rb = r / b
+    return (
+        model.tilt_noise, model.gyro_noise, model.gyro_bias, quantum, model.yaw_rate == "gyro", r, rb, sample_time,
+        s[PHI1], s[PHI2], rb * (s[PHI1] - s[PHI2]), s[OMEGA4], s[OMEGA5],
+    )  # fmt: skip
+
+
+def initial_odometry(x0: np.ndarray) -> Odometry:
+    """The odometry before the first sample: the known initial position, no previous reading."""
+    s = np.asarray(x0, dtype=float).tolist()
+    return (s[X], s[Y], 0.0, 0.0, 0.0, False)
+
+
+def _angle(phi: float, phi0: float, quantum: float) -> float:
+    """An encoder's angle relative to its start, counted in whole counts (``quantum`` 0: exact)."""
+    rel = phi - phi0
+    if quantum == 0.0:
+        return rel
+    return math.floor(rel / quantum) * quantum
+
+
+def measure_core(
+    s: Sequence[float], noise: Sequence[float], odo: Odometry, c: SensorConstants
+) -> tuple[tuple[float, float, float, float, float, float, float], Odometry]:
+    """One sample's measurement from the true state ``s`` and the draws ``noise`` (tilt, tilt
+    rate, yaw rate); returns it and the advanced odometry (plain floats: compiled as it is by
+    the firmware batch kernel)."""
+    tilt_noise, gyro_noise, gyro_bias, quantum, yaw_gyro, r, rb, ts, phi1_0, phi2_0, theta0, v0, w0 = c
+    x, y, p_avg, p_alpha, p_theta, has_prev = odo
+    alpha = s[ALPHA] + tilt_noise * noise[0]
+    alpha_dot = s[OMEGA3] + gyro_bias + gyro_noise * noise[1]
+    q1, q2 = _angle(s[PHI1], phi1_0, quantum), _angle(s[PHI2], phi2_0, quantum)
+    theta = theta0 + rb * (q1 - q2)
+    phi_avg = 0.5 * (q1 + q2)
+    if not has_prev:
+        v, theta_dot = v0, w0
+    else:
+        ds = r * ((phi_avg - p_avg) + (alpha - p_alpha))
+        mid = 0.5 * (theta + p_theta)
+        x += ds * math.cos(mid)
+        y += ds * math.sin(mid)
+        v = ds / ts
+        theta_dot = (theta - p_theta) / ts
+    if yaw_gyro:
+        theta_dot = s[OMEGA5] + gyro_bias + gyro_noise * noise[2]
+    return (x, y, theta, alpha, alpha_dot, v, theta_dot), (x, y, phi_avg, alpha, theta, True)
 
 
 def make_sensors(
