@@ -227,8 +227,11 @@ def test_robust_command_writes_json_csv_and_a_sample(tmp_path):
 
 
 def test_firmware_config_runs_the_firmware_loop_per_sample():
-    """With [firmware] each sample runs the firmware-faithful single run (what `balbot simulate` runs)."""
+    """With [firmware] each sample runs the firmware-faithful loop (compiled): what `balbot
+    simulate` runs on the exported sample, to 1e-6 in every metric."""
     from pathlib import Path
+
+    from test_batch import assert_metrics_close
 
     text = (Path(__file__).parents[1] / "examples" / "firmware.toml").read_text()
     text = text[: text.index("\n[scenarios.line]")] + text[text.index("\n[requirements]") :]  # one scenario
@@ -239,7 +242,7 @@ def test_firmware_config_runs_the_firmware_loop_per_sample():
     assert run.model == "firmware" and robust_summary(run)["model"] == "firmware"
     cfg_1 = loads_config(sample_config(run, 1), "sample-1.toml")
     for name, res in run.runs.items():
-        assert res.metrics(1) == simulate_scenario(cfg_1, name).metrics
+        assert_metrics_close(res.metrics(1), simulate_scenario(cfg_1, name).metrics, name)
 
 
 def test_exported_sample_of_an_lqr_design_keeps_the_nominal_gains():

@@ -11,7 +11,6 @@ the same, bit for bit, in one process or spread over a Dask cluster.
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -26,9 +25,9 @@ from ..config import Config, Scenario
 from ..controller import ControlLaw
 from ..errors import ConfigError
 from ..robust import RegionMap, draw_samples, region_of_attraction, robot_of
-from ..simulation import simulate_firmware
-from ..simulation.batch import METRIC_COLUMNS, BatchResult, ReferenceSpec, simulate_batch
-from .from_config import law_from_config, make_reference, scenario_initial_state
+from ..simulation.batch import BatchResult, ReferenceSpec, simulate_batch
+from ..simulation.firmware_batch import simulate_firmware_batch
+from .from_config import law_from_config, scenario_initial_state
 from .summary import _loop_summary
 
 __all__ = [
@@ -125,35 +124,25 @@ def run_chunk(config: Config, start: int, stop: int, margins: bool) -> Chunk:
 
 
 def _firmware_runs(config: Config, scenario: Scenario, laws: Sequence[ControlLaw], x0: np.ndarray) -> BatchResult:
-    """The firmware-faithful loop of each sample (``[firmware]``): the single-run simulator, one run each.
+    """The firmware-faithful loop of each sample (``[firmware]``) on the compiled firmware kernel.
 
-    The batch engine models the continuous controller only; with ``[firmware]`` every
-    sample runs :func:`~balbot_cli.simulation.simulate_firmware` (sampled controller,
-    delay, sensors, motor), exactly as ``balbot simulate`` does, at its speed.
+    The loop of :func:`~balbot_cli.simulation.simulate_firmware` (sampled controller,
+    delay, sensors with the config's seed, motor), exactly as ``balbot simulate`` runs it
+    but compiled (:func:`~balbot_cli.simulation.firmware_batch.simulate_firmware_batch`:
+    the same functions; between the firmware's instants Dormand-Prince 5(4) instead of
+    DOP853, so each row agrees with the single run to 1e-6).
     """
     assert config.firmware is not None
-    table = np.empty((len(laws), len(METRIC_COLUMNS)))
-    final = np.empty((len(laws), 8))
-    for i, law in enumerate(laws):
-        res = simulate_firmware(
-            law=law,
-            reference=make_reference(scenario),
-            x0=x0[i],
-            duration=scenario.duration,
-            settings=config.simulation,
-            firmware=config.firmware,
-            sensors=config.sensors,
-            motor=config.motor,
-            name=scenario.name,
-        )
-        m = res.metrics.as_dict()
-        row = {k: (math.nan if m.get(k) is None else float(m[k])) for k in METRIC_COLUMNS if k in m}
-        row.update(status=0.0, nfev=float(res.nfev))
-        table[i] = [row[k] for k in METRIC_COLUMNS]
-        final[i] = res.states[-1]
-    table.setflags(write=False)
-    final.setflags(write=False)
-    return BatchResult(table=table, final_state=final)
+    return simulate_firmware_batch(
+        laws=laws,
+        reference=ReferenceSpec(kind=scenario.reference, options=scenario.options),
+        x0=x0,
+        duration=scenario.duration,
+        settings=config.simulation,
+        firmware=config.firmware,
+        sensors=config.sensors,
+        motor=config.motor,
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -179,10 +168,10 @@ class RobustRun:
         The yaw error pole -k, 1/s.
     region : RegionMap or None
         Region of attraction of the nominal robot (the continuous loop, also with
-        ``[firmware]``: the batch engine does not model the firmware yet).
+        ``[firmware]``: the map is of the control law itself).
     model : str
-        ``"continuous"`` (batch engine) or ``"firmware"`` (the firmware-faithful single
-        run per sample).
+        ``"continuous"`` (batch engine) or ``"firmware"`` (the firmware-faithful loop,
+        compiled too).
     seconds : dict of str to float
         Wall time by part, s (simulation and margins summed over chunks).
     """

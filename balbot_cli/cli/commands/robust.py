@@ -39,8 +39,7 @@ def summary_text(s: dict[str, Any]) -> str:
     ]
     if s["model"] == "firmware":
         lines.append(
-            "  scenarios: the firmware-faithful loop of [firmware], one single run per sample (no batch engine); "
-            "region of attraction: the continuous loop"
+            "  scenarios: the firmware-faithful loop of [firmware], compiled; region of attraction: the continuous loop"
         )
     if not s["margins_checked"]:
         lines.append("  (no loop limits in [requirements]: margins not computed)")
