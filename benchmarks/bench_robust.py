@@ -19,6 +19,11 @@
    scipy``, ``--engine compiled`` (warm cache), the default ``auto`` with a warm and with a
    cold cache.
 6. Optionally (``--dask``) the 1000-sample sweep on a 2-worker LocalCluster.
+7. With ``[firmware]`` (``examples/firmware.toml``: 100 Hz, 2 ms delay, 20 Hz velocity
+   filter, noisy IMU, 2048-count encoders, DC motors), 200 samples x the 20 s circle on
+   the compiled firmware kernel (in-process, warm), beside the single firmware run
+   (``simulate_firmware``) looped over 5 of them and scaled; their largest metric
+   difference.
 
 Run:  python benchmarks/bench_robust.py [--dask]
 """
@@ -287,7 +292,52 @@ def main() -> None:
             t = run_cli(path, str(Path(tmp) / "c"), "--workers", "2")
             t = run_cli(path, str(Path(tmp) / "c"), "--workers", "2")
         print(f"6. the same sweep on a 2-worker LocalCluster (warm cache, start-up included) {t:.2f} s")
+    bench_firmware_sweep()
     print(f"load average at the end: {os.getloadavg()[0]:.2f}")
+
+
+def bench_firmware_sweep() -> None:
+    """Item 7: the firmware-faithful sweep, compiled, beside the loop of single firmware runs."""
+    from balbot_cli.config import loads_config
+    from balbot_cli.pipeline import make_reference, scenario_initial_state
+    from balbot_cli.pipeline.robust import _laws
+    from balbot_cli.robust import draw_samples
+    from balbot_cli.simulation import simulate_firmware
+    from balbot_cli.simulation.batch import ReferenceSpec
+    from balbot_cli.simulation.firmware_batch import simulate_firmware_batch
+
+    text = (ROOT / "examples" / "firmware.toml").read_text()
+    unc = UNCERTAINTY.replace("samples = 1000", "samples = 200").replace('tau_max = "10%"\n', "")
+    cfg = loads_config(text + unc, "firmware-bench.toml")  # (no tau_max: the motors limit the torque)
+    sc = cfg.scenario("circle")
+    values = draw_samples(cfg.uncertainty, cfg.robot, 0, 200)
+    laws = _laws(cfg, values)
+    x0 = np.array([scenario_initial_state(dataclasses.replace(cfg, robot=law.robot), sc) for law in laws])
+    spec = ReferenceSpec(kind=sc.reference, options=sc.options)
+    kw = dict(
+        duration=sc.duration, settings=cfg.simulation, firmware=cfg.firmware, sensors=cfg.sensors, motor=cfg.motor
+    )
+    t0 = time.perf_counter()
+    simulate_firmware_batch(laws=laws[:1], reference=spec, x0=x0[:1], **kw)  # load (or compile) the kernel
+    t_load = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    batch = simulate_firmware_batch(laws=laws, reference=spec, x0=x0, **kw)
+    per_batch = (time.perf_counter() - t0) / len(laws)
+    t0 = time.perf_counter()
+    singles = [simulate_firmware(law=laws[i], reference=make_reference(sc), x0=x0[i], **kw) for i in range(5)]
+    per_single = (time.perf_counter() - t0) / 5
+    worst = 0.0
+    for i, s in enumerate(singles):
+        b = batch.metrics(i).as_dict()
+        for k, v in s.metrics.as_dict().items():
+            if isinstance(v, float):
+                worst = max(worst, abs(b[k] - v) / max(1.0, abs(v)))
+    print(
+        f"7. firmware-faithful sweep, 200 samples x 20 s circle: compiled {1e3 * per_batch:.1f} ms/run "
+        f"({len(laws) * per_batch:.1f} s; kernel load/compile first {t_load:.1f} s), single firmware run "
+        f"{per_single:.2f} s/run ({len(laws) * per_single:.0f} s): {per_single / per_batch:.0f}x; largest metric "
+        f"difference (relative, 5 samples) {worst:.1e}"
+    )
 
 
 if __name__ == "__main__":
