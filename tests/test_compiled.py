@@ -23,6 +23,7 @@ import dataclasses
 import json
 import math
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -416,25 +417,23 @@ def test_a_cold_cache_costs_no_numba_import(tmp_path):
     assert out == "False scipy False"
 
 
-@pytest.mark.slow
-def test_the_cache_probe_predicts_numbas_own_cache_hit(tmp_path):
-    """In a fresh NUMBA_CACHE_DIR: cold, compiled once (a process of its own), then warm in
-    the next process with numba itself confirming a cache hit and no compilation; with
-    other sources (another digest) the probe says cold and numba finds nothing either."""
+def test_the_cache_probe_predicts_numbas_own_cache_hit(tmp_path, monkeypatch):
+    """A fresh NUMBA_CACHE_DIR: cold; with the kernel's cache files numba wrote (copied from
+    this process's cache, which the first compiled run filled) warm in a fresh process, numba
+    itself then confirming a cache hit and no compilation; with other sources (another
+    digest) the probe says cold and numba finds nothing either."""
     cache = tmp_path / "numba-cache"
-    first = run_python(
-        """
-        from balbot_cli.simulation.batch import kernel_cached, kernel_loaded
-        from balbot_cli.config import load_config
-        from balbot_cli.pipeline import simulate_scenario
-        before = kernel_cached()
-        simulate_scenario(load_config(None), "line", engine="compiled")  # compiles, saves to the cache
-        print(before, kernel_cached(), kernel_loaded())
-        """,
-        cache,
-    )
-    assert first == "False True True"
-    assert list(cache.rglob("*.nbi")) and list(cache.rglob("*.nbc"))
+    assert run_python("from balbot_cli.simulation.batch import kernel_cached; print(kernel_cached())", cache) == "False"
+    simulate_scenario(CFG, "line", engine="compiled")  # this process's kernel: compiled or loaded, on disk
+    source = Path(batch_mod._kernel()._cache.cache_path)
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(cache))
+    folder = batch_mod._cache_folder()  # where numba looks with that NUMBA_CACHE_DIR
+    assert folder is not None and folder.parent == cache
+    folder.mkdir(parents=True)
+    files = list(source.glob("_batch_kernel.make_kernel.locals.kernel-*"))
+    assert {f.suffix for f in files} == {".nbi", ".nbc"}
+    for f in files:
+        shutil.copy2(f, folder / f.name)
     second = run_python(
         """
         from balbot_cli.simulation import batch
