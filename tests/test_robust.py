@@ -228,8 +228,11 @@ def test_robust_command_writes_json_csv_and_a_sample(tmp_path):
 
 
 def test_firmware_config_runs_the_firmware_loop_per_sample():
-    """With [firmware] each sample runs the firmware-faithful single run (what `balbot simulate` runs)."""
+    """With [firmware] each sample runs the firmware-faithful loop (compiled): what `balbot
+    simulate` runs on the exported sample, to 1e-6 in every metric."""
     from pathlib import Path
+
+    from test_batch import assert_metrics_close
 
     text = (Path(__file__).parents[1] / "examples" / "firmware.toml").read_text()
     text = text[: text.index("\n[scenarios.line]")] + text[text.index("\n[requirements]") :]  # one scenario
@@ -240,7 +243,7 @@ def test_firmware_config_runs_the_firmware_loop_per_sample():
     assert run.model == "firmware" and robust_summary(run)["model"] == "firmware"
     cfg_1 = loads_config(sample_config(run, 1), "sample-1.toml")
     for name, res in run.runs.items():
-        assert res.metrics(1) == simulate_scenario(cfg_1, name).metrics
+        assert_metrics_close(res.metrics(1), simulate_scenario(cfg_1, name).metrics, name)
 
 
 def test_exported_sample_of_an_lqr_design_keeps_the_nominal_gains():
@@ -400,7 +403,10 @@ def test_bad_firmware_uncertainty_entries_are_one_line_errors(tmp_path, tables, 
 def test_firmware_model_samples_run_their_own_values_and_export_them():
     """Each sample's motor, sensor and delay values reach its firmware-faithful run: the
     exported config of a sample carries them and `balbot simulate` reproduces its metrics
-    exactly; a sample with a different delay gives different metrics than the nominal."""
+    (to 1e-6, the compiled firmware loop against the single run); a sample with a
+    different delay gives different metrics than the nominal."""
+    from test_batch import assert_metrics_close
+
     unc_text = (
         "\n[uncertainty]\nsamples = 2\nseed = 8\n"
         "[uncertainty.motor]\nkt = { uniform = [0.2, 0.25] }\n"
@@ -419,8 +425,8 @@ def test_firmware_model_samples_run_their_own_values_and_export_them():
         assert cfg_k.sensors.gyro_bias == math.radians(bias)
         assert cfg_k.sensors.tilt_noise == cfg.sensors.tilt_noise  # what does not vary stays
         m = simulate_scenario(cfg_k, "circle").metrics
-        assert run.runs["circle"].metrics(k) == m
-        assert m != nominal
+        assert_metrics_close(run.runs["circle"].metrics(k), m, "circle")
+        assert abs(m.max_tilt_deg - nominal.max_tilt_deg) > 1e-3
 
 
 def test_samples_stay_inside_the_ranges_the_config_accepts():
