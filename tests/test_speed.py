@@ -63,6 +63,31 @@ def test_check_and_analyze_do_not_import_python_control():
     ], out.stderr
 
 
+def test_check_imports_no_spline_and_never_computes_the_cascade_margins(cfg):
+    """The gate reads neither the cascade's broken-loop margins nor (without waypoints) a spline."""
+    from balbot_cli.gate.requirements import evaluate_gate
+    from balbot_cli.pipeline import summarize
+
+    code = (
+        "import sys\n"
+        "from typer.testing import CliRunner\n"
+        "from balbot_cli.cli import app\n"
+        "r = CliRunner().invoke(app, ['check'])\n"
+        "assert r.exit_code == 0, r.output\n"
+        "print('scipy.interpolate' in sys.modules, 'scipy.integrate' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "True"], out.stderr  # solve_ivp yes, CubicSpline no
+    res = run_pipeline(cfg, loci=False)
+    c = res.analysis.cascade
+    evaluate_gate(summarize(res), None)
+    assert c.available and "loops" not in c.__dict__  # not computed by the gate
+    assert [la.loop.name for la in c.loops] == ["cascade-u1", "cascade-u2"]
+    for la, loop in zip(c.loops, c.broken_loops, strict=True):  # on first read: the same analysis
+        assert la.loop is loop
+        assert la.margins == an.analyze_loop(loop).margins
+
+
 def test_root_locus_summary_without_control_agrees_with_its_branches(cfg):
     """Crossings and stable interval (no python-control) against control.root_locus_map."""
     a = analyze_config(cfg, sample_time=0.01, delay=0.002, cascade=False)

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -73,10 +74,13 @@ class CascadeAnalysis:
         Time-scale separation: slowest inner decay rate over fastest outer decay rate
         (``min |Re| inner / max |Re| outer``, marginal modes excluded); ``None`` when
         any other mode is unstable.
+    broken_loops : tuple of Loop
+        The cascade broken at u1 and at u2 (every other loop, the outer one included,
+        closed), on the six states other than the along-track error, which feeds nothing
+        back to first order (all seven with ``a0 > 0``).
     loops : tuple of LoopAnalysis
-        Loop-at-a-time analysis of the cascade broken at u1 and at u2 (every other loop,
-        the outer one included, closed), on the six states other than the along-track
-        error, which feeds nothing back to first order.
+        Loop-at-a-time analysis (margins, poles) of :attr:`broken_loops`; computed on
+        first read, then kept (``balbot check`` never reads it).
     along_track_coupling : float or None
         Largest entry of the along-track column of the Jacobian (O(step): zero to first
         order under the paper's law), 1/s and similar units.
@@ -104,13 +108,18 @@ class CascadeAnalysis:
     inner_poles: np.ndarray = field(default_factory=lambda: _ro(np.zeros(0, complex)))
     outer_poles: np.ndarray = field(default_factory=lambda: _ro(np.zeros(0, complex)))
     separation: float | None = None
-    loops: tuple[LoopAnalysis, ...] = ()
+    broken_loops: tuple[Loop, ...] = ()
     along_track_coupling: float | None = None
     along_track_gain: float = 0.0
     along_track_mode: complex | None = None
     along_track_predicted: complex | None = None
     input_matrix: np.ndarray = field(default_factory=lambda: _ro(np.zeros((0, 2))))
     feedback: np.ndarray = field(default_factory=lambda: _ro(np.zeros((2, 0))))
+
+    @cached_property
+    def loops(self) -> tuple[LoopAnalysis, ...]:
+        """Margins and poles of :attr:`broken_loops` (:func:`~.margins.analyze_loop`), on first read."""
+        return tuple(analyze_loop(lp) for lp in self.broken_loops)
 
 
 CASCADE_STATES: tuple[str, ...] = (
@@ -317,7 +326,6 @@ def cascade_analysis(
                 C=K[j, keep],
             )
         )
-    loop_results = tuple(analyze_loop(lp) for lp in loops)
     reason = (
         f"straight line at v_r = {v_r:g} m/s ({source}), heading {math.degrees(th_r):g} deg; "
         f"{int(np.sum(marginal))} marginal (zero to first order) mode(s); "
@@ -334,7 +342,7 @@ def cascade_analysis(
         inner_poles=_ro(inner, complex),
         outer_poles=_ro(outer, complex),
         separation=sep,
-        loops=loop_results,
+        broken_loops=tuple(loops),
         along_track_coupling=float(np.max(np.abs(J[1:, 0]))),
         along_track_gain=a0,
         along_track_mode=_upper(complex(ev[i_along])),

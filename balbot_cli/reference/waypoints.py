@@ -27,12 +27,14 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from .base import REST_SPEED, KinSample, Reference
+
+if TYPE_CHECKING:
+    from scipy.interpolate import CubicSpline
 
 __all__ = [
     "HEADING_JUMP_DEG",
@@ -177,6 +179,8 @@ def waypoint_path(points: Sequence[Sequence[float]], *, max_speed: float = math.
         When the path between stops reverses or has a cusp (its heading jumps), or is
         faster than ``max_speed``; the message names the time.
     """
+    from scipy.interpolate import CubicSpline  # here: only a config with waypoints pays its import
+
     arr = np.asarray(points, dtype=float)
     t_pts, xy = arr[:, 0], arr[:, 1:3]
     n = len(t_pts)
