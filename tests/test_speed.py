@@ -4,7 +4,7 @@ The timings themselves are a benchmark (benchmarks/bench_commands.py), not a tes
 the gate and ``analyze`` never import python-control; the root-locus summaries made
 without it agree with python-control's branches; the masked solves at exact poles give
 the digits of point-by-point solves; one layout pass draws the same bytes as
-``savefig``; figure workers give the same bytes, fail in one line and never outlive
+``savefig`` (the figures that keep constrained layout); figure workers give the same bytes, fail in one line and never outlive
 their block.
 """
 
@@ -150,20 +150,26 @@ def _plain(fig, fmt: str, **kw) -> bytes:
     return buf.getvalue()
 
 
-@pytest.mark.parametrize(
-    ("fmt", "which"),
-    [("svg", "bode_yaw.png"), ("svg", "path"), ("png", "nyquist_yaw.png")],  # log axes, equal aspect, legends
-)
-def test_one_layout_pass_draws_the_same_bytes(result, fmt, which):
-    from balbot_cli.present.plots_analysis import make_figure
-    from balbot_cli.present.plots_sim import path_figure
+@pytest.mark.parametrize(("fmt", "which"), [("svg", "histograms"), ("svg", "region"), ("png", "scatter")])
+def test_one_layout_pass_draws_the_same_bytes(fmt, which):
+    """The robustness figures keep constrained layout (a legend below the axes, a grid of panels)."""
+    from balbot_cli.present.plots_robust import failure_scatter_figure, metric_histograms_figure, region_figure
     from balbot_cli.present.report import SVG_HASHSALT
 
+    rng = np.random.default_rng(3)
+    x, y = rng.normal(size=200), rng.normal(size=200)
+
     def make():
-        return path_figure(result.runs[0]) if which == "path" else make_figure(result.analysis, which)
+        if which == "histograms":
+            return metric_histograms_figure([("max tilt", 10 + x, 12.0, "deg"), ("PM", 50 + y, None, "deg")] * 2)
+        if which == "region":
+            grid = np.linspace(-20, 20, 9)
+            return region_figure(grid, 2 * grid, np.abs(grid)[None, :] < np.abs(grid)[:, None] + 5, 12.5, "2 N m")
+        return failure_scatter_figure(x, y, x + y > 1, "m0 in kg", "l in m")
 
     meta = {"Software": None} if fmt == "png" else {"Date": None, "Creator": None}
     with matplotlib.rc_context({"svg.hashsalt": SVG_HASHSALT, "svg.fonttype": "path", "savefig.dpi": 100}):
+        assert make().get_layout_engine() is not None
         fast = savefig_bytes(make(), fmt, metadata=meta)
         assert fast == _plain(make(), fmt, metadata=meta)  # constrained layout: two draws there, one here
     assert len(fast) > 10_000

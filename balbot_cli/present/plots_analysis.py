@@ -15,6 +15,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from ..analysis import Analysis, LoopAnalysis, RootLocus, frequency_grid, frequency_response, nyquist_curve
+from .layout import plain_log_ticks, set_margins
 
 __all__ = ["FIGURE_NAMES", "figure_png", "make_figure", "make_figures", "save_figure"]
 
@@ -40,7 +41,8 @@ def _fmt(x: float | None, unit: str = "", digits: int = 3) -> str:
 
 
 def _new(figsize: tuple[float, float]) -> Figure:
-    fig = Figure(figsize=figsize, dpi=100, layout="constrained")
+    """A figure without a layout engine: each maker sets its margins (:func:`.layout.set_margins`)."""
+    fig = Figure(figsize=figsize, dpi=100)
     FigureCanvasAgg(fig)
     return fig
 
@@ -122,6 +124,8 @@ def _locus_axes(ax, rl: RootLocus, title: str) -> None:
 def _root_locus_tilt(a: Analysis) -> Figure:
     fig = _new((11, 9))
     axes = fig.subplots(2, 2)
+    # the suptitle, two-line titles over every axes, x and y labels on every axes
+    set_margins(fig, left=0.8, right=0.2, top=0.8, bottom=0.55, hspace=0.95, wspace=0.85, nrows=2, ncols=2)
     names = {
         "tilt": "all gains scaled by \u03ba",
         "k10": f"k10 = \u03ba \u00b7 {a.gains.k10:.4g} N m/rad",
@@ -140,6 +144,7 @@ def _root_locus_tilt(a: Analysis) -> Figure:
 def _root_locus_yaw(a: Analysis) -> Figure:
     fig = _new((6.5, 5.5))
     ax = fig.subplots()
+    set_margins(fig, left=0.8, right=0.2, top=0.5, bottom=0.55)  # a two-line title
     rl = next(r for r in a.loci if r.name == "yaw")
     _locus_axes(
         ax, rl, f"yaw loop L = k/s: k = \u03ba \u00b7 {a.yaw_k:g} 1/s\n\u03ba = {rl.gains[0]:.2g} .. {rl.gains[-1]:.2g}"
@@ -233,6 +238,7 @@ def _bode(a: Analysis, which: str) -> Figure:
     samp = a.tilt_sampled if which == "tilt" else a.yaw_sampled
     fig = _new((9, 7.5))
     axm, axp = fig.subplots(2, 1, sharex=True)
+    set_margins(fig, left=0.85, right=0.25, top=0.3, bottom=0.55, hspace=0.12, nrows=2)
     w = np.asarray(frequency_grid(cont.loop, 1500))
     w = w[(w > w[0]) & (w < w[-1])]
     _bode_loop(axm, axp, cont, w, _CONT, "continuous", -1)
@@ -250,6 +256,8 @@ def _bode(a: Analysis, which: str) -> Figure:
     for k in range(math.floor((lo + 180) / 360), math.ceil((hi + 180) / 360) + 1):
         axp.axhline(-180.0 + 360.0 * k, color="k", lw=0.8, ls="--")
     axp.set_ylim(lo, hi)
+    plain_log_ticks(axm.xaxis)  # after semilogx (which sets the default formatter)
+    plain_log_ticks(axp.xaxis)
     axm.set_ylabel("|L| dB")
     axp.set_ylabel("arg L, deg")
     axp.set_xlabel("\u03c9, rad/s")
@@ -367,6 +375,7 @@ def _nyquist(a: Analysis, which: str) -> Figure:
     ax.set_ylabel("Im L")
     where = "u2 (tilt/velocity loop)" if which == "tilt" else "u1 (yaw loop)"
     ax.set_title(f"Nyquist plot, loop broken at {where}\n" + "\n".join(lines), fontsize=9)
+    set_margins(fig, left=0.75, right=0.2, top=0.2 + 0.16 * (1 + len(lines)), bottom=0.55)  # 9 pt title lines
     ax.legend(fontsize=7, loc="lower right")
     return fig
 

@@ -29,10 +29,18 @@ APPLIED = dict(color="#c0392b", lw=1.4, ls="-", label="applied to the wheel")
 
 
 def _fig(nrows: int = 1, size=(6.4, 4.2)):
+    """A figure of ``nrows`` axes over a shared time (or x) axis, at fixed margins (:mod:`.layout`).
+
+    The margins, in inches, hold one line of title, y tick labels of up to six
+    characters with a y label beside them, and the x tick labels with an x label below.
+    """
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=size, dpi=100, layout="constrained")
+    from .layout import set_margins
+
+    fig = Figure(figsize=size, dpi=100)
     axes = fig.subplots(nrows, 1, sharex=nrows > 1, squeeze=False)[:, 0]
+    set_margins(fig, left=0.85, right=0.15, top=0.32, bottom=0.52, hspace=0.12, nrows=nrows)
     for ax in axes:
         ax.grid(True, alpha=0.3)
     return fig, axes
@@ -124,6 +132,8 @@ def figure_bytes(fig, fmt: str = "png") -> bytes:
 
 def firmware_comparison_figure(firmware: SimResult, ideal: SimResult):
     """One scenario as the firmware runs it beside the ideal continuous loop: tilt and tracking error."""
+    from .layout import plain_log_ticks
+
     fig, (ax1, ax2) = _fig(2, size=(6.4, 5.0))
     ideal_style = dict(color="black", lw=1.1, ls="--", label="ideal continuous loop")
     fw_style = dict(color="#c0392b", lw=1.4, ls="-", label="as the firmware runs it")
@@ -134,6 +144,7 @@ def firmware_comparison_figure(firmware: SimResult, ideal: SimResult):
     ax1.legend(loc="best", fontsize=8)
     ax2.semilogy(ideal.t, np.maximum(ideal.signal("d"), 1e-6), **ideal_style)
     ax2.semilogy(firmware.t, np.maximum(firmware.signal("d"), 1e-6), **fw_style)
+    plain_log_ticks(ax2.yaxis)
     ax2.set_ylabel("tracking error d in m")
     ax2.set_xlabel("t in s")
     return fig

@@ -1,0 +1,95 @@
+"""Fixed figure margins and plain-text log ticks: the report's figures without a layout engine.
+
+Matplotlib's constrained layout measures every tick label, title and axis label of a
+figure before it is drawn; for the report's figures that was about 30 % of their CPU
+time (with :func:`~.render.savefig_bytes`' single layout pass). Their content is known
+(one-line tick labels of at most about six characters, fixed titles and axis labels),
+so each figure function places its axes at fixed margins in inches instead,
+:func:`set_margins`; ``tests/test_figures.py`` checks that no text is clipped or
+overlaps another. (The robustness figures, with a variable grid of panels, keep
+constrained layout.)
+
+Log axes get :func:`plain_log_ticks`: the labels of matplotlib's default (``10⁻²``,
+``2×10⁻²``) written with Unicode superscripts as plain text, where the default writes
+them in mathtext (whose parser is built on first use, ~0.2 s per process).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from matplotlib.ticker import LogFormatter
+
+__all__ = ["PlainLogFormatter", "plain_log_ticks", "set_margins", "superscript_log"]
+
+_SUPERSCRIPT = str.maketrans("-0123456789", "\u207b\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079")
+
+
+def set_margins(
+    fig: Any,
+    *,
+    left: float,
+    right: float,
+    top: float,
+    bottom: float,
+    hspace: float = 0.0,
+    wspace: float = 0.0,
+    nrows: int = 1,
+    ncols: int = 1,
+) -> None:
+    """Place a figure's grid of subplots at fixed margins, all in inches.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        A figure without a layout engine, before or after ``subplots``.
+    left, right, top, bottom : float
+        Space between the figure's edge and the outer axes, in.
+    hspace, wspace : float
+        Space between rows and between columns of axes, in.
+    nrows, ncols : int
+        Shape of the grid (for ``hspace`` and ``wspace``).
+    """
+    w, h = fig.get_size_inches()
+    inner_w = w - left - right - (ncols - 1) * wspace
+    inner_h = h - top - bottom - (nrows - 1) * hspace
+    if inner_w <= 0 or inner_h <= 0:
+        raise ValueError(f"margins leave no room for the axes of a {w:g} x {h:g} in figure")
+    fig.subplots_adjust(
+        left=left / w,
+        right=1.0 - right / w,
+        bottom=bottom / h,
+        top=1.0 - top / h,
+        hspace=hspace / (inner_h / nrows),  # matplotlib: a fraction of the mean axes height
+        wspace=wspace / (inner_w / ncols),  # ... and width
+    )
+
+
+def superscript_log(x: float) -> str:
+    """A log-axis tick label in plain text: ``10⁻²`` at a power of ten, else ``2×10⁻²``.
+
+    What matplotlib's default log formatter writes in mathtext, with Unicode superscripts.
+    """
+    if not x > 0 or not math.isfinite(x):
+        return ""
+    fx = math.log10(x)
+    k = round(fx)
+    if abs(fx - k) < 1e-10:
+        return "10" + str(k).translate(_SUPERSCRIPT)
+    e = math.floor(fx)
+    coeff = x / 10.0**e
+    return f"{coeff:.3g}\u00d710" + str(e).translate(_SUPERSCRIPT)
+
+
+class PlainLogFormatter(LogFormatter):
+    """matplotlib's log formatter (which ticks get a label) with :func:`superscript_log` labels."""
+
+    def _num_to_string(self, x: float, vmin: float, vmax: float) -> str:
+        return superscript_log(x)
+
+
+def plain_log_ticks(axis: Any) -> None:
+    """Plain-text labels on a log axis, on the ticks matplotlib's default labels (:class:`PlainLogFormatter`)."""
+    axis.set_major_formatter(PlainLogFormatter(10.0))
+    axis.set_minor_formatter(PlainLogFormatter(10.0, labelOnlyBase=False))
