@@ -223,6 +223,57 @@ def test_report_drawing_failure_is_one_line_exit_2_and_leaves_nothing(tmp_path, 
     assert multiprocessing.active_children() == []
 
 
+@pytest.mark.slow
+def test_report_figures_drawn_early_by_workers_are_the_bytes_drawn_here(cfg):
+    """The analysis figures handed over during the pipeline, the rest shared: the same markup."""
+    from balbot_cli.present.report import figure_workers, render_figures, submit_analysis_figures
+
+    with figure_workers(1) as workers:
+        res = run_pipeline(cfg, analysed=lambda a: submit_analysis_figures(workers, a))
+        early = render_figures(res, "svg", workers)
+    here = render_figures(res, "svg")
+    assert list(early) == list(here) and len(here) == 6 + 4 * len(res.runs)
+    for key, fig in here.items():
+        assert str(early[key].markup) == str(fig.markup), key
+    assert multiprocessing.active_children() == []
+
+
+def _where(x: int) -> bytes:
+    return f"{x}@{os.getpid()}".encode()
+
+
+def _slow_where(x: int) -> bytes:
+    import time
+
+    time.sleep(0.5)
+    return _where(x)
+
+
+def test_submitted_batches_are_collected_and_what_was_not_begun_is_given_back():
+    """submit() hands a batch over early; run() collects it and takes back the jobs not begun."""
+    here = os.getpid()
+    batch = [Job("slow", _slow_where, (0,), pin=0)] + [Job(f"b{i}", _where, (i,)) for i in range(1, 5)]
+    rest = [Job(f"r{i}", _where, (i,)) for i in range(5, 7)]
+    with FigureWorkers([()]) as workers:
+        (worker,) = (p.pid for p in workers._procs)
+        workers.submit(batch)
+        with pytest.raises(FigureError, match="has a batch already"):
+            workers.submit(batch[:1])
+        out = workers.run(batch + rest)
+    assert sorted(out) == sorted(job.key for job in batch + rest)
+    where = {k: int(v.decode().split("@")[1]) for k, v in out.items()}
+    assert where["slow"] == worker  # pinned: drawn by its worker
+    assert [where[f"b{i}"] for i in range(1, 5)] == [here] * 4  # given back while the worker was busy
+    assert {k: v.decode().split("@")[0] for k, v in out.items()} == {j.key: str(j.args[0]) for j in batch + rest}
+    with FigureWorkers([()]) as workers:
+        procs = list(workers._procs)
+        workers.submit([Job("ok", _square, (2,), pin=0), Job("bad", _fail, (1,), pin=0)])
+        with pytest.raises(FigureError, match=r"^cannot draw the figure bad: RuntimeError: renderer on fire 1$"):
+            workers.run([Job("ok", _square, (2,), pin=0), Job("bad", _fail, (1,), pin=0)])
+        assert not any(p.is_alive() for p in procs)  # ended on the failure
+    assert multiprocessing.active_children() == []
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc and PR_SET_PDEATHSIG")
 def test_figure_workers_end_when_their_parent_is_killed():
     import time

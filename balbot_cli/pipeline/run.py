@@ -48,6 +48,7 @@ def run_pipeline(
     cascade: bool = True,
     loci: bool = True,
     ideal: bool = False,
+    analysed: Callable[[Analysis], None] | None = None,
 ) -> PipelineResult:
     """Design, analyse and simulate every scenario of a config.
 
@@ -67,6 +68,9 @@ def run_pipeline(
     ideal : bool
         With ``[firmware]``, also run every scenario in the ideal continuous loop (the
         report shows both; the gate judges the firmware's runs only).
+    analysed : callable or None
+        Called with the analysis as soon as it is computed, before the scenarios run
+        (``balbot report`` hands its figures to worker processes then).
     """
 
     def say(stage: str) -> None:
@@ -77,6 +81,8 @@ def run_pipeline(
     design = design_of(config)
     say("analysis")
     analysis = analyze_config(config, gains=design.gains, cascade=cascade, loci=loci)
+    if analysed is not None:
+        analysed(analysis)
     runs = []
     for scen in config.scenarios:
         say(f"scenario {scen.name}")

@@ -9,7 +9,9 @@ bytes with plain ``savefig``.
 
 :class:`FigureWorkers` are worker processes that run drawing jobs (module-level
 functions returning bytes) for ``balbot report``. They are started before the pipeline,
-so that their imports (matplotlib, python-control) overlap with it, and they are
+so that their imports (matplotlib, python-control) overlap with it; jobs handed over
+early with :meth:`FigureWorkers.submit` (the analysis figures, as soon as the analysis
+is done) are drawn while this process goes on computing (the scenarios). They are
 always ended on leaving the ``with`` block (also on an error or SIGTERM). A job that
 fails, or a worker that dies, raises :class:`FigureError` with one line. Which worker
 draws which figure does not change a byte of it.
@@ -157,16 +159,36 @@ def _serve(conn: Connection, preload: Sequence[str], inherited: Sequence[Connect
             return  # the parent is gone
         if msg is None:
             return
-        key, fn, args = msg
-        reply: tuple[Any, ...]
-        try:
-            reply = ("ok", key, fn(*args))
-        except Exception as exc:  # reported to the parent, which fails with one line
-            reply = ("error", key, _one_line(key, exc), traceback.format_exc())
+        if msg == "trim":
+            continue  # the batch it was meant for is done already
+        reply: Any
+        if msg[0] == "batch":  # the jobs in turn, then one reply (the parent may be busy meanwhile)
+            reply = ("batch", [])
+            for job in msg[1]:
+                try:
+                    if conn.poll():  # the parent wants the rest back ("trim") or the worker gone (None)
+                        if conn.recv() is None:
+                            return
+                        break
+                except (EOFError, OSError):
+                    return
+                reply[1].append(_run_one(*job))
+                if reply[1][-1][0] != "ok":
+                    break
+        else:
+            reply = _run_one(*msg)
         try:
             conn.send(reply)
         except (OSError, ValueError):
             return
+
+
+def _run_one(key: str, fn: Callable[..., bytes], args: tuple[Any, ...]) -> tuple[Any, ...]:
+    """A worker's reply to one job: ``("ok", key, bytes)`` or ``("error", key, line, traceback)``."""
+    try:
+        return ("ok", key, fn(*args))
+    except Exception as exc:  # reported to the parent, which fails with one line
+        return ("error", key, _one_line(key, exc), traceback.format_exc())
 
 
 class FigureWorkers:
@@ -184,6 +206,8 @@ class FigureWorkers:
         ctx: Any = multiprocessing.get_context(method)
         self._procs: list[Any] = []
         self._conns: list[Connection] = []
+        self._batches: dict[int, list[Job]] = {}  # worker -> the batch it draws
+        self._done: dict[str, bytes] = {}  # results of batches already collected
         try:
             for mods in preload:
                 here, there = ctx.Pipe(duplex=True)
@@ -212,11 +236,45 @@ class FigureWorkers:
     ) -> None:
         self.close()
 
+    def submit(self, jobs: Sequence[Job]) -> None:
+        """Hand jobs over now, to be drawn while this process goes on; :meth:`run` collects them.
+
+        Pinned jobs go to their worker, the others to the last worker, each worker's
+        share as one batch, drawn in order: the worker replies once, with every result,
+        so that it never waits for this process. A later :meth:`run` collects them
+        (and takes back the jobs a worker has not begun once it has nothing else to
+        do) and skips jobs with the same keys: give it the same jobs. Without workers
+        this does nothing (:meth:`run` then draws everything here).
+
+        Raises
+        ------
+        FigureError
+            When a worker already has a batch.
+        """
+        if not self._procs:
+            return
+        shares: dict[int, list[Job]] = {}
+        for job in jobs:
+            i = job.pin % self.size if job.pin is not None else self.size - 1
+            shares.setdefault(i, []).append(job)
+        for i, share in shares.items():
+            if i in self._batches:
+                raise FigureError(f"cannot draw the figure {share[0].key}: its worker has a batch already")
+            try:
+                self._conns[i].send(("batch", [(job.key, job.fn, job.args) for job in share]))
+            except (OSError, ValueError):
+                self.close()
+                raise FigureError(f"cannot draw the figure {share[0].key}: its worker process died") from None
+            self._batches[i] = share
+
     def run(self, jobs: Sequence[Job], *, local: bool = True) -> dict[str, bytes]:
         """Run jobs on the workers and, with ``local``, in this process too.
 
         Pinned jobs go to their worker; the others, in order, to whichever is free
-        first (this process takes the next one whenever every worker is busy).
+        first (this process takes the next one whenever every worker is busy). Jobs
+        handed over by :meth:`submit` are not run again: their results are collected;
+        once this process has nothing left to draw, the workers give back the jobs of
+        their batches they have not begun, which then go round like the others.
 
         Raises
         ------
@@ -225,12 +283,16 @@ class FigureWorkers:
         """
         if not self._procs:
             return run_jobs(jobs)
+        submitted = {job.key for batch in self._batches.values() for job in batch} | set(self._done)
         pinned: list[deque[Job]] = [deque() for _ in self._procs]
         shared: deque[Job] = deque()
         for job in jobs:
+            if job.key in submitted:
+                continue
             (pinned[job.pin % self.size] if job.pin is not None else shared).append(job)
-        out: dict[str, bytes] = {}
-        busy: dict[int, str] = {}
+        out: dict[str, bytes] = dict(self._done)
+        busy: dict[int, str] = {i: ", ".join(job.key for job in batch) for i, batch in self._batches.items()}
+        trimmed = False
 
         def feed() -> None:
             for i in range(self.size):
@@ -249,9 +311,15 @@ class FigureWorkers:
                 except (EOFError, OSError):
                     raise FigureError(f"cannot draw the figure {busy[i]}: its worker process died") from None
                 del busy[i]
-                if reply[0] != "ok":
-                    raise FigureError(reply[2])
-                out[reply[1]] = reply[2]
+                for one in reply[1] if reply[0] == "batch" else [reply]:
+                    if one[0] != "ok":
+                        raise FigureError(one[2])
+                    out[one[1]] = one[2]
+                if reply[0] == "batch":
+                    self._done.update((one[1], one[2]) for one in reply[1])
+                    for job in self._batches.pop(i):
+                        if job.key not in out:  # given back: it goes round like the others
+                            (pinned[job.pin % self.size] if job.pin is not None else shared).append(job)
 
         try:
             while busy or shared or any(pinned):
@@ -260,6 +328,10 @@ class FigureWorkers:
                     out.update(run_jobs([shared.popleft()]))
                     collect(0.0)
                 elif busy:
+                    if local and not trimmed:  # nothing left here: take back what the batches have not begun
+                        trimmed = True
+                        for i in self._batches:
+                            self._conns[i].send("trim")
                     collect(None)
         except BaseException:
             self.close()  # a worker may still be drawing: end it now

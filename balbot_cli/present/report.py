@@ -54,6 +54,7 @@ __all__ = [
     "make_report",
     "render_figures",
     "render_html",
+    "submit_analysis_figures",
     "template_dir",
     "verdict_line",
 ]
@@ -296,6 +297,28 @@ def figure_workers(n: int) -> Any:
     return FigureWorkers([(*FIGURE_WORKER_PRELOAD, "control")] + [FIGURE_WORKER_PRELOAD] * (n - 1))
 
 
+def _analysis_jobs(analysis: Any, fmt: str) -> list[Any]:
+    """The drawing jobs of the analysis figures; the root loci on the worker that imported python-control."""
+    from .render import Job
+
+    jobs = [
+        Job(f"analysis/{stem}", _analysis_figure, (analysis, stem, fmt), 0 if stem.startswith("root_locus") else None)
+        for stem, _, _ in _ANALYSIS_FIGURES
+    ]
+    return sorted(jobs, key=lambda job: (job.pin is None, not job.key.startswith("analysis/bode")))  # slowest first
+
+
+def submit_analysis_figures(workers: Any, analysis: Any, fmt: str = "svg") -> None:
+    """Hand the analysis figures to ``workers`` now, to be drawn while the scenarios run.
+
+    Call it from ``run_pipeline(analysed=...)``; :func:`render_figures` with the same
+    workers and format then collects them instead of drawing them again.
+    """
+    if fmt not in ("svg", "png"):
+        raise ValueError(f"figure format {fmt!r}: expected 'svg' or 'png'")
+    workers.submit(_analysis_jobs(analysis, fmt))
+
+
 def render_figures(result: Any, fmt: str = "svg", workers: Any = None) -> dict[str, EmbeddedFigure]:
     """Every figure of the report, embedded, keyed ``analysis/<name>`` and ``scenario/<i>/<stem>``.
 
@@ -306,7 +329,8 @@ def render_figures(result: Any, fmt: str = "svg", workers: Any = None) -> dict[s
     fmt : {"svg", "png"}
         Inline SVG (default) or PNG data URIs.
     workers : FigureWorkers or None
-        Worker processes (:func:`figure_workers`) that draw alongside this process;
+        Worker processes (:func:`figure_workers`) that draw alongside this process
+        (the analysis figures perhaps handed over already, :func:`submit_analysis_figures`);
         ``None``: draw here. The bytes are the same either way.
 
     Raises
@@ -321,13 +345,8 @@ def render_figures(result: Any, fmt: str = "svg", workers: Any = None) -> dict[s
 
     if fmt not in ("svg", "png"):
         raise ValueError(f"figure format {fmt!r}: expected 'svg' or 'png'")
-    entries: list[tuple[str, str, bool]] = []
-    jobs: list[Job] = []
-    for stem, caption, wide in _ANALYSIS_FIGURES:
-        key = f"analysis/{stem}"
-        entries.append((key, caption, wide))
-        pin = 0 if stem.startswith("root_locus") else None  # on the worker that imported python-control
-        jobs.append(Job(key, _analysis_figure, (result.analysis, stem, fmt), pin))
+    entries: list[tuple[str, str, bool]] = [(f"analysis/{stem}", cap, wide) for stem, cap, wide in _ANALYSIS_FIGURES]
+    jobs: list[Job] = _analysis_jobs(result.analysis, fmt)
     for i, run in enumerate(result.runs):
         for stem, _ in SIM_FIGURES:
             key = f"scenario/{i}/{stem}"

@@ -238,7 +238,7 @@ def report(
         from ...config import load_config
         from ...gate.baseline import load_baseline
         from ...pipeline import run_pipeline
-        from ...present.report import verdict_line
+        from ...present.report import submit_analysis_figures, verdict_line
 
         target = check_out(out)
         report_time()  # a bad SOURCE_DATE_EPOCH is a usage error: fail before computing
@@ -250,8 +250,12 @@ def report(
                 base_progress = (lambda stage: bar.stage(f"baseline {stage}")) if bar is not None else None
                 base = load_baseline(baseline, progress=base_progress)
             result = run_pipeline(
-                cfg, progress=progress, tick=bar.tick if bar is not None else None, ideal=True
-            )  # the firmware's runs beside the ideal ones
+                cfg,
+                progress=progress,
+                tick=bar.tick if bar is not None else None,
+                ideal=True,  # the firmware's runs beside the ideal ones
+                analysed=lambda analysis: submit_analysis_figures(workers, analysis),  # drawn while the runs go on
+            )
             rep = write_report_for(
                 result,
                 target,
