@@ -1,0 +1,119 @@
+"""The report's robot and design sections: parameters, coefficients of eqs. (34)-(36), gains, poles."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ..controller import outer_law
+from ..numfmt import fmt_complex
+from .report_common import cell, fmt_list
+
+__all__ = ["design_section", "robot_section"]
+
+
+_ROBOT_ROWS = (
+    ("m0", "kg", "mass of the main body"),
+    ("mw", "kg", "mass of one wheel (an ideal disk)"),
+    ("Jx", "kg m\u00b2", "moment of inertia of the body about its CG, forward axis x"),
+    ("Jy", "kg m\u00b2", "moment of inertia of the body about its CG, axle axis y (tilt)"),
+    ("Jz", "kg m\u00b2", "moment of inertia of the body about its CG, vertical axis z"),
+    ("l", "m", "distance of the body's CG from the wheel axle"),
+    ("r", "m", "wheel radius"),
+    ("b", "m", "axle length, distance between the wheel centres"),
+    ("g", "m/s\u00b2", "gravitational acceleration"),
+    ("tau_max", "N m", "actuator limit per wheel (the controller saturates at it)"),
+)
+
+
+def robot_section(cfg: Any) -> dict[str, Any]:
+    """The robot section: every parameter of ``[robot]`` with its unit and meaning."""
+    rows = []
+    for name, unit, what in _ROBOT_ROWS:
+        rows.append(
+            {
+                "symbol": name,
+                "value": cell(f"robot.{name}", getattr(cfg.robot, name), none="unlimited"),
+                "unit": unit,
+                "description": what,
+            }
+        )
+    return {"rows": rows}
+
+
+_COEFFICIENTS = (
+    ("c0", "N m", "-m0 l g", "34"),
+    ("c1", "kg m", "-(m0 l + (m0 + 3 mw) r)", "34"),
+    ("c2", "kg m\u00b2", "Jy + m0 l\u00b2 + m0 l r", "35"),
+    ("c3", "kg\u00b2 m\u00b3", "((Jy + m0 l\u00b2)(m0 + 3 mw) - (m0 l)\u00b2) r", "35"),
+    ("d1", "kg\u00b2 m\u00b3/s\u00b2", "-m0 l g r (m0 + 3 mw)", "36"),
+)
+_GAINS = (
+    ("k10", "N m/rad", "tilt"),
+    ("k11", "N m s/rad", "tilt rate"),
+    ("k20", "N m s/m", "velocity error"),
+)
+_OUTER = (
+    ("a0", "1/s", "d_v \u2192 v_d, along-track term (not in the paper; as in Kanayama's law)"),
+    ("a1", "1/s", "e1 \u2192 v_d, eq. (23)"),
+    ("a2", "rad/s", "e2 \u2192 \u03b8'_d, eq. (25)"),
+    ("a3", "1/s", "e3 \u2192 \u03b8'_d, eq. (25)"),
+    ("d0", "m", "distance scale of the weights w1, w2, eq. (24)"),
+)
+
+
+def _a0(design_summary: dict) -> float:
+    """The along-track gain a0 of a summary's design (absent: 0, the paper's law), 1/s."""
+    return float(design_summary["outer"].get("a0", 0.0))
+
+
+def design_section(result: Any, summary: dict) -> dict[str, Any]:
+    """The design section: coefficients of eqs. (34)-(36), gains, poles, yaw and outer gains, separation."""
+    from ..design import pole_info
+
+    d = result.design
+    sd = summary["design"]
+    coeffs = [
+        {"name": k, "value": cell(f"design.coefficients.{k}", sd["coefficients"][k]), "unit": u, "formula": f, "eq": e}
+        for k, u, f, e in _COEFFICIENTS
+    ]
+    gains = [{"name": k, "value": cell(f"design.{k}", sd[k]), "unit": u, "what": w} for k, u, w in _GAINS]
+    poles = [
+        {
+            "pole": {"key": f"design.poles.{i}", "text": fmt_complex(p.pole)},
+            "wn": cell(f"design.wn.{i}", p.wn),
+            "zeta": cell(f"design.zeta.{i}", p.zeta),
+            "stable": p.pole.real < 0,
+        }
+        for i, p in enumerate(pole_info(d.poles))
+    ]
+    requested = None if d.requested is None else fmt_list(d.requested)
+    outer = [
+        {"name": k, "value": cell(f"design.outer.{k}", sd["outer"][k]), "unit": u, "what": w}
+        for k, u, w in _OUTER
+        if k in sd["outer"]
+    ]
+    s = sd["separation"]
+    separation = {
+        "inner_rate": cell("design.separation.inner_rate", s["inner_rate"]),
+        "outer_rate": cell("design.separation.outer_rate", s["outer_rate"]),
+        "ratio": cell("design.separation.ratio", s["ratio"]),
+        "required": cell("design.separation.required", s["required"]),
+        "ok": bool(s["ok"]),
+    }
+    return {
+        "source": "poles placed by eq. (39)"
+        if d.requested is not None
+        else (f"LQR on eq. (31), {d.lqr.text()}" if d.lqr is not None else "gains given in the config"),
+        "requested": requested,
+        "coefficients": coeffs,
+        "gains": gains,
+        "poles": poles,
+        "yaw_k": cell("design.yaw_k", sd["yaw_k"]),
+        "yaw_pole": cell("design.yaw_pole", sd["yaw_pole"]),
+        "feedforward": "yes" if sd["feedforward"] else "no",
+        "outer": outer,
+        # the paper's law keeps the heading "eqs. (23)-(25)" alone (and its report as it was)
+        "outer_law": None if _a0(sd) == 0 else outer_law(_a0(sd)),
+        "separation": separation,
+        "unstable": d.unstable,
+    }
