@@ -48,6 +48,28 @@ def guarded(fn: Callable[..., Any], *, progress: str | None = None) -> Any:
         fail("terminated", 143)
 
 
+def import_numerics(*, integrate: bool = True) -> None:
+    """Import the scipy subpackages a command's computation uses, from the command itself.
+
+    Not only start-up order: CPython 3.11 keeps its frames in 16 KiB chunks and frees a
+    chunk as soon as the frame that opened it returns, so a hot loop that runs across a
+    chunk boundary maps and unmaps one on every call. scipy.special's import parses
+    ~340 docstrings in such a loop; first imported deep inside the analysis (scipy.linalg
+    in ``_p_zeros``), that cost ``balbot analyze`` ~28,000 mmap/munmap pairs (~0.25 s).
+    Imported here, a few frames below the command, it does not.
+
+    Parameters
+    ----------
+    integrate : bool
+        Also scipy.integrate (the simulations; ``analyze`` does not simulate).
+    """
+    import scipy.linalg
+    import scipy.optimize
+
+    if integrate:
+        import scipy.integrate  # noqa: F401
+
+
 def is_tty() -> bool:
     """True when stderr is an interactive terminal (progress is shown only then)."""
     return sys.stderr.isatty() and os.environ.get("CI", "").lower() not in ("1", "true", "yes")

@@ -8,7 +8,7 @@ from typing import Annotated, Any
 
 import typer
 
-from ..common import ConfigOption, JsonOption, fail, guarded
+from ..common import ConfigOption, JsonOption, fail, guarded, import_numerics
 from ..output import check_file_target, check_folder_target, write_file, write_folder
 
 OutOption = Annotated[
@@ -65,6 +65,7 @@ def analyze(
         out_dir = _check_out(out) if out is not None else None
         export_path = _check_export(export) if export is not None else None
         cfg = load_config(config)
+        import_numerics(integrate=False)
         ts = sample_time if sample_time is not None else cfg.analysis.sample_time
         dl = delay if delay is not None else cfg.analysis.delay
         if dl and ts is None:

@@ -10,7 +10,7 @@ from typing import Annotated, Any
 import typer
 
 from ...errors import EXIT_FAILURE, EXIT_OK, EXIT_USAGE, BalbotError
-from ..common import ConfigOption, JsonOption, StageProgress, fail, guarded
+from ..common import ConfigOption, JsonOption, StageProgress, fail, guarded, import_numerics
 from ..output import check_file_target, write_file
 
 CHECK_FORMAT = "balbot-check/1"
@@ -66,6 +66,7 @@ def check(
             fail("--baseline-ref needs --config: the file to read at that revision")
         for opt, p in (("--junit", junit), ("--summary", summary), ("--report", report)):
             check_file_target(opt, p)
+        import_numerics()
         try:
             return _check(config, baseline, baseline_ref, accept_loosened, junit, summary, report, json_out, bar)
         except BalbotError as exc:

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 
 from ...errors import EXIT_OK, ConfigError
-from ..common import ConfigOption, StageProgress, guarded
+from ..common import ConfigOption, StageProgress, guarded, import_numerics
 from ..output import check_file_target, write_file
 
 if TYPE_CHECKING:
@@ -244,6 +244,7 @@ def report(
         report_time()  # a bad SOURCE_DATE_EPOCH is a usage error: fail before computing
         progress = bar.stage if bar is not None else None
         cfg = load_config(config)
+        import_numerics()  # here, before the workers fork (they inherit it)
         with figure_workers() as workers:  # they import matplotlib and python-control meanwhile
             base = None
             if baseline is not None:
