@@ -24,8 +24,9 @@ the figures in :mod:`.report_figures`. This module puts them together and render
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from importlib import resources
@@ -117,6 +118,37 @@ class ReportEnvironment:
     libraries: tuple[tuple[str, str], ...]
 
 
+# --------------------------------------------------------------------------- figures
+
+
+class _DrawnOnFirstUse(Mapping[str, EmbeddedFigure]):
+    """The report's figures, drawn when a section first looks one up.
+
+    The sections are built in order and each computes its tables before it lists its
+    figures, so everything before the first figure (the verdict, the analysis tables
+    with the cascade's margins, the firmware section) is done before the drawing
+    starts: with worker processes, while they draw the figures handed to them.
+    """
+
+    def __init__(self, draw: Callable[[], Mapping[str, EmbeddedFigure]]) -> None:
+        self._draw = draw
+        self._figures: Mapping[str, EmbeddedFigure] | None = None
+
+    def _get(self) -> Mapping[str, EmbeddedFigure]:
+        if self._figures is None:
+            self._figures = self._draw()
+        return self._figures
+
+    def __getitem__(self, key: str) -> EmbeddedFigure:
+        return self._get()[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._get())
+
+    def __len__(self) -> int:
+        return len(self._get())
+
+
 # --------------------------------------------------------------------------- provenance
 
 
@@ -183,6 +215,7 @@ def build_context(
     figure_format: str = "svg",
     figures: Mapping[str, EmbeddedFigure] | None = None,
     gate: GateResult | None = None,
+    workers: Any = None,
 ) -> dict[str, Any]:
     """The template context of a report: formatted strings and embedded figures.
 
@@ -200,10 +233,13 @@ def build_context(
     figure_format : {"svg", "png"}
         How figures are embedded.
     figures : mapping or None
-        Pre-rendered figures (:func:`render_figures`); rendered here when ``None``.
+        Pre-rendered figures (:func:`render_figures`); when ``None`` they are drawn
+        here, once the first section that shows one needs them (the tables before).
     gate : GateResult or None
         The gate's verdict when the caller has it (``balbot check --report``);
         evaluated here otherwise.
+    workers : FigureWorkers or None
+        Worker processes that draw alongside this process (:func:`render_figures`).
 
     Returns
     -------
@@ -226,7 +262,7 @@ def build_context(
             gate = dataclasses.replace(gate, checks=gate.checks + tuple(robustness["checks"]))
     checks = gate.checks
     if figures is None:
-        figures = render_figures(result, figure_format)
+        figures = _DrawnOnFirstUse(lambda: render_figures(result, figure_format, workers))
     changes = None
     if baseline is not None:
         changes = changes_section(summary_diff(baseline, summary), baseline, baseline_label or "baseline")
@@ -304,18 +340,35 @@ def render_html(context: Mapping[str, Any], templates: Path | None = None) -> st
     """
     import jinja2
 
-    env = jinja2.Environment(
-        loader=jinja2.FileSystemLoader(str(templates or template_dir())),
+    try:
+        return _environment(str(templates or template_dir())).get_template("base.html.j2").render(**context)
+    except jinja2.TemplateError as exc:
+        raise ReportError(f"cannot render the report: {exc}") from None
+
+
+@functools.lru_cache(maxsize=4)
+def _environment(folder: str) -> Any:
+    """The Jinja2 environment of a template folder (one per folder: it keeps the compiled templates)."""
+    import jinja2
+
+    return jinja2.Environment(
+        loader=jinja2.FileSystemLoader(folder),
         autoescape=True,
         undefined=jinja2.StrictUndefined,
         trim_blocks=True,
         lstrip_blocks=True,
         keep_trailing_newline=True,
     )
+
+
+def _compile_templates() -> None:
+    """Compile the report's templates now (kept by :func:`_environment`); errors show in :func:`render_html`."""
+    import jinja2
+
     try:
-        return env.get_template("base.html.j2").render(**context)
-    except jinja2.TemplateError as exc:
-        raise ReportError(f"cannot render the report: {exc}") from None
+        _environment(str(template_dir())).get_template("base.html.j2")
+    except (jinja2.TemplateError, ReportError, OSError):
+        pass
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -358,18 +411,20 @@ def make_report(
     progress : callable or None
         Called with ``"rendering"`` before the figures are drawn.
     workers : FigureWorkers or None
-        Worker processes that draw figures (:func:`render_figures`).
+        Worker processes that draw figures (:func:`render_figures`); meanwhile this
+        process compiles the templates and builds the tables.
     """
     if progress is not None:
         progress("rendering")
-    figures = None if workers is None else render_figures(result, figure_format, workers)
+    if workers is not None:
+        _compile_templates()  # while the workers draw
     ctx = build_context(
         result,
         env,
         baseline=baseline,
         baseline_label=baseline_label,
         figure_format=figure_format,
-        figures=figures,
         gate=gate,
+        workers=workers,
     )
     return Report(html=render_html(ctx), checks=tuple(ctx["checks"]), gate=ctx["gate"])
