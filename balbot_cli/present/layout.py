@@ -11,7 +11,10 @@ constrained layout.)
 
 Log axes get :func:`plain_log_ticks`: the labels of matplotlib's default (``10⁻²``,
 ``2×10⁻²``) written with Unicode superscripts as plain text, where the default writes
-them in mathtext (whose parser is built on first use, ~0.2 s per process).
+them in mathtext (whose parser is built on first use, ~0.2 s per process). A log
+axis's minor grid is :func:`log_minor_grid`: one line collection, where matplotlib
+makes a tick (two tick marks, a grid line, two labels) for each of the ~50 minor
+ticks of a Bode plot; the minor tick marks are left out.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ from typing import Any
 
 from matplotlib.ticker import LogFormatter
 
-__all__ = ["PlainLogFormatter", "plain_log_ticks", "set_margins", "superscript_log"]
+__all__ = ["PlainLogFormatter", "log_minor_grid", "plain_log_ticks", "set_margins", "superscript_log"]
 
 _SUPERSCRIPT = str.maketrans("-0123456789", "\u207b\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079")
 
@@ -93,3 +96,32 @@ def plain_log_ticks(axis: Any) -> None:
     """Plain-text labels on a log axis, on the ticks matplotlib's default labels (:class:`PlainLogFormatter`)."""
     axis.set_major_formatter(PlainLogFormatter(10.0))
     axis.set_minor_formatter(PlainLogFormatter(10.0, labelOnlyBase=False))
+
+
+def log_minor_grid(ax: Any, lo: float, hi: float, **style: Any) -> None:
+    """Vertical grid lines at 2..9 x 10^k over ``[lo, hi]`` (and a decade beyond) on a log x axis.
+
+    Drawn as one :class:`~matplotlib.collections.LineCollection` in the style of the
+    axes' grid (``style`` overrides it, e.g. ``lw``), below the data, clipped to the
+    axes and without a say in the autoscaled limits; the x axis gets no minor ticks.
+    """
+    import numpy as np
+    from matplotlib import rcParams
+    from matplotlib.collections import LineCollection
+    from matplotlib.ticker import NullLocator
+
+    k0, k1 = math.floor(math.log10(lo)) - 1, math.ceil(math.log10(hi)) + 1
+    xs = [m * 10.0**k for k in range(k0, k1 + 1) for m in range(2, 10)]
+    segments = np.array([[(x, 0.0), (x, 1.0)] for x in xs])
+    kw = {
+        "colors": rcParams["grid.color"],
+        "linestyles": rcParams["grid.linestyle"],
+        "linewidths": rcParams["grid.linewidth"],
+        "alpha": rcParams["grid.alpha"],
+    }
+    if "lw" in style:
+        kw["linewidths"] = style.pop("lw")
+    kw.update(style)
+    lines = LineCollection(segments, transform=ax.get_xaxis_transform(), zorder=1.5, **kw)
+    ax.add_collection(lines, autolim=False)
+    ax.xaxis.set_minor_locator(NullLocator())

@@ -15,7 +15,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from ..analysis import Analysis, LoopAnalysis, RootLocus, frequency_grid, frequency_response, nyquist_curve
-from .layout import plain_log_ticks, set_margins
+from .layout import log_minor_grid, plain_log_ticks, set_margins
 
 __all__ = ["FIGURE_NAMES", "figure_png", "make_figure", "make_figures", "save_figure"]
 
@@ -261,8 +261,9 @@ def _bode(a: Analysis, which: str) -> Figure:
     axm.set_ylabel("|L| dB")
     axp.set_ylabel("arg L, deg")
     axp.set_xlabel("\u03c9, rad/s")
-    axm.grid(True, which="both", lw=0.3)
-    axp.grid(True, which="both", lw=0.3)
+    for ax in (axm, axp):
+        ax.grid(True, which="major", lw=0.3)
+        log_minor_grid(ax, float(w[0]), float(w[-1]), lw=0.3)  # the minor grid without minor ticks
     axm.legend(fontsize=8, loc="lower left")
     y = 0.98
     for txt, col in texts:
