@@ -27,16 +27,16 @@ _LOW_FREQ = 1e-9  # crossovers below this x the frequency scale are round-off, d
 def _point(loop: Loop, w: np.ndarray | float) -> np.ndarray:
     """The complex frequency variable at w rad/s: ``j w`` or ``exp(j w Ts)``."""
     w = np.asarray(w, dtype=float)
-    return np.exp(1j * w * loop.dt) if loop.dt is not None else 1j * w  # sampled / continuous
+    return np.asarray(np.exp(1j * w * loop.dt) if loop.dt is not None else 1j * w)  # sampled / continuous
 
 
 def _axis_p(loop: Loop, w: np.ndarray | float) -> np.ndarray:
     """p on the stability boundary at w rad/s: ``j w``, or ``(exp(j w Ts) - 1) / Ts`` exactly."""
     w = np.asarray(w, dtype=float)
     if not loop.discrete:
-        return 1j * w
+        return np.asarray(1j * w)
     th = w * loop.dt
-    return (-2.0 * np.sin(0.5 * th) ** 2 + 1j * np.sin(th)) / loop.dt
+    return np.asarray((-2.0 * np.sin(0.5 * th) ** 2 + 1j * np.sin(th)) / loop.dt)
 
 
 def _loop_at(loop: Loop, p: np.ndarray) -> np.ndarray:
@@ -49,7 +49,7 @@ def _loop_at(loop: Loop, p: np.ndarray) -> np.ndarray:
         A, c = plant[0], plant[1].ravel()
         z = 1.0 + loop.dt * p
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            rhs = sum(g[None, :] * z[:, None] ** (-lag) for lag, g in plant[2])
+            rhs = np.asarray(sum(g[None, :] * z[:, None] ** (-lag) for lag, g in plant[2]))
     else:
         A, c = Ap, C.ravel()
         rhs = np.broadcast_to(Bp.ravel().astype(complex), (p.size, A.shape[0]))
@@ -186,7 +186,7 @@ def _real_roots(p: np.ndarray) -> np.ndarray:
         return np.zeros(0)
     r = np.polynomial.polynomial.polyroots(p[: nz[-1] + 1])
     keep = np.abs(r.imag) <= 1e-5 * np.maximum(1.0, np.abs(r))
-    return np.real(r[keep])
+    return np.asarray(np.real(r[keep]))
 
 
 def _axis_roots(num: np.ndarray, den: np.ndarray, w0: float, kind: str) -> np.ndarray:
@@ -199,7 +199,7 @@ def _axis_roots(num: np.ndarray, den: np.ndarray, w0: float, kind: str) -> np.nd
         else:
             poly = np.polynomial.polynomial.polysub(np.real(mul(Nj, np.conj(Nj))), np.real(mul(Dj, np.conj(Dj))))
     r = _real_roots(poly) * w0
-    return r[r >= 0]
+    return np.asarray(r[r >= 0])
 
 
 def _poly_candidates(loop: Loop, kind: str) -> np.ndarray:

@@ -75,8 +75,8 @@ def nyquist_curve(loop: Loop, n: int = 4000, eps: float | None = None) -> Nyquis
     def indent(w: float, phis: np.ndarray) -> np.ndarray:
         c = complex(axis(np.array(w)))
         if loop.discrete:  # z = zc (1 + eps e^{j phi}): outside the unit circle around zc
-            return c + complex(_point(loop, w)) * weps * np.exp(1j * phis)
-        return c + weps * np.exp(1j * phis)  # to the right of c
+            return np.asarray(c + complex(_point(loop, w)) * weps * np.exp(1j * phis))
+        return np.asarray(c + weps * np.exp(1j * phis))  # to the right of c
 
     pieces: list[np.ndarray] = []
     oms: list[np.ndarray] = []

@@ -105,14 +105,13 @@ def log_minor_grid(ax: Any, lo: float, hi: float, **style: Any) -> None:
     axes' grid (``style`` overrides it, e.g. ``lw``), below the data, clipped to the
     axes and without a say in the autoscaled limits; the x axis gets no minor ticks.
     """
-    import numpy as np
     from matplotlib import rcParams
     from matplotlib.collections import LineCollection
     from matplotlib.ticker import NullLocator
 
     k0, k1 = math.floor(math.log10(lo)) - 1, math.ceil(math.log10(hi)) + 1
     xs = [m * 10.0**k for k in range(k0, k1 + 1) for m in range(2, 10)]
-    segments = np.array([[(x, 0.0), (x, 1.0)] for x in xs])
+    segments = [[(x, 0.0), (x, 1.0)] for x in xs]
     kw = {
         "colors": rcParams["grid.color"],
         "linestyles": rcParams["grid.linestyle"],
