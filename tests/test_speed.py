@@ -276,6 +276,25 @@ def test_submitted_batches_are_collected_and_what_was_not_begun_is_given_back():
     assert multiprocessing.active_children() == []
 
 
+def _length(data: bytes) -> bytes:
+    return str(len(data)).encode()
+
+
+def test_submit_returns_at_once_while_the_worker_still_imports(tmp_path, monkeypatch):
+    """A batch larger than the pipe's buffer, to a worker busy importing: submit() does not wait."""
+    import time
+
+    (tmp_path / "slow_to_import.py").write_text("import time\ntime.sleep(1.5)\n")
+    monkeypatch.syspath_prepend(str(tmp_path))  # forked workers inherit it
+    big = b"x" * 4_000_000
+    with FigureWorkers([("slow_to_import",)]) as workers:
+        t0 = time.perf_counter()
+        workers.submit([Job("big", _length, (big,))])
+        assert time.perf_counter() - t0 < 1.0  # the worker reads it only after its import
+        assert workers.run([Job("big", _length, (big,))], local=False) == {"big": b"4000000"}
+    assert multiprocessing.active_children() == []
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc and PR_SET_PDEATHSIG")
 def test_figure_workers_end_when_their_parent_is_killed():
     import time

@@ -22,6 +22,7 @@ from __future__ import annotations
 import io
 import multiprocessing
 import sys
+import threading
 import traceback
 from collections import deque
 from collections.abc import Callable, Sequence
@@ -208,6 +209,8 @@ class FigureWorkers:
         self._conns: list[Connection] = []
         self._batches: dict[int, list[Job]] = {}  # worker -> the batch it draws
         self._done: dict[str, bytes] = {}  # results of batches already collected
+        self._senders: dict[int, threading.Thread] = {}  # worker -> the thread writing its batch
+        self._send_failed: set[int] = set()
         try:
             for mods in preload:
                 here, there = ctx.Pipe(duplex=True)
@@ -241,7 +244,9 @@ class FigureWorkers:
 
         Pinned jobs go to their worker, the others to the last worker, each worker's
         share as one batch, drawn in order: the worker replies once, with every result,
-        so that it never waits for this process. A later :meth:`run` collects them
+        so that it never waits for this process. A thread writes the batch (its pickle is
+        larger than the pipe's buffer, and the worker reads it only once its imports are
+        done), so that this call returns at once. A later :meth:`run` collects them
         (and takes back the jobs a worker has not begun once it has nothing else to
         do) and skips jobs with the same keys: give it the same jobs. Without workers
         this does nothing (:meth:`run` then draws everything here).
@@ -260,12 +265,28 @@ class FigureWorkers:
         for i, share in shares.items():
             if i in self._batches:
                 raise FigureError(f"cannot draw the figure {share[0].key}: its worker has a batch already")
-            try:
-                self._conns[i].send(("batch", [(job.key, job.fn, job.args) for job in share]))
-            except (OSError, ValueError):
-                self.close()
-                raise FigureError(f"cannot draw the figure {share[0].key}: its worker process died") from None
+            msg = ("batch", [(job.key, job.fn, job.args) for job in share])
+            sender = threading.Thread(target=self._send, args=(i, msg), name="balbot-figures-send", daemon=True)
+            sender.start()
+            self._senders[i] = sender
             self._batches[i] = share
+
+    def _send(self, i: int, msg: Any) -> None:
+        """A sender thread: write ``msg`` to worker ``i`` (a failure shows when it is awaited)."""
+        try:
+            self._conns[i].send(msg)
+        except (OSError, ValueError):
+            self._send_failed.add(i)
+
+    def _sent(self, i: int, timeout: float | None = None) -> bool:
+        """Wait until the batch for worker ``i`` is written; False if that failed or timed out."""
+        sender = self._senders.get(i)
+        if sender is not None:
+            sender.join(timeout)
+            if sender.is_alive():
+                return False
+            del self._senders[i]
+        return i not in self._send_failed
 
     def run(self, jobs: Sequence[Job], *, local: bool = True) -> dict[str, bytes]:
         """Run jobs on the workers and, with ``local``, in this process too.
@@ -316,6 +337,7 @@ class FigureWorkers:
                         raise FigureError(one[2])
                     out[one[1]] = one[2]
                 if reply[0] == "batch":
+                    self._sent(i)  # written long ago: the worker has replied
                     self._done.update((one[1], one[2]) for one in reply[1])
                     for job in self._batches.pop(i):
                         if job.key not in out:  # given back: it goes round like the others
@@ -331,7 +353,8 @@ class FigureWorkers:
                     if local and not trimmed:  # nothing left here: take back what the batches have not begun
                         trimmed = True
                         for i in self._batches:
-                            self._conns[i].send("trim")
+                            if self._sent(i):  # the batch first (one stream per worker)
+                                self._conns[i].send("trim")
                     collect(None)
         except BaseException:
             self.close()  # a worker may still be drawing: end it now
@@ -340,7 +363,9 @@ class FigureWorkers:
 
     def close(self) -> None:
         """End every worker (asked to stop, then terminated, then killed) and wait for it."""
-        for conn in self._conns:
+        for i, conn in enumerate(self._conns):
+            if not self._sent(i, timeout=0.5):
+                continue  # a batch still being written (or not): terminated below
             try:
                 conn.send(None)
             except (OSError, ValueError):
@@ -353,6 +378,9 @@ class FigureWorkers:
             if proc.is_alive():
                 proc.kill()
                 proc.join()
+        for sender in self._senders.values():
+            sender.join(timeout=2.0)  # its worker is gone: the write fails and the thread ends
         for conn in self._conns:
             conn.close()
         self._procs, self._conns = [], []
+        self._senders.clear()
