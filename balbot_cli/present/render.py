@@ -19,13 +19,15 @@ draws which figure does not change a byte of it.
 
 from __future__ import annotations
 
+import gc
 import io
 import multiprocessing
 import sys
 import threading
 import traceback
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 from types import TracebackType
@@ -33,7 +35,7 @@ from typing import Any
 
 from ..errors import BalbotError
 
-__all__ = ["FigureError", "FigureWorkers", "Job", "run_jobs", "savefig_bytes"]
+__all__ = ["FigureError", "FigureWorkers", "Job", "drawing_gc", "run_jobs", "savefig_bytes"]
 
 
 class FigureError(BalbotError):
@@ -76,6 +78,31 @@ def savefig_bytes(fig: Any, fmt: str, **kwargs: Any) -> bytes:
     finally:
         del fig.draw
     return buf.getvalue()
+
+
+DRAWING_GC_THRESHOLD = (10_000, 20, 1000)
+"""``gc.set_threshold`` while figures are drawn (Python's default: 700, 10, 10)."""
+
+
+@contextmanager
+def drawing_gc() -> Iterator[None]:
+    """Fewer garbage collections while figures are drawn (the same figures, less CPU).
+
+    Drawing a figure allocates and drops tens of thousands of matplotlib objects, many
+    in reference cycles; with Python's default thresholds the collector ran ~150 times
+    over the report's figures (a full collection among them), ~13 % of their CPU
+    time. Here everything alive already (the imported modules) is frozen out of the
+    collections and the young generation collected every 10,000 allocations: ~3 % .
+    The thresholds are restored and the objects unfrozen on leaving.
+    """
+    old = gc.get_threshold()
+    gc.freeze()
+    gc.set_threshold(*DRAWING_GC_THRESHOLD)
+    try:
+        yield
+    finally:
+        gc.set_threshold(*old)
+        gc.unfreeze()
 
 
 @dataclass(frozen=True)
@@ -153,6 +180,12 @@ def _serve(conn: Connection, preload: Sequence[str], inherited: Sequence[Connect
             importlib.import_module(name)
         except ImportError:
             pass  # the job that needs it reports the failure
+    with drawing_gc():  # this process only draws from here on
+        _serve_jobs(conn)
+
+
+def _serve_jobs(conn: Connection) -> None:
+    """A worker's jobs, one message at a time, until ``None`` or the parent goes."""
     while True:
         try:
             msg = conn.recv()

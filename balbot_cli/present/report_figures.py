@@ -249,7 +249,7 @@ def render_figures(result: Any, fmt: str = "svg", workers: Any = None) -> dict[s
     from markupsafe import Markup
 
     from .plots_sim import SIM_FIGURES
-    from .render import Job, run_jobs
+    from .render import Job, drawing_gc, run_jobs
 
     if fmt not in ("svg", "png"):
         raise ValueError(f"figure format {fmt!r}: expected 'svg' or 'png'")
@@ -261,7 +261,8 @@ def render_figures(result: Any, fmt: str = "svg", workers: Any = None) -> dict[s
             entries.append((key, f"Scenario {run.scenario}: {_SIM_CAPTIONS.get(stem, stem)}", False))
             jobs.append(Job(key, _scenario_figure, (run, stem, fmt)))
     jobs.sort(key=lambda job: (job.pin is None, not job.key.startswith("analysis/bode")))  # slowest first
-    data = run_jobs(jobs, workers)
+    with drawing_gc():
+        data = run_jobs(jobs, workers)
     out: dict[str, EmbeddedFigure] = {}
     for n, (key, caption, wide) in enumerate(entries, start=1):
         markup = _markup(data[key], fmt, prefix=f"f{n}-", title=caption)
