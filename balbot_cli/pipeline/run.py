@@ -54,6 +54,7 @@ def run_pipeline(
     cascade: bool = True,
     loci: bool = True,
     ideal: bool = False,
+    analysed: Callable[[Analysis], None] | None = None,
 ) -> PipelineResult:
     """Design, analyse and simulate every scenario of a config.
 
@@ -73,6 +74,9 @@ def run_pipeline(
     ideal : bool
         With ``[firmware]``, also run every scenario in the ideal continuous loop (the
         report shows both; the gate judges the firmware's runs only).
+    analysed : callable or None
+        Called with the analysis as soon as it is computed, before the scenarios run
+        (``balbot report`` hands its figures to worker processes then).
     """
 
     def say(stage: str) -> None:
@@ -83,6 +87,8 @@ def run_pipeline(
     design = design_of(config)
     say("analysis")
     analysis = analyze_config(config, gains=design.gains, cascade=cascade, loci=loci)
+    if analysed is not None:
+        analysed(analysis)
     # one engine for all the continuous-loop runs: auto weighs loading the compiled kernel
     # against their simulated time together
     both = ideal and config.firmware is not None

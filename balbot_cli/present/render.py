@@ -9,7 +9,9 @@ bytes with plain ``savefig``.
 
 :class:`FigureWorkers` are worker processes that run drawing jobs (module-level
 functions returning bytes) for ``balbot report``. They are started before the pipeline,
-so that their imports (matplotlib, python-control) overlap with it, and they are
+so that their imports (matplotlib, python-control) overlap with it; jobs handed over
+early with :meth:`FigureWorkers.submit` (the analysis figures, as soon as the analysis
+is done) are drawn while this process goes on computing (the scenarios). They are
 always ended on leaving the ``with`` block (also on an error or SIGTERM). A job that
 fails, or a worker that dies, raises :class:`FigureError` with one line. Which worker
 draws which figure does not change a byte of it.
@@ -17,12 +19,15 @@ draws which figure does not change a byte of it.
 
 from __future__ import annotations
 
+import gc
 import io
 import multiprocessing
 import sys
+import threading
 import traceback
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 from types import TracebackType
@@ -30,7 +35,7 @@ from typing import Any
 
 from ..errors import BalbotError
 
-__all__ = ["FigureError", "FigureWorkers", "Job", "run_jobs", "savefig_bytes"]
+__all__ = ["FigureError", "FigureWorkers", "Job", "drawing_gc", "run_jobs", "savefig_bytes"]
 
 
 class FigureError(BalbotError):
@@ -73,6 +78,31 @@ def savefig_bytes(fig: Any, fmt: str, **kwargs: Any) -> bytes:
     finally:
         del fig.draw
     return buf.getvalue()
+
+
+DRAWING_GC_THRESHOLD = (10_000, 20, 1000)
+"""``gc.set_threshold`` while figures are drawn (Python's default: 700, 10, 10)."""
+
+
+@contextmanager
+def drawing_gc() -> Iterator[None]:
+    """Fewer garbage collections while figures are drawn (the same figures, less CPU).
+
+    Drawing a figure allocates and drops tens of thousands of matplotlib objects, many
+    in reference cycles; with Python's default thresholds the collector ran ~150 times
+    over the report's figures (a full collection among them), ~13 % of their CPU
+    time. Here everything alive already (the imported modules) is frozen out of the
+    collections and the young generation collected every 10,000 allocations: ~3 % .
+    The thresholds are restored and the objects unfrozen on leaving.
+    """
+    old = gc.get_threshold()
+    gc.freeze()
+    gc.set_threshold(*DRAWING_GC_THRESHOLD)
+    try:
+        yield
+    finally:
+        gc.set_threshold(*old)
+        gc.unfreeze()
 
 
 @dataclass(frozen=True)
@@ -150,6 +180,12 @@ def _serve(conn: Connection, preload: Sequence[str], inherited: Sequence[Connect
             importlib.import_module(name)
         except ImportError:
             pass  # the job that needs it reports the failure
+    with drawing_gc():  # this process only draws from here on
+        _serve_jobs(conn)
+
+
+def _serve_jobs(conn: Connection) -> None:
+    """A worker's jobs, one message at a time, until ``None`` or the parent goes."""
     while True:
         try:
             msg = conn.recv()
@@ -157,16 +193,36 @@ def _serve(conn: Connection, preload: Sequence[str], inherited: Sequence[Connect
             return  # the parent is gone
         if msg is None:
             return
-        key, fn, args = msg
-        reply: tuple[Any, ...]
-        try:
-            reply = ("ok", key, fn(*args))
-        except Exception as exc:  # reported to the parent, which fails with one line
-            reply = ("error", key, _one_line(key, exc), traceback.format_exc())
+        if msg == "trim":
+            continue  # the batch it was meant for is done already
+        reply: Any
+        if msg[0] == "batch":  # the jobs in turn, then one reply (the parent may be busy meanwhile)
+            reply = ("batch", [])
+            for job in msg[1]:
+                try:
+                    if conn.poll():  # the parent wants the rest back ("trim") or the worker gone (None)
+                        if conn.recv() is None:
+                            return
+                        break
+                except (EOFError, OSError):
+                    return
+                reply[1].append(_run_one(*job))
+                if reply[1][-1][0] != "ok":
+                    break
+        else:
+            reply = _run_one(*msg)
         try:
             conn.send(reply)
         except (OSError, ValueError):
             return
+
+
+def _run_one(key: str, fn: Callable[..., bytes], args: tuple[Any, ...]) -> tuple[Any, ...]:
+    """A worker's reply to one job: ``("ok", key, bytes)`` or ``("error", key, line, traceback)``."""
+    try:
+        return ("ok", key, fn(*args))
+    except Exception as exc:  # reported to the parent, which fails with one line
+        return ("error", key, _one_line(key, exc), traceback.format_exc())
 
 
 class FigureWorkers:
@@ -184,6 +240,10 @@ class FigureWorkers:
         ctx: Any = multiprocessing.get_context(method)
         self._procs: list[Any] = []
         self._conns: list[Connection] = []
+        self._batches: dict[int, list[Job]] = {}  # worker -> the batch it draws
+        self._done: dict[str, bytes] = {}  # results of batches already collected
+        self._senders: dict[int, threading.Thread] = {}  # worker -> the thread writing its batch
+        self._send_failed: set[int] = set()
         try:
             for mods in preload:
                 here, there = ctx.Pipe(duplex=True)
@@ -212,11 +272,63 @@ class FigureWorkers:
     ) -> None:
         self.close()
 
+    def submit(self, jobs: Sequence[Job]) -> None:
+        """Hand jobs over now, to be drawn while this process goes on; :meth:`run` collects them.
+
+        Pinned jobs go to their worker, the others to the last worker, each worker's
+        share as one batch, drawn in order: the worker replies once, with every result,
+        so that it never waits for this process. A thread writes the batch (its pickle is
+        larger than the pipe's buffer, and the worker reads it only once its imports are
+        done), so that this call returns at once. A later :meth:`run` collects them
+        (and takes back the jobs a worker has not begun once it has nothing else to
+        do) and skips jobs with the same keys: give it the same jobs. Without workers
+        this does nothing (:meth:`run` then draws everything here).
+
+        Raises
+        ------
+        FigureError
+            When a worker already has a batch.
+        """
+        if not self._procs:
+            return
+        shares: dict[int, list[Job]] = {}
+        for job in jobs:
+            i = job.pin % self.size if job.pin is not None else self.size - 1
+            shares.setdefault(i, []).append(job)
+        for i, share in shares.items():
+            if i in self._batches:
+                raise FigureError(f"cannot draw the figure {share[0].key}: its worker has a batch already")
+            msg = ("batch", [(job.key, job.fn, job.args) for job in share])
+            sender = threading.Thread(target=self._send, args=(i, msg), name="balbot-figures-send", daemon=True)
+            sender.start()
+            self._senders[i] = sender
+            self._batches[i] = share
+
+    def _send(self, i: int, msg: Any) -> None:
+        """A sender thread: write ``msg`` to worker ``i`` (a failure shows when it is awaited)."""
+        try:
+            self._conns[i].send(msg)
+        except (OSError, ValueError):
+            self._send_failed.add(i)
+
+    def _sent(self, i: int, timeout: float | None = None) -> bool:
+        """Wait until the batch for worker ``i`` is written; False if that failed or timed out."""
+        sender = self._senders.get(i)
+        if sender is not None:
+            sender.join(timeout)
+            if sender.is_alive():
+                return False
+            del self._senders[i]
+        return i not in self._send_failed
+
     def run(self, jobs: Sequence[Job], *, local: bool = True) -> dict[str, bytes]:
         """Run jobs on the workers and, with ``local``, in this process too.
 
         Pinned jobs go to their worker; the others, in order, to whichever is free
-        first (this process takes the next one whenever every worker is busy).
+        first (this process takes the next one whenever every worker is busy). Jobs
+        handed over by :meth:`submit` are not run again: their results are collected;
+        once this process has nothing left to draw, the workers give back the jobs of
+        their batches they have not begun, which then go round like the others.
 
         Raises
         ------
@@ -225,12 +337,16 @@ class FigureWorkers:
         """
         if not self._procs:
             return run_jobs(jobs)
+        submitted = {job.key for batch in self._batches.values() for job in batch} | set(self._done)
         pinned: list[deque[Job]] = [deque() for _ in self._procs]
         shared: deque[Job] = deque()
         for job in jobs:
+            if job.key in submitted:
+                continue
             (pinned[job.pin % self.size] if job.pin is not None else shared).append(job)
-        out: dict[str, bytes] = {}
-        busy: dict[int, str] = {}
+        out: dict[str, bytes] = dict(self._done)
+        busy: dict[int, str] = {i: ", ".join(job.key for job in batch) for i, batch in self._batches.items()}
+        trimmed = False
 
         def feed() -> None:
             for i in range(self.size):
@@ -249,9 +365,16 @@ class FigureWorkers:
                 except (EOFError, OSError):
                     raise FigureError(f"cannot draw the figure {busy[i]}: its worker process died") from None
                 del busy[i]
-                if reply[0] != "ok":
-                    raise FigureError(reply[2])
-                out[reply[1]] = reply[2]
+                for one in reply[1] if reply[0] == "batch" else [reply]:
+                    if one[0] != "ok":
+                        raise FigureError(one[2])
+                    out[one[1]] = one[2]
+                if reply[0] == "batch":
+                    self._sent(i)  # written long ago: the worker has replied
+                    self._done.update((one[1], one[2]) for one in reply[1])
+                    for job in self._batches.pop(i):
+                        if job.key not in out:  # given back: it goes round like the others
+                            (pinned[job.pin % self.size] if job.pin is not None else shared).append(job)
 
         try:
             while busy or shared or any(pinned):
@@ -260,6 +383,11 @@ class FigureWorkers:
                     out.update(run_jobs([shared.popleft()]))
                     collect(0.0)
                 elif busy:
+                    if local and not trimmed:  # nothing left here: take back what the batches have not begun
+                        trimmed = True
+                        for i in self._batches:
+                            if self._sent(i):  # the batch first (one stream per worker)
+                                self._conns[i].send("trim")
                     collect(None)
         except BaseException:
             self.close()  # a worker may still be drawing: end it now
@@ -268,7 +396,9 @@ class FigureWorkers:
 
     def close(self) -> None:
         """End every worker (asked to stop, then terminated, then killed) and wait for it."""
-        for conn in self._conns:
+        for i, conn in enumerate(self._conns):
+            if not self._sent(i, timeout=0.5):
+                continue  # a batch still being written (or not): terminated below
             try:
                 conn.send(None)
             except (OSError, ValueError):
@@ -281,6 +411,9 @@ class FigureWorkers:
             if proc.is_alive():
                 proc.kill()
                 proc.join()
+        for sender in self._senders.values():
+            sender.join(timeout=2.0)  # its worker is gone: the write fails and the thread ends
         for conn in self._conns:
             conn.close()
         self._procs, self._conns = [], []
+        self._senders.clear()

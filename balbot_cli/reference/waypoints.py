@@ -31,10 +31,10 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-if TYPE_CHECKING:  # imported where a spline is made: scipy.interpolate costs ~0.5 s to import
-    from scipy.interpolate import CubicSpline
-
 from .base import REST_SPEED, KinSample, Reference
+
+if TYPE_CHECKING:
+    from scipy.interpolate import CubicSpline
 
 __all__ = [
     "HEADING_JUMP_DEG",
@@ -179,6 +179,8 @@ def waypoint_path(points: Sequence[Sequence[float]], *, max_speed: float = math.
         When the path between stops reverses or has a cusp (its heading jumps), or is
         faster than ``max_speed``; the message names the time.
     """
+    from scipy.interpolate import CubicSpline  # here: only a config with waypoints pays its import
+
     arr = np.asarray(points, dtype=float)
     t_pts, xy = arr[:, 0], arr[:, 1:3]
     n = len(t_pts)
@@ -195,8 +197,6 @@ def waypoint_path(points: Sequence[Sequence[float]], *, max_speed: float = math.
         end = clamped if j < n - 1 else free
         if j - i + 1 == 2 and start == "natural" and end == "natural":
             start = end = "not-a-knot"  # two points, no stop: a straight line at constant speed
-        from scipy.interpolate import CubicSpline
-
         spl = CubicSpline(t_pts[i : j + 1], xy[i : j + 1], axis=0, bc_type=(start, end))
         _check_piece(spl, t_pts[i : j + 1], max_speed)
         coeffs[:, i:j, :] = spl.c
