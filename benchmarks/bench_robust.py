@@ -141,8 +141,9 @@ def lean_python_control(cfg, law, scen, x0):
 
     def controller_output(t, x, u, params):
         xx, y, phi1, phi2, alpha, w3, v, w5 = u.tolist()
-        out = outer_core(xx, y, params["rb"] * (phi1 - phi2), v, w5, ref.raw(t), o.a1, o.a2, o.a3, o.d0, o.a0, None)
-        tau = inner_core(alpha, w3, v, w5, out[6], out[7], out[8], params["ci"])
+        r = ref.raw(t)
+        out = outer_core(xx, y, params["rb"] * (phi1 - phi2), v, w5, r, o.a1, o.a2, o.a3, o.d0, o.a0, None)
+        tau = inner_core(alpha, w3, v, w5, out[6], out[7], out[8], params["ci"], r)
         return np.array([tau[0], tau[1]])
 
     states = [f"s{i}" for i in range(8)]
