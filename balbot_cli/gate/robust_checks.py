@@ -25,6 +25,7 @@ from ..pipeline import law_from_config
 from ..pipeline.gate_spec import limits_from
 from ..pipeline.robust import RobustRun, run_robust
 from ..robust import (
+    ROBOT_KEYS,
     RegionSettings,
     failure_correlations,
     max_recoverable_tilt,
@@ -407,7 +408,7 @@ def fall_limit_note(region: dict[str, Any] | None) -> str:
 def sample_robot_values(run: RobustRun, i: int, config: Config) -> dict[str, Any]:
     """The full robot of sample ``i`` (every [robot] key) for reports."""
     robot = robot_of(config.robot, run.names, run.values[i])
-    return {k: getattr(robot, k) for k in ("m0", "mw", "Jx", "Jy", "Jz", "l", "r", "b", "g", "tau_max")}
+    return {k: getattr(robot, k) for k in ROBOT_KEYS}
 
 
 def robust_gate(config: Config, run: RobustRun | None = None) -> tuple[tuple[Check, ...], dict[str, Any] | None]:
