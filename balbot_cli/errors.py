@@ -12,6 +12,8 @@ EXIT_FAILURE = 1
 """A requirement failed, or the robot fell over in simulation."""
 EXIT_USAGE = 2
 """A usage or configuration error: nothing was computed or written."""
+EXIT_NUMERICAL = 3
+"""A numerical failure: a solver failed or stalled, an iteration did not converge."""
 
 
 class BalbotError(Exception):
@@ -28,7 +30,12 @@ class DesignError(BalbotError, ValueError):
     """A controller design request cannot be met (bad poles, singular robot)."""
 
 
-class SimulationError(BalbotError, RuntimeError):
-    """A simulation could not be carried out."""
+class NumericalError(BalbotError, RuntimeError):
+    """A computation failed numerically (a solver failed or stalled, no convergence)."""
 
-    exit_code = EXIT_FAILURE
+    exit_code = EXIT_NUMERICAL
+
+
+class SimulationError(NumericalError):
+    """A simulation could not be carried out: its solver failed or stalled, or sgn(d_v)
+    chattered; the message names the scenario and the simulated time."""

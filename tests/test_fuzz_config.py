@@ -3,7 +3,7 @@
 Each numeric key of a config (robot, controller, simulation, analysis, requirements,
 every scenario kind, waypoint file cells) is set in turn to values no robot has
 (1e300, -1e300, 1e-300, -1e-300, 0, inf, nan) and to the edges of its physical range.
-Whatever the value, every command must end in exit 0, 1 or 2 without a traceback (and
+Whatever the value, every command must end in exit 0, 1, 2 or 3 without a traceback (and
 without a warning: pytest turns warnings into errors), and an exit 2 must be exactly one
 line ``balbot: error: ...``. The grid is deterministic.
 
@@ -108,12 +108,12 @@ def write_case(folder: Path, cfg: dict, waypoints=WAYPOINTS) -> Path:
 
 
 def assert_clean(result, what: str) -> None:
-    """Exit 0/1/2, no traceback; exit 2 is exactly one ``balbot: error:`` line."""
+    """Exit 0/1/2/3, no traceback; exit 2 or 3 is exactly one ``balbot: error:`` line."""
     exc = result.exception
     assert exc is None or isinstance(exc, SystemExit), f"{what}: {type(exc).__name__}: {exc}"
-    assert result.exit_code in (0, 1, 2), f"{what}: exit {result.exit_code}\n{result.output}"
+    assert result.exit_code in (0, 1, 2, 3), f"{what}: exit {result.exit_code}\n{result.output}"
     assert "Traceback" not in result.output, what
-    if result.exit_code == 2:
+    if result.exit_code in (2, 3):
         lines = result.stderr.splitlines()
         assert len(lines) == 1 and lines[0].startswith("balbot: error: "), f"{what}: {result.stderr!r}"
 

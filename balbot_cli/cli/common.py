@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
+import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Annotated, Any, NoReturn
@@ -28,6 +29,7 @@ def fail(message: str, code: int = EXIT_USAGE) -> NoReturn:
 def guarded(fn: Callable[..., Any], *, progress: str | None = None) -> Any:
     """Run ``fn``; turn a BalbotError into one line on stderr and its exit code.
 
+    Warnings of the libraries underneath (numpy, scipy, python-control) are not shown.
     Ctrl-C and SIGTERM unwind normally (every temporary output is removed) and end in
     one line with exit 130 or 143. With ``progress`` (a label), ``fn`` is called with a
     :class:`StageProgress` (a progress bar on a terminal) or ``None``.
@@ -35,7 +37,10 @@ def guarded(fn: Callable[..., Any], *, progress: str | None = None) -> Any:
     from .output import Terminated, terminate_cleanly
 
     try:
-        with terminate_cleanly():
+        with terminate_cleanly(), warnings.catch_warnings():
+            # no library's warning reaches the user: balbot says what a result means in its
+            # own words (a failed or stalled solver is a SimulationError, exit 3)
+            warnings.simplefilter("ignore")
             if progress is None:
                 return fn()
             with progress_display(progress) as bar:

@@ -63,6 +63,7 @@ RANGES: dict[str, Range] = {
     # [simulation]
     "simulation.rtol": Range(1e-13, 0.1, ""),
     "simulation.atol": Range(1e-15, 0.1, ""),
+    "simulation.max_evaluations": Range(1e3, 1e12, ""),
     # [analysis]
     "analysis.v0": _SPEED,
     "analysis.sample_time": Range(1e-6, 1.0, "s"),

@@ -284,6 +284,17 @@ def _scenario(
     )
 
 
+def _max_evaluations(t: Table) -> int | None:
+    """``[simulation] max_evaluations``: a whole number of right-hand-side evaluations per run."""
+    rng = RANGES["simulation.max_evaluations"]
+    value = t.ranged("max_evaluations", "right-hand-side evaluations of one run", rng, default=None)
+    if value is None:
+        return None
+    if value != int(value):
+        raise t.error("max_evaluations", value, f"expected a whole number {rng.text()}")
+    return int(value)
+
+
 def _simulation(t: Table | None) -> SimulationSettings:
     if t is None:
         return SimulationSettings()
@@ -307,6 +318,7 @@ def _simulation(t: Table | None) -> SimulationSettings:
             expected=f"in (0, {MAX_OUTPUT_DT:g}]",
         ),
         engine=t.string("engine", "simulation engine", choices=ENGINES, default=d.engine),
+        max_evaluations=_max_evaluations(t),
     )
     if s.engine == "compiled" and s.method not in COMPILED_METHODS:
         raise t.error(

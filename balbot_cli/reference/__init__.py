@@ -6,7 +6,16 @@ A pure core layer. Each reference is a :class:`Reference`: ``ref(t)`` gives a
 
 from .base import REF_FIELDS, REST_SPEED, Kinematics, Reference, RefSample
 from .shapes import circle_reference, figure8_reference, line_reference
-from .waypoints import STOP_TOL, WaypointError, WaypointPath, stop_heading, waypoint_path, waypoints_reference
+from .waypoints import (
+    STOP_TOL,
+    WaypointError,
+    WaypointPath,
+    stop_heading,
+    waypoint_interval,
+    waypoint_path,
+    waypoint_raw,
+    waypoints_reference,
+)
 
 __all__ = [
     "REF_FIELDS",
@@ -21,6 +30,8 @@ __all__ = [
     "figure8_reference",
     "line_reference",
     "stop_heading",
+    "waypoint_interval",
     "waypoint_path",
+    "waypoint_raw",
     "waypoints_reference",
 ]

@@ -18,11 +18,14 @@ paper's)::
 
 A reference at rest (v_r = 0) has no heading of its own: it keeps the last heading it
 had while moving, with theta_r' = 0, or (the waypoint reference at a stop) turns in
-place towards the direction it leaves in, with its own theta_r' and theta_r''.
+place towards the direction it leaves in, with its own theta_r' and theta_r''. The
+waypoint reference evaluates itself (:func:`~.waypoints.waypoint_raw`): its speed goes
+to zero at a stop, where these formulas would cancel catastrophically.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -116,46 +119,63 @@ class Reference:
         ``t -> (x, y, vx, vy, ax, ay, jx, jy)``: position (m) and its first three time
         derivatives (m/s, m/s^2, m/s^3).
     rest_heading : callable or None
-        ``t -> heading`` (rad), or ``t -> (heading, rate, acceleration)`` (rad, rad/s,
-        rad/s^2) for a reference that turns in place, used where the reference is at
-        rest; default 0.
+        ``t -> heading`` (rad) used where the reference is at rest; default 0.
+    raw : callable or None
+        ``(t, seg) -> fields of REF_FIELDS``: a reference that evaluates itself (the
+        waypoint reference, whose heading terms need its factored velocity); ``seg`` is
+        the piece to evaluate, -1 the one containing t. ``None``: eqs. (14)-(16) from
+        ``kinematics``.
+    breaks : numpy.ndarray or None
+        The times between pieces, s, where the reference's higher derivatives step (an
+        integrator restarts there, :meth:`spans`); ``None``: smooth everywhere.
     """
 
-    __slots__ = ("_kin", "_rest")
+    __slots__ = ("_kin", "_raw", "_rest", "breaks")
 
     def __init__(
         self,
         kinematics: Kinematics,
-        rest_heading: Callable[[float], float | tuple[float, float, float]] | None = None,
+        rest_heading: Callable[[float], float] | None = None,
+        *,
+        raw: Callable[[float, int], tuple[float, ...]] | None = None,
+        breaks: np.ndarray | None = None,
     ) -> None:
         self._kin = kinematics
         self._rest = rest_heading
+        self._raw = raw
+        self.breaks = np.zeros(0) if breaks is None else np.asarray(breaks, dtype=float)
 
-    def raw(self, t: float) -> tuple[float, ...]:
+    def raw(self, t: float, seg: int = -1) -> tuple[float, ...]:
         """``(x_r, y_r, vx_r, vy_r, v_r, theta_r, theta_r', theta_r'', v_r', v_r'')`` at t (SI, rad).
 
-        The order is :data:`REF_FIELDS`.
+        The order is :data:`REF_FIELDS`; ``seg`` selects the piece (:meth:`spans`) whose
+        formula is evaluated, -1 the piece containing t.
         """
+        if self._raw is not None:
+            return self._raw(t, seg)
         px, py, vx, vy, ax, ay, jx, jy = self._kin(t)
-        speed, th, thd, thdd = self._heading(t, vx, vy, ax, ay, jx, jy)
+        rest = self._rest(t) if self._rest is not None else 0.0
+        speed, th, thd, thdd = _heading_terms(vx, vy, ax, ay, jx, jy, rest)
         v_dot, v_ddot = _speed_rates(vx, vy, ax, ay, jx, jy)
         return px, py, vx, vy, speed, th, thd, thdd, v_dot, v_ddot
 
-    def _heading(
-        self, t: float, vx: float, vy: float, ax: float, ay: float, jx: float, jy: float
-    ) -> tuple[float, float, float, float]:
-        rest = self._rest(t) if self._rest is not None else 0.0
-        if isinstance(rest, tuple):  # a reference that turns in place while it waits
-            speed, th, thd, thdd = _heading_terms(vx, vy, ax, ay, jx, jy, rest[0])
-            if speed < REST_SPEED:
-                return speed, rest[0], rest[1], rest[2]
-            return speed, th, thd, thdd
-        return _heading_terms(vx, vy, ax, ay, jx, jy, rest)
+    def spans(self, t0: float, t1: float) -> list[tuple[float, float, int]]:
+        """``[(ta, tb, seg), ...]``: [t0, t1] cut at the breaks inside it, each span with the
+        piece to evaluate over it (-1 for a smooth reference: one span)."""
+        inner = [float(b) for b in self.breaks if t0 < b < t1]
+        if not len(self.breaks):
+            return [(t0, t1, -1)]
+        edges = [t0, *inner, t1]
+        n = len(self.breaks) - 1
+        out = []
+        for ta, tb in itertools.pairwise(edges):
+            seg = int(np.searchsorted(self.breaks, 0.5 * (ta + tb), side="right")) - 1
+            out.append((ta, tb, min(max(seg, 0), n - 1)))
+        return out
 
     def __call__(self, t: float) -> RefSample:
-        px, py, vx, vy, ax, ay, jx, jy = (float(c) for c in self._kin(t))
-        speed, th, thd, thdd = self._heading(t, vx, vy, ax, ay, jx, jy)
-        v_dot, v_ddot = _speed_rates(vx, vy, ax, ay, jx, jy)
+        _, _, _, _, ax, ay, jx, jy = (float(c) for c in self._kin(t))
+        px, py, vx, vy, speed, th, thd, thdd, v_dot, v_ddot = self.raw(t)
         return RefSample(
             pos=np.array([px, py]),
             vel=np.array([vx, vy]),

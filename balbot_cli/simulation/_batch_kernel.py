@@ -12,6 +12,7 @@ which also gives the state at the logged samples (the output grid).
 from __future__ import annotations
 
 import math
+import types
 from typing import Any
 
 import numba
@@ -22,14 +23,31 @@ from ..controller.inner import inner_core
 from ..controller.outer import outer_core
 from ..model import ALPHA, OMEGA4, PHI1, PHI2, X, Y
 from ..model.dynamics import dynamics_core
-from ..reference.base import REST_SPEED, _heading_terms, _speed_rates
-from ..reference.waypoints import stop_heading
+from ..reference.base import _heading_terms, _speed_rates
+from ..reference.waypoints import (
+    _horner,
+    _zero_factor,
+    stop_heading,
+    waypoint_interval,
+    waypoint_packed_raw,
+    waypoint_raw,
+)
 from .signals import SIGNAL_NAMES
 
 Arr = npt.NDArray[np.float64]
 Consts = Any  # ModelConstants / InnerConstants as plain tuples
 Ref8 = tuple[float, float, float, float, float, float, float, float]
 Ref10 = tuple[float, float, float, float, float, float, float, float, float, float]
+
+
+def compiled(func: Any, **callees: Any) -> Any:
+    """``func`` compiled by numba as it is (its own code object), the plain-Python functions it
+    calls by global name replaced by their compiled versions."""
+    scope = {**func.__globals__, **callees}
+    return numba.njit(
+        types.FunctionType(func.__code__, scope, func.__name__, func.__defaults__, func.__closure__), nogil=True
+    )
+
 
 jit = numba.njit(nogil=True)
 """The kernel's helpers: compiled into the kernel, not cached on their own (a cached helper
@@ -39,7 +57,19 @@ inner_nb = numba.njit(inner_core, nogil=True)
 dyn_nb = numba.njit(dynamics_core, nogil=True)
 heading_nb = numba.njit(_heading_terms, nogil=True)
 rates_nb = numba.njit(_speed_rates, nogil=True)
-stop_nb = numba.njit(stop_heading, nogil=True)
+# the waypoint reference's one formula (reference.waypoints), compiled as it is; its
+# helpers are plain Python functions numba compiles where they are called
+interval_nb = numba.njit(waypoint_interval, nogil=True)
+wp_raw_nb = compiled(
+    waypoint_packed_raw,
+    waypoint_raw=compiled(
+        waypoint_raw,
+        _horner=numba.njit(_horner, nogil=True),
+        _zero_factor=numba.njit(_zero_factor, nogil=True),
+        stop_heading=numba.njit(stop_heading, nogil=True),
+        waypoint_interval=interval_nb,
+    ),
+)
 
 # Dormand-Prince 5(4) (the tableau of scipy's RK45), with its 4th-order dense output
 c2, c3, c4, c5 = 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0
@@ -130,48 +160,37 @@ def kin(kind: int, p: Arr, wx: Arr, wc: Arr, t: float) -> Ref8:
             -a * w**3 * c1,
             -4.0 * a * w**3 * c2_,
         )
-    # waypoints: piecewise cubic, interval x[i] <= t < x[i+1] (last one closed)
-    n = wx.shape[0] - 1
-    i = int(np.searchsorted(wx, t, side="right")) - 1
-    if i < 0:
-        i = 0
-    if i > n - 1:
-        i = n - 1
-    dt = t - wx[i]
-    q0, q1, q2, q3 = wc[0, i, 0], wc[1, i, 0], wc[2, i, 0], wc[3, i, 0]
-    r0, r1, r2, r3 = wc[0, i, 1], wc[1, i, 1], wc[2, i, 1], wc[3, i, 1]
-    return (
-        ((q0 * dt + q1) * dt + q2) * dt + q3,
-        ((r0 * dt + r1) * dt + r2) * dt + r3,
-        (3.0 * q0 * dt + 2.0 * q1) * dt + q2,
-        (3.0 * r0 * dt + 2.0 * r1) * dt + r2,
-        6.0 * q0 * dt + 2.0 * q1,
-        6.0 * r0 * dt + 2.0 * r1,
-        6.0 * q0,
-        6.0 * r0,
-    )
+    return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0  # waypoints: ref_raw evaluates them itself
+
+
+@jit
+def ref_seg(kind: int, p: Arr, wx: Arr, wc: Arr, hg: Arr, hv: Arr, t: float, seg: int) -> Ref10:
+    """The reference's fields (REF_FIELDS) at t, of the piece ``seg`` (-1: the piece containing t)."""
+    if kind == 3:  # waypoints: waypoint_raw on the packed tables (WaypointPath.packed)
+        w: Ref10 = wp_raw_nb(t, seg, p, wx, wc, hg, hv)
+        return w
+    px, py, vx, vy, ax, ay, jx, jy = kin(kind, p, wx, wc, t)
+    speed, th, thd, thdd = heading_nb(vx, vy, ax, ay, jx, jy, 0.0)
+    v_dot, v_ddot = rates_nb(vx, vy, ax, ay, jx, jy)
+    return (px, py, vx, vy, speed, th, thd, thdd, v_dot, v_ddot)
 
 
 @jit
 def ref_raw(kind: int, p: Arr, wx: Arr, wc: Arr, hg: Arr, hv: Arr, t: float) -> Ref10:
-    px, py, vx, vy, ax, ay, jx, jy = kin(kind, p, wx, wc, t)
-    rest = 0.0
-    if kind == 3:
-        i = int(np.searchsorted(hg, t, side="right")) - 1
-        if i < 0:
-            i = 0
-        if i > hg.shape[0] - 1:
-            i = hg.shape[0] - 1
-        rest = hv[i]
-    speed, th, thd, thdd = heading_nb(vx, vy, ax, ay, jx, jy, rest)
-    if kind == 3 and speed < REST_SPEED:  # waiting at a stop: the turn in place (stop_heading)
-        for k in range(int(p[0])):
-            t0, t1, theta_in, turn = p[1 + 4 * k], p[2 + 4 * k], p[3 + 4 * k], p[4 + 4 * k]
-            if t0 <= t <= t1:
-                th, thd, thdd = stop_nb(t, t0, t1, theta_in, turn)
-                break
-    v_dot, v_ddot = rates_nb(vx, vy, ax, ay, jx, jy)
-    return (px, py, vx, vy, speed, th, thd, thdd, v_dot, v_ddot)
+    """The reference's fields (REF_FIELDS) at t (``Reference.raw(t)``)."""
+    return ref_seg(kind, p, wx, wc, hg, hv, t, -1)
+
+
+@jit
+def next_knot(kind: int, wx: Arr, t: float) -> tuple[int, float]:
+    """``(seg, t_knot)``: the reference's piece from t on and the time it ends (inf: never);
+    the waypoint reference's pieces are its intervals, the other kinds are one piece."""
+    if kind != 3:
+        return -1, math.inf
+    seg = interval_nb(t, wx)
+    if seg + 1 >= wx.shape[0] - 1:
+        return seg, math.inf
+    return seg, wx[seg + 1]
 
 
 @jit
@@ -192,17 +211,18 @@ def rhs(
     wc: Arr,
     hg: Arr,
     hv: Arr,
+    seg: int,
 ) -> Arr:
     x, y, phi1, phi2, alpha, w3, v, w5 = s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7]
-    r = ref_raw(kind, p, wx, wc, hg, hv, t)
+    r = ref_seg(kind, p, wx, wc, hg, hv, t, seg)
     out = outer_nb(x, y, mct[0] * (phi1 - phi2), v, w5, r, a1, a2, a3, d0, a0, sgn)
     tau = inner_nb(alpha, w3, v, w5, out[6], out[7], out[8], ict, r)
     return dyn_nb((x, y, phi1, phi2, alpha, w3, v, w5), tau[0], tau[1], mct)
 
 
 @jit
-def d_v(t: float, s: Arr, rb: float, kind: int, p: Arr, wx: Arr, wc: Arr, hg: Arr, hv: Arr) -> float:
-    r = ref_raw(kind, p, wx, wc, hg, hv, t)
+def d_v(t: float, s: Arr, rb: float, kind: int, p: Arr, wx: Arr, wc: Arr, hg: Arr, hv: Arr, seg: int) -> float:
+    r = ref_seg(kind, p, wx, wc, hg, hv, t, seg)
     th = rb * (s[PHI1] - s[PHI2])
     dv: float = (r[0] - s[X]) * math.cos(th) + (r[1] - s[Y]) * math.sin(th)
     return dv
@@ -380,6 +400,7 @@ def run_one(
     fall: float,
     hyst: float,
     max_sw: int,
+    max_nfev: int,
     settle_r: float,
     row: Arr,
     final: Arr,
@@ -389,7 +410,11 @@ def run_one(
 ) -> None:
     """One run: its metric row, last state and ``info = (samples logged, time reached)``; with
     a log of room for them (shape (m, LOG_COLUMNS)), the logged samples, and with ``sw_t`` of
-    room, the switch times."""
+    room, the switch times.
+
+    The integration restarts at every switch of sgn(d_v) and at every knot of the
+    reference (``next_knot``), evaluating within a segment the reference's piece it
+    integrates; after ``max_nfev`` right-hand-side evaluations it stops with status 3."""
     nfev = 0
     acc = new_acc()
     sig = np.empty(NSIG)
@@ -400,7 +425,7 @@ def run_one(
 
     y = x0.copy()
     t = 0.0
-    sgn = 1.0 if d_v(0.0, y, rb, kind, p, wx, wc, hg, hv) >= 0.0 else -1.0
+    sgn = 1.0 if d_v(0.0, y, rb, kind, p, wx, wc, hg, hv, -1) >= 0.0 else -1.0
     ig = 0  # next grid sample to log
     ys = np.empty(8)
 
@@ -417,8 +442,9 @@ def run_one(
         info[1] = 0.0
         return
     while not done:
-        # -- a new segment at (t, y) with sign sgn: scipy's initial step
-        f0 = rhs(t, y, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv)
+        # -- a new segment at (t, y) with sign sgn, up to the reference's next knot: scipy's initial step
+        seg, t_knot = next_knot(kind, wx, t)
+        f0 = rhs(t, y, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv, seg)
         nfev += 1
         d0n = 0.0
         d1n = 0.0
@@ -429,10 +455,10 @@ def run_one(
         d0n = math.sqrt(d0n / 8.0)
         d1n = math.sqrt(d1n / 8.0)
         h0 = 1e-6 if (d0n < 1e-5 or d1n < 1e-5) else 0.01 * d0n / d1n
-        h0 = min(h0, duration - t)
+        h0 = min(h0, duration - t, t_knot - t)
         for j in range(8):
             tmp[j] = y[j] + h0 * f0[j]
-        f1 = rhs(t + h0, tmp, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv)
+        f1 = rhs(t + h0, tmp, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv, seg)
         nfev += 1
         d2n = 0.0
         for j in range(8):
@@ -443,11 +469,11 @@ def run_one(
             h1 = max(1e-6, h0 * 1e-3)
         else:
             h1 = (0.01 / max(d1n, d2n)) ** (1.0 / 5.0)
-        h = min(100.0 * h0, h1, duration - t)
+        h = min(100.0 * h0, h1, duration - t, t_knot - t)
         for j in range(8):
             K[0, j] = f0[j]
         offset = hyst if sgn > 0 else -hyst
-        g_sw = d_v(t, y, rb, kind, p, wx, wc, hg, hv) + offset
+        g_sw = d_v(t, y, rb, kind, p, wx, wc, hg, hv, seg) + offset
         g_fall = fall - abs(y[ALPHA])
         seg_end = False
         while not seg_end:
@@ -460,26 +486,31 @@ def run_one(
                 t_new = t + h
                 if t_new > duration:
                     t_new = duration
+                if t_new > t_knot:
+                    t_new = t_knot
                 h = t_new - t
                 for j in range(8):
                     tmp[j] = y[j] + h * a21 * K[0, j]
-                K[1] = rhs(t + c2 * h, tmp, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv)
+                K[1] = rhs(t + c2 * h, tmp, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv, seg)
                 for j in range(8):
                     tmp[j] = y[j] + h * (a31 * K[0, j] + a32 * K[1, j])
-                K[2] = rhs(t + c3 * h, tmp, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv)
+                K[2] = rhs(t + c3 * h, tmp, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv, seg)
                 for j in range(8):
                     tmp[j] = y[j] + h * (a41 * K[0, j] + a42 * K[1, j] + a43 * K[2, j])
-                K[3] = rhs(t + c4 * h, tmp, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv)
+                K[3] = rhs(t + c4 * h, tmp, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv, seg)
                 for j in range(8):
                     tmp[j] = y[j] + h * (a51 * K[0, j] + a52 * K[1, j] + a53 * K[2, j] + a54 * K[3, j])
-                K[4] = rhs(t + c5 * h, tmp, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv)
+                K[4] = rhs(t + c5 * h, tmp, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv, seg)
                 for j in range(8):
                     tmp[j] = y[j] + h * (a61 * K[0, j] + a62 * K[1, j] + a63 * K[2, j] + a64 * K[3, j] + a65 * K[4, j])
-                K[5] = rhs(t + h, tmp, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv)
+                K[5] = rhs(t + h, tmp, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv, seg)
                 for j in range(8):
                     y_new[j] = y[j] + h * (b1 * K[0, j] + b3 * K[2, j] + b4 * K[3, j] + b5 * K[4, j] + b6 * K[5, j])
-                K[6] = rhs(t_new, y_new, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv)
+                K[6] = rhs(t_new, y_new, mct, ict, a1, a2, a3, d0, a0, sgn, kind, p, wx, wc, hg, hv, seg)
                 nfev += 6
+                if nfev > max_nfev:
+                    status = 3
+                    break
                 en = err_norm(y, y_new, K, h, rtol, atol)
                 if en < 1.0:
                     factor = MAX_FACTOR if en == 0.0 else min(MAX_FACTOR, SAFETY * en ** (-0.2))
@@ -489,7 +520,7 @@ def run_one(
             if status != 0:
                 break
             # -- events in (t, t_new]: the earliest of fall and switch
-            g_sw_new = d_v(t_new, y_new, rb, kind, p, wx, wc, hg, hv) + offset
+            g_sw_new = d_v(t_new, y_new, rb, kind, p, wx, wc, hg, hv, seg) + offset
             g_fall_new = fall - abs(y_new[ALPHA])
             ev = 0  # 0 none, 1 fall, 2 switch
             te = t_new
@@ -515,7 +546,7 @@ def run_one(
                         if which == 0:
                             gm = fall - abs(ys[ALPHA])
                         else:
-                            gm = d_v(t + mid * h, ys, rb, kind, p, wx, wc, hg, hv) + offset
+                            gm = d_v(t + mid * h, ys, rb, kind, p, wx, wc, hg, hv, seg) + offset
                         if (gm >= 0.0) == (glo >= 0.0) and gm != 0.0:
                             lo = mid
                             glo = gm
@@ -577,6 +608,8 @@ def run_one(
                 if t >= duration:
                     done = True
                     seg_end = True
+                elif t >= t_knot:  # the reference's next piece: restart there
+                    seg_end = True
         if status != 0:
             done = True
     finish(acc, fell_at, switches, status, nfev, row)
@@ -615,6 +648,7 @@ def make_kernel(digest: str) -> Any:
         fall: float,
         hyst: float,
         max_sw: int,
+        max_nfev: int,
         settle_r: float,
         log: bool,
     ) -> tuple[Arr, Arr, Arr, Arr, Arr]:
@@ -635,7 +669,7 @@ def make_kernel(digest: str) -> Any:
             ict = (c[0], c[1] != 0.0, c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10], c[11],
                    c[12], c[13], c[14], c[15], c[16])  # fmt: skip
             run_one(mct, ict, a1, a2, a3, d0, a0, kind, p, wx, wc, hg, hv, x0[i], tg, duration, rtol, atol, fall,
-                    hyst, max_sw, settle_r, table[i], final[i], info[i], rows[i], sw_t[i])  # fmt: skip
+                    hyst, max_sw, max_nfev, settle_r, table[i], final[i], info[i], rows[i], sw_t[i])  # fmt: skip
         return table, final, info, rows, sw_t
 
     return kernel

@@ -16,7 +16,6 @@ in force through the motor limit), the one requested, and whether they differ.
 from __future__ import annotations
 
 import math
-import types
 from typing import Any
 
 import numba
@@ -58,6 +57,7 @@ from ._batch_kernel import (
     b4,
     b5,
     b6,
+    compiled,
     dense,
     dyn_nb,
     err_norm,
@@ -73,15 +73,6 @@ from .sensors import _angle, measure_core
 
 Arr = npt.NDArray[np.float64]
 Consts = Any
-
-
-def compiled(func: Any, **callees: Any) -> Any:
-    """``func`` compiled by numba as it is (its own code object), the plain-Python functions it
-    calls by global name replaced by their compiled versions."""
-    scope = {**func.__globals__, **callees}
-    return numba.njit(
-        types.FunctionType(func.__code__, scope, func.__name__, func.__defaults__, func.__closure__), nogil=True
-    )
 
 
 sampled_nb = compiled(

@@ -59,15 +59,17 @@ from ..reference import (
 )
 from ..reference import base as _ref_base_mod
 from ..reference import waypoints as _waypoints_mod
+from ..reference.waypoints import PACK_ORDERS
 from . import signals as _signals_mod
 from .continuous import MAX_SWITCHES, SWITCH_HYSTERESIS, output_grid
 from .metrics import SETTLE_RADIUS, Metrics
-from .settings import SimulationSettings
+from .settings import SimulationSettings, evaluation_budget
 
 __all__ = [
     "METRIC_COLUMNS",
     "STATUS_CHATTER",
     "STATUS_OK",
+    "STATUS_STALLED",
     "STATUS_STEP",
     "BatchResult",
     "ReferenceSpec",
@@ -86,6 +88,8 @@ STATUS_CHATTER = 1
 """sgn(d_v) switched :data:`MAX_SWITCHES` times (the single run raises SimulationError)."""
 STATUS_STEP = 2
 """The step size fell below round-off (the single run's solver would fail)."""
+STATUS_STALLED = 3
+"""The run used up its budget of right-hand-side evaluations (:func:`~.settings.evaluation_budget`)."""
 
 METRIC_COLUMNS = (
     "max_tilt_deg",
@@ -144,15 +148,15 @@ class ReferenceSpec:
     def arrays(self) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(kind code, params, breaks, coeffs, heading grid, held heading)`` for the kernel.
 
-        A waypoint reference is the table of :func:`~balbot_cli.reference.waypoint_path`
-        (the one the single run evaluates): piecewise-polynomial coefficients
-        (``coeffs[k, i, xy]`` of ``(t - breaks[i])^(3 - k)``), its stops in ``params``
-        (count, then t0, t1, theta_in, turn per stop) and its rest-heading table; the
-        other kinds use ``params`` only.
+        A waypoint reference is the tables of :func:`~balbot_cli.reference.waypoint_path`
+        (the ones the single run evaluates) as :meth:`~balbot_cli.reference.WaypointPath.packed`
+        gives them: its stops in ``params`` (count, then t0, t1, theta_in, turn per stop),
+        its breaks, the polynomial tables stacked, and its rest-heading table; the other
+        kinds use ``params`` only.
         """
         o = dict(self.options)
         empty1 = np.zeros(1)
-        empty3 = np.zeros((4, 1, 2))
+        empty3 = np.zeros((PACK_ORDERS + 1, 1, 2))
         if self.kind == "circle":
             p = [o["center"][0], o["center"][1], o["radius"], o["speed"]]
         elif self.kind == "line":
@@ -161,12 +165,12 @@ class ReferenceSpec:
             p = [o["center"][0], o["center"][1], o["size"], o["period"]]
         elif self.kind == "waypoints":
             path = waypoint_path(o["points"])
-            # params: the number of stops, then (t0, t1, theta_in, turn) of each
+            stops, table, breaks = path.packed()
             return (
                 _KINDS["waypoints"],
-                np.concatenate([[float(len(path.stops))], path.stops.ravel()]),
-                np.ascontiguousarray(path.breaks, dtype=float),
-                np.ascontiguousarray(path.coeffs, dtype=float),
+                stops,
+                breaks,
+                table,
                 np.ascontiguousarray(path.grid, dtype=float),
                 np.ascontiguousarray(path.held, dtype=float),
             )
@@ -349,6 +353,7 @@ def kernel_args(
         math.radians(settings.fall_deg),
         float(SWITCH_HYSTERESIS),
         int(MAX_SWITCHES),
+        int(evaluation_budget(settings, duration)),
         float(SETTLE_RADIUS),
         bool(log),
     )

@@ -26,11 +26,11 @@ import numpy as np
 from ..controller import ControlLaw
 from ..errors import SimulationError
 from ..model import heading
-from .batch import STATUS_CHATTER, STATUS_STEP, ReferenceSpec, _kernel, batch_constants, kernel_args
-from .continuous import MAX_SWITCHES, unwrap_theta_ref
+from .batch import STATUS_CHATTER, STATUS_STALLED, STATUS_STEP, ReferenceSpec, _kernel, batch_constants, kernel_args
+from .continuous import MAX_SWITCHES, stalled_message, unwrap_theta_ref
 from .metrics import compute_metrics
 from .result import SimResult
-from .settings import SimulationSettings
+from .settings import SimulationSettings, evaluation_budget
 
 __all__ = ["simulate_compiled"]
 
@@ -67,8 +67,9 @@ def simulate_compiled(
     Raises
     ------
     SimulationError
-        When sgn(d_v) chatters (:data:`~.continuous.MAX_SWITCHES` switches) or the step
-        size falls below round-off, as the scipy path raises them.
+        When sgn(d_v) chatters (:data:`~.continuous.MAX_SWITCHES` switches), the step
+        size falls below round-off or the run uses up its budget of evaluations, as the
+        scipy path raises them.
     """
     mc, ic = batch_constants([law])
     o = law.outer
@@ -93,6 +94,8 @@ def simulate_compiled(
             f"{label}: sgn(d_v) switched {MAX_SWITCHES} times by t = {t_end:.4g} s "
             "(the robot chatters along d_v = 0); stopped"
         )
+    if status == STATUS_STALLED:
+        raise SimulationError(stalled_message(name, t_end, evaluation_budget(settings, duration)))
     if status == STATUS_STEP:
         raise SimulationError(f"{label}: solver failed at t = {t_end:.4g} s: the step size fell below round-off")
     t = rows[0, :n_log, 0].copy()

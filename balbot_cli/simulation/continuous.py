@@ -20,7 +20,7 @@ from ..model import ALPHA, PHI1, PHI2, RobotParams, X, Y, dynamics_core, heading
 from ..reference import Reference
 from .metrics import compute_metrics
 from .result import SimResult
-from .settings import SimulationSettings
+from .settings import SimulationSettings, evaluation_budget
 from .signals import SIGNAL_NAMES
 
 __all__ = [
@@ -30,6 +30,7 @@ __all__ = [
     "log_signals",
     "output_grid",
     "simulate",
+    "stalled_message",
     "unwrap_theta_ref",
 ]
 
@@ -57,13 +58,15 @@ def output_grid(duration: float, output_dt: float) -> np.ndarray:
 
 
 def closed_loop_rhs(
-    law: ControlLaw, reference: Reference, sgn_dv: float | None = None
+    law: ControlLaw, reference: Reference, sgn_dv: float | None = None, seg: int = -1
 ) -> Callable[[float, np.ndarray], np.ndarray]:
     """Right-hand side ``f(t, state)`` of the closed loop (for solvers and linearisation).
 
-    ``sgn_dv`` fixes sgn(d_v) of eq. (23) (``None``: evaluated, sgn(0) = +1). This is
-    the fast path: the same law as :func:`balbot_cli.controller.control_torques` on plain
-    floats (a test checks that the two agree).
+    ``sgn_dv`` fixes sgn(d_v) of eq. (23) (``None``: evaluated, sgn(0) = +1); ``seg``
+    the reference's piece to evaluate (:meth:`~balbot_cli.reference.Reference.spans`;
+    -1: the piece containing t). This is the fast path: the same law as
+    :func:`balbot_cli.controller.control_torques` on plain floats (a test checks that the
+    two agree).
     """
     robot = law.robot
     o = law.outer
@@ -76,7 +79,7 @@ def closed_loop_rhs(
     def rhs(t: float, state: np.ndarray) -> np.ndarray:
         s = state.tolist()  # plain floats: math on them is several times faster
         x, y, phi1, phi2, alpha, w3, v, w5 = s
-        r = raw(t)
+        r = raw(t, seg)
         out = outer_core(x, y, rb * (phi1 - phi2), v, w5, r, a1, a2, a3, d0, a0, sgn_dv)
         tau = inner_core(alpha, w3, v, w5, out[6], out[7], out[8], ci, r)
         return dynamics_core(s, tau[0], tau[1], cm)
@@ -84,20 +87,46 @@ def closed_loop_rhs(
     return rhs
 
 
-def _reporting(
-    rhs: Callable[[float, np.ndarray], np.ndarray], progress: Callable[[float], None], duration: float
-) -> Callable[[float, np.ndarray], np.ndarray]:
-    """``rhs`` that also reports ``t / duration`` to ``progress`` whenever it grew by 1 %."""
-    last = [-1.0]
+class _Stalled(Exception):
+    """The run used up its budget of right-hand-side evaluations (raised inside the solver)."""
 
-    def wrapped(t: float, state: np.ndarray) -> np.ndarray:
-        fraction = min(t / duration, 1.0)
-        if fraction - last[0] >= 0.01:
-            last[0] = fraction
-            progress(fraction)
-        return rhs(t, state)
+    def __init__(self, t: float) -> None:
+        self.t = t
 
-    return wrapped
+
+class _Counted:
+    """``rhs`` counting its evaluations against a budget shared by the run's spans, and
+    reporting ``t / duration`` to ``progress`` whenever it grew by 1 %."""
+
+    def __init__(self, budget: int, duration: float, progress: Callable[[float], None] | None) -> None:
+        self.left = budget
+        self.t = 0.0
+        self.duration = duration
+        self.progress = progress
+        self.last = -1.0
+
+    def wrap(self, rhs: Callable[[float, np.ndarray], np.ndarray]) -> Callable[[float, np.ndarray], np.ndarray]:
+        def wrapped(t: float, state: np.ndarray) -> np.ndarray:
+            self.left -= 1
+            self.t = max(self.t, t)
+            if self.left < 0:
+                raise _Stalled(self.t)
+            if self.progress is not None:
+                fraction = min(t / self.duration, 1.0)
+                if fraction - self.last >= 0.01:
+                    self.last = fraction
+                    self.progress(fraction)
+            return rhs(t, state)
+
+        return wrapped
+
+
+def stalled_message(name: str, t: float, budget: int) -> str:
+    """The one line of a run that used up its evaluations (every engine says it alike)."""
+    return (
+        f"{name or 'simulation'}: the integration stalled at t = {t:.6g} s: {budget} right-hand-side "
+        "evaluations used up ([simulation] max_evaluations) without reaching the end"
+    )
 
 
 def _dv(state: np.ndarray, ref_raw: tuple[float, ...], law: ControlLaw) -> float:
@@ -153,7 +182,6 @@ def simulate(
     fell_event.terminal = True  # type: ignore[attr-defined]  # solve_ivp reads event attributes
     fell_event.direction = -1.0  # type: ignore[attr-defined]  # only on the way out of the upright band
 
-    t0 = 0.0
     x = np.asarray(x0, dtype=float).copy()
     sgn = initial_sign(_dv(x, reference.raw(0.0), law))
     ts: list[np.ndarray] = []
@@ -161,53 +189,75 @@ def simulate(
     sgns: list[np.ndarray] = []
     switch_times: list[float] = []
     fell_at = None
-    nfev = 0
+    budget = evaluation_budget(settings, duration)
+    counter = _Counted(budget, duration, progress)
+    logged = -math.inf  # the last logged time
     if abs(x[ALPHA]) >= fall:  # starts beyond the fall limit: fallen at t = 0
         ts, ys, sgns, fell_at = [np.array([0.0])], [x[None, :]], [np.array([sgn])], 0.0
+    # the reference's pieces (waypoint knots, where its jerk steps): the integration
+    # restarts at each, evaluating the piece it integrates, so no step straddles a step
+    spans = reference.spans(0.0, duration)
+    span = 0
+    t0 = 0.0
     while fell_at is None:
         if len(switch_times) >= MAX_SWITCHES:
             raise SimulationError(
                 f"{name or 'simulation'}: sgn(d_v) switched {MAX_SWITCHES} times by t = {t0:.4g} s "
                 "(the robot chatters along d_v = 0); stopped"
             )
-        rhs = closed_loop_rhs(law, reference, sgn)
-        if progress is not None:
-            rhs = _reporting(rhs, progress, duration)
+        while span < len(spans) - 1 and spans[span][1] <= t0:
+            span += 1
+        t_end, seg = spans[span][1], spans[span][2]
+        rhs = counter.wrap(closed_loop_rhs(law, reference, sgn, seg))
         # leave the +1 side (d_v >= 0) downwards, the -1 side upwards; the hysteresis of
         # SWITCH_HYSTERESIS keeps a robot that sits exactly on d_v = 0 (a reference at
         # rest) from re-triggering at every step
         offset = SWITCH_HYSTERESIS if sgn > 0 else -SWITCH_HYSTERESIS
 
-        def switch_event(t: float, s: np.ndarray, _offset: float = offset) -> float:
-            return _dv(s, reference.raw(t), law) + _offset
+        def switch_event(t: float, s: np.ndarray, _offset: float = offset, _seg: int = seg) -> float:
+            return _dv(s, reference.raw(t, _seg), law) + _offset
 
         switch_event.terminal = True  # type: ignore[attr-defined]
         switch_event.direction = -1.0 if sgn > 0 else 1.0  # type: ignore[attr-defined]
-        mask = (t_grid >= t0) & (t_grid <= duration)
-        if ts and len(ts[-1]):
-            mask &= t_grid > ts[-1][-1]
-        sol = solve_ivp(
-            rhs,
-            (t0, duration),
-            x,
-            method=cast(_IvpMethod, settings.method),
-            rtol=settings.rtol,
-            atol=settings.atol,
-            t_eval=t_grid[mask],
-            events=[fell_event, switch_event],
-        )
+        t_eval = t_grid[(t_grid >= t0) & (t_grid <= t_end) & (t_grid > logged)]
+        end_logged = bool(len(t_eval)) and t_eval[-1] == t_end
+        if not end_logged:  # the state at the span's end starts the next span
+            t_eval = np.append(t_eval, t_end)
+        try:
+            sol = solve_ivp(
+                rhs,
+                (t0, t_end),
+                x,
+                method=cast(_IvpMethod, settings.method),
+                rtol=settings.rtol,
+                atol=settings.atol,
+                t_eval=t_eval,
+                events=[fell_event, switch_event],
+            )
+        except _Stalled as exc:
+            raise SimulationError(stalled_message(name, exc.t, budget)) from None
         assert sol.t_events is not None and sol.y_events is not None  # events were given
-        nfev += sol.nfev
         if sol.status == -1:
             raise SimulationError(f"{name or 'simulation'}: solver failed at t = {sol.t[-1]:.4g} s: {sol.message}")
-        ts.append(np.asarray(sol.t, dtype=float))
-        ys.append(sol.y.T if len(sol.t) else np.empty((0, 8)))
-        sgns.append(np.full(len(sol.t), sgn))
+        t_sol = np.asarray(sol.t, dtype=float)
+        y_sol = sol.y.T if len(t_sol) else np.empty((0, 8))
         if sol.status == 0:
-            break
+            x = y_sol[-1].copy()
+            if not end_logged:
+                t_sol, y_sol = t_sol[:-1], y_sol[:-1]
+        ts.append(t_sol)
+        ys.append(y_sol)
+        sgns.append(np.full(len(t_sol), sgn))
+        if len(t_sol):
+            logged = float(t_sol[-1])
+        if sol.status == 0:
+            t0 = t_end
+            if t_end >= duration:
+                break
+            continue
         if len(sol.t_events[0]):  # fell
             fell_at = float(sol.t_events[0][0])
-            if not len(sol.t) or fell_at > sol.t[-1]:
+            if fell_at > logged:
                 ts.append(np.array([fell_at]))
                 ys.append(sol.y_events[0][:1])
                 sgns.append(np.array([sgn]))
@@ -218,6 +268,7 @@ def simulate(
         sgn = -sgn
         if t0 >= duration:
             break
+    nfev = budget - counter.left
     t = np.concatenate(ts)
     states = np.concatenate(ys)
     sg = np.concatenate(sgns)

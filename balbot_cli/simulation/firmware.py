@@ -36,12 +36,12 @@ from ..controller import ControlLaw, SampledController, outer_core
 from ..errors import SimulationError
 from ..model import ALPHA, OMEGA3, OMEGA4, OMEGA5, dynamics_core, heading, model_constants
 from ..reference import Reference
-from .continuous import log_signals
+from .continuous import log_signals, stalled_message
 from .metrics import compute_metrics
 from .motor import MotorModel
 from .result import SimResult
 from .sensors import SensorModel, make_sensors
-from .settings import SimulationSettings
+from .settings import SimulationSettings, evaluation_budget
 from .signals import FIRMWARE_SIGNAL_NAMES, SIGNAL_NAMES
 
 __all__ = ["FirmwareSettings", "SampledControllerLike", "firmware_grid", "simulate_firmware", "wheel_speeds"]
@@ -122,13 +122,28 @@ def wheel_speeds(states: np.ndarray, law: ControlLaw) -> tuple[np.ndarray, np.nd
     return fwd + half, fwd - half
 
 
+class _Stalled(Exception):
+    """The run used up its budget of evaluations (``t``: the time reached)."""
+
+    def __init__(self, t: float) -> None:
+        self.t = t
+
+
 def _integrate(
-    rhs: Rhs, t0: float, t1: float, x: np.ndarray, grid: np.ndarray, fall: float, settings: SimulationSettings
+    rhs: Rhs,
+    t0: float,
+    t1: float,
+    x: np.ndarray,
+    grid: np.ndarray,
+    fall: float,
+    settings: SimulationSettings,
+    max_nfev: int,
 ) -> tuple[np.ndarray, list[float], list[np.ndarray], float | None, int]:
     """Integrate ``rhs`` over [t0, t1]; returns (x(t1), logged times, logged states, fall time, nfev).
 
     ``grid`` holds the output times in (t0, t1]; a fall (|alpha| reaching ``fall``) ends
-    the integration at the crossing.
+    the integration at the crossing. More than ``max_nfev`` evaluations raise
+    :class:`_Stalled` with the time reached.
     """
     from scipy.integrate import DOP853
     from scipy.optimize import brentq
@@ -143,7 +158,9 @@ def _integrate(
         with np.errstate(over="ignore", invalid="ignore"):
             message = solver.step()
         if message is not None:
-            raise SimulationError(f"solver failed at t = {solver.t:.4g} s: {message}")
+            raise SimulationError(f"solver failed at t = {solver.t:.4g} s: {message}")  # the caller names the run
+        if solver.nfev > max_nfev:
+            raise _Stalled(solver.t)
         ta, tb = solver.t_old, solver.t
         end = tb >= t1
         dense = None
@@ -232,6 +249,7 @@ def simulate_firmware(
     fall = math.radians(settings.fall_deg)
     t_grid = firmware_grid(duration, settings.output_dt)
     n_samples = math.floor(duration / ts + 1e-9) + 1
+    budget = evaluation_budget(settings, duration, restarts=2 * n_samples)
     eps = _EPS * ts
     make_rhs = _plant(law, motor)
     sens = make_sensors(sensors, p.r, p.b, ts, x0)
@@ -275,9 +293,14 @@ def simulate_firmware(
         j = gi
         while j < len(t_grid) and t_grid[j] <= t_next + eps:
             j += 1
-        x, seg_t, seg_x, fell_at, nf = _integrate(
-            make_rhs(held[0], held[1]), t, t_next, x, t_grid[gi:j], fall, settings
-        )
+        try:
+            x, seg_t, seg_x, fell_at, nf = _integrate(
+                make_rhs(held[0], held[1]), t, t_next, x, t_grid[gi:j], fall, settings, budget - nfev
+            )
+        except _Stalled as exc:
+            raise SimulationError(stalled_message(name, exc.t, budget)) from None
+        except SimulationError as exc:
+            raise SimulationError(f"{name or 'simulation'}: {exc}") from None
         nfev += nf
         gi = j
         lt += seg_t

@@ -9,7 +9,7 @@ from typing import Annotated, Any
 
 import typer
 
-from ...errors import EXIT_FAILURE, EXIT_OK, EXIT_USAGE, BalbotError
+from ...errors import EXIT_FAILURE, EXIT_NUMERICAL, EXIT_OK, EXIT_USAGE, BalbotError
 from ..common import ConfigOption, JsonOption, StageProgress, fail, guarded, import_numerics
 from ..output import check_file_target, write_file
 
@@ -70,7 +70,7 @@ def check(
         try:
             return _check(config, baseline, baseline_ref, accept_loosened, junit, summary, report, json_out, bar)
         except BalbotError as exc:
-            if exc.exit_code == EXIT_USAGE:
+            if exc.exit_code in (EXIT_USAGE, EXIT_NUMERICAL):
                 _write_error_outputs(str(exc).replace("\n", " "), source, junit, summary)
             raise
 
@@ -78,7 +78,7 @@ def check(
 
 
 def _write_error_outputs(message: str, source: str, junit: Path | None, summary: Path | None) -> None:
-    """On a config error, JUnit and Markdown files that say so (the CI steps show them)."""
+    """On a config error or a numerical failure, JUnit and Markdown files that say so (the CI steps show them)."""
     from ...present.checks import error_junit_xml, error_markdown
 
     text = f"balbot: error: {message}"

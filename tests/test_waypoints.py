@@ -1,0 +1,314 @@
+"""The waypoint reference: its tables, its one formula, and runs through it on both engines.
+
+- The factored form of :func:`~balbot_cli.reference.waypoint_raw` is checked against
+  eqs. (14)-(16) and their derivatives evaluated in 50-digit arithmetic (mpmath) on the
+  same polynomials, up to a microsecond from a stop, where double-precision eqs.
+  (14)-(16) cancel catastrophically.
+- The path is C2 at every knot, passes through its waypoints, and lands on and leaves
+  every stop with zero velocity and zero acceleration (the speed's rate v_r' is
+  continuous: no step of the acceleration feedforward at a stop).
+- Random paths with stops, turns and reversals finish within the evaluation budget on
+  the scipy and the compiled engine, and agree with each other; a run that exhausts its
+  budget stops with one line naming the scenario and the time (exit 3).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import mpmath
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from balbot_cli.cli import app
+from balbot_cli.config import load_config
+from balbot_cli.errors import EXIT_NUMERICAL, SimulationError
+from balbot_cli.pipeline.from_config import law_from_config
+from balbot_cli.reference import REST_SPEED, WaypointError, waypoint_path, waypoints_reference
+from balbot_cli.simulation import SimulationSettings, simulate
+from balbot_cli.simulation.batch import ReferenceSpec
+from balbot_cli.simulation.settings import evaluation_budget
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = (ROOT / "examples" / "robot.toml").read_text(encoding="utf-8")
+HANG = [(0, 0, 0), (2, 1, 0), (4, 2, 1), (6, 2, 1), (8, 3, 1), (10, 4, 1)]
+"""A stop after a turn: hung the scipy engine for minutes and the compiled one for 13.9 M
+evaluations before the factored heading terms (the issue's path)."""
+runner = CliRunner()
+
+
+def random_path(rng: np.random.Generator, n_moves: int = 3) -> list[tuple[float, float, float]]:
+    """Timed waypoints with moves (2-4 points, turning up to 60 degrees per point), stops
+    (a repeated point, 0.5-3 s) and reversals (a stop, then back the way it came)."""
+    t, x, y = 0.0, 0.0, 0.0
+    heading = rng.uniform(-math.pi, math.pi)
+    pts = [(t, x, y)]
+    for _ in range(n_moves):
+        for _ in range(int(rng.integers(1, 4))):
+            heading += rng.uniform(-1.0, 1.0)
+            step = rng.uniform(0.2, 1.5)
+            t += step / rng.uniform(0.3, 1.2)
+            x, y = x + step * math.cos(heading), y + step * math.sin(heading)
+            pts.append((t, x, y))
+        kind = rng.choice(["stop", "reverse", "go"])
+        if kind in ("stop", "reverse"):
+            t += rng.uniform(0.5, 3.0)
+            pts.append((t, x, y))
+            heading += math.pi if kind == "reverse" else rng.uniform(-math.pi, math.pi)
+    return pts
+
+
+def valid_paths(seed: int, count: int) -> list[list[tuple[float, float, float]]]:
+    """``count`` random paths the loader accepts (a spline that cusps between stops is refused)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    while len(out) < count:
+        pts = random_path(rng)
+        try:
+            waypoint_path(pts)
+        except WaypointError:
+            continue
+        out.append(pts)
+    return out
+
+
+# -- the formula --------------------------------------------------------------------------
+
+
+def _exact_heading_terms(path, i: int, t: float) -> tuple[float, ...]:
+    """(v, theta, theta', theta'', v', v'') by eqs. (14)-(16) and their derivatives in 50
+    digits, on the velocity ``p' = s_a^ka s_b^kb w`` multiplied out (no factor cancelled)."""
+    with mpmath.workdps(50):
+        a, b = mpmath.mpf(float(path.breaks[i])), mpmath.mpf(float(path.breaks[i + 1]))
+        ka, kb = (int(v) for v in path.orders[i])
+        ws = [[mpmath.mpf(float(v)) for v in path.wred[:, i, ax]] for ax in range(2)]
+
+        def vel(tt, ax):
+            dt = tt - a
+            return dt**ka * (b - a - dt) ** kb * mpmath.polyval(ws[ax], dt)
+
+        tm = mpmath.mpf(t)
+        d = [[mpmath.diff(lambda u, ax=ax: vel(u, ax), tm, n) for n in range(3)] for ax in range(2)]
+        (vx, ax_, jx), (vy, ay, jy) = d
+        v2 = vx * vx + vy * vy
+        speed = mpmath.sqrt(v2)
+        num = vx * ay - ax_ * vy
+        dnum = vx * jy - jx * vy
+        dv2 = 2 * (vx * ax_ + vy * ay)
+        va = vx * ax_ + vy * ay
+        return tuple(
+            float(v)
+            for v in (
+                speed,
+                mpmath.atan2(vy, vx),
+                num / v2,
+                (dnum * v2 - num * dv2) / (v2 * v2),
+                va / speed,
+                (ax_ * ax_ + ay * ay + vx * jx + vy * jy) / speed - va * va / (v2 * speed),
+            )
+        )
+
+
+def test_the_position_polynomial_and_the_factored_velocity_are_one_path():
+    for pts in [HANG, *valid_paths(11, 4)]:
+        path = waypoint_path(pts)
+        for i in range(len(path.breaks) - 1):
+            h = float(path.breaks[i + 1] - path.breaks[i])
+            ka, kb = path.orders[i]
+            for dt in np.linspace(0.0, h, 11):
+                g = dt**ka * (h - dt) ** kb
+                for ax in range(2):
+                    v = np.polyval(np.polyder(path.coeffs[:, i, ax]), dt)
+                    w = np.polyval(path.wred[:, i, ax], dt)
+                    scale = 1.0 + float(np.max(np.abs(path.coeffs[:, i, ax])))
+                    assert v == pytest.approx(g * w, abs=1e-12 * scale)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_factored_heading_terms_equal_eqs_14_16_in_high_precision_up_to_a_stop(seed):
+    path = waypoint_path(valid_paths(seed, 1)[0] if seed else HANG)
+    stop_times = {float(v) for row in path.stops for v in row[:2]}
+    for i in range(len(path.breaks) - 1):
+        if not np.any(path.wred[:, i, :]):
+            continue  # a stop's interval: at rest
+        a, b = float(path.breaks[i]), float(path.breaks[i + 1])
+        times = list(np.linspace(a, b, 9)[1:-1])
+        if b in stop_times:
+            times += [b - s for s in (1e-3, 1e-5, 1e-6)]
+        if a in stop_times:
+            times += [a + s for s in (1e-3, 1e-5, 1e-6)]
+        for t in times:
+            got = path.raw(t, i)
+            want = _exact_heading_terms(path, i, t)
+            speed, theta, thd, thdd, vd, vdd = want
+            assert got[4] == pytest.approx(speed, rel=1e-9, abs=1e-15)
+            assert math.remainder(got[5] - theta, 2 * math.pi) == pytest.approx(0.0, abs=1e-9)
+            scale = 1.0 + abs(thd) + abs(thdd)
+            assert got[6] == pytest.approx(thd, abs=1e-8 * scale)
+            assert got[7] == pytest.approx(thdd, abs=1e-7 * scale)
+            assert got[8] == pytest.approx(vd, abs=1e-9 * (1 + abs(vd)))
+            assert got[9] == pytest.approx(vdd, abs=1e-7 * (1 + abs(vdd)))
+
+
+def test_double_precision_eqs_14_16_cancel_near_a_stop_where_the_factored_form_does_not():
+    """The cause of the hang: theta_r'' from eqs. (14)-(16) on the velocity itself."""
+    from balbot_cli.reference.base import _heading_terms
+
+    path = waypoint_path(HANG)
+    i = int(np.searchsorted(path.breaks, 4.0)) - 1  # the interval landing on the stop at t = 4
+    t = 4.0 - 1e-7
+    _, _, vx, vy, ax, ay, jx, jy = path.kinematics(t)
+    naive = _heading_terms(vx, vy, ax, ay, jx, jy, 0.0)[3]
+    exact = _exact_heading_terms(path, i, t)[3]
+    assert abs(path.raw(t, i)[7] - exact) < 1e-9
+    assert abs(naive - exact) > 1e3 * abs(path.raw(t, i)[7] - exact)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_path_is_c2_passes_its_waypoints_and_lands_on_stops_at_rest(seed):
+    pts = valid_paths(100 + seed, 1)[0]
+    path = waypoint_path(pts)
+    ref = waypoints_reference(pts)
+    n = len(path.breaks) - 1
+    for k, (tk, xk, yk) in enumerate(pts):
+        for i in {max(k - 1, 0), min(k, n - 1)}:
+            dt = tk - float(path.breaks[i])
+            pos = [float(np.polyval(path.coeffs[:, i, ax], dt)) for ax in range(2)]
+            assert pos == pytest.approx([xk, yk], abs=1e-9)
+    for k in range(1, n):  # C2 at every inner knot
+        tk = float(path.breaks[k])
+        left = [
+            np.polyval(np.polyder(path.coeffs[:, k - 1, ax], d), tk - path.breaks[k - 1])
+            for ax in range(2)
+            for d in (1, 2)
+        ]
+        right = [np.polyval(np.polyder(path.coeffs[:, k, ax], d), 0.0) for ax in range(2) for d in (1, 2)]
+        assert left == pytest.approx(right, abs=1e-9 * (1 + max(map(abs, left))))
+    breaks = [float(b) for b in path.breaks]
+    for t0, t1, _, _ in path.stops:
+        # the moving intervals either side land and leave with zero velocity and acceleration
+        ends = [(breaks.index(t0) - 1, t0), (breaks.index(t1), t1)]
+        for i, t in ends:
+            if 0 <= i < n:
+                dt = t - breaks[i]
+                scale = 1.0 + float(np.max(np.abs(path.coeffs[:, i, :])))
+                for d in (1, 2):
+                    for ax in range(2):
+                        assert abs(np.polyval(np.polyder(path.coeffs[:, i, ax], d), dt)) < 1e-11 * scale
+        for t in (t0, t1):
+            # the speed's rate is continuous through the stop: it goes to zero linearly on both sides
+            for side in (-1.0, 1.0):
+                near, nearer = abs(ref.raw(t + side * 1e-5)[8]), abs(ref.raw(t + side * 1e-7)[8])
+                assert nearer <= 0.02 * near + 1e-12, (t, side, near, nearer)
+
+
+def test_the_compiled_kernel_evaluates_the_python_formula():
+    """The kernel's logged reference signals are waypoint_raw's at the same times."""
+    pytest.importorskip("numba")
+    from balbot_cli.simulation.compiled import simulate_compiled
+    from balbot_cli.simulation.signals import SIGNAL_NAMES
+
+    law = law_from_config(load_config(None))
+    cols = [SIGNAL_NAMES.index(c) for c in ("x_ref", "y_ref", "v_ref", "theta_dot_ref")]
+    for pts in [HANG, *valid_paths(7, 2)]:
+        spec = ReferenceSpec(kind="waypoints", options=(("points", tuple(pts)),))
+        ref = spec.reference()
+        res = simulate_compiled(
+            law=law, reference=spec, x0=np.zeros(8), duration=float(pts[-1][0]), settings=_settings()
+        )
+        want = np.array([[ref.raw(float(t))[k] for k in (0, 1, 4, 6)] for t in res.t])
+        assert np.abs(res.signals[:, cols] - want).max() < 1e-12
+
+
+# -- runs -------------------------------------------------------------------------------
+
+
+def _settings(**kw) -> SimulationSettings:
+    return SimulationSettings(**kw)
+
+
+def test_the_stop_after_a_turn_finishes_quickly_on_both_engines():
+    law = law_from_config(load_config(None))
+    x0 = np.zeros(8)
+    res = simulate(law=law, reference=waypoints_reference(HANG), x0=x0, duration=10.0, settings=_settings(), name="wp")
+    assert not res.metrics.fell and res.t[-1] == 10.0
+    assert res.nfev < 20_000  # it hung before: the step size collapsed at the stop
+    pytest.importorskip("numba")
+    from balbot_cli.simulation.compiled import simulate_compiled
+
+    spec = ReferenceSpec(kind="waypoints", options=(("points", tuple(HANG)),))
+    comp = simulate_compiled(law=law, reference=spec, x0=x0, duration=10.0, settings=_settings(), name="wp")
+    assert comp.nfev < 20_000
+    for key in ("max_tilt_deg", "rms_error", "final_error", "peak_torque"):
+        assert getattr(comp.metrics, key) == pytest.approx(getattr(res.metrics, key), rel=1e-5, abs=1e-8)
+
+
+@pytest.mark.slow
+def test_200_random_paths_with_stops_turns_and_reversals_finish_on_both_engines():
+    pytest.importorskip("numba")
+    from balbot_cli.simulation.compiled import simulate_compiled
+
+    law = law_from_config(load_config(None))
+    settings = _settings()
+    worst = 0.0
+    for k, pts in enumerate(valid_paths(2026, 200)):
+        duration = float(pts[-1][0])
+        x0 = np.zeros(8)
+        x0[0], x0[1] = pts[0][1], pts[0][2]
+        budget = evaluation_budget(settings, duration)
+        spec = ReferenceSpec(kind="waypoints", options=(("points", tuple(pts)),))
+        comp = simulate_compiled(law=law, reference=spec, x0=x0, duration=duration, settings=settings, name=f"p{k}")
+        assert comp.nfev <= budget
+        worst = max(worst, comp.nfev / duration)
+        if k % 20 == 0:  # the scipy engine on every twentieth (it is ~100x slower per run)
+            res = simulate(law=law, reference=spec.reference(), x0=x0, duration=duration, settings=settings)
+            assert res.nfev <= budget
+            assert res.metrics.fell == comp.metrics.fell
+            if not res.metrics.fell:
+                assert comp.metrics.max_tilt_deg == pytest.approx(res.metrics.max_tilt_deg, rel=1e-4, abs=1e-6)
+    assert worst < 2_000  # evaluations per simulated second: far below the budget's 1e5
+
+
+@pytest.mark.parametrize("engine", ["scipy", "compiled"])
+def test_a_run_out_of_evaluations_is_one_line_exit_3_naming_scenario_and_time(tmp_path, engine):
+    if engine == "compiled":
+        pytest.importorskip("numba")
+    cfg = EXAMPLE.replace("output_dt = 0.01", "output_dt = 0.01\nmax_evaluations = 1000")
+    (tmp_path / "balbot.toml").write_text(cfg, encoding="utf-8")
+    r = runner.invoke(
+        app,
+        ["simulate", "circle", "-c", str(tmp_path / "balbot.toml"), "--engine", engine, "--out", str(tmp_path / "out")],
+    )
+    assert r.exit_code == EXIT_NUMERICAL, r.output
+    lines = r.stderr.splitlines()
+    assert len(lines) == 1 and re.match(
+        r"balbot: error: circle: the integration stalled at t = [0-9.]+ s: 1000 ", lines[0]
+    ), r.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_budget_is_a_simulation_error_in_the_library():
+    law = law_from_config(load_config(None))
+    with pytest.raises(SimulationError, match=r"line: the integration stalled at t = .* 500 right-hand-side"):
+        simulate(law=law, reference=waypoints_reference(HANG), x0=np.zeros(8), duration=10.0,
+                 settings=_settings(max_evaluations=500), name="line")  # fmt: skip
+
+
+def test_max_evaluations_is_a_whole_number_in_range(tmp_path):
+    for value, pattern in (("1500.5", "whole number"), ("10", r"in \[1000, 1e\+12\]")):
+        cfg = EXAMPLE.replace("output_dt = 0.01", f"output_dt = 0.01\nmax_evaluations = {value}")
+        (tmp_path / "b.toml").write_text(cfg, encoding="utf-8")
+        r = runner.invoke(app, ["validate", "-c", str(tmp_path / "b.toml")])
+        assert r.exit_code == 2 and "simulation.max_evaluations" in r.stderr and re.search(pattern, r.stderr), r.stderr
+
+
+def test_rest_speed_is_below_every_moving_sample():
+    """Only a stop is at rest: a moving interval never reports a speed below REST_SPEED inside it."""
+    path = waypoint_path(HANG)
+    for i in range(len(path.breaks) - 1):
+        if np.any(path.wred[:, i, :]):
+            for t in np.linspace(path.breaks[i], path.breaks[i + 1], 50)[1:-1]:
+                assert path.raw(float(t), i)[4] > REST_SPEED
