@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from ..controller import ControlLaw, InnerConstants, inner_constants
+from ..controller import ControlLaw, InnerConstants, OuterLoop, inner_constants
 from ..controller import inner as _inner_mod
 from ..controller import outer as _outer_mod
 from ..model import dynamics as _dynamics_mod
@@ -61,9 +61,23 @@ from ..reference import base as _ref_base_mod
 from ..reference import waypoints as _waypoints_mod
 from ..reference.waypoints import PACK_ORDERS
 from . import signals as _signals_mod
-from .continuous import MAX_SWITCHES, SWITCH_HYSTERESIS, output_grid
+from . import tables as _tables_mod
+from .continuous import MAX_SWITCHES, SWITCH_HYSTERESIS
 from .metrics import SETTLE_RADIUS, Metrics
-from .settings import SimulationSettings, evaluation_budget
+from .plan import output_grid, run_plan
+from .settings import SimulationSettings
+from .tables import (
+    METRIC_COLUMNS,
+    N_INNER,
+    N_MODEL,
+    N_OUTER,
+    N_STATES,
+    OUTER_FIELDS,
+    STATUS_CHATTER,
+    STATUS_OK,
+    STATUS_STALLED,
+    STATUS_STEP,
+)
 
 __all__ = [
     "METRIC_COLUMNS",
@@ -77,36 +91,13 @@ __all__ = [
     "kernel_args",
     "kernel_cached",
     "kernel_loaded",
+    "kernel_threads",
+    "outer_table",
     "output_grid",
+    "run_rows",
     "simulate_batch",
     "simulate_batch_arrays",
 ]
-
-STATUS_OK = 0
-"""The run ended normally (reached the end, or fell: a fall is a result)."""
-STATUS_CHATTER = 1
-"""sgn(d_v) switched :data:`MAX_SWITCHES` times (the single run raises SimulationError)."""
-STATUS_STEP = 2
-"""The step size fell below round-off (the single run's solver would fail)."""
-STATUS_STALLED = 3
-"""The run used up its budget of right-hand-side evaluations (:func:`~.settings.evaluation_budget`)."""
-
-METRIC_COLUMNS = (
-    "max_tilt_deg",
-    "rms_error",
-    "final_error",
-    "settling_time",
-    "peak_torque",
-    "min_v",
-    "saturated_time",
-    "fell",
-    "fell_at",
-    "switches",
-    "status",
-    "nfev",
-    "peak_torque_requested",
-)
-"""Columns of the kernel's metric table (``nan`` for ``None``; fell, switches, status, nfev as floats)."""
 
 _KINDS = {"circle": 0, "line": 1, "figure8": 2, "waypoints": 3}
 
@@ -179,6 +170,11 @@ class ReferenceSpec:
         return _KINDS[self.kind], np.asarray(p, dtype=float), empty1, empty3, empty1, empty1
 
 
+def outer_table(outer: OuterLoop) -> np.ndarray:
+    """The outer gains as the kernels take them (:data:`~.tables.OUTER_FIELDS`)."""
+    return np.array([float(getattr(outer, f)) for f in OUTER_FIELDS])
+
+
 def batch_constants(laws: Sequence[ControlLaw]) -> tuple[np.ndarray, np.ndarray]:
     """Per-law constant tables ``(model, inner)`` from the single run's own constant builders.
 
@@ -186,8 +182,8 @@ def batch_constants(laws: Sequence[ControlLaw]) -> tuple[np.ndarray, np.ndarray]
     :func:`~balbot_cli.controller.inner_constants` of each law (``feedforward`` as 0/1,
     an unlimited torque as ``inf``).
     """
-    mc = np.empty((len(laws), 11))
-    ic = np.empty((len(laws), len(InnerConstants._fields)))
+    mc = np.empty((len(laws), N_MODEL))
+    ic = np.empty((len(laws), N_INNER))
     lim = InnerConstants._fields.index("lim")
     for i, law in enumerate(laws):
         mc[i] = model_constants(law.robot)
@@ -277,7 +273,7 @@ def simulate_batch(
         stepper is Dormand-Prince 5(4) at the same ``rtol``/``atol``).
     """
     if not laws:
-        return BatchResult(table=np.zeros((0, len(METRIC_COLUMNS))), final_state=np.zeros((0, 8)))
+        return BatchResult(table=np.zeros((0, len(METRIC_COLUMNS))), final_state=np.zeros((0, N_STATES)))
     o = laws[0].outer
     if any(law.outer != o for law in laws):
         raise ValueError("every law of a batch must share the outer gains")
@@ -285,7 +281,7 @@ def simulate_batch(
     return simulate_batch_arrays(
         mc=mc,
         ic=ic,
-        outer=np.array([o.a1, o.a2, o.a3, o.d0, o.a0], dtype=float),
+        outer=outer_table(o),
         reference=reference,
         x0=x0,
         duration=duration,
@@ -307,10 +303,58 @@ def simulate_batch_arrays(
     args = kernel_args(
         mc=mc, ic=ic, outer=outer, reference=reference, x0=x0, duration=duration, settings=settings, log=False
     )
-    table, final, *_ = _kernel()(*args)
+    table, final, *_ = run_rows(_kernel(), args, PER_ROBOT)
     table.setflags(write=False)
     final.setflags(write=False)
     return BatchResult(table=table, final_state=final)
+
+
+PER_ROBOT = ("mc", "ic", "x0")
+"""The batch kernel's arguments with one row per robot (:func:`run_rows` splits them)."""
+CHUNKS_PER_THREAD = 4
+"""Chunks of robots per thread (:func:`run_rows`): runs differ in cost, so that a thread that
+drew cheap robots takes another chunk rather than waiting for the others."""
+
+
+def kernel_threads() -> int:
+    """Threads :func:`run_rows` runs a kernel on: ``NUMBA_NUM_THREADS`` when set, else the
+    cores this process may use."""
+    env = os.environ.get("NUMBA_NUM_THREADS", "")
+    if env.isdigit() and int(env) > 0:
+        return int(env)
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def run_rows(kernel: Any, args: Sequence[Any], per_robot: Sequence[str]) -> tuple[np.ndarray, ...]:
+    """``kernel(*args)`` for every robot, its rows split into chunks run on threads.
+
+    The kernels are compiled without ``parallel`` (whose set-up doubles their compilation
+    and loading) and release the GIL (``nogil``): each thread runs the kernel on its own
+    rows of the arguments named ``per_robot`` (by the kernel's own parameter names) and
+    the results are stacked in order. Every robot is computed alone, so the result does
+    not depend on the number of threads or chunks.
+    """
+    names = kernel.py_func.__code__.co_varnames[: kernel.py_func.__code__.co_argcount]
+    rows = [names.index(name) for name in per_robot]
+    n = int(np.shape(args[rows[0]])[0])
+    threads = min(kernel_threads(), n)
+    if threads <= 1:
+        return tuple(kernel(*args))
+    chunks = min(n, threads * CHUNKS_PER_THREAD)
+    edges = np.linspace(0, n, chunks + 1).round().astype(int)
+
+    def part(a: int, b: int) -> tuple[np.ndarray, ...]:
+        sliced = [arg[a:b] if k in rows else arg for k, arg in enumerate(args)]
+        return tuple(kernel(*sliced))
+
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        parts = list(pool.map(part, edges[:-1], edges[1:]))
+    return tuple(np.concatenate(out, axis=0) for out in zip(*parts, strict=True))
 
 
 def kernel_args(
@@ -332,9 +376,10 @@ def kernel_args(
         return np.array(a, dtype=float, order="C")  # a copy: writable (numba types read-only arrays apart)
 
     kind, rp, wx, wc, hg, hv = reference.arrays()
+    plan = run_plan(settings, duration)
     x0 = arr(np.atleast_2d(np.asarray(x0, dtype=float)))
-    if x0.shape != (mc.shape[0], 8):
-        raise ValueError(f"x0 must have shape ({mc.shape[0]}, 8), got {x0.shape}")
+    if x0.shape != (mc.shape[0], N_STATES):
+        raise ValueError(f"x0 must have shape ({mc.shape[0]}, {N_STATES}), got {x0.shape}")
     return (
         arr(mc),
         arr(ic),
@@ -346,29 +391,48 @@ def kernel_args(
         arr(hg),
         arr(hv),
         x0,
-        arr(output_grid(duration, settings.output_dt)),
-        float(duration),
-        float(settings.rtol),
-        float(settings.atol),
-        math.radians(settings.fall_deg),
+        arr(plan.grid),
+        plan.duration,
+        plan.rtol,
+        plan.atol,
+        float(plan.fall),
         float(SWITCH_HYSTERESIS),
         int(MAX_SWITCHES),
-        int(evaluation_budget(settings, duration)),
+        int(plan.budget),
         float(SETTLE_RADIUS),
         bool(log),
     )
 
 
-_DIGEST_MODULES = (_outer_mod, _inner_mod, _dynamics_mod, _state_mod, _ref_base_mod, _waypoints_mod, _signals_mod)
+_DIGEST_MODULES = (
+    _outer_mod,
+    _inner_mod,
+    _dynamics_mod,
+    _state_mod,
+    _ref_base_mod,
+    _waypoints_mod,
+    _signals_mod,
+    _tables_mod,
+)
 """The modules whose functions or constants the kernel compiles in (besides its own file)."""
+KERNEL_FILES = ("_stepper.py", "_batch_kernel.py")
+"""The numba modules of this folder the kernels compile (read as files: importing them imports numba)."""
+
+
+def source_digest(modules: Sequence[Any], files: Sequence[str] = KERNEL_FILES) -> str:
+    """Digest of the sources of ``modules`` and of this folder's ``files`` (ties a kernel's
+    numba cache entry to everything it compiles: numba itself only checks the kernel's file)."""
+    h = hashlib.sha256()
+    for mod in modules:
+        h.update(inspect.getsource(mod).encode("utf-8"))
+    for name in files:
+        h.update((Path(__file__).parent / name).read_bytes())
+    return h.hexdigest()
 
 
 def _source_digest() -> str:
-    """Digest of every source the kernel compiles (ties numba's cache entry to them)."""
-    h = hashlib.sha256()
-    for mod in _DIGEST_MODULES:
-        h.update(inspect.getsource(mod).encode("utf-8"))
-    return h.hexdigest()
+    """Digest of every source the kernel compiles."""
+    return source_digest(_DIGEST_MODULES)
 
 
 KERNEL_INDEX_PATTERN = "_batch_kernel.make_kernel.locals.kernel-*.py{major}{minor}*.nbi"
@@ -426,11 +490,11 @@ def kernel_cached() -> bool:
     try:
         kernel = _kernel()
         probe = kernel_args(
-            mc=np.zeros((1, 11)),
-            ic=np.zeros((1, 12)),
-            outer=np.zeros(5),
+            mc=np.zeros((1, N_MODEL)),
+            ic=np.zeros((1, N_INNER)),
+            outer=np.zeros(N_OUTER),
             reference=ReferenceSpec(kind="circle", options=(("center", (0.0, 0.0)), ("radius", 1.0), ("speed", 1.0))),
-            x0=np.zeros((1, 8)),
+            x0=np.zeros((1, N_STATES)),
             duration=1.0,
             settings=SimulationSettings(),
             log=True,

@@ -26,11 +26,26 @@ import numpy as np
 from ..controller import ControlLaw
 from ..errors import SimulationError
 from ..model import heading
-from .batch import STATUS_CHATTER, STATUS_STALLED, STATUS_STEP, ReferenceSpec, _kernel, batch_constants, kernel_args
-from .continuous import MAX_SWITCHES, stalled_message, unwrap_theta_ref
+from .batch import ReferenceSpec, _kernel, batch_constants, kernel_args, outer_table
+from .continuous import MAX_SWITCHES, unwrap_theta_ref
 from .metrics import compute_metrics
+from .plan import chatter_message, run_plan, stalled_message, step_message
 from .result import SimResult
-from .settings import SimulationSettings, evaluation_budget
+from .settings import SimulationSettings
+from .tables import (
+    I_SAMPLES,
+    I_T_END,
+    LOG_SIGNALS,
+    LOG_STATE,
+    LOG_T,
+    M_FELL_AT,
+    M_NFEV,
+    M_STATUS,
+    M_SWITCHES,
+    STATUS_CHATTER,
+    STATUS_STALLED,
+    STATUS_STEP,
+)
 
 __all__ = ["simulate_compiled"]
 
@@ -72,11 +87,11 @@ def simulate_compiled(
         scipy path raises them.
     """
     mc, ic = batch_constants([law])
-    o = law.outer
+    plan = run_plan(settings, duration)
     args = kernel_args(
         mc=mc,
         ic=ic,
-        outer=np.array([o.a1, o.a2, o.a3, o.d0, o.a0]),
+        outer=outer_table(law.outer),
         reference=reference,
         x0=np.asarray(x0, dtype=float)[None, :],
         duration=duration,
@@ -84,26 +99,23 @@ def simulate_compiled(
         log=True,
     )
     table, _final, info, rows, sw_t = _kernel()(*args)
-    row = table[0]
-    status = int(row[10])
-    n_log, t_end = int(info[0, 0]), float(info[0, 1])
-    switches = int(row[9])
-    label = name or "simulation"
+    ((row,), (got,), (log,), (sw,)) = table, info, rows, sw_t  # the one robot's rows
+    status = int(row[M_STATUS])
+    n_log, t_end = int(got[I_SAMPLES]), float(got[I_T_END])
+    switches = int(row[M_SWITCHES])
     if status == STATUS_CHATTER:
-        raise SimulationError(
-            f"{label}: sgn(d_v) switched {MAX_SWITCHES} times by t = {t_end:.4g} s "
-            "(the robot chatters along d_v = 0); stopped"
-        )
+        raise SimulationError(chatter_message(name, t_end, MAX_SWITCHES))
     if status == STATUS_STALLED:
-        raise SimulationError(stalled_message(name, t_end, evaluation_budget(settings, duration)))
+        raise SimulationError(stalled_message(name, t_end, plan.budget))
     if status == STATUS_STEP:
-        raise SimulationError(f"{label}: solver failed at t = {t_end:.4g} s: the step size fell below round-off")
-    t = rows[0, :n_log, 0].copy()
-    states = rows[0, :n_log, 1:9].copy()
-    signals = rows[0, :n_log, 9:].copy()
+        raise SimulationError(step_message(name, t_end, "the step size fell below round-off"))
+    log = log[:n_log]
+    t = log[:, LOG_T].copy()
+    states = log[:, LOG_STATE:LOG_SIGNALS].copy()
+    signals = log[:, LOG_SIGNALS:].copy()
     unwrap_theta_ref(signals, states, law.robot)
     theta = np.asarray(heading(states, law.robot), dtype=float)
-    fell_at = None if np.isnan(row[8]) else float(row[8])
+    fell_at = None if np.isnan(row[M_FELL_AT]) else float(row[M_FELL_AT])
     metrics = compute_metrics(t, states, signals, fell_at=fell_at, switches=switches, dt=settings.output_dt)
     for arr in (t, states, signals, theta):
         arr.setflags(write=False)
@@ -115,8 +127,8 @@ def simulate_compiled(
         states=states,
         theta=theta,
         signals=signals,
-        switch_times=tuple(float(v) for v in sw_t[0, :switches]),
+        switch_times=tuple(float(v) for v in sw[:switches]),
         metrics=metrics,
-        nfev=int(row[11]),
+        nfev=int(row[M_NFEV]),
         engine="compiled",
     )

@@ -19,8 +19,9 @@ from ..errors import SimulationError
 from ..model import ALPHA, PHI1, PHI2, RobotParams, X, Y, dynamics_core, heading, model_constants
 from ..reference import Reference
 from .metrics import compute_metrics
+from .plan import chatter_message, output_grid, run_plan, stalled_message, step_message
 from .result import SimResult
-from .settings import SimulationSettings, evaluation_budget
+from .settings import SimulationSettings
 from .signals import SIGNAL_NAMES
 
 __all__ = [
@@ -41,20 +42,6 @@ MAX_SWITCHES = 10_000
 
 # SWITCH_HYSTERESIS (balbot_cli.controller.switching) is the one definition of the
 # hysteresis of the sgn(d_v) rule, shared with the sampled controller and its C export.
-
-
-def output_grid(duration: float, output_dt: float) -> np.ndarray:
-    """The logged sample times of a run, s: multiples of ``output_dt``, then ``duration``.
-
-    The multiples are rounded to 12 decimals, far below any solver tolerance, so that a
-    reader sees 16.99 s rather than 16.990000000000002 s; the last sample is the end.
-    """
-    n_out = math.floor(duration / output_dt + 1e-9) + 1
-    t_grid = np.round(np.arange(n_out) * output_dt, 12)
-    t_grid[-1] = min(t_grid[-1], duration)  # round-off must not push the last sample past the end
-    if t_grid[-1] < duration - 1e-12:
-        t_grid = np.append(t_grid, duration)
-    return t_grid
 
 
 def closed_loop_rhs(
@@ -121,14 +108,6 @@ class _Counted:
         return wrapped
 
 
-def stalled_message(name: str, t: float, budget: int) -> str:
-    """The one line of a run that used up its evaluations (every engine says it alike)."""
-    return (
-        f"{name or 'simulation'}: the integration stalled at t = {t:.6g} s: {budget} right-hand-side "
-        "evaluations used up ([simulation] max_evaluations) without reaching the end"
-    )
-
-
 def _dv(state: np.ndarray, ref_raw: tuple[float, ...], law: ControlLaw) -> float:
     p = law.robot
     th = p.r / p.b * (state[PHI1] - state[PHI2])
@@ -172,8 +151,8 @@ def simulate(
     """
     from scipy.integrate import solve_ivp
 
-    fall = math.radians(settings.fall_deg)
-    t_grid = output_grid(duration, settings.output_dt)
+    plan = run_plan(settings, duration)
+    fall, t_grid = plan.fall, plan.grid
 
     def fell_event(t: float, s: np.ndarray) -> float:
         margin: float = fall - abs(s[ALPHA])
@@ -189,7 +168,7 @@ def simulate(
     sgns: list[np.ndarray] = []
     switch_times: list[float] = []
     fell_at = None
-    budget = evaluation_budget(settings, duration)
+    budget = plan.budget
     counter = _Counted(budget, duration, progress)
     logged = -math.inf  # the last logged time
     if abs(x[ALPHA]) >= fall:  # starts beyond the fall limit: fallen at t = 0
@@ -201,10 +180,7 @@ def simulate(
     t0 = 0.0
     while fell_at is None:
         if len(switch_times) >= MAX_SWITCHES:
-            raise SimulationError(
-                f"{name or 'simulation'}: sgn(d_v) switched {MAX_SWITCHES} times by t = {t0:.4g} s "
-                "(the robot chatters along d_v = 0); stopped"
-            )
+            raise SimulationError(chatter_message(name, t0, MAX_SWITCHES))
         while span < len(spans) - 1 and spans[span][1] <= t0:
             span += 1
         t_end, seg = spans[span][1], spans[span][2]
@@ -229,8 +205,8 @@ def simulate(
                 (t0, t_end),
                 x,
                 method=cast(_IvpMethod, settings.method),
-                rtol=settings.rtol,
-                atol=settings.atol,
+                rtol=plan.rtol,
+                atol=plan.atol,
                 t_eval=t_eval,
                 events=[fell_event, switch_event],
             )
@@ -238,7 +214,7 @@ def simulate(
             raise SimulationError(stalled_message(name, exc.t, budget)) from None
         assert sol.t_events is not None and sol.y_events is not None  # events were given
         if sol.status == -1:
-            raise SimulationError(f"{name or 'simulation'}: solver failed at t = {sol.t[-1]:.4g} s: {sol.message}")
+            raise SimulationError(step_message(name, float(sol.t[-1]), sol.message))
         t_sol = np.asarray(sol.t, dtype=float)
         y_sol = sol.y.T if len(t_sol) else np.empty((0, 8))
         if sol.status == 0:
