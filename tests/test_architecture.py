@@ -302,3 +302,67 @@ def test_command_functions_are_importable_at_module_level():
     for name in ("validate", "design", "simulate", "analyze", "report", "check"):
         module = importlib.import_module(f"balbot_cli.cli.commands.{name}")
         assert callable(getattr(module, name)), f"balbot_cli.cli.commands.{name}.{name}"
+
+
+TABLE_MODULES = (
+    "balbot_cli.simulation._batch_kernel",
+    "balbot_cli.simulation.batch",
+    "balbot_cli.simulation.compiled",
+)
+"""The modules that pack and unpack the compiled kernels' tables (simulation/tables.py names them)."""
+ALLOCATORS = ("empty", "zeros", "ones", "full")
+
+
+def _int_literal(node: ast.AST) -> int | None:
+    """The value of an integer literal (``3``, ``-1``), else None."""
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
+        inner = _int_literal(node.operand)
+        return None if inner is None else -inner
+    if isinstance(node, ast.Constant) and isinstance(node.value, int) and not isinstance(node.value, bool):
+        return node.value
+    return None
+
+
+def literal_table_positions(source: str) -> list[str]:
+    """Where ``source`` indexes by an integer literal (``row[10]``, ``info[0, 1]``, but not an
+    array's extent ``a.shape[0]``) or gives a new array a literal extent other than 0 or 1
+    rows (``np.empty((n, 11))``): ``line: code`` for each."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Subscript) and not (
+            isinstance(node.value, ast.Attribute) and node.value.attr == "shape"
+        ):
+            index = node.slice
+            parts = index.elts if isinstance(index, ast.Tuple) else [index]
+            if any(_int_literal(p) is not None for p in parts):
+                found.append(f"{node.lineno}: {ast.unparse(node)}")
+        elif (
+            isinstance(node, ast.Call)
+            and isinstance(node.func, ast.Attribute)
+            and node.func.attr in ALLOCATORS
+            and node.args
+        ):
+            shape = node.args[0]
+            extents = shape.elts if isinstance(shape, ast.Tuple) else [shape]
+            if any(_int_literal(e) not in (None, 0, 1) for e in extents):
+                found.append(f"{node.lineno}: {ast.unparse(node)}")
+    return found
+
+
+def test_literal_table_positions_are_found():
+    """The check below finds what it is for (and leaves names and slices alone)."""
+    code = (
+        "a = row[10]\nb = info[0, I_T]\nc = np.empty((n, 11))\nd = x[-1]\n"
+        "e = row[M_X]\nf = np.zeros((0, N))\ng = y[1:]\nh = a.shape[0]\ni = np.zeros((1, N))\n"
+    )
+    assert [f.split(":")[0] for f in literal_table_positions(code)] == ["1", "2", "3", "4"]
+
+
+@pytest.mark.parametrize("name", TABLE_MODULES)
+def test_kernel_tables_have_no_literal_widths_or_columns(name):
+    """The kernel and batch modules size and index their tables by the names of
+    simulation/tables.py (from the NamedTuple fields and the column tuples), never by a
+    literal width or position: a field added to ModelConstants or InnerConstants, or a
+    column to METRIC_COLUMNS, then widens every table that holds it."""
+    found = literal_table_positions(modules()[name].read_text(encoding="utf-8"))
+    assert not found, f"{name}: literal table widths or columns:\n" + "\n".join(found)

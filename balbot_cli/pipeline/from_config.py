@@ -25,7 +25,7 @@ from ..design import (
 )
 from ..errors import ConfigError, DesignError
 from ..model import initial_state
-from ..reference import Reference, circle_reference, figure8_reference, line_reference, waypoints_reference
+from ..reference import Reference, reference_spec
 from ..simulation import COMPILED_METHODS, ENGINES, SampledControllerLike, SimResult, simulate, simulate_firmware
 from ..simulation.engine import choose_engine
 
@@ -172,18 +172,9 @@ def analyze_config(
 
 
 def make_reference(scenario: Scenario) -> Reference:
-    """The reference trajectory of a configured scenario."""
-    kind = scenario.reference
-    o = dict(scenario.options)
-    if kind == "circle":
-        return circle_reference(o["center"], o["radius"], o["speed"])
-    if kind == "line":
-        return line_reference(o["start"], o["heading"], o["speed"])
-    if kind == "figure8":
-        return figure8_reference(o["center"], o["size"], o["period"])
-    if kind == "waypoints":
-        return waypoints_reference(o["points"])
-    raise ValueError(f"unknown reference kind {kind!r}")  # config validation prevents this
+    """The reference trajectory of a configured scenario: its kind's spec
+    (:func:`~balbot_cli.reference.reference_spec`), the one place per kind."""
+    return reference_spec(scenario.reference, scenario.options).reference()
 
 
 def scenario_initial_state(config: Config, scenario: Scenario) -> np.ndarray:

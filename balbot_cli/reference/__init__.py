@@ -5,7 +5,8 @@ A pure core layer. Each reference is a :class:`Reference`: ``ref(t)`` gives a
 """
 
 from .base import REF_FIELDS, REST_SPEED, Kinematics, Reference, RefSample
-from .shapes import circle_reference, figure8_reference, line_reference
+from .shapes import circle_kin, circle_reference, figure8_kin, figure8_reference, line_kin, line_reference
+from .specs import SPECS, CircleSpec, Figure8Spec, LineSpec, RefSpec, WaypointsSpec, reference_spec
 from .waypoints import (
     STOP_TOL,
     WaypointError,
@@ -20,15 +21,25 @@ from .waypoints import (
 __all__ = [
     "REF_FIELDS",
     "REST_SPEED",
+    "SPECS",
     "STOP_TOL",
+    "CircleSpec",
+    "Figure8Spec",
     "Kinematics",
+    "LineSpec",
     "RefSample",
+    "RefSpec",
     "Reference",
     "WaypointError",
     "WaypointPath",
+    "WaypointsSpec",
+    "circle_kin",
     "circle_reference",
+    "figure8_kin",
     "figure8_reference",
+    "line_kin",
     "line_reference",
+    "reference_spec",
     "stop_heading",
     "waypoint_interval",
     "waypoint_path",

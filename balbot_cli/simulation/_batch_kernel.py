@@ -25,6 +25,8 @@ from ..controller.outer import outer_core
 from ..model import ALPHA, OMEGA4, PHI1, PHI2, X, Y
 from ..model.dynamics import dynamics_core
 from ..reference.base import _heading_terms, _speed_rates
+from ..reference.shapes import circle_kin, figure8_kin, line_kin
+from ..reference.specs import CircleSpec, Figure8Spec, LineSpec, WaypointsSpec
 from ..reference.waypoints import (
     _horner,
     _zero_factor,
@@ -92,8 +94,13 @@ inner_nb = numba.njit(inner_core, nogil=True)
 dyn_nb = numba.njit(dynamics_core, nogil=True)
 heading_nb = numba.njit(_heading_terms, nogil=True)
 rates_nb = numba.njit(_speed_rates, nogil=True)
-# the waypoint reference's one formula (reference.waypoints), compiled as it is; its
-# helpers are plain Python functions numba compiles where they are called
+# the closed forms of reference.shapes and the waypoint reference's one formula
+# (reference.waypoints), compiled as they are; their helpers are plain Python functions
+# numba compiles where they are called
+circle_nb = numba.njit(circle_kin, nogil=True)
+line_nb = numba.njit(line_kin, nogil=True)
+figure8_nb = numba.njit(figure8_kin, nogil=True)
+CIRCLE, LINE, FIGURE8, WAYPOINTS = (spec.code for spec in (CircleSpec, LineSpec, Figure8Spec, WaypointsSpec))
 interval_nb = numba.njit(waypoint_interval, nogil=True)
 wp_raw_nb = compiled(
     waypoint_packed_raw,
@@ -129,50 +136,22 @@ NSIG = N_SIGNALS
 
 
 @jit
-def kin(kind: int, p: Arr, wx: Arr, wc: Arr, t: float) -> Ref8:
-    if kind == 0:  # circle_reference
-        cx, cy, radius, speed = p[0], p[1], p[2], p[3]
-        om = speed / radius
-        s, c = math.sin(om * t), math.cos(om * t)
-        return (
-            cx + radius * s,
-            cy - radius * c,
-            radius * om * c,
-            radius * om * s,
-            -radius * om**2 * s,
-            radius * om**2 * c,
-            -radius * om**3 * c,
-            -radius * om**3 * s,
-        )
-    if kind == 1:  # line_reference
-        ux, uy = math.cos(p[2]), math.sin(p[2])
-        vx, vy = p[3] * ux, p[3] * uy
-        return p[0] + vx * t, p[1] + vy * t, vx, vy, 0.0, 0.0, 0.0, 0.0
-    if kind == 2:  # figure8_reference
-        cx, cy, a = p[0], p[1], p[2]
-        w = 2.0 * math.pi / p[3]
-        s1, c1 = math.sin(w * t), math.cos(w * t)
-        s2, c2_ = math.sin(2 * w * t), math.cos(2 * w * t)
-        return (
-            cx + a * s1,
-            cy + 0.5 * a * s2,
-            a * w * c1,
-            a * w * c2_,
-            -a * w * w * s1,
-            -2.0 * a * w * w * s2,
-            -a * w**3 * c1,
-            -4.0 * a * w**3 * c2_,
-        )
-    return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0  # waypoints: ref_raw evaluates them itself
+def kin(kind: int, p: Arr, t: float) -> Ref8:
+    """Position and its first three derivatives of a closed-form reference (reference.shapes)."""
+    if kind == CIRCLE:
+        return circle_nb(t, p)
+    if kind == LINE:
+        return line_nb(t, p)
+    return figure8_nb(t, p)
 
 
 @jit
 def ref_seg(kind: int, p: Arr, wx: Arr, wc: Arr, hg: Arr, hv: Arr, t: float, seg: int) -> Ref10:
     """The reference's fields (REF_FIELDS) at t, of the piece ``seg`` (-1: the piece containing t)."""
-    if kind == 3:  # waypoints: waypoint_raw on the packed tables (WaypointPath.packed)
+    if kind == WAYPOINTS:  # waypoint_raw on the packed tables (WaypointPath.packed)
         w: Ref10 = wp_raw_nb(t, seg, p, wx, wc, hg, hv)
         return w
-    px, py, vx, vy, ax, ay, jx, jy = kin(kind, p, wx, wc, t)
+    px, py, vx, vy, ax, ay, jx, jy = kin(kind, p, t)
     speed, th, thd, thdd = heading_nb(vx, vy, ax, ay, jx, jy, 0.0)
     v_dot, v_ddot = rates_nb(vx, vy, ax, ay, jx, jy)
     return (px, py, vx, vy, speed, th, thd, thdd, v_dot, v_ddot)
@@ -188,8 +167,8 @@ def ref_raw(kind: int, p: Arr, wx: Arr, wc: Arr, hg: Arr, hv: Arr, t: float) -> 
 def next_knot(kind: int, wx: Arr, t: float) -> tuple[int, float]:
     """``(seg, t_knot)``: the reference's piece from t on and the time it ends (inf: never);
     the waypoint reference's pieces are its intervals, the other kinds are one piece."""
-    if kind != 3:
-        return -1, math.inf
+    if kind != WAYPOINTS:
+        return ANY_PIECE, math.inf
     seg = interval_nb(t, wx)
     if seg + 1 >= wx.shape[0] - 1:
         return seg, math.inf

@@ -49,17 +49,12 @@ from ..controller import outer as _outer_mod
 from ..model import dynamics as _dynamics_mod
 from ..model import model_constants
 from ..model import state as _state_mod
-from ..reference import (
-    Reference,
-    circle_reference,
-    figure8_reference,
-    line_reference,
-    waypoint_path,
-    waypoints_reference,
-)
+from ..reference import Reference, RefSpec, reference_spec
 from ..reference import base as _ref_base_mod
+from ..reference import shapes as _ref_shapes_mod
+from ..reference import specs as _ref_specs_mod
 from ..reference import waypoints as _waypoints_mod
-from ..reference.waypoints import PACK_ORDERS
+from ..reference.specs import KernelArrays
 from . import signals as _signals_mod
 from . import tables as _tables_mod
 from .continuous import MAX_SWITCHES, SWITCH_HYSTERESIS
@@ -99,8 +94,6 @@ __all__ = [
     "simulate_batch_arrays",
 ]
 
-_KINDS = {"circle": 0, "line": 1, "figure8": 2, "waypoints": 3}
-
 
 @dataclass(frozen=True, kw_only=True)
 class ReferenceSpec:
@@ -123,51 +116,34 @@ class ReferenceSpec:
         """One parameter."""
         return dict(self.options)[key]
 
+    @property
+    def spec(self) -> RefSpec:
+        """The typed spec of the kind (:func:`~balbot_cli.reference.reference_spec`)."""
+        return reference_spec(self.kind, self.options)
+
     def reference(self) -> Reference:
         """The single-run :class:`~balbot_cli.reference.Reference` of the same trajectory."""
-        o = dict(self.options)
-        if self.kind == "circle":
-            return circle_reference(o["center"], o["radius"], o["speed"])
-        if self.kind == "line":
-            return line_reference(o["start"], o["heading"], o["speed"])
-        if self.kind == "figure8":
-            return figure8_reference(o["center"], o["size"], o["period"])
-        if self.kind == "waypoints":
-            return waypoints_reference(o["points"])
-        raise ValueError(f"unknown reference kind {self.kind!r}")
+        return self.spec.reference()
 
-    def arrays(self) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``(kind code, params, breaks, coeffs, heading grid, held heading)`` for the kernel.
+    def arrays(self) -> KernelArrays:
+        """``(kind code, params, breaks, coeffs, heading grid, held heading)`` for the kernel
+        (:meth:`~balbot_cli.reference.CircleSpec.kernel_arrays`)."""
+        return self.spec.kernel_arrays()
 
-        A waypoint reference is the tables of :func:`~balbot_cli.reference.waypoint_path`
-        (the ones the single run evaluates) as :meth:`~balbot_cli.reference.WaypointPath.packed`
-        gives them: its stops in ``params`` (count, then t0, t1, theta_in, turn per stop),
-        its breaks, the polynomial tables stacked, and its rest-heading table; the other
-        kinds use ``params`` only.
-        """
-        o = dict(self.options)
-        empty1 = np.zeros(1)
-        empty3 = np.zeros((PACK_ORDERS + 1, 1, 2))
-        if self.kind == "circle":
-            p = [o["center"][0], o["center"][1], o["radius"], o["speed"]]
-        elif self.kind == "line":
-            p = [o["start"][0], o["start"][1], o["heading"], o["speed"]]
-        elif self.kind == "figure8":
-            p = [o["center"][0], o["center"][1], o["size"], o["period"]]
-        elif self.kind == "waypoints":
-            path = waypoint_path(o["points"])
-            stops, table, breaks = path.packed()
-            return (
-                _KINDS["waypoints"],
-                stops,
-                breaks,
-                table,
-                np.ascontiguousarray(path.grid, dtype=float),
-                np.ascontiguousarray(path.held, dtype=float),
-            )
-        else:
-            raise ValueError(f"unknown reference kind {self.kind!r}")
-        return _KINDS[self.kind], np.asarray(p, dtype=float), empty1, empty3, empty1, empty1
+
+def shared_outer(laws: Sequence[ControlLaw]) -> OuterLoop:
+    """The outer gains every law of a batch shares (the kernels take one set).
+
+    Raises
+    ------
+    ValueError
+        When the laws differ in their outer gains.
+    """
+    outers = {law.outer for law in laws}
+    if len(outers) != 1:
+        raise ValueError("every law of a batch must share the outer gains")
+    (o,) = outers
+    return o
 
 
 def outer_table(outer: OuterLoop) -> np.ndarray:
@@ -274,9 +250,7 @@ def simulate_batch(
     """
     if not laws:
         return BatchResult(table=np.zeros((0, len(METRIC_COLUMNS))), final_state=np.zeros((0, N_STATES)))
-    o = laws[0].outer
-    if any(law.outer != o for law in laws):
-        raise ValueError("every law of a batch must share the outer gains")
+    o = shared_outer(laws)
     mc, ic = batch_constants(laws)
     return simulate_batch_arrays(
         mc=mc,
@@ -339,7 +313,7 @@ def run_rows(kernel: Any, args: Sequence[Any], per_robot: Sequence[str]) -> tupl
     """
     names = kernel.py_func.__code__.co_varnames[: kernel.py_func.__code__.co_argcount]
     rows = [names.index(name) for name in per_robot]
-    n = int(np.shape(args[rows[0]])[0])
+    (n,) = {len(args[k]) for k in rows}  # every per-robot argument has one row per robot
     threads = min(kernel_threads(), n)
     if threads <= 1:
         return tuple(kernel(*args))
@@ -411,6 +385,8 @@ _DIGEST_MODULES = (
     _state_mod,
     _ref_base_mod,
     _waypoints_mod,
+    _ref_shapes_mod,
+    _ref_specs_mod,
     _signals_mod,
     _tables_mod,
 )
@@ -484,7 +460,7 @@ def kernel_cached() -> bool:
     if kernel_loaded():
         return True
     folder = _cache_folder()
-    pattern = KERNEL_INDEX_PATTERN.format(major=sys.version_info[0], minor=sys.version_info[1])
+    pattern = KERNEL_INDEX_PATTERN.format(major=sys.version_info.major, minor=sys.version_info.minor)
     if "numba" not in sys.modules and folder is not None and not any(folder.glob(pattern)):
         return False
     try:
