@@ -206,6 +206,7 @@ def test_the_feedback_is_unchanged_along_the_figure8():
     assert moved > 1e-2  # the feedforward does act
 
 
+@pytest.mark.slow
 def test_cascade_eigenvalues_and_margins_are_unchanged():
     law = with_ff(LAW, True, 0.5)
     a = an.cascade_analysis(with_ff(LAW, False, 0.5), 1.0)
@@ -302,6 +303,7 @@ def test_feedforward_removes_most_of_the_figure8_lag_as_predicted(random_robot):
     assert checked >= 3
 
 
+@pytest.mark.slow
 def test_default_figure8_lag_with_the_papers_outer_law():
     """a0 = 0 (no linear along-track feedback): the lag at 20 s drops from ~0.2 m to under a tenth of it."""
     lag_paper = _lag(with_ff(LAW, False), duration=20.0)
@@ -313,6 +315,7 @@ def test_default_figure8_lag_with_the_papers_outer_law():
 # --------------------------------------------------------------------------- engines, config, CLI
 
 
+@pytest.mark.slow
 def test_batch_engine_equals_the_single_run_with_the_feedforward():
     """Perturbed robots (the controller keeps the nominal feedforward, as a robust sample) on the figure eight."""
     rng = np.random.default_rng(8)
@@ -372,6 +375,7 @@ def test_c_export_refuses_the_feedforward(tmp_path):
     assert res.stderr.count("\n") == 1 and not (tmp_path / "c").exists()
 
 
+@pytest.mark.slow
 def test_firmware_loop_runs_it(tmp_path):
     """The sampled controller (simulate with [firmware]) uses the feedforward too."""
     text = ff_text() + (

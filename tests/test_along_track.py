@@ -121,6 +121,7 @@ def sym():
     return _sympy_along_track()
 
 
+@pytest.mark.slow
 def test_sympy_char_poly_is_s_p_plus_a0_q_with_unit_dc_gain(sym):
     char4, char3, x = sym
     s, a0 = x["s"], x["a0"]
@@ -152,6 +153,7 @@ def _sym_roots(sym, robot, gains, a0):
     return np.roots(coeffs)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("a0", [0.05, 0.5, 1.0, 3.0])
 def test_prediction_matches_sympy_and_the_numerical_cascade(sym, a0):
     law = with_a0(LAW, a0)
@@ -184,6 +186,7 @@ def test_small_a0_moves_the_zero_eigenvalue_to_minus_a0():
     assert an.along_track_eigenvalues(LAW.robot, LAW.gains, 0.0)[0] == 0.0
 
 
+@pytest.mark.slow
 def test_analyze_shows_the_shift_and_the_law(tmp_path):
     f = tmp_path / "a0.toml"
     f.write_text(config_text_with_a0(0.5), encoding="utf-8")
@@ -218,6 +221,7 @@ def _no_scenarios(text: str) -> str:
     return text[: text.index("\n# The paper's section 4, case 1")] + text[text.index("\n[requirements]") :]
 
 
+@pytest.mark.slow
 def test_summary_has_a0_only_when_on():
     cfg = loads_config(_no_scenarios(config_text_with_a0(0.5)))
     d = summarize(run_pipeline(cfg, loci=False))["design"]
@@ -243,6 +247,7 @@ def _figure8_lag(a0: float, duration: float = 20.0):
     return res.t, res.signals[:, SIGNAL_NAMES.index("d_v")]
 
 
+@pytest.mark.slow
 def test_along_track_gain_reduces_the_figure8_lag():
     t, dv0 = _figure8_lag(0.0)
     _, dv2 = _figure8_lag(2.0)

@@ -223,6 +223,7 @@ def test_tilt_lower_gm_matches_routh(cfg):
     assert m.gain_margin_lower == pytest.approx(kappa, rel=1e-10)
 
 
+@pytest.mark.slow
 def test_tilt_cross_check_python_control(tilt, tilt_m):
     gm, pm, _, wpc, wgc, _ = control.stability_margins(tilt.to_control())
     # python-control hands back the lower margin (ratio < 1) here: issue #784 / #947
@@ -239,6 +240,7 @@ def test_tilt_cross_check_python_control(tilt, tilt_m):
     np.testing.assert_allclose(L, np.squeeze(ref), rtol=1e-9)
 
 
+@pytest.mark.slow
 def test_peak_sensitivities_against_dense_grid(tilt, tilt_m):
     w = np.logspace(-3, 4, 200001)
     L = an.frequency_response(tilt, w)
@@ -264,6 +266,7 @@ def test_delay_margin_is_marginal(tilt, tilt_m):
     assert max_re(0.97 * tau) < 0 < max_re(1.03 * tau)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("which", ["tilt", "sampled", "sampled_delay"])
 def test_encirclements_match_unstable_open_loop_poles(request, which):
     loop = request.getfixturevalue(which)
@@ -318,6 +321,7 @@ def test_sampled_gain_margins_put_a_pole_on_the_unit_circle(tilt, sampled_delay)
     assert _max_re(ok, 1.0) < 0 < _max_re(bad, 1.0)
 
 
+@pytest.mark.slow
 def test_fractional_delay_is_continuous_in_the_delay(tilt):
     """The exact split-hold model for n Ts + f tends to the whole-sample models as f -> 0, Ts."""
     Ts = 0.01
@@ -347,6 +351,7 @@ def test_sampled_tends_to_continuous(tilt, tilt_m):
     assert m.encirclements == m.open_loop_unstable_poles == 1
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("Ts", [1e-5, 1e-6, 1e-8])
 def test_very_fast_sampling_gives_the_continuous_margins(tilt, tilt_m, Ts):
     """Delta-operator evaluation: exact however short Ts (1e-5: lower GM was lost, 2 encirclements;
@@ -384,6 +389,7 @@ _POLE_SETS = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("poles", _POLE_SETS, ids=lambda p: ",".join(f"{complex(x):g}" for x in p))
 @pytest.mark.parametrize(("Ts", "delay"), [(0.002, 0.003), (1e-4, 0.0), (5e-4, 1e-3), (0.01, 0.015)])
 def test_sampled_margins_match_state_space_brute_force(cfg, poles, Ts, delay):
@@ -413,6 +419,7 @@ def test_sampled_margins_match_state_space_brute_force(cfg, poles, Ts, delay):
         assert m.gain_margin == pytest.approx(up, rel=1e-7)
 
 
+@pytest.mark.slow
 def test_slow_poles_with_fractional_delay_repro(cfg):
     """Poles -0.2, -0.3, -60 at Ts = 2 ms with a 3 ms delay: PM 74.9 deg (was 33.2 deg from a
     false crossover at 0.055 rad/s where |L| = 1.76)."""
@@ -432,6 +439,7 @@ def test_slow_poles_with_fractional_delay_repro(cfg):
     np.testing.assert_allclose(np.abs(_ss_L(loop, m.gain_crossovers_rad_s)), 1.0, atol=1e-6)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("Ts", [1e-6, 1e-4, 0.01, 0.1, 0.5, 1.0])
 @pytest.mark.parametrize("frac", [0.0, 0.5, 2.5])
 def test_nyquist_count_is_p_minus_z(tilt, Ts, frac):
@@ -484,6 +492,7 @@ def test_absurd_sample_times_and_delays_are_refused(tilt):
 # --------------------------------------------------------------------------- root loci
 
 
+@pytest.mark.slow
 def test_root_locus_crossings_agree_with_gain_margins(cfg, full, tilt_m):
     loci = {rl.name: rl for rl in full.loci}
     rl = loci["tilt"]
@@ -564,6 +573,7 @@ def test_cascade_eigenvalues_hand_derived(cfg, full):
     assert c.separation == pytest.approx(4.0 / np.max(-outer.real), rel=1e-4)
 
 
+@pytest.mark.slow
 def test_cascade_independent_of_heading_and_loops(cfg):
     a = an.cascade_analysis(law_from_config(cfg), 1.5, 0.0)
     b = an.cascade_analysis(law_from_config(cfg), 1.5, 2.1)
@@ -634,6 +644,7 @@ def test_results_are_frozen_and_read_only(full):
             arr[0] = 0  # type: ignore[index]
 
 
+@pytest.mark.slow
 def test_as_dict_keys_and_nulls(full):
     import json
 

@@ -58,6 +58,7 @@ def json_continuous():
     return json.loads(res.stdout)
 
 
+@pytest.mark.slow
 def test_text_table():
     res = _run()
     assert res.exit_code == 0, res.stderr
@@ -75,6 +76,7 @@ def test_text_table():
     assert "tilt sampled" not in out  # no sample time: no sampled columns
 
 
+@pytest.mark.slow
 def test_json_keys_and_nulls(json_default):
     d = json_default
     for key in ("tilt_loop", "yaw_loop", "cascade"):
@@ -117,6 +119,7 @@ def test_json_keys_and_nulls(json_default):
     assert set(c["loops"]) == {"u1", "u2"}
 
 
+@pytest.mark.slow
 def test_json_matches_config_defaults_and_delay():
     res = _run("--json", "--sample-time", "0.01", "--delay", "0.015")
     assert res.exit_code == 0, res.stderr
@@ -141,12 +144,14 @@ def test_user_errors(args, needles):
     _one_line_error(_run(*args), *needles)
 
 
+@pytest.mark.slow
 def test_long_sample_time_is_one_line_error():
     """--sample-time 100 overflowed the ZOH and ended in a LinAlgError traceback."""
     _one_line_error(_run("--sample-time", "100"), "sample time 100 s", "too long", "tilt")
     _one_line_error(_run("--sample-time", "100", "--json"), "sample time 100 s")
 
 
+@pytest.mark.slow
 def test_fast_sample_times_give_the_continuous_figures(json_continuous):
     """1e-4: delay margin 34.49 ms before (false crossover); 1e-5: no lower GM and 2 encirclements;
     1e-6: PM 0.14 deg, disk 0.017, -16 encirclements. Now they tend to the continuous loop.
@@ -182,6 +187,7 @@ def _yaw_config(tmp_path, k: str) -> str:
     return str(cfg)
 
 
+@pytest.mark.slow
 def test_extreme_yaw_gains(tmp_path):
     """The ends of the physical range of controller.yaw.k (1e-6 .. 1e4 1/s)."""
     big = _run("--config", _yaw_config(tmp_path, "1e4"))
@@ -242,6 +248,7 @@ def test_out_writes_all_figures_deterministically_and_keeps_other_files(tmp_path
     assert all((b / n).stat().st_mode & 0o777 == 0o644 for n in PNGS)
 
 
+@pytest.mark.slow
 def test_out_failure_while_drawing_is_one_line_and_leaves_nothing(tmp_path, monkeypatch):
     """End to end; the writer's own rules are tested in test_output.py."""
     from balbot_cli.present import plots_analysis
@@ -261,6 +268,7 @@ def test_out_failure_while_drawing_is_one_line_and_leaves_nothing(tmp_path, monk
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_config_file_and_sample_time_from_config(tmp_path, json_continuous):
     text = EXAMPLE.read_text(encoding="utf-8").replace(
         "v0 = 0.0             # m/s, operating point of the linearisation",
@@ -280,6 +288,7 @@ def test_config_file_and_sample_time_from_config(tmp_path, json_continuous):
     np.testing.assert_allclose(d["tilt_loop"]["poles"], ref["tilt_loop"]["poles"])
 
 
+@pytest.mark.slow
 def test_help_stays_light():
     code = (
         "import sys; from balbot_cli.cli import app; "

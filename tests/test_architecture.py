@@ -10,6 +10,7 @@ from __future__ import annotations
 import ast
 import subprocess
 import sys
+from functools import lru_cache
 from pathlib import Path
 
 import pytest
@@ -104,8 +105,9 @@ def layer_of(module: str) -> str:
     return top
 
 
+@lru_cache(maxsize=1)
 def modules() -> dict[str, Path]:
-    """Every module of the package by dotted name."""
+    """Every module of the package by dotted name (read once per session; treat as read-only)."""
     out = {}
     for path in sorted(PKG.rglob("*.py")):
         rel = path.relative_to(PKG.parent).with_suffix("")
@@ -145,7 +147,9 @@ def imports_of(name: str, path: Path, known: set[str]) -> set[str]:
     return {m for m in found if m in known}
 
 
+@lru_cache(maxsize=1)
 def graph() -> dict[str, set[str]]:
+    """The import graph of the package (parsed once per session: the parametrized tests share it)."""
     mods = modules()
     known = set(mods)
     return {name: imports_of(name, path, known) - {name} for name, path in mods.items()}

@@ -57,6 +57,7 @@ def cfg():
     return load_config(None)
 
 
+@pytest.mark.slow
 def test_reference_kinematics_match_the_single_run_references(cfg):
     """The kernel's reference (circle, line, figure eight, waypoints) is the single run's."""
     from balbot_cli.simulation._batch_kernel import ref_raw
@@ -88,6 +89,7 @@ def test_output_grid_is_the_single_runs(cfg):
     np.testing.assert_array_equal(output_grid(3.005, cfg.simulation.output_dt), res.t)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("name", "a0"), [("circle", 0.0), ("line", 0.0), ("line", 0.4)])
 def test_batch_equals_single_run(cfg, name, a0):
     """Random robots (some torque-limited, saturating) through the config's scenarios;
@@ -132,6 +134,7 @@ def test_batch_falls_like_the_single_run(cfg):
     assert math.isclose(batch.metrics(2).max_tilt_deg, 45.0, rel_tol=1e-9)
 
 
+@pytest.mark.slow
 def test_numba_is_imported_only_by_the_batch_engine():
     import subprocess
     import sys

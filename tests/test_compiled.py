@@ -115,6 +115,7 @@ def assert_trajectories_close(c, s, label=""):
     np.testing.assert_allclose(c.switch_times, s.switch_times, rtol=0, atol=1e-6)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["circle", "line", "figure8"])
 def test_compiled_run_equals_scipy_run_on_random_robots(random_robot, kind):
     rng = np.random.default_rng({"circle": 131, "line": 132, "figure8": 133}[kind])
@@ -129,6 +130,7 @@ def test_compiled_run_equals_scipy_run_on_random_robots(random_robot, kind):
     assert limited >= 1  # the torque limit is exercised
 
 
+@pytest.mark.slow
 def test_compiled_waypoints_against_the_converged_run():
     """A waypoint reference has piecewise-constant jerk, which the feed-forward theta_r''
     passes into the right-hand side: a jump at every knot, where both integrators lose
@@ -152,6 +154,7 @@ def test_compiled_waypoints_against_the_converged_run():
     assert_trajectories_close(c, s, "waypoints at rtol 1e-10")
 
 
+@pytest.mark.slow
 def test_both_engines_are_within_the_trajectory_tolerance_of_the_converged_run(random_robot):
     """The justification of TRAJ_TOL: each engine alone is that close to the converged solution."""
     rng = np.random.default_rng(134)
@@ -325,6 +328,7 @@ def test_auto_takes_the_compiled_kernel_only_where_it_pays(monkeypatch):
         choose("fast", method="DOP853", seconds=0.0)
 
 
+@pytest.mark.slow
 def test_the_config_chooses_the_engine_and_refuses_what_cannot_run(monkeypatch):
     fake_cache(monkeypatch, loaded=True, cached=True)
     text = (ROOT / "examples" / "robot.toml").read_text()
@@ -348,6 +352,7 @@ def test_the_config_chooses_the_engine_and_refuses_what_cannot_run(monkeypatch):
     assert simulate_scenario(fw, "line").engine == "scipy"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("duration", [20.0, 70.0])
 def test_the_pipeline_runs_every_scenario_on_one_engine(monkeypatch, duration):
     """run_pipeline weighs loading the kernel against all its runs together (2 scenarios)."""
@@ -365,6 +370,7 @@ def test_the_pipeline_runs_every_scenario_on_one_engine(monkeypatch, duration):
     assert {s["engine"] for s in summarize(res)["scenarios"].values()} == {want}
 
 
+@pytest.mark.slow
 def test_simulate_cli_records_and_takes_the_engine(tmp_path):
     for engine in ("scipy", "compiled"):
         r = runner.invoke(app, ["simulate", "line", "--json", "--engine", engine])
@@ -398,6 +404,7 @@ def run_python(code: str, cache: Path) -> str:
     return proc.stdout.strip()
 
 
+@pytest.mark.slow
 def test_a_cold_cache_costs_no_numba_import(tmp_path):
     """An empty NUMBA_CACHE_DIR: not cached, and finding that out does not import numba; auto
     then runs a long scenario on scipy (it never compiles)."""
@@ -417,6 +424,7 @@ def test_a_cold_cache_costs_no_numba_import(tmp_path):
     assert out == "False scipy False"
 
 
+@pytest.mark.slow
 def test_the_cache_probe_predicts_numbas_own_cache_hit(tmp_path, monkeypatch):
     """A fresh NUMBA_CACHE_DIR: cold; with the kernel's cache files numba wrote (copied from
     this process's cache, which the first compiled run filled) warm in a fresh process, numba

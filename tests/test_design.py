@@ -157,6 +157,7 @@ def test_coefficients_of_the_example():
 # --------------------------------------------------------------------------- sympy
 
 
+@pytest.mark.slow
 def test_eq33_and_eq39_symbolically():
     Jy, m0, mw, l, r, g = sp.symbols("J_y m_0 m_w l r g", positive=True)
     k10, k11, k20, s = sp.symbols("k_10 k_11 k_20 s")

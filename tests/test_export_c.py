@@ -131,6 +131,7 @@ def _compare(lib: ctypes.CDLL, precision: str, cfg, rtol: float) -> dict[str, in
     return seen
 
 
+@pytest.mark.slow
 @needs_cc
 @pytest.mark.parametrize(("precision", "rtol"), [("double", 1e-12), ("float", 1e-5)])
 def test_c_step_equals_the_python_controller_on_10000_random_cases(tmp_path, precision, rtol):
@@ -168,6 +169,7 @@ def test_c_reference_generators_equal_the_python_references():
             assert np.allclose(got, want, rtol=1e-12, atol=1e-12), (cname, t, got, want)
 
 
+@pytest.mark.slow
 @needs_cc
 def test_simulate_with_the_c_controller_equals_the_python_one():
     cfg = _config(tau_max=1.2, figure8=False)
@@ -181,6 +183,7 @@ def test_simulate_with_the_c_controller_equals_the_python_one():
     assert np.allclose(a.signals, b.signals, rtol=0, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_simulate_cli_controller_c_and_without_a_compiler(monkeypatch):
     if CC is not None:
         r = runner.invoke(app, ["simulate", "line", "--config", str(FIRMWARE_TOML), "--controller", "c", "--json"])

@@ -91,6 +91,7 @@ def test_velocity_filter_is_the_exact_first_order_step():
     assert state[2] == pytest.approx(0.5 * (1 - beta), rel=1e-15)
 
 
+@pytest.mark.slow
 def test_converges_to_the_continuous_run_with_order_one():
     """Noise off, encoders unquantised, Ts and delay = Ts/4 -> 0: the error halves with Ts."""
     st = SimulationSettings(rtol=1e-11, atol=1e-13, output_dt=0.01)
@@ -121,6 +122,7 @@ def _growth(delay: float, duration: float = 14.0) -> float:
     return float(a[r.t > duration - 4].max() / a[(r.t > 2) & (r.t < 6)].max())
 
 
+@pytest.mark.slow
 def test_sampled_nonlinear_loop_loses_stability_at_the_analysed_delay_margin():
     """At small amplitude, balancing in place at Ts = 10 ms: stable at 0.96 x the sampled delay
     margin of the linear analysis, unstable at 1.04 x (the measured crossover is within 1 %)."""
@@ -165,6 +167,7 @@ def test_motor_delivers_the_torque_speed_line():
     assert np.allclose(sol.y[:, -1], s[i + 1], rtol=1e-7, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_sensor_noise_quantisation_and_seed():
     model = SensorModel(
         tilt_noise=math.radians(0.5), gyro_noise=math.radians(1.0), gyro_bias=0.01, encoder_cpr=512, seed=7
@@ -187,6 +190,7 @@ def test_sensor_noise_quantisation_and_seed():
     assert not np.array_equal(other.states, r.states)
 
 
+@pytest.mark.slow
 def test_odometry_without_noise_follows_the_true_pose():
     r = simulate_firmware(firmware=FirmwareSettings(sample_time=0.002), sensors=SensorModel(), **_circle_kw(4.0))
     assert np.max(np.abs(r.signal("x_measured") - r.states[:, 0])) < 2e-3
@@ -270,6 +274,7 @@ def test_sensors_need_a_firmware_table():
         loads_config(text, "x.toml")
 
 
+@pytest.mark.slow
 def test_simulate_cli_runs_the_firmware_loop_and_the_ideal_one(tmp_path):
     r = runner.invoke(app, ["simulate", "line", "--config", str(FIRMWARE_TOML)])
     assert r.exit_code == 0, r.output
@@ -283,6 +288,7 @@ def test_simulate_cli_runs_the_firmware_loop_and_the_ideal_one(tmp_path):
     assert {"tau1_requested", "alpha_measured", "v_measured"} <= set(header)
 
 
+@pytest.mark.slow
 def test_check_gates_the_firmware_runs_and_its_sampled_loops():
     import json
 
@@ -307,6 +313,7 @@ def test_check_gates_the_firmware_runs_and_its_sampled_loops():
     assert "firmware" not in summarize(run_pipeline(CFG, cascade=False, loci=False))
 
 
+@pytest.mark.slow
 def test_report_shows_the_firmware_runs_beside_the_ideal_ones(tmp_path, monkeypatch):
     import re
 

@@ -63,6 +63,7 @@ CASES = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("ts", "delay", "cutoff", "sensing", "with_motor"), CASES)
 def test_firmware_batch_equals_the_single_firmware_run(random_robot, ts, delay, cutoff, sensing, with_motor):
     """Random robots (their own inner poles, sampled fast enough to be stable: |p| Ts <= 0.25),
@@ -120,6 +121,7 @@ def test_firmware_batch_falls_like_the_single_run():
     assert batch.metrics(2).fell_at == 0.0
 
 
+@pytest.mark.slow
 def test_the_example_firmware_config_in_the_batch():
     """examples/firmware.toml (20 s circle and line, noise, encoders, motor, delay, filter)."""
     from balbot_cli.pipeline import scenario_initial_state

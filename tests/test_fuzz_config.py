@@ -203,6 +203,7 @@ def test_every_extreme_value_ends_cleanly(tmp_path):
     assert refused > len(CASES) // 3  # most extremes are refused at load, naming the key
 
 
+@pytest.mark.slow
 def test_extreme_waypoint_cells_end_cleanly(tmp_path):
     for n, (row, col, value) in enumerate((r, c, v) for r in (0, 2) for c in range(3) for v in EXTREMES):
         pts = [list(p) for p in WAYPOINTS]

@@ -127,6 +127,7 @@ def test_a_worse_design_cannot_pass_by_relaxing_its_own_limits(repo):
     assert still == failed  # judged by the baseline's limits, the same checks fail
 
 
+@pytest.mark.slow
 def test_a_redefined_scenario_is_reported_and_not_compared(repo):
     edit(
         repo, ("radius = 1.0", "radius = 3.0"), ("speed = 1.0\ninitial = { x = 0.5", "speed = 0.5\ninitial = { x = 0.5")

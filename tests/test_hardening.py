@@ -138,6 +138,7 @@ def test_given_gains_of_1e300_are_refused(tmp_path):
         )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("key", ["m0", "mw", "Jx", "l", "r", "b", "g", "tau_max"])
 def test_each_robot_range_is_enforced_at_both_ends(tmp_path, key):
     rng = RANGES[f"robot.{key}"]
@@ -205,6 +206,7 @@ def test_a_stop_is_exact_rest_and_the_spline_does_not_overshoot():
     assert max(xs) <= 4.0 + 1e-12
 
 
+@pytest.mark.slow
 def test_the_robot_stops_at_a_stop_without_spinning(tmp_path):
     d = simulate_route(tmp_path, STOP, 6.0)
     assert np.all(np.abs(np.unwrap(d["theta_ref"])) < 1e-9)  # the reference never turns
@@ -214,6 +216,7 @@ def test_the_robot_stops_at_a_stop_without_spinning(tmp_path):
     assert np.max(np.abs(np.degrees(d["alpha"]))) < 20.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("rows", "turn_deg"), [
     ([(0, 0, 0), (1, 1, 0), (2, 2, 0), (3, 2, 0), (5, 2, 0), (6, 2, 1), (7, 2, 2), (8, 2, 3)], 90.0),
     ([(0, 0, 0), (1, 1, 0), (2, 2, 0), (3, 2, 0), (5, 2, 0), (6, 1, 0), (7, 0, 0), (8, -1, 0)], -180.0),
@@ -322,6 +325,7 @@ def test_ranges_and_example_agree():
 # --------------------------------------------------------------------------- item 14 (progress)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command", ["simulate", "check", "report"])
 def test_progress_is_shown_on_a_terminal_and_silent_otherwise(tmp_path, monkeypatch, command):
     from balbot_cli.cli import common

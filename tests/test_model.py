@@ -71,6 +71,7 @@ def _free_run(state0, p, t_end=10.0):
     return sol
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "kw",
     [

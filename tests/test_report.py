@@ -164,6 +164,7 @@ def cli_json():
 # --------------------------------------------------------------------------- structure
 
 
+@pytest.mark.slow
 def test_every_section_in_order(default_report):
     page, html = default_report["page"], default_report["html"]
     assert page.sections == SECTIONS  # no "changes" without a baseline
@@ -526,6 +527,7 @@ def test_failing_requirements_still_exit_0_with_toml_baseline(tmp_path, monkeypa
     assert f"of {len(changes)} compared figures changed" in html
 
 
+@pytest.mark.slow
 def test_json_baseline_both_forms(tmp_path, no_figures):
     from balbot_cli.gate.baseline import load_baseline
 
@@ -606,6 +608,7 @@ def test_out_is_checked_first(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_a_failure_never_leaves_a_half_written_file(tmp_path, monkeypatch, no_figures):
     cfg = _fast_config(tmp_path)
     out = tmp_path / "r.html"
@@ -658,6 +661,7 @@ def test_help_says_exit_0_and_stays_light():
     assert out.stdout.strip() == "[]"  # heavy modules are imported inside the command
 
 
+@pytest.mark.slow
 def test_unstable_design_and_fallen_robot_are_shown(tmp_path, no_figures):
     import tomlkit
 

@@ -134,6 +134,7 @@ def sweep():
     return run_robust(c, chunk=10)
 
 
+@pytest.mark.slow
 def test_sweep_is_reproducible_and_chunk_independent(sweep):
     again = run_robust(sweep.config, chunk=7)
     np.testing.assert_array_equal(again.values, sweep.values)
@@ -276,6 +277,7 @@ def test_check_gates_on_the_robust_requirements(tmp_path):
     assert r.exit_code == 2 and "needs an [uncertainty] table" in r.output
 
 
+@pytest.mark.slow
 def test_check_report_runs_the_sweep_once(tmp_path, monkeypatch):
     """``balbot check --report`` with robust requirements: one sweep (and one region map)
     serves the gate and the report's robustness section, and both show the same verdict."""
@@ -328,6 +330,7 @@ def test_robust_requirement_boundary():
     assert not c.passed
 
 
+@pytest.mark.slow
 def test_report_has_a_robustness_section(tmp_path):
     p = tmp_path / "rep.toml"
     p.write_text(
@@ -400,6 +403,7 @@ def test_bad_firmware_uncertainty_entries_are_one_line_errors(tmp_path, tables, 
     assert message in r.output and r.output.count("\n") == 1 and "Traceback" not in r.output
 
 
+@pytest.mark.slow
 def test_firmware_model_samples_run_their_own_values_and_export_them():
     """Each sample's motor, sensor and delay values reach its firmware-faithful run: the
     exported config of a sample carries them and `balbot simulate` reproduces its metrics
@@ -495,6 +499,7 @@ def test_a_tilt_recovered_up_to_the_fall_limit_is_reported_as_that_limit():
     assert not reaches_fall_limit(m.max_tilt_at_rest_deg, 45.0)
 
 
+@pytest.mark.slow
 def test_firmware_samples_are_gated_on_their_own_sampled_loops():
     """With [firmware] and loop limits each sample's sampled loops (ZOH at Ts, its own delay)
     are checked, as `balbot check` checks the nominal robot: a delay spread towards the

@@ -154,6 +154,7 @@ def test_figure8_and_waypoints_scenarios(tmp_path):
         assert res.metrics.final_error < limit, name
 
 
+@pytest.mark.slow
 def test_cli_writes_outputs(tmp_path):
     out = tmp_path / "run"
     r = runner.invoke(app, ["simulate", "line", "--out", str(out)])
@@ -186,6 +187,7 @@ def test_cli_json_summary_list_and_errors(tmp_path):
     assert r.exit_code == 2 and "name a scenario" in r.stderr
 
 
+@pytest.mark.slow
 def test_cli_fall_exits_1_and_still_writes_the_run(tmp_path):
     text = EXAMPLE.replace("poles = [-4.0, -6.0, -8.0]", "k10 = 5.0\nk11 = 1.0\nk20 = 1.0")
     (tmp_path / "bad.toml").write_text(text)
@@ -198,6 +200,7 @@ def test_cli_fall_exits_1_and_still_writes_the_run(tmp_path):
     )
 
 
+@pytest.mark.slow
 def test_cli_out_keeps_other_files_and_works_in_the_current_folder(tmp_path, monkeypatch):
     out = tmp_path / "keep"
     out.mkdir()

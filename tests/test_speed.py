@@ -46,6 +46,7 @@ def result(cfg):
 # --------------------------------------------------------------------------- no python-control
 
 
+@pytest.mark.slow
 def test_check_and_analyze_do_not_import_python_control():
     code = (
         "import sys\n"
@@ -63,6 +64,7 @@ def test_check_and_analyze_do_not_import_python_control():
     ], out.stderr
 
 
+@pytest.mark.slow
 def test_check_imports_no_spline_and_never_computes_the_cascade_margins(cfg):
     """The gate reads neither the cascade's broken-loop margins nor (without waypoints) a spline."""
     from balbot_cli.gate.requirements import evaluate_gate
@@ -150,6 +152,7 @@ def _plain(fig, fmt: str, **kw) -> bytes:
     return buf.getvalue()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("fmt", "which"), [("svg", "histograms"), ("svg", "region"), ("png", "scatter")])
 def test_one_layout_pass_draws_the_same_bytes(fmt, which):
     """The robustness figures keep constrained layout (a legend below the axes, a grid of panels)."""
@@ -206,6 +209,7 @@ def test_figure_workers_same_results_one_line_failures_and_no_leftovers():
     assert multiprocessing.active_children() == []
 
 
+@pytest.mark.slow
 def test_report_drawing_failure_is_one_line_exit_2_and_leaves_nothing(tmp_path, monkeypatch):
     """End to end, with the worker processes: a figure that cannot be drawn."""
 
@@ -249,6 +253,7 @@ def _slow_where(x: int) -> bytes:
     return _where(x)
 
 
+@pytest.mark.slow
 def test_submitted_batches_are_collected_and_what_was_not_begun_is_given_back():
     """submit() hands a batch over early; run() collects it and takes back the jobs not begun."""
     here = os.getpid()
@@ -280,6 +285,7 @@ def _length(data: bytes) -> bytes:
     return str(len(data)).encode()
 
 
+@pytest.mark.slow
 def test_submit_returns_at_once_while_the_worker_still_imports(tmp_path, monkeypatch):
     """A batch larger than the pipe's buffer, to a worker busy importing: submit() does not wait."""
     import time

@@ -68,6 +68,7 @@ def test_max_saturated_time_config():
     assert [s.limits.max_saturated_time for s in cfg.scenarios] == [2.0, 0.5]
 
 
+@pytest.mark.slow
 def test_torque_figure_shows_requested_and_applied(tmp_path):
     from balbot_cli.present.plots_sim import torque_figure
 

@@ -113,6 +113,7 @@ def test_search_space_keeps_every_pole_left_of_max_pole_real(cfg):
     np.testing.assert_allclose(pair_and_real(2.0, 1.0 - 1e-12, 3.0), pair_and_real(2.0, 1.0, 3.0), atol=1e-5)
 
 
+@pytest.mark.slow
 def test_candidates_are_judged_as_balbot_check_judges_them(cfg):
     """The staged batch evaluation gives the same verdicts and objective as the full pipeline."""
     space = search_space(cfg, ("inner", "yaw", "outer"))
@@ -136,6 +137,7 @@ def test_candidates_are_judged_as_balbot_check_judges_them(cfg):
                 assert b.value == pytest.approx(a.value, rel=1e-5, abs=1e-6)
 
 
+@pytest.mark.slow
 def test_tune_finds_gains_that_pass_and_same_seed_same_result(cfg, nominal):
     assert not nominal.start.passed
     assert nominal.best.passed and nominal.confirmed
@@ -178,6 +180,7 @@ def test_robust_tuning_is_at_least_as_robust_as_the_nominal(cfg, seed):
         assert robust.best.objective > nominal.best.objective  # the price: J
 
 
+@pytest.mark.slow
 def test_robust_search_is_the_nominal_one_until_a_candidate_is_feasible(cfg):
     """Nominal failures rank by their violations in both searches, so both evaluate the same candidates
     until the first one that meets every requirement (the fitness differs by the tier offset only)."""
@@ -195,6 +198,7 @@ def test_robust_search_is_the_nominal_one_until_a_candidate_is_feasible(cfg):
     assert robust.fitnesses[: first + 1] != nominal.fitnesses[: first + 1]  # the encodings differ
 
 
+@pytest.mark.slow
 def test_robust_sweeps_the_nominally_feasible_candidates_only(cfg):
     count = RobustCount(samples=6)
     start = Candidate(poles=None, yaw_k=cfg.controller.yaw.k, outer=cfg.controller.outer)
@@ -311,6 +315,7 @@ def test_split_parts_keeps_order_and_sizes():
     assert split_parts([], 3) == []
 
 
+@pytest.mark.slow
 def test_parts_do_not_change_the_search_bit_for_bit(cfg, nominal):
     """A generation cut into parts (as for Dask workers) gives the same search, every evaluation equal."""
     cut = tune(cfg, judge=evaluate, budget=BUDGET, seed=0, parts=3)
@@ -319,6 +324,7 @@ def test_parts_do_not_change_the_search_bit_for_bit(cfg, nominal):
     assert cut.best.candidate == nominal.best.candidate and cut.best.gains == nominal.best.gains
 
 
+@pytest.mark.slow
 def test_cli_write_then_an_independent_balbot_check_passes(tmp_path):
     f = tmp_path / "robot.toml"
     f.write_text(tune_text(), encoding="utf-8")
@@ -403,6 +409,7 @@ def _robust_check(cfg, cand, name):
     return next(c for c in robust_gate(candidate_config(cfg, cand))[0] if c.name == name)
 
 
+@pytest.mark.slow
 def test_tune_meets_min_robust_fraction_and_balbot_check_passes(tmp_path):
     """The tuner judges min_robust_fraction as balbot check does: after --write an independent check passes.
 
@@ -432,6 +439,7 @@ def test_tune_meets_min_robust_fraction_and_balbot_check_passes(tmp_path):
     assert checked["robust: min_robust_fraction"]["value"] == best["robust: min_robust_fraction"]["value"]
 
 
+@pytest.mark.slow
 def test_robust_requirement_reuses_the_robust_sweep(cfg, monkeypatch):
     """With --robust on the same samples, min_robust_fraction reads the ranking's sweep: one sweep a candidate."""
     robust_cfg = loads_config(robust_req_text("min_robust_fraction = 0.9"))
@@ -454,6 +462,7 @@ def test_robust_requirement_reuses_the_robust_sweep(cfg, monkeypatch):
     assert r.best.robust == (again, 12) and frac.value == again / 12
 
 
+@pytest.mark.slow
 def test_a_candidate_failing_a_robust_requirement_is_not_feasible(cfg):
     robust_cfg = loads_config(robust_req_text("min_robust_fraction = 0.9"))
     good = tune(cfg, judge=evaluate, budget=BUDGET, seed=1).best.candidate  # 6 of 12 samples
@@ -467,6 +476,7 @@ def test_a_candidate_failing_a_robust_requirement_is_not_feasible(cfg):
         tune(robust_cfg, judge=evaluate, budget=1)
 
 
+@pytest.mark.slow
 def test_cli_unmeetable_robust_requirement_exits_1_naming_it(tmp_path):
     """No gains recover from more than the fall limit (60 deg): min_recoverable_tilt_deg = 70 cannot be met."""
     f = tmp_path / "tilt.toml"
