@@ -312,6 +312,8 @@ TABLE_MODULES = (
     "balbot_cli.simulation._batch_kernel",
     "balbot_cli.simulation.batch",
     "balbot_cli.simulation.compiled",
+    "balbot_cli.simulation._firmware_kernel",
+    "balbot_cli.simulation.firmware_batch",
 )
 """The modules that pack and unpack the compiled kernels' tables (simulation/tables.py names them)."""
 ALLOCATORS = ("empty", "zeros", "ones", "full")
@@ -370,3 +372,23 @@ def test_kernel_tables_have_no_literal_widths_or_columns(name):
     column to METRIC_COLUMNS, then widens every table that holds it."""
     found = literal_table_positions(modules()[name].read_text(encoding="utf-8"))
     assert not found, f"{name}: literal table widths or columns:\n" + "\n".join(found)
+
+
+def test_kernel_table_fields_are_the_unpacking_orders():
+    """The tables named in simulation/tables.py hold their fields in the order the compiled
+    functions unpack them: the sensor table as measure_core unpacks SensorConstants, the outer
+    gains in the order of outer_core's parameters."""
+    import inspect
+    import typing
+
+    from balbot_cli.controller.outer import outer_core
+    from balbot_cli.simulation import sensors
+    from balbot_cli.simulation.tables import OUTER_FIELDS, SENSOR_FIELDS
+
+    tree = ast.parse(inspect.getsource(sensors.measure_core))
+    (unpack,) = [n for n in ast.walk(tree) if isinstance(n, ast.Assign) and ast.unparse(n.value) == "c"]
+    assert tuple(ast.unparse(e) for e in unpack.targets[0].elts) == SENSOR_FIELDS
+    assert len(typing.get_args(sensors.SensorConstants)) == len(SENSOR_FIELDS)
+    params = tuple(inspect.signature(outer_core).parameters)
+    start = params.index(OUTER_FIELDS[0])
+    assert params[start : start + len(OUTER_FIELDS)] == OUTER_FIELDS

@@ -121,6 +121,28 @@ def test_firmware_batch_falls_like_the_single_run():
     assert batch.metrics(2).fell_at == 0.0
 
 
+def test_firmware_batch_has_the_single_runs_budget_of_evaluations():
+    """A run past its budget of evaluations (the Python loop's: a restart per sample and per
+    command on top) stops with STATUS_STALLED where the single run raises; within it, as before."""
+    from balbot_cli.errors import SimulationError
+    from balbot_cli.simulation.batch import STATUS_OK, STATUS_STALLED
+    from balbot_cli.simulation.settings import evaluation_budget
+
+    firmware = FirmwareSettings(sample_time=0.01)
+    spec = ReferenceSpec(kind="line", options=(("start", (0.0, 0.0)), ("heading", 0.0), ("speed", 0.5)))
+    x0 = initial_state(BASE.robot, alpha=0.05)
+    tight = SimulationSettings(max_evaluations=400)
+    batch = simulate_firmware_batch(laws=[BASE], reference=spec, x0=x0[None, :], duration=2.0, settings=tight,
+                                    firmware=firmware)  # fmt: skip
+    assert list(batch.status) == [STATUS_STALLED] and batch.column("nfev")[0] > 400
+    with pytest.raises(SimulationError, match="stalled"):
+        simulate_firmware(law=BASE, reference=spec.reference(), x0=x0, duration=2.0, settings=tight, firmware=firmware)
+    batch = simulate_firmware_batch(laws=[BASE], reference=spec, x0=x0[None, :], duration=2.0, settings=SETTINGS,
+                                    firmware=firmware)  # fmt: skip
+    assert list(batch.status) == [STATUS_OK]
+    assert batch.column("nfev")[0] <= evaluation_budget(SETTINGS, 2.0, restarts=2 * 201)
+
+
 @pytest.mark.slow
 def test_the_example_firmware_config_in_the_batch():
     """examples/firmware.toml (20 s circle and line, noise, encoders, motor, delay, filter)."""

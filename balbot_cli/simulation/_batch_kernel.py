@@ -553,21 +553,3 @@ def make_kernel(digest: str) -> Any:
         return table, final, info, rows, sw_t
 
     return kernel
-
-
-# -- what _firmware_kernel imports from here until it calls the stepper itself (removed then)
-from ._stepper import (  # noqa: E402
-    LAST,
-    A,
-    error_norm,
-)
-from ._stepper import MAX_FACTOR as MAX_FACTOR  # noqa: E402
-from ._stepper import MIN_FACTOR as MIN_FACTOR  # noqa: E402
-from ._stepper import SAFETY as SAFETY  # noqa: E402
-
-err_norm = error_norm
-
-(a21,), (a31, a32), (a41, a42, a43), (a51, a52, a53, a54), (a61, a62, a63, a64, a65) = (
-    tuple(float(v) for v in A[s, :s]) for s in range(1, LAST)
-)
-b1, _b2, b3, b4, b5, b6 = (float(v) for v in A[LAST])

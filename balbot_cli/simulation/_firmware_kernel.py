@@ -24,10 +24,8 @@ import numpy.typing as npt
 
 from ..controller.sampled import sampled_core
 from ..controller.switching import initial_sign, switch_sign
-from ..model import ALPHA, OMEGA3, OMEGA4, OMEGA5
+from ..model import ALPHA, OMEGA3, OMEGA4, OMEGA5, PHI1, PHI2, X, Y
 from ._batch_kernel import (
-    MAX_FACTOR,
-    MIN_FACTOR,
     NSIG,
     S_D,
     S_SATURATED,
@@ -35,41 +33,41 @@ from ._batch_kernel import (
     S_TAU1_REQ,
     S_TAU2,
     S_TAU2_REQ,
-    SAFETY,
-    a21,
-    a31,
-    a32,
-    a41,
-    a42,
-    a43,
-    a51,
-    a52,
-    a53,
-    a54,
-    a61,
-    a62,
-    a63,
-    a64,
-    a65,
     add_sample,
-    b1,
-    b3,
-    b4,
-    b5,
-    b6,
     compiled,
-    dense,
     dyn_nb,
-    err_norm,
     finish,
     inner_nb,
-    jit,
+    locate_fall,
     new_acc,
     outer_nb,
     ref_raw,
+    to_fixed_tuple,
 )
+from ._stepper import N_STAGES, advance, dense, integrator, jit
 from .motor import motor_torque
 from .sensors import _angle, measure_core
+from .tables import (
+    C_TAU1,
+    C_TAU1_REQ,
+    C_TAU2,
+    C_TAU2_REQ,
+    MC_B2R,
+    MC_INV_R,
+    MC_RB,
+    MO_KT,
+    MO_PRESENT,
+    MO_RESISTANCE,
+    MO_VOLTAGE,
+    N_COMMAND,
+    N_INNER,
+    N_METRICS,
+    N_MODEL,
+    N_OUTER,
+    N_SENSOR,
+    N_STATES,
+    STATUS_OK,
+)
 
 Arr = npt.NDArray[np.float64]
 Consts = Any
@@ -92,20 +90,23 @@ INSTANT = 1e-9
 @jit
 def applied(s: Arr, tau1: float, tau2: float, mct: Consts, motor: Arr) -> tuple[float, float]:
     """The torques the motors deliver for the command at state ``s`` (``motor[0] == 0``: no motor)."""
-    if motor[0] == 0.0:
+    if motor[MO_PRESENT] == 0.0:
         return tau1, tau2
-    fwd = s[OMEGA4] * mct[1] - s[OMEGA3]  # ModelConstants.inv_r
-    half = mct[2] * s[OMEGA5]  # ModelConstants.b2r
-    return (
-        motor_nb(tau1, fwd + half, motor[1], motor[2], motor[3]),
-        motor_nb(tau2, fwd - half, motor[1], motor[2], motor[3]),
-    )
+    fwd = s[OMEGA4] * mct[MC_INV_R] - s[OMEGA3]
+    half = mct[MC_B2R] * s[OMEGA5]
+    kt, resistance, volts = motor[MO_KT], motor[MO_RESISTANCE], motor[MO_VOLTAGE]
+    return motor_nb(tau1, fwd + half, kt, resistance, volts), motor_nb(tau2, fwd - half, kt, resistance, volts)
 
 
 @jit
-def plant(s: Arr, tau1: float, tau2: float, mct: Consts, motor: Arr) -> Arr:
+def plant(t: float, s: Arr, args: Any) -> Arr:
+    """The plant's dy/dt under a held command, ``args = (tau1, tau2, mct, motor)``."""
+    tau1, tau2, mct, motor = args
     t1, t2 = applied(s, tau1, tau2, mct, motor)
-    return dyn_nb((s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7]), t1, t2, mct)
+    return dyn_nb(to_fixed_tuple(s, N_STATES), t1, t2, mct)
+
+
+first_stage, _initial_step, step = integrator(plant)
 
 
 @jit
@@ -116,7 +117,7 @@ def logged(
     cmd: Arr,
     mct: Consts,
     motor: Arr,
-    outer: Arr,
+    outer: Consts,
     kind: int,
     p: Arr,
     wx: Arr,
@@ -129,22 +130,24 @@ def logged(
     outer law on the true state with the controller's sgn(d_v)), the torques applied and
     requested, and whether they differ."""
     r = ref_raw(kind, p, wx, wc, hg, hv, tk)
-    o = outer_nb(ys[0], ys[1], mct[0] * (ys[2] - ys[3]), ys[6], ys[7], r, outer[0], outer[1], outer[2], outer[3],
-                 outer[4], sgn)  # fmt: skip
-    t1, t2 = applied(ys, cmd[0], cmd[1], mct, motor)
-    sig[S_D] = o[0]
+    a1, a2, a3, d0, a0 = outer
+    d, _, _, _, _, _, _, _, _ = outer_nb(ys[X], ys[Y], mct[MC_RB] * (ys[PHI1] - ys[PHI2]), ys[OMEGA4], ys[OMEGA5], r,
+                                         a1, a2, a3, d0, a0, sgn)  # fmt: skip
+    t1, t2 = applied(ys, cmd[C_TAU1], cmd[C_TAU2], mct, motor)
+    req1, req2 = cmd[C_TAU1_REQ], cmd[C_TAU2_REQ]
+    sig[S_D] = d
     sig[S_TAU1] = t1
     sig[S_TAU2] = t2
-    sig[S_TAU1_REQ] = cmd[2]
-    sig[S_TAU2_REQ] = cmd[3]
-    sig[S_SATURATED] = 1.0 if (t1 != cmd[2] or t2 != cmd[3]) else 0.0
+    sig[S_TAU1_REQ] = req1
+    sig[S_TAU2_REQ] = req2
+    sig[S_SATURATED] = 1.0 if (t1 != req1 or t2 != req2) else 0.0
 
 
 @jit
 def run_firmware_one(
     mct: Consts,
     ict: Consts,
-    outer: Arr,
+    outer: Consts,
     beta: float,
     kind: int,
     p: Arr,
@@ -164,53 +167,63 @@ def run_firmware_one(
     rtol: float,
     atol: float,
     fall: float,
+    max_nfev: int,
     settle_r: float,
     row: Arr,
     final: Arr,
 ) -> None:
-    """One firmware-faithful run: its metric row (METRIC_COLUMNS) and last logged state."""
+    """One firmware-faithful run: its metric row (METRIC_COLUMNS) and last logged state.
+
+    Between two instants the plant is integrated by the stepper of :mod:`._stepper` (its
+    first trial step the whole interval); after ``max_nfev`` evaluations the run stops
+    with STATUS_STALLED (the budget the Python loop has, :func:`~.settings.evaluation_budget`
+    with a restart per sample and per command)."""
     acc = new_acc()
     sig = np.zeros(NSIG)
     n_samples = math.floor(duration / ts + 1e-9) + 1
     eps = INSTANT * ts
-    cmd = np.zeros((n_samples + 1, 4))  # row 0: before the first command (zero); row k + 1: sample k's
-    a1, a2, a3, d0, a0 = outer[0], outer[1], outer[2], outer[3], outer[4]
+    cmd = np.zeros((n_samples + 1, N_COMMAND))  # row 0: before the first command (zero); row k + 1: sample k's
+    a1, a2, a3, d0, a0 = outer
     x = x0.copy()
     t = 0.0
     sgn, v_f, thd_f = 0.0, 0.0, 0.0
     log_sgn = 1.0  # sgn(d_v) of the last sample (1 before any)
-    odo = (x0[0], x0[1], 0.0, 0.0, 0.0, False)
+    odo = (x0[X], x0[Y], 0.0, 0.0, 0.0, False)
     k = 0  # samples taken
     n_applied = 0  # commands in force so far
     gi = 0
     switches = 0
     nfev = 0
-    status = 0
+    status = STATUS_OK
     fell_at = np.nan
-    K = np.empty((7, 8))
-    y_new = np.empty(8)
-    tmp = np.empty(8)
-    ys = np.empty(8)
+    K = np.empty((N_STAGES, N_STATES))
+    y_new = np.empty(N_STATES)
+    tmp = np.empty(N_STATES)
+    ys = np.empty(N_STATES)
     if abs(x[ALPHA]) >= fall:  # fallen at t = 0: the one sample, no command yet
-        logged(0.0, x, 1.0, cmd[0], mct, motor, outer, kind, p, wx, wc, hg, hv, sig)
+        logged(0.0, x, 1.0, cmd[k], mct, motor, outer, kind, p, wx, wc, hg, hv, sig)
         add_sample(acc, 0.0, x, sig, settle_r)
         final[:] = x
-        finish(acc, 0.0, 0, 0, 0, row)
+        finish(acc, 0.0, switches, status, nfev, row)
         return
     while True:
         # -- the instant t: a sample, then every command due, then the grid samples at t
         if k < n_samples and k * ts <= t + eps:
             if sensing == 0:  # IdealSensors
-                meas = (x[0], x[1], mct[0] * (x[2] - x[3]), x[4], x[5], x[6], x[7])
+                meas = (x[X], x[Y], mct[MC_RB] * (x[PHI1] - x[PHI2]), x[ALPHA], x[OMEGA3], x[OMEGA4], x[OMEGA5])
             else:
                 meas, odo = measure_nb(x, noise[k], odo, sc)
-            new = sampled_nb(sgn, v_f, thd_f, meas[0], meas[1], meas[2], meas[3], meas[4], meas[5], meas[6],
-                             ref_raw(kind, p, wx, wc, hg, hv, k * ts), a1, a2, a3, d0, a0, ict, beta)  # fmt: skip
-            if k > 0 and new[0] != sgn:
+            mx, my, mth, malpha, malpha_dot, mv, mthd = meas
+            new_sgn, v_f, thd_f, tau1, tau2, req1, req2, _ = sampled_nb(
+                sgn, v_f, thd_f, mx, my, mth, malpha, malpha_dot, mv, mthd, ref_raw(kind, p, wx, wc, hg, hv, k * ts),
+                a1, a2, a3, d0, a0, ict, beta,
+            )  # fmt: skip
+            if k > 0 and new_sgn != sgn:
                 switches += 1
-            sgn, v_f, thd_f = new[0], new[1], new[2]
+            sgn = new_sgn
             log_sgn = sgn
-            cmd[k + 1, 0], cmd[k + 1, 1], cmd[k + 1, 2], cmd[k + 1, 3] = new[3], new[4], new[5], new[6]
+            c = cmd[k + 1]
+            c[C_TAU1], c[C_TAU2], c[C_TAU1_REQ], c[C_TAU2_REQ] = tau1, tau2, req1, req2
             k += 1
         while n_applied < k and n_applied * ts + delay <= t + eps:
             n_applied += 1
@@ -229,68 +242,25 @@ def run_firmware_one(
             t_next = min(t_next, n_applied * ts + delay)
         # -- the plant under the held command over (t, t_next]: grid samples before t_next - eps
         # by the dense output (the others at the next instant, with its sample and command)
-        tau1, tau2 = held[0], held[1]
-        K[0] = plant(x, tau1, tau2, mct, motor)
+        args = (held[C_TAU1], held[C_TAU2], mct, motor)
+        first_stage(args, t, x, K)
         nfev += 1
         h = t_next - t
         while t < t_next:
-            while True:
-                min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
-                if h < min_step:
-                    status = 2
-                    break
-                t_new = t + h
-                if t_new > t_next:
-                    t_new = t_next
-                h = t_new - t
-                for j in range(8):
-                    tmp[j] = x[j] + h * a21 * K[0, j]
-                K[1] = plant(tmp, tau1, tau2, mct, motor)
-                for j in range(8):
-                    tmp[j] = x[j] + h * (a31 * K[0, j] + a32 * K[1, j])
-                K[2] = plant(tmp, tau1, tau2, mct, motor)
-                for j in range(8):
-                    tmp[j] = x[j] + h * (a41 * K[0, j] + a42 * K[1, j] + a43 * K[2, j])
-                K[3] = plant(tmp, tau1, tau2, mct, motor)
-                for j in range(8):
-                    tmp[j] = x[j] + h * (a51 * K[0, j] + a52 * K[1, j] + a53 * K[2, j] + a54 * K[3, j])
-                K[4] = plant(tmp, tau1, tau2, mct, motor)
-                for j in range(8):
-                    tmp[j] = x[j] + h * (a61 * K[0, j] + a62 * K[1, j] + a63 * K[2, j] + a64 * K[3, j] + a65 * K[4, j])
-                K[5] = plant(tmp, tau1, tau2, mct, motor)
-                for j in range(8):
-                    y_new[j] = x[j] + h * (b1 * K[0, j] + b3 * K[2, j] + b4 * K[3, j] + b5 * K[4, j] + b6 * K[5, j])
-                K[6] = plant(y_new, tau1, tau2, mct, motor)
-                nfev += 6
-                en = err_norm(x, y_new, K, h, rtol, atol)
-                if en < 1.0:
-                    factor = MAX_FACTOR if en == 0.0 else min(MAX_FACTOR, SAFETY * en ** (-0.2))
-                    h_next = h * factor
-                    break
-                h = h * max(MIN_FACTOR, SAFETY * en ** (-0.2))
-            if status != 0:
+            status, t_new, h, h_next, nfev = step(args, t, x, h, t_next, K, y_new, tmp, rtol, atol, nfev, max_nfev)
+            if status != STATUS_OK:
                 break
             te = t_new
             fell_now = abs(y_new[ALPHA]) >= fall
+            hi = 1.0
             if fell_now:  # the crossing, by bisection on the dense output (it starts below)
-                lo, hi = 0.0, 1.0
-                for _ in range(200):
-                    mid = 0.5 * (lo + hi)
-                    if mid <= lo or mid >= hi:
-                        break
-                    dense(x, K, h, mid, ys)
-                    if abs(ys[ALPHA]) < fall:
-                        lo = mid
-                    else:
-                        hi = mid
-                    if (hi - lo) * h <= 4.0 * 2.220446049250313e-16 * max(1.0, abs(t)):
-                        break
+                hi = locate_fall(fall, t, x, K, h, fall - abs(x[ALPHA]), ys)
                 te = t + hi * h
             while gi < tg.shape[0] and tg[gi] <= te and (fell_now or tg[gi] < t_next - eps):
                 if fell_now and tg[gi] >= te:
                     break
                 if tg[gi] == t_new:
-                    for j in range(8):
+                    for j in range(N_STATES):
                         ys[j] = y_new[j]
                 else:
                     dense(x, K, h, (tg[gi] - t) / h, ys)
@@ -305,21 +275,24 @@ def run_firmware_one(
                 add_sample(acc, te, ys, sig, settle_r)
                 final[:] = ys
                 break
-            for j in range(8):
-                x[j] = y_new[j]
-                K[0, j] = K[6, j]
+            advance(x, y_new, K)
             t = t_new
             h = h_next
-        if status != 0 or not math.isnan(fell_at):
+        if status != STATUS_OK or not math.isnan(fell_at):
             break
         t = t_next
     finish(acc, fell_at, switches, status, nfev, row)
 
 
 def make_firmware_kernel(digest: str) -> Any:
-    """The firmware batch kernel, a closure over ``digest`` (see :func:`._batch_kernel.make_kernel`)."""
+    """The firmware batch kernel, a closure over ``digest`` (see :func:`._batch_kernel.make_kernel`).
 
-    @numba.njit(cache=True, nogil=True, parallel=True)
+    Its tables are those of :mod:`.tables`: ``mc`` (N_MODEL columns), ``ic`` (N_INNER),
+    ``outer`` (N_OUTER), ``sens`` (N_SENSOR), ``noise`` (N_NOISE), ``motor`` (N_MOTOR).
+    Not parallel: :func:`~.batch.run_rows` runs it on threads, each on its own robots.
+    """
+
+    @numba.njit(cache=True, nogil=True)
     def firmware_kernel(
         mc: Arr,
         ic: Arr,
@@ -343,22 +316,20 @@ def make_firmware_kernel(digest: str) -> Any:
         rtol: float,
         atol: float,
         fall: float,
+        max_nfev: int,
         settle_r: float,
     ) -> tuple[Arr, Arr]:
         _ = len(digest)  # the sources' digest is part of the cache key
         n = mc.shape[0]
-        table = np.empty((n, 13))
-        final = np.empty((n, 8))
-        for i in numba.prange(n):
-            m_ = mc[i]
-            mct = (m_[0], m_[1], m_[2], m_[3], m_[4], m_[5], m_[6], m_[7], m_[8], m_[9], m_[10])
-            c = ic[i]
-            ict = (c[0], c[1] != 0.0, c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10], c[11],
-                   c[12], c[13], c[14], c[15], c[16])  # fmt: skip
-            s = sens[i]  # SensorConstants of robot i (yaw_gyro as 0/1)
-            sc = (s[0], s[1], s[2], s[3], s[4] != 0.0, s[5], s[6], s[7], s[8], s[9], s[10], s[11], s[12])
-            run_firmware_one(mct, ict, outer, beta, kind, p, wx, wc, hg, hv, x0[i], tg, duration, ts, delay,
-                             sensing, sc, noise, motor, rtol, atol, fall, settle_r, table[i], final[i])  # fmt: skip
+        table = np.empty((n, N_METRICS))
+        final = np.empty((n, N_STATES))
+        og = to_fixed_tuple(outer, N_OUTER)
+        for i in range(n):
+            mct = to_fixed_tuple(mc[i], N_MODEL)
+            ict = to_fixed_tuple(ic[i], N_INNER)
+            sc = to_fixed_tuple(sens[i], N_SENSOR)  # SensorConstants of robot i (yaw_gyro as 0/1)
+            run_firmware_one(mct, ict, og, beta, kind, p, wx, wc, hg, hv, x0[i], tg, duration, ts, delay, sensing, sc,
+                             noise, motor, rtol, atol, fall, max_nfev, settle_r, table[i], final[i])  # fmt: skip
         return table, final
 
     return firmware_kernel

@@ -13,8 +13,6 @@ like the continuous batch's; like it, it imports numba only when called.
 
 from __future__ import annotations
 
-import hashlib
-import inspect
 import math
 from collections.abc import Sequence
 from functools import lru_cache
@@ -28,12 +26,23 @@ from ..controller import switching as _switching_mod
 from ..controller.sampled import NO_FILTER
 from . import motor as _motor_mod
 from . import sensors as _sensors_mod
-from .batch import _DIGEST_MODULES, METRIC_COLUMNS, BatchResult, ReferenceSpec, batch_constants
+from .batch import (
+    _DIGEST_MODULES,
+    KERNEL_FILES,
+    BatchResult,
+    ReferenceSpec,
+    batch_constants,
+    outer_table,
+    run_rows,
+    shared_outer,
+    source_digest,
+)
 from .firmware import FirmwareSettings, firmware_grid
 from .metrics import SETTLE_RADIUS
 from .motor import MotorModel
 from .sensors import SensorModel, noise_draws, sensor_constants
-from .settings import SimulationSettings
+from .settings import SimulationSettings, evaluation_budget
+from .tables import MOTOR_FIELDS, N_METRICS, N_MOTOR, N_NOISE, N_SENSOR, N_STATES
 
 __all__ = ["simulate_firmware_batch"]
 
@@ -68,18 +77,16 @@ def simulate_firmware_batch(
         every run sees the same draws, as each single run would).
     """
     if not laws:
-        return BatchResult(table=np.zeros((0, len(METRIC_COLUMNS))), final_state=np.zeros((0, 8)))
-    o = laws[0].outer
-    if any(law.outer != o for law in laws):
-        raise ValueError("every law of a batch must share the outer gains")
+        return BatchResult(table=np.zeros((0, N_METRICS)), final_state=np.zeros((0, N_STATES)))
+    o = shared_outer(laws)
     x0 = np.atleast_2d(np.asarray(x0, dtype=float))
-    if x0.shape != (len(laws), 8):
-        raise ValueError(f"x0 must have shape ({len(laws)}, 8), got {x0.shape}")
+    if x0.shape != (len(laws), N_STATES):
+        raise ValueError(f"x0 must have shape ({len(laws)}, {N_STATES}), got {x0.shape}")
     ts = float(firmware.sample_time)
     beta = filter_coefficient(ts, firmware.velocity_cutoff_hz)
     n_samples = math.floor(duration / ts + 1e-9) + 1
     if sensors is None:
-        sensing, noise, sens = 0, np.zeros((1, 3)), np.zeros((len(laws), 13))
+        sensing, noise, sens = 0, np.zeros((1, N_NOISE)), np.zeros((len(laws), N_SENSOR))
     else:
         sensing, noise = 1, noise_draws(sensors, n_samples)
         sens = np.array(
@@ -88,30 +95,36 @@ def simulate_firmware_batch(
                 for i, law in enumerate(laws)
             ]
         )
-    mot = np.zeros(4) if motor is None else np.array([1.0, motor.kt, motor.resistance, motor.supply_voltage])
+    mot = np.zeros(N_MOTOR)
+    if motor is not None:
+        mot[:] = [1.0 if f == "present" else float(getattr(motor, f)) for f in MOTOR_FIELDS]
     mc, ic = batch_constants(laws)
     kind, rp, wx, wc, hg, hv = reference.arrays()
 
     def arr(a: Any) -> np.ndarray:
         return np.array(a, dtype=float, order="C")
 
-    table, final = _firmware_kernel()(
-        arr(mc), arr(ic), arr([o.a1, o.a2, o.a3, o.d0, o.a0]), float(NO_FILTER if beta is None else beta), int(kind),
+    budget = evaluation_budget(settings, duration, restarts=2 * n_samples)  # a sample and a command each
+    args = (
+        arr(mc), arr(ic), arr(outer_table(o)), float(NO_FILTER if beta is None else beta), int(kind),
         arr(rp), arr(wx), arr(wc), arr(hg), arr(hv), arr(x0), arr(firmware_grid(duration, settings.output_dt)),
         float(duration), ts, float(firmware.delay), int(sensing), arr(sens), arr(noise), arr(mot),
-        float(settings.rtol), float(settings.atol), math.radians(settings.fall_deg), float(SETTLE_RADIUS),
+        float(settings.rtol), float(settings.atol), math.radians(settings.fall_deg), int(budget), float(SETTLE_RADIUS),
     )  # fmt: skip
+    table, final = run_rows(_firmware_kernel(), args, PER_ROBOT)
     table.setflags(write=False)
     final.setflags(write=False)
     return BatchResult(table=table, final_state=final)
 
 
+PER_ROBOT = ("mc", "ic", "x0", "sens")
+"""The firmware kernel's arguments with one row per robot (:func:`~.batch.run_rows` splits them)."""
+
+
 def _source_digest() -> str:
     """Digest of every source the firmware kernel compiles (ties numba's cache entry to them)."""
-    h = hashlib.sha256()
-    for mod in (*_DIGEST_MODULES, _sampled_mod, _switching_mod, _sensors_mod, _motor_mod):
-        h.update(inspect.getsource(mod).encode("utf-8"))
-    return h.hexdigest()
+    modules = (*_DIGEST_MODULES, _sampled_mod, _switching_mod, _sensors_mod, _motor_mod)
+    return source_digest(modules, (*KERNEL_FILES, "_firmware_kernel.py"))
 
 
 @lru_cache(maxsize=1)

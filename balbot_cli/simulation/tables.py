@@ -22,6 +22,11 @@ from ..reference import REF_FIELDS
 from .signals import SIGNAL_NAMES
 
 __all__ = [
+    "COMMAND_FIELDS",
+    "C_TAU1",
+    "C_TAU1_REQ",
+    "C_TAU2",
+    "C_TAU2_REQ",
     "INFO_COLUMNS",
     "I_SAMPLES",
     "I_T_END",
@@ -33,15 +38,25 @@ __all__ = [
     "MC_INV_R",
     "MC_RB",
     "METRIC_COLUMNS",
+    "MOTOR_FIELDS",
+    "MO_KT",
+    "MO_PRESENT",
+    "MO_RESISTANCE",
+    "MO_VOLTAGE",
     "M_FELL_AT",
     "M_NFEV",
     "M_STATUS",
     "M_SWITCHES",
+    "NOISE_COLUMNS",
+    "N_COMMAND",
     "N_INFO",
     "N_INNER",
     "N_METRICS",
     "N_MODEL",
+    "N_MOTOR",
+    "N_NOISE",
     "N_OUTER",
+    "N_SENSOR",
     "N_SIGNALS",
     "N_STATES",
     "OUTER_FIELDS",
@@ -50,6 +65,7 @@ __all__ = [
     "R_V",
     "R_X",
     "R_Y",
+    "SENSOR_FIELDS",
     "STATUS_CHATTER",
     "STATUS_OK",
     "STATUS_STALLED",
@@ -140,3 +156,36 @@ MC_RB = ModelConstants._fields.index("rb")
 MC_INV_R = ModelConstants._fields.index("inv_r")
 MC_B2R = ModelConstants._fields.index("b2r")
 """Columns of the model table the kernels read besides the dynamics (r/b, 1/r, b/(2r))."""
+
+SENSOR_FIELDS: tuple[str, ...] = (
+    "tilt_noise",
+    "gyro_noise",
+    "gyro_bias",
+    "quantum",
+    "yaw_gyro",
+    "r",
+    "rb",
+    "ts",
+    "phi1_0",
+    "phi2_0",
+    "theta0",
+    "v0",
+    "w0",
+)
+"""The sensor table of the firmware kernel: :data:`~.sensors.SensorConstants` per robot
+(``yaw_gyro`` as 0/1), in the order ``measure_core`` unpacks them."""
+N_SENSOR = len(SENSOR_FIELDS)
+
+NOISE_COLUMNS: tuple[str, ...] = ("tilt", "tilt_rate", "yaw_rate")
+"""The draws of one controller sample (:func:`~.sensors.noise_draws`), in ``measure_core``'s order."""
+N_NOISE = len(NOISE_COLUMNS)
+
+MOTOR_FIELDS: tuple[str, ...] = ("present", "kt", "resistance", "supply_voltage")
+"""The motor row of the firmware kernel (``present`` 0: no motor model, the command as it is)."""
+N_MOTOR = len(MOTOR_FIELDS)
+MO_PRESENT, MO_KT, MO_RESISTANCE, MO_VOLTAGE = (MOTOR_FIELDS.index(f) for f in MOTOR_FIELDS)
+
+COMMAND_FIELDS: tuple[str, ...] = ("tau1", "tau2", "tau1_requested", "tau2_requested")
+"""A command of the firmware kernel's history: the torques commanded and those the law asked for, N m."""
+N_COMMAND = len(COMMAND_FIELDS)
+C_TAU1, C_TAU2, C_TAU1_REQ, C_TAU2_REQ = (COMMAND_FIELDS.index(f) for f in COMMAND_FIELDS)
