@@ -158,3 +158,25 @@ def test_the_example_firmware_config_in_the_batch():
         )
         assert_metrics_close(batch.metrics(0), single.metrics, sc.name)
         assert single.metrics.switches >= 1
+
+
+def test_compile_notice_only_when_a_kernel_must_be_compiled(monkeypatch):
+    """The progress line before a first compilation: none when the kernel is cached or loaded."""
+    from balbot_cli.simulation import firmware_batch
+
+    monkeypatch.setattr(firmware_batch, "kernel_cached", lambda: False)
+    monkeypatch.setattr(firmware_batch, "firmware_kernel_cached", lambda: True)
+    assert "compiling the simulation kernel" in (firmware_batch.compile_notice() or "")
+    assert firmware_batch.compile_notice(firmware=True) is None
+    monkeypatch.setattr(firmware_batch, "kernel_cached", lambda: True)
+    monkeypatch.setattr(firmware_batch, "firmware_kernel_cached", lambda: False)
+    assert firmware_batch.compile_notice() is None
+    assert "firmware simulation kernel" in (firmware_batch.compile_notice(firmware=True) or "")
+
+
+def test_the_firmware_cache_probe_sees_an_empty_cache(tmp_path, monkeypatch):
+    from balbot_cli.simulation import firmware_batch
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(firmware_batch._firmware_kernel, "cache_info", lambda: type("I", (), {"currsize": 0})())
+    assert firmware_batch.firmware_kernel_cached() is False

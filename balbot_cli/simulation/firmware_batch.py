@@ -14,6 +14,7 @@ like the continuous batch's; like it, it imports numba only when called.
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Sequence
 from functools import lru_cache
 from typing import Any
@@ -31,7 +32,9 @@ from .batch import (
     KERNEL_FILES,
     BatchResult,
     ReferenceSpec,
+    _cache_folder,
     batch_constants,
+    kernel_cached,
     outer_table,
     run_rows,
     shared_outer,
@@ -44,7 +47,7 @@ from .sensors import SensorModel, noise_draws, sensor_constants
 from .settings import SimulationSettings, evaluation_budget
 from .tables import MOTOR_FIELDS, N_METRICS, N_MOTOR, N_NOISE, N_SENSOR, N_STATES
 
-__all__ = ["simulate_firmware_batch"]
+__all__ = ["COMPILE_NOTICE", "compile_notice", "firmware_kernel_cached", "simulate_firmware_batch"]
 
 
 def simulate_firmware_batch(
@@ -125,6 +128,39 @@ def _source_digest() -> str:
     """Digest of every source the firmware kernel compiles (ties numba's cache entry to them)."""
     modules = (*_DIGEST_MODULES, _sampled_mod, _switching_mod, _sensors_mod, _motor_mod)
     return source_digest(modules, (*KERNEL_FILES, "_firmware_kernel.py"))
+
+
+FIRMWARE_INDEX_PATTERN = "_firmware_kernel.make_firmware_kernel.locals.firmware_kernel-*.py{major}{minor}*.nbi"
+"""numba's index file of the firmware kernel (see :data:`~.batch.KERNEL_INDEX_PATTERN`)."""
+
+
+def firmware_kernel_cached() -> bool:
+    """Whether numba's cache folder holds an index of the firmware kernel (or it is loaded).
+
+    A quicker, looser probe than :func:`~.batch.kernel_cached`: an index written for other
+    sources answers True (numba then compiles anyway); no index answers False. Imports no numba.
+    """
+    if _firmware_kernel.cache_info().currsize > 0:
+        return True
+    folder = _cache_folder()
+    pattern = FIRMWARE_INDEX_PATTERN.format(major=sys.version_info.major, minor=sys.version_info.minor)
+    return folder is not None and any(folder.glob(pattern))
+
+
+COMPILE_NOTICE = "balbot: compiling the {what} (once per machine and balbot version, ~15 s; then cached by numba)"
+"""The progress line a command prints before a kernel's first compilation (:func:`compile_notice`)."""
+
+
+def compile_notice(firmware: bool = False) -> str | None:
+    """The line to print before a run that will compile a kernel first, else ``None``.
+
+    ``firmware``: the firmware-faithful kernel (:mod:`.firmware_batch`, whose cache is
+    judged by its index file alone), else the continuous one (:func:`kernel_cached`).
+    Nothing is compiled or loaded.
+    """
+    if firmware:
+        return None if firmware_kernel_cached() else COMPILE_NOTICE.format(what="firmware simulation kernel")
+    return None if kernel_cached() else COMPILE_NOTICE.format(what="simulation kernel")
 
 
 @lru_cache(maxsize=1)

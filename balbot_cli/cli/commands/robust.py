@@ -138,6 +138,12 @@ def robust(
                 task = bar.add_task("samples", total=n_total)
                 return sweep(executor, lambda k: bar.advance(task, k))
 
+        if workers is None and scheduler is None and n_total > 0 and is_tty():  # with the progress bar
+            from ...simulation.firmware_batch import compile_notice
+
+            notice = compile_notice(firmware=cfg.firmware is not None)
+            if notice is not None:
+                typer.echo(notice, err=True)
         if workers is not None or scheduler is not None:
             from ...pipeline.robust_dask import dask_client, dask_executor
 
