@@ -510,9 +510,11 @@ def make_kernel(digest: str) -> Any:
     :mod:`.tables`: ``mc`` of N_MODEL columns, ``ic`` of N_INNER, ``outer`` of N_OUTER.
     """
 
-    # not parallel: batch.run_rows runs it on threads, each on its own rows (the gufunc of
-    # numba's parallel=True doubled the kernel's compile time and its loading)
-    @numba.njit(cache=True, nogil=True)
+    # parallel: the samples are independent (each writes its own rows), so the result does
+    # not depend on the number of threads; prange spreads them over the cores. (Compiled
+    # without it and run on threads from Python, the kernel compiles 3 s faster but runs
+    # 30 % slower: measured with benchmarks/bench_kernels.py.)
+    @numba.njit(cache=True, nogil=True, parallel=True)
     def kernel(
         mc: Arr,
         ic: Arr,
@@ -545,7 +547,7 @@ def make_kernel(digest: str) -> Any:
         rows = np.empty((n, m, LOG_COLUMNS))
         sw_t = np.empty((n, n_sw))
         og = to_fixed_tuple(outer, N_OUTER)
-        for i in range(n):
+        for i in numba.prange(n):
             mct = to_fixed_tuple(mc[i], N_MODEL)
             ict = to_fixed_tuple(ic[i], N_INNER)
             run_one(mct, ict, og, kind, p, wx, wc, hg, hv, x0[i], tg, duration, rtol, atol, fall, hyst, max_sw,

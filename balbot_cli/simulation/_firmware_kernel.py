@@ -289,10 +289,10 @@ def make_firmware_kernel(digest: str) -> Any:
 
     Its tables are those of :mod:`.tables`: ``mc`` (N_MODEL columns), ``ic`` (N_INNER),
     ``outer`` (N_OUTER), ``sens`` (N_SENSOR), ``noise`` (N_NOISE), ``motor`` (N_MOTOR).
-    Not parallel: :func:`~.batch.run_rows` runs it on threads, each on its own robots.
+    Parallel over the robots (prange), as the batch kernel.
     """
 
-    @numba.njit(cache=True, nogil=True)
+    @numba.njit(cache=True, nogil=True, parallel=True)
     def firmware_kernel(
         mc: Arr,
         ic: Arr,
@@ -324,7 +324,7 @@ def make_firmware_kernel(digest: str) -> Any:
         table = np.empty((n, N_METRICS))
         final = np.empty((n, N_STATES))
         og = to_fixed_tuple(outer, N_OUTER)
-        for i in range(n):
+        for i in numba.prange(n):
             mct = to_fixed_tuple(mc[i], N_MODEL)
             ict = to_fixed_tuple(ic[i], N_INNER)
             sc = to_fixed_tuple(sens[i], N_SENSOR)  # SensorConstants of robot i (yaw_gyro as 0/1)
