@@ -113,6 +113,7 @@ def test_batch_equals_single_run(cfg, name, a0):
     assert saturated >= 1  # the torque limit is exercised
 
 
+@pytest.mark.slow
 def test_batch_falls_like_the_single_run(cfg):
     """A robot pushed over (large initial tilt, small torque limit) falls at the same time."""
     base = law_from_config(cfg)

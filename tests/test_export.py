@@ -164,6 +164,7 @@ def test_export_bytes_are_deterministic(systems):
     assert export_bytes(systems, ".mat", "x")[:24] == b"MATLAB 5.0 MAT-file, wri"
 
 
+@pytest.mark.slow
 def test_cli_export_and_errors(tmp_path):
     cfg = tmp_path / "s.toml"
     cfg.write_text(sampled_text(), encoding="utf-8")

@@ -105,6 +105,7 @@ def test_firmware_batch_equals_the_single_firmware_run(random_robot, ts, delay, 
             np.testing.assert_allclose(batch.final_state[i], single.states[-1], rtol=1e-6, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_firmware_batch_falls_like_the_single_run():
     """Pushed over under a weak motor: the same fall; beyond the fall limit at t = 0: fallen at 0."""
     robot = dataclasses.replace(BASE.robot, tau_max=1.0)
@@ -121,6 +122,7 @@ def test_firmware_batch_falls_like_the_single_run():
     assert batch.metrics(2).fell_at == 0.0
 
 
+@pytest.mark.slow
 def test_firmware_batch_has_the_single_runs_budget_of_evaluations():
     """A run past its budget of evaluations (the Python loop's: a restart per sample and per
     command on top) stops with STATUS_STALLED where the single run raises; within it, as before."""

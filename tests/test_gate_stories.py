@@ -56,6 +56,7 @@ def edit(repo: Path, *pairs: tuple[str, str]) -> None:
     p.write_text(text, encoding="utf-8")
 
 
+@pytest.mark.slow
 def test_loosening_a_limit_in_the_same_pull_request_is_refused_and_listed(repo):
     # a worse design (slower poles: less phase margin? whatever it is, the limits are what matters)
     edit(
@@ -96,6 +97,7 @@ def test_loosening_a_limit_in_the_same_pull_request_is_refused_and_listed(repo):
     assert "accepted with --accept-loosened" in junit.read_text(encoding="utf-8")
 
 
+@pytest.mark.slow
 def test_a_worse_design_cannot_pass_by_relaxing_its_own_limits(repo):
     """Cut a gain and relax the limits it breaks, in one commit: still FAIL."""
     cfg = repo / "balbot.toml"
@@ -276,6 +278,7 @@ def test_every_row_agrees_with_its_verdict(tmp_path, change):
             assert (m.group(1) == "PASS") == _holds(value, rel, float(m.group(5))), line
 
 
+@pytest.mark.slow
 def test_lower_gain_margin_has_one_sign_and_diffs_say_worse(tmp_path):
     base = tmp_path / "base.toml"
     base.write_text(EXAMPLE, encoding="utf-8")

@@ -47,6 +47,7 @@ def test_an_array_of_parameters_gives_the_tuples_numbers():
     assert circle_kin(2.5, np.array(p)) == circle_kin(2.5, p)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", sorted(SPECS))
 def test_every_path_to_a_reference_is_the_kinds_spec(kind, tmp_path):
     """make_reference (the configured scenario), ReferenceSpec.reference (the batch's) and the

@@ -166,6 +166,7 @@ def test_exported_sample_reproduces_the_batch_result(sweep):
     assert saturated > 0  # the torque limit is active in some of them
 
 
+@pytest.mark.slow
 def test_a_fragile_design_fails_on_some_robots_and_a_robust_one_on_none():
     req = "max_tilt_deg = 30.0"
     fragile = run_robust(
@@ -206,6 +207,7 @@ def test_region_of_attraction_grows_with_the_torque_limit():
     assert not small.recovered.all()
 
 
+@pytest.mark.slow
 def test_robust_command_writes_json_csv_and_a_sample(tmp_path):
     p = tmp_path / "r.toml"
     p.write_text(
@@ -228,6 +230,7 @@ def test_robust_command_writes_json_csv_and_a_sample(tmp_path):
     assert json.loads(r2.output)["samples"] == 5
 
 
+@pytest.mark.slow
 def test_firmware_config_runs_the_firmware_loop_per_sample():
     """With [firmware] each sample runs the firmware-faithful loop (compiled): what `balbot
     simulate` runs on the exported sample, to 1e-6 in every metric."""
@@ -256,6 +259,7 @@ def test_exported_sample_of_an_lqr_design_keeps_the_nominal_gains():
     assert exported.robot.m0 == run.values[0, 0]
 
 
+@pytest.mark.slow
 def test_check_gates_on_the_robust_requirements(tmp_path):
     p = tmp_path / "c.toml"
     p.write_text(

@@ -90,6 +90,7 @@ def test_check_imports_no_spline_and_never_computes_the_cascade_margins(cfg):
         assert la.margins == an.analyze_loop(loop).margins
 
 
+@pytest.mark.slow
 def test_root_locus_summary_without_control_agrees_with_its_branches(cfg):
     """Crossings and stable interval (no python-control) against control.root_locus_map."""
     a = analyze_config(cfg, sample_time=0.01, delay=0.002, cascade=False)
