@@ -465,7 +465,8 @@ def test_the_cache_probe_predicts_numbas_own_cache_hit(tmp_path, monkeypatch):
         batch._source_digest = lambda: "other sources"
         kernel = batch._kernel()
         probe = batch.kernel_args(
-            mc=batch.np.zeros((1, 11)), ic=batch.np.zeros((1, 12)), outer=batch.np.zeros(5),
+            mc=batch.np.zeros((1, batch.N_MODEL)), ic=batch.np.zeros((1, batch.N_INNER)),
+            outer=batch.np.zeros(batch.N_OUTER),
             reference=batch.ReferenceSpec(kind="line", options=(("start", (0.0, 0.0)), ("heading", 0.0),
                                                                ("speed", 1.0))),
             x0=batch.np.zeros((1, 8)), duration=1.0, settings=batch.SimulationSettings(), log=False)
