@@ -244,6 +244,20 @@ class Config:
     motor: MotorModel | None = None
     tune: TuneSettings = field(default_factory=TuneSettings)
 
+    def plausibility(self) -> list[str]:
+        """What is physically implausible about the robot (a unit slip inside every key's
+        range), one sentence each; empty when nothing is
+        (:func:`~balbot_cli.model.plausibility.plausibility_warnings`)."""
+        from ..model.plausibility import plausibility_warnings
+
+        limits = []
+        if self.robot.tau_max is not None:
+            limits.append((self.robot.tau_max, "robot.tau_max"))
+        if self.motor is not None:
+            limits.append((self.motor.stall_torque, "the motors' stall torque kt V / R"))
+        limit, name = min(limits) if limits else (None, "")
+        return plausibility_warnings(self.robot, torque_limit=limit, limit_name=name)
+
     def scenario(self, name: str) -> Scenario:
         """The scenario called ``name``; ConfigError with the known names otherwise."""
         for s in self.scenarios:
