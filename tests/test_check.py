@@ -328,6 +328,19 @@ def test_ci_examples_use_real_options():
         assert "--junit" in used and "--summary" in used and "--report" in used
 
 
+def test_ci_examples_run_the_gate_whatever_file_a_pull_request_changes():
+    """No path filter: a pull request that edits only a waypoint CSV (or a log, or the
+    exported C) must still run the gate; a static filter cannot know what a config reads."""
+    import re
+
+    gh = (ROOT / "examples" / "ci" / "github-actions.yml").read_text()
+    on = gh[gh.index("\non:") : gh.index("\npermissions:")]
+    assert "pull_request" in on and not re.search(r"^\s+paths(-ignore)?:", on, re.M), on
+    gl = (ROOT / "examples" / "ci" / "gitlab-ci.yml").read_text()
+    rules = gl[gl.index("  rules:") : gl.index("  script:")]
+    assert "merge_request_event" in rules and "changes:" not in rules.replace("`changes:`", ""), rules
+
+
 def test_regression_against_an_unstable_baseline_and_to_an_unstable_loop():
     from balbot_cli.config import RegressionLimits
 

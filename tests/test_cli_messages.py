@@ -43,3 +43,36 @@ def test_every_balbot_error_is_one_line_with_its_exit_code(capsys, exc, code):
     assert info.value.exit_code == code
     err = capsys.readouterr().err.splitlines()
     assert err == [f"balbot: error: {exc}"]
+
+
+def _help_texts(command) -> list[str]:
+    texts = [command.help or ""]
+    texts += [getattr(p, "help", None) or "" for p in command.params]
+    return texts
+
+
+def test_every_help_text_keeps_its_square_brackets():
+    """Words in square brackets ("[uncertainty] samples", "balbot[distributed]") are text, not markup."""
+    import re
+
+    import typer.main
+    from typer.testing import CliRunner
+
+    from balbot_cli.cli import app
+
+    group = typer.main.get_command(app)
+    runner = CliRunner()
+    names = list(group.commands)  # type: ignore[attr-defined]
+    assert {"validate", "design", "analyze", "simulate", "report", "check", "robust", "tune"} <= set(names)
+    checked = 0
+    for name in names:
+        cmd = group.commands[name]  # type: ignore[attr-defined]
+        subs = list(getattr(cmd, "commands", {}).items()) or [(None, cmd)]
+        for sub, c in subs:
+            args = [name, sub, "--help"] if sub else [name, "--help"]
+            out = " ".join(runner.invoke(app, args, terminal_width=200).output.split())
+            for text in _help_texts(c):
+                for bracket in re.findall(r"\S*\[[^\]\s][^\]]*\]\S*", text):
+                    assert " ".join(bracket.split()) in out, (args, bracket)
+                    checked += 1
+    assert checked >= 5  # the help texts do use brackets: the test looks at something

@@ -70,7 +70,7 @@ BAD = [
     ("poles and gains", "poles = [-4.0, -6.0, -8.0]", "poles = [-4.0, -6.0, -8.0]\nk10 = 1.0", r"not both"),
     ("negative yaw gain", "k = 8.0 ", "k = -8.0 ", r"controller\.yaw\.k = -8\.0: must be in \[1e-06, 10000\] 1/s"),
     ("feedforward not bool", "feedforward = true", 'feedforward = "yes"', r"expected true or false"),
-    ("unknown section", "[analysis]", "[analysys]", r"analysys: unknown key; did you mean 'analysis'\?"),
+    ("unknown section", "[analysis]", "[analysys]", r"unknown table \[analysys\]; did you mean \[analysis\]\?"),
     (
         "unknown reference",
         'reference = "circle"',
@@ -223,3 +223,30 @@ def test_validate_summary():
     r = runner.invoke(app, ["validate"])
     assert r.exit_code == 0, r.output
     assert "k10 =" in r.stdout and "circle" in r.stdout
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        (
+            "[scenarios.circle]",
+            "[scenario.circle]",
+            "unknown table [scenario.circle]; did you mean [scenarios.circle]?",
+        ),
+        ("[robot]", "[robots]", "unknown table [robots]; did you mean [robot]?"),
+        ("[controller.yaw]", "[controler.yaw]", "unknown table [controler.yaw]; did you mean [controller.yaw]?"),
+        (
+            "[requirements.regression]",
+            "[requirement.regression]",
+            "unknown table [requirement.regression]; did you mean [requirements.regression]?",
+        ),
+    ],
+)
+def test_a_misspelt_table_is_an_unknown_table_with_the_right_name(tmp_path, old, new, message):
+    text = (Path(__file__).resolve().parents[1] / "examples" / "robot.toml").read_text(encoding="utf-8")
+    assert old in text
+    p = tmp_path / "balbot.toml"
+    p.write_text(text.replace(old, new), encoding="utf-8")
+    with pytest.raises(ConfigError) as err:
+        load_config(p)
+    assert str(err.value) == f"{p}: {message}"

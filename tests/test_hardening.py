@@ -271,8 +271,8 @@ def test_missing_controller_tables_are_reported_together(tmp_path):
     assert line == f"balbot: error: {cfg}: missing tables [controller.inner], [controller.yaw], [controller.outer]"
     typo = write(tmp_path, EXAMPLE.replace("[controller.yaw]", "[controller.yaww]").replace("[robot]", "[robo]"))
     line = one_line_error(run("validate", "--config", str(typo)))
-    assert (
-        "missing tables [robot] (is robo a misspelling?), [controller.yaw] (is controller.yaww a misspelling?)" in line
+    assert line.endswith(
+        ": unknown tables [robo] (did you mean [robot]?), [controller.yaww] (did you mean [controller.yaw]?)"
     )
 
 

@@ -428,7 +428,7 @@ def loads_config(
     if missing and "robot" in data:  # the robot's own errors first, then every missing table at once
         _robot(top.sub("robot"))
     if missing:
-        raise ConfigError(f"{source}: missing table{'s' if len(missing) > 1 else ''} {', '.join(missing)}")
+        raise ConfigError(f"{source}: {_missing_message(missing)}")
     robot = _robot(top.sub("robot"))
     controller = _controller(top.sub("controller"))
     simulation = _simulation(top.sub("simulation", required=False))
@@ -460,6 +460,20 @@ def loads_config(
         tune=tune,
         **robust,
     )
+
+
+def _missing_message(missing: list[tuple[str, str | None]]) -> str:
+    """``unknown table [robo]; did you mean [robot]?`` for the misspelt ones, then the missing ones."""
+    typos = [(want, typo) for want, typo in missing if typo]
+    absent = [want for want, typo in missing if not typo]
+    parts = []
+    if len(typos) == 1:
+        parts.append(f"unknown table [{typos[0][1]}]; did you mean [{typos[0][0]}]?")
+    elif typos:
+        parts.append("unknown tables " + ", ".join(f"[{t}] (did you mean [{w}]?)" for w, t in typos))
+    if absent:
+        parts.append(f"missing table{'s' if len(absent) > 1 else ''} " + ", ".join(f"[{w}]" for w in absent))
+    return "; ".join(parts)
 
 
 def default_config_text() -> str:

@@ -10,7 +10,7 @@ from typing import Any, Literal, TypeVar, overload
 from ..errors import ConfigError
 from .bounds import Range
 
-__all__ = ["Table", "did_you_mean", "fmt_toml_value", "parse_complex"]
+__all__ = ["Table", "did_you_mean", "fmt_toml_value", "parse_complex", "table_paths"]
 
 _D = TypeVar("_D")  # the type of a reader's `default` (returned when the key is absent)
 
@@ -18,6 +18,15 @@ _D = TypeVar("_D")  # the type of a reader's `default` (returned when the key is
 def did_you_mean(word: str, options: list[str]) -> str:
     match = difflib.get_close_matches(word, options, n=1, cutoff=0.5)
     return f"; did you mean {match[0]!r}?" if match else ""
+
+
+def table_paths(data: dict[str, Any]) -> list[list[str]]:
+    """The paths (lists of names) of the innermost tables of ``data``, ``[[]]`` when it holds
+    no sub-table: ``{"c": {...}, "d": {...}}`` gives ``[["c"], ["d"]]``."""
+    subs = [k for k, v in data.items() if isinstance(v, dict)]
+    if not subs or len(subs) < len(data):
+        return [[]]
+    return [[k, *rest] for k in subs for rest in table_paths(data[k])]
 
 
 def fmt_toml_value(value: Any) -> str:
@@ -61,27 +70,42 @@ class Table:
             return ConfigError(f"{self.source}: {self.key(typo[0])}: unknown key; did you mean {name!r}?")
         return ConfigError(f"{self.source}: {self.key(name)}: missing key ({what})")
 
-    def missing_paths(self, paths: tuple[str, ...]) -> list[str]:
-        """Messages for each required (dotted) sub-table path absent below this table.
+    def missing_paths(self, paths: tuple[str, ...]) -> list[tuple[str, str | None]]:
+        """``(missing table, misspelt table present instead or None)`` for each required
+        (dotted) sub-table path absent below this table.
 
         ``("robot", "controller.inner")`` checks ``robot`` and ``controller`` then
-        ``controller.inner``; a misspelt key present instead is named (``did you mean``).
+        ``controller.inner``. A table present under a close name at any level of the path
+        (``[robo]`` for ``[robot]``, ``[controler.yaw]`` for ``[controller.yaw]``) is
+        named as the misspelling.
         """
-        out = []
+        out: list[tuple[str, str | None]] = []
         for path in paths:
-            data: Any = self.data
-            prefix = self.path
-            for part in path.split("."):
-                if not isinstance(data, dict):
+            parts = path.split(".")
+            levels: list[Any] = [self.data]
+            for part in parts:
+                here = levels[-1]
+                if not isinstance(here, dict) or part not in here:
                     break
-                if part not in data:
-                    full = f"{self.path}.{path}" if self.path else path
-                    typo = difflib.get_close_matches(part, [str(k) for k in data], n=1, cutoff=0.6)
-                    hint = f" (is {prefix + '.' if prefix else ''}{typo[0]} a misspelling?)" if typo else ""
-                    out.append(f"[{full}]{hint}")
+                levels.append(here[part])
+            i = len(levels) - 1
+            if i == len(parts) or not isinstance(levels[-1], dict):
+                continue
+            full = f"{self.path}.{path}" if self.path else path
+            typo = None
+            for j in range(i, -1, -1):  # a close name at the failing level, or at one above it
+                options = [str(k) for k in levels[j] if k != parts[j] and isinstance(levels[j][k], dict)]
+                for name in difflib.get_close_matches(parts[j], options, n=3, cutoff=0.6):
+                    node: Any = levels[j][name]
+                    for rest in parts[j + 1 : i + 1]:
+                        node = node.get(rest) if isinstance(node, dict) else None
+                    if isinstance(node, dict):
+                        found = [*parts[:j], name, *parts[j + 1 : i + 1]]
+                        typo = ".".join([self.path, *found] if self.path else found)
+                        break
+                if typo:
                     break
-                data = data[part]
-                prefix = f"{prefix}.{part}" if prefix else part
+            out.append((full, typo))
         return out
 
     def raw(self, name: str) -> Any:
@@ -205,6 +229,17 @@ class Table:
         for name in self.data:
             if name not in self.used:
                 known = sorted(self.asked)
+                if isinstance(self.data[name], dict):  # a whole table under an unknown name
+                    match = difflib.get_close_matches(name, known, n=1, cutoff=0.5)
+                    leaves = table_paths(self.data[name])
+                    found = ", ".join(f"[{self.key('.'.join([name, *leaf]))}]" for leaf in leaves)
+                    if match:
+                        names = (f"[{self.key('.'.join([match[0], *leaf]))}]" for leaf in leaves)
+                        hint = "; did you mean " + ", ".join(names) + "?"
+                    else:
+                        hint = f" (known here: {', '.join(known) or 'none'})"
+                    plural = "s" if len(leaves) > 1 else ""
+                    raise ConfigError(f"{self.source}: unknown table{plural} {found}{hint}")
                 hint = did_you_mean(name, known)
                 raise ConfigError(
                     f"{self.source}: {self.key(name)}: unknown key{hint}"

@@ -9,9 +9,12 @@
 # BALBOT_FIRMWARE_DIR) is what the reviewed config generates; it needs a [firmware] table.
 name: balbot check
 
+# No `paths:` filter on purpose: the gate must run whenever anything it reads changes,
+# and that is more than balbot.toml (the waypoint CSVs and logs the config names, the
+# exported controller in BALBOT_FIRMWARE_DIR). A filter that misses one of them lets a
+# pull request that edits only a CSV merge unchecked. The check takes seconds.
 on:
   pull_request:
-    paths: ["balbot.toml", "firmware/balbot/**"]
   push:
     branches: [main]
 
@@ -75,4 +78,4 @@ jobs:
         run: gh pr comment ${{ github.event.pull_request.number }} --body-file balbot-summary.md --edit-last || gh pr comment ${{ github.event.pull_request.number }} --body-file balbot-summary.md
 
       - name: Verdict
-        run: exit ${{ steps.check.outputs.rc }}   # 0 pass, 1 a requirement failed, 2 config error
+        run: exit ${{ steps.check.outputs.rc }}   # 0 pass, 1 a requirement failed, 2 config error, 3 numerical failure

@@ -13,9 +13,11 @@ balbot-check:
     BALBOT_CONFIG: balbot.toml
     BALBOT_FIRMWARE_DIR: firmware/balbot   # where balbot_controller.h/.c are committed
     GIT_DEPTH: 0                      # the baseline revision must be in the clone
+  # No `changes:` filter on purpose: the gate reads more than balbot.toml (the waypoint
+  # CSVs and logs the config names, the exported controller); a filter that misses one
+  # lets a merge request that edits only a CSV through unchecked. The check takes seconds.
   rules:
     - if: $CI_PIPELINE_SOURCE == "merge_request_event"
-      changes: [balbot.toml, "firmware/balbot/**/*"]
     - if: $CI_COMMIT_BRANCH == $CI_DEFAULT_BRANCH
   script:
     - pip install balbot               # or: pip install "balbot @ git+https://your.gitlab/your-group/balbot.git"
@@ -38,7 +40,7 @@ balbot-check:
           --data @note.json \
           "$CI_API_V4_URL/projects/$CI_PROJECT_ID/merge_requests/$CI_MERGE_REQUEST_IID/notes" > /dev/null
       fi
-      exit $rc                        # 0 pass, 1 a requirement failed, 2 config error
+      exit $rc                        # 0 pass, 1 a requirement failed, 2 config error, 3 numerical failure
   artifacts:
     when: always
     paths: [balbot-report.html, balbot-summary.md]
