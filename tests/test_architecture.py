@@ -33,6 +33,7 @@ LAYERS: dict[str, set[str]] = {
     "simulation": {"model", "controller", "reference", "errors"},
     "analysis": {"model", "controller", "design", "reference", "errors"},
     "robust": {"model", "controller", "reference", "simulation", "errors"},
+    "identify": {"model", "simulation", "errors"},
     # the file format
     "config": {"model", "controller", "design", "reference", "simulation", "robust", "errors"},
     # the only layer that turns a Config into core inputs
@@ -87,7 +88,7 @@ LAYERS: dict[str, set[str]] = {
 }
 """Layer -> the layers it may import."""
 
-CORE = ("model", "reference", "controller", "design", "simulation", "analysis", "robust")
+CORE = ("model", "reference", "controller", "design", "simulation", "analysis", "robust", "identify")
 FORBIDDEN_IN_CORE = ("matplotlib", "jinja2", "typer", "click", "rich", "markupsafe", "tomlkit")
 NO_CONFIG = CORE
 """Layers that must not know the config (they take RobotParams, gains and arrays)."""
