@@ -8,6 +8,9 @@ fits and whiteness (:mod:`.quality`) and the ``balbot-identify/1`` result
 (:mod:`.identification`). ``docs/identify.md`` explains how to log a robot and read the result.
 """
 
+from .identification import DEFAULT_HORIZON, check_log, horizon_samples, identify, model_fit
+from .keys import FIT_KEYS, KEY_UNITS, SENSOR_KEYS, SensorNuisances, nuisances_from
+from .result import IDENTIFY_FORMAT, IdentifyResult, KeyEstimate, LogFit, Whiteness
 from .telemetry import (
     COLUMNS,
     OPTIONAL_COLUMNS,
@@ -23,13 +26,28 @@ from .telemetry import (
 
 __all__ = [
     "COLUMNS",
+    "DEFAULT_HORIZON",
+    "FIT_KEYS",
+    "IDENTIFY_FORMAT",
+    "KEY_UNITS",
     "OPTIONAL_COLUMNS",
+    "SENSOR_KEYS",
     "TELEMETRY_FORMAT",
     "ColumnSpec",
+    "IdentifyResult",
+    "KeyEstimate",
+    "LogFit",
+    "SensorNuisances",
     "Telemetry",
     "TelemetryColumns",
     "TelemetryError",
+    "Whiteness",
+    "check_log",
     "format_telemetry",
+    "horizon_samples",
+    "identify",
+    "model_fit",
+    "nuisances_from",
     "parse_telemetry",
     "telemetry_from_firmware",
 ]
