@@ -12,6 +12,8 @@ EXIT_FAILURE = 1
 """A requirement failed, or the robot fell over in simulation."""
 EXIT_USAGE = 2
 """A usage or configuration error: nothing was computed or written."""
+EXIT_NUMERICAL = 3
+"""A numerical failure: a solver failed or did not converge."""
 
 
 class BalbotError(Exception):
@@ -32,3 +34,9 @@ class SimulationError(BalbotError, RuntimeError):
     """A simulation could not be carried out."""
 
     exit_code = EXIT_FAILURE
+
+
+class NumericalError(BalbotError, RuntimeError):
+    """A solver failed or did not converge (exit code 3)."""
+
+    exit_code = EXIT_NUMERICAL

@@ -20,6 +20,7 @@ import pytest
 from identify_logs import derivation_log, firmware_log, redraw_sensors
 from scipy.integrate import solve_ivp
 
+from balbot_cli.errors import NumericalError
 from balbot_cli.identify import (
     IDENTIFY_FORMAT,
     SensorNuisances,
@@ -91,10 +92,13 @@ def test_the_compiled_predictor_is_scipys_integration_of_the_model(random_robot)
             assert np.all(np.abs(got[s] - np.array(want)) <= 1e-5 * scale)
 
 
-def test_a_noise_free_log_gives_the_robot_exactly():
-    log = firmware_log(EXAMPLE, duration=3.0, delay=0.002, sensors=SensorModel(), seed=2, amp=_amp(EXAMPLE))
+@pytest.mark.parametrize("delay", [0.002, 0.013])
+def test_a_noise_free_log_gives_the_robot_exactly(delay):
+    """Exact sensors: the estimate is the simulated robot to the integration's accuracy,
+    with a delay below one sample or over two (2.6 Ts)."""
+    log = firmware_log(EXAMPLE, duration=3.0, delay=delay, sensors=SensorModel(), seed=2, amp=_amp(EXAMPLE))
     start = replace(EXAMPLE, l=0.36, Jy=0.2)
-    res = identify([log], robot=start, fit=["l", "Jy"], delay=0.002)
+    res = identify([log], robot=start, fit=["l", "Jy"], delay=delay)
     assert res.estimate("l").value == pytest.approx(EXAMPLE.l, rel=1e-6)
     assert res.estimate("Jy").value == pytest.approx(EXAMPLE.Jy, rel=1e-6)
     assert res.robot.l == pytest.approx(EXAMPLE.l, rel=1e-6) and res.robot.m0 == EXAMPLE.m0
@@ -302,3 +306,17 @@ def test_the_nuisances_of_a_sensor_model():
     assert nuisances_from(None) == SensorNuisances()
     s = SensorModel(gyro_bias=0.01)
     assert nuisances_from(s) == SensorNuisances(gyro_bias=0.01, tilt_offset=float(getattr(s, "tilt_offset", 0.0)))
+
+
+def test_a_robot_whose_prediction_diverges(planar_log):
+    """A start absurdly far off: identify stops with a numerical error (exit 3); the replay
+    says the robot explains nothing of the log (-inf: the gate fails it), JSON-safe."""
+    absurd = replace(EXAMPLE, l=1e-3, Jy=1e-8)
+    with pytest.raises(NumericalError, match="diverges") as info:
+        identify([planar_log], robot=absurd, fit=["Jy"], delay=0.002)
+    assert info.value.exit_code == 3
+    fit = model_fit(planar_log, robot=absurd, delay=0.002)
+    assert fit.overall == -math.inf and all(f == -math.inf for f in fit.fit)
+    assert not any(w.white for w in fit.whiteness)
+    doc = json.loads(json.dumps(fit.to_dict(), allow_nan=False))
+    assert doc["fit"]["overall"] is None and doc["whiteness"]["tilt"]["white"] is False

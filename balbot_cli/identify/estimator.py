@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import NumericalError
 from ..model import RobotParams, model_constants
 from .keys import SENSOR_KEYS, SENSOR_SCALE, SensorNuisances, apply_keys
 from .segments import N_Z, Segments, initial_guess, predict_states
@@ -33,9 +34,13 @@ FD_STEP = 1e-4
 MAX_KEY_STEP = 0.5
 """Largest change of a key's coordinate in one step (a factor e^0.5 for a robot key)."""
 
-# channel positions (Telemetry.channels) and the kernel's outputs they come from
+# channel positions (Telemetry.channels), the same as the kernel's outputs they come from
+# (alpha, omega3, phi1, phi2, omega5: segments.predict_states)
 CH_TILT, CH_RATE, CH_PHI1, CH_PHI2, CH_YAW = range(5)
-KERNEL_OUT = (0, 1, 2, 3, 4)
+
+
+class Divergence(NumericalError):
+    """The prediction from the start diverges (overflows) over a segment."""
 
 
 @dataclass(kw_only=True)
@@ -149,9 +154,10 @@ def predictions(problem: Problem, g: np.ndarray, zs: list[np.ndarray]) -> list[n
 def cost(problem: Problem, g: np.ndarray, zs: list[np.ndarray]) -> float:
     """Half the sum of squared weighted residuals (``inf`` when a prediction diverged)."""
     total = 0.0
-    for lp, y in zip(problem.logs, predictions(problem, g, zs), strict=True):
-        r = (y - lp.seg.measured) / lp.sigma
-        total += 0.5 * float(np.sum(r * r))
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverging trial: inf, rejected
+        for lp, y in zip(problem.logs, predictions(problem, g, zs), strict=True):
+            r = (y - lp.seg.measured) / lp.sigma
+            total += 0.5 * float(np.sum(r * r))
     return total if math.isfinite(total) else math.inf
 
 
@@ -310,12 +316,19 @@ def fit_problem(
     ``mu`` is the first damping (relative to the diagonal): near Gauss-Newton by default,
     larger from a start the linear model may not reach.
 
-    The Jacobian of the steps is by forward differences; :func:`jacobian` with ``central``
+    Raises :class:`~balbot_cli.errors.NumericalError` when the start's prediction diverges;
+    ``converged`` is false after ``max_iter`` steps. The Jacobian of the steps is by forward
+    differences; :func:`jacobian` with ``central``
     gives the one of the covariance at the result.
     """
     g = g.copy()
     zs = [z.copy() for z in zs]
     c0 = cost(problem, g, zs)
+    if not math.isfinite(c0):
+        raise Divergence(
+            "the prediction diverges over a segment from the start values: start closer to the robot "
+            "or shorten the horizon"
+        )
     nk = len(problem.keys)
     key_free = free < nk
     it = 0
@@ -334,12 +347,12 @@ def fit_problem(
             g_new[free] += dg
             zs_new = [z - (ga + uw @ dg) for z, (uw, ga) in zip(zs, back, strict=True)]
             c_new = cost(problem, g_new, zs_new)
-            if c_new <= c0:
+            if c_new <= c0:  # (a diverging trial costs inf: rejected)
                 accepted = True
                 break
             mu *= 10.0
-        if not accepted:
-            converged = c0 < math.inf
+        if not accepted:  # no step lowers the cost: a minimum to the accuracy of the steps
+            converged = True
             break
         gain = c0 - c_new
         g, zs, c0 = g_new, zs_new, c_new

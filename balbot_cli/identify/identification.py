@@ -32,8 +32,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from ..errors import NumericalError
 from ..model import RobotParams, linearize
 from .estimator import (
+    Divergence,
     Fit,
     Problem,
     fisher,
@@ -57,9 +59,9 @@ from .keys import (
     key_value,
     to_config_units,
 )
-from .quality import channel_fits, whiteness
-from .result import IdentifyResult, KeyEstimate, LogFit
-from .segments import first_sample, make_segments, rk4_substeps
+from .quality import MAX_LAGS, channel_fits, whiteness
+from .result import IdentifyResult, KeyEstimate, LogFit, Whiteness
+from .segments import Segments, first_sample, make_segments, rk4_substeps
 from .telemetry import Telemetry, TelemetryError
 
 __all__ = ["DEFAULT_HORIZON", "MAX_GROWTH", "check_log", "horizon_samples", "identify", "model_fit"]
@@ -164,12 +166,15 @@ def model_fit(
     Returns
     -------
     LogFit
-        ``overall`` is the figure ``min_model_fit`` compares.
+        ``overall`` is the figure ``min_model_fit`` compares; ``-inf`` on every channel when
+        the robot's prediction diverges over a segment (it explains nothing of the log).
 
     Raises
     ------
     TelemetryError
         See :func:`check_log`.
+    NumericalError
+        When the estimator does not converge.
     """
     length = check_log(log, horizon=horizon, delay=delay, fall_deg=fall_deg)
     return _replay(log, robot, nuisances, length, horizon, delay, role, None)
@@ -192,11 +197,14 @@ def _replay(
     problem = make_problem([seg], keys=(), robot=robot, nuisances=start, per_log_sensors=True)
     free = np.arange(problem.n_g)
     g = np.zeros(problem.n_g)
-    if warm is None:
-        fit = _fit_weighted(problem, g, start_states(problem, g), free)
-    else:
-        problem.logs[0].sigma = warm[1].copy()
-        fit = fit_problem(problem, g, [warm[0]], free)
+    try:
+        if warm is None:
+            fit = _fit_weighted(problem, g, start_states(problem, g), free)
+        else:
+            problem.logs[0].sigma = warm[1].copy()
+            fit = _converged(fit_problem(problem, g, [warm[0]], free))
+    except Divergence:
+        return _diverged(log, seg, start, horizon, role)
     pred = predictions(problem, fit.g, fit.zs)[0]
     lp = problem.logs[0]
     fits = channel_fits(seg.measured, pred)
@@ -222,11 +230,33 @@ def _replay(
     )
 
 
+def _diverged(log: Telemetry, seg: Segments, start: SensorNuisances, horizon: float, role: str) -> LogFit:
+    """The fit of a robot whose prediction of the log diverges: -inf on every channel."""
+    c = len(log.channels)
+    lags = max(0, min(MAX_LAGS, seg.length - 1))
+    nowhere = Whiteness(autocorrelation=np.full(lags, np.nan), band=math.nan, outside=lags, allowed=-1)
+    return LogFit(
+        file=log.source, role=role, samples=len(log), sample_time=log.sample_time, horizon=horizon,
+        channels=log.channels, fit=(-math.inf,) * c, overall=-math.inf, whiteness=(nowhere,) * c,
+        t=np.asarray(log.t[seg.samples]), measured=np.array(seg.measured),
+        predicted=np.full(seg.measured.shape, np.nan), nuisances=start,
+    )  # fmt: skip
+
+
 def _fit_weighted(problem: Problem, g: np.ndarray, zs: list[np.ndarray], free: np.ndarray, mu: float = 1e-8) -> Fit:
-    """Fit, re-estimate the channel sds from the residuals, fit again."""
+    """Fit, re-estimate the channel sds from the residuals, fit again (that one must converge)."""
     fit = fit_problem(problem, g, zs, free, mu=mu)
     update_sigma(problem, fit, int(free.size))
-    return fit_problem(problem, fit.g, fit.zs, free)
+    return _converged(fit_problem(problem, fit.g, fit.zs, free))
+
+
+def _converged(fit: Fit) -> Fit:
+    if not fit.converged:
+        raise NumericalError(
+            f"the estimator did not converge in {fit.iterations} iterations: the model may not fit the log "
+            "(check the torque units and the delay), or start closer"
+        )
+    return fit
 
 
 def _profiled(info: np.ndarray, nk: int) -> np.ndarray:
@@ -345,6 +375,8 @@ def identify(
     ------
     TelemetryError
         For a log that is too short or in which the robot fell.
+    NumericalError
+        When a prediction diverges from the start or the estimator does not converge.
     ValueError
         For no logs, an unknown key or a bad horizon.
     """

@@ -121,13 +121,14 @@ class Whiteness:
         return self.outside <= self.allowed
 
     def to_dict(self) -> dict[str, object]:
+        peak = float(np.max(np.abs(self.autocorrelation))) if self.autocorrelation.size else 0.0
         return {
             "white": self.white,
             "lags": int(self.autocorrelation.size),
-            "band": float(self.band),
+            "band": _num(self.band),
             "outside": self.outside,
             "allowed": self.allowed,
-            "max_abs": float(np.max(np.abs(self.autocorrelation))) if self.autocorrelation.size else 0.0,
+            "max_abs": _num(peak),
         }
 
 

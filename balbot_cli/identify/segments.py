@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from ..model import ALPHA, OMEGA3, OMEGA4, OMEGA5, RobotParams, linearize, model_constants
+from ..model import ALPHA, OMEGA3, OMEGA4, OMEGA5, RobotParams, linearize
 from ..model import dynamics as _dynamics_mod
 from ..model import state as _state_mod
 from .telemetry import Telemetry
@@ -199,8 +199,3 @@ def predict_states(seg: Segments, mc: np.ndarray, z: np.ndarray) -> np.ndarray:
     out[..., 2] += z[:, :, 0, None]
     out[..., 3] += z[:, :, 1, None]
     return out
-
-
-def constants_row(robot: RobotParams) -> np.ndarray:
-    """:func:`~balbot_cli.model.model_constants` of ``robot`` as one row of ``mc``."""
-    return np.asarray(model_constants(robot), dtype=float)

@@ -221,10 +221,13 @@ class Telemetry:
         return self.column_names.get(channel, channel)
 
     def __post_init__(self) -> None:
+        # own read-only copies: the caller's arrays stay as they were
         for name in ("t", "tilt", "tilt_rate", "phi1", "phi2", "tau1", "tau2", "yaw_rate", "lines"):
             arr = getattr(self, name)
             if arr is not None:
-                arr.setflags(write=False)
+                own = np.array(arr, dtype=np.int64 if name == "lines" else float)
+                own.setflags(write=False)
+                object.__setattr__(self, name, own)
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
