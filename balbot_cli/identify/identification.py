@@ -9,20 +9,24 @@ Steps of :func:`identify` (see :mod:`.estimator` for the solver):
 
 1. each log is cut into shooting segments of the horizon (shorter when the robot's
    open-loop divergence rate would make a segment ill-conditioned: at most
-   :data:`MAX_GROWTH` e-foldings), each with its own initial state;
-2. the initial states (and a yaw-rate gyro's own bias per log) are fitted with the keys
-   at their start, the channel noise sds are estimated from the residuals; a key whose
-   direction of the Fisher information is singular there is set aside (not determined);
-3. the keys and the initial states are fitted together (Levenberg-Marquardt), the sds
-   re-estimated, fitted again;
+   :data:`MAX_GROWTH` e-foldings), each with its own initial state, and into segments
+   :data:`SHORT_PARTS` times shorter for the first fits;
+2. on the short segments, the initial states (and a yaw-rate gyro's own bias per log)
+   are fitted with the keys at their start, the channel noise sds estimated from the
+   residuals; a key whose direction of the Fisher information is singular there is set
+   aside (not determined); then the keys are fitted with them (over a short segment the
+   prediction is nearly linear in the keys: a start tens of percent off converges);
+3. on the horizon's segments (started from the short fit) the keys and the initial
+   states are fitted again (Levenberg-Marquardt), the sds re-estimated, fitted again;
 4. the covariance ``s^2 S^-1`` (``S`` the Fisher information of the keys with the
    initial states and per-log nuisances profiled out, ``s^2`` the residual variance
-   factor) gives each key's sd; a key whose sd exceeds ``max_relative_sd`` (of its
+   factor), each variance raised to the segment-clustered sandwich's where that is
+   larger, gives each key's sd; a key whose sd exceeds ``max_relative_sd`` (of its
    value; a sensor key: in degrees, or degrees per second) is not determined by the
    logs: it is set back to its start, reported ``identifiable: false`` with the weak
    direction, and the rest are fitted again without it;
-5. every log (estimation and validation) is replayed on the identified robot by
-   :func:`model_fit`: the fits and the whiteness of the residuals.
+5. every log (estimation and validation) is replayed on the identified robot as
+   :func:`model_fit` does: the fits and the whiteness of the residuals.
 """
 
 from __future__ import annotations
@@ -286,8 +290,8 @@ def _covariance(info: np.ndarray, scores: np.ndarray, s2: float, nk: int) -> np.
     return np.asarray(model[:nk, :nk] * np.outer(scale, scale))
 
 
-def _weak(info: np.ndarray, names: list[str], s2: float, limit: float | None) -> tuple[dict[str, str], np.ndarray]:
-    """Keys the information leaves undetermined, with the reason; and every key's sd.
+def _weak(info: np.ndarray, names: list[str], s2: float, limit: float | None) -> dict[str, str]:
+    """Keys the information leaves undetermined, with the reason.
 
     ``limit`` None: only structurally (a singular direction); else also statistically (sd
     above ``limit`` in the key's coordinate).
@@ -303,7 +307,7 @@ def _weak(info: np.ndarray, names: list[str], s2: float, limit: float | None) ->
             continue
         j = singular[0] if singular else int(np.argmax(vec[i] ** 2 / lam_c))
         out[name] = _reason(name, names, vec[:, j], float(lam[j]), lam_max, float(sd[i]), bool(singular), limit)
-    return out, sd
+    return out
 
 
 def _reason(
@@ -412,7 +416,7 @@ def identify(
     if nk:
         every = np.arange(short.n_g)
         info = _profiled(fisher(jacobian(short, first.g, first.zs, every, central=True), every), nk)
-        weak, _ = _weak(info, list(dyn), 1.0, None)
+        weak = _weak(info, list(dyn), 1.0, None)
         reasons.update(weak)
         active = [i for i in active if dyn[i] not in weak]
     free = np.concatenate([np.asarray(active, dtype=int), nu])
@@ -423,32 +427,10 @@ def identify(
         lp.sigma = sp.sigma.copy()
     ratio = [n // m for n, m in zip(long_len, short_len, strict=True)]
     zs = [z[::k][: lp.seg.n_segments] for z, k, lp in zip(approach.zs, ratio, problem.logs, strict=True)]
-    fit_now = Fit(g=approach.g, zs=zs, cost=math.inf, iterations=0)
     g = approach.g.copy()
-    cov = np.zeros((0, 0))
-    while True:
-        free = np.concatenate([np.asarray(active, dtype=int), nu])
-        fit_now = _fit_weighted(problem, g, fit_now.zs, free)
-        if not active:
-            break
-        s2 = residual_scale(problem, fit_now, int(free.size))
-        parts = jacobian(problem, fit_now.g, fit_now.zs, free, central=True)
-        full = fisher(parts, free)
-        info = _profiled(full, len(active))
-        weak, _sd = _weak(info, [dyn[i] for i in active], s2, max_relative_sd)
-        if not weak:
-            cov = _covariance(full, segment_scores(parts, free), s2, len(active))
-            break
-        reasons.update(weak)
-        g = fit_now.g.copy()
-        for i in active:
-            if dyn[i] in weak:
-                g[i] = 0.0
-        active = [i for i in active if dyn[i] not in weak]
+    fit_now, active, cov = _fit_keys(problem, g, zs, active, nu, max_relative_sd, reasons)
     g_final = fit_now.g.copy()
-    for i in range(nk):
-        if i not in active:
-            g_final[i] = 0.0
+    g_final[[i for i in range(nk) if i not in active]] = 0.0
     theta = tuple(float(v) for v in g_final[:nk])
     robot_id, nuis_id = apply_keys(dyn, theta, robot, start)
     estimates = []
@@ -488,6 +470,39 @@ def identify(
         iterations=fit_now.iterations,
         residual_sd=_residual_sd(problem, fit_now),
     )
+
+
+def _fit_keys(
+    problem: Problem,
+    g: np.ndarray,
+    zs: list[np.ndarray],
+    active: list[int],
+    nu: np.ndarray,
+    max_relative_sd: float,
+    reasons: dict[str, str],
+) -> tuple[Fit, list[int], np.ndarray]:
+    """Steps 3 and 4 of the module notes: fit the ``active`` keys (with ``nu``), set aside
+    those the information leaves undetermined (their reasons into ``reasons``, their
+    coordinates back to the start) and fit again without them, until none is.
+
+    Returns the fit, the keys still active and their covariance (in coordinates).
+    """
+    keys = problem.keys
+    while True:
+        free = np.concatenate([np.asarray(active, dtype=int), nu])
+        fit = _fit_weighted(problem, g, zs, free)
+        if not active:
+            return fit, active, np.zeros((0, 0))
+        s2 = residual_scale(problem, fit, int(free.size))
+        parts = jacobian(problem, fit.g, fit.zs, free, central=True)
+        full = fisher(parts, free)
+        weak = _weak(_profiled(full, len(active)), [keys[i] for i in active], s2, max_relative_sd)
+        if not weak:
+            return fit, active, _covariance(full, segment_scores(parts, free), s2, len(active))
+        reasons.update(weak)
+        g, zs = fit.g.copy(), fit.zs
+        g[[i for i in active if keys[i] in weak]] = 0.0
+        active = [i for i in active if keys[i] not in weak]
 
 
 def _residual_sd(problem: Problem, fit: Fit) -> tuple[tuple[str, float], ...]:
