@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import shutil
 
 import control
 import numpy as np
@@ -364,12 +365,29 @@ def test_config_errors_are_one_line(tmp_path):
     assert res.stderr.count("\n") == 1
 
 
-def test_c_export_refuses_the_feedforward(tmp_path):
+@pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None, reason="no C compiler")
+def test_c_export_runs_the_feedforward(tmp_path):
+    """The exported C runs the feedforward too: in the firmware loop on a figure 8 (whose speed
+    changes, so v_r' and v_r'' are not 0) its run equals the Python controller's."""
+    from balbot_cli.export import CompiledController, render_c
+    from balbot_cli.pipeline import simulate_scenario
+
+    text = ff_text() + (
+        "\n[firmware]\nsample_time = 0.005\ndelay = 0.0\n"
+        '\n[scenarios.eight]\nreference = "figure8"\nsize = 2.0\nperiod = 20.0\nduration = 4.0\n'
+        "initial = { x = 0.0, y = 0.0, theta = 0.7853981633974483, v = 0.8885765876316732 }\n"
+    )
     f = tmp_path / "fw.toml"
-    f.write_text(ff_text() + "\n[firmware]\nsample_time = 0.01\ndelay = 0.002\n")
+    f.write_text(text)
     res = runner.invoke(app, ["export", "c", "--config", str(f), "--out", str(tmp_path / "c")])
-    assert res.exit_code == 2 and "does not implement the acceleration feedforward" in res.stderr
-    assert res.stderr.count("\n") == 1 and not (tmp_path / "c").exists()
+    assert res.exit_code == 0, res.output
+    assert "alpha_r" in (tmp_path / "c" / "balbot_controller.c").read_text()
+    cfg = loads_config(text)
+    c = CompiledController(render_c(cfg).files)
+    a, b = simulate_scenario(cfg, "eight"), simulate_scenario(cfg, "eight", controller=c)
+    assert np.allclose(a.states, b.states, rtol=0, atol=1e-9)
+    off = simulate_scenario(loads_config(text.replace("acceleration_feedforward = true", "")), "eight")
+    assert np.max(np.abs(off.states - a.states)) > 1e-3  # and the feedforward does change the run
 
 
 def test_firmware_loop_runs_it(tmp_path):

@@ -97,6 +97,8 @@ def _random_cases(rng: np.random.Generator, n: int):
             th_r,
             float(rng.normal(0, 1)),
             float(rng.normal(0, 1)),
+            float(rng.normal(0, 1)),
+            float(rng.normal(0, 1)),
         )
         yield state, meas, ref
 
@@ -164,7 +166,7 @@ def test_c_reference_generators_equal_the_python_references():
     for scen, cname in zip(cfg.scenarios, names, strict=True):
         ref = make_reference(scen)
         for t in rng.uniform(0, 40, 300):
-            got, want = c.reference(cname, float(t)), ref.raw(float(t))[:8]  # C has no speed rates
+            got, want = c.reference(cname, float(t)), ref.raw(float(t))
             assert np.allclose(got, want, rtol=1e-12, atol=1e-12), (cname, t, got, want)
 
 
@@ -248,7 +250,10 @@ def test_export_cli_writes_and_checks(tmp_path):
     c.write_text(c.read_text().replace("0.5f * (u2 + u1)", "0.6f * (u2 + u1)"))
     r = runner.invoke(app, args)
     assert r.exit_code == 1
-    assert "-    raw1 = 0.6f * (u2 + u1);" in r.stdout and "+    raw1 = 0.5f * (u2 + u1);" in r.stdout
+    assert (
+        "-    const float raw1 = 0.6f * (u2 + u1);" in r.stdout
+        and "+    const float raw1 = 0.5f * (u2 + u1);" in r.stdout
+    )
     (out / "balbot_controller.h").unlink()
     r = runner.invoke(app, args)
     assert r.exit_code == 1 and "balbot_controller.h: missing" in r.stdout

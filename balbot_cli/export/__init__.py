@@ -6,7 +6,7 @@ with the system's compiler and runs it through ctypes (``balbot simulate --contr
 and the tests that compare it with the Python controller).
 """
 
-from .c import C_FILES, CExport, CReference, check_export, render_c
+from .c import C_FILES, CExport, CReference, check_export, controller_code, render_c
 from .compiled import CompiledController, NoCompilerError, build_shared_library, find_compiler
 
 __all__ = [
@@ -17,6 +17,7 @@ __all__ = [
     "NoCompilerError",
     "build_shared_library",
     "check_export",
+    "controller_code",
     "find_compiler",
     "render_c",
 ]

@@ -27,12 +27,12 @@ from ..errors import ConfigError
 from ..pipeline import law_from_config
 from ..reference import REST_SPEED
 
-__all__ = ["C_FILES", "CExport", "CReference", "check_export", "render_c"]
+__all__ = ["C_FILES", "CExport", "CReference", "check_export", "controller_code", "render_c"]
 
 C_FILES = ("balbot_controller.h", "balbot_controller.c")
 """The files an export writes."""
 
-_FUNCS = ("sin", "cos", "atan", "atan2", "hypot", "fmod", "sqrt", "fabs")
+_FUNCS = ("sin", "cos", "atan", "atan2", "hypot", "fmod", "sqrt")
 
 
 @dataclass(frozen=True)
@@ -163,8 +163,7 @@ def render_c(config: Config, precision: str = "double") -> CExport:
     Raises
     ------
     ConfigError
-        Without ``[firmware]``, with the acceleration feedforward (not exported), or
-        when two scenarios map to the same C name.
+        Without ``[firmware]``, or when two scenarios map to the same C name.
     """
     if precision not in ("double", "float"):
         raise ConfigError(f"--float {precision}: expected double or float")
@@ -177,12 +176,8 @@ def render_c(config: Config, precision: str = "double") -> CExport:
     real = precision
     lit = _Lit(real)
     law = law_from_config(config)
-    if law.acceleration_ff is not None:
-        raise ConfigError(
-            f"{config.source}: controller.inner.acceleration_feedforward = true: the C export does not implement "
-            "the acceleration feedforward (set it to false to export the paper's law)"
-        )
     ci = inner_constants(law)
+    ff = law.acceleration_ff
     o = law.outer
     beta = filter_coefficient(fw.sample_time, fw.velocity_cutoff_hz)
     two_over_pi = 2.0 / math.pi
@@ -232,6 +227,8 @@ def render_c(config: Config, precision: str = "double") -> CExport:
         f"sample time {float(fw.sample_time)!r} s, delay {float(fw.delay)!r} s, velocity filter "
         + ("none" if fw.velocity_cutoff_hz is None else f"{float(fw.velocity_cutoff_hz)!r} Hz"),
         "torque limit " + ("none" if ci.lim is None else f"{float(ci.lim)!r} N m per wheel"),
+        "acceleration feedforward "
+        + ("off" if ff is None else f"on (n = {ff.n!r} kg m, m0 l g = {ff.mlg!r} N m, q = {ff.q!r} kg m^2)"),
     ]
     fns = {f: f if real == "double" else f + "f" for f in _FUNCS}
     ctx = {
@@ -250,6 +247,18 @@ def render_c(config: Config, precision: str = "double") -> CExport:
         "a0": o.a0,
         "feedforward": ci.feedforward,
         "tau_max": ci.lim,
+        "aff_note": "" if ff is None else " with the acceleration feedforward",
+        "aff": None
+        if ff is None
+        else {
+            "n": lit(ff.n),
+            "mlg": lit(ff.mlg),
+            "half_mlg": lit(0.5 * ff.mlg),
+            "q": lit(ff.q),
+            "two_q": lit(2.0 * ff.q),
+            "rm": lit(ff.rm),
+            "rml": lit(ff.rml),
+        },
         "f": fns,
         "lit": lit,
         "zero": lit(0.0),
@@ -274,6 +283,22 @@ def render_c(config: Config, precision: str = "double") -> CExport:
     env = _environment()
     files = {fname: env.get_template(f"{fname}.j2").render(**ctx) for fname in C_FILES}
     return CExport(files=files, references=tuple(refs), skipped=tuple(skipped))
+
+
+_COMMENT = re.compile(r"/\*.*?\*/|//[^\n]*", re.S)
+_PROVENANCE = re.compile(r"^#define BALBOT_(?:VERSION|CONFIG_SHA256) .*$", re.M)
+
+
+def controller_code(text: str) -> str:
+    """What an exported file *is* as a controller: its code and constants.
+
+    Comments (the header's provenance, the config's name, explanations) and the
+    ``BALBOT_VERSION`` / ``BALBOT_CONFIG_SHA256`` defines are removed, and each remaining
+    line is stripped of surrounding white space; empty lines are dropped. Two exports
+    with the same ``controller_code`` compile to the same controller.
+    """
+    code = _PROVENANCE.sub("", _COMMENT.sub("", text))
+    return "\n".join(line.strip() for line in code.splitlines() if line.strip())
 
 
 def check_export(export: CExport, folder: Path, max_lines: int = 20) -> list[str]:

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from ..controller import SampledOutput
 from ..errors import BalbotError, ConfigError
+from ..reference import REF_FIELDS
 
 __all__ = ["CompiledController", "NoCompilerError", "build_shared_library", "find_compiler"]
 
@@ -68,7 +69,7 @@ def _structs(real: type) -> tuple[type, type, type, type]:
         _fields_ = [(n, real) for n in ("x", "y", "theta", "alpha", "alpha_dot", "v", "theta_dot")]
 
     class Reference(ctypes.Structure):
-        _fields_ = [(n, real) for n in ("x", "y", "vx", "vy", "v", "theta", "theta_dot", "theta_ddot")]
+        _fields_ = [(n, real) for n in REF_FIELDS]
 
     class Output(ctypes.Structure):
         _fields_ = [(n, real) for n in ("tau1", "tau2", "tau1_requested", "tau2_requested")] + [
@@ -130,14 +131,14 @@ class CompiledController:
         """One ``balbot_step``; returns ``(new state, output)`` like the Python controller."""
         s = self._S(*state)
         m = self._M(*meas)
-        r = self._R(*ref_raw[:8])  # the C reference has no speed rates (no acceleration feedforward)
+        r = self._R(*ref_raw)
         o = self._O()
         self._lib.balbot_step(ctypes.byref(s), ctypes.byref(m), ctypes.byref(r), ctypes.byref(o))
         out = SampledOutput(o.tau1, o.tau2, o.tau1_requested, o.tau2_requested, bool(o.saturated))
         return (s.sgn, s.v_f, s.theta_dot_f), out
 
     def reference(self, cname: str, t: float) -> tuple[float, ...]:
-        """``balbot_ref_<cname>(t)``: the first eight fields of :meth:`balbot_cli.reference.Reference.raw`."""
+        """``balbot_ref_<cname>(t)``: the fields of :meth:`balbot_cli.reference.Reference.raw`."""
         r = self._R()
         self._refs[cname](t, ctypes.byref(r))
-        return (r.x, r.y, r.vx, r.vy, r.v, r.theta, r.theta_dot, r.theta_ddot)
+        return tuple(getattr(r, n) for n in REF_FIELDS)

@@ -31,9 +31,7 @@ void balbot_init(balbot_state *s)
 void balbot_step(balbot_state *s, const balbot_measurement *m,
                  const balbot_reference *r, balbot_output *out)
 {
-    float v_f, thd_f, st, ct, dx, dy, d_v, d_n, d, q, atq, w1, w2, f, dtheta, sgn;
-    float e1, e2, e3, v_d, thd_d, ddx, ddy, dd_v, dd_n, g, d_dd, e2_dot, w1_dot, e3_dot, thdd_d;
-    float w, sa, ca, j5, u1, u2, raw1, raw2;
+    float v_f, thd_f, sgn;
 
     /* 1. velocity filter (first order, exact for a constant input over a sample) */
     if (s->sgn == 0.0f) {
@@ -45,59 +43,56 @@ void balbot_step(balbot_state *s, const balbot_measurement *m,
     }
 
     /* 2. sgn(d_v), +1 at d_v = 0, switching with the hysteresis BALBOT_SWITCH_HYSTERESIS */
-    st = sinf(m->theta);
-    ct = cosf(m->theta);
-    d_v = (r->x - m->x) * ct + (r->y - m->y) * st;
+    const float st = sinf(m->theta);
+    const float ct = cosf(m->theta);
+    const float d_v0 = (r->x - m->x) * ct + (r->y - m->y) * st;
     if (s->sgn == 0.0f) {
-        sgn = d_v >= 0.0f ? 1.0f : -1.0f;
+        sgn = d_v0 >= 0.0f ? 1.0f : -1.0f;
     } else if (s->sgn > 0.0f) {
-        sgn = d_v < -BALBOT_SWITCH_HYSTERESIS ? -1.0f : 1.0f;
+        sgn = d_v0 < -BALBOT_SWITCH_HYSTERESIS ? -1.0f : 1.0f;
     } else {
-        sgn = d_v > BALBOT_SWITCH_HYSTERESIS ? 1.0f : -1.0f;
+        sgn = d_v0 > BALBOT_SWITCH_HYSTERESIS ? 1.0f : -1.0f;
     }
 
     /* 3. outer tracking law, eqs. (22)-(25), and the feed-forward theta''_d */
-    dx = r->x - m->x;
-    dy = r->y - m->y;
-    d_v = dx * ct + dy * st;
-    d_n = -dx * st + dy * ct;
-    d = hypotf(dx, dy);
-    q = d / BALBOT_D0;
-    atq = atanf(q);
-    w1 = 0.636619772f * atq;
-    w2 = 1.0f - w1;
-    f = 0.636619772f * (q > 1e-06f ? atq / q : 1.0f - q * q / 3.0f);
-    dtheta = balbot_wrap(r->theta - m->theta);
-    e1 = w1 * sgn * d;
-    e2 = f * d_n;
-    e3 = w2 * dtheta;
-    v_d = r->v + BALBOT_A1 * e1;
-    thd_d = r->theta_dot + BALBOT_A2 * e2 + BALBOT_A3 * e3;
-    ddx = r->vx - v_f * ct;
-    ddy = r->vy - v_f * st;
-    dd_v = ddx * ct + ddy * st + thd_f * d_n;
-    dd_n = -ddx * st + ddy * ct - thd_f * d_v;
-    if (q > 0.0001f) {
-        g = 0.636619772f * (1.0f / (1.0f + q * q) - atq / q) / (d * d);
-    } else {
-        g = 0.636619772f * ((-0.666666667f) + 0.8f * q * q);
-    }
-    d_dd = d_v * dd_v + d_n * dd_n;
-    e2_dot = g * d_dd * d_n + f * dd_n;
-    w1_dot = 0.636619772f / (1.0f + q * q) * (d > 0.0f ? d_dd / d : 0.0f);
-    e3_dot = -w1_dot * dtheta + w2 * (r->theta_dot - thd_f);
-    thdd_d = r->theta_ddot + BALBOT_A2 * e2_dot + BALBOT_A3 * e3_dot;
+    const float dx = r->x - m->x;
+    const float dy = r->y - m->y;
+    const float d_v = dx * ct + dy * st;
+    const float d_n = -dx * st + dy * ct;
+    const float d = hypotf(dx, dy);
+    const float q = d / BALBOT_D0;
+    const float atq = atanf(q);
+    const float w1 = 0.636619772f * atq;
+    const float w2 = 1.0f - w1;
+    const float f = 0.636619772f * (q > 1e-06f ? atq / q : 1.0f - q * q / 3.0f);
+    const float dtheta = balbot_wrap(r->theta - m->theta);
+    const float e1 = w1 * sgn * d;
+    const float e2 = f * d_n;
+    const float e3 = w2 * dtheta;
+    const float v_d = r->v + BALBOT_A1 * e1;
+    const float thd_d = r->theta_dot + BALBOT_A2 * e2 + BALBOT_A3 * e3;
+    const float ddx = r->vx - v_f * ct;
+    const float ddy = r->vy - v_f * st;
+    const float dd_v = ddx * ct + ddy * st + thd_f * d_n;
+    const float dd_n = -ddx * st + ddy * ct - thd_f * d_v;
+    const float g = q > 0.0001f
+        ? 0.636619772f * (1.0f / (1.0f + q * q) - atq / q) / (d * d)
+        : 0.636619772f * ((-0.666666667f) + 0.8f * q * q);
+    const float d_dd = d_v * dd_v + d_n * dd_n;
+    const float e2_dot = g * d_dd * d_n + f * dd_n;
+    const float w1_dot = 0.636619772f / (1.0f + q * q) * (d > 0.0f ? d_dd / d : 0.0f);
+    const float e3_dot = -w1_dot * dtheta + w2 * (r->theta_dot - thd_f);
+    const float thdd_d = r->theta_ddot + BALBOT_A2 * e2_dot + BALBOT_A3 * e3_dot;
 
     /* 4. yaw law, eqs. (27)-(29) with the factor 2r/b, and the tilt/velocity law, eq. (32) */
-    w = (-8.0f) * (thd_f - thd_d);
-    w += thdd_d;
-    sa = sinf(m->alpha);
-    ca = cosf(m->alpha);
-    j5 = 1.02f * sa * sa + 0.075f * ca * ca + 0.0625f;
-    u1 = 0.5f * (j5 * w + 0.945f * m->alpha_dot * thd_f * 2.0f * sa * ca + 2.4f * v_f * thd_f * sa);
-    u2 = 2.91787074f * m->alpha_dot - BALBOT_K10 * m->alpha + BALBOT_K20 * (v_d - v_f);
-    raw1 = 0.5f * (u2 + u1);
-    raw2 = 0.5f * (u2 - u1);
+    const float w = (-8.0f) * (thd_f - thd_d) + thdd_d;
+    const float sa = sinf(m->alpha);
+    const float ca = cosf(m->alpha);
+    const float j5 = 1.02f * sa * sa + 0.075f * ca * ca + 0.0625f;
+    const float u1 = 0.5f * (j5 * w + 0.945f * m->alpha_dot * thd_f * 2.0f * sa * ca + 2.4f * v_f * thd_f * sa);
+    const float u2 = 2.91787074f * m->alpha_dot - BALBOT_K10 * m->alpha + BALBOT_K20 * (v_d - v_f);
+    const float raw1 = 0.5f * (u2 + u1);
+    const float raw2 = 0.5f * (u2 - u1);
     out->tau1_requested = raw1;
     out->tau2_requested = raw2;
     out->tau1 = raw1;
@@ -112,7 +107,7 @@ void balbot_step(balbot_state *s, const balbot_measurement *m,
 /* scenario 'circle': circle of radius 1 m about (0, 1) at 1 m/s */
 void balbot_ref_circle(float t, balbot_reference *r)
 {
-    float px, py, vx, vy, ax, ay, jx, jy, v2, speed, num, dnum, dv2;
+    float px, py, vx, vy, ax, ay, jx, jy;
     const float s = sinf(1.0f * t);
     const float c = cosf(1.0f * t);
     px = 0.0f + 1.0f * s;
@@ -123,8 +118,8 @@ void balbot_ref_circle(float t, balbot_reference *r)
     ay = 1.0f * c;
     jx = (-1.0f) * c;
     jy = (-1.0f) * s;
-    v2 = vx * vx + vy * vy;
-    speed = sqrtf(v2);
+    const float v2 = vx * vx + vy * vy;
+    const float speed = sqrtf(v2);
     r->x = px;
     r->y = py;
     r->vx = vx;
@@ -134,20 +129,25 @@ void balbot_ref_circle(float t, balbot_reference *r)
         r->theta = 0.0f;
         r->theta_dot = 0.0f;
         r->theta_ddot = 0.0f;
+        r->v_dot = 0.0f;
+        r->v_ddot = 0.0f;
         return;
     }
-    num = vx * ay - ax * vy;
-    dnum = vx * jy - jx * vy;
-    dv2 = 2.0f * (vx * ax + vy * ay);
+    const float num = vx * ay - ax * vy;
+    const float dnum = vx * jy - jx * vy;
+    const float dv2 = 2.0f * (vx * ax + vy * ay);
+    const float va = vx * ax + vy * ay;
     r->theta = atan2f(vy, vx);
     r->theta_dot = num / v2;
     r->theta_ddot = (dnum * v2 - num * dv2) / (v2 * v2);
+    r->v_dot = va / speed;
+    r->v_ddot = (ax * ax + ay * ay + vx * jx + vy * jy) / speed - va * va / (v2 * speed);
 }
 
 /* scenario 'line': line from (0, 0), heading 90 deg, 1 m/s */
 void balbot_ref_line(float t, balbot_reference *r)
 {
-    float px, py, vx, vy, ax, ay, jx, jy, v2, speed, num, dnum, dv2;
+    float px, py, vx, vy, ax, ay, jx, jy;
     px = 0.0f + 6.123234e-17f * t;
     py = 0.0f + 1.0f * t;
     vx = 6.123234e-17f;
@@ -156,8 +156,8 @@ void balbot_ref_line(float t, balbot_reference *r)
     ay = 0.0f;
     jx = 0.0f;
     jy = 0.0f;
-    v2 = vx * vx + vy * vy;
-    speed = sqrtf(v2);
+    const float v2 = vx * vx + vy * vy;
+    const float speed = sqrtf(v2);
     r->x = px;
     r->y = py;
     r->vx = vx;
@@ -167,12 +167,17 @@ void balbot_ref_line(float t, balbot_reference *r)
         r->theta = 0.0f;
         r->theta_dot = 0.0f;
         r->theta_ddot = 0.0f;
+        r->v_dot = 0.0f;
+        r->v_ddot = 0.0f;
         return;
     }
-    num = vx * ay - ax * vy;
-    dnum = vx * jy - jx * vy;
-    dv2 = 2.0f * (vx * ax + vy * ay);
+    const float num = vx * ay - ax * vy;
+    const float dnum = vx * jy - jx * vy;
+    const float dv2 = 2.0f * (vx * ax + vy * ay);
+    const float va = vx * ax + vy * ay;
     r->theta = atan2f(vy, vx);
     r->theta_dot = num / v2;
     r->theta_ddot = (dnum * v2 - num * dv2) / (v2 * v2);
+    r->v_dot = va / speed;
+    r->v_ddot = (ax * ax + ay * ay + vx * jx + vy * jy) / speed - va * va / (v2 * speed);
 }

@@ -17,6 +17,7 @@
  *     d0 = 1.0 m, a0 = 0.0 1/s
  * sample time 0.01 s, delay 0.002 s, velocity filter 20.0 Hz
  * torque limit none
+ * acceleration feedforward off
  */
 #ifndef BALBOT_CONTROLLER_H
 #define BALBOT_CONTROLLER_H
@@ -43,8 +44,9 @@
 typedef struct { float x, y, theta, alpha, alpha_dot, v, theta_dot; } balbot_measurement;
 
 /* The reference at a sample: point (m), velocity (m/s), speed (m/s), heading (rad) and its
- * first two derivatives (rad/s, rad/s^2). */
-typedef struct { float x, y, vx, vy, v, theta, theta_dot, theta_ddot; } balbot_reference;
+ * first two derivatives (rad/s, rad/s^2), the speed's first two derivatives (m/s^2, m/s^3;
+ * read by the acceleration feedforward only). */
+typedef struct { float x, y, vx, vy, v, theta, theta_dot, theta_ddot, v_dot, v_ddot; } balbot_reference;
 
 /* Wheel torques (N m): applied (after saturation) and requested by the law; saturated = 1
  * when a torque was clipped at BALBOT_TAU_MAX. tau1 is the right wheel, tau2 the left. */
