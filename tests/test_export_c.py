@@ -1,15 +1,13 @@
 """`balbot export c`: the sampled controller as C99, compiled and compared with the Python one.
 
-The C is compiled with the flags of the issue (``cc -std=c99 -Wall -Wextra -Werror -pedantic
--O2``; the float variant also with ``-Wdouble-promotion -Wfloat-conversion``), loaded with
-ctypes and compared with :func:`balbot_cli.controller.sampled_step` on 10,000 random
+The C is compiled (``cc -std=c99 -Wall -Wextra -Werror -pedantic -O2 -ffp-contract=off``; the
+strict flags on every compiler are :mod:`test_export_matrix`'s), loaded with ctypes and compared with :func:`balbot_cli.controller.sampled_step` on 10,000 random
 measurements, references and controller states (saturation and both signs of d_v
 included): 1e-12 relative in double, 1e-5 in float (relative to max(|value|, 1)).
 """
 
 from __future__ import annotations
 
-import ctypes
 import hashlib
 import math
 import re
@@ -26,7 +24,6 @@ from balbot_cli.cli import app
 from balbot_cli.config import load_config, loads_config
 from balbot_cli.controller import SWITCH_HYSTERESIS, SampledController
 from balbot_cli.export import C_FILES, CompiledController, render_c
-from balbot_cli.export.compiled import _structs
 from balbot_cli.pipeline import law_from_config, make_reference, simulate_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -53,26 +50,19 @@ def _config(tau_max: float | None = 1.0, figure8: bool = True):
     return loads_config(text, "test.toml", FIRMWARE_TOML.parent)
 
 
-def _build(tmp_path: Path, precision: str, cfg) -> ctypes.CDLL:
-    export = render_c(cfg, precision)
-    for name, text in export.files.items():
-        (tmp_path / name).write_text(text)
-    extra = FLOAT_FLAGS if precision == "float" else []
-    lib = tmp_path / f"lib_{precision}.so"
-    proc = subprocess.run(
-        [CC, *FLAGS, *extra, "-fPIC", "-shared", "-o", str(lib), str(tmp_path / "balbot_controller.c"), "-lm"],
-        capture_output=True,
-        text=True,
-    )
-    assert proc.returncode == 0, proc.stderr
-    return ctypes.CDLL(str(lib))
+def full_state(sgn: float, v_f: float, thd_f: float, rng: np.random.Generator, max_hold: int = 3) -> tuple:
+    """A controller state (``STATE_FIELDS``) with the given sign and filter values, random held
+    values, ages (0 .. max_hold + 1) and step count."""
+    held = tuple(float(v) for v in rng.normal(0, 1, 7))
+    ages = tuple(float(a) for a in rng.integers(0, max_hold + 2, 7))
+    return (sgn, v_f, thd_f, float(rng.integers(0, 1000)), *held, *ages)
 
 
 def _random_cases(rng: np.random.Generator, n: int):
     """(state, measurement, reference) triples: poses about the reference, both signs of d_v."""
     for i in range(n):
         sgn = float(rng.choice([0.0, 1.0, -1.0]))
-        state = (sgn, float(rng.normal(0, 1)), float(rng.normal(0, 1)))
+        state = full_state(sgn, float(rng.normal(0, 1)), float(rng.normal(0, 1)), rng)
         rx, ry = rng.uniform(-5, 5, 2)
         dist = [rng.uniform(0, 3), rng.uniform(0, 1e-3), 10 ** rng.uniform(-9, -7)][i % 3]  # incl. near d = 0
         ang = rng.uniform(-math.pi, math.pi)
@@ -103,10 +93,7 @@ def _random_cases(rng: np.random.Generator, n: int):
         yield state, meas, ref
 
 
-def _compare(lib: ctypes.CDLL, precision: str, cfg, rtol: float) -> dict[str, int]:
-    real = ctypes.c_double if precision == "double" else ctypes.c_float
-    M, R, O, S = _structs(real)
-    lib.balbot_step.argtypes = [ctypes.POINTER(S), ctypes.POINTER(M), ctypes.POINTER(R), ctypes.POINTER(O)]
+def _compare(c: CompiledController, precision: str, cfg, rtol: float) -> dict[str, int]:
     law = law_from_config(cfg)
     py = SampledController(law, cfg.firmware.sample_time, cfg.firmware.velocity_cutoff_hz)
     seen = {"saturated": 0, "switch_to_minus": 0, "switch_to_plus": 0, "d_v_negative": 0, "d_v_positive": 0}
@@ -115,15 +102,15 @@ def _compare(lib: ctypes.CDLL, precision: str, cfg, rtol: float) -> dict[str, in
         if precision == "float":  # the float controller sees the inputs rounded to float
             state, meas, ref = (tuple(float(np.float32(v)) for v in x) for x in (state, meas, ref))
         new, out = py.step(state, meas, ref)
-        s, m, r, o = S(*state), M(*meas), R(*ref), O()
-        lib.balbot_step(ctypes.byref(s), ctypes.byref(m), ctypes.byref(r), ctypes.byref(o))
-        got = (o.tau1, o.tau2, o.tau1_requested, o.tau2_requested, s.v_f, s.theta_dot_f)
+        s, o = c.step(state, meas, ref)
+        got = (o.tau1, o.tau2, o.tau1_requested, o.tau2_requested, s[1], s[2])
         want = (out.tau1, out.tau2, out.tau1_requested, out.tau2_requested, new[1], new[2])
         for g, w in zip(got, want, strict=True):
             err = abs(g - w) / max(abs(w), 1.0)
             worst = max(worst, err)
             assert err <= rtol, (precision, state, meas, ref, got, want)
-        assert s.sgn == new[0] and bool(o.saturated) == out.saturated
+        assert s[0] == new[0] and o.saturated == out.saturated and o.fault == out.fault == 0
+        assert s[3:] == new[3:]  # the step count, the held values (the measurement) and their ages
         d_v = (ref[0] - meas[0]) * math.cos(meas[2]) + (ref[1] - meas[1]) * math.sin(meas[2])
         seen["saturated"] += out.saturated
         seen["d_v_negative" if d_v < 0 else "d_v_positive"] += 1
@@ -137,7 +124,7 @@ def _compare(lib: ctypes.CDLL, precision: str, cfg, rtol: float) -> dict[str, in
 @pytest.mark.parametrize(("precision", "rtol"), [("double", 1e-12), ("float", 1e-5)])
 def test_c_step_equals_the_python_controller_on_10000_random_cases(tmp_path, precision, rtol):
     cfg = _config(tau_max=4.0)
-    seen = _compare(_build(tmp_path, precision, cfg), precision, cfg, rtol)
+    seen = _compare(CompiledController(render_c(cfg, precision).files, precision), precision, cfg, rtol)
     assert 1000 < seen["saturated"] < 9000 and seen["d_v_negative"] > 1000 and seen["d_v_positive"] > 1000, seen
     assert seen["switch_to_minus"] > 500 and seen["switch_to_plus"] > 500, seen
 
@@ -147,12 +134,15 @@ def test_hysteresis_band_in_c(tmp_path):
     cfg = _config()
     c = CompiledController(render_c(cfg).files)
     py = SampledController(law_from_config(cfg), 0.01, 20.0)
+    rng = np.random.default_rng(1)
     for sgn in (1.0, -1.0):
         for dv in (-2 * SWITCH_HYSTERESIS, -0.5 * SWITCH_HYSTERESIS, 0.0, 0.5 * SWITCH_HYSTERESIS, 2e-9):
             meas = (0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0)
-            ref = (dv, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-            assert c.step((sgn, 0.0, 0.0), meas, ref)[0][0] == py.step((sgn, 0.0, 0.0), meas, ref)[0][0]
-    assert c.step(c.initial(), meas, (0.0,) * 8)[0][0] == 1.0  # sgn(0) = +1 at the first step
+            ref = (dv, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            state = full_state(sgn, 0.0, 0.0, rng)
+            assert c.step(state, meas, ref)[0][0] == py.step(state, meas, ref)[0][0]
+    assert c.initial() == py.initial()
+    assert c.step(c.initial(), meas, (0.0,) * 10)[0][0] == 1.0  # sgn(0) = +1 at the first step
 
 
 @needs_cc
@@ -204,9 +194,10 @@ def test_export_is_freestanding_and_carries_its_provenance():
         sha = hashlib.sha256(cfg.text.encode()).hexdigest()
         assert f'#define BALBOT_CONFIG_SHA256 "{sha}"' in h and f'#define BALBOT_VERSION "{__version__}"' in h
         assert "#define BALBOT_SAMPLE_TIME 0.01" in h and "k10 = -17.550089552238806" in h
-        assert re.findall(r"#include\s*[<\"]([^>\"]+)", h + c) == ["math.h", "balbot_controller.h"]
-        for banned in ("malloc", "free(", "static double", "static float", "printf"):
-            assert banned not in c.replace("static double balbot_wrap", "").replace("static float balbot_wrap", "")
+        assert re.findall(r"#include\s*[<\"]([^>\"]+)", h + c) == ["stdint.h", "math.h", "balbot_controller.h"]
+        code = re.sub(r"static (double|float|int) balbot_(wrap|finite|hold)\(", "", c)  # the helper functions
+        for banned in ("malloc", "free(", "static ", "printf"):
+            assert banned not in code
         assert ("double" in c) == (precision == "double")
         for decl in ("balbot_measurement", "balbot_reference", "balbot_output", "void balbot_init(balbot_state *s);"):
             assert decl in h

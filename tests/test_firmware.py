@@ -73,7 +73,7 @@ def test_sampled_step_with_exact_measurements_is_the_continuous_law():
         t = float(rng.uniform(0, 10))
         meas = (s[0], s[1], LAW.robot.r / LAW.robot.b * (s[2] - s[3]), s[4], s[5], s[6], s[7])
         sgn = float(rng.choice([-1.0, 1.0]))
-        state, out = c.step((sgn, 0.0, 0.0), meas, ref.raw(t))
+        state, out = c.step((sgn, *c.initial()[1:]), meas, ref.raw(t))
         want = control_torques(s, ref(t), replace(LAW, robot=replace(LAW.robot, tau_max=2.0)), state[0])
         assert np.allclose([out.tau1, out.tau2], want.tau, rtol=1e-13, atol=1e-13)
         assert np.allclose([out.tau1_requested, out.tau2_requested], want.tau_raw, rtol=1e-13, atol=1e-13)
@@ -85,7 +85,7 @@ def test_velocity_filter_is_the_exact_first_order_step():
     beta = 1 - math.exp(-2 * math.pi * 5.0 * 0.01)
     meas = (0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.5)
     state, _ = c.step(c.initial(), meas, REST.raw(0.0))
-    assert state[1:] == (1.0, 0.5)  # the first step starts the filter at the measurement
+    assert state[1:3] == (1.0, 0.5)  # the first step starts the filter at the measurement
     state, _ = c.step(state, (*meas[:5], 2.0, 0.0), REST.raw(0.0))
     assert state[1] == pytest.approx(1.0 + beta * 1.0, rel=1e-15)
     assert state[2] == pytest.approx(0.5 * (1 - beta), rel=1e-15)

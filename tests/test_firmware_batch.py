@@ -134,3 +134,22 @@ def test_the_example_firmware_config_in_the_batch():
         )
         assert_metrics_close(batch.metrics(0), single.metrics, sc.name)
         assert single.metrics.switches >= 1
+
+
+def test_firmware_batch_with_dropouts_and_a_tilt_offset_equals_the_single_run():
+    """Sensor dropouts (seeded NaN fields) through the fault policy, and an IMU offset: the batch
+    runs the same draws and the same policy as the single run."""
+    from balbot_cli.pipeline import scenario_initial_state
+
+    cfg = load_config(CFG_FIRMWARE)
+    law = law_from_config(cfg)
+    sensors = dataclasses.replace(cfg.sensors, dropout_rate=0.08, tilt_offset=math.radians(1.0))
+    firmware = dataclasses.replace(cfg.firmware, max_hold=1)  # some stale samples too
+    sc = cfg.scenario("line")
+    x0 = scenario_initial_state(cfg, sc)
+    spec = ReferenceSpec(kind=sc.reference, options=sc.options)
+    batch, (single,) = batch_and_singles([law], spec, [x0], 8.0, firmware, sensors, cfg.motor, cfg.simulation)
+    assert_metrics_close(batch.metrics(0), single.metrics, "dropouts")
+    np.testing.assert_allclose(batch.final_state[0], single.states[-1], rtol=1e-6, atol=1e-6)
+    clean, _ = batch_and_singles([law], spec, [x0], 8.0, cfg.firmware, cfg.sensors, cfg.motor, cfg.simulation)
+    assert clean.metrics(0).max_tilt_deg != batch.metrics(0).max_tilt_deg  # the dropouts did something

@@ -72,6 +72,8 @@ RANGES: dict[str, Range] = {
     "sensors.tilt_noise_deg": Range(0.0, 90.0, "deg"),
     "sensors.gyro_noise_dps": Range(0.0, 1e4, "deg/s"),
     "sensors.gyro_bias_dps": Range(-1e4, 1e4, "deg/s"),
+    "sensors.dropout_rate": Range(0.0, 1.0, ""),
+    "sensors.tilt_offset_deg": Range(-45.0, 45.0, "deg"),
     "motor.kt": Range(1e-4, 1e3, "N m/A"),
     "motor.resistance": Range(1e-4, 1e4, "ohm"),
     "motor.supply_voltage": Range(0.1, 1e4, "V"),

@@ -1,24 +1,38 @@
 """The ``[firmware]``, ``[sensors]`` and ``[motor]`` tables: how the firmware runs the controller.
 
-``[firmware]`` (sample time, delay, velocity filter) switches ``simulate``, ``check`` and
-``report`` to the firmware-faithful loop and is the default sample time and delay of the
-sampled-loop analysis (``[analysis] sample_time``/``delay`` may repeat them, but not
-contradict them). ``[sensors]`` and ``[motor]`` are optional and need ``[firmware]``.
-All SI; keys ending in ``_deg``/``_dps`` are degrees and degrees per second.
+``[firmware]`` (sample time, delay, velocity filter, ``max_hold`` of the fault policy)
+switches ``simulate``, ``check`` and ``report`` to the firmware-faithful loop and is the
+default sample time and delay of the sampled-loop analysis (``[analysis]
+sample_time``/``delay`` may repeat them, but not contradict them). ``[sensors]`` and
+``[motor]`` are optional and need ``[firmware]``. All SI; keys ending in ``_deg``/``_dps``
+are degrees and degrees per second.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import replace
+from typing import Any
 
+from ..controller.sampled import DEFAULT_MAX_HOLD
 from ..errors import ConfigError
 from ..simulation import FirmwareSettings, MotorModel, SensorModel
 from .bounds import RANGES
 from .reader import Table
 from .schema import AnalysisSettings, Scenario
 
-__all__ = ["MAX_DELAY_SAMPLES", "MAX_FIRMWARE_SAMPLES", "MAX_SAMPLE_TIME", "read_firmware"]
+__all__ = [
+    "MAX_DELAY_SAMPLES",
+    "MAX_FIRMWARE_SAMPLES",
+    "MAX_HOLD",
+    "MAX_SAMPLE_TIME",
+    "SENSOR_KEYS",
+    "firmware_with",
+    "read_firmware",
+    "sensor_value",
+    "sensors_with",
+]
 
 MAX_SAMPLE_TIME = 1.0
 """Longest controller period, s."""
@@ -40,8 +54,12 @@ def _integer(t: Table, name: str, what: str, *, minimum: int, default: int | Non
     return v
 
 
+MAX_HOLD = 1000
+"""Most samples ``[firmware] max_hold`` may bridge (the C export counts them in a ``uint16_t``)."""
+
+
 def _firmware(t: Table) -> FirmwareSettings:
-    t.declare("sample_time", "delay", "velocity_cutoff_hz")
+    t.declare("sample_time", "delay", "velocity_cutoff_hz", "max_hold")
     ts = t.number(
         "sample_time",
         "controller period, s",
@@ -64,12 +82,31 @@ def _firmware(t: Table) -> FirmwareSettings:
     if cutoff is not None and cutoff * ts >= 0.5:
         nyquist = f"{0.5 / ts:g} Hz"
         raise t.error("velocity_cutoff_hz", cutoff, f"must be below the Nyquist frequency {nyquist}")
+    max_hold = _integer(
+        t,
+        "max_hold",
+        "samples a non-finite measurement is bridged by its last finite value",
+        minimum=0,
+        default=DEFAULT_MAX_HOLD,
+    )
+    assert max_hold is not None
+    if max_hold > MAX_HOLD:
+        raise t.error("max_hold", max_hold, f"expected a whole number in [0, {MAX_HOLD}] (samples)")
     t.finish()
-    return FirmwareSettings(sample_time=ts, delay=delay, velocity_cutoff_hz=cutoff)
+    return FirmwareSettings(sample_time=ts, delay=delay, velocity_cutoff_hz=cutoff, max_hold=max_hold)
 
 
 def _sensors(t: Table) -> SensorModel:
-    t.declare("tilt_noise_deg", "gyro_noise_dps", "gyro_bias_dps", "encoder_cpr", "yaw_rate", "seed")
+    t.declare(
+        "tilt_noise_deg",
+        "gyro_noise_dps",
+        "gyro_bias_dps",
+        "encoder_cpr",
+        "yaw_rate",
+        "seed",
+        "dropout_rate",
+        "tilt_offset_deg",
+    )
 
     def sd(name: str, what: str) -> float:
         return math.radians(t.ranged(name, what, RANGES[f"sensors.{name}"], default=0.0))
@@ -88,9 +125,56 @@ def _sensors(t: Table) -> SensorModel:
         encoder_cpr=_integer(t, "encoder_cpr", "encoder counts per wheel revolution", minimum=1, default=None),
         yaw_rate=t.string("yaw_rate", "source of theta'", choices=("encoders", "gyro"), default="encoders"),
         seed=_integer(t, "seed", "seed of the sensor noise", minimum=0, default=0) or 0,
+        dropout_rate=t.ranged(
+            "dropout_rate",
+            "probability that a measurement field of a sample is lost (NaN)",
+            RANGES["sensors.dropout_rate"],
+            default=0.0,
+        ),
+        tilt_offset=math.radians(
+            t.ranged(
+                "tilt_offset_deg",
+                "the IMU's mounting offset (measured tilt = alpha + offset), degrees",
+                RANGES["sensors.tilt_offset_deg"],
+                default=0.0,
+            )
+        ),
     )
     t.finish()
     return s
+
+
+SENSOR_KEYS: dict[str, str] = {
+    "tilt_noise_deg": "tilt_noise",
+    "gyro_noise_dps": "gyro_noise",
+    "gyro_bias_dps": "gyro_bias",
+    "dropout_rate": "dropout_rate",
+    "tilt_offset_deg": "tilt_offset",
+}
+"""The ``[sensors]`` keys ``[uncertainty.sensors]`` may vary, and the :class:`SensorModel` field of each."""
+
+
+def sensor_value(model: SensorModel, key: str) -> float:
+    """A :data:`SENSOR_KEYS` key's value in the config's unit (degrees for ``_deg``/``_dps``)."""
+    value = float(getattr(model, SENSOR_KEYS[key]))
+    return math.degrees(value) if key.endswith(("_deg", "_dps")) else value
+
+
+def sensors_with(model: SensorModel | None, values: Mapping[str, float]) -> SensorModel:
+    """``model`` (or the default sensors) with :data:`SENSOR_KEYS` keys set from config-unit ``values``.
+
+    Converted as the loader converts them, so a robust sample exported as a config runs the
+    same sensors.
+    """
+    fields: dict[str, Any] = {
+        SENSOR_KEYS[key]: math.radians(v) if key.endswith(("_deg", "_dps")) else float(v) for key, v in values.items()
+    }
+    return replace(model if model is not None else SensorModel(), **fields)
+
+
+def firmware_with(firmware: FirmwareSettings, values: Mapping[str, float]) -> FirmwareSettings:
+    """``firmware`` with the ``[uncertainty.firmware]`` keys (``delay``, s) set from ``values``."""
+    return replace(firmware, delay=float(values.get("delay", firmware.delay)))
 
 
 def _motor(t: Table) -> MotorModel:

@@ -43,7 +43,7 @@ from ..model import RobotParams
 from ..robust import ROBOT_KEYS, Distribution, Normal, PlantParameter, RegionSettings, Relative, Uncertainty, Uniform
 from ..simulation import FirmwareSettings, MotorModel, SensorModel
 from .bounds import RANGES
-from .firmware import MAX_DELAY_SAMPLES
+from .firmware import MAX_DELAY_SAMPLES, SENSOR_KEYS, sensor_value
 from .reader import Table, fmt_toml_value
 
 __all__ = [
@@ -78,7 +78,7 @@ _UNITS = {
 
 PLANT_KEYS: dict[str, tuple[str, ...]] = {
     "motor": ("kt", "resistance", "supply_voltage"),
-    "sensors": ("tilt_noise_deg", "gyro_noise_dps", "gyro_bias_dps"),
+    "sensors": tuple(SENSOR_KEYS),
     "firmware": ("delay",),
 }
 """The firmware-model keys that may vary, by table (``[uncertainty.<table>]``)."""
@@ -158,8 +158,7 @@ def _plant_nominal(
             raise t.error(key, t.data[key], "[motor] is not set: there is no nominal motor to vary")
         return PlantParameter(name=name, nominal=float(getattr(motor, key)), low=rng.lo, high=rng.hi)
     model = sensors if sensors is not None else SensorModel()
-    field = {"tilt_noise_deg": model.tilt_noise, "gyro_noise_dps": model.gyro_noise, "gyro_bias_dps": model.gyro_bias}
-    return PlantParameter(name=name, nominal=math.degrees(field[key]), low=rng.lo, high=rng.hi)
+    return PlantParameter(name=name, nominal=sensor_value(model, key), low=rng.lo, high=rng.hi)
 
 
 def parse_uncertainty(

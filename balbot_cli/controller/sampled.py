@@ -4,6 +4,7 @@ At each sample the firmware has a measurement ``(x, y, theta, alpha, alpha_dot, 
 theta_dot)`` (odometry, encoder differences, IMU; the order of ``balbot_measurement`` in
 the C export) and the reference of :meth:`balbot_cli.reference.Reference.raw`. One step:
 
+0. the fault policy on the measurement (below);
 1. velocity filter: ``v_f <- v_f + beta (v - v_f)`` and the same for theta', a first-order
    low-pass of cut-off ``f_c`` discretised exactly for a constant input over a sample,
    ``beta = 1 - exp(-2 pi f_c Ts)``; the first step starts the filter at the measurement.
@@ -15,17 +16,30 @@ the C export) and the reference of :meth:`balbot_cli.reference.Reference.raw`. O
 4. the inner law (eqs. 26-32 with the corrected 2r/b,
    :func:`~balbot_cli.controller.inner.inner_core`) and the saturation at ``tau_max``.
 
-The controller's state is the tuple ``(sgn, v_f, theta_dot_f)`` with ``sgn = 0`` before
-the first step (``balbot_init`` of the C export). :func:`sampled_step` is a pure function
-of state, measurement and reference; the C export computes the same operations in the
-same order (a test compares the two on random inputs).
+The fault policy (the same in the C export, documented in its header): a measurement
+field that is not finite (NaN, +-Inf) never enters the controller's state. The field's
+last finite value is used instead, for up to ``max_hold`` consecutive samples; a field
+without a finite value for longer (or without one since the start) makes the step
+command zero torque and restart the controller (as after ``balbot_init``: the filter
+starts again at the next measurement). A torque the law computes that is not finite (a
+non-finite reference, an overflow) is replaced by zero torque, with the same restart.
+So the applied torque is always finite and within ``tau_max``, and one bad sample cannot
+latch a fault: the step after the fields are finite again controls again. ``fault`` of
+:class:`SampledOutput` says why, as a bit mask (:data:`FAULT_BITS`).
+
+The controller's state is a flat tuple of floats, in the order of :data:`STATE_FIELDS`:
+sgn(d_v) (0 before the first step: ``balbot_init``), the filtered v and theta', the
+sample counter, each measurement field's last finite value and the number of samples
+since it was last finite. :func:`sampled_step` is a pure function of state, measurement
+and reference; the C export computes the same operations in the same order (a test
+compares the two on random inputs, faults included).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from .gains import ControlLaw
 from .inner import InnerConstants, inner_constants, inner_core
@@ -33,21 +47,63 @@ from .outer import outer_core
 from .switching import initial_sign, switch_sign
 
 __all__ = [
+    "DEFAULT_MAX_HOLD",
+    "FAULT_BITS",
+    "FAULT_NONFINITE",
+    "FAULT_STALE",
+    "MAX_COUNT",
     "MEASUREMENT_FIELDS",
     "NO_FILTER",
+    "STATE_FIELDS",
     "SampledConstants",
     "SampledController",
     "SampledOutput",
     "filter_coefficient",
+    "initial_state",
     "sampled_core",
+    "sampled_law",
     "sampled_step",
 ]
 
 MEASUREMENT_FIELDS: tuple[str, ...] = ("x", "y", "theta", "alpha", "alpha_dot", "v", "theta_dot")
 """Order of a measurement (m, m, rad, rad, rad/s, m/s, rad/s), as ``balbot_measurement`` in C."""
 
-SampledState = tuple[float, float, float]
-"""``(sgn, v_f, theta_dot_f)``: sgn(d_v) (0 before the first step), filtered v (m/s) and theta' (rad/s)."""
+STATE_FIELDS: tuple[str, ...] = (
+    "sgn",
+    "v_f",
+    "theta_dot_f",
+    "k",
+    *(f"{name}_held" for name in MEASUREMENT_FIELDS),
+    *(f"{name}_age" for name in MEASUREMENT_FIELDS),
+)
+"""Order of the controller's state: sgn(d_v) (0: restart), filtered v (m/s) and theta' (rad/s),
+the number of steps taken (saturating at :data:`MAX_COUNT`), each measurement field's last
+finite value, and the samples since each was last finite (``max_hold + 1``: none usable)."""
+
+SampledState = tuple[float, ...]
+"""A state in the order of :data:`STATE_FIELDS` (every entry a float; the counts are whole)."""
+
+DEFAULT_MAX_HOLD = 3
+"""Samples a non-finite measurement field may be bridged by its last finite value (``[firmware] max_hold``)."""
+
+MAX_COUNT = 4294967295.0
+"""The step counter saturates here (``uint32_t`` in the C export)."""
+
+FAULT_STALE = 1 << len(MEASUREMENT_FIELDS)
+"""Fault bit: a field has had no finite value for more than ``max_hold`` samples: zero torque, restart."""
+
+FAULT_NONFINITE = FAULT_STALE << 1
+"""Fault bit: the law's torque (or its filter state) was not finite: zero torque, restart."""
+
+FAULT_BITS: tuple[tuple[str, int, str], ...] = (
+    *(
+        (f"BALBOT_FAULT_{name.upper()}", 1 << i, f"measurement {name} not finite: its last finite value was used")
+        for i, name in enumerate(MEASUREMENT_FIELDS)
+    ),
+    ("BALBOT_FAULT_STALE", FAULT_STALE, "a field not finite for more than BALBOT_MAX_HOLD samples: zero torque"),
+    ("BALBOT_FAULT_NONFINITE", FAULT_NONFINITE, "the law's torque was not finite: zero torque"),
+)
+"""The bits of ``fault`` (C name, value, meaning); bit i < 7 is measurement field i."""
 
 
 class SampledOutput(NamedTuple):
@@ -58,11 +114,13 @@ class SampledOutput(NamedTuple):
     tau2: float
     """Left-wheel torque after saturation, N m."""
     tau1_requested: float
-    """Right-wheel torque the law asked for (before saturation), N m."""
+    """Right-wheel torque the law asked for (before saturation; 0 under a zero-torque fault), N m."""
     tau2_requested: float
     """Left-wheel torque the law asked for, N m."""
     saturated: bool
     """Whether a torque was clipped at ``tau_max``."""
+    fault: int = 0
+    """Bit mask of :data:`FAULT_BITS` (0: every field finite, torque as the law asks)."""
 
 
 class SampledConstants(NamedTuple):
@@ -77,6 +135,8 @@ class SampledConstants(NamedTuple):
     inner: InnerConstants
     beta: float | None
     """Velocity-filter coefficient ``1 - exp(-2 pi f_c Ts)``; ``None``: no filter."""
+    max_hold: int = DEFAULT_MAX_HOLD
+    """Samples a non-finite measurement field is bridged by its last finite value."""
 
 
 def filter_coefficient(sample_time: float, cutoff_hz: float | None) -> float | None:
@@ -94,23 +154,88 @@ def filter_coefficient(sample_time: float, cutoff_hz: float | None) -> float | N
     return -math.expm1(-2.0 * math.pi * cutoff_hz * sample_time)
 
 
-def sampled_step(
-    state: SampledState, meas: Sequence[float], ref_raw: Sequence[float], c: SampledConstants
-) -> tuple[SampledState, SampledOutput]:
-    """One controller step (see the module notes); returns ``(new state, output)``."""
-    x, y, theta, alpha, alpha_dot, v, theta_dot = meas
-    sgn, v_f, thd_f, tau1, tau2, raw1, raw2, sat = sampled_core(
-        state[0], state[1], state[2], x, y, theta, alpha, alpha_dot, v, theta_dot, ref_raw, c.a1, c.a2, c.a3, c.d0,
-        c.a0, c.inner, NO_FILTER if c.beta is None else c.beta,
-    )  # fmt: skip
-    return (sgn, v_f, thd_f), SampledOutput(tau1, tau2, raw1, raw2, sat)
-
-
 NO_FILTER = -1.0
 """The ``beta`` of :func:`sampled_core` for a controller without velocity filter."""
 
 
+def initial_state(max_hold: float) -> SampledState:
+    """The state before the first step (``balbot_init``): no sign yet, no finite field yet."""
+    none = max_hold + 1.0
+    return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, none, none, none, none, none, none, none)
+
+
+def sampled_step(
+    state: SampledState, meas: Sequence[float], ref_raw: Sequence[float], c: SampledConstants
+) -> tuple[SampledState, SampledOutput]:
+    """One controller step (see the module notes); returns ``(new state, output)``."""
+    m = (float(meas[0]), float(meas[1]), float(meas[2]), float(meas[3]), float(meas[4]), float(meas[5]),
+         float(meas[6]))  # fmt: skip
+    s = tuple(float(v) for v in state)
+    new, tau1, tau2, raw1, raw2, sat, fault = sampled_core(
+        s, m, ref_raw, c.a1, c.a2, c.a3, c.d0, c.a0, c.inner, NO_FILTER if c.beta is None else c.beta,
+        float(c.max_hold),
+    )  # fmt: skip
+    return new, SampledOutput(tau1, tau2, raw1, raw2, sat, fault)
+
+
+def _hold(value: float, held: float, age: float, none: float) -> tuple[float, float, int]:
+    """One field under the fault policy: ``(value to use, its age, fault bit 0/1)``.
+
+    A finite value is used and has age 0; otherwise the last finite one, one sample older
+    (at most ``none = max_hold + 1``, which means no usable value).
+    """
+    if math.isfinite(value):
+        return value, 0.0, 0
+    return held, min(age + 1.0, none), 1
+
+
 def sampled_core(
+    state: SampledState,
+    meas: tuple[float, float, float, float, float, float, float],
+    ref_raw: Sequence[float],
+    a1: float,
+    a2: float,
+    a3: float,
+    d0: float,
+    a0: float,
+    ci: InnerConstants,
+    beta: float,
+    max_hold: float,
+) -> tuple[SampledState, float, float, float, float, bool, int]:
+    """:func:`sampled_step` on plain floats (the compiled firmware batch runs this very function).
+
+    ``beta`` is the filter coefficient, or :data:`NO_FILTER` (negative) for none. Returns
+    ``(new state, tau1, tau2, tau1_requested, tau2_requested, saturated, fault)``.
+    """
+    none = max_hold + 1.0
+    x, ax, fx = _hold(meas[0], state[4], state[11], none)
+    y, ay, fy = _hold(meas[1], state[5], state[12], none)
+    th, ath, fth = _hold(meas[2], state[6], state[13], none)
+    al, aal, fal = _hold(meas[3], state[7], state[14], none)
+    ald, aald, fald = _hold(meas[4], state[8], state[15], none)
+    v, av, fv = _hold(meas[5], state[9], state[16], none)
+    thd, athd, fthd = _hold(meas[6], state[10], state[17], none)
+    fault = fx | fy << 1 | fth << 2 | fal << 3 | fald << 4 | fv << 5 | fthd << 6
+    k = min(state[3] + 1.0, MAX_COUNT)
+    sgn, v_f, thd_f = state[0], state[1], state[2]
+    tau1, tau2, raw1, raw2, sat = 0.0, 0.0, 0.0, 0.0, False
+    if max(ax, ay, ath, aal, aald, av, athd) > max_hold:
+        fault |= FAULT_STALE
+        sgn = 0.0
+    else:
+        sgn, v_f, thd_f, t1, t2, r1, r2, sat = sampled_law(
+            sgn, v_f, thd_f, x, y, th, al, ald, v, thd, ref_raw, a1, a2, a3, d0, a0, ci, beta
+        )
+        if math.isfinite(r1) and math.isfinite(r2) and math.isfinite(v_f) and math.isfinite(thd_f):
+            tau1, tau2, raw1, raw2 = t1, t2, r1, r2
+        else:
+            fault |= FAULT_NONFINITE
+            sgn, v_f, thd_f, sat = 0.0, 0.0, 0.0, False
+    new = (sgn, v_f, thd_f, k, x, y, th, al, ald, v, thd, ax, ay, ath, aal, aald, av, athd)
+    return new, tau1, tau2, raw1, raw2, sat, fault
+
+
+def sampled_law(
     sgn: float,
     v_f: float,
     thd_f: float,
@@ -130,10 +255,9 @@ def sampled_core(
     ci: InnerConstants,
     beta: float,
 ) -> tuple[float, float, float, float, float, float, float, bool]:
-    """:func:`sampled_step` on plain floats (the compiled firmware batch runs this very function).
+    """Steps 1-4 of the module notes on finite measurements (plain floats).
 
-    ``beta`` is the filter coefficient, or :data:`NO_FILTER` (negative) for none. Returns
-    ``(sgn, v_f, theta_dot_f, tau1, tau2, tau1_requested, tau2_requested, saturated)``.
+    Returns ``(sgn, v_f, theta_dot_f, tau1, tau2, tau1_requested, tau2_requested, saturated)``.
     """
     if sgn == 0.0 or beta < 0.0:
         v_f, thd_f = v, theta_dot
@@ -158,21 +282,41 @@ class SampledController:
         Ts, s.
     velocity_cutoff_hz : float or None
         Cut-off of the velocity filter, Hz (``None``: no filter).
+    max_hold : int
+        Samples a non-finite measurement field is bridged by its last finite value
+        (``[firmware] max_hold``).
 
     The object holds only constants; the run threads the state through :meth:`step`.
     """
 
     name = "python"
 
-    def __init__(self, law: ControlLaw, sample_time: float, velocity_cutoff_hz: float | None = None) -> None:
+    def __init__(
+        self,
+        law: ControlLaw,
+        sample_time: float,
+        velocity_cutoff_hz: float | None = None,
+        max_hold: int = DEFAULT_MAX_HOLD,
+    ) -> None:
         o = law.outer
+        ci = inner_constants(law)
+        # plain Python floats throughout: a non-finite reference then gives NaN, not numpy's warnings
+        plain: dict[str, Any] = {n: float(v) for n, v in ci._asdict().items() if not isinstance(v, (bool, type(None)))}
+        ci = ci._replace(**plain)
         self.constants = SampledConstants(
-            o.a1, o.a2, o.a3, o.d0, o.a0, inner_constants(law), filter_coefficient(sample_time, velocity_cutoff_hz)
+            float(o.a1),
+            float(o.a2),
+            float(o.a3),
+            float(o.d0),
+            float(o.a0),
+            ci,
+            filter_coefficient(sample_time, velocity_cutoff_hz),
+            max_hold,
         )
 
     def initial(self) -> SampledState:
         """The state before the first step (``balbot_init``)."""
-        return (0.0, 0.0, 0.0)
+        return initial_state(float(self.constants.max_hold))
 
     def step(
         self, state: SampledState, meas: Sequence[float], ref_raw: Sequence[float]

@@ -23,6 +23,7 @@ from typing import Any
 from .. import __version__
 from ..config import Config
 from ..controller import SWITCH_HYSTERESIS, filter_coefficient, inner_constants
+from ..controller.sampled import FAULT_BITS
 from ..errors import ConfigError
 from ..pipeline import law_from_config
 from ..reference import REST_SPEED
@@ -197,6 +198,7 @@ def render_c(config: Config, precision: str = "double") -> CExport:
         ("BALBOT_D0", lit(o.d0), "m, distance scale of w1, w2 (eq. 24)"),
         ("BALBOT_A0", lit(o.a0), "1/s, along-track gain (0: the paper's law)"),
         ("BALBOT_SWITCH_HYSTERESIS", lit(SWITCH_HYSTERESIS), "m, sgn(d_v) hysteresis"),
+        ("BALBOT_MAX_HOLD", f"{fw.max_hold}u", "samples a non-finite measurement is bridged by its last value"),
     ]
     if beta is not None:
         constants.append(
@@ -241,6 +243,8 @@ def render_c(config: Config, precision: str = "double") -> CExport:
         "provenance": provenance,
         "constants": constants,
         "max_len": max(len(n) + len(v) for n, v, _ in constants),
+        "fault_bits": [(n, f"0x{v:03x}u", meaning) for n, v, meaning in FAULT_BITS],
+        "fault_len": max(len(n) for n, _, _ in FAULT_BITS) + 6,
         "references": refs,
         "skipped": skipped,
         "beta": beta,

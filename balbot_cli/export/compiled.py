@@ -15,8 +15,9 @@ import subprocess
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
-from ..controller import SampledOutput
+from ..controller import MEASUREMENT_FIELDS, SampledOutput
 from ..errors import BalbotError, ConfigError
 from ..reference import REF_FIELDS
 
@@ -64,7 +65,7 @@ def build_shared_library(files: dict[str, str], folder: Path, extra_flags: Seque
     return lib
 
 
-def _structs(real: type) -> tuple[type, type, type, type]:
+def _structs(real: Any) -> tuple[type, type, type, type]:
     class Measurement(ctypes.Structure):
         _fields_ = [(n, real) for n in ("x", "y", "theta", "alpha", "alpha_dot", "v", "theta_dot")]
 
@@ -73,13 +74,38 @@ def _structs(real: type) -> tuple[type, type, type, type]:
 
     class Output(ctypes.Structure):
         _fields_ = [(n, real) for n in ("tau1", "tau2", "tau1_requested", "tau2_requested")] + [
-            ("saturated", ctypes.c_int)
+            ("saturated", ctypes.c_int),
+            ("fault", ctypes.c_uint),
         ]
 
+    n = len(MEASUREMENT_FIELDS)
+
     class State(ctypes.Structure):
-        _fields_ = [(n, real) for n in ("sgn", "v_f", "theta_dot_f")]
+        _fields_ = [
+            *((name, real) for name in ("sgn", "v_f", "theta_dot_f")),
+            ("k", ctypes.c_uint32),
+            ("held", real * n),
+            ("age", ctypes.c_uint16 * n),
+        ]
 
     return Measurement, Reference, Output, State
+
+
+def state_to_c(state_type: type, state: Sequence[float]) -> Any:
+    """A Python controller state (:data:`~balbot_cli.controller.sampled.STATE_FIELDS`) as ``balbot_state``."""
+    n = len(MEASUREMENT_FIELDS)
+    s = state_type()
+    s.sgn, s.v_f, s.theta_dot_f = state[0], state[1], state[2]
+    s.k = int(state[3])
+    for i in range(n):
+        s.held[i] = state[4 + i]
+        s.age[i] = int(state[4 + n + i])
+    return s
+
+
+def state_from_c(s: Any) -> tuple[float, ...]:
+    """``balbot_state`` as a Python controller state (floats, in the order of ``STATE_FIELDS``)."""
+    return (s.sgn, s.v_f, s.theta_dot_f, float(s.k), *(float(v) for v in s.held), *(float(v) for v in s.age))
 
 
 class CompiledController:
@@ -119,23 +145,23 @@ class CompiledController:
             fn.argtypes = [real, ctypes.POINTER(self._R)]
             self._refs[cname] = fn
 
-    def initial(self) -> tuple[float, float, float]:
-        """The state after ``balbot_init``."""
+    def initial(self) -> tuple[float, ...]:
+        """The state after ``balbot_init`` (as the Python controller's state tuple)."""
         s = self._S()
         self._lib.balbot_init(ctypes.byref(s))
-        return (s.sgn, s.v_f, s.theta_dot_f)
+        return state_from_c(s)
 
     def step(
         self, state: Sequence[float], meas: Sequence[float], ref_raw: Sequence[float]
-    ) -> tuple[tuple[float, float, float], SampledOutput]:
+    ) -> tuple[tuple[float, ...], SampledOutput]:
         """One ``balbot_step``; returns ``(new state, output)`` like the Python controller."""
-        s = self._S(*state)
+        s = state_to_c(self._S, state)
         m = self._M(*meas)
         r = self._R(*ref_raw)
         o = self._O()
         self._lib.balbot_step(ctypes.byref(s), ctypes.byref(m), ctypes.byref(r), ctypes.byref(o))
-        out = SampledOutput(o.tau1, o.tau2, o.tau1_requested, o.tau2_requested, bool(o.saturated))
-        return (s.sgn, s.v_f, s.theta_dot_f), out
+        out = SampledOutput(o.tau1, o.tau2, o.tau1_requested, o.tau2_requested, bool(o.saturated), int(o.fault))
+        return state_from_c(s), out
 
     def reference(self, cname: str, t: float) -> tuple[float, ...]:
         """``balbot_ref_<cname>(t)``: the fields of :meth:`balbot_cli.reference.Reference.raw`."""

@@ -11,7 +11,6 @@ the same, bit for bit, in one process or spread over a Dask cluster.
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -24,6 +23,7 @@ from ..analysis.batch_margins import BatchMargins, tilt_margins_batch
 from ..analysis.loops import tilt_loop, yaw_loop
 from ..analysis.sampled import sampled_loop
 from ..config import Config, Scenario
+from ..config.firmware import firmware_with, sensors_with
 from ..controller import ControlLaw
 from ..errors import ConfigError
 from ..robust import RegionMap, draw_samples, plant_of, region_of_attraction, robot_of
@@ -165,15 +165,9 @@ def plant_models(
     plant = plant_of(names, row)
     firmware, sensors, motor = config.firmware, config.sensors, config.motor
     if "firmware" in plant:
-        firmware = dataclasses.replace(firmware, **plant["firmware"])
+        firmware = firmware_with(firmware, plant["firmware"])
     if "sensors" in plant:
-        s, deg = sensors if sensors is not None else SensorModel(), plant["sensors"]
-        sensors = dataclasses.replace(
-            s,
-            tilt_noise=math.radians(deg["tilt_noise_deg"]) if "tilt_noise_deg" in deg else s.tilt_noise,
-            gyro_noise=math.radians(deg["gyro_noise_dps"]) if "gyro_noise_dps" in deg else s.gyro_noise,
-            gyro_bias=math.radians(deg["gyro_bias_dps"]) if "gyro_bias_dps" in deg else s.gyro_bias,
-        )
+        sensors = sensors_with(sensors, plant["sensors"])
     if "motor" in plant:
         assert motor is not None  # the config refuses to vary a motor it does not have
         motor = dataclasses.replace(motor, **plant["motor"])

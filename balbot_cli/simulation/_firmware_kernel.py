@@ -2,7 +2,8 @@
 
 The firmware-faithful loop of :func:`~balbot_cli.simulation.simulate_firmware` for many
 robots, with the functions that loop calls compiled as they are: the sampled controller
-(``sampled_core``), the sensors (``measure_core``, with the generator's draws passed in),
+(``sampled_core``: its fault policy, then ``sampled_law``), the sensors (``measure_core``
+and ``drop_core``, with the generators' draws passed in),
 the motor limit (``motor_torque``), the plant (``dynamics_core``) and the outer law for
 the logged tracking error. Between two instants (a controller sample, a command
 reaching the motors, the end) the command is constant and the plant is integrated by
@@ -23,7 +24,7 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
-from ..controller.sampled import sampled_core
+from ..controller.sampled import _hold, initial_state, sampled_core, sampled_law
 from ..controller.switching import initial_sign, switch_sign
 from ..model import ALPHA, OMEGA3, OMEGA4, OMEGA5
 from ._batch_kernel import (
@@ -69,7 +70,7 @@ from ._batch_kernel import (
     ref_raw,
 )
 from .motor import motor_torque
-from .sensors import _angle, measure_core
+from .sensors import _angle, drop_core, measure_core
 
 Arr = npt.NDArray[np.float64]
 Consts = Any
@@ -84,14 +85,17 @@ def compiled(func: Any, **callees: Any) -> Any:
     )
 
 
-sampled_nb = compiled(
-    sampled_core,
+law_nb = compiled(
+    sampled_law,
     outer_core=outer_nb,
     inner_core=inner_nb,
     initial_sign=numba.njit(initial_sign, nogil=True),
     switch_sign=numba.njit(switch_sign, nogil=True),
 )
+sampled_nb = compiled(sampled_core, sampled_law=law_nb, _hold=numba.njit(_hold, nogil=True))
+initial_nb = numba.njit(initial_state, nogil=True)
 measure_nb = compiled(measure_core, _angle=numba.njit(_angle, nogil=True))
+drop_nb = numba.njit(drop_core, nogil=True)
 motor_nb = numba.njit(motor_torque, nogil=True)
 
 INSTANT = 1e-9
@@ -169,6 +173,8 @@ def run_firmware_one(
     sensing: int,
     sc: Consts,
     noise: Arr,
+    drop: Arr,
+    max_hold: float,
     motor: Arr,
     rtol: float,
     atol: float,
@@ -186,8 +192,8 @@ def run_firmware_one(
     a1, a2, a3, d0, a0 = outer[0], outer[1], outer[2], outer[3], outer[4]
     x = x0.copy()
     t = 0.0
-    sgn, v_f, thd_f = 0.0, 0.0, 0.0
-    log_sgn = 1.0  # sgn(d_v) of the last sample (1 before any)
+    cs = initial_nb(max_hold)  # the controller's state (sampled.STATE_FIELDS)
+    log_sgn = 1.0  # sgn(d_v) of the last sample (1 before any, or at a restart)
     odo = (x0[0], x0[1], 0.0, 0.0, 0.0, False)
     k = 0  # samples taken
     n_applied = 0  # commands in force so far
@@ -213,13 +219,16 @@ def run_firmware_one(
                 meas = (x[0], x[1], mct[0] * (x[2] - x[3]), x[4], x[5], x[6], x[7])
             else:
                 meas, odo = measure_nb(x, noise[k], odo, sc)
-            new = sampled_nb(sgn, v_f, thd_f, meas[0], meas[1], meas[2], meas[3], meas[4], meas[5], meas[6],
-                             ref_raw(kind, p, wx, wc, hg, hv, k * ts), a1, a2, a3, d0, a0, ict, beta)  # fmt: skip
-            if k > 0 and new[0] != sgn:
+                if drop.shape[0] > 1:
+                    meas = drop_nb(meas, drop[k])
+            new = sampled_nb(cs, meas, ref_raw(kind, p, wx, wc, hg, hv, k * ts), a1, a2, a3, d0, a0, ict, beta,
+                             max_hold)  # fmt: skip
+            ns = new[0]
+            if ns[0] != cs[0] and ns[0] != 0.0 and cs[0] != 0.0:  # a switch, not a (re)start
                 switches += 1
-            sgn, v_f, thd_f = new[0], new[1], new[2]
-            log_sgn = sgn
-            cmd[k + 1, 0], cmd[k + 1, 1], cmd[k + 1, 2], cmd[k + 1, 3] = new[3], new[4], new[5], new[6]
+            cs = ns
+            log_sgn = cs[0] if cs[0] != 0.0 else 1.0
+            cmd[k + 1, 0], cmd[k + 1, 1], cmd[k + 1, 2], cmd[k + 1, 3] = new[1], new[2], new[3], new[4]
             k += 1
         while n_applied < k and n_applied * ts + delay <= t + eps:
             n_applied += 1
@@ -348,6 +357,8 @@ def make_firmware_kernel(digest: str) -> Any:
         sensing: int,
         sens: Arr,
         noise: Arr,
+        drop: Arr,
+        max_hold: float,
         motor: Arr,
         rtol: float,
         atol: float,
@@ -365,9 +376,10 @@ def make_firmware_kernel(digest: str) -> Any:
             ict = (c[0], c[1] != 0.0, c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10], c[11],
                    c[12], c[13], c[14], c[15], c[16])  # fmt: skip
             s = sens[i]  # SensorConstants of robot i (yaw_gyro as 0/1)
-            sc = (s[0], s[1], s[2], s[3], s[4] != 0.0, s[5], s[6], s[7], s[8], s[9], s[10], s[11], s[12])
+            sc = (s[0], s[1], s[2], s[3], s[4] != 0.0, s[5], s[6], s[7], s[8], s[9], s[10], s[11], s[12], s[13])
             run_firmware_one(mct, ict, outer, beta, kind, p, wx, wc, hg, hv, x0[i], tg, duration, ts, delay,
-                             sensing, sc, noise, motor, rtol, atol, fall, settle_r, table[i], final[i])  # fmt: skip
+                             sensing, sc, noise, drop, max_hold, motor, rtol, atol, fall, settle_r, table[i],
+                             final[i])  # fmt: skip
         return table, final
 
     return firmware_kernel

@@ -19,7 +19,8 @@ The logged signals (:data:`~balbot_cli.simulation.signals.FIRMWARE_SIGNAL_NAMES`
 output time: the true tracking geometry (d, d_v, d_n) from the true state; the reference;
 the controller's own outer-law signals (e1, e2, e3, v_d, theta'_d) as it computed them at
 its last sample; the torques applied to the wheels at that instant and the torques the
-law asked for; and the measurement the controller saw.
+law asked for; and the measurement the controller saw (after its fault policy: a
+non-finite field as the last finite value it used).
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from ..controller import ControlLaw, SampledController, outer_core
+from ..controller.sampled import DEFAULT_MAX_HOLD
 from ..errors import SimulationError
 from ..model import ALPHA, OMEGA3, OMEGA4, OMEGA5, dynamics_core, heading, model_constants
 from ..reference import Reference
@@ -62,11 +64,16 @@ class FirmwareSettings:
         From reading the sensors to the torque reaching the motors, s (>= 0).
     velocity_cutoff_hz : float or None
         Cut-off of the controller's first-order filter on v and theta', Hz (``None``: none).
+    max_hold : int
+        Samples the controller bridges a non-finite measurement field with its last finite
+        value before it commands zero torque (the fault policy of
+        :mod:`balbot_cli.controller.sampled`).
     """
 
     sample_time: float
     delay: float = 0.0
     velocity_cutoff_hz: float | None = None
+    max_hold: int = DEFAULT_MAX_HOLD
 
 
 class SampledControllerLike(Protocol):
@@ -227,7 +234,7 @@ def simulate_firmware(
     """
     ts, delay = float(firmware.sample_time), float(firmware.delay)
     if controller is None:
-        controller = SampledController(law, ts, firmware.velocity_cutoff_hz)
+        controller = SampledController(law, ts, firmware.velocity_cutoff_hz, firmware.max_hold)
     p = law.robot
     fall = math.radians(settings.fall_deg)
     t_grid = firmware_grid(duration, settings.output_dt)
@@ -239,7 +246,7 @@ def simulate_firmware(
     x = np.asarray(x0, dtype=float).copy()
     t = 0.0
     cstate = controller.initial()
-    zero = (0.0, 0.0, 0.0, 0.0, False)
+    zero = (0.0, 0.0, 0.0, 0.0, False, 0)
     held = zero
     pending: deque[tuple[float, tuple[Any, ...]]] = deque()
     # histories: samples (time, measurement, controller state after the step) and commands (apply time, output)
@@ -258,7 +265,7 @@ def simulate_firmware(
             meas = sens.measure(x)
             new_state, out = controller.step(cstate, meas, reference.raw(k * ts))
             out = tuple(out)
-            if k and new_state[0] != cstate[0]:
+            if new_state[0] != cstate[0] and new_state[0] != 0.0 and cstate[0] != 0.0:  # not a (re)start
                 switch_times.append(k * ts)
             cstate = new_state
             samples.append((k * ts, tuple(meas), tuple(new_state)))
@@ -338,9 +345,9 @@ def _log(
         j = int(si[i])
         if j < 0:
             continue
-        ts_k, meas, cstate = samples[j]
-        mx, my, mth, malpha, malpha_dot, _, _ = meas
-        c_sgn, v_f, thd_f = cstate[0], cstate[1], cstate[2]
+        ts_k, _, cstate = samples[j]
+        mx, my, mth, malpha, malpha_dot = cstate[4:9]  # the measurement as the controller used it
+        c_sgn, v_f, thd_f = cstate[0] if cstate[0] != 0.0 else 1.0, cstate[1], cstate[2]
         _, _, _, e1, e2, e3, v_d, thd_d, _ = outer_core(
             mx, my, mth, v_f, thd_f, reference.raw(ts_k), o.a1, o.a2, o.a3, o.d0, o.a0, c_sgn
         )

@@ -32,7 +32,7 @@ from .batch import _DIGEST_MODULES, METRIC_COLUMNS, BatchResult, ReferenceSpec, 
 from .firmware import FirmwareSettings, firmware_grid
 from .metrics import SETTLE_RADIUS
 from .motor import MotorModel
-from .sensors import SensorModel, noise_draws, sensor_constants
+from .sensors import SensorModel, dropout_draws, noise_draws, sensor_constants
 from .settings import SimulationSettings
 
 __all__ = ["simulate_firmware_batch"]
@@ -78,10 +78,13 @@ def simulate_firmware_batch(
     ts = float(firmware.sample_time)
     beta = filter_coefficient(ts, firmware.velocity_cutoff_hz)
     n_samples = math.floor(duration / ts + 1e-9) + 1
+    drop = np.zeros((1, 7))
     if sensors is None:
-        sensing, noise, sens = 0, np.zeros((1, 3)), np.zeros((len(laws), 13))
+        sensing, noise, sens = 0, np.zeros((1, 3)), np.zeros((len(laws), 14))
     else:
         sensing, noise = 1, noise_draws(sensors, n_samples)
+        if sensors.dropout_rate > 0.0:
+            drop = dropout_draws(sensors, max(n_samples, 2))
         sens = np.array(
             [
                 [float(v) for v in sensor_constants(sensors, law.robot.r, law.robot.b, ts, x0[i])]
@@ -98,7 +101,8 @@ def simulate_firmware_batch(
     table, final = _firmware_kernel()(
         arr(mc), arr(ic), arr([o.a1, o.a2, o.a3, o.d0, o.a0]), float(NO_FILTER if beta is None else beta), int(kind),
         arr(rp), arr(wx), arr(wc), arr(hg), arr(hv), arr(x0), arr(firmware_grid(duration, settings.output_dt)),
-        float(duration), ts, float(firmware.delay), int(sensing), arr(sens), arr(noise), arr(mot),
+        float(duration), ts, float(firmware.delay), int(sensing), arr(sens), arr(noise), arr(drop),
+        float(firmware.max_hold), arr(mot),
         float(settings.rtol), float(settings.atol), math.radians(settings.fall_deg), float(SETTLE_RADIUS),
     )  # fmt: skip
     table.setflags(write=False)
