@@ -49,6 +49,8 @@ class Compiler:
     name: str
     command: str
     flags: tuple[str, ...]
+    double_bits: int = 64
+    """Width of ``double`` on the target (avr-gcc: 32, where the double export must refuse)."""
 
     @property
     def available(self) -> bool:
@@ -59,7 +61,7 @@ COMPILERS = (
     Compiler("gcc", "gcc", ("-O2",)),
     Compiler("clang", "clang", ("-O2",)),
     Compiler("arm-none-eabi-gcc", "arm-none-eabi-gcc", ("-O2", *ARM_M4F)),
-    Compiler("avr-gcc", "avr-gcc", ("-Os", "-mmcu=atmega328p")),
+    Compiler("avr-gcc", "avr-gcc", ("-Os", "-mmcu=atmega328p"), double_bits=32),
 )
 
 

@@ -194,7 +194,8 @@ def test_export_is_freestanding_and_carries_its_provenance():
         sha = hashlib.sha256(cfg.text.encode()).hexdigest()
         assert f'#define BALBOT_CONFIG_SHA256 "{sha}"' in h and f'#define BALBOT_VERSION "{__version__}"' in h
         assert "#define BALBOT_SAMPLE_TIME 0.01" in h and "k10 = -17.550089552238806" in h
-        assert re.findall(r"#include\s*[<\"]([^>\"]+)", h + c) == ["stdint.h", "math.h", "balbot_controller.h"]
+        std = ["stdint.h", "float.h"] if precision == "double" else ["stdint.h"]  # float.h: the 64-bit check
+        assert re.findall(r"#include\s*[<\"]([^>\"]+)", h + c) == [*std, "math.h", "balbot_controller.h"]
         code = re.sub(r"static (double|float|int) balbot_(wrap|finite|hold)\(", "", c)  # the helper functions
         for banned in ("malloc", "free(", "static ", "printf"):
             assert banned not in code

@@ -6,7 +6,8 @@ float, each config with a circle, a line and a figure-8 scenario (every referenc
 the export generates). All of it is compiled with gcc (``-std=c99 -pedantic -Wall
 -Wextra -Werror -Wshadow -Wconversion -Wdouble-promotion -Wfloat-conversion``, slow);
 a strength-2 covering set of it (every pair of switches in all four combinations, six
-configs) with gcc, clang, arm-none-eabi-gcc (Cortex-M4F) and avr-gcc (ATmega328P), and
+configs) with gcc, clang, arm-none-eabi-gcc (Cortex-M4F) and avr-gcc (ATmega328P: the
+double export refuses there, its ``double`` being 32-bit), and
 run against the Python sampled controller on random inputs (double to 1e-12, float to
 1e-5 relative to max(|value|, 1)).
 """
@@ -78,7 +79,10 @@ def test_the_covering_configs_compile_strictly_on_every_compiler(tmp_path, compi
     for k in range(len(COVERING)):
         src = write_export(_covering_export(k)[1].files, tmp_path / str(k))
         proc = compile_object(compiler, src)
-        assert proc.returncode == 0, (COVERING_IDS[k], proc.stderr)
+        if _corner(COVERING[k])[1] == "double" and compiler.double_bits != 64:  # refused, naming the fix
+            assert proc.returncode != 0 and "--float float" in proc.stderr, (COVERING_IDS[k], proc.stderr)
+        else:
+            assert proc.returncode == 0, (COVERING_IDS[k], proc.stderr)
 
 
 def _float(values):

@@ -144,12 +144,12 @@ def _fault_sequence(rng: np.random.Generator, n: int, huge: float) -> list[tuple
     return out
 
 
-@pytest.mark.parametrize(("precision", "rtol", "huge"), [("double", 1e-12, 1e300), ("float", 1e-5, 50.0)])
+@pytest.mark.parametrize(("precision", "rtol", "huge"), [("double", 1e-12, 1e300), ("float", 1e-5, 3.0)])
 def test_c_and_python_apply_the_same_policy_sample_by_sample(precision, rtol, huge):
     """The same sequence through both: fault bits, sign, step count, held values and ages equal,
     torques within rtol (float: the inputs rounded to float for Python too). In double, 1e300
     overflows the law in both alike (NONFINITE); a float law on huge inputs would only cancel
-    its rounding, so there the large values are 50."""
+    its rounding (and a float wrap of a large angle rounds it), so there the large values are 3."""
     _needs_cc()
     cfg = replace(CFG, firmware=replace(CFG.firmware, max_hold=2))
     c = CompiledController(render_c(cfg, precision).files, precision)

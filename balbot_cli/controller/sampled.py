@@ -257,8 +257,16 @@ def sampled_law(
 ) -> tuple[float, float, float, float, float, float, float, bool]:
     """Steps 1-4 of the module notes on finite measurements (plain floats).
 
-    Returns ``(sgn, v_f, theta_dot_f, tau1, tau2, tau1_requested, tau2_requested, saturated)``.
+    Angles beyond +-pi (an odometry heading after many turns) are wrapped to [-pi, pi)
+    first, so the trigonometry's cost and accuracy are those of a small angle (the law
+    depends on theta only through sin, cos and the wrapped heading error; a tilt beyond
+    +-pi is the same physical angle). Returns ``(sgn, v_f, theta_dot_f, tau1, tau2,
+    tau1_requested, tau2_requested, saturated)``.
     """
+    if theta > math.pi or theta < -math.pi:
+        theta = (theta + math.pi) % (2.0 * math.pi) - math.pi
+    if alpha > math.pi or alpha < -math.pi:
+        alpha = (alpha + math.pi) % (2.0 * math.pi) - math.pi
     if sgn == 0.0 or beta < 0.0:
         v_f, thd_f = v, theta_dot
     else:

@@ -184,6 +184,7 @@ def render_c(config: Config, precision: str = "double") -> CExport:
     two_over_pi = 2.0 / math.pi
     sha = hashlib.sha256(config.text.encode("utf-8")).hexdigest()
     name = Path(config.source).name if config.source.endswith(".toml") else config.source
+    p = law.robot
     constants = [
         ("BALBOT_SAMPLE_TIME", lit(fw.sample_time), "s, call balbot_step at this period"),
         ("BALBOT_DELAY", lit(fw.delay), "s, sensor-to-torque delay the config was verified with"),
@@ -199,7 +200,14 @@ def render_c(config: Config, precision: str = "double") -> CExport:
         ("BALBOT_A0", lit(o.a0), "1/s, along-track gain (0: the paper's law)"),
         ("BALBOT_SWITCH_HYSTERESIS", lit(SWITCH_HYSTERESIS), "m, sgn(d_v) hysteresis"),
         ("BALBOT_MAX_HOLD", f"{fw.max_hold}u", "samples a non-finite measurement is bridged by its last value"),
+        ("BALBOT_WHEEL_RADIUS", lit(p.r), "m, r: the odometry's wheel radius"),
+        ("BALBOT_AXLE_LENGTH", lit(p.b), "m, b: distance between the wheel centres"),
     ]
+    steps = 1.0 / fw.sample_time
+    if abs(steps - round(steps)) <= 1e-9 * steps:
+        constants.append(("BALBOT_STEPS_PER_SECOND", f"{round(steps)}u", "samples per second (1 / BALBOT_SAMPLE_TIME)"))
+    if config.sensors is not None and config.sensors.encoder_cpr is not None:
+        constants.append(("BALBOT_ENCODER_CPR", f"{config.sensors.encoder_cpr}", "encoder counts per wheel revolution"))
     if beta is not None:
         constants.append(
             ("BALBOT_FILTER_BETA", lit(beta), f"1 - exp(-2 pi f_c Ts), f_c = {fw.velocity_cutoff_hz:g} Hz")

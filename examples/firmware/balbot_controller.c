@@ -95,9 +95,13 @@ void balbot_step(balbot_state *s, const balbot_measurement *m,
         thd_f = s->theta_dot_f + BALBOT_FILTER_BETA * (mthd - s->theta_dot_f);
     }
 
+    /* angles beyond +-pi wrapped first: the trigonometry then costs what a small angle costs */
+    const float th = mth > 3.14159265f || mth < -3.14159265f ? balbot_wrap(mth) : mth;
+    const float al = mal > 3.14159265f || mal < -3.14159265f ? balbot_wrap(mal) : mal;
+
     /* 2. sgn(d_v), +1 at d_v = 0, switching with the hysteresis BALBOT_SWITCH_HYSTERESIS */
-    const float st = sinf(mth);
-    const float ct = cosf(mth);
+    const float st = sinf(th);
+    const float ct = cosf(th);
     const float d_v0 = (r->x - mx) * ct + (r->y - my) * st;
     if (s->sgn == 0.0f) {
         sgn = d_v0 >= 0.0f ? 1.0f : -1.0f;
@@ -118,7 +122,7 @@ void balbot_step(balbot_state *s, const balbot_measurement *m,
     const float w1 = 0.636619772f * atq;
     const float w2 = 1.0f - w1;
     const float f = 0.636619772f * (q > 1e-06f ? atq / q : 1.0f - q * q / 3.0f);
-    const float dtheta = balbot_wrap(r->theta - mth);
+    const float dtheta = balbot_wrap(r->theta - th);
     const float e1 = w1 * sgn * d;
     const float e2 = f * d_n;
     const float e3 = w2 * dtheta;
@@ -139,11 +143,11 @@ void balbot_step(balbot_state *s, const balbot_measurement *m,
 
     /* 4. yaw law, eqs. (27)-(29) with the factor 2r/b, and the tilt/velocity law, eq. (32) */
     const float w = (-8.0f) * (thd_f - thd_d) + thdd_d;
-    const float sa = sinf(mal);
-    const float ca = cosf(mal);
+    const float sa = sinf(al);
+    const float ca = cosf(al);
     const float j5 = 1.02f * sa * sa + 0.075f * ca * ca + 0.0625f;
     const float u1 = 0.5f * (j5 * w + 0.945f * mald * thd_f * 2.0f * sa * ca + 2.4f * v_f * thd_f * sa);
-    const float u2 = 2.91787074f * mald - BALBOT_K10 * mal + BALBOT_K20 * (v_d - v_f);
+    const float u2 = 2.91787074f * mald - BALBOT_K10 * al + BALBOT_K20 * (v_d - v_f);
     const float raw1 = 0.5f * (u2 + u1);
     const float raw2 = 0.5f * (u2 - u1);
     if (!(balbot_finite(raw1) && balbot_finite(raw2) && balbot_finite(v_f) && balbot_finite(thd_f))) {

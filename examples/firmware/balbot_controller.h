@@ -8,7 +8,8 @@
  * Exactly the controller balbot simulates in its firmware-faithful loop, one call per
  * sample: velocity filter, sgn(d_v) switching with hysteresis, outer tracking law
  * (eqs. 22-25), yaw law (eqs. 26-30, factor 2r/b), tilt/velocity law (eq. 32), saturation.
- * Freestanding C99 in float: no heap, no globals, only <math.h> (and <stdint.h>).
+ * Freestanding C99 in float: no heap, no globals, only <math.h> (and <stdint.h>);
+ * callable from C++ (extern "C").
  *
  * Fault policy (the same in balbot's simulation): a measurement field that is not finite
  * (NaN, +-Inf) never enters the controller's state; its last finite value is used for up to
@@ -32,6 +33,10 @@
 
 #include <stdint.h>
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 #define BALBOT_VERSION "0.1.0"
 #define BALBOT_CONFIG_SHA256 "d82d43d2cdf16c274fa83b8fb0dbe8cdd0ff05477de9105eca70bb801dca1569"
 #define BALBOT_REAL_BITS 32                /* float throughout */
@@ -49,6 +54,10 @@
 #define BALBOT_A0 0.0f                   /* 1/s, along-track gain (0: the paper's law) */
 #define BALBOT_SWITCH_HYSTERESIS 1e-09f  /* m, sgn(d_v) hysteresis */
 #define BALBOT_MAX_HOLD 3u               /* samples a non-finite measurement is bridged by its last value */
+#define BALBOT_WHEEL_RADIUS 0.1f         /* m, r: the odometry's wheel radius */
+#define BALBOT_AXLE_LENGTH 0.4f          /* m, b: distance between the wheel centres */
+#define BALBOT_STEPS_PER_SECOND 100u     /* samples per second (1 / BALBOT_SAMPLE_TIME) */
+#define BALBOT_ENCODER_CPR 2048          /* encoder counts per wheel revolution */
 #define BALBOT_FILTER_BETA 0.715390457f  /* 1 - exp(-2 pi f_c Ts), f_c = 20 Hz */
 
 /* Bits of balbot_output.fault (0: every field finite, the torque as the law asks). */
@@ -61,6 +70,9 @@
 #define BALBOT_FAULT_THETA_DOT 0x040u  /* measurement theta_dot not finite: its last finite value was used */
 #define BALBOT_FAULT_STALE 0x080u      /* a field not finite for more than BALBOT_MAX_HOLD samples: zero torque */
 #define BALBOT_FAULT_NONFINITE 0x100u  /* the law's torque was not finite: zero torque */
+
+/* The C type of every quantity below. */
+typedef float balbot_real;
 
 /* What the firmware measures at a sample (m, m, rad, rad, rad/s, m/s, rad/s). */
 typedef struct { float x, y, theta, alpha, alpha_dot, v, theta_dot; } balbot_measurement;
@@ -100,5 +112,9 @@ void balbot_step(balbot_state *s, const balbot_measurement *m,
 /* Reference generators of the config's scenarios (t in s since the start). */
 void balbot_ref_circle(float t, balbot_reference *r);  /* scenario 'circle': circle of radius 1 m about (0, 1) at 1 m/s */
 void balbot_ref_line(float t, balbot_reference *r);  /* scenario 'line': line from (0, 0), heading 90 deg, 1 m/s */
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif /* BALBOT_CONTROLLER_H */
