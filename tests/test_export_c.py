@@ -235,9 +235,13 @@ def test_export_cli_writes_and_checks(tmp_path):
     assert sorted(p.name for p in out.iterdir()) == sorted(C_FILES)
     args = ["export", "c", "--config", str(FIRMWARE_TOML), "--out", str(out), "--float", "float", "--check"]
     r = runner.invoke(app, args)
-    assert r.exit_code == 0 and "up to date" in r.stdout
-    r = runner.invoke(app, [*args[:-3], "--check"])  # double is not what the folder holds
-    assert r.exit_code == 1 and "differs" in r.stdout
+    assert r.exit_code == 0 and "up to date" in r.stderr + r.stdout
+    r = runner.invoke(app, [*args[:-3], "--check"])  # double is not what the folder holds: say which check
+    assert r.exit_code == 1 and r.stdout == ""
+    assert r.stderr == (
+        f"balbot: {out}: holds the float export, this check was of the double one; check it with "
+        f"`balbot export c --config {FIRMWARE_TOML} --out {out} --float float --check`\n"
+    )
     c = out / "balbot_controller.c"
     c.write_text(c.read_text().replace("0.5f * (u2 + u1)", "0.6f * (u2 + u1)"))
     r = runner.invoke(app, args)
@@ -246,11 +250,30 @@ def test_export_cli_writes_and_checks(tmp_path):
         "-    const float raw1 = 0.6f * (u2 + u1);" in r.stdout
         and "+    const float raw1 = 0.5f * (u2 + u1);" in r.stdout
     )
+    assert r.stderr.endswith(
+        f"regenerate it with `balbot export c --config {FIRMWARE_TOML} --out {out} --float float`\n"
+    )
     (out / "balbot_controller.h").unlink()
     r = runner.invoke(app, args)
     assert r.exit_code == 1 and "balbot_controller.h: missing" in r.stdout
     r = runner.invoke(app, ["export", "c", "--out", str(tmp_path / "x")])
     assert r.exit_code == 2 and "needs a [firmware] table" in r.stderr and not (tmp_path / "x").exists()
+
+
+def test_check_compares_the_controller_not_its_provenance(tmp_path):
+    """A comment-only edit of the config changes the header's SHA-256, not the controller: the
+    check passes (and says the provenance is older); a changed gain fails it."""
+    cfg_file = tmp_path / "robot.toml"
+    cfg_file.write_text(FIRMWARE_TOML.read_text())
+    out = tmp_path / "fw"
+    assert runner.invoke(app, ["export", "c", "--config", str(cfg_file), "--out", str(out)]).exit_code == 0
+    cfg_file.write_text("# reviewed by the firmware team\n" + FIRMWARE_TOML.read_text().replace("# kg, body", "# body"))
+    r = runner.invoke(app, ["export", "c", "--config", str(cfg_file), "--out", str(out), "--check"])
+    assert r.exit_code == 0, r.output
+    assert "up to date" in r.stdout and "provenance in balbot_controller.h, balbot_controller.c is older" in r.stdout
+    cfg_file.write_text(FIRMWARE_TOML.read_text().replace("k = 8.0 ", "k = 9.0 "))
+    r = runner.invoke(app, ["export", "c", "--config", str(cfg_file), "--out", str(out), "--check"])
+    assert r.exit_code == 1 and "BALBOT_YAW_K" in r.stdout
 
 
 def test_the_example_firmware_folder_is_up_to_date():

@@ -6,18 +6,31 @@ with the system's compiler and runs it through ctypes (``balbot simulate --contr
 and the tests that compare it with the Python controller).
 """
 
-from .c import C_FILES, CExport, CReference, check_export, controller_code, render_c
+from .c import (
+    C_FILES,
+    CExport,
+    CheckReport,
+    CReference,
+    check_export,
+    check_folder,
+    controller_code,
+    export_command,
+    render_c,
+)
 from .compiled import CompiledController, NoCompilerError, build_shared_library, find_compiler
 
 __all__ = [
     "C_FILES",
     "CExport",
     "CReference",
+    "CheckReport",
     "CompiledController",
     "NoCompilerError",
     "build_shared_library",
     "check_export",
+    "check_folder",
     "controller_code",
+    "export_command",
     "find_compiler",
     "render_c",
 ]

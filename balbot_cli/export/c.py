@@ -28,7 +28,17 @@ from ..errors import ConfigError
 from ..pipeline import law_from_config
 from ..reference import REST_SPEED
 
-__all__ = ["C_FILES", "CExport", "CReference", "check_export", "controller_code", "render_c"]
+__all__ = [
+    "C_FILES",
+    "CExport",
+    "CReference",
+    "CheckReport",
+    "check_export",
+    "check_folder",
+    "controller_code",
+    "export_command",
+    "render_c",
+]
 
 C_FILES = ("balbot_controller.h", "balbot_controller.c")
 """The files an export writes."""
@@ -305,19 +315,21 @@ def controller_code(text: str) -> str:
     """What an exported file *is* as a controller: its code and constants.
 
     Comments (the header's provenance, the config's name, explanations) and the
-    ``BALBOT_VERSION`` / ``BALBOT_CONFIG_SHA256`` defines are removed, and each remaining
-    line is stripped of surrounding white space; empty lines are dropped. Two exports
-    with the same ``controller_code`` compile to the same controller.
+    ``BALBOT_VERSION`` / ``BALBOT_CONFIG_SHA256`` defines are removed, trailing white space
+    is stripped and empty lines are dropped. Two exports with the same ``controller_code``
+    compile to the same controller.
     """
     code = _PROVENANCE.sub("", _COMMENT.sub("", text))
-    return "\n".join(line.strip() for line in code.splitlines() if line.strip())
+    return "\n".join(line.rstrip() for line in code.splitlines() if line.strip())
 
 
 def check_export(export: CExport, folder: Path, max_lines: int = 20) -> list[str]:
-    """Differences between the rendered files and those in ``folder`` (empty: up to date).
+    """Differences between the controller rendered and the one in ``folder`` (empty: up to date).
 
-    Returns one line per missing file and the first ``max_lines`` lines of a unified diff
-    per differing file.
+    The files are compared as :func:`controller_code` (code and constants; comments and the
+    provenance defines do not count: a comment-only edit of the config changes its SHA-256
+    in the header, not the controller). Returns one line per missing file and the first
+    ``max_lines`` lines of a unified diff (of that code) per differing file.
     """
     out: list[str] = []
     for fname, text in export.files.items():
@@ -330,17 +342,80 @@ def check_export(export: CExport, folder: Path, max_lines: int = 20) -> list[str
         except (OSError, UnicodeDecodeError) as exc:
             out.append(f"{path}: cannot read: {getattr(exc, 'strerror', None) or exc}")
             continue
-        if have == text:
+        mine, theirs = controller_code(have), controller_code(text)
+        if mine == theirs:
             continue
         diff = list(
             difflib.unified_diff(
-                have.splitlines(),
-                text.splitlines(),
+                mine.splitlines(),
+                theirs.splitlines(),
                 f"{path} (in the folder)",
                 f"{fname} (from the config)",
                 lineterm="",
             )
         )
-        out.append(f"{path}: differs from what the config generates:")
+        out.append(f"{path}: differs from what the config generates (code and constants, comments left out):")
         out += diff[:max_lines] + ([f"... ({len(diff) - max_lines} more diff lines)"] if len(diff) > max_lines else [])
     return out
+
+
+@dataclass(frozen=True)
+class CheckReport:
+    """The outcome of ``balbot export c --check``: pass or fail, lines for stdout, one message."""
+
+    ok: bool
+    lines: tuple[str, ...]
+    message: str
+
+
+_BITS = re.compile(r"^#define BALBOT_REAL_BITS (\d+)", re.M)
+
+
+def export_command(config_path: str, out: Path, precision: str, check: bool = False) -> str:
+    """The ``balbot export c`` command line that writes (or checks) ``out`` in ``precision``."""
+    return (
+        f"balbot export c --config {config_path} --out {out}"
+        + (" --float float" if precision == "float" else "")
+        + (" --check" if check else "")
+    )
+
+
+def check_folder(export: CExport, folder: Path, config_path: str, precision: str) -> CheckReport:
+    """``balbot export c --check``: is the controller in ``folder`` the one the config generates?
+
+    On a difference the message names the command that fixes it: the same check with the
+    other ``--float`` when the folder holds the other precision's export, else the export
+    that regenerates the folder (with ``--float float`` for a float export). When only the
+    provenance differs (a comment-only edit of the config, another balbot version), the
+    check passes and says so.
+    """
+    diffs = check_export(export, folder)
+    header = folder / "balbot_controller.h"
+    if diffs:
+        try:
+            bits = _BITS.search(header.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError):
+            bits = None
+        held = None if bits is None else {"32": "float", "64": "double"}.get(bits.group(1))
+        if held is not None and held != precision:  # every line differs: no diff, the right check
+            message = (
+                f"{folder}: holds the {held} export, this check was of the {precision} one; check it with "
+                f"`{export_command(config_path, folder, held, check=True)}`"
+            )
+            return CheckReport(ok=False, lines=(), message=message)
+        else:
+            message = (
+                f"{folder}: the exported controller is not what {config_path} generates; regenerate it with "
+                f"`{export_command(config_path, folder, precision)}`"
+            )
+        return CheckReport(ok=False, lines=tuple(diffs), message=message)
+    stale = [
+        name for name, text in export.files.items() if (folder / name).read_text(encoding="utf-8") != text
+    ]  # only provenance (comments, version, config SHA-256) differs
+    note = (
+        f" (the controller; the provenance in {', '.join(stale)} is older: "
+        f"`{export_command(config_path, folder, precision)}` refreshes it)"
+        if stale
+        else ""
+    )
+    return CheckReport(ok=True, lines=(), message=f"{folder}: up to date with {config_path}{note}")

@@ -59,7 +59,7 @@ def export_c(
 
     def run() -> int:
         from ...config import load_config
-        from ...export import check_export, render_c
+        from ...export import check_folder, render_c
 
         if not check:
             check_folder_target("--out", out)
@@ -68,18 +68,11 @@ def export_c(
         if check:
             if out.exists() and not out.is_dir():
                 fail(f"--out {out}: exists and is not a folder")
-            diffs = check_export(export, out)
-            if diffs:
-                for line in diffs:
-                    typer.echo(line)
-                typer.echo(
-                    f"balbot: {out}: the exported controller is not what {cfg.source} generates; "
-                    "run balbot export c again without --check",
-                    err=True,
-                )
-                return EXIT_FAILURE
-            typer.echo(f"{out}: up to date with {cfg.source}")
-            return EXIT_OK
+            report = check_folder(export, out, cfg.source, float_.value)
+            for line in report.lines:
+                typer.echo(line)
+            typer.echo(report.message if report.ok else f"balbot: {report.message}", err=not report.ok)
+            return EXIT_OK if report.ok else EXIT_FAILURE
         write_folder(out, dict(export.files), option="--out")
         names = ", ".join(f"balbot_ref_{r.cname}" for r in export.references) or "none"
         typer.echo(f"wrote {out}/balbot_controller.h and balbot_controller.c ({float_.value}; references: {names})")
