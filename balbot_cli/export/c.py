@@ -27,6 +27,7 @@ from ..controller.sampled import FAULT_BITS
 from ..errors import ConfigError
 from ..pipeline import law_from_config
 from ..reference import REST_SPEED
+from .targets import cost_lines
 
 __all__ = [
     "C_FILES",
@@ -259,6 +260,7 @@ def render_c(config: Config, precision: str = "double") -> CExport:
         "real": real,
         "bits": 64 if real == "double" else 32,
         "provenance": provenance,
+        "costs": cost_lines(real),
         "constants": constants,
         "max_len": max(len(n) + len(v) for n, v, _ in constants),
         "fault_bits": [(n, f"0x{v:03x}u", meaning) for n, v, meaning in FAULT_BITS],

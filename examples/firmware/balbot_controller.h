@@ -27,6 +27,11 @@
  * sample time 0.01 s, delay 0.002 s, velocity filter 20.0 Hz
  * torque limit none
  * acceleration feedforward off
+ *
+ * Cost of one balbot_step in float (the worst step of a replay, with every controller
+ * feature on; benchmarks/bench_mcu.py):
+ *   atmega328p@16MHz: 34,278 cycles = 2.14 ms (simavr)
+ *   cortex-m4f@168MHz: 874 instructions, at most 10.4 us at 2 cycles each (QEMU netduinoplus2, an STM32F405)
  */
 #ifndef BALBOT_CONTROLLER_H
 #define BALBOT_CONTROLLER_H
