@@ -10,7 +10,7 @@ sensor dropouts and a heading 10^4 turns out every 25th sample):
 
 * ``examples/firmware.toml`` (the paper's law with the yaw feedforward and the filter);
 * the same with every controller feature on (acceleration feedforward, a0, tau_max): the
-  worst case, the numbers of ``balbot_cli/export/targets.py`` (the header's cost lines and
+  worst case, the numbers of ``balbot_cli/config/targets.py`` (the header's cost lines and
   ``[firmware] target``).
 
 Printed per row: ``.text`` bytes of ``balbot_controller.o`` (code and constants; the libm
@@ -39,8 +39,8 @@ def main() -> None:
     from mcu_targets import TARGETS, build, record_sequence, rounded, run, worst_case_config
 
     from balbot_cli.config import load_config
+    from balbot_cli.config.targets import CORTEX_M_CYCLES_PER_INSTRUCTION
     from balbot_cli.export import render_c
-    from balbot_cli.export.targets import CORTEX_M_CYCLES_PER_INSTRUCTION
 
     example = load_config(FIRMWARE_TOML)
     example_seq = record_sequence(example, "line", args.samples, 25)
@@ -70,7 +70,7 @@ def main() -> None:
     for name in dict.fromkeys(r[0] for r in rows):
         for prec in dict.fromkeys(r[1] for r in rows if r[0] == name):
             worst_cost = max(r[6] for r in rows if r[0] == name and r[1] == prec)
-            print(f"# balbot_cli/export/targets.py: {name} {prec} worst step {worst_cost:.0f}")
+            print(f"# balbot_cli/config/targets.py: {name} {prec} worst step {worst_cost:.0f}")
     if args.markdown:
         print("| target | export | config | code (B) | stack (B) | mean step | worst step | worst time |")
         print("|---|---|---|---:|---:|---:|---:|---:|")

@@ -7,7 +7,7 @@ torque limit, velocity filter) and sensor dropouts (NaN fields through the fault
 with a heading 10^4 turns out every 25th sample. Every applied torque is compared with the
 Python controller's on the same inputs (float: 1e-5 of the torque scale; double on the
 M4F: 1e-12), the fault bits exactly, and the step's measured cost must stay within the
-table the export's header and ``[firmware] target`` use (:mod:`balbot_cli.export.targets`),
+table the export's header and ``[firmware] target`` use (:mod:`balbot_cli.config.targets`),
 the huge heading costing at most 1.5x the others. A test is skipped, naming the missing
 tool, only when that tool is not installed; ``.ci/run`` installs them.
 """
@@ -20,8 +20,8 @@ import numpy as np
 import pytest
 from mcu_targets import TARGETS, Target, build, python_torques, record_sequence, rounded, run, worst_case_config
 
+from balbot_cli.config.targets import MCU_TARGETS
 from balbot_cli.export import render_c
-from balbot_cli.export.targets import MCU_TARGETS
 
 CASES = [(t, p) for t in TARGETS for p in t.precisions]
 HUGE_EVERY = 25

@@ -21,6 +21,7 @@ from ..simulation import FirmwareSettings, MotorModel, SensorModel
 from .bounds import RANGES
 from .reader import Table
 from .schema import AnalysisSettings, Scenario
+from .targets import MCU_TARGETS
 
 __all__ = [
     "MAX_DELAY_SAMPLES",
@@ -59,7 +60,7 @@ MAX_HOLD = 1000
 
 
 def _firmware(t: Table) -> FirmwareSettings:
-    t.declare("sample_time", "delay", "velocity_cutoff_hz", "max_hold")
+    t.declare("sample_time", "delay", "velocity_cutoff_hz", "max_hold", "target")
     ts = t.number(
         "sample_time",
         "controller period, s",
@@ -92,8 +93,9 @@ def _firmware(t: Table) -> FirmwareSettings:
     assert max_hold is not None
     if max_hold > MAX_HOLD:
         raise t.error("max_hold", max_hold, f"expected a whole number in [0, {MAX_HOLD}] (samples)")
+    target = t.string("target", "the microcontroller the firmware runs on", choices=tuple(MCU_TARGETS), default=None)
     t.finish()
-    return FirmwareSettings(sample_time=ts, delay=delay, velocity_cutoff_hz=cutoff, max_hold=max_hold)
+    return FirmwareSettings(sample_time=ts, delay=delay, velocity_cutoff_hz=cutoff, max_hold=max_hold, target=target)
 
 
 def _sensors(t: Table) -> SensorModel:

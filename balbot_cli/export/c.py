@@ -22,12 +22,12 @@ from typing import Any
 
 from .. import __version__
 from ..config import Config
+from ..config.targets import cost_lines
 from ..controller import SWITCH_HYSTERESIS, filter_coefficient, inner_constants
 from ..controller.sampled import FAULT_BITS
 from ..errors import ConfigError
 from ..pipeline import law_from_config
 from ..reference import REST_SPEED
-from .targets import cost_lines
 
 __all__ = [
     "C_FILES",

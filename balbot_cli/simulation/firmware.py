@@ -68,12 +68,16 @@ class FirmwareSettings:
         Samples the controller bridges a non-finite measurement field with its last finite
         value before it commands zero torque (the fault policy of
         :mod:`balbot_cli.controller.sampled`).
+    target : str or None
+        The microcontroller the firmware runs on (``[firmware] target``, a name of
+        :data:`balbot_cli.config.targets.MCU_TARGETS`); the simulation does not read it.
     """
 
     sample_time: float
     delay: float = 0.0
     velocity_cutoff_hz: float | None = None
     max_hold: int = DEFAULT_MAX_HOLD
+    target: str | None = None
 
 
 class SampledControllerLike(Protocol):

@@ -77,6 +77,17 @@ def check(
     raise typer.Exit(guarded(run, progress="check"))
 
 
+def _with_firmware_target(cfg: Any, gate: Any) -> Any:
+    """The gate with ``[firmware] target``'s step-time check; its delay warning on stderr."""
+    from dataclasses import replace
+
+    from ...gate.firmware_target import firmware_target_checks, firmware_target_warnings
+
+    for w in firmware_target_warnings(cfg):
+        typer.echo(f"balbot: warning: {w}", err=True)
+    return replace(gate, checks=gate.checks + firmware_target_checks(cfg))
+
+
 def _write_error_outputs(message: str, source: str, junit: Path | None, summary: Path | None) -> None:
     """On a config error, JUnit and Markdown files that say so (the CI steps show them)."""
     from ...present.checks import error_junit_xml, error_markdown
@@ -157,6 +168,7 @@ def _check(
             run = run_robust(cfg)
             result = replace(result, robust=run)
         gate = replace(gate, checks=gate.checks + robust_gate(replace(cfg, requirements=req), run=run)[0])
+    gate = _with_firmware_target(cfg, gate)
     changes = summary_diff(base_summary, summ) if base_summary is not None else None
     elapsed = time.perf_counter() - t0
 

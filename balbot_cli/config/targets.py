@@ -1,5 +1,7 @@
 """The microcontrollers the export is measured on, and what one controller step costs there.
 
+The names ``[firmware] target`` accepts, with the measured cost of the controller's step.
+
 ``benchmarks/bench_mcu.py`` builds the export of ``examples/firmware.toml`` and of the
 same config with every controller feature on for each target, runs each over a recorded
 firmware sequence (with sensor dropouts and far-out headings) in the target's emulator
@@ -20,7 +22,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-__all__ = ["CORTEX_M_CYCLES_PER_INSTRUCTION", "MCU_TARGETS", "McuTarget", "cost_lines"]
+__all__ = ["CORTEX_M_CYCLES_PER_INSTRUCTION", "MCU_TARGETS", "McuTarget", "cost_lines", "describe_step"]
 
 CORTEX_M_CYCLES_PER_INSTRUCTION = 2.0
 """Cycles per instruction assumed for a Cortex-M step time (an upper estimate)."""
@@ -99,6 +101,15 @@ def cost_lines(precision: str) -> list[str]:
             per = CORTEX_M_CYCLES_PER_INSTRUCTION
             out.append(f"{t.name}: {n:,.0f} instructions, at most {time} at {per:g} cycles each ({t.emulator})")
     return out
+
+
+def describe_step(t: McuTarget) -> str:
+    """``"34,278 cycles = 2.14 ms"``: the worst step of ``t``'s own export, in words."""
+    n = t.cost[t.precision]
+    time = _duration(t.step_time())
+    if t.unit == "cycles":
+        return f"{n:,.0f} cycles = {time}"
+    return f"{n:,.0f} instructions, at most {time} at {CORTEX_M_CYCLES_PER_INSTRUCTION:g} cycles each"
 
 
 def _duration(seconds: float) -> str:
