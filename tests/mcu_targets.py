@@ -113,11 +113,13 @@ TARGETS = (AVR, M4F)
 
 def worst_case_config(extra: str = "") -> Config:
     """``examples/firmware.toml`` with every controller feature on (yaw and acceleration
-    feedforward, along-track gain, torque limit, velocity filter), a figure-8 scenario and
-    sensor dropouts: the most work a step does (the benchmark's and the cost table's config)."""
+    feedforward, along-track gain, torque limit, velocity filter, the identification PRBS), a
+    figure-8 scenario and sensor dropouts: the most work a step does (the benchmark's and the
+    cost table's config)."""
     from c_targets import FIRMWARE_TOML, matrix_config
 
-    cfg = matrix_config(tau_max=True, acceleration_feedforward=True, a0=True, extra=extra)
+    prbs = "\n[firmware.excitation]\namplitude = 0.2\nperiod = 0.03\nstart = 0.2\nstop = 1.5\nseed = 5\n"
+    cfg = matrix_config(tau_max=True, acceleration_feedforward=True, a0=True, extra=prbs + extra)
     text = cfg.text.replace("dropout_rate = 0.0 ", "dropout_rate = 0.03", 1)
     assert text != cfg.text
     return loads_config(text, "worst-case.toml", FIRMWARE_TOML.parent)
@@ -150,7 +152,9 @@ def record_sequence(cfg: Config, scenario: str, n: int, huge_theta_every: int = 
     assert cfg.firmware is not None
     fw = cfg.firmware
     sc = cfg.scenario(scenario)
-    rec = _Recorder(SampledController(law_from_config(cfg), fw.sample_time, fw.velocity_cutoff_hz, fw.max_hold))
+    rec = _Recorder(
+        SampledController(law_from_config(cfg), fw.sample_time, fw.velocity_cutoff_hz, fw.max_hold, fw.excitation)
+    )
     simulate_firmware(
         law=law_from_config(cfg),
         reference=make_reference(sc),
@@ -183,7 +187,7 @@ def python_torques(cfg: Config, seq: list[tuple[tuple, tuple]]) -> tuple[np.ndar
     """The Python controller's applied torques (n, 2) and fault bits over the sequence."""
     assert cfg.firmware is not None
     fw = cfg.firmware
-    c = SampledController(law_from_config(cfg), fw.sample_time, fw.velocity_cutoff_hz, fw.max_hold)
+    c = SampledController(law_from_config(cfg), fw.sample_time, fw.velocity_cutoff_hz, fw.max_hold, fw.excitation)
     state, tau, faults = c.initial(), [], []
     for m, r in seq:
         state, out = c.step(state, m, r)

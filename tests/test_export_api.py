@@ -105,6 +105,7 @@ int32_t hal_encoder_counts(int wheel) { return wheel == 1 ? C1[step] : C2[step];
 void hal_imu(float *alpha, float *alpha_dot) { *alpha = ALPHA[step]; *alpha_dot = ALPHA_DOT[step]; }
 void hal_set_torques(float tau1, float tau2) { printf("%a %a\n", (double)tau1, (double)tau2); }
 int hal_running(void) { return step + 1 < N; }
+void hal_serial_write(const char *text) { printf("S:%s", text); }
 """
 
 
@@ -162,11 +163,27 @@ def test_main_c_odometry_commands_what_the_simulated_firmware_commands(tmp_path,
     ):
         proc = _run(cmd, tmp_path)
         assert proc.returncode == 0, proc.stderr
-    got = np.array(_hex_floats(_run([str(tmp_path / "fw")], tmp_path).stdout)).reshape(-1, 2)
+    stdout = _run([str(tmp_path / "fw")], tmp_path).stdout
+    serial = [line[2:] for line in stdout.splitlines() if line.startswith("S:")]
+    got = np.array(_hex_floats("\n".join(line for line in stdout.splitlines() if not line.startswith("S:"))))
+    got = got.reshape(-1, 2)
     assert got.shape == (n + 1, 2) and np.all(got[-1] == 0.0)  # and zero torque at the end
     want_ = np.array(want)
     scale = np.max(np.abs(want_))
     assert scale > 0.2 and np.max(np.abs(got[:n] - want_)) < 2e-4 * scale, np.max(np.abs(got[:n] - want_))
+    # the serial port: one balbot-telemetry/1 row per sample
+    assert (
+        serial[0].startswith("# balbot-telemetry/1")
+        and serial[1] == "t,tilt,tilt_rate,phi_right,phi_left,tau_right,tau_left"
+    )
+    rows = np.array([[float(v) for v in line.split(",")] for line in serial[2:]])
+    assert rows.shape == (n, 7)
+    np.testing.assert_array_equal(rows[:, 0], np.round(np.arange(n) * ts, 6))  # exact sample times
+    np.testing.assert_allclose(rows[:, 1], alpha, atol=6e-7)
+    np.testing.assert_allclose(rows[:, 2], alpha_dot, atol=6e-7)
+    phi = (counts - counts[0] + 2**31) % 2**32 - 2**31  # relative to the start, across the wrap
+    np.testing.assert_allclose(rows[:, 3:5], phi * quantum, rtol=1e-6, atol=6e-7)
+    np.testing.assert_allclose(rows[:, 5:7], got[:n], atol=6e-7)
 
 
 SHIM = r"""
@@ -176,6 +193,10 @@ SHIM = r"""
 #include <string.h>
 static uint32_t now_us = 0;
 static uint32_t micros() { now_us += 2500u; return now_us; }
+static struct {
+    void begin(long) {}
+    void println(const char *s) { printf("S:%s\n", s); }
+} Serial;
 """
 
 SKETCH_MAIN = r"""
@@ -209,7 +230,16 @@ def test_the_sketch_sets_every_measurement_field(tmp_path):
     flags = ["-std=c++11", "-Wall", "-Wextra", "-Werror", "-Wshadow", "-O2"]
     proc = _run([GXX, *flags, "sketch.cpp", "c.o", "-o", "sketch", "-lm"], tmp_path)
     assert proc.returncode == 0, proc.stderr
-    got = np.array(_hex_floats(_run([str(tmp_path / "sketch")], tmp_path).stdout)).reshape(-1, 2)
+    stdout = _run([str(tmp_path / "sketch")], tmp_path).stdout
+    serial = [line[2:] for line in stdout.splitlines() if line.startswith("S:")]
+    got = np.array(_hex_floats("\n".join(line for line in stdout.splitlines() if not line.startswith("S:"))))
+    got = got.reshape(-1, 2)
+    assert serial[1] == "t,tilt,tilt_rate,phi_right,phi_left,tau_right,tau_left" and len(serial) == 5
+    rows = np.array([[float(v) for v in line.split(",")] for line in serial[2:]])
+    np.testing.assert_allclose(
+        rows[:, [0, 1, 2, 3, 4]], [[k * 0.01, 0.03, -0.2, 0.0, 0.0] for k in range(3)], atol=1e-6
+    )
+    np.testing.assert_allclose(rows[:, 5:7], got, atol=6e-7)
     # the same three samples through the C controller: the start pose, then the (constant) counts
     c = CompiledController(export.files, "float", ["line"])
     state, want = c.initial(), []

@@ -52,10 +52,11 @@ def _config(tau_max: float | None = 1.0, figure8: bool = True):
 
 def full_state(sgn: float, v_f: float, thd_f: float, rng: np.random.Generator, max_hold: int = 3) -> tuple:
     """A controller state (``STATE_FIELDS``) with the given sign and filter values, random held
-    values, ages (0 .. max_hold + 1) and step count."""
+    values, ages (0 .. max_hold + 1), step count and excitation LFSR."""
     held = tuple(float(v) for v in rng.normal(0, 1, 7))
     ages = tuple(float(a) for a in rng.integers(0, max_hold + 2, 7))
-    return (sgn, v_f, thd_f, float(rng.integers(0, 1000)), *held, *ages)
+    lfsr, prbs = float(rng.integers(1, 2**32)), float(rng.integers(0, 4))
+    return (sgn, v_f, thd_f, float(rng.integers(0, 1000)), *held, *ages, lfsr, prbs)
 
 
 def _random_cases(rng: np.random.Generator, n: int):

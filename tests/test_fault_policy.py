@@ -47,7 +47,7 @@ def _needs_cc() -> None:
 
 
 def test_the_fault_bits_are_one_bit_each():
-    assert len(STATE_FIELDS) == 4 + 2 * len(MEASUREMENT_FIELDS)
+    assert len(STATE_FIELDS) == 6 + 2 * len(MEASUREMENT_FIELDS)
     bits = [1 << i for i in range(len(MEASUREMENT_FIELDS))] + [FAULT_STALE, FAULT_NONFINITE]
     assert len(set(bits)) == len(bits) and all(b & (b - 1) == 0 for b in bits)
 

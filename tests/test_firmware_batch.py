@@ -136,15 +136,17 @@ def test_the_example_firmware_config_in_the_batch():
         assert single.metrics.switches >= 1
 
 
-def test_firmware_batch_with_dropouts_and_a_tilt_offset_equals_the_single_run():
-    """Sensor dropouts (seeded NaN fields) through the fault policy, and an IMU offset: the batch
-    runs the same draws and the same policy as the single run."""
+def test_firmware_batch_with_dropouts_a_tilt_offset_and_an_excitation_equals_the_single_run():
+    """Sensor dropouts (seeded NaN fields) through the fault policy, an IMU offset and the
+    identification PRBS: the batch runs the same draws, policy and LFSR as the single run."""
+    from balbot_cli.controller.sampled import Excitation
     from balbot_cli.pipeline import scenario_initial_state
 
     cfg = load_config(CFG_FIRMWARE)
     law = law_from_config(cfg)
     sensors = dataclasses.replace(cfg.sensors, dropout_rate=0.08, tilt_offset=math.radians(1.0))
-    firmware = dataclasses.replace(cfg.firmware, max_hold=1)  # some stale samples too
+    excitation = Excitation(amplitude=0.3, period=4, start=50, stop=600, lfsr0=Excitation.seed_state(3))
+    firmware = dataclasses.replace(cfg.firmware, max_hold=1, excitation=excitation)  # some stale samples too
     sc = cfg.scenario("line")
     x0 = scenario_initial_state(cfg, sc)
     spec = ReferenceSpec(kind=sc.reference, options=sc.options)

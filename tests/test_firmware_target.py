@@ -40,7 +40,7 @@ def test_the_header_carries_the_cost_on_each_target():
     h = render_c(cfg, "float").files["balbot_controller.h"]
     for line in cost_lines("float"):
         assert f" *   {line}\n" in h
-    assert "atmega328p@16MHz: 34,278 cycles = 2.14 ms" in h
+    assert "atmega328p@16MHz: 35,219 cycles = 2.2 ms" in h
     assert "atmega328p" not in render_c(cfg, "double").files["balbot_controller.h"]  # refused there
 
 

@@ -3,8 +3,8 @@
 An ATmega328P (``avr-gcc -Os``, in simavr) and a Cortex-M4F (``arm-none-eabi-gcc -O2``, QEMU's
 STM32F405 with semihosting) run ``balbot_step`` over a sequence recorded from a Python
 firmware run of a config with every feature on (yaw and acceleration feedforward, a0,
-torque limit, velocity filter) and sensor dropouts (NaN fields through the fault policy),
-with a heading 10^4 turns out every 25th sample. Every applied torque is compared with the
+torque limit, velocity filter, the identification PRBS) and sensor dropouts (NaN fields
+through the fault policy), with a heading 10^4 turns out every 25th sample. Every applied torque is compared with the
 Python controller's on the same inputs (float: 1e-5 of the torque scale; double on the
 M4F: 1e-12), the fault bits exactly, and the step's measured cost must stay within the
 table the export's header and ``[firmware] target`` use (:mod:`balbot_cli.config.targets`),

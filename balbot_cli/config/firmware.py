@@ -15,7 +15,7 @@ from collections.abc import Mapping
 from dataclasses import replace
 from typing import Any
 
-from ..controller.sampled import DEFAULT_MAX_HOLD
+from ..controller.sampled import DEFAULT_MAX_HOLD, Excitation
 from ..errors import ConfigError
 from ..simulation import FirmwareSettings, MotorModel, SensorModel
 from .bounds import RANGES
@@ -60,7 +60,7 @@ MAX_HOLD = 1000
 
 
 def _firmware(t: Table) -> FirmwareSettings:
-    t.declare("sample_time", "delay", "velocity_cutoff_hz", "max_hold", "target")
+    t.declare("sample_time", "delay", "velocity_cutoff_hz", "max_hold", "target", "excitation")
     ts = t.number(
         "sample_time",
         "controller period, s",
@@ -94,8 +94,61 @@ def _firmware(t: Table) -> FirmwareSettings:
     if max_hold > MAX_HOLD:
         raise t.error("max_hold", max_hold, f"expected a whole number in [0, {MAX_HOLD}] (samples)")
     target = t.string("target", "the microcontroller the firmware runs on", choices=tuple(MCU_TARGETS), default=None)
+    et = t.sub("excitation", required=False)
+    excitation = None if et is None else _excitation(et, ts)
     t.finish()
-    return FirmwareSettings(sample_time=ts, delay=delay, velocity_cutoff_hz=cutoff, max_hold=max_hold, target=target)
+    return FirmwareSettings(
+        sample_time=ts,
+        delay=delay,
+        velocity_cutoff_hz=cutoff,
+        max_hold=max_hold,
+        target=target,
+        excitation=excitation,
+    )
+
+
+MAX_EXCITATION = 1e4
+"""Largest ``[firmware.excitation] amplitude``, N m."""
+
+
+def _excitation(t: Table, ts: float) -> Excitation:
+    """``[firmware.excitation]``: amplitude (N m), period, start, stop (s), seed; in samples of ``ts``."""
+    t.declare("amplitude", "period", "seed", "start", "stop")
+    amplitude = t.number(
+        "amplitude",
+        "the PRBS torque added to u1 and u2, N m",
+        check=lambda v: 0 < v <= MAX_EXCITATION,
+        expected=f"in (0, {MAX_EXCITATION:g}] N m",
+    )
+
+    def samples(name: str, what: str, value: float) -> int:
+        n = round(value / ts)
+        if abs(value / ts - n) > 1e-6 * max(1.0, abs(n)):
+            raise t.error(name, value, f"expected a whole number of samples of sample_time = {ts:g} s ({what})")
+        return int(n)
+
+    period = t.number(
+        "period",
+        "time between the PRBS's sign changes, s",
+        check=lambda v: ts * (1 - 1e-9) <= v <= MAX_FIRMWARE_SAMPLES * ts,
+        expected=f"at least sample_time = {ts:g} s",
+    )
+    start = t.number("start", "when the excitation starts, s", default=0.0, check=lambda v: v >= 0, expected=">= 0")
+    stop = t.number(
+        "stop", "when it stops, s", default=None, check=lambda v: v > start, expected=f"> start = {start:g} s"
+    )
+    seed = _integer(t, "seed", "seed of the PRBS", minimum=0, default=1)
+    assert seed is not None
+    if seed >= 2**32:
+        raise t.error("seed", seed, "expected a whole number in [0, 2^32) (the seed of a 32-bit LFSR)")
+    t.finish()
+    return Excitation(
+        amplitude=float(amplitude),
+        period=samples("period", "the PRBS changes sign at samples", period),
+        start=samples("start", "it starts at a sample", start),
+        stop=-1 if stop is None else samples("stop", "it stops at a sample", stop),
+        lfsr0=Excitation.seed_state(seed),
+    )
 
 
 def _sensors(t: Table) -> SensorModel:

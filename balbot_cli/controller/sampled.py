@@ -27,12 +27,20 @@ So the applied torque is always finite and within ``tau_max``, and one bad sampl
 latch a fault: the step after the fields are finite again controls again. ``fault`` of
 :class:`SampledOutput` says why, as a bit mask (:data:`FAULT_BITS`).
 
+Optional (``[firmware.excitation]``, for identifying the robot): a pseudo-random binary
+torque of amplitude A added to the tilt law's u2 and the yaw law's u1 (each wheel then
+gets -A, 0 or +A more), switching every ``period`` samples from sample ``start`` until
+``stop``. Its bits come from one 32-bit Galois LFSR (:data:`PRBS_TAPS`, the maximal
+x^32 + x^22 + x^2 + x + 1), two shifts per period (the first bit the tilt sign, the
+second the yaw sign), in integer arithmetic: the C export produces the same sequence
+bit for bit. It depends on the sample count only (not on faults).
+
 The controller's state is a flat tuple of floats, in the order of :data:`STATE_FIELDS`:
 sgn(d_v) (0 before the first step: ``balbot_init``), the filtered v and theta', the
-sample counter, each measurement field's last finite value and the number of samples
-since it was last finite. :func:`sampled_step` is a pure function of state, measurement
-and reference; the C export computes the same operations in the same order (a test
-compares the two on random inputs, faults included).
+sample counter, each measurement field's last finite value, the number of samples since
+it was last finite, and the excitation's LFSR and current signs. :func:`sampled_step` is a
+pure function of state, measurement and reference; the C export computes the same
+operations in the same order (a test compares the two on random inputs, faults included).
 """
 
 from __future__ import annotations
@@ -53,13 +61,17 @@ __all__ = [
     "FAULT_STALE",
     "MAX_COUNT",
     "MEASUREMENT_FIELDS",
+    "NO_EXCITATION",
     "NO_FILTER",
+    "PRBS_TAPS",
     "STATE_FIELDS",
+    "Excitation",
     "SampledConstants",
     "SampledController",
     "SampledOutput",
     "filter_coefficient",
     "initial_state",
+    "lfsr_shift",
     "sampled_core",
     "sampled_law",
     "sampled_step",
@@ -75,10 +87,13 @@ STATE_FIELDS: tuple[str, ...] = (
     "k",
     *(f"{name}_held" for name in MEASUREMENT_FIELDS),
     *(f"{name}_age" for name in MEASUREMENT_FIELDS),
+    "lfsr",
+    "prbs",
 )
 """Order of the controller's state: sgn(d_v) (0: restart), filtered v (m/s) and theta' (rad/s),
 the number of steps taken (saturating at :data:`MAX_COUNT`), each measurement field's last
-finite value, and the samples since each was last finite (``max_hold + 1``: none usable)."""
+finite value, the samples since each was last finite (``max_hold + 1``: none usable), the
+excitation's LFSR state and its two current sign bits (bit 0 tilt, bit 1 yaw)."""
 
 SampledState = tuple[float, ...]
 """A state in the order of :data:`STATE_FIELDS` (every entry a float; the counts are whole)."""
@@ -104,6 +119,57 @@ FAULT_BITS: tuple[tuple[str, int, str], ...] = (
     ("BALBOT_FAULT_NONFINITE", FAULT_NONFINITE, "the law's torque was not finite: zero torque"),
 )
 """The bits of ``fault`` (C name, value, meaning); bit i < 7 is measurement field i."""
+
+
+PRBS_TAPS = 0x80200003
+"""The 32-bit Galois LFSR's feedback mask (taps 32, 22, 2, 1: a maximal-length sequence)."""
+
+
+class Excitation(NamedTuple):
+    """``[firmware.excitation]``: the PRBS torque for an identification run (in samples).
+
+    Attributes
+    ----------
+    amplitude : float
+        A, N m, added with a pseudo-random sign to u2 and to u1.
+    period : int
+        Samples between sign changes (>= 1).
+    start : int
+        First sample with the excitation.
+    stop : int
+        First sample without it again (-1: never).
+    lfsr0 : int
+        The LFSR's state at ``balbot_init`` (non-zero, < 2^32): :meth:`seed_state`.
+    """
+
+    amplitude: float
+    period: int
+    start: int = 0
+    stop: int = -1
+    lfsr0: int = 1
+
+    @staticmethod
+    def seed_state(seed: int) -> int:
+        """The LFSR's initial state for a seed: ``seed XOR 0x9E3779B9`` (never 0)."""
+        s = (int(seed) ^ 0x9E3779B9) & 0xFFFFFFFF
+        return s if s != 0 else 0x9E3779B9
+
+    def constants(self) -> tuple[float, float, float, float, float]:
+        """The plain floats :func:`sampled_core` takes."""
+        return (float(self.amplitude), float(self.period), float(self.start), float(self.stop), float(self.lfsr0))
+
+
+NO_EXCITATION = (0.0, 1.0, 0.0, -1.0, 0.0)
+"""The excitation constants of :func:`sampled_core` for a controller without excitation."""
+
+
+def lfsr_shift(s: int) -> tuple[int, int]:
+    """One step of the Galois LFSR: ``(new state, the bit shifted out)``."""
+    bit = s & 1
+    s >>= 1
+    if bit:
+        s ^= PRBS_TAPS
+    return s, bit
 
 
 class SampledOutput(NamedTuple):
@@ -137,6 +203,8 @@ class SampledConstants(NamedTuple):
     """Velocity-filter coefficient ``1 - exp(-2 pi f_c Ts)``; ``None``: no filter."""
     max_hold: int = DEFAULT_MAX_HOLD
     """Samples a non-finite measurement field is bridged by its last finite value."""
+    excitation: Excitation | None = None
+    """The identification PRBS (``None``: none)."""
 
 
 def filter_coefficient(sample_time: float, cutoff_hz: float | None) -> float | None:
@@ -158,10 +226,11 @@ NO_FILTER = -1.0
 """The ``beta`` of :func:`sampled_core` for a controller without velocity filter."""
 
 
-def initial_state(max_hold: float) -> SampledState:
+def initial_state(max_hold: float, lfsr0: float = 0.0) -> SampledState:
     """The state before the first step (``balbot_init``): no sign yet, no finite field yet."""
     none = max_hold + 1.0
-    return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, none, none, none, none, none, none, none)
+    return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, none, none, none, none, none, none, none,
+            lfsr0, 0.0)  # fmt: skip
 
 
 def sampled_step(
@@ -171,9 +240,10 @@ def sampled_step(
     m = (float(meas[0]), float(meas[1]), float(meas[2]), float(meas[3]), float(meas[4]), float(meas[5]),
          float(meas[6]))  # fmt: skip
     s = tuple(float(v) for v in state)
+    exc = NO_EXCITATION if c.excitation is None else c.excitation.constants()
     new, tau1, tau2, raw1, raw2, sat, fault = sampled_core(
         s, m, ref_raw, c.a1, c.a2, c.a3, c.d0, c.a0, c.inner, NO_FILTER if c.beta is None else c.beta,
-        float(c.max_hold),
+        float(c.max_hold), exc,
     )  # fmt: skip
     return new, SampledOutput(tau1, tau2, raw1, raw2, sat, fault)
 
@@ -201,11 +271,13 @@ def sampled_core(
     ci: InnerConstants,
     beta: float,
     max_hold: float,
+    exc: tuple[float, float, float, float, float],
 ) -> tuple[SampledState, float, float, float, float, bool, int]:
     """:func:`sampled_step` on plain floats (the compiled firmware batch runs this very function).
 
-    ``beta`` is the filter coefficient, or :data:`NO_FILTER` (negative) for none. Returns
-    ``(new state, tau1, tau2, tau1_requested, tau2_requested, saturated, fault)``.
+    ``beta`` is the filter coefficient, or :data:`NO_FILTER` (negative) for none; ``exc``
+    :meth:`Excitation.constants` or :data:`NO_EXCITATION`. Returns ``(new state, tau1, tau2,
+    tau1_requested, tau2_requested, saturated, fault)``.
     """
     none = max_hold + 1.0
     x, ax, fx = _hold(meas[0], state[4], state[11], none)
@@ -216,6 +288,17 @@ def sampled_core(
     v, av, fv = _hold(meas[5], state[9], state[16], none)
     thd, athd, fthd = _hold(meas[6], state[10], state[17], none)
     fault = fx | fy << 1 | fth << 2 | fal << 3 | fald << 4 | fv << 5 | fthd << 6
+    amp, period, start, stop, _ = exc
+    lfsr, prbs, e_tilt, e_yaw = state[18], state[19], 0.0, 0.0
+    kk = state[3]  # this sample's index
+    if amp != 0.0 and kk >= start and (stop < 0.0 or kk < stop):
+        if (kk - start) % period == 0.0:  # a new period: two bits of the LFSR
+            lf, b0 = lfsr_shift(int(lfsr))
+            lf, b1 = lfsr_shift(lf)
+            lfsr, prbs = float(lf), float(b0 | b1 << 1)
+        bits = int(prbs)
+        e_tilt = amp if bits & 1 else -amp
+        e_yaw = amp if bits & 2 else -amp
     k = min(state[3] + 1.0, MAX_COUNT)
     sgn, v_f, thd_f = state[0], state[1], state[2]
     tau1, tau2, raw1, raw2, sat = 0.0, 0.0, 0.0, 0.0, False
@@ -224,15 +307,18 @@ def sampled_core(
         sgn = 0.0
     else:
         sgn, v_f, thd_f, t1, t2, r1, r2, sat = sampled_law(
-            sgn, v_f, thd_f, x, y, th, al, ald, v, thd, ref_raw, a1, a2, a3, d0, a0, ci, beta
+            sgn, v_f, thd_f, x, y, th, al, ald, v, thd, ref_raw, a1, a2, a3, d0, a0, ci, beta, e_tilt, e_yaw
         )
         if math.isfinite(r1) and math.isfinite(r2) and math.isfinite(v_f) and math.isfinite(thd_f):
             tau1, tau2, raw1, raw2 = t1, t2, r1, r2
         else:
             fault |= FAULT_NONFINITE
             sgn, v_f, thd_f, sat = 0.0, 0.0, 0.0, False
-    new = (sgn, v_f, thd_f, k, x, y, th, al, ald, v, thd, ax, ay, ath, aal, aald, av, athd)
+    new = (sgn, v_f, thd_f, k, x, y, th, al, ald, v, thd, ax, ay, ath, aal, aald, av, athd, lfsr, prbs)
     return new, tau1, tau2, raw1, raw2, sat, fault
+
+
+_LIM = InnerConstants._fields.index("lim")
 
 
 def sampled_law(
@@ -254,8 +340,11 @@ def sampled_law(
     a0: float,
     ci: InnerConstants,
     beta: float,
+    e_tilt: float = 0.0,
+    e_yaw: float = 0.0,
 ) -> tuple[float, float, float, float, float, float, float, bool]:
-    """Steps 1-4 of the module notes on finite measurements (plain floats).
+    """Steps 1-4 of the module notes on finite measurements (plain floats), with the
+    excitation ``e_tilt`` added to u2 and ``e_yaw`` to u1 (N m) before the saturation.
 
     Angles beyond +-pi (an odometry heading after many turns) are wrapped to [-pi, pi)
     first, so the trigonometry's cost and accuracy are those of a small angle (the law
@@ -275,7 +364,19 @@ def sampled_law(
     d_v = (ref_raw[0] - x) * math.cos(theta) + (ref_raw[1] - y) * math.sin(theta)
     sgn = initial_sign(d_v) if sgn == 0.0 else switch_sign(sgn, d_v)
     out = outer_core(x, y, theta, v_f, thd_f, ref_raw, a1, a2, a3, d0, a0, sgn)
-    tau1, tau2, raw1, raw2, _, _, _, sat = inner_core(alpha, alpha_dot, v_f, thd_f, out[6], out[7], out[8], ci, ref_raw)
+    tau1, tau2, raw1, raw2, u1, u2, _, sat = inner_core(
+        alpha, alpha_dot, v_f, thd_f, out[6], out[7], out[8], ci, ref_raw
+    )
+    if e_tilt != 0.0 or e_yaw != 0.0:  # the identification PRBS, then the saturation again
+        u1 += e_yaw
+        u2 += e_tilt
+        raw1 = 0.5 * (u2 + u1)
+        raw2 = 0.5 * (u2 - u1)
+        lim = ci[_LIM]  # by position: the compiled kernel passes a plain tuple
+        if lim is not None and (abs(raw1) > lim or abs(raw2) > lim):
+            tau1, tau2, sat = min(max(raw1, -lim), lim), min(max(raw2, -lim), lim), True
+        else:
+            tau1, tau2, sat = raw1, raw2, False
     return sgn, v_f, thd_f, tau1, tau2, raw1, raw2, sat
 
 
@@ -293,6 +394,8 @@ class SampledController:
     max_hold : int
         Samples a non-finite measurement field is bridged by its last finite value
         (``[firmware] max_hold``).
+    excitation : Excitation or None
+        The identification PRBS (``[firmware.excitation]``).
 
     The object holds only constants; the run threads the state through :meth:`step`.
     """
@@ -305,6 +408,7 @@ class SampledController:
         sample_time: float,
         velocity_cutoff_hz: float | None = None,
         max_hold: int = DEFAULT_MAX_HOLD,
+        excitation: Excitation | None = None,
     ) -> None:
         o = law.outer
         ci = inner_constants(law)
@@ -320,11 +424,13 @@ class SampledController:
             ci,
             filter_coefficient(sample_time, velocity_cutoff_hz),
             max_hold,
+            excitation,
         )
 
     def initial(self) -> SampledState:
         """The state before the first step (``balbot_init``)."""
-        return initial_state(float(self.constants.max_hold))
+        exc = self.constants.excitation
+        return initial_state(float(self.constants.max_hold), 0.0 if exc is None else float(exc.lfsr0))
 
     def step(
         self, state: SampledState, meas: Sequence[float], ref_raw: Sequence[float]

@@ -217,6 +217,16 @@ def render_c(config: Config, precision: str = "double") -> CExport:
     steps = 1.0 / fw.sample_time
     if abs(steps - round(steps)) <= 1e-9 * steps:
         constants.append(("BALBOT_STEPS_PER_SECOND", f"{round(steps)}u", "samples per second (1 / BALBOT_SAMPLE_TIME)"))
+    exc = fw.excitation
+    if exc is not None:
+        constants += [
+            ("BALBOT_EXCITATION_AMPLITUDE", lit(exc.amplitude), "N m, the identification PRBS on u1 and u2"),
+            ("BALBOT_EXCITATION_PERIOD", f"{exc.period}u", "steps between its sign changes"),
+            ("BALBOT_EXCITATION_START", f"{exc.start}u", "its first step"),
+            ("BALBOT_EXCITATION_LFSR0", f"0x{exc.lfsr0:08x}u", "the LFSR at balbot_init (from its seed)"),
+        ]
+        if exc.stop >= 0:
+            constants.append(("BALBOT_EXCITATION_STOP", f"{exc.stop}u", "the first step without it"))
     if config.sensors is not None and config.sensors.encoder_cpr is not None:
         constants.append(("BALBOT_ENCODER_CPR", f"{config.sensors.encoder_cpr}", "encoder counts per wheel revolution"))
     if beta is not None:
@@ -251,6 +261,11 @@ def render_c(config: Config, precision: str = "double") -> CExport:
         "acceleration feedforward "
         + ("off" if ff is None else f"on (n = {ff.n!r} kg m, m0 l g = {ff.mlg!r} N m, q = {ff.q!r} kg m^2)"),
     ]
+    if exc is not None:
+        provenance.append(
+            f"excitation {exc.amplitude!r} N m every {exc.period} steps from step {exc.start}"
+            + ("" if exc.stop < 0 else f" to {exc.stop}")
+        )
     fns = {f: f if real == "double" else f + "f" for f in _FUNCS}
     ctx = {
         "version": __version__,
@@ -272,6 +287,7 @@ def render_c(config: Config, precision: str = "double") -> CExport:
         "feedforward": ci.feedforward,
         "tau_max": ci.lim,
         "aff_note": "" if ff is None else " with the acceleration feedforward",
+        "excitation": None if exc is None else {"start": exc.start, "stop": exc.stop if exc.stop >= 0 else None},
         "aff": None
         if ff is None
         else {

@@ -86,6 +86,8 @@ def _structs(real: Any) -> tuple[type, type, type, type]:
             ("k", ctypes.c_uint32),
             ("held", real * n),
             ("age", ctypes.c_uint16 * n),
+            ("lfsr", ctypes.c_uint32),
+            ("prbs", ctypes.c_uint8),
         ]
 
     return Measurement, Reference, Output, State
@@ -100,12 +102,14 @@ def state_to_c(state_type: type, state: Sequence[float]) -> Any:
     for i in range(n):
         s.held[i] = state[4 + i]
         s.age[i] = int(state[4 + n + i])
+    s.lfsr, s.prbs = int(state[4 + 2 * n]), int(state[5 + 2 * n])
     return s
 
 
 def state_from_c(s: Any) -> tuple[float, ...]:
     """``balbot_state`` as a Python controller state (floats, in the order of ``STATE_FIELDS``)."""
-    return (s.sgn, s.v_f, s.theta_dot_f, float(s.k), *(float(v) for v in s.held), *(float(v) for v in s.age))
+    return (s.sgn, s.v_f, s.theta_dot_f, float(s.k), *(float(v) for v in s.held), *(float(v) for v in s.age),
+            float(s.lfsr), float(s.prbs))  # fmt: skip
 
 
 class CompiledController:

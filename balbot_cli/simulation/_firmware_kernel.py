@@ -24,7 +24,7 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
-from ..controller.sampled import _hold, initial_state, sampled_core, sampled_law
+from ..controller.sampled import _hold, initial_state, lfsr_shift, sampled_core, sampled_law
 from ..controller.switching import initial_sign, switch_sign
 from ..model import ALPHA, OMEGA3, OMEGA4, OMEGA5
 from ._batch_kernel import (
@@ -92,7 +92,9 @@ law_nb = compiled(
     initial_sign=numba.njit(initial_sign, nogil=True),
     switch_sign=numba.njit(switch_sign, nogil=True),
 )
-sampled_nb = compiled(sampled_core, sampled_law=law_nb, _hold=numba.njit(_hold, nogil=True))
+sampled_nb = compiled(
+    sampled_core, sampled_law=law_nb, _hold=numba.njit(_hold, nogil=True), lfsr_shift=numba.njit(lfsr_shift, nogil=True)
+)
 initial_nb = numba.njit(initial_state, nogil=True)
 measure_nb = compiled(measure_core, _angle=numba.njit(_angle, nogil=True))
 drop_nb = numba.njit(drop_core, nogil=True)
@@ -175,6 +177,7 @@ def run_firmware_one(
     noise: Arr,
     drop: Arr,
     max_hold: float,
+    exc: Consts,
     motor: Arr,
     rtol: float,
     atol: float,
@@ -192,7 +195,7 @@ def run_firmware_one(
     a1, a2, a3, d0, a0 = outer[0], outer[1], outer[2], outer[3], outer[4]
     x = x0.copy()
     t = 0.0
-    cs = initial_nb(max_hold)  # the controller's state (sampled.STATE_FIELDS)
+    cs = initial_nb(max_hold, exc[4])  # the controller's state (sampled.STATE_FIELDS)
     log_sgn = 1.0  # sgn(d_v) of the last sample (1 before any, or at a restart)
     odo = (x0[0], x0[1], 0.0, 0.0, 0.0, False)
     k = 0  # samples taken
@@ -222,7 +225,7 @@ def run_firmware_one(
                 if drop.shape[0] > 1:
                     meas = drop_nb(meas, drop[k])
             new = sampled_nb(cs, meas, ref_raw(kind, p, wx, wc, hg, hv, k * ts), a1, a2, a3, d0, a0, ict, beta,
-                             max_hold)  # fmt: skip
+                             max_hold, exc)  # fmt: skip
             ns = new[0]
             if ns[0] != cs[0] and ns[0] != 0.0 and cs[0] != 0.0:  # a switch, not a (re)start
                 switches += 1
@@ -359,6 +362,7 @@ def make_firmware_kernel(digest: str) -> Any:
         noise: Arr,
         drop: Arr,
         max_hold: float,
+        excitation: Arr,
         motor: Arr,
         rtol: float,
         atol: float,
@@ -369,6 +373,7 @@ def make_firmware_kernel(digest: str) -> Any:
         n = mc.shape[0]
         table = np.empty((n, 13))
         final = np.empty((n, 8))
+        exc = (excitation[0], excitation[1], excitation[2], excitation[3], excitation[4])
         for i in numba.prange(n):
             m_ = mc[i]
             mct = (m_[0], m_[1], m_[2], m_[3], m_[4], m_[5], m_[6], m_[7], m_[8], m_[9], m_[10])
@@ -378,8 +383,8 @@ def make_firmware_kernel(digest: str) -> Any:
             s = sens[i]  # SensorConstants of robot i (yaw_gyro as 0/1)
             sc = (s[0], s[1], s[2], s[3], s[4] != 0.0, s[5], s[6], s[7], s[8], s[9], s[10], s[11], s[12], s[13])
             run_firmware_one(mct, ict, outer, beta, kind, p, wx, wc, hg, hv, x0[i], tg, duration, ts, delay,
-                             sensing, sc, noise, drop, max_hold, motor, rtol, atol, fall, settle_r, table[i],
-                             final[i])  # fmt: skip
+                             sensing, sc, noise, drop, max_hold, exc, motor, rtol, atol, fall, settle_r,
+                             table[i], final[i])  # fmt: skip
         return table, final
 
     return firmware_kernel

@@ -34,7 +34,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from ..controller import ControlLaw, SampledController, outer_core
-from ..controller.sampled import DEFAULT_MAX_HOLD
+from ..controller.sampled import DEFAULT_MAX_HOLD, Excitation
 from ..errors import SimulationError
 from ..model import ALPHA, OMEGA3, OMEGA4, OMEGA5, dynamics_core, heading, model_constants
 from ..reference import Reference
@@ -71,6 +71,8 @@ class FirmwareSettings:
     target : str or None
         The microcontroller the firmware runs on (``[firmware] target``, a name of
         :data:`balbot_cli.config.targets.MCU_TARGETS`); the simulation does not read it.
+    excitation : Excitation or None
+        The identification PRBS the controller adds (``[firmware.excitation]``).
     """
 
     sample_time: float
@@ -78,6 +80,7 @@ class FirmwareSettings:
     velocity_cutoff_hz: float | None = None
     max_hold: int = DEFAULT_MAX_HOLD
     target: str | None = None
+    excitation: Excitation | None = None
 
 
 class SampledControllerLike(Protocol):
@@ -238,7 +241,7 @@ def simulate_firmware(
     """
     ts, delay = float(firmware.sample_time), float(firmware.delay)
     if controller is None:
-        controller = SampledController(law, ts, firmware.velocity_cutoff_hz, firmware.max_hold)
+        controller = SampledController(law, ts, firmware.velocity_cutoff_hz, firmware.max_hold, firmware.excitation)
     p = law.robot
     fall = math.radians(settings.fall_deg)
     t_grid = firmware_grid(duration, settings.output_dt)

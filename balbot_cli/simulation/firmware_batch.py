@@ -25,7 +25,7 @@ import numpy as np
 from ..controller import ControlLaw, filter_coefficient
 from ..controller import sampled as _sampled_mod
 from ..controller import switching as _switching_mod
-from ..controller.sampled import NO_FILTER
+from ..controller.sampled import NO_EXCITATION, NO_FILTER
 from . import motor as _motor_mod
 from . import sensors as _sensors_mod
 from .batch import _DIGEST_MODULES, METRIC_COLUMNS, BatchResult, ReferenceSpec, batch_constants
@@ -91,6 +91,7 @@ def simulate_firmware_batch(
                 for i, law in enumerate(laws)
             ]
         )
+    exc = NO_EXCITATION if firmware.excitation is None else firmware.excitation.constants()
     mot = np.zeros(4) if motor is None else np.array([1.0, motor.kt, motor.resistance, motor.supply_voltage])
     mc, ic = batch_constants(laws)
     kind, rp, wx, wc, hg, hv = reference.arrays()
@@ -102,7 +103,7 @@ def simulate_firmware_batch(
         arr(mc), arr(ic), arr([o.a1, o.a2, o.a3, o.d0, o.a0]), float(NO_FILTER if beta is None else beta), int(kind),
         arr(rp), arr(wx), arr(wc), arr(hg), arr(hv), arr(x0), arr(firmware_grid(duration, settings.output_dt)),
         float(duration), ts, float(firmware.delay), int(sensing), arr(sens), arr(noise), arr(drop),
-        float(firmware.max_hold), arr(mot),
+        float(firmware.max_hold), arr(exc), arr(mot),
         float(settings.rtol), float(settings.atol), math.radians(settings.fall_deg), float(SETTLE_RADIUS),
     )  # fmt: skip
     table.setflags(write=False)

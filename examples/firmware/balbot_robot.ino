@@ -3,7 +3,9 @@
 // Copy balbot_controller.h/.c next to this sketch; regenerate them with
 //     balbot export c --config examples/firmware.toml --out examples/firmware --float float
 // The header is C++-safe (extern "C"). Odometry as in main.c: integer encoder differences,
-// the heading kept in [-pi, pi); r, b and the counts per revolution are the config's.
+// the heading kept in [-pi, pi); r, b and the counts per revolution are the config's. Each
+// sample is printed over Serial as one CSV row of balbot-telemetry/1 (t, tilt, tilt_rate,
+// phi_right, phi_left, tau_right, tau_left), the log `balbot identify` reads (see main.c).
 #include <stdint.h>
 
 #include "balbot_controller.h"
@@ -82,8 +84,77 @@ static float referenceTime(uint32_t step) {
 #endif
 }
 
+// v with `decimals` digits after the point ("nan" when not finite)
+static char *putFixed(char *p, float v, int decimals) {
+  if (!(v - v == 0.0f)) {
+    *p++ = 'n';
+    *p++ = 'a';
+    *p++ = 'n';
+    return p;
+  }
+  if (v < 0.0f) {
+    *p++ = '-';
+    v = -v;
+  }
+  uint32_t scale = 1;
+  for (int i = 0; i < decimals; i++) {
+    scale *= 10u;
+  }
+  if (v > 4.0e9f) {
+    v = 4.0e9f;
+  }
+  uint32_t whole = (uint32_t)v;
+  uint32_t frac = (uint32_t)((v - (float)whole) * (float)scale + 0.5f);
+  if (frac >= scale) {
+    whole++;
+    frac -= scale;
+  }
+  char digits[12];
+  int n = 0;
+  do {
+    digits[n++] = (char)('0' + whole % 10u);
+    whole /= 10u;
+  } while (whole);
+  while (n) {
+    *p++ = digits[--n];
+  }
+  *p++ = '.';
+  for (int i = decimals - 1; i >= 0; i--) {
+    digits[i] = (char)('0' + frac % 10u);
+    frac /= 10u;
+  }
+  for (int i = 0; i < decimals; i++) {
+    *p++ = digits[i];
+  }
+  return p;
+}
+
+static int32_t c1Start = 0, c2Start = 0;  // the logged wheel angles are relative to the start
+
+static void telemetryRow(uint32_t step, int32_t c1, int32_t c2, const balbot_output *out) {
+  char line[128];
+  char *p = putFixed(line, referenceTime(step), 6);
+  *p++ = ',';
+  p = putFixed(p, controller.held[3], 6);  // tilt as the controller used it
+  *p++ = ',';
+  p = putFixed(p, controller.held[4], 6);  // tilt rate
+  *p++ = ',';
+  p = putFixed(p, (float)(int32_t)((uint32_t)c1 - (uint32_t)c1Start) * COUNT_ANGLE, 6);
+  *p++ = ',';
+  p = putFixed(p, (float)(int32_t)((uint32_t)c2 - (uint32_t)c2Start) * COUNT_ANGLE, 6);
+  *p++ = ',';
+  p = putFixed(p, out->tau1, 6);
+  *p++ = ',';
+  p = putFixed(p, out->tau2, 6);
+  *p = 0;
+  Serial.println(line);
+}
+
 void setup() {
+  Serial.begin(115200);
   balbot_init(&controller);
+  Serial.println("# balbot-telemetry/1 (examples/firmware/balbot_robot.ino)");
+  Serial.println("t,tilt,tilt_rate,phi_right,phi_left,tau_right,tau_left");
   next_us = (uint32_t)micros();
 }
 
@@ -99,10 +170,15 @@ void loop() {
   float alpha = 0.0f, alpha_dot = 0.0f;
   readImu(&alpha, &alpha_dot);
   const int32_t c1 = readEncoder(1), c2 = readEncoder(2);
+  if (k == 0) {
+    c1Start = c1;
+    c2Start = c2;
+  }
   odometryUpdate(&m, c1, c2, alpha, alpha_dot);
   balbot_ref_line(referenceTime(k), &r);
   balbot_step(&controller, &m, &r, &out);
   setTorques(out.tau1, out.tau2);
+  telemetryRow(k, c1, c2, &out);
   if (k < UINT32_MAX) {
     k++;
   }

@@ -15,6 +15,14 @@
  * loses whole counts after 2^24 of them, about 3.3 km on 0.2 m wheels at 2048 counts) and
  * the heading is kept in [-pi, pi). The wheel radius, axle length and counts per
  * revolution are the config's (BALBOT_WHEEL_RADIUS, BALBOT_AXLE_LENGTH, BALBOT_ENCODER_CPR).
+ *
+ * Each sample is printed over the serial port as one CSV row of the balbot-telemetry/1
+ * format (t, tilt, tilt_rate, phi_right, phi_left, tau_right, tau_left; rad, rad/s, N m):
+ * the log `balbot identify` reads. The tilt and rate are those the controller used (after
+ * its fault policy: a failed read shows as the last finite value), the wheel angles come
+ * from the encoder counts (relative to the body, from the start), the torques are the
+ * commands of this sample (they reach the wheels BALBOT_DELAY later). With an
+ * [firmware.excitation] table in the config the controller adds the identification PRBS.
  */
 #include <math.h>
 #include <stdint.h>
@@ -46,6 +54,7 @@ extern int32_t hal_encoder_counts(int wheel);        /* 1 = right, 2 = left; rel
 extern void hal_imu(float *alpha, float *alpha_dot); /* tilt estimate (rad) and gyro rate (rad/s) */
 extern void hal_set_torques(float tau1, float tau2); /* N m, to the motor drivers */
 extern int hal_running(void);
+extern void hal_serial_write(const char *text);      /* to the serial port (a line, with its newline) */
 
 typedef struct {
     float x, y, theta; /* pose estimate: m, m, rad in [-pi, pi) */
@@ -114,13 +123,110 @@ static float reference_time(uint32_t k)
 #endif
 }
 
+/* Writes v with `decimals` digits after the point; "nan" for a non-finite value. */
+static char *put_fixed(char *p, float v, int decimals)
+{
+    uint32_t scale = 1u, whole, frac;
+    char digits[12];
+    int n = 0, i;
+    if (!(v - v == 0.0f)) {
+        *p++ = 'n';
+        *p++ = 'a';
+        *p++ = 'n';
+        return p;
+    }
+    if (v < 0.0f) {
+        *p++ = '-';
+        v = -v;
+    }
+    for (i = 0; i < decimals; i++) {
+        scale *= 10u;
+    }
+    if (v > 4.0e9f) {
+        v = 4.0e9f;
+    }
+    whole = (uint32_t)v;
+    frac = (uint32_t)((v - (float)whole) * (float)scale + 0.5f);
+    if (frac >= scale) {
+        whole++;
+        frac -= scale;
+    }
+    do {
+        digits[n++] = (char)('0' + whole % 10u);
+        whole /= 10u;
+    } while (whole);
+    while (n) {
+        *p++ = digits[--n];
+    }
+    *p++ = '.';
+    for (i = decimals - 1; i >= 0; i--) {
+        digits[i] = (char)('0' + frac % 10u);
+        frac /= 10u;
+    }
+    for (i = 0; i < decimals; i++) {
+        *p++ = digits[i];
+    }
+    return p;
+}
+
+/* The time of step k, "s.ssssss", exact: whole seconds, then the samples within one. */
+static char *put_time(char *p, uint32_t k)
+{
+#if defined(BALBOT_STEPS_PER_SECOND) && (1000000u % BALBOT_STEPS_PER_SECOND == 0u)
+    const uint32_t us = (k % BALBOT_STEPS_PER_SECOND) * (1000000u / BALBOT_STEPS_PER_SECOND);
+    uint32_t whole = k / BALBOT_STEPS_PER_SECOND, div = 100000u;
+    char digits[12];
+    int n = 0;
+    do {
+        digits[n++] = (char)('0' + whole % 10u);
+        whole /= 10u;
+    } while (whole);
+    while (n) {
+        *p++ = digits[--n];
+    }
+    *p++ = '.';
+    for (; div; div /= 10u) {
+        *p++ = (char)('0' + (us / div) % 10u);
+    }
+    return p;
+#else
+    return put_fixed(p, reference_time(k), 6);
+#endif
+}
+
+/* One balbot-telemetry/1 row. */
+static void telemetry_row(uint32_t k, const balbot_state *s, int32_t c1, int32_t c2, const balbot_output *out)
+{
+    char line[128];
+    char *p = put_time(line, k);
+    *p++ = ',';
+    p = put_fixed(p, s->held[3], 6); /* tilt as the controller used it */
+    *p++ = ',';
+    p = put_fixed(p, s->held[4], 6); /* tilt rate */
+    *p++ = ',';
+    p = put_fixed(p, (float)c1 * COUNT_ANGLE, 6);
+    *p++ = ',';
+    p = put_fixed(p, (float)c2 * COUNT_ANGLE, 6);
+    *p++ = ',';
+    p = put_fixed(p, out->tau1, 6);
+    *p++ = ',';
+    p = put_fixed(p, out->tau2, 6);
+    *p++ = '\n';
+    *p = 0;
+    hal_serial_write(line);
+}
+
 int main(void)
 {
     balbot_state controller;
     odometry odo = {START_X, START_Y, START_THETA, 0, 0, 0.0f, 0};
     uint32_t k = 0u;
 
+    int32_t c1_0 = 0, c2_0 = 0; /* the counts at the start: the logged angles are relative to them */
+
     balbot_init(&controller);
+    hal_serial_write("# balbot-telemetry/1 (examples/firmware/main.c)\n");
+    hal_serial_write("t,tilt,tilt_rate,phi_right,phi_left,tau_right,tau_left\n");
     while (hal_running()) {
         balbot_measurement m = {0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f};
         balbot_reference r;
@@ -132,10 +238,15 @@ int main(void)
         hal_imu(&alpha, &alpha_dot);
         c1 = hal_encoder_counts(1);
         c2 = hal_encoder_counts(2);
+        if (k == 0u) {
+            c1_0 = c1;
+            c2_0 = c2;
+        }
         odometry_update(&odo, &m, c1, c2, alpha, alpha_dot);
         balbot_ref_line(reference_time(k), &r);
         balbot_step(&controller, &m, &r, &out);
         hal_set_torques(out.tau1, out.tau2); /* out.saturated: clipped; out.fault: see the header */
+        telemetry_row(k, &controller, count_delta(c1, c1_0), count_delta(c2, c2_0), &out);
         if (k < UINT32_MAX) {
             k++;
         }
