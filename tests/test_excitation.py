@@ -154,6 +154,7 @@ def test_c_adds_the_same_prbs_bit_for_bit(precision, rtol):
             assert abs(g - w) <= rtol * max(abs(w), 1.0), (k, oc, op)
 
 
+@pytest.mark.slow
 def test_the_simulated_run_is_excited_inside_the_window_only():
     cfg = _cfg(extra="\n[firmware.excitation]\namplitude = 0.3\nperiod = 0.05\nstart = 1.0\nstop = 3.0\n")
     plain = _cfg(extra="")
@@ -164,6 +165,7 @@ def test_the_simulated_run_is_excited_inside_the_window_only():
     assert not a.metrics.fell
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("compiler", COMPILERS, ids=[c.name for c in COMPILERS])
 def test_the_excitation_compiles_strictly(tmp_path, compiler):
     """With and without a start and a stop (the template leaves out comparisons that would

@@ -115,7 +115,9 @@ def _c_array(ctype: str, name: str, values) -> str:
 
 
 @needs_gcc
-@pytest.mark.parametrize("offset", [0, 2**31 - 3000], ids=["counts-from-0", "counts-wrap-int32"])
+@pytest.mark.parametrize(
+    "offset", [pytest.param(0, marks=pytest.mark.slow), 2**31 - 3000], ids=["counts-from-0", "counts-wrap-int32"]
+)
 def test_main_c_odometry_commands_what_the_simulated_firmware_commands(tmp_path, offset):
     """The circle scenario (three laps: the heading passes +pi six times) run in Python with
     quantised encoders: its logged states give the counts (the counters start at ``offset``;

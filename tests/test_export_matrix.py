@@ -72,7 +72,11 @@ def test_every_corner_of_the_matrix_compiles_strictly_with_gcc(tmp_path):
     assert len(seen) == 64
 
 
-@pytest.mark.parametrize("compiler", COMPILERS, ids=[c.name for c in COMPILERS])
+@pytest.mark.parametrize(
+    "compiler",
+    [pytest.param(c, marks=() if c.name == "gcc" else pytest.mark.slow) for c in COMPILERS],
+    ids=[c.name for c in COMPILERS],
+)
 def test_the_covering_configs_compile_strictly_on_every_compiler(tmp_path, compiler):
     if not compiler.available:
         pytest.skip(f"{compiler.command} not installed")

@@ -203,6 +203,7 @@ def test_the_tilt_offset_shifts_the_measured_tilt_only():
         assert mb[:3] == pytest.approx(ma[:3], abs=1e-12) and mb[4:] == pytest.approx(ma[4:], abs=1e-12)
 
 
+@pytest.mark.slow
 def test_the_firmware_loop_rides_through_dropouts():
     """5 % of every field lost: the robot balances and tracks, every torque finite."""
     cfg = matrix_config(extra="")

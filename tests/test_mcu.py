@@ -32,6 +32,7 @@ def _sequence() -> list:
     return record_sequence(worst_case_config(), "eight", 200, huge_theta_every=HUGE_EVERY)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("target", "precision"), CASES, ids=[f"{t.name}-{p}" for t, p in CASES])
 def test_the_target_computes_every_torque_python_computes(tmp_path, target: Target, precision: str):
     missing = target.missing()
