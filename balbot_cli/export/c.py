@@ -22,17 +22,29 @@ from typing import Any
 
 from .. import __version__
 from ..config import Config
+from ..config.targets import cost_lines
 from ..controller import SWITCH_HYSTERESIS, filter_coefficient, inner_constants
+from ..controller.sampled import FAULT_BITS
 from ..errors import ConfigError
 from ..pipeline import law_from_config
 from ..reference import REST_SPEED
 
-__all__ = ["C_FILES", "CExport", "CReference", "check_export", "render_c"]
+__all__ = [
+    "C_FILES",
+    "CExport",
+    "CReference",
+    "CheckReport",
+    "check_export",
+    "check_folder",
+    "controller_code",
+    "export_command",
+    "render_c",
+]
 
 C_FILES = ("balbot_controller.h", "balbot_controller.c")
 """The files an export writes."""
 
-_FUNCS = ("sin", "cos", "atan", "atan2", "hypot", "fmod", "sqrt", "fabs")
+_FUNCS = ("sin", "cos", "atan", "atan2", "hypot", "fmod", "sqrt")
 
 
 @dataclass(frozen=True)
@@ -163,8 +175,7 @@ def render_c(config: Config, precision: str = "double") -> CExport:
     Raises
     ------
     ConfigError
-        Without ``[firmware]``, with the acceleration feedforward (not exported), or
-        when two scenarios map to the same C name.
+        Without ``[firmware]``, or when two scenarios map to the same C name.
     """
     if precision not in ("double", "float"):
         raise ConfigError(f"--float {precision}: expected double or float")
@@ -177,17 +188,14 @@ def render_c(config: Config, precision: str = "double") -> CExport:
     real = precision
     lit = _Lit(real)
     law = law_from_config(config)
-    if law.acceleration_ff is not None:
-        raise ConfigError(
-            f"{config.source}: controller.inner.acceleration_feedforward = true: the C export does not implement "
-            "the acceleration feedforward (set it to false to export the paper's law)"
-        )
     ci = inner_constants(law)
+    ff = law.acceleration_ff
     o = law.outer
     beta = filter_coefficient(fw.sample_time, fw.velocity_cutoff_hz)
     two_over_pi = 2.0 / math.pi
     sha = hashlib.sha256(config.text.encode("utf-8")).hexdigest()
     name = Path(config.source).name if config.source.endswith(".toml") else config.source
+    p = law.robot
     constants = [
         ("BALBOT_SAMPLE_TIME", lit(fw.sample_time), "s, call balbot_step at this period"),
         ("BALBOT_DELAY", lit(fw.delay), "s, sensor-to-torque delay the config was verified with"),
@@ -202,7 +210,25 @@ def render_c(config: Config, precision: str = "double") -> CExport:
         ("BALBOT_D0", lit(o.d0), "m, distance scale of w1, w2 (eq. 24)"),
         ("BALBOT_A0", lit(o.a0), "1/s, along-track gain (0: the paper's law)"),
         ("BALBOT_SWITCH_HYSTERESIS", lit(SWITCH_HYSTERESIS), "m, sgn(d_v) hysteresis"),
+        ("BALBOT_MAX_HOLD", f"{fw.max_hold}u", "samples a non-finite measurement is bridged by its last value"),
+        ("BALBOT_WHEEL_RADIUS", lit(p.r), "m, r: the odometry's wheel radius"),
+        ("BALBOT_AXLE_LENGTH", lit(p.b), "m, b: distance between the wheel centres"),
     ]
+    steps = 1.0 / fw.sample_time
+    if abs(steps - round(steps)) <= 1e-9 * steps:
+        constants.append(("BALBOT_STEPS_PER_SECOND", f"{round(steps)}u", "samples per second (1 / BALBOT_SAMPLE_TIME)"))
+    exc = fw.excitation
+    if exc is not None:
+        constants += [
+            ("BALBOT_EXCITATION_AMPLITUDE", lit(exc.amplitude), "N m, the identification PRBS on u1 and u2"),
+            ("BALBOT_EXCITATION_PERIOD", f"{exc.period}u", "steps between its sign changes"),
+            ("BALBOT_EXCITATION_START", f"{exc.start}u", "its first step"),
+            ("BALBOT_EXCITATION_LFSR0", f"0x{exc.lfsr0:08x}u", "the LFSR at balbot_init (from its seed)"),
+        ]
+        if exc.stop >= 0:
+            constants.append(("BALBOT_EXCITATION_STOP", f"{exc.stop}u", "the first step without it"))
+    if config.sensors is not None and config.sensors.encoder_cpr is not None:
+        constants.append(("BALBOT_ENCODER_CPR", f"{config.sensors.encoder_cpr}", "encoder counts per wheel revolution"))
     if beta is not None:
         constants.append(
             ("BALBOT_FILTER_BETA", lit(beta), f"1 - exp(-2 pi f_c Ts), f_c = {fw.velocity_cutoff_hz:g} Hz")
@@ -232,7 +258,14 @@ def render_c(config: Config, precision: str = "double") -> CExport:
         f"sample time {float(fw.sample_time)!r} s, delay {float(fw.delay)!r} s, velocity filter "
         + ("none" if fw.velocity_cutoff_hz is None else f"{float(fw.velocity_cutoff_hz)!r} Hz"),
         "torque limit " + ("none" if ci.lim is None else f"{float(ci.lim)!r} N m per wheel"),
+        "acceleration feedforward "
+        + ("off" if ff is None else f"on (n = {ff.n!r} kg m, m0 l g = {ff.mlg!r} N m, q = {ff.q!r} kg m^2)"),
     ]
+    if exc is not None:
+        provenance.append(
+            f"excitation {exc.amplitude!r} N m every {exc.period} steps from step {exc.start}"
+            + ("" if exc.stop < 0 else f" to {exc.stop}")
+        )
     fns = {f: f if real == "double" else f + "f" for f in _FUNCS}
     ctx = {
         "version": __version__,
@@ -242,14 +275,30 @@ def render_c(config: Config, precision: str = "double") -> CExport:
         "real": real,
         "bits": 64 if real == "double" else 32,
         "provenance": provenance,
+        "costs": cost_lines(real),
         "constants": constants,
         "max_len": max(len(n) + len(v) for n, v, _ in constants),
+        "fault_bits": [(n, f"0x{v:03x}u", meaning) for n, v, meaning in FAULT_BITS],
+        "fault_len": max(len(n) for n, _, _ in FAULT_BITS) + 6,
         "references": refs,
         "skipped": skipped,
         "beta": beta,
         "a0": o.a0,
         "feedforward": ci.feedforward,
         "tau_max": ci.lim,
+        "aff_note": "" if ff is None else " with the acceleration feedforward",
+        "excitation": None if exc is None else {"start": exc.start, "stop": exc.stop if exc.stop >= 0 else None},
+        "aff": None
+        if ff is None
+        else {
+            "n": lit(ff.n),
+            "mlg": lit(ff.mlg),
+            "half_mlg": lit(0.5 * ff.mlg),
+            "q": lit(ff.q),
+            "two_q": lit(2.0 * ff.q),
+            "rm": lit(ff.rm),
+            "rml": lit(ff.rml),
+        },
         "f": fns,
         "lit": lit,
         "zero": lit(0.0),
@@ -276,11 +325,29 @@ def render_c(config: Config, precision: str = "double") -> CExport:
     return CExport(files=files, references=tuple(refs), skipped=tuple(skipped))
 
 
-def check_export(export: CExport, folder: Path, max_lines: int = 20) -> list[str]:
-    """Differences between the rendered files and those in ``folder`` (empty: up to date).
+_COMMENT = re.compile(r"/\*.*?\*/|//[^\n]*", re.S)
+_PROVENANCE = re.compile(r"^#define BALBOT_(?:VERSION|CONFIG_SHA256) .*$", re.M)
 
-    Returns one line per missing file and the first ``max_lines`` lines of a unified diff
-    per differing file.
+
+def controller_code(text: str) -> str:
+    """What an exported file *is* as a controller: its code and constants.
+
+    Comments (the header's provenance, the config's name, explanations) and the
+    ``BALBOT_VERSION`` / ``BALBOT_CONFIG_SHA256`` defines are removed, trailing white space
+    is stripped and empty lines are dropped. Two exports with the same ``controller_code``
+    compile to the same controller.
+    """
+    code = _PROVENANCE.sub("", _COMMENT.sub("", text))
+    return "\n".join(line.rstrip() for line in code.splitlines() if line.strip())
+
+
+def check_export(export: CExport, folder: Path, max_lines: int = 20) -> list[str]:
+    """Differences between the controller rendered and the one in ``folder`` (empty: up to date).
+
+    The files are compared as :func:`controller_code` (code and constants; comments and the
+    provenance defines do not count: a comment-only edit of the config changes its SHA-256
+    in the header, not the controller). Returns one line per missing file and the first
+    ``max_lines`` lines of a unified diff (of that code) per differing file.
     """
     out: list[str] = []
     for fname, text in export.files.items():
@@ -293,17 +360,80 @@ def check_export(export: CExport, folder: Path, max_lines: int = 20) -> list[str
         except (OSError, UnicodeDecodeError) as exc:
             out.append(f"{path}: cannot read: {getattr(exc, 'strerror', None) or exc}")
             continue
-        if have == text:
+        mine, theirs = controller_code(have), controller_code(text)
+        if mine == theirs:
             continue
         diff = list(
             difflib.unified_diff(
-                have.splitlines(),
-                text.splitlines(),
+                mine.splitlines(),
+                theirs.splitlines(),
                 f"{path} (in the folder)",
                 f"{fname} (from the config)",
                 lineterm="",
             )
         )
-        out.append(f"{path}: differs from what the config generates:")
+        out.append(f"{path}: differs from what the config generates (code and constants, comments left out):")
         out += diff[:max_lines] + ([f"... ({len(diff) - max_lines} more diff lines)"] if len(diff) > max_lines else [])
     return out
+
+
+@dataclass(frozen=True)
+class CheckReport:
+    """The outcome of ``balbot export c --check``: pass or fail, lines for stdout, one message."""
+
+    ok: bool
+    lines: tuple[str, ...]
+    message: str
+
+
+_BITS = re.compile(r"^#define BALBOT_REAL_BITS (\d+)", re.M)
+
+
+def export_command(config_path: str, out: Path, precision: str, check: bool = False) -> str:
+    """The ``balbot export c`` command line that writes (or checks) ``out`` in ``precision``."""
+    return (
+        f"balbot export c --config {config_path} --out {out}"
+        + (" --float float" if precision == "float" else "")
+        + (" --check" if check else "")
+    )
+
+
+def check_folder(export: CExport, folder: Path, config_path: str, precision: str) -> CheckReport:
+    """``balbot export c --check``: is the controller in ``folder`` the one the config generates?
+
+    On a difference the message names the command that fixes it: the same check with the
+    other ``--float`` when the folder holds the other precision's export, else the export
+    that regenerates the folder (with ``--float float`` for a float export). When only the
+    provenance differs (a comment-only edit of the config, another balbot version), the
+    check passes and says so.
+    """
+    diffs = check_export(export, folder)
+    header = folder / "balbot_controller.h"
+    if diffs:
+        try:
+            bits = _BITS.search(header.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError):
+            bits = None
+        held = None if bits is None else {"32": "float", "64": "double"}.get(bits.group(1))
+        if held is not None and held != precision:  # every line differs: no diff, the right check
+            message = (
+                f"{folder}: holds the {held} export, this check was of the {precision} one; check it with "
+                f"`{export_command(config_path, folder, held, check=True)}`"
+            )
+            return CheckReport(ok=False, lines=(), message=message)
+        else:
+            message = (
+                f"{folder}: the exported controller is not what {config_path} generates; regenerate it with "
+                f"`{export_command(config_path, folder, precision)}`"
+            )
+        return CheckReport(ok=False, lines=tuple(diffs), message=message)
+    stale = [
+        name for name, text in export.files.items() if (folder / name).read_text(encoding="utf-8") != text
+    ]  # only provenance (comments, version, config SHA-256) differs
+    note = (
+        f" (the controller; the provenance in {', '.join(stale)} is older: "
+        f"`{export_command(config_path, folder, precision)}` refreshes it)"
+        if stale
+        else ""
+    )
+    return CheckReport(ok=True, lines=(), message=f"{folder}: up to date with {config_path}{note}")
