@@ -119,8 +119,8 @@ def firmware_log(
     )
     if res.metrics.fell:
         raise RuntimeError(f"the test robot fell at {res.metrics.fell_at} s")
-    log = telemetry_from_firmware(res, firmware=fw, sensors=sensors, source=f"seed{seed}.csv")
-    return replace(log, tilt=np.asarray(log.tilt + tilt_offset))
+    # the log's tilt is what the controller used (alpha_measured): the offset the wrapper added is in it
+    return telemetry_from_firmware(res, firmware=fw, sensors=sensors, source=f"seed{seed}.csv")
 
 
 def redraw_sensors(

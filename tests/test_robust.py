@@ -388,7 +388,7 @@ def test_firmware_model_keys_follow_their_declared_distributions():
         ("firmware", '[uncertainty.sensors]\ngyro_bias_dps = "10%"', "nominal sensors.gyro_bias_dps is 0"),
         ("firmware", "[uncertainty.firmware]\ndelay = { uniform = [0.0, 5.0] }", "0 <= low < high <= 2"),
         ("firmware", '[uncertainty.firmware]\nsample_time = "10%"', "unknown key"),
-        ("firmware", '[uncertainty.motors]\nkt = "10%"', "unknown key"),
+        ("firmware", '[uncertainty.motors]\nkt = "10%"', "unknown table"),
     ],
 )
 def test_bad_firmware_uncertainty_entries_are_one_line_errors(tmp_path, tables, entry, message):

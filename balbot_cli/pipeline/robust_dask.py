@@ -52,7 +52,9 @@ def dask_client(*, workers: int | None = None, scheduler: str | None = None) -> 
         n_workers=workers,
         threads_per_worker=1,
         host="127.0.0.1",
-        dashboard_address=None,
+        # no dashboard, and the scheduler's HTTP routes on a free loopback port (the
+        # default 8787 may be taken, e.g. by another cluster on the machine)
+        dashboard_address="127.0.0.1:0",
         processes=True,
         silence_logs=40,
     )
