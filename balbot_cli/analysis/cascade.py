@@ -1,12 +1,14 @@
 """The whole cascade linearised about steady tracking of a straight line.
 
 Cascade (:func:`cascade_analysis`): the whole nonlinear closed loop (outer law of eqs.
-23-25, inner laws 27-29 and 32, model of eq. 12) linearised numerically by central
-differences about steady tracking of a straight line at the reference speed, in error
+23-25, inner laws 27-29 and 32, model of eq. 12) linearised exactly about steady
+tracking of a straight line at the reference speed (:mod:`.cascade_jacobian`, derived
+term by term and checked against central differences of the nonlinear code), in error
 coordinates ``(along-track error, cross-track error, heading error, alpha, alpha',
 v - v_r, theta')``. Under the paper's outer law the along-track error gets no linear
-feedback (``e1 = w1(d) sgn(d_v) d`` is quadratic in d near d = 0), so one eigenvalue is
-zero to first order: that mode is marginal in the linearisation and is reported as such.
+feedback (``e1 = w1(d) sgn(d_v) d`` is quadratic in d near d = 0), so its column of the
+Jacobian is exactly zero and one eigenvalue is exactly zero: that mode is marginal in
+the linearisation and is reported as such.
 
 Along-track term (:func:`along_track_eigenvalues`): with ``v_d = v_r + a1 e1 + a0 d_v``
 the along-track error e_a (= -d_v to first order) and the tilt/velocity states of eq.
@@ -33,7 +35,8 @@ import numpy as np
 from ..controller import ControlLaw, InnerGains, control_torques
 from ..model import RobotParams, dynamics, linearize
 from ..reference import line_reference
-from .kernel import Loop, _ro
+from .cascade_jacobian import CASCADE_STATES, cascade_matrices
+from .kernel import STAB_TOL, Loop, _ro
 from .margins import LoopAnalysis, analyze_loop
 
 __all__ = [
@@ -61,12 +64,13 @@ class CascadeAnalysis:
     states : tuple of str
         Names of the error coordinates.
     jacobian : numpy.ndarray, shape (7, 7)
-        d(error rate)/d(error), central differences.
+        d(error rate)/d(error), exact (:func:`~.cascade_jacobian.cascade_matrices`).
     eigenvalues : numpy.ndarray of complex
         Its eigenvalues, 1/s, sorted by real part (descending).
     marginal : numpy.ndarray of complex
-        The along-track mode (the eigenvalue in which the along-track error participates
-        most) when ``|Re| <= 100 max(step, max |J[:, 0]|)``: zero to first order.
+        The marginal modes: eigenvalues with ``|Re| <= 1e-9`` x the cascade's frequency
+        scale (the geometric mean of its nonzero eigenvalue magnitudes). Under the
+        paper's law the along-track mode, exactly zero.
     inner_poles, outer_poles : numpy.ndarray of complex
         Eigenvalues dominated by the inner-loop states (alpha, alpha', v - v_r, theta')
         and by the outer-loop states (the three tracking errors).
@@ -82,8 +86,9 @@ class CascadeAnalysis:
         Loop-at-a-time analysis (margins, poles) of :attr:`broken_loops`; computed on
         first read, then kept (``balbot check`` never reads it).
     along_track_coupling : float or None
-        Largest entry of the along-track column of the Jacobian (O(step): zero to first
-        order under the paper's law), 1/s and similar units.
+        Largest entry of the along-track column of the Jacobian below its first row
+        (exactly zero under the paper's law; ``a0 k20`` times the tilt plant's input
+        column with the along-track term), 1/s and similar units.
     along_track_gain : float
         The outer law's along-track gain a0, 1/s (0: the paper's law).
     along_track_mode : complex or None
@@ -92,8 +97,8 @@ class CascadeAnalysis:
     along_track_predicted : complex or None
         That mode as predicted by :func:`along_track_eigenvalues` from eq. (31), 1/s.
     input_matrix : numpy.ndarray, shape (7, 2)
-        d(error rate)/d(u1, u2) for torques added at the plant inputs (central
-        differences), so that the cascade with both inputs broken is ``J + B K``.
+        d(error rate)/d(u1, u2) for torques added at the plant inputs, so that the
+        cascade with both inputs broken is ``J + B K``.
     feedback : numpy.ndarray, shape (2, 7)
         K with ``(u1, u2) = -K e`` of the controller, linearised.
     """
@@ -120,17 +125,6 @@ class CascadeAnalysis:
     def loops(self) -> tuple[LoopAnalysis, ...]:
         """Margins and poles of :attr:`broken_loops` (:func:`~.margins.analyze_loop`), on first read."""
         return tuple(analyze_loop(lp) for lp in self.broken_loops)
-
-
-CASCADE_STATES: tuple[str, ...] = (
-    "along-track error, m",
-    "cross-track error, m",
-    "heading error theta - theta_r, rad",
-    "alpha, rad",
-    "alpha', rad/s",
-    "v - v_r, m/s",
-    "theta', rad/s",
-)
 
 
 ALONG_TRACK_STATES: tuple[str, ...] = ("along-track error, m", "alpha, rad", "alpha', rad/s", "v - v_r, m/s")
@@ -205,7 +199,6 @@ def cascade_analysis(
     heading: float = 0.0,
     *,
     source: str = "given",
-    step: float = 1e-6,
 ) -> CascadeAnalysis:
     """Linearise the whole closed loop about steady tracking of a straight line.
 
@@ -215,8 +208,9 @@ def cascade_analysis(
     ``(p - p_r) . t_r``, cross-track error ``(p - p_r) . n_r`` (m; t_r the line
     direction, n_r its left normal), heading error ``theta - theta_r`` (rad), alpha
     (rad), alpha' (rad/s), ``v - v_r`` (m/s) and theta' (rad/s). These error dynamics
-    do not depend on time for a line, so their Jacobian at zero error (central
-    differences, ``step`` in every coordinate) has constant eigenvalues.
+    do not depend on time for a line, so their Jacobian at zero error (exact:
+    :func:`~.cascade_jacobian.cascade_matrices`) has constant eigenvalues. The
+    nonlinear code is evaluated once, at zero error, for the equilibrium residual.
 
     Parameters
     ----------
@@ -228,80 +222,33 @@ def cascade_analysis(
         Direction of the line, rad (the result does not depend on it).
     source : str
         Where the speed comes from, for the summary line.
-    step : float, default 1e-6
-        Central-difference step (m, rad, m/s, rad/s).
 
     Returns
     -------
     CascadeAnalysis
         ``available=False`` with the reason for a line at rest. Under the paper's law
         (``a0 = 0``) the along-track error has no linear feedback (``e1 = w1(d) sgn(d_v)
-        d`` is quadratic in d), so one eigenvalue is zero to first order (central
-        differences of the quadratic term give O(step)): it is listed in ``marginal``,
-        not hidden. With an along-track gain ``a0 > 0`` that mode is an ordinary one
-        (near ``-a0``) and the along-track error is kept in the broken loops.
+        d`` is quadratic in d), so one eigenvalue is exactly zero: it is listed in
+        ``marginal``, not hidden, and the along-track error is left out of the broken
+        loops (it feeds nothing back). With an along-track gain ``a0 > 0`` that mode is
+        an ordinary one (near ``-a0``) and the along-track error is kept in them.
     """
     v_r, th_r = float(speed), float(heading)
     if v_r == 0.0:
         return CascadeAnalysis(available=False, reason="a line at rest has no heading: choose a non-zero speed")
     p = law.robot
-    ref = line_reference((0.0, 0.0), th_r, v_r)
-    t0 = 0.0
-    r0 = ref(t0)
-    th_ref = float(r0.theta)  # atan2 of the velocity: th_r, or th_r + pi for v_r < 0
-    tr = np.array([math.cos(th_ref), math.sin(th_ref)])
-    nr = np.array([-tr[1], tr[0]])
-    speed_along = float(np.dot(r0.vel, tr))  # signed speed along the direction of theta_r
-
-    def signals(e: np.ndarray, du: tuple[float, float] = (0.0, 0.0)) -> tuple[np.ndarray, float, float]:
-        """(error rate, u1, u2 of the controller) with extra (du1, du2) added at the plant input."""
-        _, ec_, eth, al, ald, ev_, thd = e
-        pos = r0.pos + e[0] * tr + ec_ * nr
-        theta = th_ref + eth
-        half = p.b * theta / (2.0 * p.r)
-        state = np.array([pos[0], pos[1], half, -half, al, ald, speed_along + ev_, thd])
-        out = control_torques(state, r0, law)
-        du1, du2 = du
-        tau = np.asarray(out.tau, dtype=float) + np.array([0.5 * (du2 + du1), 0.5 * (du2 - du1)])
-        ds = dynamics(state, tau, p)
-        dp = ds[:2] - r0.vel
-        rate = np.array([dp @ tr, dp @ nr, thd - r0.theta_dot, ds[4], ds[5], ds[6] - float(r0.acc @ tr), ds[7]])
-        return rate, float(out.u1), float(out.u2)
-
     n = len(CASCADE_STATES)
-    J = np.zeros((n, n))
-    K = np.zeros((2, n))  # u = -K e for (u1, u2)
-    for i in range(n):
-        e = np.zeros(n)
-        e[i] = step
-        fp, u1p, u2p = signals(e)
-        fm, u1m, u2m = signals(-e)
-        J[:, i] = (fp - fm) / (2.0 * step)
-        K[:, i] = -np.array([u1p - u1m, u2p - u2m]) / (2.0 * step)
-    Bu = np.zeros((n, 2))
-    for j in range(2):
-        du = [0.0, 0.0]
-        du[j] = step
-        fp = signals(np.zeros(n), (du[0], du[1]))[0]
-        fm = signals(np.zeros(n), (-du[0], -du[1]))[0]
-        Bu[:, j] = (fp - fm) / (2.0 * step)
-    residual = float(np.max(np.abs(signals(np.zeros(n))[0])))
+    J, Bu, K = cascade_matrices(law, v_r)
+    residual = _equilibrium_residual(law, v_r, th_r)
     ev, vec = np.linalg.eig(J)
     order = np.argsort(-ev.real, kind="stable")
     ev, vec = ev[order], vec[:, order]
     left = np.linalg.pinv(vec)
     part = np.abs(vec * left.T)  # participation factors: part[k, i] of state k in mode i
     outer_share = part[:3].sum(axis=0) / part.sum(axis=0)
-    # the along-track mode: the one the along-track error participates in most. Its
-    # Jacobian column is O(step) (no linear feedback), so its eigenvalue is too; only that
-    # mode can be marginal, by an absolute tolerance of that order (not one that scales
-    # with the fastest eigenvalue, which would take in real, well-damped modes).
-    a0 = float(law.outer.a0)
-    tol = 100.0 * max(step, float(np.max(np.abs(J[:, 0]))))
-    marginal = np.zeros(ev.size, dtype=bool)
+    marginal = _marginal(ev)
     i_along = int(np.argmax(part[0]))
-    if a0 == 0.0:  # with a0 > 0 the along-track column carries the linear feedback
-        marginal[i_along] = abs(ev[i_along].real) <= tol
+    a0 = float(law.outer.a0)
     outer_mask = outer_share > 0.5
     inner = ev[~outer_mask]
     outer = ev[outer_mask]
@@ -311,8 +258,8 @@ def cascade_analysis(
     if rates_in.size and rates_out.size and np.min(rates_in) > 0 and np.min(rates_out) > 0:
         sep = float(np.min(rates_in) / np.max(rates_out))
     # loop-at-a-time margins of the cascade; under the paper's law the along-track error
-    # feeds nothing back to first order (its Jacobian column is O(step)), so it is dropped
-    # from these loops; with a0 > 0 it is a state of the loop like the others
+    # feeds nothing back (its Jacobian column is zero), so it is dropped from these loops;
+    # with a0 > 0 it is a state of the loop like the others
     keep = np.arange(1, n) if a0 == 0.0 else np.arange(n)
     loops = []
     for j, (name, what) in enumerate((("u1", "yaw input u1"), ("u2", "tilt/velocity input u2"))):
@@ -350,3 +297,31 @@ def cascade_analysis(
         input_matrix=_ro(Bu),
         feedback=_ro(K),
     )
+
+
+def _marginal(ev: np.ndarray) -> np.ndarray:
+    """Which eigenvalues (1/s) are marginal: ``|Re| <= 1e-9`` x the frequency scale (x |ev| if faster).
+
+    The scale is the geometric mean of the nonzero eigenvalue magnitudes, as for a loop
+    (:func:`~.kernel.stability_tolerance`).
+    """
+    mags = np.abs(ev)
+    mags = mags[mags > 1e-12 * max(float(mags.max(initial=0.0)), 1e-300)]
+    scale = float(np.exp(np.mean(np.log(mags)))) if mags.size else 1.0
+    out: np.ndarray = np.abs(ev.real) <= STAB_TOL * scale * np.maximum(1.0, np.abs(ev) / scale)
+    return out
+
+
+def _equilibrium_residual(law: ControlLaw, speed: float, heading: float) -> float:
+    """Largest error rate of the nonlinear closed loop at zero error on the line (0: an equilibrium)."""
+    p = law.robot
+    r0 = line_reference((0.0, 0.0), heading, speed)(0.0)
+    th_ref = float(r0.theta)  # atan2 of the velocity: heading, or heading + pi for speed < 0
+    tr = np.array([math.cos(th_ref), math.sin(th_ref)])
+    nr = np.array([-tr[1], tr[0]])
+    half = p.b * th_ref / (2.0 * p.r)
+    state = np.array([r0.pos[0], r0.pos[1], half, -half, 0.0, 0.0, float(np.dot(r0.vel, tr)), 0.0])
+    ds = dynamics(state, control_torques(state, r0, law).tau, p)
+    dp = ds[:2] - r0.vel
+    rate = np.array([dp @ tr, dp @ nr, ds[7] - r0.theta_dot, ds[4], ds[5], ds[6] - float(r0.acc @ tr), ds[7]])
+    return float(np.max(np.abs(rate)))

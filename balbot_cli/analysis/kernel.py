@@ -204,11 +204,17 @@ def _char_scale(loop: Loop) -> float:
     """A frequency scale of the loop (rad/s): geometric mean of its nonzero pole magnitudes.
 
     Open- and closed-loop poles (s-equivalents for a sampled loop, poles at z = 0
-    left out); "nonzero" is relative, above 1e-12 x the largest.
+    left out); "nonzero" is relative, above 1e-12 x the largest, and a multiple pole at
+    s = 0 (z = 1) counts as zero however an eigenvalue solver spreads it
+    (:func:`_zero_multiplicity`).
     """
     c = loop._cache
     if "scale" not in c:
-        mags = np.abs(_s_equiv(loop, np.concatenate([_p_eig(loop, 0.0), _p_eig(loop, 1.0)])))
+        parts = []
+        for kappa in (0.0, 1.0):  # the poles at the origin (a multiple one, however split) left out
+            p = _p_eig(loop, kappa)
+            parts.append(p[np.argsort(np.abs(p), kind="stable")[_zeros_at_origin(loop, kappa) :]])
+        mags = np.abs(_s_equiv(loop, np.concatenate(parts)))
         mags = mags[np.isfinite(mags)]
         if mags.size and mags.max() > 0:
             mags = mags[mags > 1e-12 * mags.max()]
@@ -252,5 +258,73 @@ def _is_stable(loop: Loop, kappa: float = 1.0) -> bool:
     return _stability_measure(loop, kappa) < -stability_tolerance(loop)
 
 
+_NULL_TOL = 100.0  # a singular value below this x n eps x the largest counts as zero
+
+
+def _zero_multiplicity(M: np.ndarray) -> int:
+    """Algebraic multiplicity of the eigenvalue 0 of M, from singular values (staircase).
+
+    Kublanovskaya's staircase: the k singular values of M below ``100 n eps sigma_max``
+    give a basis V of its null space, in which ``V^T M V = [[0, M12], [0, M22]]``; the
+    multiplicity is k plus that of M22, and so on. Unlike the eigenvalues, which an
+    m-fold zero (a chain of integrators) spreads over a circle of radius about
+    ``eps^(1/m)``, singular values move by no more than the round-off of M.
+    """
+    M = np.asarray(M, dtype=float)
+    if M.size == 0:
+        return 0
+    tol = _NULL_TOL * M.shape[0] * np.finfo(float).eps * max(float(np.linalg.norm(M, 2)), 1e-300)
+    m = 0
+    while M.shape[0]:
+        _, sv, vt = np.linalg.svd(M)
+        k = int(np.sum(sv <= tol))
+        if k == 0:
+            break
+        m += k
+        V = vt.T[:, ::-1]  # null directions first
+        M = (V.T @ M @ V)[k:, k:]
+    return m
+
+
+def _on_boundary(loop: Loop) -> np.ndarray:
+    """Which open-loop poles (in the order of ``_p_eig(loop, 0.0)``) lie on the stability boundary.
+
+    A pole lies on the boundary when its growth rate is within the stability tolerance
+    (:func:`stability_tolerance`, relative to its own magnitude for a fast pole). A
+    multiple pole at s = 0 (z = 1 for a sampled loop: an integrator chain ``1/s^m``) is
+    computed by an eigenvalue solver as m poles spread by about ``eps^(1/m)`` around it,
+    some on the unstable side: its multiplicity m comes from singular values instead
+    (:func:`_zero_multiplicity` of ``Ap``), and the m poles nearest to it are on the
+    boundary, every one. The Nyquist contour goes around exactly these poles and the
+    count of unstable open-loop poles leaves exactly these out, so the two cannot
+    disagree.
+    """
+    c = loop._cache
+    if "on_boundary" not in c:
+        p = _p_eig(loop, 0.0)
+        scale = _char_scale(loop)
+        tol = STAB_TOL * scale
+        sp = _s_equiv(loop, p)
+        with np.errstate(invalid="ignore"):
+            on = np.isfinite(sp) & (np.abs(_rate(loop, p)) <= tol * np.maximum(1.0, np.abs(sp) / scale))
+        on[np.argsort(np.abs(p), kind="stable")[: _zeros_at_origin(loop, 0.0)]] = True
+        c["on_boundary"] = on
+    mask: np.ndarray = c["on_boundary"]
+    return mask
+
+
+def _zeros_at_origin(loop: Loop, kappa: float) -> int:
+    """Multiplicity of the pole p = 0 (s = 0, z = 1) of ``Ap - kappa Bp C``, cached."""
+    c = loop._cache
+    key = f"zero_mult{kappa!r}"
+    if key not in c:
+        Ap, Bp, C, _ = _pform(loop)
+        c[key] = _zero_multiplicity(Ap - kappa * (Bp @ C)) if loop.order else 0
+    m: int = c[key]
+    return m
+
+
 def _unstable_open_loop_poles(loop: Loop) -> int:
-    return int(np.sum(_rate(loop, _p_eig(loop, 0.0)) > stability_tolerance(loop)))
+    """Open-loop poles strictly on the unstable side, boundary poles (:func:`_on_boundary`) left out."""
+    p = _p_eig(loop, 0.0)
+    return int(np.sum((_rate(loop, p) > stability_tolerance(loop)) & ~_on_boundary(loop)))
