@@ -99,13 +99,14 @@ def yaw_margins(k: float) -> tuple[float, float]:
     return 90.0, math.pi / 2 / k
 
 
-def outer_rate_closed_form(a1: float, a2: float, a3: float, d0: float, v_r: float) -> float:
-    """Fastest decay rate of the outer loop, 1/s: ``max(a1, -Re s)`` over the roots of
-    ``s^2 + a3 s + (2/pi) a2 |v_r| / d0`` by the quadratic formula (a real pair assumed)."""
+def outer_rate_closed_form(a1: float, a2: float, a3: float, d0: float, v_r: float, a0: float = 0.0) -> float:
+    """Fastest decay rate of the outer loop, 1/s: ``max(a1 + a0, a2, -Re s)`` over the roots of
+    ``s^2 + a3 s + (2/pi) a2 |v_r| / d0`` by the quadratic formula (``-a3/2`` for a complex pair);
+    the definition is derived numerically from the outer law in ``tests/test_separation.py``."""
     q = 2.0 / math.pi * a2 * abs(v_r) / d0
     disc = a3 * a3 / 4.0 - q
-    assert disc >= 0, "a complex pair: use -a3/2"
-    return max(a1, a3 / 2.0 + math.sqrt(disc))
+    fast = a3 / 2.0 + math.sqrt(disc) if disc >= 0 else a3 / 2.0
+    return max(a1 + a0, a2, fast)
 
 
 def example_outer_rate() -> float:

@@ -15,7 +15,7 @@ from independent import example_outer_rate, example_tilt_margins, example_toml, 
 from typer.testing import CliRunner
 
 from balbot_cli.cli import app
-from balbot_cli.numfmt import fmt_quantity
+from balbot_cli.numfmt import fmt_num, fmt_quantity
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "robot.toml"
@@ -189,8 +189,8 @@ def test_extreme_yaw_gains(tmp_path):
     assert "1 marginal (zero to first order) mode(s)" in big.stdout
     assert "n/a (an unstable mode)" not in big.stdout
     # the yaw pole -1e4 no longer limits: slowest inner pole -4 over the closed-form outer rate
-    sep = f"time-scale separation (slowest inner / fastest outer decay rate): {4.0 / example_outer_rate():.3g}\n"
-    assert sep in big.stdout
+    sep = f"fastest outer rate {fmt_num(example_outer_rate())} 1/s (ideal inner loop) = "
+    assert sep + f"{fmt_num(4.0 / example_outer_rate(), digits=3)}x\n" in big.stdout
     tiny = _run("--config", _yaw_config(tmp_path, "1e-6"), "--json")
     assert tiny.exit_code == 0, tiny.stderr
     d = json.loads(tiny.stdout)

@@ -326,9 +326,12 @@ def test_inner_gains_balance_the_nonlinear_model_like_the_linear_loop():
 def test_outer_rate_and_separation():
     # s^2 + 2 s + 2/pi = 0 at v_r = 1: roots -0.397, -1.603 (the cascade's outer poles)
     assert outer_rate(0.5, 1.0, 2.0, 1.0, 1.0) == pytest.approx(1 + math.sqrt(1 - 2 / math.pi))
-    # a complex pair decays at a3/2, whatever a2
-    assert outer_rate(0.1, 10.0, 2.0, 1.0, 1.0) == pytest.approx(1.0)
+    # a complex pair decays at a3/2 (here a2 = 0.9 and a1 are slower)
+    assert outer_rate(0.1, 0.9, 2.0, 0.1, 1.0) == pytest.approx(1.0)
+    # far from the reference the heading turns towards it at a2, the along-track error decays at a1 + a0
+    assert outer_rate(0.1, 10.0, 2.0, 1.0, 1.0) == 10.0
     assert outer_rate(3.0, 1.0, 2.0, 1.0, 1.0) == 3.0
+    assert outer_rate(3.0, 1.0, 2.0, 1.0, 1.0, a0=0.5) == 3.5
     assert outer_rate(0.5, 1.0, 2.0, 1.0, -1.0) == outer_rate(0.5, 1.0, 2.0, 1.0, 1.0)
     s = separation([-4, -6, -8, -8], 2.0)
     assert (s.inner_rate, s.outer_rate, s.ratio, s.required) == (4.0, 2.0, 2.0, SEPARATION_FACTOR)

@@ -33,6 +33,7 @@ from functools import cached_property
 import numpy as np
 
 from ..controller import ControlLaw, InnerGains, control_torques
+from ..design import Separation, time_scale_separation
 from ..model import RobotParams, dynamics, linearize
 from ..reference import line_reference
 from .cascade_jacobian import CASCADE_STATES, cascade_matrices
@@ -73,11 +74,17 @@ class CascadeAnalysis:
         paper's law the along-track mode, exactly zero.
     inner_poles, outer_poles : numpy.ndarray of complex
         Eigenvalues dominated by the inner-loop states (alpha, alpha', v - v_r, theta')
-        and by the outer-loop states (the three tracking errors).
+        and by the outer-loop states (the three tracking errors): the two time scales
+        coupled.
     separation : float or None
-        Time-scale separation: slowest inner decay rate over fastest outer decay rate
-        (``min |Re| inner / max |Re| outer``, marginal modes excluded); ``None`` when
-        any other mode is unstable.
+        The time-scale separation of the design, ``time_scale.ratio`` (the one
+        definition, :func:`~balbot_cli.design.time_scale_separation`: the slowest inner
+        pole of eqs. 30 and 33 over the fastest rate of the outer loop with an ideal
+        inner loop, at this speed); not a ratio of the coupled eigenvalues, which are
+        :attr:`inner_poles` and :attr:`outer_poles`. ``None`` when it is infinite
+        (an outer rate of zero).
+    time_scale : Separation or None
+        That separation with its inner and outer rates.
     broken_loops : tuple of Loop
         The cascade broken at u1 and at u2 (every other loop, the outer one included,
         closed), on the six states other than the along-track error, which feeds nothing
@@ -113,6 +120,7 @@ class CascadeAnalysis:
     inner_poles: np.ndarray = field(default_factory=lambda: _ro(np.zeros(0, complex)))
     outer_poles: np.ndarray = field(default_factory=lambda: _ro(np.zeros(0, complex)))
     separation: float | None = None
+    time_scale: Separation | None = None
     broken_loops: tuple[Loop, ...] = ()
     along_track_coupling: float | None = None
     along_track_gain: float = 0.0
@@ -252,11 +260,7 @@ def cascade_analysis(
     outer_mask = outer_share > 0.5
     inner = ev[~outer_mask]
     outer = ev[outer_mask]
-    rates_in = -inner.real[~marginal[~outer_mask]]
-    rates_out = -outer.real[~marginal[outer_mask]]
-    sep = None
-    if rates_in.size and rates_out.size and np.min(rates_in) > 0 and np.min(rates_out) > 0:
-        sep = float(np.min(rates_in) / np.max(rates_out))
+    sep = time_scale_separation(p, law.gains, law.yaw.k, law.outer, v_r)
     # loop-at-a-time margins of the cascade; under the paper's law the along-track error
     # feeds nothing back (its Jacobian column is zero), so it is dropped from these loops;
     # with a0 > 0 it is a state of the loop like the others
@@ -288,7 +292,8 @@ def cascade_analysis(
         marginal=_ro(ev[marginal], complex),
         inner_poles=_ro(inner, complex),
         outer_poles=_ro(outer, complex),
-        separation=sep,
+        separation=sep.ratio if math.isfinite(sep.ratio) else None,
+        time_scale=sep,
         broken_loops=tuple(loops),
         along_track_coupling=float(np.max(np.abs(J[1:, 0]))),
         along_track_gain=a0,

@@ -24,11 +24,12 @@ from .inner import (
 )
 from .lqr import LqrDesign, LqrWeights, check_lqr_weights, lqr_design
 from .result import DesignResult, judge_design
-from .separation import SEPARATION_FACTOR, Separation, outer_rate, separation
+from .separation import OUTER_RATE_TEXT, SEPARATION_FACTOR, Separation, outer_rate, separation, time_scale_separation
 from .yaw import yaw_gain, yaw_pole
 
 __all__ = [
     "MAX_POLE_RATE",
+    "OUTER_RATE_TEXT",
     "PLACEMENT_TOL",
     "SEPARATION_FACTOR",
     "Coefficients",
@@ -52,6 +53,7 @@ __all__ = [
     "outer_rate",
     "pole_info",
     "separation",
+    "time_scale_separation",
     "verify_placement",
     "yaw_gain",
     "yaw_pole",

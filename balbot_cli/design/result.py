@@ -13,7 +13,7 @@ from ..controller import InnerGains, OuterLoop
 from ..model import RobotParams
 from .inner import Coefficients, characteristic_coefficients, check_gains, closed_loop_poles, inner_loop_gains
 from .lqr import LqrWeights, lqr_design
-from .separation import Separation, outer_rate, separation
+from .separation import Separation, time_scale_separation
 from .yaw import yaw_pole
 
 __all__ = ["DesignResult", "judge_design"]
@@ -124,7 +124,7 @@ def judge_design(
         check_gains(robot, gains)
     achieved = tuple(complex(z) for z in closed_loop_poles(robot, gains))
     yp = yaw_pole(yaw_k)
-    sep = separation((*achieved, yp), outer_rate(outer.a1, outer.a2, outer.a3, outer.d0, v_r, outer.a0))
+    sep = time_scale_separation(robot, gains, yaw_k, outer, v_r)
     return DesignResult(
         source=source,
         robot=robot,

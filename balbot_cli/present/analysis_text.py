@@ -10,7 +10,7 @@ import numpy as np
 
 from ..controller import outer_law
 from ..figures import LOOP_FIGURES, Figure
-from ..numfmt import fmt_complex, fmt_quantity
+from ..numfmt import fmt_complex, fmt_num, fmt_quantity
 
 __all__ = ["format_text"]
 
@@ -115,8 +115,13 @@ def format_text(source: str, a: Any, out_dir: Path | None = None) -> str:
                 f"  along-track mode: {_z(c.along_track_mode)} 1/s (predicted from eq. 31 with a0 = "
                 f"{c.along_track_gain:g} 1/s: {_z(c.along_track_predicted)}; -a0 to first order)"
             )
-        sep = "n/a (an unstable mode)" if c.separation is None else f"{c.separation:.3g}"
-        lines.append(f"  time-scale separation (slowest inner / fastest outer decay rate): {sep}")
+        ts = c.time_scale
+        if ts is not None:
+            lines.append(
+                f"  time-scale separation (as balbot design): slowest inner pole -Re {fmt_num(ts.inner_rate)} 1/s "
+                f"(eqs. 30, 33) / fastest outer rate {fmt_num(ts.outer_rate)} 1/s (ideal inner loop) = "
+                f"{fmt_num(ts.ratio, digits=3)}x"
+            )
     else:
         lines.append(f"cascade: not analysed ({c.reason})")
     if out_dir is not None:

@@ -43,10 +43,11 @@ HELP = (
     "(u2 = -k11 alpha' - k10 alpha + k20 (v_d - v); for the usual robot all three are negative), "
     "the achieved poles with natural frequency and damping, the yaw pole -k of eq. (30), and the "
     "time-scale separation: the slowest inner decay rate -Re (tilt/velocity and yaw poles; = |Re| when "
-    "stable) over the outer rate, "
-    "which is the largest of a1 and the decay rates of s^2 + a3 s + 2/pi a2 v_r/d0 (the cross-track and heading "
-    "errors linearised about tracking at v_r: analysis.v0, else the line scenario's speed), "
-    "all in 1/s.\n\n"
+    "stable) over the fastest rate of the outer loop with an ideal inner loop, "
+    "which is the largest of a1 + a0, a2 (the along-track and heading errors at large distance) and the decay "
+    "rates of s^2 + a3 s + 2/pi a2 v_r/d0 (the cross-track and heading errors at small distance, tracking at "
+    "v_r: analysis.v0, else the line scenario's speed), all in 1/s; analyze and the report show the same "
+    "number.\n\n"
     "--lqr Q1,Q2,Q3 --r R computes the gains by LQR on eq. (31) instead (Riccati equation, scipy): "
     "weights on alpha^2, alpha'^2, (v - v_d)^2 and on u2^2; K = [k10, k11, k20]; the same poles and "
     "judgement are shown. The config may also hold controller.inner.lqr = { q = [...], r = ... }.\n\n"
@@ -311,6 +312,8 @@ def result_text(result: DesignResult) -> str:
 
 def warnings_for(result: DesignResult) -> list[str]:
     """Warnings about a valid but doubtful design (printed on stderr)."""
+    from ...design import OUTER_RATE_TEXT
+
     out = []
     if result.unstable:
         out.append(
@@ -323,7 +326,7 @@ def warnings_for(result: DesignResult) -> list[str]:
         out.append(
             f"time-scale separation {fmt_num(s.ratio, digits=3)}x < {fmt_num(s.required)}x: the slowest inner pole "
             f"(-Re = {fmt_num(s.inner_rate)} 1/s) should be at least {fmt_num(s.required)} times the outer rate "
-            f"{fmt_num(s.outer_rate)} 1/s (max of a1 and the cross-track decay rates); make the inner poles "
+            f"{fmt_num(s.outer_rate)} 1/s ({OUTER_RATE_TEXT}); make the inner poles "
             "faster or the outer gains smaller"
         )
     return out
