@@ -119,9 +119,9 @@ def example_outer_rate() -> float:
 
 def _hold(A: np.ndarray, B: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
     """``(e^{A t}, int_0^t e^{A s} ds B)`` from one matrix exponential (Van Loan)."""
-    n = A.shape[0]
-    M = np.zeros((n + 1, n + 1))
-    M[:n, :n], M[:n, n:] = A * t, B * t
+    n, m = A.shape[0], np.atleast_2d(B.T).shape[0]
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A * t, np.reshape(B, (n, m)) * t
     E = expm(M)
     return E[:n, :n], E[:n, n:]
 
@@ -176,3 +176,38 @@ def gain_crossovers_and_phase_margin(L: control.StateSpace, w_lo: float = 1e-4, 
     wc = [brentq(ln_mag, w[i], w[i + 1], xtol=1e-300, rtol=1e-14) for i in np.nonzero(g[:-1] * g[1:] < 0)[0]]
     pm = [abs(math.degrees(np.angle(-complex(control.evalfr(L, np.exp(1j * x * Ts)))))) for x in wc]
     return np.array(wc), min(pm)
+
+
+def critical_delay_by_eigenvalues(
+    A: np.ndarray, B: np.ndarray, K: np.ndarray, Ts: float, delay: float, guess: float
+) -> float:
+    """The smallest extra input delay (s) that destabilises the ZOH loop of :func:`zoh_delay_loop`,
+    by the eigenvalues of the rebuilt loop: a scan in steps of Ts/16 from 0 to two samples beyond
+    ``guess``, then bisection to 1e-13 s. One state per sample of delay: for short margins only."""
+
+    def unstable(tau: float) -> bool:
+        L = zoh_delay_loop(A, B, K, Ts, delay + tau)
+        return bool(np.max(np.abs(np.linalg.eigvals(L.A - L.B @ L.C))) >= 1.0)
+
+    assert not unstable(0.0), "stable without extra delay"
+    step = Ts / 16
+    lo, hi = 0.0, None
+    for k in range(1, math.ceil((guess + 2 * Ts) / step) + 1):
+        if unstable(k * step):
+            hi = k * step
+            break
+        lo = k * step
+    assert hi is not None, "no destabilising delay up to two samples beyond the guess"
+    while hi - lo > 1e-13:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if unstable(mid) else (mid, hi)
+    return hi
+
+
+def on_the_boundary(A: np.ndarray, B: np.ndarray, K: np.ndarray, Ts: float, delay: float, w: float) -> complex:
+    """``1 + L(e^{j w Ts})`` of the ZOH loop with ``delay`` (python-control's ``evalfr``): zero when a
+    closed-loop pole sits on the unit circle at w. Whole samples of the delay as ``z^-m``."""
+    m = math.floor(delay / Ts + 1e-9)
+    L = zoh_delay_loop(A, B, K, Ts, delay - m * Ts)
+    z = np.exp(1j * w * Ts)
+    return complex(1.0 + complex(control.evalfr(L, z)) * z ** (-m))

@@ -10,7 +10,13 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from independent import eq31_state_space, gain_crossovers_and_phase_margin, zoh_delay_loop
+from independent import (
+    critical_delay_by_eigenvalues,
+    eq31_state_space,
+    gain_crossovers_and_phase_margin,
+    on_the_boundary,
+    zoh_delay_loop,
+)
 
 from balbot_cli import analysis as an
 from balbot_cli.config import load_config
@@ -300,7 +306,7 @@ def test_sampled_uses_control_c2d(tilt, sampled):
     assert sampled.dt == 0.01
 
 
-def test_sampled_gain_margins_put_a_pole_on_the_unit_circle(tilt, sampled_delay):
+def test_sampled_gain_margins_put_a_pole_on_the_unit_circle(cfg, tilt, sampled_delay):
     m = an.margins(sampled_delay)
     assert m.stable and m.gain_margin is not None and m.gain_margin_lower is not None
     for k in (m.gain_margin, m.gain_margin_lower):
@@ -308,9 +314,20 @@ def test_sampled_gain_margins_put_a_pole_on_the_unit_circle(tilt, sampled_delay)
         assert np.min(np.abs(np.abs(ev) - 1.0)) < 1e-8
         assert _max_re(sampled_delay, k) == pytest.approx(0.0, abs=1e-8)
     assert _max_re(sampled_delay, m.gain_margin * 1.001) > 0 > _max_re(sampled_delay, m.gain_margin * 0.999)
-    # the delay margin of the sampled loop: L(e^{jwTs}) e^{-jw tau} = -1
+    # the delay margin of the sampled loop: the exact critical delay (issue 20, item 6), by the
+    # eigenvalues of the loop rebuilt independently with the delay, and a pole on the circle there
     w, tau = m.delay_crossover_rad_s, m.delay_margin_s
-    assert abs(an.frequency_response(sampled_delay, w) * np.exp(-1j * w * tau) + 1) < 1e-9
+    A, B = eq31_state_space(cfg.robot)
+    K = np.asarray(tilt.C)
+    assert tau == pytest.approx(critical_delay_by_eigenvalues(A, B, K, 0.01, 0.015, tau), rel=1e-9)
+    assert abs(on_the_boundary(A, B, K, 0.01, 0.015 + tau, w)) < 1e-9
+    # L(e^{jwTs}) e^{-jw tau} = -1, the phase estimate, is only exact for whole samples: here it is
+    # optimistic by 13 us (the issue measured up to 0.44 ms on other loops)
+    est = min(
+        np.mod(np.angle(an.frequency_response(sampled_delay, m.gain_crossovers_rad_s)) + math.pi, 2 * math.pi)
+        / m.gain_crossovers_rad_s
+    )
+    assert 0 < est - tau < 0.01
     # whole-sample delays: adding round(tau/Ts) samples keeps the loop stable only below tau
     n_ok = math.floor(tau / 0.01)
     ok = an.sampled_loop(tilt, 0.01, 0.015 + n_ok * 0.01)
@@ -401,16 +418,27 @@ def test_sampled_margins_match_state_space_brute_force(cfg, poles, Ts, delay):
     np.testing.assert_allclose(np.abs(_ss_L(loop, m.gain_crossovers_rad_s)), 1.0, atol=1e-6)
     np.testing.assert_allclose(np.sort(m.gain_crossovers_rad_s), np.sort(wc), rtol=1e-7)
     assert m.phase_margin_deg == pytest.approx(pm, abs=1e-6)
-    assert m.delay_margin_s == pytest.approx(dm, rel=1e-7)
     assert m.peak_sensitivity_db == pytest.approx(s_db, abs=1e-4)
     assert m.peak_complementary_db == pytest.approx(t_db, abs=1e-4)
     assert m.disk_margin == pytest.approx(disk, rel=1e-4)
+    _check_critical_delay(cfg, list(poles), Ts, delay, m, dm)
     lo, up = _eig_gain_margins(loop)
     assert (m.gain_margin_lower is None) == (lo is None) and (m.gain_margin is None) == (up is None)
     if lo is not None:
         assert m.gain_margin_lower == pytest.approx(lo, rel=1e-7)
     if up is not None:
         assert m.gain_margin == pytest.approx(up, rel=1e-7)
+
+
+def _check_critical_delay(cfg, poles, Ts, delay, m, estimate):
+    """The sampled delay margin is the exact critical delay (independent ZOH loops, python-control)."""
+    A, B = eq31_state_space(cfg.robot)
+    K = inner_loop_gains(cfg.robot, poles).as_array()
+    tau, w = m.delay_margin_s, m.delay_crossover_rad_s
+    assert abs(on_the_boundary(A, B, K, Ts, delay + tau, w)) < 1e-7
+    assert abs(tau - estimate) < Ts  # the phase estimate is exact at whole samples: within one
+    if tau < 40 * Ts:  # one state per sample of delay
+        assert tau == pytest.approx(critical_delay_by_eigenvalues(A, B, K, Ts, delay, tau), rel=1e-8)
 
 
 def test_slow_poles_with_fractional_delay_repro(cfg):
@@ -427,7 +455,7 @@ def test_slow_poles_with_fractional_delay_repro(cfg):
     np.testing.assert_allclose(m.gain_crossovers_rad_s, wc_ref, rtol=1e-9)  # both brentq-refined
     assert pm == pytest.approx(pm_ref, abs=1e-6)
     assert m.phase_margin_deg == pytest.approx(pm, abs=1e-6)
-    assert m.delay_margin_s == pytest.approx(dm, rel=1e-7)
+    _check_critical_delay(cfg, [-0.2, -0.3, -60], 0.002, 0.003, m, dm)
     assert np.all(m.gain_crossovers_rad_s > 1.0)  # no crossover near 0.055 rad/s
     np.testing.assert_allclose(np.abs(_ss_L(loop, m.gain_crossovers_rad_s)), 1.0, atol=1e-6)
 

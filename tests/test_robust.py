@@ -496,14 +496,12 @@ def test_a_tilt_recovered_up_to_the_fall_limit_is_reported_as_that_limit():
 
 
 def test_firmware_samples_are_gated_on_their_own_sampled_loops():
-    """With [firmware] and loop limits each sample's sampled loops (ZOH at Ts, its own delay)
-    are checked, as `balbot check` checks the nominal robot: a delay spread towards the
+    """With [firmware] and loop limits each sample's sampled loops (ZOH at Ts, its own delay,
+    the velocity filter and the measurement path) are checked, as `balbot check` checks the nominal robot: a delay spread towards the
     delay margin (~0.06 s) fails some samples on the sampled loop's phase margin only, and
     each sample's sampled figures equal the full analysis of its exported config."""
-    from balbot_cli.analysis import analyze_loop
-    from balbot_cli.analysis.loops import tilt_loop
-    from balbot_cli.analysis.sampled import sampled_loop
-    from balbot_cli.pipeline import summarize
+    from balbot_cli.analysis import analyze_loop, firmware_tilt_loop
+    from balbot_cli.pipeline import firmware_model_of, summarize
     from balbot_cli.pipeline.run import run_pipeline
 
     text = _firmware_text(duration=2.0)
@@ -519,11 +517,11 @@ def test_firmware_samples_are_gated_on_their_own_sampled_loops():
     col = verdicts.failed[:, verdicts.labels.index(label)]
     delays = run.values[:, 0]
     pm = [s["tilt_loop_sampled"]["phase_margin_deg"] for s in run.sampled]
-    # the independent figure: the exact analysis of the sampled loop at each delay
+    # the independent figure: the exact analysis of the firmware's sampled loop at each delay
     law = law_from_config(cfg)
     for d, p in zip(delays, pm, strict=True):
-        ref = analyze_loop(sampled_loop(tilt_loop(law.robot, law.gains), 0.01, float(d))).margins.phase_margin_deg
-        assert p == ref
+        fw = firmware_model_of(cfg, 0.01, float(d))
+        assert p == analyze_loop(firmware_tilt_loop(law.robot, law.gains, fw)).margins.phase_margin_deg
     assert np.array_equal(col, np.array(pm) < 30.0) and 0 < col.sum() < 6
     assert not verdicts.failed[:, verdicts.labels.index("tilt_loop: min_phase_margin_deg")].any()
     summary = robust_summary(run)

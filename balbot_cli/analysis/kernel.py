@@ -18,6 +18,7 @@ to the continuous loop.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -61,6 +62,9 @@ class Loop:
         Sample time in s for a sampled loop, ``None`` for a continuous one.
     delay : float
         Plant-input delay built into ``A``, s (sampled loops only).
+    rebuild : callable or None
+        ``rebuild(delay) -> Loop``: the same sampled loop with another plant-input delay
+        (s), for the exact delay margin; ``None`` for a continuous loop.
     """
 
     name: str
@@ -70,6 +74,7 @@ class Loop:
     C: np.ndarray
     dt: float | None = None
     delay: float = 0.0
+    rebuild: Callable[[float], Loop] | None = field(default=None, compare=False, repr=False)
     _cache: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:

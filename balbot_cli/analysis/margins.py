@@ -28,7 +28,10 @@ useful precision.
   the smallest ``|PM_i|`` (an open-loop unstable loop can be destabilised by phase lead
   as well as by lag).
 * delay margin: the smallest pure delay ``tau`` with ``L(j w_i) exp(-j w_i tau) = -1``,
-  ``tau_i = ((arg L(j w_i) + pi) mod 2 pi) / w_i``, minimised over all crossovers.
+  ``tau_i = ((arg L(j w_i) + pi) mod 2 pi) / w_i``, minimised over all crossovers; for
+  a sampled loop the exact critical extra delay of the rebuilt loop
+  (:func:`critical_delay`: a fraction of a sample changes the sampled loop, not only
+  its phase).
 * symmetric disk margin (skew 0): ``alpha = 2 / sup |S - T|``; peak ``|S|`` and ``|T|``:
   suprema over a dense fixed frequency grid, refined by a bounded scalar search.
 * Nyquist encirclements of -1, counted numerically from the curve along the Nyquist
@@ -71,7 +74,7 @@ from .kernel import (
 )
 from .nyquist import nyquist_curve
 
-__all__ = ["Boundary", "LoopAnalysis", "Margins", "analyze_loop", "margins", "stability_boundaries"]
+__all__ = ["Boundary", "LoopAnalysis", "Margins", "analyze_loop", "critical_delay", "margins", "stability_boundaries"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -302,6 +305,8 @@ def margins(loop: Loop) -> Margins:
         taus = np.mod(ang + math.pi, 2 * math.pi) / wc
         j = int(np.argmin(taus))
         dm, wc_dm = float(taus[j]), float(wc[j])
+        if loop.discrete and loop.rebuild is not None:
+            dm, wc_dm = critical_delay(loop, wc)
 
     def S(w: np.ndarray) -> np.ndarray:
         mag: np.ndarray = np.abs(_sens(frequency_response(loop, w))[0])
@@ -347,6 +352,97 @@ def margins(loop: Loop) -> Margins:
         peak_complementary_db=_db(t_pk) if t_pk > 0 else None,
         peak_complementary_rad_s=t_w,
     )
+
+
+_DELAY_STEPS = 8  # fractions of a sample scanned for the critical delay
+
+
+def critical_delay(loop: Loop, crossovers: np.ndarray) -> tuple[float, float]:
+    """The exact delay margin of a sampled loop: the smallest extra plant-input delay that
+    destabilises it, s, and the frequency of the boundary pole there, rad/s.
+
+    ``L(e^{j w Ts}) e^{-j w tau} = -1`` alone (the phase at the gain crossovers) is exact
+    only for a whole number of samples: a fraction f of a sample changes the sampled loop
+    itself (the modified z-transform), not just its phase. Write the extra delay as
+    ``tau = m Ts + f`` (0 <= f < Ts). The loop with the delay ``delay + f``
+    (:attr:`~.kernel.Loop.rebuild`), ``L_f``, gets m more samples as the exact factor
+    ``z^-m``, so a closed-loop pole reaches the unit circle exactly where, at a gain
+    crossover ``w_i(f)`` of ``L_f``, the phase still to lose, ``g_i(f) = (arg L_f(w_i) +
+    pi) / w_i`` (continuous in f: the argument is unwrapped along f from its value in
+    ``[-pi, pi)`` at f = 0), equals ``m Ts``. The critical delay is the smallest
+    ``f + m Ts`` with ``g_i(f) = m Ts``: each crossover of the nominal loop is followed
+    over eight fractions of a sample, and each root the scan brackets is refined by
+    ``brentq`` (to 1e-12 Ts). Only fractions of a sample are rebuilt, so a delay margin of
+    many samples costs no more than one of a few.
+    """
+    from scipy.optimize import brentq
+
+    rebuild = loop.rebuild
+    assert rebuild is not None and loop.dt is not None
+    Ts, d0 = loop.dt, loop.delay
+    wn = math.pi / Ts
+    cache: dict[float, Loop] = {0.0: loop}
+
+    def at(f: float) -> Loop:
+        if f not in cache:
+            cache[f] = rebuild(d0 + f)
+        return cache[f]
+
+    def follow(lp: Loop, w0: float) -> float:
+        """The gain crossover of ``lp`` next to w0 (rad/s), ``nan`` if it has gone."""
+
+        def lnL(w: float) -> float:
+            return float(np.log(np.abs(frequency_response(lp, w))))
+
+        if abs(lnL(w0)) < 1e-13:
+            return w0
+        for d in (1e-4, 1e-3, 1e-2, 0.1, 0.3):
+            a, b = w0 * (1.0 - d), min(w0 * (1.0 + d), wn * (1.0 - 1e-12))
+            if a < b and lnL(a) * lnL(b) < 0:
+                return float(brentq(lnL, a, b, xtol=1e-15 * w0, rtol=1e-15))
+        return math.nan
+
+    def branch(f: float, w0: float, phi0: float) -> tuple[float, float, float]:
+        """``(g, w, phi)`` at f of the crossover last seen at (w0, phi0) (phi unwrapped)."""
+        lp = at(f)
+        w = follow(lp, w0)
+        if not math.isfinite(w):
+            return math.nan, math.nan, math.nan
+        a = float(np.angle(frequency_response(lp, w)))
+        phi = phi0 + (a - phi0 + math.pi) % (2 * math.pi) - math.pi
+        return (phi + math.pi) / w, w, phi
+
+    fs = [k * Ts / _DELAY_STEPS for k in range(_DELAY_STEPS + 1)]
+    best = (math.inf, math.nan)
+    for wc in np.asarray(crossovers, dtype=float):
+        a0 = float(np.angle(frequency_response(loop, wc)))
+        phi = a0 if a0 + math.pi >= 0.0 else a0 + 2 * math.pi  # (phi + pi) in [0, 2 pi)
+        pts = [((phi + math.pi) / wc, wc, phi)]
+        for f in fs[1:]:
+            nxt = branch(f, pts[-1][1], pts[-1][2])
+            if not math.isfinite(nxt[0]):
+                break
+            pts.append(nxt)
+        for k in range(len(pts) - 1):
+            (ga, wa, pa), (gb, _, _) = pts[k], pts[k + 1]
+            fa, fb = fs[k], fs[k + 1]
+            for m in range(max(0, math.ceil(min(ga, gb) / Ts - 1e-9)), math.floor(max(ga, gb) / Ts + 1e-9) + 1):
+                ha, hb = ga - m * Ts, gb - m * Ts
+                if ha * hb > 0 or fa + m * Ts >= best[0]:
+                    continue
+
+                def h(f: float, m: int = m, wa: float = wa, pa: float = pa) -> float:
+                    return branch(f, wa, pa)[0] - m * Ts
+
+                f0 = fa if ha == 0.0 else float(brentq(h, fa, fb, xtol=1e-12 * Ts, rtol=1e-15))
+                if f0 + m * Ts < best[0]:
+                    best = (f0 + m * Ts, branch(f0, wa, pa)[1])
+    if math.isfinite(best[0]):
+        return best
+    # no crossing within a sample of any crossover (one that vanished): the phase estimate
+    taus = [float(np.mod(np.angle(frequency_response(loop, w)) + math.pi, 2 * math.pi)) / w for w in crossovers]
+    j = int(np.argmin(taus))
+    return taus[j], float(crossovers[j])
 
 
 @dataclass(frozen=True, kw_only=True)

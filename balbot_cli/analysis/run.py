@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 from ..controller import ControlLaw, InnerGains
 from .cascade import CascadeAnalysis, cascade_analysis
+from .firmware_loop import FirmwareModel, firmware_cascade_loops, firmware_tilt_loop, firmware_yaw_loop
+from .kernel import Loop
 from .loops import tilt_gain_loop, tilt_loop, yaw_loop
 from .margins import LoopAnalysis, analyze_loop
 from .rootlocus import RootLocus, root_locus
-from .sampled import sampled_loop
 
 __all__ = ["Analysis", "analyze"]
 
@@ -29,7 +31,8 @@ class Analysis:
     tilt, yaw : LoopAnalysis
         The continuous loops.
     tilt_sampled, yaw_sampled : LoopAnalysis or None
-        The sampled loops (with ``sample_time`` and ``delay``).
+        The sampled loops as the firmware runs them (:mod:`.firmware_loop`: ZOH, the
+        delay, the velocity filter and the measurement path of :attr:`firmware`).
     loci : tuple of RootLocus
         Tilt loop against kappa, k10, k11, k20; yaw loop against k.
     cascade : CascadeAnalysis
@@ -40,6 +43,12 @@ class Analysis:
         s.
     notes : tuple of str
         Statements about the method that a reader should see.
+    firmware : FirmwareModel or None
+        The sampled controller analysed (``None``: no sample time).
+    cascade_sampled_loops : tuple of Loop
+        The whole cascade as the firmware runs it, broken at u1 and at u2 (when both a
+        sample time and the cascade are analysed); their margins in
+        :attr:`cascade_sampled`, computed on first read.
     """
 
     v0: float
@@ -54,6 +63,13 @@ class Analysis:
     sample_time: float | None
     delay: float
     notes: tuple[str, ...]
+    firmware: FirmwareModel | None = None
+    cascade_sampled_loops: tuple[Loop, ...] = ()
+
+    @cached_property
+    def cascade_sampled(self) -> tuple[LoopAnalysis, ...]:
+        """Margins and poles of :attr:`cascade_sampled_loops`, on first read."""
+        return tuple(analyze_loop(lp) for lp in self.cascade_sampled_loops)
 
 
 def analyze(
@@ -66,6 +82,7 @@ def analyze(
     cascade_heading: float = 0.0,
     cascade_source: str = "given",
     loci: bool = True,
+    firmware: FirmwareModel | None = None,
 ) -> Analysis:
     """Run the whole linear analysis of a design.
 
@@ -90,18 +107,29 @@ def analyze(
         Compute the root loci (gains, boundary crossings, stable intervals; their
         branches, the only part that needs python-control, only when first read, see
         :class:`RootLocus`); the gate does not show them.
+    firmware : FirmwareModel or None
+        The sampled controller with its filter and measurement path (its sample time and
+        delay are those of the sampled analysis; ``sample_time`` and ``delay`` must then
+        be left out or agree). ``None`` with a sample time: a controller without filter
+        on ideal sensors.
     """
+    if firmware is not None:
+        if (sample_time is not None and sample_time != firmware.sample_time) or (delay and delay != firmware.delay):
+            raise ValueError("sample_time and delay are the firmware's: give them once")
+        sample_time, delay = firmware.sample_time, firmware.delay
     if delay and sample_time is None:
         raise ValueError("a delay needs a sample time: it is modelled in the sampled loop")
+    if firmware is None and sample_time is not None:
+        firmware = FirmwareModel(sample_time=sample_time, delay=delay)
     params = law.robot
     gains = law.gains
     k = float(law.yaw.k)
     tl, yl = tilt_loop(params, gains), yaw_loop(k)
     tilt, yaw = analyze_loop(tl), analyze_loop(yl)
     ts = ys = None
-    if sample_time is not None:
-        ts = analyze_loop(sampled_loop(tl, sample_time, delay))
-        ys = analyze_loop(sampled_loop(yl, sample_time, delay))
+    if firmware is not None:
+        ts = analyze_loop(firmware_tilt_loop(params, gains, firmware))
+        ys = analyze_loop(firmware_yaw_loop(k, firmware))
     rl: tuple[RootLocus, ...] = ()
     if loci:
         rl = (
@@ -117,15 +145,18 @@ def analyze(
         "tilt loop broken at u2 = tau1 + tau2, yaw loop at u1 = tau1 - tau2 (L = k/s after eq. 27)",
         "gain margins: stability boundaries of the scaled closed loop A - kappa B C (checked by eigenvalues)",
     ]
-    if sample_time is not None:
+    if firmware is not None:
         notes.append(
             f"sampled: ZOH at Ts = {sample_time:g} s, delay {delay:g} s as exact extra discrete states "
-            "(modified z-transform for a fraction of Ts; no Pade)"
+            "(modified z-transform for a fraction of Ts; no Pade); " + firmware.text
         )
     if cascade_speed is None:
         casc = CascadeAnalysis(available=False, reason="not requested")
     else:
         casc = cascade_analysis(law, cascade_speed, cascade_heading, source=cascade_source)
+    fw_cascade: tuple[Loop, ...] = ()
+    if firmware is not None and casc.available and cascade_speed is not None:
+        fw_cascade = firmware_cascade_loops(law, cascade_speed, firmware)
     return Analysis(
         v0=v0,
         gains=gains,
@@ -139,4 +170,6 @@ def analyze(
         sample_time=sample_time,
         delay=float(delay),
         notes=tuple(notes),
+        firmware=firmware,
+        cascade_sampled_loops=fw_cascade,
     )

@@ -14,15 +14,17 @@ precision however short Ts is, and tend to the continuous loop as Ts -> 0 (a sam
 time of 1e-9 s gives the continuous margins to ~9 digits). A sample time over which an
 unstable plant grows by more than 1e8 is refused (ConfigError), as is one below 1e-12 x
 the loop's fastest time constant or a delay of more than 200 samples. For a sampled
-loop the delay margin is the extra continuous delay tau for which
-``L(e^{j w Ts}) e^{-j w tau}`` reaches -1; it is exact when tau is a whole number of
-samples.
+loop the delay margin is the exact critical extra delay: the loop is rebuilt with
+the delay increased (:attr:`~.kernel.Loop.rebuild`) until it loses stability
+(:func:`~.margins.critical_delay`); ``L(e^{j w Ts}) e^{-j w tau} = -1`` alone is exact only
+for a whole number of samples.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from functools import partial
 
 import numpy as np
 
@@ -182,6 +184,7 @@ def sampled_loop(loop: Loop, sample_time: float, delay: float = 0.0) -> Loop:
         C=Cd,
         dt=Ts,
         delay=float(delay),
+        rebuild=partial(sampled_loop, loop, Ts),  # picklable (the report draws in worker processes)
     )
     plant = (_ro(Dx / Ts), _ro(C), tuple((lag, _ro(g[:, 0] / Ts)) for lag, g in sorted(taps.items())))
     out._cache["pform"] = (_ro(Dm / Ts), _ro(Bd / Ts), out.C, plant)

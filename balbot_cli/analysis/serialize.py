@@ -129,7 +129,9 @@ def cascade_dict(c: CascadeAnalysis) -> dict[str, Any]:
 
 
 def as_dict(a: Analysis) -> dict[str, Any]:
-    """The whole analysis as one JSON-ready object (keys ``tilt_loop``, ``yaw_loop``, ``cascade``)."""
+    """The whole analysis as one JSON-ready object (keys ``tilt_loop``, ``yaw_loop``, ``cascade``,
+    ``firmware_model``: the sampled controller the sampled loops are of, and with a sample time the
+    cascade's ``sampled_loops``)."""
     loci = {rl.name: _locus_dict(rl) for rl in a.loci}
     tilt = loop_dict(a.tilt)
     tilt["sampled"] = loop_dict(a.tilt_sampled) if a.tilt_sampled else None
@@ -137,6 +139,10 @@ def as_dict(a: Analysis) -> dict[str, Any]:
     yaw = loop_dict(a.yaw)
     yaw["sampled"] = loop_dict(a.yaw_sampled) if a.yaw_sampled else None
     yaw["root_loci"] = {"k": loci["yaw"]}
+    cascade = cascade_dict(a.cascade)
+    if a.cascade_sampled_loops:
+        cascade["sampled_loops"] = {la.loop.name.removeprefix("cascade-"): loop_dict(la) for la in a.cascade_sampled}
+    fw = a.firmware
     return {
         "v0_m_s": a.v0,
         "gains": {"k10": a.gains.k10, "k11": a.gains.k11, "k20": a.gains.k20, "k": a.yaw_k},
@@ -145,5 +151,15 @@ def as_dict(a: Analysis) -> dict[str, Any]:
         "notes": list(a.notes),
         "tilt_loop": tilt,
         "yaw_loop": yaw,
-        "cascade": cascade_dict(a.cascade),
+        "cascade": cascade,
+        "firmware_model": None
+        if fw is None
+        else {
+            "sample_time_s": fw.sample_time,
+            "delay_s": fw.delay,
+            "filter_beta": fw.beta,
+            "velocity": fw.velocity,
+            "yaw_rate": fw.yaw_rate,
+            "odometry": fw.odometry,
+        },
     }

@@ -23,7 +23,7 @@ from ..config import Config, Requirements
 from ..errors import ConfigError
 from ..pipeline import law_from_config
 from ..pipeline.gate_spec import limits_from
-from ..pipeline.robust import RobustRun, run_robust
+from ..pipeline.robust import RobustRun, firmware_plant, run_robust
 from ..robust import (
     ROBOT_KEYS,
     RegionSettings,
@@ -437,7 +437,10 @@ def robust_gate(config: Config, run: RobustRun | None = None) -> tuple[tuple[Che
         summary = {"fraction": None, "region": None}
     if req.min_recoverable_tilt_deg is not None and summary.get("region") is None:
         tilt = max_recoverable_tilt(
-            law_from_config(config), config.simulation, (config.region or RegionSettings()).duration
+            law_from_config(config),
+            config.simulation,
+            (config.region or RegionSettings()).duration,
+            firmware=firmware_plant(config),
         )
         fall = config.simulation.fall_deg
         summary["region"] = {

@@ -8,6 +8,7 @@ core with typed values (``from_config``); ``run`` computes everything once and
 from .from_config import (
     analyze_config,
     design_of,
+    firmware_model_of,
     law_from_config,
     make_reference,
     resolve_gains,
@@ -25,6 +26,7 @@ __all__ = [
     "PipelineResult",
     "analyze_config",
     "design_of",
+    "firmware_model_of",
     "law_from_config",
     "make_reference",
     "resolve_gains",

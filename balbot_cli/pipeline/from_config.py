@@ -11,7 +11,7 @@ from contextlib import contextmanager
 
 import numpy as np
 
-from ..analysis import Analysis, analyze
+from ..analysis import Analysis, FirmwareModel, analyze, firmware_model
 from ..config import Config, Scenario
 from ..controller import ControlLaw, InnerGains
 from ..design import (
@@ -26,12 +26,22 @@ from ..design import (
 from ..errors import ConfigError, DesignError
 from ..model import initial_state
 from ..reference import Reference, circle_reference, figure8_reference, line_reference, waypoints_reference
-from ..simulation import COMPILED_METHODS, ENGINES, SampledControllerLike, SimResult, simulate, simulate_firmware
+from ..simulation import (
+    COMPILED_METHODS,
+    ENGINES,
+    FirmwareSettings,
+    SampledControllerLike,
+    SensorModel,
+    SimResult,
+    simulate,
+    simulate_firmware,
+)
 from ..simulation.engine import choose_engine
 
 __all__ = [
     "analyze_config",
     "design_of",
+    "firmware_model_of",
     "law_from_config",
     "make_reference",
     "resolve_gains",
@@ -162,12 +172,35 @@ def analyze_config(
     return analyze(
         law,
         v0=config.analysis.v0,
-        sample_time=ts,
-        delay=dl,
         cascade_speed=speed if cascade else None,
         cascade_heading=heading,
         cascade_source=source,
         loci=loci,
+        sample_time=ts,
+        delay=dl,
+        firmware=None if ts is None else firmware_model_of(config, ts, dl),
+    )
+
+
+def firmware_model_of(
+    config: Config,
+    sample_time: float,
+    delay: float,
+    *,
+    firmware: FirmwareSettings | None = None,
+    sensors: SensorModel | None = None,
+) -> FirmwareModel:
+    """The sampled controller a config's loops are analysed with: its ``[firmware]`` filter and
+    ``[sensors]`` measurement path (none of them: no filter, the true state at each sample);
+    ``firmware`` and ``sensors`` replace the config's (a robust sample's own)."""
+    fw = config.firmware if firmware is None else firmware
+    sensors = config.sensors if sensors is None else sensors
+    return firmware_model(
+        sample_time,
+        delay,
+        cutoff_hz=None if fw is None else fw.velocity_cutoff_hz,
+        sensors=fw is not None and sensors is not None,
+        yaw_rate="encoders" if sensors is None else sensors.yaw_rate,
     )
 
 

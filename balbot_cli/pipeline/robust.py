@@ -19,24 +19,24 @@ from typing import Any
 
 import numpy as np
 
-from ..analysis import analyze_loop
+from ..analysis import analyze_loop, firmware_tilt_loop, firmware_yaw_loop
 from ..analysis.batch_margins import BatchMargins, tilt_margins_batch
-from ..analysis.loops import tilt_loop, yaw_loop
-from ..analysis.sampled import sampled_loop
+from ..analysis.loops import yaw_loop
 from ..config import Config, Scenario
 from ..controller import ControlLaw
 from ..errors import ConfigError
-from ..robust import RegionMap, draw_samples, plant_of, region_of_attraction, robot_of
+from ..robust import FirmwarePlant, RegionMap, draw_samples, plant_of, region_of_attraction, robot_of
 from ..simulation import FirmwareSettings, MotorModel, SensorModel
 from ..simulation.batch import BatchResult, ReferenceSpec, simulate_batch
 from ..simulation.firmware_batch import simulate_firmware_batch
-from .from_config import law_from_config, scenario_initial_state
+from .from_config import firmware_model_of, law_from_config, scenario_initial_state
 from .summary import _loop_summary
 
 __all__ = [
     "DEFAULT_CHUNK",
     "Chunk",
     "RobustRun",
+    "firmware_plant",
     "needs_margins",
     "plant_models",
     "run_chunk",
@@ -137,20 +137,28 @@ def run_chunk(config: Config, start: int, stop: int, margins: bool) -> Chunk:
 
 
 def _sampled_loops(config: Config, law: ControlLaw, row: Sequence[float]) -> dict[str, Any]:
-    """A sample's loops as its firmware samples them: ZOH at the sample time, its own delay.
+    """A sample's loops as its firmware runs them: ZOH at the sample time, its own delay,
+    the velocity filter and the measurement path (:mod:`balbot_cli.analysis.firmware_loop`).
 
     The exact analysis of :func:`balbot_cli.analysis.analyze` (what ``balbot check`` gates
-    on for the nominal robot), one sample at a time (about 0.1 s each).
+    on for the nominal robot), one sample at a time (about 0.2 s each).
     """
     assert config.uncertainty is not None
-    firmware, _, _ = plant_models(config, config.uncertainty.names, row)
-    ts, delay = firmware.sample_time, firmware.delay
-    tilt = sampled_loop(tilt_loop(law.robot, law.gains), ts, delay)
-    yaw = sampled_loop(yaw_loop(law.yaw.k), ts, delay)
+    firmware, sensors, _ = plant_models(config, config.uncertainty.names, row)
+    fw = firmware_model_of(config, firmware.sample_time, firmware.delay, firmware=firmware, sensors=sensors)
+    tilt = firmware_tilt_loop(law.robot, law.gains, fw)
+    yaw = firmware_yaw_loop(law.yaw.k, fw)
     return {
         "tilt_loop_sampled": _loop_summary(analyze_loop(tilt)),
         "yaw_loop_sampled": _loop_summary(analyze_loop(yaw)),
     }
+
+
+def firmware_plant(config: Config) -> FirmwarePlant | None:
+    """The loop the firmware runs (``[firmware]``, ``[sensors]``, ``[motor]``), or ``None``."""
+    if config.firmware is None:
+        return None
+    return FirmwarePlant(firmware=config.firmware, sensors=config.sensors, motor=config.motor)
 
 
 def plant_models(
@@ -239,8 +247,8 @@ class RobustRun:
     yaw_pole : float
         The yaw error pole -k, 1/s.
     region : RegionMap or None
-        Region of attraction of the nominal robot (the continuous loop, also with
-        ``[firmware]``: the map is of the control law itself).
+        Region of attraction of the nominal robot (with ``[firmware]`` on the loop the
+        firmware runs, :func:`firmware_plant`).
     model : str
         ``"continuous"`` (batch engine) or ``"firmware"`` (the firmware-faithful loop,
         compiled too).
@@ -350,7 +358,7 @@ def run_robust(
     yaw = analyze_loop(yaw_loop(law.yaw.k))
     rmap = None
     if region and config.region is not None:
-        rmap = region_of_attraction(law, config.region, config.simulation)
+        rmap = region_of_attraction(law, config.region, config.simulation, firmware=firmware_plant(config))
     t2 = time.perf_counter()
     values = np.concatenate([c.values for c in chunks]) if chunks else np.zeros((0, len(unc.parameters)))
     values.setflags(write=False)

@@ -107,13 +107,26 @@ def format_text(source: str, a: Any, out_dir: Path | None = None) -> str:
         if c.marginal.size:
             lines.append(
                 "  marginal to first order: "
-                + ", ".join(f"{z.real:.2e}" for z in c.marginal)
+                + ", ".join(_z(z) for z in c.marginal)
                 + " (along-track error: e1 = w1(d) sgn(d_v) d is quadratic in d, no linear feedback)"
             )
         if c.along_track_mode is not None and c.along_track_predicted is not None:
             lines.append(
                 f"  along-track mode: {_z(c.along_track_mode)} 1/s (predicted from eq. 31 with a0 = "
                 f"{c.along_track_gain:g} 1/s: {_z(c.along_track_predicted)}; -a0 to first order)"
+            )
+        for la in a.cascade_sampled:
+            m = la.margins
+            where = la.loop.name.removeprefix("cascade-")
+            if not m.stable:
+                lines.append(f"  sampled @{where} (every firmware state): UNSTABLE")
+                continue
+            fig = {f.key: f for f in LOOP_FIGURES}
+            gm = f"{_cell(m, fig['gain_margin_db'])} / {_cell(m, fig['gain_margin_lower_db'])}"
+            lines.append(
+                f"  sampled @{where} (every firmware state): GM {gm}, PM {_cell(m, fig['phase_margin_deg'])}, "
+                f"delay margin {_cell(m, fig['delay_margin_s'])}; Nyquist {m.encirclements} / "
+                f"{m.open_loop_unstable_poles}"
             )
         ts = c.time_scale
         if ts is not None:

@@ -3,11 +3,13 @@
 A pure core layer: distributions and the seeded draw of samples
 (:mod:`~balbot_cli.robust.sampling`), the statistics of a sweep
 (:mod:`~balbot_cli.robust.stats`) and the region of attraction
-(:mod:`~balbot_cli.robust.region`, on the compiled batch engine).
+(:mod:`~balbot_cli.robust.region`, on the compiled batch engine, or the compiled
+firmware loop with ``[firmware]``).
 """
 
 from .region import (
     UPRIGHT_DEG,
+    FirmwarePlant,
     RegionMap,
     RegionSettings,
     max_recoverable_tilt,
@@ -34,6 +36,7 @@ __all__ = [
     "UPRIGHT_DEG",
     "Correlation",
     "Distribution",
+    "FirmwarePlant",
     "Normal",
     "PlantParameter",
     "RegionMap",

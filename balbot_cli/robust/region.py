@@ -5,6 +5,12 @@ starts with tilt alpha0 and tilt rate alpha'0 (and optionally a path velocity v0
 is simulated on the nonlinear model under its torque limit by the compiled batch
 engine. A start is *recovered* when the robot does not fall within the duration and
 ends within :data:`UPRIGHT_DEG` of upright.
+
+With a :class:`FirmwarePlant` (a config's ``[firmware]``, ``[sensors]`` and ``[motor]``)
+every start runs the loop the firmware runs, compiled
+(:func:`~balbot_cli.simulation.firmware_batch.simulate_firmware_batch`: the sampled
+controller with its filter, the delay, the sensors' odometry and seeded noise, the
+motors' torque-speed line) instead of the continuous law.
 """
 
 from __future__ import annotations
@@ -16,12 +22,14 @@ import numpy as np
 
 from ..controller import ControlLaw
 from ..model import ALPHA, initial_state
-from ..simulation import SimulationSettings
+from ..simulation import FirmwareSettings, MotorModel, SensorModel, SimulationSettings
 from ..simulation.batch import ReferenceSpec, simulate_batch
+from ..simulation.firmware_batch import simulate_firmware_batch
 
 __all__ = [
     "TILT_RESOLUTION_DEG",
     "UPRIGHT_DEG",
+    "FirmwarePlant",
     "RegionMap",
     "RegionSettings",
     "max_recoverable_tilt",
@@ -37,6 +45,25 @@ TILT_RESOLUTION_DEG = 0.01
 
 HOLD = ReferenceSpec(kind="line", options=(("start", (0.0, 0.0)), ("heading", 0.0), ("speed", 0.0)))
 """A reference at rest at the origin: the robot holds a point."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class FirmwarePlant:
+    """How the firmware runs the law: ``[firmware]``, ``[sensors]``, ``[motor]`` of a config.
+
+    Attributes
+    ----------
+    firmware : FirmwareSettings
+        Sample time, delay, velocity filter.
+    sensors : SensorModel or None
+        The firmware's sensors (``None``: the true state at each sample).
+    motor : MotorModel or None
+        The motors' torque-speed limit (``None``: none).
+    """
+
+    firmware: FirmwareSettings
+    sensors: SensorModel | None = None
+    motor: MotorModel | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -86,6 +113,8 @@ class RegionMap:
         Initial path velocity of the map, m/s.
     tau_max : float or None
         The robot's torque limit, N m.
+    model : str
+        ``"continuous"`` (the control law) or ``"firmware"`` (the loop the firmware runs).
     """
 
     tilt_deg: np.ndarray
@@ -95,6 +124,7 @@ class RegionMap:
     speed: float
     tau_max: float | None
     at_fall_limit: bool = False
+    model: str = "continuous"
 
     @property
     def fraction(self) -> float:
@@ -102,8 +132,23 @@ class RegionMap:
         return float(np.mean(self.recovered))
 
 
-def _recovered(law: ControlLaw, x0: np.ndarray, duration: float, settings: SimulationSettings) -> np.ndarray:
-    res = simulate_batch(laws=[law] * len(x0), reference=HOLD, x0=x0, duration=duration, settings=settings)
+def _recovered(
+    law: ControlLaw, x0: np.ndarray, duration: float, settings: SimulationSettings, plant: FirmwarePlant | None
+) -> np.ndarray:
+    laws = [law] * len(x0)
+    if plant is None:
+        res = simulate_batch(laws=laws, reference=HOLD, x0=x0, duration=duration, settings=settings)
+    else:
+        res = simulate_firmware_batch(
+            laws=laws,
+            reference=HOLD,
+            x0=x0,
+            duration=duration,
+            settings=settings,
+            firmware=plant.firmware,
+            sensors=plant.sensors,
+            motor=plant.motor,
+        )
     upright = np.abs(res.final_state[:, ALPHA]) < math.radians(UPRIGHT_DEG)
     return np.asarray(~res.fell & upright & (res.status == 0), dtype=bool)
 
@@ -114,29 +159,40 @@ def reaches_fall_limit(tilt_deg: float, fall_deg: float, resolution_deg: float =
 
 
 def max_recoverable_tilt(
-    law: ControlLaw, settings: SimulationSettings, duration: float, resolution_deg: float = TILT_RESOLUTION_DEG
+    law: ControlLaw,
+    settings: SimulationSettings,
+    duration: float,
+    resolution_deg: float = TILT_RESOLUTION_DEG,
+    *,
+    firmware: FirmwarePlant | None = None,
 ) -> float:
     """Largest initial tilt (degrees) from rest that the robot recovers, on both sides.
 
     Bisection on |alpha0| in (0, fall limit), the positive and negative tilt together
     (the smaller of the two is returned; the robot is symmetric, the check is cheap).
     A start beyond the fall limit counts as fallen, so the result cannot exceed it:
-    :func:`reaches_fall_limit` tells when it is the limit itself.
+    :func:`reaches_fall_limit` tells when it is the limit itself. With ``firmware`` the
+    starts run the firmware's loop (see the module notes).
     """
     lo, hi = 0.0, settings.fall_deg
     robot = law.robot
     while hi - lo > resolution_deg:
         mid = 0.5 * (lo + hi)
         x0 = np.array([initial_state(robot, alpha=math.radians(s * mid)) for s in (1.0, -1.0)])
-        if bool(np.all(_recovered(law, x0, duration, settings))):
+        if bool(np.all(_recovered(law, x0, duration, settings, firmware))):
             lo = mid
         else:
             hi = mid
     return lo
 
 
-def region_of_attraction(law: ControlLaw, region: RegionSettings, settings: SimulationSettings) -> RegionMap:
-    """The recovered/fell map over the grid of :class:`RegionSettings`, and the largest tilt from rest."""
+def region_of_attraction(
+    law: ControlLaw, region: RegionSettings, settings: SimulationSettings, *, firmware: FirmwarePlant | None = None
+) -> RegionMap:
+    """The recovered/fell map over the grid of :class:`RegionSettings`, and the largest tilt from rest.
+
+    With ``firmware`` every start runs the firmware's loop (see the module notes).
+    """
     tilts = np.linspace(region.tilt_deg[0], region.tilt_deg[1], region.points[0])
     rates = np.linspace(region.tilt_rate_deg_s[0], region.tilt_rate_deg_s[1], region.points[1])
     robot = law.robot
@@ -147,11 +203,11 @@ def region_of_attraction(law: ControlLaw, region: RegionSettings, settings: Simu
             for a in tilts
         ]
     )
-    rec = _recovered(law, x0, region.duration, settings).reshape(len(rates), len(tilts))
+    rec = _recovered(law, x0, region.duration, settings, firmware).reshape(len(rates), len(tilts))
     rec.setflags(write=False)
     tilts.setflags(write=False)
     rates.setflags(write=False)
-    tilt = max_recoverable_tilt(law, settings, region.duration)
+    tilt = max_recoverable_tilt(law, settings, region.duration, firmware=firmware)
     return RegionMap(
         tilt_deg=tilts,
         tilt_rate_deg_s=rates,
@@ -160,4 +216,5 @@ def region_of_attraction(law: ControlLaw, region: RegionSettings, settings: Simu
         speed=region.speed,
         tau_max=robot.tau_max,
         at_fall_limit=reaches_fall_limit(tilt, settings.fall_deg),
+        model="continuous" if firmware is None else "firmware",
     )
