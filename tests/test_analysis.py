@@ -678,8 +678,9 @@ def test_as_dict_keys_and_nulls(full):
             "poles",
         ):
             assert m in d[key], (key, m)
-    assert d["tilt_loop"]["gain_margin_db"] is None  # does not exist: null, not a number
-    assert d["yaw_loop"]["gain_margin_lower_db"] is None
+    assert d["tilt_loop"]["gain_margin_db"] == "inf"  # infinite: "inf" (null is "does not exist")
+    assert d["tilt_loop"]["phase_crossover_rad_s"] is None  # no crossover: null
+    assert d["yaw_loop"]["gain_margin_lower_db"] == "-inf"
     assert d["tilt_loop"]["sampled"]["gain_margin_db"] > 0
     assert d["tilt_loop"]["poles"][0] == [pytest.approx(-8.0), 0.0]
     assert "Infinity" not in text and "NaN" not in text

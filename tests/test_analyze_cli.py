@@ -89,7 +89,12 @@ def test_json_keys_and_nulls(json_default):
             assert m in d[key], (key, m)
         assert all(len(p) == 2 for p in d[key]["poles"])
     t, y = d["tilt_loop"], d["yaw_loop"]
-    assert t["gain_margin_db"] is None and y["gain_margin_db"] is None and y["gain_margin_lower_db"] is None
+    # infinite ("inf") is not "does not exist" (null): the gain may grow without limit, so there
+    # is no phase crossover; the yaw loop's gain may fall to zero (factor 0, -inf dB)
+    assert t["gain_margin_db"] == "inf" and t["gain_margin"] == "inf" and t["phase_crossover_rad_s"] is None
+    assert y["gain_margin_db"] == "inf" and y["gain_margin_lower_db"] == "-inf" and y["gain_margin_lower"] == 0.0
+    assert y["phase_crossover_lower_rad_s"] is None
+    assert t["peak_sensitivity_rad_s"] == "inf" or isinstance(t["peak_sensitivity_rad_s"], float)
     tilt = example_tilt_margins()
     yaw_pm, yaw_dm = yaw_margins(example_toml()["controller"]["yaw"]["k"])
     # both find the boundary gain to ~1e-9 relative; 1e-6 dB leaves room for round-off
@@ -109,8 +114,7 @@ def test_json_keys_and_nulls(json_default):
     assert all(math.hypot(*p) < 1 for p in s["poles"])
     c = d["cascade"]
     assert c["available"] and len(c["poles"]) == 7 and len(c["marginal_poles"]) == 1
-    # slowest inner pole (the placed poles and the yaw pole -k) over the outer loop's closed-form
-    # rate; the cascade's Jacobian is central differences of the nonlinear loop: 1e-6 relative
+    # slowest inner pole (the placed poles and the yaw pole -k) over the outer loop's closed-form rate
     ctl = example_toml()["controller"]
     inner_rate = min(min(-p for p in ctl["inner"]["poles"]), ctl["yaw"]["k"])
     assert c["time_scale_separation"] == pytest.approx(inner_rate / example_outer_rate(), rel=1e-6)
@@ -289,3 +293,21 @@ def test_help_stays_light():
     assert out.stdout.strip() == "False"
     res = runner.invoke(app, ["analyze", "--help"])
     assert res.exit_code == 0 and "--sample-time" in res.stdout and "--out" in res.stdout
+
+
+def test_json_tells_infinite_from_missing(tmp_path):
+    """An unstable loop has no margins (null); a stable loop's unbounded ones are "inf"; a peak
+    reached as w -> infinity says so ("inf"); float() reads them all back."""
+    base = EXAMPLE.read_text(encoding="utf-8")
+    text = base.replace("poles = [-4.0, -6.0, -8.0]", "k10 = -5.0\nk11 = -1.0\nk20 = -1.0")  # too weak
+    assert text != base
+    path = tmp_path / "u.toml"
+    path.write_text(text)
+    res = _run("--config", str(path), "--json")
+    assert res.exit_code == 0, res.stderr
+    d = json.loads(res.stdout)
+    t, y = d["tilt_loop"], d["yaw_loop"]
+    assert t["stable"] is False
+    assert all(t[k] is None for k in ("gain_margin_db", "gain_margin_lower_db", "phase_margin_deg", "delay_margin_s"))
+    assert y["stable"] and float(y["gain_margin_db"]) == math.inf and float(y["gain_margin_lower_db"]) == -math.inf
+    assert y["peak_sensitivity_rad_s"] == "inf"  # |S| of k/s rises towards 1 as w -> infinity

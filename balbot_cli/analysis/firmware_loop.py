@@ -48,6 +48,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import partial
+from typing import Any
 
 import numpy as np
 
@@ -59,6 +60,7 @@ from .kernel import Loop, _ro
 from .sampled import MAX_DELAY_STATES, _check_growth, _check_sample_time, _zoh_delta
 
 __all__ = [
+    "CASCADE_SIGNALS",
     "FirmwareModel",
     "firmware_cascade_loops",
     "firmware_cascade_matrices",
@@ -171,12 +173,19 @@ def firmware_model(
 @dataclass(frozen=True)
 class _Signal:
     """One measured signal: ``sample`` (row x at t_k), ``increment`` (int row x dt over the
-    last sample / Ts) or ``odometry`` (running sum of ``gain (row x_k + row x_k-1)``)."""
+    last sample / Ts) or ``odometry`` (running sum of ``gain (row x_k + row x_k-1)``).
+    ``name`` (and unit) names the signal, ``memory`` the odometry's previous ``row x``."""
 
     kind: str
     row: np.ndarray
     filtered: bool = False
     gain: float = 0.0
+    name: tuple[str, str] = ("y", "")
+    memory: tuple[str, str] = ("", "")
+
+
+def _integral_unit(unit: str) -> str:
+    return unit[:-2] if unit.endswith("/s") else f"{unit} s"
 
 
 def _taps(A: np.ndarray, B: np.ndarray, Ts: float, delay: float) -> tuple[np.ndarray, dict[int, np.ndarray]]:
@@ -210,7 +219,9 @@ def _build(
     fw: FirmwareModel,
     closed: Sequence[int],
     delays: Sequence[float] | None = None,
-) -> tuple[np.ndarray, np.ndarray, list[Taps]]:
+    names: Sequence[tuple[str, str]] = (),
+    inputs: Sequence[tuple[str, str]] = (),
+) -> tuple[np.ndarray, np.ndarray, list[Taps], list[tuple[str, str]]]:
     """The firmware's core in delta form (see the module notes).
 
     ``A`` (n, n), ``B`` (n, m): the continuous plant; ``signals``: what the firmware
@@ -218,9 +229,10 @@ def _build(
     the inputs closed inside the core (with their delay states); ``delays``: each
     input's delay, s (default: the firmware's for all).
 
-    Returns ``(D, C, taps)``: ``D = A_core - I`` of the core states (plant, increments,
-    odometry, filters, the closed inputs' delays), ``C`` (m, n_core) the law's rows
-    ``u = -C x_core`` of every input, and one :data:`Taps` per input.
+    Returns ``(D, C, taps, states)``: ``D = A_core - I`` of the core states (plant,
+    increments, odometry, filters, the closed inputs' delays), ``C`` (m, n_core) the law's
+    rows ``u = -C x_core`` of every input, one :data:`Taps` per input, and the core states'
+    ``(name, unit)`` from the plant's ``names`` and the ``inputs``' names.
     """
     n, m = B.shape
     Ts, beta = fw.sample_time, fw.beta
@@ -300,7 +312,14 @@ def _build(
             v[: n + nr] = g
             t[lag] = v
         taps.append(t)
-    return D, C, taps
+    plant = list(names) if names else [(f"x{i + 1}", "") for i in range(n)]
+    states = plant + [(f"int_{sg.name[0]}", _integral_unit(sg.name[1])) for sg in inc]
+    states += [sg.memory for sg in odo] + [sg.name for sg in odo]
+    states += [(f"{signals[k].name[0]}_f[k-1]", signals[k].name[1]) for k in filt]
+    ins = list(inputs) if inputs else [(f"u{c + 1}", "") for c in range(m)]
+    for c in closed:
+        states += [(f"{ins[c][0]}[k-{ll}]", ins[c][1]) for ll in range(1, max(zoh[c]) + 1)]
+    return D, C, taps, states
 
 
 def _delay_lines(D: np.ndarray, taps: Sequence[Taps]) -> tuple[np.ndarray, np.ndarray]:
@@ -329,11 +348,21 @@ def _delay_lines(D: np.ndarray, taps: Sequence[Taps]) -> tuple[np.ndarray, np.nd
 
 
 def _loop(
-    name: str, description: str, D: np.ndarray, C: np.ndarray, taps: Taps, fw: FirmwareModel, delay: float
+    name: str,
+    description: str,
+    D: np.ndarray,
+    C: np.ndarray,
+    taps: Taps,
+    fw: FirmwareModel,
+    delay: float,
+    states: Sequence[tuple[str, str]],
+    u: tuple[str, str],
 ) -> Loop:
-    """A :class:`Loop` broken at the one input of ``taps`` (plant-tap form kept, see :mod:`.sampled`)."""
+    """A :class:`Loop` broken at the one input ``u`` of ``taps`` (plant-tap form kept, see
+    :mod:`.sampled`); ``states``: the core's names and units."""
     Ts = fw.sample_time
     Dm, Bd = _delay_lines(D, [taps])
+    states = [*states, *((f"{u[0]}[k-{ll}]", u[1]) for ll in range(1, max(taps) + 1))]
     Cd = np.concatenate([C, np.zeros(Dm.shape[0] - D.shape[0])])[None, :]
     out = Loop(
         name=name,
@@ -343,6 +372,7 @@ def _loop(
         C=Cd,
         dt=Ts,
         delay=delay,
+        state_names=tuple(states),
     )
     plant = (_ro(D / Ts), _ro(C[None, :]), tuple((lag, _ro(g / Ts)) for lag, g in sorted(taps.items())))
     out._cache["pform"] = (_ro(Dm / Ts), _ro(Bd / Ts), out.C, plant)
@@ -361,12 +391,28 @@ def _checked(loop: Loop, fw: FirmwareModel) -> None:
     _check_growth(loop, Ts, Dx, [])
 
 
-def _velocity(fw: FirmwareModel, row: np.ndarray) -> _Signal:
-    return _Signal("increment" if fw.velocity == "encoders" else "sample", row, filtered=fw.beta is not None)
+def _velocity(fw: FirmwareModel, row: np.ndarray, name: tuple[str, str] = ("v", "m/s")) -> _Signal:
+    kind = "increment" if fw.velocity == "encoders" else "sample"
+    return _Signal(kind, row, filtered=fw.beta is not None, name=name)
 
 
 def _yaw_rate(fw: FirmwareModel, row: np.ndarray) -> _Signal:
-    return _Signal("increment" if fw.yaw_rate == "encoders" else "sample", row, filtered=fw.beta is not None)
+    kind = "increment" if fw.yaw_rate == "encoders" else "sample"
+    return _Signal(kind, row, filtered=fw.beta is not None, name=("theta_dot", "rad/s"))
+
+
+_TILT_STATES = (("alpha", "rad"), ("alpha_dot", "rad/s"), ("v", "m/s"))
+CASCADE_SIGNALS: tuple[tuple[str, str], ...] = (
+    ("e_along", "m"),
+    ("e_cross", "m"),
+    ("e_theta", "rad"),
+    ("alpha", "rad"),
+    ("alpha_dot", "rad/s"),
+    ("e_v", "m/s"),
+    ("theta_dot", "rad/s"),
+)
+"""Short names and units of the error coordinates of :data:`~.cascade_jacobian.CASCADE_STATES`."""
+_U = (("u1", "N m"), ("u2", "N m"))
 
 
 def _with_rebuild(loop: Loop, build: Callable[[float], Loop]) -> Loop:
@@ -391,10 +437,11 @@ def firmware_tilt_loop(robot: RobotParams, gains: InnerGains, fw: FirmwareModel)
     """
     A, B = linearize(robot)
     eye = np.eye(3)
-    signals = [_Signal("sample", eye[0]), _Signal("sample", eye[1]), _velocity(fw, eye[2])]
+    signals = [_Signal("sample", eye[0], name=_TILT_STATES[0]), _Signal("sample", eye[1], name=_TILT_STATES[1])]
+    signals.append(_velocity(fw, eye[2]))
     G = gains.as_array()[None, :]
     _checked(Loop(name="tilt", description="", A=A, B=B, C=G), fw)
-    D, C, taps = _build(A, B, signals, G, fw, closed=())
+    D, C, taps, names = _build(A, B, signals, G, fw, closed=(), names=_TILT_STATES, inputs=_U[1:])
     loop = _loop(
         "tilt",
         "tilt/velocity loop, eqs. (31)-(32), broken at the plant input u2 = tau1 + tau2",
@@ -403,6 +450,8 @@ def firmware_tilt_loop(robot: RobotParams, gains: InnerGains, fw: FirmwareModel)
         taps[0],
         fw,
         fw.delay,
+        names,
+        _U[1],
     )
     return _with_rebuild(loop, partial(_tilt_with_delay, robot, gains, fw))
 
@@ -416,22 +465,28 @@ def firmware_yaw_loop(k: float, fw: FirmwareModel) -> Loop:
     A, B = np.zeros((1, 1)), np.ones((1, 1))
     G = np.array([[float(k)]])
     _checked(Loop(name="yaw", description="", A=A, B=B, C=G), fw)
-    D, C, taps = _build(A, B, [_yaw_rate(fw, np.ones(1))], G, fw, closed=())
-    loop = _loop("yaw", "inner yaw loop theta'' = w, eq. (29), broken at w", D, C[0], taps[0], fw, fw.delay)
+    w = ("w", "rad/s^2")
+    D, C, taps, names = _build(A, B, [_yaw_rate(fw, np.ones(1))], G, fw, (), names=(("theta_dot", "rad/s"),))
+    what = "inner yaw loop theta'' = w, eq. (29), broken at w"
+    loop = _loop("yaw", what, D, C[0], taps[0], fw, fw.delay, names, w)
     return _with_rebuild(loop, partial(_yaw_with_delay, k, fw))
 
 
 def _cascade_plant(
-    law: ControlLaw, speed: float, fw: FirmwareModel
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, tuple[_Signal, ...]]:
-    """``(A, B, G, keep, signals)`` of the cascade as the firmware sees it (see the module notes)."""
+    law: ControlLaw, speed: float, fw: FirmwareModel, full: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, tuple[_Signal, ...], list[tuple[str, str]]]:
+    """``(A, B, G, keep, signals, names)`` of the cascade as the firmware sees it (see the module notes).
+
+    The plant states the law never sees (the along-track error under the paper's law, the
+    true cross-track error beside the odometry's) are left out, unless ``full``.
+    """
     J, Bu, K = cascade_matrices(law, speed)
     F = J + Bu @ K  # the plant alone
     a0 = float(law.outer.a0)
     keep = list(range(7))
-    if a0 == 0.0:
+    if a0 == 0.0 and not full:
         keep.remove(0)  # the along-track error feeds nothing back (exactly)
-    if fw.odometry:
+    if fw.odometry and not full:
         keep.remove(1)  # the firmware sees its own cross-track estimate, never the true one
     A = F[np.ix_(keep, keep)]
     B = Bu[keep]
@@ -444,16 +499,23 @@ def _cascade_plant(
         if s == 0 and a0 == 0.0:
             continue
         if s == 1 and fw.odometry:  # y_k = y_k-1 + V Ts (e_th,k + e_th,k-1) / 2 to first order
-            signals.append(_Signal("odometry", eye[idx[2]], gain=0.5 * V * fw.sample_time))
+            odo = _Signal(
+                "odometry",
+                eye[idx[2]],
+                gain=0.5 * V * fw.sample_time,
+                name=("e_cross_odometry", "m"),
+                memory=("e_theta[k-1]", "rad"),
+            )
+            signals.append(odo)
         elif s == 5:
-            signals.append(_velocity(fw, eye[idx[5]]))
+            signals.append(_velocity(fw, eye[idx[5]], CASCADE_SIGNALS[5]))
         elif s == 6:
             signals.append(_yaw_rate(fw, eye[idx[6]]))
         else:
-            signals.append(_Signal("sample", eye[idx[s]]))
+            signals.append(_Signal("sample", eye[idx[s]], name=CASCADE_SIGNALS[s]))
         cols.append(s)
     G = K[:, cols]
-    return A, B, G, np.array(keep), tuple(signals)
+    return A, B, G, np.array(keep), tuple(signals), [CASCADE_SIGNALS[s] for s in keep]
 
 
 def firmware_cascade_loops(law: ControlLaw, speed: float, fw: FirmwareModel) -> tuple[Loop, Loop]:
@@ -463,13 +525,13 @@ def firmware_cascade_loops(law: ControlLaw, speed: float, fw: FirmwareModel) -> 
 
 def _cascade_loop(law: ControlLaw, speed: float, fw: FirmwareModel, j: int, delay: float | None = None) -> Loop:
     """The cascade broken at input j; ``delay``: that input's delay (default the firmware's)."""
-    A, B, G, _, signals = _cascade_plant(law, speed, fw)
+    A, B, G, _, signals, plant = _cascade_plant(law, speed, fw)
     _checked(Loop(name="cascade", description="", A=A, B=B[:, j], C=np.zeros(A.shape[0])), fw)
     name, what = (("u1", "yaw input u1"), ("u2", "tilt/velocity input u2"))[j]
     dj = fw.delay if delay is None else float(delay)
     delays = [fw.delay, fw.delay]
     delays[j] = dj
-    D, C, taps = _build(A, B, signals, G, fw, closed=(1 - j,), delays=delays)
+    D, C, taps, names = _build(A, B, signals, G, fw, closed=(1 - j,), delays=delays, names=plant, inputs=_U)
     loop = _loop(
         f"cascade-{name}",
         f"whole cascade as the firmware runs it (outer + inner loops, model) broken at the {what}, others closed",
@@ -478,27 +540,29 @@ def _cascade_loop(law: ControlLaw, speed: float, fw: FirmwareModel, j: int, dela
         taps[j],
         fw,
         dj,
+        names,
+        _U[j],
     )
     return _with_rebuild(loop, partial(_cascade_loop, law, speed, fw, j))
 
 
-def firmware_cascade_matrices(law: ControlLaw, speed: float, fw: FirmwareModel) -> dict[str, np.ndarray]:
+def firmware_cascade_matrices(law: ControlLaw, speed: float, fw: FirmwareModel) -> dict[str, Any]:
     """The sampled cascade with both plant inputs broken, as one discrete system.
 
     Returns ``Ad`` (the core plus one delay line per input): ``x[k+1] = Ad x[k] + Bd u[k]``,
     ``Dd = Ad - I`` (exact), ``Bd`` (N, 2), ``Cd`` (2, N) with the law ``u = -Cd x``
-    (closing ``u = -y`` gives the firmware's closed loop ``Ad - Bd Cd``), ``keep``: which
-    error coordinates of :data:`~.cascade_jacobian.CASCADE_STATES` are plant states, and
-    ``sizes``: the number of plant, increment, odometry, filter and delay states, in
-    that order.
+    (closing ``u = -y`` gives the firmware's closed loop ``Ad - Bd Cd``), ``states``: the
+    ``(name, unit)`` of each state (all seven error coordinates, then the increments,
+    odometry, filters, delays), and ``keep``: the error coordinates among them (all).
+    The true along-track error of the paper's law and the true cross-track error beside
+    the odometry's estimate are states the law never sees: marginal modes (z = 1) of the
+    closed loop, as on the robot (the odometry drifts).
     """
-    A, B, G, keep, signals = _cascade_plant(law, speed, fw)
-    D, C, taps = _build(A, B, signals, G, fw, closed=())
+    A, B, G, keep, signals, plant = _cascade_plant(law, speed, fw, full=True)
+    D, C, taps, names = _build(A, B, signals, G, fw, closed=(), names=plant, inputs=_U)
     Dm, Bd = _delay_lines(D, taps)
     Cd = np.zeros((2, Dm.shape[0]))
     Cd[:, : D.shape[0]] = C
-    nr = sum(s.kind == "increment" for s in signals)
-    no = sum(s.kind == "odometry" for s in signals)
-    nf = sum(s.filtered for s in signals)
-    sizes = np.array([A.shape[0], nr, 2 * no, nf, Dm.shape[0] - D.shape[0]])
-    return {"Ad": np.eye(Dm.shape[0]) + Dm, "Dd": Dm, "Bd": Bd, "Cd": Cd, "keep": keep, "sizes": sizes}
+    for c, t in enumerate(taps):
+        names += [(f"{_U[c][0]}[k-{ll}]", _U[c][1]) for ll in range(1, max(t) + 1)]
+    return {"Ad": np.eye(Dm.shape[0]) + Dm, "Dd": Dm, "Bd": Bd, "Cd": Cd, "keep": keep, "states": tuple(names)}

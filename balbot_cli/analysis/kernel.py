@@ -65,6 +65,9 @@ class Loop:
     rebuild : callable or None
         ``rebuild(delay) -> Loop``: the same sampled loop with another plant-input delay
         (s), for the exact delay margin; ``None`` for a continuous loop.
+    state_names : tuple of (str, str)
+        ``(name, unit)`` of each state, when the builder knows them (the firmware loops);
+        empty otherwise.
     """
 
     name: str
@@ -75,6 +78,7 @@ class Loop:
     dt: float | None = None
     delay: float = 0.0
     rebuild: Callable[[float], Loop] | None = field(default=None, compare=False, repr=False)
+    state_names: tuple[tuple[str, str], ...] = field(default=(), compare=False, repr=False)
     _cache: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:

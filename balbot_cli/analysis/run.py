@@ -49,6 +49,8 @@ class Analysis:
         The whole cascade as the firmware runs it, broken at u1 and at u2 (when both a
         sample time and the cascade are analysed); their margins in
         :attr:`cascade_sampled`, computed on first read.
+    law : ControlLaw or None
+        The law analysed (for the systems of :func:`~.systems.loop_systems`).
     """
 
     v0: float
@@ -65,6 +67,7 @@ class Analysis:
     notes: tuple[str, ...]
     firmware: FirmwareModel | None = None
     cascade_sampled_loops: tuple[Loop, ...] = ()
+    law: ControlLaw | None = None
 
     @cached_property
     def cascade_sampled(self) -> tuple[LoopAnalysis, ...]:
@@ -172,4 +175,5 @@ def analyze(
         notes=tuple(notes),
         firmware=firmware,
         cascade_sampled_loops=fw_cascade,
+        law=law,
     )

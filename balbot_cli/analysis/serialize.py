@@ -1,4 +1,21 @@
-"""The analysis as JSON-ready values (``balbot analyze --json``, ``analysis.json``)."""
+"""The analysis as JSON-ready values (``balbot analyze --json``, ``analysis.json``).
+
+JSON has no infinity, and a margin can be infinite (the loop tolerates any change of
+that kind) or not exist at all (an unstable loop has no margins; a frequency where no
+crossover is). The two read differently here: an infinite value is the string ``"inf"``
+(or ``"-inf"``), one that does not exist is ``null``; every other value is a number:
+
+* stable loop, no boundary above: ``gain_margin`` and ``gain_margin_db`` ``"inf"``, their
+  ``phase_crossover_rad_s`` ``null``; none below: ``gain_margin_lower`` ``0`` (the gain may
+  fall to zero), ``gain_margin_lower_db`` ``"-inf"``, ``phase_crossover_lower_rad_s`` ``null``;
+* no gain crossover: ``phase_margin_deg`` and ``delay_margin_s`` ``"inf"``, their
+  crossover frequencies ``null``; a disk covering every gain: ``disk_gain_margin_db``
+  ``"inf"``; T identically zero: ``peak_complementary_db`` ``"-inf"``;
+* a peak reached as w -> infinity: its ``*_rad_s`` ``"inf"``;
+* an unstable loop: every margin ``null``.
+
+``float("inf")`` in Python and ``str2double("inf")`` in MATLAB read the strings back.
+"""
 
 from __future__ import annotations
 
@@ -27,29 +44,43 @@ def _pairs(z: np.ndarray) -> list[list[float]]:
     return [[float(np.real(c)), float(np.imag(c))] for c in np.asarray(z, dtype=complex)]
 
 
+def _value(x: float | None, missing: float | None = None) -> float | str | None:
+    """A number; ``"inf"``/``"-inf"`` for an infinite one (or ``missing`` for ``None``); else ``null``."""
+    if x is None:
+        x = missing
+    if x is None:
+        return None
+    x = float(x)
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    return None if math.isnan(x) else x
+
+
 def margins_dict(m: Margins) -> dict[str, Any]:
-    """The margins as plain JSON values (``None`` where a margin does not exist)."""
+    """The margins as plain JSON values (see the module notes: ``"inf"`` infinite, ``null`` none)."""
+    inf = math.inf if m.stable else None  # a stable loop's missing margin is infinite; an unstable loop has none
+    zero = 0.0 if m.stable else None
     return {
         "stable": m.stable,
-        "gain_margin_db": _num(m.gain_margin_db),
-        "gain_margin_lower_db": _num(m.gain_margin_lower_db),
-        "phase_margin_deg": _num(m.phase_margin_deg),
-        "delay_margin_s": _num(m.delay_margin_s),
-        "disk_margin": _num(m.disk_margin),
-        "disk_gain_margin_db": _num(m.disk_gain_margin_db),
-        "disk_phase_margin_deg": _num(m.disk_phase_margin_deg),
-        "peak_sensitivity_db": _num(m.peak_sensitivity_db),
-        "peak_complementary_db": _num(m.peak_complementary_db),
-        "gain_margin": _num(m.gain_margin),
-        "gain_margin_lower": _num(m.gain_margin_lower),
-        "phase_crossover_rad_s": _num(m.phase_crossover_rad_s),
-        "phase_crossover_lower_rad_s": _num(m.phase_crossover_lower_rad_s),
-        "gain_crossover_rad_s": _num(m.gain_crossover_rad_s),
-        "delay_crossover_rad_s": _num(m.delay_crossover_rad_s),
+        "gain_margin_db": _value(m.gain_margin_db, inf),
+        "gain_margin_lower_db": _value(m.gain_margin_lower_db, None if inf is None else -inf),
+        "phase_margin_deg": _value(m.phase_margin_deg, inf),
+        "delay_margin_s": _value(m.delay_margin_s, inf),
+        "disk_margin": _value(m.disk_margin),
+        "disk_gain_margin_db": _value(m.disk_gain_margin_db, inf),
+        "disk_phase_margin_deg": _value(m.disk_phase_margin_deg),
+        "peak_sensitivity_db": _value(m.peak_sensitivity_db),
+        "peak_complementary_db": _value(m.peak_complementary_db, None if inf is None else -inf),
+        "gain_margin": _value(m.gain_margin, inf),
+        "gain_margin_lower": _value(m.gain_margin_lower, zero),
+        "phase_crossover_rad_s": _value(m.phase_crossover_rad_s),
+        "phase_crossover_lower_rad_s": _value(m.phase_crossover_lower_rad_s),
+        "gain_crossover_rad_s": _value(m.gain_crossover_rad_s),
+        "delay_crossover_rad_s": _value(m.delay_crossover_rad_s),
         "gain_crossovers_rad_s": [float(w) for w in m.gain_crossovers_rad_s],
         "phase_margins_deg": [float(p) for p in m.phase_margins_deg],
-        "peak_sensitivity_rad_s": _num(m.peak_sensitivity_rad_s),
-        "peak_complementary_rad_s": _num(m.peak_complementary_rad_s),
+        "peak_sensitivity_rad_s": _value(m.peak_sensitivity_rad_s),
+        "peak_complementary_rad_s": _value(m.peak_complementary_rad_s),
         "open_loop_unstable_poles": m.open_loop_unstable_poles,
         "encirclements": m.encirclements,
     }
@@ -100,8 +131,8 @@ def cascade_dict(c: CascadeAnalysis) -> dict[str, Any]:
     loops = {la.loop.name.removeprefix("cascade-"): loop_dict(la) for la in c.loops}
     flat: dict[str, Any] = {}
     for key, pick in _WORST.items():
-        vals = [v[key] for v in loops.values() if v[key] is not None]
-        flat[key] = pick(vals) if vals else None
+        vals = [float(v[key]) for v in loops.values() if v[key] is not None]  # float("inf") reads "inf"
+        flat[key] = _value(pick(vals)) if vals else None
     extra: dict[str, Any] = {}
     if c.along_track_gain != 0.0:  # the paper's law keeps its output as it was
         z, zp = c.along_track_mode, c.along_track_predicted

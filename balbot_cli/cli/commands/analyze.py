@@ -32,9 +32,11 @@ ExportOption = Annotated[
     str | None,
     typer.Option(
         "--export",
-        help="Write the loops as linear systems (A, B, C, D, sample time, state/input/output names and units) "
-        "to this file: .json, .npz or .mat (MATLAB). Tilt loop at u2, yaw loop at u1, the sampled loops when "
-        "a sample time is set, the linearised cascade.",
+        help="Write the loops, closed loops, plant and controller as linear systems (A, B, C, D, sample time "
+        "(0: continuous), state/input/output names and units, feedback sign, delay in the states, marginal "
+        "modes) to this file: .json, .npz or .mat (MATLAB/Octave). The tilt loop at u2, the inner yaw loop at w, "
+        "the cascade broken at u1 and at u2, their sampled versions as the firmware runs them when a sample "
+        "time is set, the cascade, the closed loops, the plant and the controller.",
     ),
 ]
 _EXPORT_SUFFIXES = (".json", ".npz", ".mat")
