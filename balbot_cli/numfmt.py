@@ -11,10 +11,12 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-__all__ = ["INFINITE", "NOT_APPLICABLE", "fmt_complex", "fmt_num", "fmt_quantity"]
+__all__ = ["INFINITE", "NEG_INFINITE", "NOT_APPLICABLE", "fmt_complex", "fmt_margin", "fmt_num", "fmt_quantity"]
 
 INFINITE = "\u221e"
 """How a margin that does not exist (``None``: the loop tolerates any change) is shown."""
+NEG_INFINITE = "-" + INFINITE
+"""How a lower gain margin that does not exist (the gain may fall to zero: -inf dB) is shown."""
 NOT_APPLICABLE = "\u2013"
 """How a figure that does not apply (no crossover, unstable loop) is shown."""
 
@@ -49,6 +51,30 @@ def fmt_num(value: Any, *, none: str = INFINITE, digits: int = 4) -> str:
         return INFINITE if x > 0 else "-" + INFINITE
     text = f"{x:.{digits}g}"
     return "0" if text == "-0" else text
+
+
+def fmt_margin(value: Any, unit: str = "", *, toward_zero: bool = False, digits: int = 4) -> str:
+    """A stability margin for a reader: the one rule of ``balbot analyze`` and the report.
+
+    A margin that does not exist because the loop tolerates any change of that kind
+    (``None``) is infinite in the direction the margin measures: ``∞`` (the gain may grow
+    without limit, any phase or delay) or, for a lower gain margin (``toward_zero``, in
+    dB), ``-∞`` (the gain may fall to zero). Other values as :func:`fmt_num`; the unit
+    follows after a space when given.
+
+    Parameters
+    ----------
+    value : float or None
+        The margin in its display unit.
+    unit : str
+        Its unit (``"dB"``, ``"deg"``, ``"ms"``); empty for a table cell with a unit column.
+    toward_zero : bool
+        A lower gain margin (worse towards zero: a negative number of dB).
+    digits : int
+        Significant digits.
+    """
+    text = fmt_num(value, none=NEG_INFINITE if toward_zero else INFINITE, digits=digits)
+    return f"{text} {unit}" if unit else text
 
 
 def fmt_quantity(value: Any, unit: str = "", *, none: str = "inf", digits: int = 4) -> str:

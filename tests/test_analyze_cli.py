@@ -70,7 +70,9 @@ def test_text_table():
     assert fmt_quantity(tilt.phase_margin_deg, "deg") in out and fmt_quantity(yaw_pm, "deg") in out
     assert fmt_quantity(1e3 * yaw_dm, "ms") in out  # yaw delay margin pi / (2 k)
     row = next(line for line in out.splitlines() if line.startswith("gain margin, upper"))
-    assert row.split()[3:7] == ["inf", "dB", "inf", "dB"]  # a missing margin is shown as inf
+    assert row.split()[3:7] == ["\u221e", "dB", "\u221e", "dB"]  # a missing margin is shown as infinite
+    lower = next(line for line in out.splitlines() if line.startswith("gain margin, lower"))
+    assert lower.split()[5:7] == ["-\u221e", "dB"]  # the yaw loop's gain may fall to zero, as in the report
     assert "marginal to first order" in out and "along-track" in out
     assert "tilt sampled" not in out  # no sample time: no sampled columns
 

@@ -10,7 +10,7 @@ import numpy as np
 
 from ..controller import outer_law
 from ..figures import LOOP_FIGURES, Figure
-from ..numfmt import fmt_complex, fmt_num, fmt_quantity
+from ..numfmt import fmt_complex, fmt_margin, fmt_num, fmt_quantity
 
 __all__ = ["format_text"]
 
@@ -27,9 +27,11 @@ def _cell(m: Any, f: Figure) -> str:
     value = getattr(m, f.key)
     if f.parent is not None and getattr(m, f.parent) is None:
         return "-"  # no crossover: the margin it qualifies does not exist
-    if value is None and f.worse == "toward_zero":
-        return f"-inf {f.shown_unit}"  # the gain may fall to zero
-    return _f(f.shown(value), f.shown_unit)
+    if f.worse == "none":  # a crossover frequency, not a margin
+        return _f(f.shown(value), f.shown_unit)
+    v = f.shown(value)
+    finite = None if v is None or not math.isfinite(v) else v
+    return fmt_margin(finite, f.shown_unit, toward_zero=f.worse == "toward_zero")  # the report's rule too
 
 
 def _rows(la: Any) -> list[str]:

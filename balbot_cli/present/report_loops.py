@@ -6,7 +6,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from ..figures import LOOP_FIGURES, Figure
-from ..numfmt import NOT_APPLICABLE, fmt_num
+from ..numfmt import NOT_APPLICABLE, fmt_margin, fmt_num
 from .report_common import cell, fmt_list
 from .report_figures import ANALYSIS_FIGURES, EmbeddedFigure
 
@@ -25,7 +25,7 @@ def _margin_text(m: Any, f: Figure) -> str:
         if getattr(m, f.parent) is None:
             return NOT_APPLICABLE  # the margin it belongs to does not exist
         return fmt_num(value, none=NOT_APPLICABLE)
-    return fmt_num(f.shown(value))
+    return fmt_margin(f.shown(value), toward_zero=f.worse == "toward_zero")  # the rule analyze's table follows
 
 
 def _loops(a: Any) -> list[tuple[str, str, Any]]:
