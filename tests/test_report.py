@@ -246,12 +246,13 @@ _CROSSOVERS = {"phase_crossover_rad_s": "gain_margin_db", "phase_crossover_lower
 
 def _check_loop(cells: dict, key: str, loop: dict) -> None:
     assert cells[f"{key}.stable"] == "stable"
-    for k in _MARGIN_KEYS:
-        assert cells[f"{key}.{k}"] == fmt_num(loop[k]), (key, k)
+    for k in _MARGIN_KEYS:  # analyze's JSON: "inf"/"-inf" infinite (float() reads them), null none
+        assert cells[f"{key}.{k}"] == fmt_num(None if loop[k] is None else float(loop[k])), (key, k)
     for k, margin in _CROSSOVERS.items():
-        assert cells[f"{key}.{k}"] == ("\u2013" if loop[margin] is None else fmt_num(loop[k])), (key, k)
+        infinite = loop[margin] is None or isinstance(loop[margin], str)
+        assert cells[f"{key}.{k}"] == ("\u2013" if infinite else fmt_num(loop[k])), (key, k)
     dm = loop["delay_margin_s"]
-    assert cells[f"{key}.delay_margin_ms"] == fmt_num(None if dm is None else 1e3 * dm)
+    assert cells[f"{key}.delay_margin_ms"] == fmt_num(None if dm is None else 1e3 * float(dm))
     assert cells[f"{key}.encirclements"] == f"{loop['encirclements']} / {loop['open_loop_unstable_poles']}"
     assert cells[f"{key}.poles"] == _fmt_list(loop["poles"])
 
