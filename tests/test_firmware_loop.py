@@ -177,7 +177,7 @@ W = np.geomspace(0.05, 0.98 * math.pi / 0.01, 50)
 
 
 @pytest.mark.usefixtures("_hold_sign")
-@pytest.mark.parametrize("case", range(3))
+@pytest.mark.parametrize("case", [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)])
 def test_sampled_cascade_is_the_linearised_firmware(case):
     name, cfg = _cases()[case]
     a = analyze_config(cfg, loci=False)

@@ -51,7 +51,9 @@ def _check(m: an.Margins, loop: an.Loop, expected_count: int) -> None:
     assert m.encirclements == m.open_loop_unstable_poles - Z  # the Nyquist criterion, N = P - Z
 
 
-@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize(
+    "seed", [0, 1, pytest.param(2, marks=pytest.mark.slow), pytest.param(3, marks=pytest.mark.slow)]
+)
 def test_cascade_count_with_along_track_gain_matches_python_control_and_eigenvalues(random_robot, seed):
     rng = np.random.default_rng(seed)
     law = random_law(rng, random_robot(rng))
