@@ -126,6 +126,12 @@ class FirmwareModel:
         parts = [f"sampled at Ts = {self.sample_time:g} s (ZOH)"]
         if self.delay:
             parts.append(f"plant-input delay {self.delay:g} s")
+        return ", ".join([*parts, *self.extras])
+
+    @property
+    def extras(self) -> tuple[str, ...]:
+        """What the firmware adds to a ZOH controller on ideal sensors, in words (may be empty)."""
+        parts = []
         if self.beta is not None:
             parts.append(f"velocity filter beta = {self.beta:.6g}")
         if self.velocity == "encoders":
@@ -134,7 +140,7 @@ class FirmwareModel:
             parts.append("theta' from encoder differences")
         if self.odometry:
             parts.append("pose from odometry")
-        return ", ".join(parts)
+        return tuple(parts)
 
 
 def firmware_model(

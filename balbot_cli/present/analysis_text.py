@@ -68,8 +68,11 @@ def format_text(source: str, a: Any, out_dir: Path | None = None) -> str:
     if a.sample_time is not None:
         lines.append(
             f"sampled: Ts = {a.sample_time:g} s ({1 / a.sample_time:g} Hz), ZOH plant, plant-input delay "
-            f"{a.delay:g} s as exact extra discrete states; their delay margin is the extra delay on top"
+            f"{a.delay:g} s as exact extra discrete states; their delay margin is the extra delay on top "
+            "(the exact critical delay)"
         )
+        if a.firmware is not None and a.firmware.extras:
+            lines.append("  as the firmware runs them: " + ", ".join(a.firmware.extras))
     lines.append("")
     lines.append(" " * w0 + "".join(name.rjust(wd) for (name, _), wd in zip(cols, widths, strict=True)))
     for i, label in enumerate(_LABELS):
