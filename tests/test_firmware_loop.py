@@ -2,7 +2,7 @@
 
 The firmware's loop is built here from the code that runs: the sensors' measurement
 (``simulation.sensors.measure_core``, with its odometry state) and the Python sampled
-controller (``controller.sampled.sampled_core``, which the exported C equals, with its
+controller (``controller.sampled.SampledController``, which the exported C equals, with its
 velocity filter), each linearised numerically (fourth-order central differences) about
 the nominal, fault-free path of a straight line; the plant is the model of eq. (12)
 (``model.dynamics``) linearised numerically the same way, held by a ZOH over each sample
@@ -30,8 +30,7 @@ from independent import _hold
 import balbot_cli.controller.sampled as sampled_mod
 from balbot_cli import analysis as an
 from balbot_cli.config import load_config
-from balbot_cli.controller import ControlLaw, OuterLoop, filter_coefficient, inner_constants
-from balbot_cli.controller.sampled import NO_FILTER, sampled_core
+from balbot_cli.controller import ControlLaw, OuterLoop, SampledController
 from balbot_cli.model import dynamics
 from balbot_cli.pipeline import analyze_config, law_from_config
 from balbot_cli.reference import line_reference
@@ -59,7 +58,7 @@ class FirmwareLinear:
     plant input is ``(u1, u2)``, ``tau1 = (u2 + u1) / 2``, ``tau2 = (u2 - u1) / 2``.
     """
 
-    def __init__(self, law: ControlLaw, V: float, Ts: float, delay: float, beta, sensors: SensorModel | None):
+    def __init__(self, law: ControlLaw, V: float, Ts: float, delay: float, cutoff, sensors: SensorModel | None):
         p = law.robot
         self.Ts = Ts
         s0 = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, V, 0.0])
@@ -90,14 +89,17 @@ class FirmwareLinear:
             Jm = jacobian(sense, np.concatenate([s1, o0]), np.full(13, 1e-4))
             Ms, Mo, Fs, Fo = Jm[:7, :8], Jm[:7, 8:], Jm[7:, :8], Jm[7:, 8:]
         meas0 = np.array([V * Ts, 0.0, 0.0, 0.0, 0.0, V, 0.0])
-        o = law.outer
-        ci = inner_constants(law)
-        b = NO_FILTER if beta is None else beta
+        # the Python sampled controller (the one the C export equals), through its public step:
+        # one step at t_0 from balbot_init starts it (sgn +1, the filter at the measurement)
+        ctrl = SampledController(law, Ts, cutoff)
+        state0 = ctrl.initial()
+        state1, _ = ctrl.step(state0, (0.0, 0.0, 0.0, 0.0, 0.0, V, 0.0), line_reference((0.0, 0.0), 0.0, V).raw(0.0))
 
         def control(z):
-            out = sampled_core(1.0, z[7], z[8], *z[:7], ref, o.a1, o.a2, o.a3, o.d0, o.a0, ci, b)
-            _, vf, thf, tau1, tau2, *_ = out
-            return np.array([tau1 - tau2, tau1 + tau2, vf, thf])
+            st = list(state1)
+            st[1], st[2] = z[7], z[8]  # the filtered v and theta' (the state's second and third entries)
+            new, out = ctrl.step(tuple(st), tuple(z[:7]), ref)
+            return np.array([out.tau1 - out.tau2, out.tau1 + out.tau2, new[1], new[2]])
 
         Jc = jacobian(control, np.concatenate([meas0, [V, 0.0]]), np.full(9, 1e-4))
         Cm, Cf = Jc[:, :7], Jc[:, 7:]  # rows u1, u2, v_f', thd_f'
@@ -169,8 +171,7 @@ def _cases():
 def _linear(cfg, law, V):
     fw = cfg.firmware
     sens = None if cfg.sensors is None else dataclasses.replace(cfg.sensors, encoder_cpr=None)
-    beta = filter_coefficient(fw.sample_time, fw.velocity_cutoff_hz)
-    return FirmwareLinear(law, V, fw.sample_time, fw.delay, beta, sens)
+    return FirmwareLinear(law, V, fw.sample_time, fw.delay, fw.velocity_cutoff_hz, sens)
 
 
 W = np.geomspace(0.05, 0.98 * math.pi / 0.01, 50)
@@ -223,10 +224,10 @@ def test_sampled_delay_margin_is_the_firmwares_critical_delay():
     law = dataclasses.replace(law_from_config(cfg), outer=OuterLoop(a1=0.0, a2=0.0, a3=0.0, d0=1.0, a0=0.0))
     fw = cfg.firmware
     sens = dataclasses.replace(cfg.sensors, encoder_cpr=None)
-    beta = filter_coefficient(fw.sample_time, fw.velocity_cutoff_hz)
+    cutoff = fw.velocity_cutoff_hz
 
     def unstable(extra: float) -> bool:  # the yaw loop (its margin 181 ms) stays stable meanwhile
-        ev = np.linalg.eigvals(FirmwareLinear(law, 1.0, fw.sample_time, fw.delay + extra, beta, sens).closed())
+        ev = np.linalg.eigvals(FirmwareLinear(law, 1.0, fw.sample_time, fw.delay + extra, cutoff, sens).closed())
         return bool(np.any((np.abs(ev) > 1.0 + 1e-12) & (np.abs(ev - 1.0) > 1e-4)))
 
     tau = m.delay_margin_s
