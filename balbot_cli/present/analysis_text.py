@@ -10,7 +10,7 @@ import numpy as np
 
 from ..controller import outer_law
 from ..figures import LOOP_FIGURES, Figure
-from ..numfmt import fmt_complex, fmt_quantity
+from ..numfmt import fmt_complex, fmt_margin, fmt_num, fmt_quantity
 
 __all__ = ["format_text"]
 
@@ -27,9 +27,11 @@ def _cell(m: Any, f: Figure) -> str:
     value = getattr(m, f.key)
     if f.parent is not None and getattr(m, f.parent) is None:
         return "-"  # no crossover: the margin it qualifies does not exist
-    if value is None and f.worse == "toward_zero":
-        return f"-inf {f.shown_unit}"  # the gain may fall to zero
-    return _f(f.shown(value), f.shown_unit)
+    if f.worse == "none":  # a crossover frequency, not a margin
+        return _f(f.shown(value), f.shown_unit)
+    v = f.shown(value)
+    finite = None if v is None or not math.isfinite(v) else v
+    return fmt_margin(finite, f.shown_unit, toward_zero=f.worse == "toward_zero")  # the report's rule too
 
 
 def _rows(la: Any) -> list[str]:
@@ -66,8 +68,11 @@ def format_text(source: str, a: Any, out_dir: Path | None = None) -> str:
     if a.sample_time is not None:
         lines.append(
             f"sampled: Ts = {a.sample_time:g} s ({1 / a.sample_time:g} Hz), ZOH plant, plant-input delay "
-            f"{a.delay:g} s as exact extra discrete states; their delay margin is the extra delay on top"
+            f"{a.delay:g} s as exact extra discrete states; their delay margin is the extra delay on top "
+            "(the exact critical delay)"
         )
+        if a.firmware is not None and a.firmware.extras:
+            lines.append("  as the firmware runs them: " + ", ".join(a.firmware.extras))
     lines.append("")
     lines.append(" " * w0 + "".join(name.rjust(wd) for (name, _), wd in zip(cols, widths, strict=True)))
     for i, label in enumerate(_LABELS):
@@ -107,7 +112,7 @@ def format_text(source: str, a: Any, out_dir: Path | None = None) -> str:
         if c.marginal.size:
             lines.append(
                 "  marginal to first order: "
-                + ", ".join(f"{z.real:.2e}" for z in c.marginal)
+                + ", ".join(_z(z) for z in c.marginal)
                 + " (along-track error: e1 = w1(d) sgn(d_v) d is quadratic in d, no linear feedback)"
             )
         if c.along_track_mode is not None and c.along_track_predicted is not None:
@@ -115,8 +120,26 @@ def format_text(source: str, a: Any, out_dir: Path | None = None) -> str:
                 f"  along-track mode: {_z(c.along_track_mode)} 1/s (predicted from eq. 31 with a0 = "
                 f"{c.along_track_gain:g} 1/s: {_z(c.along_track_predicted)}; -a0 to first order)"
             )
-        sep = "n/a (an unstable mode)" if c.separation is None else f"{c.separation:.3g}"
-        lines.append(f"  time-scale separation (slowest inner / fastest outer decay rate): {sep}")
+        for la in a.cascade_sampled:
+            m = la.margins
+            where = la.loop.name.removeprefix("cascade-")
+            if not m.stable:
+                lines.append(f"  sampled @{where} (every firmware state): UNSTABLE")
+                continue
+            fig = {f.key: f for f in LOOP_FIGURES}
+            gm = f"{_cell(m, fig['gain_margin_db'])} / {_cell(m, fig['gain_margin_lower_db'])}"
+            lines.append(
+                f"  sampled @{where} (every firmware state): GM {gm}, PM {_cell(m, fig['phase_margin_deg'])}, "
+                f"delay margin {_cell(m, fig['delay_margin_s'])}; Nyquist {m.encirclements} / "
+                f"{m.open_loop_unstable_poles}"
+            )
+        ts = c.time_scale
+        if ts is not None:
+            lines.append(
+                f"  time-scale separation (as balbot design): slowest inner pole -Re {fmt_num(ts.inner_rate)} 1/s "
+                f"(eqs. 30, 33) / fastest outer rate {fmt_num(ts.outer_rate)} 1/s (ideal inner loop) = "
+                f"{fmt_num(ts.ratio, digits=3)}x"
+            )
     else:
         lines.append(f"cascade: not analysed ({c.reason})")
     if out_dir is not None:
