@@ -1,8 +1,10 @@
 """One schema for the figures of merit: what each is called, its unit, its JSON key, and
 which way it gets worse.
 
-Requirements, the baseline diff, ``balbot analyze``'s table, the JSON summary and the
-report all read these tables instead of keeping lists of their own.
+The requirement checks, the baseline diff, ``balbot analyze``'s table, the JSON summary
+and the report all read these tables instead of keeping lists of their own; which
+requirement limits a figure is written in the requirement catalogue
+(:mod:`balbot_cli.catalogue`), by the figure's key.
 
 Sign conventions (the same in every output):
 
@@ -25,7 +27,6 @@ __all__ = [
     "Figure",
     "Worse",
     "figure",
-    "gated_loop_figures",
     "scenario_figure",
 ]
 
@@ -48,12 +49,6 @@ class Figure:
         Unit of the value as stored (SI, degrees for ``*_deg``, dB for ``*_db``).
     worse : Worse
         Which change makes it worse.
-    requirement : str or None
-        The ``[requirements]`` (or per-scenario) key that limits it.
-    requirement_label : str or None
-        Which part of a shared requirement it is (``upper``/``lower``, ``|S|``/``|T|``).
-    regression : str or None
-        The ``[requirements.regression]`` key that limits its change against a baseline.
     display_key : str or None
         Key of the displayed quantity when it is shown in another unit (e.g. the delay
         margin in ms); default ``key``.
@@ -71,9 +66,6 @@ class Figure:
     label: str
     unit: str
     worse: Worse
-    requirement: str | None = None
-    requirement_label: str | None = None
-    regression: str | None = None
     display_key: str | None = None
     display_unit: str | None = None
     display_scale: float = 1.0
@@ -131,9 +123,6 @@ LOOP_FIGURES: tuple[Figure, ...] = (
         label="gain margin, upper",
         unit="dB",
         worse="lower",
-        requirement="min_gain_margin_db",
-        requirement_label="upper",
-        regression="max_gain_margin_loss_db",
     ),
     Figure(
         key="phase_crossover_rad_s", label="at phase crossover", unit="rad/s", worse="none", parent="gain_margin_db"
@@ -143,9 +132,6 @@ LOOP_FIGURES: tuple[Figure, ...] = (
         label="gain margin, lower",
         unit="dB",
         worse="toward_zero",
-        requirement="min_gain_margin_db",
-        requirement_label="lower",
-        regression="max_gain_margin_loss_db",
     ),
     Figure(
         key="phase_crossover_lower_rad_s",
@@ -159,8 +145,6 @@ LOOP_FIGURES: tuple[Figure, ...] = (
         label="phase margin",
         unit="deg",
         worse="lower",
-        requirement="min_phase_margin_deg",
-        regression="max_phase_margin_loss_deg",
     ),
     Figure(
         key="gain_crossover_rad_s", label="at gain crossover", unit="rad/s", worse="none", parent="phase_margin_deg"
@@ -170,14 +154,11 @@ LOOP_FIGURES: tuple[Figure, ...] = (
         label="delay margin",
         unit="s",
         worse="lower",
-        requirement="min_delay_margin_s",
         display_key="delay_margin_ms",
         display_unit="ms",
         display_scale=1e3,
     ),
-    Figure(
-        key="disk_margin", label="disk margin \u03b1 (skew 0)", unit="", worse="lower", requirement="min_disk_margin"
-    ),
+    Figure(key="disk_margin", label="disk margin \u03b1 (skew 0)", unit="", worse="lower"),
     Figure(key="disk_gain_margin_db", label="disk gain margin", unit="\u00b1dB", worse="lower", parent="disk_margin"),
     Figure(
         key="disk_phase_margin_deg", label="disk phase margin", unit="\u00b1deg", worse="lower", parent="disk_margin"
@@ -187,16 +168,12 @@ LOOP_FIGURES: tuple[Figure, ...] = (
         label="peak |S|",
         unit="dB",
         worse="higher",
-        requirement="max_sensitivity_db",
-        requirement_label="|S|",
     ),
     Figure(
         key="peak_complementary_db",
         label="peak |T|",
         unit="dB",
         worse="higher",
-        requirement="max_sensitivity_db",
-        requirement_label="|T|",
     ),
 )
 """Every figure of a loop, in the order the tables show them (margins of
@@ -209,8 +186,6 @@ SCENARIO_FIGURES: tuple[Figure, ...] = (
         label="max |\u03b1|",
         unit="deg",
         worse="higher",
-        requirement="max_tilt_deg",
-        regression="max_tilt_increase_deg",
     ),
     Figure(key="rms_error", label="RMS tracking error d", unit="m", worse="higher"),
     Figure(
@@ -218,15 +193,12 @@ SCENARIO_FIGURES: tuple[Figure, ...] = (
         label="final tracking error d",
         unit="m",
         worse="higher",
-        requirement="max_final_error",
-        regression="max_final_error_increase",
     ),
     Figure(
         key="settling_time",
         label="settling time (d stays below 5 cm)",
         unit="s",
         worse="higher",
-        requirement="max_settling_time",
         none_text="never",
     ),
     Figure(
@@ -234,7 +206,6 @@ SCENARIO_FIGURES: tuple[Figure, ...] = (
         label="peak |\u03c4| asked for by the controller, per wheel",
         unit="N m",
         worse="higher",
-        requirement="max_torque",
     ),
     Figure(key="peak_torque", label="peak |\u03c4| applied per wheel", unit="N m", worse="higher"),
     Figure(key="min_v", label="minimum path velocity v", unit="m/s", worse="none"),
@@ -243,7 +214,6 @@ SCENARIO_FIGURES: tuple[Figure, ...] = (
         label="time at the torque limit",
         unit="s",
         worse="higher",
-        requirement="max_saturated_time",
     ),
     Figure(key="switches", label="sgn(d_v) switches", unit="", worse="none"),
 )
@@ -264,8 +234,3 @@ def scenario_figure(key: str) -> Figure:
         if f.key == key:
             return f
     raise KeyError(key)
-
-
-def gated_loop_figures() -> tuple[Figure, ...]:
-    """The loop figures a ``[requirements]`` key limits, in table order."""
-    return tuple(f for f in LOOP_FIGURES if f.requirement is not None)

@@ -16,7 +16,7 @@ import pytest
 
 PKG = Path(__file__).resolve().parents[1] / "balbot_cli"
 
-BASE = {"errors", "version", "numfmt", "figures"}
+BASE = {"errors", "version", "numfmt", "figures", "catalogue"}
 """Modules every layer may import (they import nothing of balbot's)."""
 
 LAYERS: dict[str, set[str]] = {
@@ -25,6 +25,7 @@ LAYERS: dict[str, set[str]] = {
     "version": set(),
     "numfmt": set(),
     "figures": set(),
+    "catalogue": set(),
     # pure core
     "model": {"errors"},
     "reference": {"errors"},

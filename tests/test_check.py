@@ -13,7 +13,7 @@ import pytest
 from typer.testing import CliRunner
 
 from balbot_cli.cli import app
-from balbot_cli.config import Requirements, ScenarioLimits, load_config
+from balbot_cli.config import Limits, Requirements, load_config
 from balbot_cli.gate.requirements import GateResult, at_least, at_most, evaluate
 from balbot_cli.pipeline.gate_spec import limits_from
 from balbot_cli.present.checks import junit_xml, markdown_summary, verdict
@@ -263,11 +263,11 @@ def _summary(pm=40.0, stable=True, settle=5.0, fell=False, lower=-7.0):
 
 
 CFG = load_config(None)
-SCEN = (replace(CFG.scenarios[0], name="s", limits=ScenarioLimits(max_tilt_deg=10.0, max_settling_time=5.0)),)
+SCEN = (replace(CFG.scenarios[0], name="s", limits=Limits.of(max_tilt_deg=10.0, max_settling_time=5.0)),)
 
 
 def test_evaluate_at_the_boundary():
-    req = Requirements(min_phase_margin_deg=40.0, min_gain_margin_db=7.0)
+    req = Requirements.of(min_phase_margin_deg=40.0, min_gain_margin_db=7.0)
     checks = evaluate(limits_from(req, SCEN), _summary(pm=40.0, lower=-7.0))
     assert verdict(checks), [c for c in checks if not c.passed]
     checks = evaluate(limits_from(req, SCEN), _summary(pm=39.99))
@@ -275,7 +275,7 @@ def test_evaluate_at_the_boundary():
 
 
 def test_unstable_loop_fails_every_margin_even_if_margins_are_missing():
-    req = Requirements(min_phase_margin_deg=30.0, min_disk_margin=0.3)
+    req = Requirements.of(min_phase_margin_deg=30.0, min_disk_margin=0.3)
     s = _summary(pm=None, stable=False)
     s["tilt_loop"]["disk_margin"] = None
     checks = evaluate(limits_from(req), s)
@@ -329,9 +329,7 @@ def test_ci_examples_use_real_options():
 
 
 def test_regression_against_an_unstable_baseline_and_to_an_unstable_loop():
-    from balbot_cli.config import RegressionLimits
-
-    req = Requirements(regression=RegressionLimits(max_phase_margin_loss_deg=5.0))
+    req = Requirements.of(max_phase_margin_loss_deg=5.0)
     good, bad = _summary(pm=60.0), _summary(pm=None, stable=False)
     checks = evaluate(limits_from(req), good, baseline=bad)
     reg = [c for c in checks if c.name == "max_phase_margin_loss_deg"]

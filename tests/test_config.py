@@ -194,9 +194,9 @@ def test_scenario_override_of_limits():
         1,
     )
     cfg = loads_config(text, "x.toml")
-    assert cfg.scenario("circle").limits.max_tilt_deg == 25.0
-    assert cfg.scenario("line").limits.max_tilt_deg == 15.0
-    assert cfg.scenario("circle").limits.max_final_error == 0.05
+    assert cfg.scenario("circle").limits.get("max_tilt_deg") == 25.0
+    assert cfg.scenario("line").limits.get("max_tilt_deg") == 15.0
+    assert cfg.scenario("circle").limits.get("max_final_error") == 0.05
 
 
 def test_unknown_scenario_name():

@@ -188,15 +188,16 @@ def test_verdict_lists_every_requirement(default_report):
     n_loop = 1 + sum(
         2 if v is not None and k in ("min_gain_margin_db", "max_sensitivity_db") else int(v is not None)
         for k, v in (
-            ("min_gain_margin_db", req.min_gain_margin_db),
-            ("min_phase_margin_deg", req.min_phase_margin_deg),
-            ("min_delay_margin_s", req.min_delay_margin_s),
-            ("min_disk_margin", req.min_disk_margin),
-            ("max_sensitivity_db", req.max_sensitivity_db),
+            ("min_gain_margin_db", req.get("min_gain_margin_db")),
+            ("min_phase_margin_deg", req.get("min_phase_margin_deg")),
+            ("min_delay_margin_s", req.get("min_delay_margin_s")),
+            ("min_disk_margin", req.get("min_disk_margin")),
+            ("max_sensitivity_db", req.get("max_sensitivity_db")),
         )
     )
-    n_scen = sum(1 + sum(v is not None for v in vars(s.limits).values()) for s in cfg.scenarios)
-    n = 2 * n_loop + int(req.max_pole_real is not None) + int(req.min_time_scale_separation is not None) + n_scen
+    n_scen = sum(1 + len(s.limits.values) for s in cfg.scenarios)
+    n = 2 * n_loop + int(req.get("max_pole_real") is not None) + int(req.get("min_time_scale_separation") is not None)
+    n += n_scen
     assert len(checks) == n and checks == default_report["checks"]
     cells, html = default_report["page"].cells, default_report["html"]
     for i, c in enumerate(checks):

@@ -322,9 +322,9 @@ def test_robust_requirement_boundary():
     from balbot_cli.gate.robust_checks import robust_requirement_checks
 
     summ = {"fraction": 0.9, "passed": 9, "samples": 10, "confidence_95": {"low": 0.6, "high": 0.98}, "region": None}
-    (c,) = robust_requirement_checks(Requirements(min_robust_fraction=0.9), summ)
+    (c,) = robust_requirement_checks(Requirements.of(min_robust_fraction=0.9), summ)
     assert c.passed  # equality holds
-    (c,) = robust_requirement_checks(Requirements(min_robust_fraction=0.9000001), summ)
+    (c,) = robust_requirement_checks(Requirements.of(min_robust_fraction=0.9000001), summ)
     assert not c.passed
 
 

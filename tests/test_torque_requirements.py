@@ -65,7 +65,7 @@ def test_max_saturated_time_config():
         "duration = 20.0\n", "duration = 20.0\nrequirements = { max_saturated_time = 2.0 }\n", 1
     )
     cfg = loads_config(text, "x.toml")
-    assert [s.limits.max_saturated_time for s in cfg.scenarios] == [2.0, 0.5]
+    assert [s.limits.get("max_saturated_time") for s in cfg.scenarios] == [2.0, 0.5]
 
 
 def test_torque_figure_shows_requested_and_applied(tmp_path):

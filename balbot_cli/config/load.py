@@ -16,6 +16,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from ..catalogue import Requirement, requirements
 from ..controller import OuterLoop, YawLoop
 from ..design import check_lqr_weights, check_poles
 from ..errors import ConfigError
@@ -32,13 +33,12 @@ from .schema import (
     Controller,
     Initial,
     InnerLoop,
-    RegressionLimits,
+    Limits,
     Requirements,
     Scenario,
-    ScenarioLimits,
 )
 from .tune import read_tune
-from .uncertainty import parse_robust_tables, robust_requirement_limits
+from .uncertainty import parse_robust_tables
 from .waypoints import DataReader, load_waypoints
 
 __all__ = ["config_mapping", "default_config_text", "load_config", "loads_config", "read_user_file"]
@@ -173,39 +173,28 @@ def _controller(t: Table) -> Controller:
     return Controller(inner=inner, yaw=yaw, outer=outer)
 
 
-_SCENARIO_LIMIT_KEYS = {
-    "max_tilt_deg": "max |alpha| in every scenario, degrees",
-    "max_final_error": "final tracking error d, m",
-    "max_settling_time": "time to stay within 5 cm, s",
-    "max_torque": "peak |tau| per wheel requested by the control law (before saturation), N m",
-    "max_saturated_time": "time with a torque at its limit, s (0: never saturate)",
-}
-_NON_NEGATIVE_LIMITS = ("max_saturated_time",)
-"""Scenario limits for which 0 is a meaningful value."""
+def _limit(t: Table, r: Requirement, default: float | None) -> float | None:
+    """One limit of ``[requirements]`` (or a scenario's ``requirements``), read as the catalogue says."""
+    if not r.allowed.bounded:
+        return t.number(r.key, r.description, default=default)
+    allowed = r.allowed
+    return t.number(r.key, r.description, default=default, check=lambda v: v in allowed, expected=allowed.text())
 
 
-def _limit(t: Table, key: str, what: str, default):
-    if key in _NON_NEGATIVE_LIMITS:
-        return t.number(key, what, default=default, check=lambda v: v >= 0, expected=">= 0")
-    return t.positive(key, what, default=default)
-
-
-def _scenario_limits(t: Table | None, base: ScenarioLimits | None = None) -> ScenarioLimits:
-    base = base or ScenarioLimits()
+def _scenario_limits(t: Table | None, base: Limits) -> Limits:
+    """A scenario's limits in force: ``[requirements]``'s (``base``), overridden by its own table ``t``."""
     if t is None:
         return base
-    vals = {}
-    for key, what in _SCENARIO_LIMIT_KEYS.items():
-        vals[key] = _limit(t, key, what, getattr(base, key))
+    vals = {r.key: _limit(t, r, base.get(r.key)) for r in requirements(scope="scenario")}
     t.finish()
-    return ScenarioLimits(**vals)
+    return Limits.of(**vals)
 
 
 def _scenario(
     t: Table,
     name: str,
     base_dir: Path | None,
-    defaults: ScenarioLimits,
+    defaults: Limits,
     output_dt: float,
     read_file: DataReader | None = None,
 ) -> Scenario:
@@ -332,54 +321,16 @@ def _analysis(t: Table | None) -> AnalysisSettings:
 
 
 def _requirements(t: Table | None) -> Requirements:
+    """``[requirements]`` and ``[requirements.regression]``: every key of the catalogue, in its order."""
     if t is None:
         return DEFAULT_REQUIREMENTS
-    pos = t.positive
-    vals: dict[str, Any] = dict(
-        min_phase_margin_deg=t.number(
-            "min_phase_margin_deg",
-            "phase margin, degrees",
-            default=None,
-            check=lambda v: 0 < v < 180,
-            expected="in (0, 180)",
-        ),
-        min_gain_margin_db=pos("min_gain_margin_db", "upper and lower gain margin, dB", default=None),
-        min_disk_margin=t.number(
-            "min_disk_margin",
-            "symmetric disk margin",
-            default=None,
-            check=lambda v: 0 < v < 2,
-            expected="in (0, 2)",
-        ),
-        min_delay_margin_s=pos("min_delay_margin_s", "delay margin, s", default=None),
-        max_pole_real=t.number("max_pole_real", "largest real part of any closed-loop pole, 1/s", default=None),
-        max_sensitivity_db=pos("max_sensitivity_db", "peak |S| and |T|, dB", default=None),
-        min_time_scale_separation=pos(
-            "min_time_scale_separation", "slowest inner / outer decay rate (design), dimensionless", default=None
-        ),
-        **robust_requirement_limits(t),
-    )
-    scen = {}
-    for key, what in _SCENARIO_LIMIT_KEYS.items():
-        scen[key] = _limit(t, key, what, None)
+    vals = {r.key: _limit(t, r, None) for r in requirements()}
     reg_t = t.sub("regression", required=False)
-    reg = RegressionLimits()
     if reg_t is not None:
-        reg = RegressionLimits(
-            max_phase_margin_loss_deg=reg_t.positive(
-                "max_phase_margin_loss_deg", "allowed PM loss, degrees", default=None
-            ),
-            max_gain_margin_loss_db=reg_t.positive("max_gain_margin_loss_db", "allowed GM loss, dB", default=None),
-            max_tilt_increase_deg=reg_t.positive(
-                "max_tilt_increase_deg", "allowed tilt increase, degrees", default=None
-            ),
-            max_final_error_increase=reg_t.positive(
-                "max_final_error_increase", "allowed error increase, m", default=None
-            ),
-        )
+        vals.update({r.key: _limit(reg_t, r, None) for r in requirements(regression=True)})
         reg_t.finish()
     t.finish()
-    return Requirements(**vals, scenario=ScenarioLimits(**scen), regression=reg)
+    return Requirements(limits=Limits.of(**vals))
 
 
 def loads_config(

@@ -8,9 +8,11 @@ belong to the core layers and are used here as they are.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..catalogue import keys, requirement, requirements
 from ..controller import OuterLoop, YawLoop
 from ..design import LqrWeights
 from ..errors import ConfigError
@@ -28,11 +30,10 @@ __all__ = [
     "Controller",
     "Initial",
     "InnerLoop",
+    "Limits",
     "OuterLoop",
-    "RegressionLimits",
     "Requirements",
     "Scenario",
-    "ScenarioLimits",
     "SimulationSettings",
     "YawLoop",
 ]
@@ -95,19 +96,49 @@ class Initial:
     alpha_dot: float = 0.0
 
 
-@dataclass(frozen=True, kw_only=True)
-class ScenarioLimits:
-    """Per-scenario requirements (all optional; ``None`` = not checked).
+@dataclass(frozen=True)
+class Limits:
+    """Limits by requirement key (:mod:`balbot_cli.catalogue`), in catalogue order.
 
-    ``max_torque`` (N m) limits the torque the control law requests (before saturation),
-    ``max_saturated_time`` (s) the time with a torque at its limit.
+    A key that is not set is not checked. Make one with :meth:`of`; read one with
+    :meth:`get` (an unknown key is a KeyError: a typo never reads as "not set").
+
+    Attributes
+    ----------
+    values : tuple of (str, float)
+        The limits set, ``(key, limit)`` in catalogue order.
     """
 
-    max_tilt_deg: float | None = None
-    max_final_error: float | None = None
-    max_settling_time: float | None = None
-    max_torque: float | None = None
-    max_saturated_time: float | None = None
+    values: tuple[tuple[str, float], ...] = ()
+
+    @classmethod
+    def of(cls, **limits: float | None) -> Limits:
+        """The limits given by keyword (``None``: not set), in catalogue order."""
+        for key in limits:
+            requirement(key)
+        every = requirements(regression=None)
+        return cls(tuple((r.key, float(v)) for r in every if (v := limits.get(r.key)) is not None))
+
+    def get(self, key: str) -> float | None:
+        """The limit of ``key`` (``None``: not set)."""
+        requirement(key)
+        for k, v in self.values:
+            if k == key:
+                return v
+        return None
+
+    def keys(self) -> tuple[str, ...]:
+        """The keys that are set."""
+        return tuple(k for k, _ in self.values)
+
+    def only(self, keys: Iterable[str]) -> Limits:
+        """These limits restricted to ``keys``."""
+        wanted = set(keys)
+        return Limits(tuple((k, v) for k, v in self.values if k in wanted))
+
+    def updated(self, **limits: float | None) -> Limits:
+        """These limits with ``limits`` set (``None`` removes one)."""
+        return Limits.of(**{**dict(self.values), **limits})
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -126,8 +157,9 @@ class Scenario:
         Initial state.
     duration : float
         Simulated time, s.
-    limits : ScenarioLimits
-        Overrides of the scenario-level requirements.
+    limits : Limits
+        The scenario-scope requirements in force (``[requirements]``'s, overridden by
+        the scenario's own ``requirements`` table).
     """
 
     name: str
@@ -135,7 +167,7 @@ class Scenario:
     options: tuple[tuple[str, Any], ...]
     initial: Initial
     duration: float
-    limits: ScenarioLimits = field(default_factory=ScenarioLimits)
+    limits: Limits = field(default_factory=Limits)
 
     def opt(self, key: str) -> Any:
         """Value of one reference option."""
@@ -162,46 +194,43 @@ class AnalysisSettings:
 
 
 @dataclass(frozen=True, kw_only=True)
-class RegressionLimits:
-    """Limits on the change against a baseline (``balbot check --baseline``)."""
-
-    max_phase_margin_loss_deg: float | None = None
-    max_gain_margin_loss_db: float | None = None
-    max_tilt_increase_deg: float | None = None
-    max_final_error_increase: float | None = None
-
-
-@dataclass(frozen=True, kw_only=True)
 class Requirements:
-    """Limits checked by ``balbot check`` (all optional; ``None`` = not checked)."""
+    """Limits checked by ``balbot check``: ``[requirements]`` and ``[requirements.regression]``.
 
-    min_phase_margin_deg: float | None = None
-    min_gain_margin_db: float | None = None
-    min_disk_margin: float | None = None
-    min_delay_margin_s: float | None = None
-    max_pole_real: float | None = None
-    max_sensitivity_db: float | None = None
-    min_time_scale_separation: float | None = None
-    min_robust_fraction: float | None = None
-    min_recoverable_tilt_deg: float | None = None
-    scenario: ScenarioLimits = field(default_factory=ScenarioLimits)
-    regression: RegressionLimits = field(default_factory=RegressionLimits)
+    Attributes
+    ----------
+    limits : Limits
+        Every limit set, by its key in the catalogue (:mod:`balbot_cli.catalogue`); the
+        scenario-scope ones are the defaults of every scenario.
+    defaulted : bool
+        True when the config has no ``[requirements]`` table and :data:`DEFAULT_REQUIREMENTS` apply.
+    """
+
+    limits: Limits = field(default_factory=Limits)
     defaulted: bool = False
-    """True when the config has no ``[requirements]`` table and :data:`DEFAULT_REQUIREMENTS` apply."""
+
+    @classmethod
+    def of(cls, *, defaulted: bool = False, **limits: float | None) -> Requirements:
+        """Requirements with the limits given by keyword (``None``: not set)."""
+        return cls(limits=Limits.of(**limits), defaulted=defaulted)
+
+    def get(self, key: str) -> float | None:
+        """The limit of ``key`` (``None``: not checked)."""
+        return self.limits.get(key)
+
+    @property
+    def scenario(self) -> Limits:
+        """The scenario-scope limits: the defaults of every scenario."""
+        return self.limits.only(keys(scope="scenario"))
 
 
-DEFAULT_REQUIREMENTS = Requirements(
-    min_phase_margin_deg=35.0,
-    min_gain_margin_db=6.0,
-    min_delay_margin_s=0.02,
-    max_sensitivity_db=6.0,
-    min_time_scale_separation=3.0,
-    defaulted=True,
+DEFAULT_REQUIREMENTS = Requirements.of(
+    defaulted=True, **{r.key: r.default for r in requirements(regression=None) if r.default is not None}
 )
-"""The limits ``balbot check`` applies to a config without a ``[requirements]`` table
-(flight-control style: |GM| >= 6 dB up and down, PM >= 35 deg, 20 ms delay margin,
-peak |S| and |T| <= 6 dB, the inner loop 3x faster than the outer); every loop must be
-stable and no robot may fall in any scenario in every case."""
+"""The limits ``balbot check`` applies to a config without a ``[requirements]`` table: the
+catalogue's defaults (flight-control style: |GM| >= 6 dB up and down, PM >= 35 deg, 20 ms
+delay margin, peak |S| and |T| <= 6 dB, the inner loop 3x faster than the outer); every
+loop must be stable and no robot may fall in any scenario in every case."""
 
 
 @dataclass(frozen=True, kw_only=True)

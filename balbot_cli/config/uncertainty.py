@@ -53,7 +53,6 @@ __all__ = [
     "parse_region",
     "parse_robust_tables",
     "parse_uncertainty",
-    "robust_requirement_limits",
     "sample_config_text",
 ]
 
@@ -326,24 +325,4 @@ def parse_robust_tables(
     return {
         "uncertainty": parse_uncertainty(top.sub("uncertainty", required=False), robot, firmware, sensors, motor),
         "region": parse_region(top.sub("robust", required=False), fall_deg),
-    }
-
-
-def robust_requirement_limits(t: Table) -> dict[str, float | None]:
-    """``min_robust_fraction`` and ``min_recoverable_tilt_deg`` of ``[requirements]``."""
-    return {
-        "min_robust_fraction": t.number(
-            "min_robust_fraction",
-            "fraction of the [uncertainty] samples meeting every requirement (balbot robust)",
-            default=None,
-            check=lambda v: 0 < v <= 1,
-            expected="in (0, 1]",
-        ),
-        "min_recoverable_tilt_deg": t.number(
-            "min_recoverable_tilt_deg",
-            "largest initial tilt recovered from rest, degrees ([robust.region])",
-            default=None,
-            check=lambda v: 0 < v < 90,
-            expected="in (0, 90)",
-        ),
     }

@@ -26,10 +26,11 @@ Rules (written down because CI depends on them):
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..catalogue import Requirement, limiting, requirements
 from ..figures import LOOP_FIGURES, SCENARIO_FIGURES, Figure
 from ..numfmt import fmt_quantity
 from .limits import Loosening, tighten
@@ -154,7 +155,8 @@ class GateResult:
     Attributes
     ----------
     checks : tuple of Check
-        Every requirement, in a stable order: design, loops, scenarios, regression.
+        Every requirement, in a stable order: design, loops, scenarios, model, regression
+        (and the robust ones of :mod:`balbot_cli.gate.verdict`).
     loosened : tuple of Loosening
         Limits the candidate loosened against the baseline (the baseline's applied).
     changed_scenarios : tuple of ScenarioChange
@@ -242,9 +244,9 @@ def _stability_check(loop: str, m: Mapping[str, Any]) -> Check:
     )
 
 
-def _figure_check(f: Figure, limit: float, raw: Any, scope: str, none_fails: bool = False) -> tuple[bool, str]:
-    """(passed, relation) of one figure against one limit."""
-    is_min = f.requirement is not None and f.requirement.startswith("min_")
+def _figure_check(r: Requirement, f: Figure, limit: float, raw: Any, none_fails: bool = False) -> tuple[bool, str]:
+    """(passed, relation) of one figure against the limit of requirement ``r``."""
+    is_min = r.kind == "min"
     relation = ("|x| >=" if f.worse == "toward_zero" else ">=") if is_min else "<="
     if raw is None:
         return (not none_fails), relation
@@ -262,60 +264,71 @@ def _loop_checks(limits: Mapping[str, Any], summary: Mapping[str, Any]) -> list[
         stability = _stability_check(loop, m)
         out.append(stability)
         for f in LOOP_FIGURES:
-            if f.requirement is None or limits.get(f.requirement) is None:
-                continue
-            limit = float(limits[f.requirement])
-            name = f.requirement if f.requirement_label is None else f"{f.requirement} ({f.requirement_label})"
-            raw = m.get(f.key)
-            if not stability.passed:
-                out.append(
-                    _unmeasured(
-                        name=name,
-                        scope=loop,
-                        limit=limit,
-                        unit=f.unit,
-                        detail="not measured: the closed loop is unstable",
-                        relation=">=",
+            for r, part in limiting(f.key, scope="loop"):
+                if limits.get(r.key) is None:
+                    continue
+                limit = float(limits[r.key])
+                name = r.name(part)
+                raw = m.get(f.key)
+                if not stability.passed:
+                    out.append(
+                        _unmeasured(
+                            name=name,
+                            scope=loop,
+                            limit=limit,
+                            unit=r.unit,
+                            detail="not measured: the closed loop is unstable",
+                            relation=">=",
+                        )
                     )
+                    continue
+                ok, relation = _figure_check(r, f, limit, raw)
+                out.append(
+                    Check(name=name, scope=loop, value=raw, limit=limit, unit=r.unit, passed=ok, relation=relation)
                 )
-                continue
-            ok, relation = _figure_check(f, limit, raw, loop)
-            out.append(Check(name=name, scope=loop, value=raw, limit=limit, unit=f.unit, passed=ok, relation=relation))
     return out
+
+
+def _max_pole_real(design: Mapping[str, Any]) -> float | None:
+    """Largest real part over the tilt/velocity poles and the yaw pole, 1/s."""
+    poles = [complex(*p) for p in design["poles"]] + [complex(design["yaw_pole"], 0.0)]
+    return max(z.real for z in poles)
+
+
+def _separation(design: Mapping[str, Any]) -> float | None:
+    """Slowest inner decay rate / outer rate."""
+    ratio: float | None = design.get("separation", {}).get("ratio")
+    return ratio
+
+
+DESIGN_FIGURES: dict[str, tuple[Callable[[Mapping[str, Any]], float | None], str]] = {
+    "max_pole_real": (_max_pole_real, "largest real part over the tilt/velocity poles and the yaw pole"),
+    "min_time_scale_separation": (_separation, "slowest inner decay rate / outer rate"),
+}
+"""How each design-scope requirement of the catalogue is measured on a summary's design, and what it says."""
 
 
 def _design_checks(limits: Mapping[str, Any], summary: Mapping[str, Any]) -> list[Check]:
     out: list[Check] = []
     design = summary["design"]
-    if limits.get("max_pole_real") is not None:
-        lim = float(limits["max_pole_real"])
-        poles = [complex(*p) for p in design["poles"]] + [complex(design["yaw_pole"], 0.0)]
-        worst = max(z.real for z in poles)
+    for r in requirements(scope="design"):
+        if limits.get(r.key) is None:
+            continue
+        lim = float(limits[r.key])
+        measure, detail = DESIGN_FIGURES[r.key]
+        value = measure(design)
+        passed = at_least(value, lim) if r.kind == "min" else at_most(value, lim)
+        relation = ">=" if r.kind == "min" else "<="
         out.append(
             Check(
-                name="max_pole_real",
+                name=r.key,
                 scope="design",
-                value=worst,
+                value=value,
                 limit=lim,
-                unit="1/s",
-                passed=at_most(worst, lim),
-                relation="<=",
-                detail="largest real part over the tilt/velocity poles and the yaw pole",
-            )
-        )
-    if limits.get("min_time_scale_separation") is not None:
-        lim = float(limits["min_time_scale_separation"])
-        ratio = design.get("separation", {}).get("ratio")
-        out.append(
-            Check(
-                name="min_time_scale_separation",
-                scope="design",
-                value=ratio,
-                limit=lim,
-                unit="x",
-                passed=at_least(ratio, lim),
-                relation=">=",
-                detail="slowest inner decay rate / outer rate",
+                unit=r.unit,
+                passed=passed,
+                relation=relation,
+                detail=detail,
             )
         )
     return out
@@ -347,40 +360,81 @@ def _scenario_checks(limits: Mapping[str, Any], summary: Mapping[str, Any]) -> l
             )
         )
         for f in SCENARIO_FIGURES:
-            if f.requirement is None:
-                continue
-            lim = limits.get(f"scenarios.{name}.{f.requirement}")
-            if lim is None:
-                continue
-            lim = float(lim)
-            if fell:
+            for r, _ in limiting(f.key, scope="scenario"):
+                lim = limits.get(f"scenarios.{name}.{r.key}")
+                if lim is None:
+                    continue
+                out.append(_scenario_check(r, f, float(lim), m, scope))
+    return out
+
+
+def _scenario_check(r: Requirement, f: Figure, lim: float, m: Mapping[str, Any], scope: str) -> Check:
+    """Requirement ``r`` on figure ``f`` of one scenario's metrics ``m``."""
+    if m["fell"]:
+        return _unmeasured(
+            name=r.key,
+            scope=scope,
+            value=m.get(f.key),
+            limit=lim,
+            unit=r.unit,
+            detail=f"not measured: the robot fell at t = {fmt_value(m.get('fell_at'), 's')}",
+        )
+    raw = m.get(f.key)
+    never = raw is None and f.none_text == "never"
+    ok, relation = _figure_check(r, f, lim, raw, none_fails=f.none_text == "never")
+    return Check(
+        name=r.key,
+        scope=scope,
+        value=raw,
+        limit=lim,
+        unit=r.unit,
+        passed=ok,
+        relation=relation,
+        measured=not never,
+        detail="never settled: d did not stay below 5 cm" if never else "",
+    )
+
+
+# --------------------------------------------------------------------------- model
+
+
+def _model_checks(limits: Mapping[str, Any], summary: Mapping[str, Any]) -> list[Check]:
+    """The model-scope requirements on the identified model's figures (``summary["model"]``).
+
+    Without an identified model in the summary a model requirement cannot be measured:
+    it fails, saying so.
+    """
+    out: list[Check] = []
+    fit = summary.get("model")
+    for r in requirements(scope="model"):
+        if limits.get(r.key) is None:
+            continue
+        lim = float(limits[r.key])
+        relation = ">=" if r.kind == "min" else "<="
+        for key, part in r.figures:
+            if fit is None:
                 out.append(
                     _unmeasured(
-                        name=f.requirement,
-                        scope=scope,
-                        value=m.get(f.key),
+                        name=r.name(part),
+                        scope="model",
                         limit=lim,
-                        unit=f.unit,
-                        detail=f"not measured: the robot fell at t = {fmt_value(m.get('fell_at'), 's')}",
+                        unit=r.unit,
+                        detail="not measured: the summary holds no identified model",
+                        relation=relation,
                     )
                 )
                 continue
-            raw = m.get(f.key)
-            ok, relation = _figure_check(f, lim, raw, scope, none_fails=f.none_text == "never")
-            detail = ""
-            if raw is None and f.none_text == "never":
-                detail = "never settled: d did not stay below 5 cm"
+            value = fit.get(key)
+            passed = at_least(value, lim, none_passes=False) if r.kind == "min" else at_most(value, lim)
             out.append(
                 Check(
-                    name=f.requirement,
-                    scope=scope,
-                    value=raw,
+                    name=r.name(part),
+                    scope="model",
+                    value=value,
                     limit=lim,
-                    unit=f.unit,
-                    passed=ok,
+                    unit=r.unit,
+                    passed=passed,
                     relation=relation,
-                    measured=not (raw is None and f.none_text == "never"),
-                    detail=detail,
                 )
             )
     return out
@@ -413,82 +467,86 @@ def _regression_checks(
         if new_loop is None or old_loop is None:
             continue
         for f in LOOP_FIGURES:
-            if f.regression is None or limits.get(f"regression.{f.regression}") is None:
-                continue
-            lim = float(limits[f"regression.{f.regression}"])
-            name = f.regression if f.requirement_label is None else f"{f.regression} ({f.requirement_label})"
-            old, new = old_loop.get(f.key), new_loop.get(f.key)
-            if not new_loop.get("stable", True):
-                out.append(
-                    _unmeasured(
-                        name=name,
-                        scope=loop,
-                        limit=lim,
-                        unit=f.unit,
-                        detail="not measured: the closed loop is unstable now",
-                    )
-                )
-                continue
-            if not old_loop.get("stable", True):
-                out.append(
-                    _unmeasured(
-                        name=name,
-                        scope=loop,
-                        limit=lim,
-                        unit=f.unit,
-                        detail="no loss to measure: the baseline's closed loop was unstable",
-                        passed=True,
-                    )
-                )
-                continue
-            loss = _loss(f, old, new)
-            ok = loss is not None and loss <= lim
-            out.append(
-                Check(
-                    name=name,
-                    scope=loop,
-                    value=loss,
-                    limit=lim,
-                    unit=f.unit,
-                    passed=ok,
-                    relation="<=",
-                    detail=_was(old, new, f.unit),
-                )
-            )
+            for r, part in limiting(f.key, scope="loop", regression=True):
+                if limits.get(f"regression.{r.key}") is None:
+                    continue
+                lim = float(limits[f"regression.{r.key}"])
+                out.append(_loss_check(r, f, r.name(part), lim, old_loop, new_loop, loop))
     for name, m in summary["scenarios"].items():
         old = baseline.get("scenarios", {}).get(name)
         if old is None or name in skip:
             continue
         scope = f"scenario:{name}"
         for f in SCENARIO_FIGURES:
-            if f.regression is None or limits.get(f"regression.{f.regression}") is None:
-                continue
-            lim = float(limits[f"regression.{f.regression}"])
-            if m["fell"]:
-                out.append(
-                    _unmeasured(
-                        name=f.regression,
-                        scope=scope,
-                        limit=lim,
-                        unit=f.unit,
-                        detail=f"not measured: the robot fell at t = {fmt_value(m.get('fell_at'), 's')}",
-                    )
-                )
-                continue
-            inc = float(m[f.key]) - float(old[f.key])
-            out.append(
-                Check(
-                    name=f.regression,
-                    scope=scope,
-                    value=inc,
-                    limit=lim,
-                    unit=f.unit,
-                    passed=inc <= lim,
-                    relation="<=",
-                    detail=_was(old[f.key], m[f.key], f.unit),
-                )
-            )
+            for r, _ in limiting(f.key, scope="scenario", regression=True):
+                if limits.get(f"regression.{r.key}") is None:
+                    continue
+                lim = float(limits[f"regression.{r.key}"])
+                out.append(_increase_check(r, f, lim, old, m, scope))
     return out
+
+
+def _loss_check(
+    r: Requirement,
+    f: Figure,
+    name: str,
+    lim: float,
+    old_loop: Mapping[str, Any],
+    new_loop: Mapping[str, Any],
+    loop: str,
+) -> Check:
+    """How much loop figure ``f`` shrank against the baseline, judged by regression limit ``r``."""
+    old, new = old_loop.get(f.key), new_loop.get(f.key)
+    if not new_loop.get("stable", True):
+        return _unmeasured(
+            name=name, scope=loop, limit=lim, unit=r.unit, detail="not measured: the closed loop is unstable now"
+        )
+    if not old_loop.get("stable", True):
+        return _unmeasured(
+            name=name,
+            scope=loop,
+            limit=lim,
+            unit=r.unit,
+            detail="no loss to measure: the baseline's closed loop was unstable",
+            passed=True,
+        )
+    loss = _loss(f, old, new)
+    ok = loss is not None and loss <= lim
+    return Check(
+        name=name,
+        scope=loop,
+        value=loss,
+        limit=lim,
+        unit=r.unit,
+        passed=ok,
+        relation="<=",
+        detail=_was(old, new, r.unit),
+    )
+
+
+def _increase_check(
+    r: Requirement, f: Figure, lim: float, old: Mapping[str, Any], m: Mapping[str, Any], scope: str
+) -> Check:
+    """How much scenario figure ``f`` grew against the baseline, judged by regression limit ``r``."""
+    if m["fell"]:
+        return _unmeasured(
+            name=r.key,
+            scope=scope,
+            limit=lim,
+            unit=r.unit,
+            detail=f"not measured: the robot fell at t = {fmt_value(m.get('fell_at'), 's')}",
+        )
+    inc = float(m[f.key]) - float(old[f.key])
+    return Check(
+        name=r.key,
+        scope=scope,
+        value=inc,
+        limit=lim,
+        unit=r.unit,
+        passed=inc <= lim,
+        relation="<=",
+        detail=_was(old[f.key], m[f.key], r.unit),
+    )
 
 
 def _changed_scenarios(summary: Mapping[str, Any], baseline: Mapping[str, Any]) -> tuple[ScenarioChange, ...]:
@@ -535,9 +593,14 @@ def evaluate(
     Returns
     -------
     tuple of Check
-        In a stable order: design, loops, scenarios, regression.
+        In a stable order: design, loops, scenarios, model, regression.
     """
-    checks = _design_checks(limits, summary) + _loop_checks(limits, summary) + _scenario_checks(limits, summary)
+    checks = (
+        _design_checks(limits, summary)
+        + _loop_checks(limits, summary)
+        + _scenario_checks(limits, summary)
+        + _model_checks(limits, summary)
+    )
     if baseline is not None:
         checks += _regression_checks(limits, summary, baseline, set(skip_regression))
     return tuple(checks)

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from ..catalogue import requirement, requirements
 from ..config import Config, Requirements
 from ..errors import ConfigError
 from ..pipeline import law_from_config
@@ -136,21 +137,21 @@ class SampleVerdicts:
 def sample_limits(run: RobustRun) -> dict[str, Any]:
     """The flat limits (:func:`~balbot_cli.pipeline.gate_spec.limits_from`) each sample is checked against.
 
-    Those of the config, less what a sample cannot change or the sweep does not compute:
-    the regression limits (no baseline), the time-scale separation (a design figure of
-    the nominal gains), the robust limits themselves, and every loop limit when the
-    margins were not computed. The sampled loops are checked when the sweep computed
-    them (``[firmware]``, each sample at its own delay); with only ``[analysis]
-    sample_time`` they are not (the batch margins are those of the continuous loop).
+    Those of the config that the catalogue judges per sample
+    (:attr:`~balbot_cli.catalogue.Requirement.per_sample`: not what a sample cannot change
+    or the sweep does not compute, such as the nominal design's time-scale separation and
+    the robust limits themselves), no regression limits (no baseline), and only the
+    scenario limits when the margins were not computed. The sampled loops are checked
+    when the sweep computed them (``[firmware]``, each sample at its own delay); with only
+    ``[analysis] sample_time`` they are not (the batch margins are those of the
+    continuous loop).
     """
     cfg = run.config
     req = cfg.requirements
-    if run.margins is None:
-        req = Requirements(scenario=req.scenario)
+    judged = [r.key for r in requirements() if r.per_sample and (run.margins is not None or r.scope == "scenario")]
+    req = Requirements(limits=req.limits.only(judged))
     sampled = run.sampled is not None
-    limits = limits_from(req, cfg.scenarios, fall_deg=cfg.simulation.fall_deg, sampled_loops=sampled)
-    drop = ("min_time_scale_separation", "min_robust_fraction", "min_recoverable_tilt_deg")
-    return {k: v for k, v in limits.items() if k not in drop and not k.startswith("regression.")}
+    return limits_from(req, cfg.scenarios, fall_deg=cfg.simulation.fall_deg, sampled_loops=sampled)
 
 
 def sample_verdicts(run: RobustRun) -> SampleVerdicts:
@@ -357,10 +358,11 @@ def samples_csv(run: RobustRun, verdicts: SampleVerdicts) -> str:
     return "\n".join(lines) + "\n"
 
 
-def robust_requirement_checks(requirements: Requirements, summary: dict[str, Any]) -> tuple[Check, ...]:
+def robust_requirement_checks(limits: Requirements, summary: dict[str, Any]) -> tuple[Check, ...]:
     """``min_robust_fraction`` and ``min_recoverable_tilt_deg`` on a :func:`robust_summary`."""
     out = []
-    if requirements.min_robust_fraction is not None:
+    fraction_limit = limits.get("min_robust_fraction")
+    if fraction_limit is not None:
         frac = summary["fraction"]
         ci = summary["confidence_95"]
         out.append(
@@ -368,15 +370,16 @@ def robust_requirement_checks(requirements: Requirements, summary: dict[str, Any
                 name="min_robust_fraction",
                 scope="robust",
                 value=frac,
-                limit=requirements.min_robust_fraction,
-                unit="",
-                passed=frac is not None and at_least(frac, requirements.min_robust_fraction),
+                limit=fraction_limit,
+                unit=requirement("min_robust_fraction").unit,
+                passed=frac is not None and at_least(frac, fraction_limit),
                 relation=">=",
                 detail=f"{summary['passed']} of {summary['samples']} samples meet every requirement "
                 f"(95 % CI {ci['low']:.3f}-{ci['high']:.3f})",
             )
         )
-    if requirements.min_recoverable_tilt_deg is not None:
+    tilt_limit = limits.get("min_recoverable_tilt_deg")
+    if tilt_limit is not None:
         region = summary.get("region")
         value = None if region is None else region["max_tilt_at_rest_deg"]
         out.append(
@@ -384,9 +387,9 @@ def robust_requirement_checks(requirements: Requirements, summary: dict[str, Any
                 name="min_recoverable_tilt_deg",
                 scope="robust",
                 value=value,
-                limit=requirements.min_recoverable_tilt_deg,
-                unit="deg",
-                passed=value is not None and at_least(value, requirements.min_recoverable_tilt_deg),
+                limit=tilt_limit,
+                unit=requirement("min_recoverable_tilt_deg").unit,
+                passed=value is not None and at_least(value, tilt_limit),
                 relation=">=",
                 detail="largest initial tilt recovered from rest (region of attraction, nominal robot)"
                 + fall_limit_note(region),
@@ -422,20 +425,21 @@ def robust_gate(config: Config, run: RobustRun | None = None) -> tuple[tuple[Che
     Returns the checks and the sweep's summary (``None`` when no robust requirement is set).
     """
     req = config.requirements
-    if req.min_robust_fraction is None and req.min_recoverable_tilt_deg is None:
+    fraction, tilt = req.get("min_robust_fraction"), req.get("min_recoverable_tilt_deg")
+    if fraction is None and tilt is None:
         return (), None
-    if req.min_robust_fraction is not None:
+    if fraction is not None:
         if config.uncertainty is None:
             raise ConfigError(
-                f"{config.source}: requirements.min_robust_fraction = {req.min_robust_fraction:g}: "
+                f"{config.source}: requirements.min_robust_fraction = {fraction:g}: "
                 "needs an [uncertainty] table (the robots to sample)"
             )
         if run is None:
-            run = run_robust(config, region=req.min_recoverable_tilt_deg is not None)
+            run = run_robust(config, region=tilt is not None)
         summary = robust_summary(run)
     else:
         summary = {"fraction": None, "region": None}
-    if req.min_recoverable_tilt_deg is not None and summary.get("region") is None:
+    if tilt is not None and summary.get("region") is None:
         tilt = max_recoverable_tilt(
             law_from_config(config), config.simulation, (config.region or RegionSettings()).duration
         )
@@ -493,9 +497,8 @@ class RobustRequirements:
 
     def __call__(self, config: Config, count: Any = None) -> tuple[int | None, tuple[Check, ...]]:
         """The robust checks of ``config`` and, when the sweep is ``count``'s, its passing samples (else ``None``)."""
-        req = config.requirements
         run = None
-        if req.min_robust_fraction is not None and config.uncertainty is not None:
+        if config.requirements.get("min_robust_fraction") is not None and config.uncertainty is not None:
             run = run_robust(config, region=False)
         checks, summary = robust_gate(config, run=run)
         if run is None or summary is None or not isinstance(count, RobustCount) or count.size(config) != run.samples:

@@ -25,6 +25,7 @@ import math
 from collections.abc import Iterable
 from typing import Any
 
+from .. import catalogue
 from ..config import Config, Requirements, Scenario
 
 __all__ = ["gate_limits", "is_stricter", "limit_kind", "limits_from", "scenario_definition"]
@@ -33,7 +34,11 @@ _SPECIAL_KINDS = {"simulation.fall_deg": "max", "analysis.sampled_loops": "flag"
 
 
 def limit_kind(key: str) -> str:
-    """``min`` (larger is stricter), ``max`` (smaller is stricter) or ``flag`` (True is stricter)."""
+    """``min`` (larger is stricter), ``max`` (smaller is stricter) or ``flag`` (True is stricter).
+
+    A requirement's kind is its prefix (:attr:`balbot_cli.catalogue.Requirement.kind`),
+    also for a key a saved baseline of another version may carry.
+    """
     if key in _SPECIAL_KINDS:
         return _SPECIAL_KINDS[key]
     name = key.rsplit(".", 1)[-1]
@@ -52,15 +57,6 @@ def is_stricter(key: str, a: Any, b: Any) -> bool:
     return float(a) > float(b) if kind == "min" else float(a) < float(b)
 
 
-def _limits_of(obj: Any, prefix: str) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for f in dataclasses.fields(obj):
-        v = getattr(obj, f.name)
-        if (f.name.startswith(("min_", "max_"))) and isinstance(v, int | float) and not isinstance(v, bool):
-            out[prefix + f.name] = float(v)
-    return out
-
-
 def limits_from(
     requirements: Requirements,
     scenarios: Iterable[Scenario] = (),
@@ -68,11 +64,20 @@ def limits_from(
     fall_deg: float = 60.0,
     sampled_loops: bool = False,
 ) -> dict[str, Any]:
-    """The flat limits of requirements, scenarios (their limits in force) and settings."""
-    out = _limits_of(requirements, "")
+    """The flat limits of requirements, scenarios (their limits in force) and settings.
+
+    In the order of the catalogue (:mod:`balbot_cli.catalogue`): the ``[requirements]``
+    limits but the scenario ones, each scenario's, the regression ones, then the settings.
+    """
+    out: dict[str, Any] = {}
+    for r in catalogue.requirements():
+        if r.scope != "scenario" and (v := requirements.get(r.key)) is not None:
+            out[r.key] = v
     for scen in scenarios:
-        out.update(_limits_of(scen.limits, f"scenarios.{scen.name}."))
-    out.update(_limits_of(requirements.regression, "regression."))
+        out.update((f"scenarios.{scen.name}.{k}", v) for k, v in scen.limits.values)
+    for r in catalogue.requirements(regression=True):
+        if (v := requirements.get(r.key)) is not None:
+            out[f"regression.{r.key}"] = v
     out["simulation.fall_deg"] = float(fall_deg)
     out["analysis.sampled_loops"] = bool(sampled_loops)
     return out

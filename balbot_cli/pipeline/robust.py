@@ -23,6 +23,7 @@ from ..analysis import analyze_loop
 from ..analysis.batch_margins import BatchMargins, tilt_margins_batch
 from ..analysis.loops import tilt_loop, yaw_loop
 from ..analysis.sampled import sampled_loop
+from ..catalogue import requirements
 from ..config import Config, Scenario
 from ..controller import ControlLaw
 from ..errors import ConfigError
@@ -47,19 +48,18 @@ __all__ = [
 DEFAULT_CHUNK = 250
 """Samples per chunk (the unit of work of a worker)."""
 
-_LOOP_LIMITS = (
-    "min_phase_margin_deg",
-    "min_gain_margin_db",
-    "min_disk_margin",
-    "min_delay_margin_s",
-    "max_sensitivity_db",
-    "max_pole_real",
-)
-
 
 def needs_margins(config: Config) -> bool:
-    """Whether the requirements need the tilt loop of every sample (a loop limit is set)."""
-    return any(getattr(config.requirements, k) is not None for k in _LOOP_LIMITS)
+    """Whether the requirements need the tilt loop of every sample.
+
+    They do when a requirement judged per sample (:attr:`~balbot_cli.catalogue.Requirement.per_sample`)
+    reads the loop: a loop limit, or a design limit (the sample's closed-loop poles).
+    """
+    return any(
+        config.requirements.get(r.key) is not None
+        for r in requirements()
+        if r.per_sample and r.scope in ("loop", "design")
+    )
 
 
 @dataclass(frozen=True, kw_only=True)

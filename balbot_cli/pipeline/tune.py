@@ -70,6 +70,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from ..catalogue import keys
 from ..config import Config
 from ..controller import InnerGains, OuterLoop
 from ..errors import BalbotError, ConfigError
@@ -111,9 +112,8 @@ ENGINES = ("batch", "single")
 """Simulation engines of the evaluation."""
 TIER_PASSES, TIER_ROBUST, TIER_FAILS, TIER_ERROR = 0, 1, 2, 3
 """Tiers of the ranking (see the module notes)."""
-ROBUST_REQUIREMENTS = ("min_robust_fraction", "min_recoverable_tilt_deg")
+ROBUST_REQUIREMENTS = keys(scope="robust")
 """The ``[requirements]`` judged on more than the nominal run (:class:`RobustGate`)."""
-_LOOP_LIMITS = ("min_phase_margin_deg", "min_gain_margin_db", "min_disk_margin", "min_delay_margin_s")
 
 
 class CheckLike(Protocol):
@@ -165,7 +165,7 @@ class RobustGate(Protocol):
 
 def robust_requirements(config: Config) -> tuple[str, ...]:
     """The robust requirements (:data:`ROBUST_REQUIREMENTS`) ``config`` sets."""
-    return tuple(k for k in ROBUST_REQUIREMENTS if getattr(config.requirements, k) is not None)
+    return tuple(k for k in ROBUST_REQUIREMENTS if config.requirements.get(k) is not None)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -251,7 +251,7 @@ def _needs_analysis(config: Config) -> bool:
     """Whether the gate needs the loops: a loop limit in force, or sampled loops (firmware)."""
     limits = gate_limits(config)
     return (
-        any(limits.get(k) is not None for k in (*_LOOP_LIMITS, "max_sensitivity_db"))
+        any(limits.get(k) is not None for k in keys(scope="loop"))
         or bool(limits.get("analysis.sampled_loops"))
         or config.analysis.sample_time is not None
         or config.firmware is not None

@@ -96,8 +96,9 @@ def _max_pole_real(config: Config) -> float:
     t = config.tune
     if t.max_pole_real is not None:
         return float(t.max_pole_real)
-    if config.requirements.max_pole_real is not None and config.requirements.max_pole_real < 0:
-        return float(config.requirements.max_pole_real)
+    limit = config.requirements.get("max_pole_real")
+    if limit is not None and limit < 0:
+        return float(limit)
     return DEFAULT_MAX_POLE_REAL
 
 

@@ -11,21 +11,30 @@ from typing import Any
 
 import numpy as np
 
+from ..catalogue import Scope, limiting
+
 __all__ = ["robustness_context"]
 
 _HIST = (
-    # (scenario metric, label, unit, limit key of ScenarioLimits)
-    ("max_tilt_deg", "max |alpha|", "deg", "max_tilt_deg"),
-    ("final_error", "final error d", "m", "max_final_error"),
-    ("settling_time", "settling time", "s", "max_settling_time"),
-    ("peak_torque_requested", "peak |tau| requested", "N m", "max_torque"),
+    # (scenario metric, label, unit)
+    ("max_tilt_deg", "max |alpha|", "deg"),
+    ("final_error", "final error d", "m"),
+    ("settling_time", "settling time", "s"),
+    ("peak_torque_requested", "peak |tau| requested", "N m"),
 )
 _LOOP_HIST = (
-    # (margin field, label, unit, requirement)
-    ("phase_margin_deg", "tilt loop: phase margin", "deg", "min_phase_margin_deg"),
-    ("disk_margin", "tilt loop: disk margin", "", "min_disk_margin"),
-    ("peak_complementary_db", "tilt loop: peak |T|", "dB", "max_sensitivity_db"),
+    # (margin field, label, unit)
+    ("phase_margin_deg", "tilt loop: phase margin", "deg"),
+    ("disk_margin", "tilt loop: disk margin", ""),
+    ("peak_complementary_db", "tilt loop: peak |T|", "dB"),
 )
+
+
+def _limit_of(figure: str, scope: Scope, limits: Any) -> float | None:
+    """The limit (of ``limits``) of the requirement that limits ``figure`` (the catalogue's)."""
+    for r, _ in limiting(figure, scope=scope):
+        return limits.get(r.key)
+    return None
 
 
 def robustness_context(
@@ -53,12 +62,12 @@ def robustness_context(
     panels = []
     for name, res in run.runs.items():
         sc = config.scenario(name)
-        for metric, label, unit, limit_key in _HIST:
-            panels.append((f"{name}: {label}", res.column(metric), getattr(sc.limits, limit_key), unit))
+        for metric, label, unit in _HIST:
+            panels.append((f"{name}: {label}", res.column(metric), _limit_of(metric, "scenario", sc.limits), unit))
     if run.margins is not None:
         req = config.requirements
-        for field, label, unit, limit_key in _LOOP_HIST:
-            panels.append((label, run.margins.values[:, FIELDS.index(field)], getattr(req, limit_key), unit))
+        for field, label, unit in _LOOP_HIST:
+            panels.append((label, run.margins.values[:, FIELDS.index(field)], _limit_of(field, "loop", req), unit))
     figures = [
         embed(
             metric_histograms_figure(panels),

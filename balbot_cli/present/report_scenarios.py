@@ -6,6 +6,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from ..catalogue import requirement
 from ..numfmt import NOT_APPLICABLE, fmt_num
 from .report_common import cell
 from .report_figures import EmbeddedFigure
@@ -32,13 +33,6 @@ _INITIAL = (
     ("v", "m/s"),
     ("theta_dot", "rad/s"),
     ("alpha_dot", "rad/s"),
-)
-_LIMITS = (
-    ("max_tilt_deg", "deg"),
-    ("max_final_error", "m"),
-    ("max_settling_time", "s"),
-    ("max_torque", "N m"),
-    ("max_saturated_time", "s"),
 )
 
 
@@ -95,9 +89,7 @@ def scenarios_section(result: Any, figures: Mapping[str, EmbeddedFigure]) -> lis
                      "unit": ""})  # fmt: skip
         options = [{"name": k, "value": _fmt_option(k, v)} for k, v in scen.options]
         initial = ", ".join(f"{k} = {fmt_num(getattr(scen.initial, k))} {u}" for k, u in _INITIAL)
-        limits = [
-            f"{k} = {fmt_num(getattr(scen.limits, k))} {u}" for k, u in _LIMITS if getattr(scen.limits, k) is not None
-        ]
+        limits = [f"{k} = {fmt_num(v)} {requirement(k).unit}" for k, v in scen.limits.values]
         out.append(
             {
                 "id": f"scenario-{i + 1}",

@@ -135,20 +135,19 @@ def _check(
     result = run_pipeline(cfg, progress=progress, tick=tick, loci=report is not None, ideal=report is not None)
     summ = summarize(result)
     gate = evaluate_gate(summ, base_summary, accept_loosened=accept_loosened)
-    robust_keys = ("min_robust_fraction", "min_recoverable_tilt_deg")
+    from ...catalogue import keys
+
+    robust_keys = keys(scope="robust")
     if any(gate.limits.get(k) is not None for k in robust_keys):
         from dataclasses import replace
 
         from ...gate.robust_checks import robust_gate
 
         # the robust requirements at the limits the gate applies (the stricter of the baseline's)
-        req = replace(
-            cfg.requirements,
-            min_robust_fraction=gate.limits.get("min_robust_fraction"),
-            min_recoverable_tilt_deg=gate.limits.get("min_recoverable_tilt_deg"),
-        )
+        limits = cfg.requirements.limits.updated(**{k: gate.limits.get(k) for k in robust_keys})
+        req = replace(cfg.requirements, limits=limits)
         run = None
-        if report is not None and req.min_robust_fraction is not None and cfg.uncertainty is not None:
+        if report is not None and req.get("min_robust_fraction") is not None and cfg.uncertainty is not None:
             # one sweep for the gate and the report's robustness section (it would run its own)
             from ...pipeline.robust import run_robust
 
