@@ -27,7 +27,7 @@ from typing import Any
 from balbot_cli.config import default_config_text, loads_config
 from balbot_cli.gate.requirements import evaluate
 from balbot_cli.gate.robust_checks import RobustCount
-from balbot_cli.pipeline.tune import TuneResult, tune
+from balbot_cli.tune.search import TuneResult, tune
 
 _LOOP_KEYS = (
     "min_phase_margin_deg",
@@ -80,7 +80,7 @@ def main() -> None:
     _run("single (solve_ivp)", plain, budget=max(10, budget // 5), engine="single")
     local["robust"] = _run("--robust (20 samples)", robust, budget=budget, robust=count)
     try:
-        from balbot_cli.pipeline.tune_dask import dask_client, dask_parts, dask_tune_executor
+        from balbot_cli.tune.dask import dask_client, dask_parts, dask_tune_executor
     except ImportError:  # pragma: no cover - the extra is missing
         print("(no distributed extra: Dask cases skipped)")
         return

@@ -31,10 +31,10 @@ from balbot_cli.model import dynamics, linearize
 from balbot_cli.pipeline import law_from_config, run_pipeline
 from balbot_cli.pipeline.robust import _laws
 from balbot_cli.pipeline.summary import summarize
-from balbot_cli.pipeline.tune import Candidate, candidate_config
 from balbot_cli.reference import figure8_reference
 from balbot_cli.simulation import SIGNAL_NAMES, simulate
 from balbot_cli.simulation.batch import ReferenceSpec, simulate_batch
+from balbot_cli.tune.search import Candidate, candidate_config
 
 CFG = load_config(None)
 LAW = law_from_config(CFG)

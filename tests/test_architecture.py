@@ -51,6 +51,20 @@ LAYERS: dict[str, set[str]] = {
     },
     # requirement checks, baselines, diffs
     "gate": {"pipeline", "config", "analysis", "robust", "errors", "version"},
+    # the gain search of balbot tune, each candidate judged by the gate
+    "tune": {
+        "gate",
+        "pipeline",
+        "config",
+        "controller",
+        "design",
+        "reference",
+        "simulation",
+        "analysis",
+        "robust",
+        "errors",
+        "version",
+    },
     # the verified controller as code for the firmware (C from Jinja templates, compiled via ctypes)
     "export": {"pipeline", "config", "controller", "reference", "errors", "version"},
     # figures, report, gate outputs
@@ -69,6 +83,7 @@ LAYERS: dict[str, set[str]] = {
     },
     # the command line
     "cli": {
+        "tune",
         "export",
         "present",
         "robust",

@@ -31,7 +31,7 @@ from balbot_cli.gate.robust_checks import RobustCount, RobustRequirements, robus
 from balbot_cli.pipeline import run_pipeline
 from balbot_cli.pipeline.gate_spec import gate_limits
 from balbot_cli.pipeline.summary import summarize
-from balbot_cli.pipeline.tune import (
+from balbot_cli.tune.search import (
     TIER_ERROR,
     TIER_FAILS,
     TIER_PASSES,

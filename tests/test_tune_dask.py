@@ -17,7 +17,7 @@ from balbot_cli.cli.app import app
 from balbot_cli.config import loads_config
 from balbot_cli.gate.requirements import evaluate
 from balbot_cli.gate.robust_checks import RobustCount
-from balbot_cli.pipeline.tune import tune
+from balbot_cli.tune.search import tune
 
 pytest.importorskip("distributed")
 
@@ -26,7 +26,7 @@ runner = CliRunner()
 
 @pytest.mark.slow
 def test_dask_cluster_gives_the_in_process_search_bit_for_bit():
-    from balbot_cli.pipeline.tune_dask import dask_client, dask_parts, dask_tune_executor
+    from balbot_cli.tune.dask import dask_client, dask_parts, dask_tune_executor
 
     cfg = loads_config(tune_text(), "tune-dask.toml")
     count = RobustCount(samples=6)

@@ -15,7 +15,7 @@ from ..output import check_file_target, write_file
 
 if TYPE_CHECKING:  # the core imports numpy: keep ``balbot --help`` fast
     from ...config import Config
-    from ...pipeline.tune import Evaluation, TuneResult
+    from ...tune.search import Evaluation, TuneResult
 
 __all__ = ["TUNE_FORMAT", "result_json", "result_text", "tune", "with_tuned_gains"]
 
@@ -328,7 +328,7 @@ def tune(
         from ...config.tune import parse_vary
         from ...gate.requirements import evaluate
         from ...gate.robust_checks import RobustCount, RobustRequirements
-        from ...pipeline.tune import tune as search
+        from ...tune.search import tune as search
 
         if workers is not None and scheduler is not None:
             fail("give --workers or --scheduler, not both")
@@ -371,7 +371,7 @@ def tune(
             )
 
         if workers is not None or scheduler is not None:
-            from ...pipeline.tune_dask import dask_client, dask_parts, dask_tune_executor
+            from ...tune.dask import dask_client, dask_parts, dask_tune_executor
 
             with dask_client(workers=workers, scheduler=scheduler) as client:
                 result = searched(dask_tune_executor(client), dask_parts(client))

@@ -1,7 +1,7 @@
 """``balbot tune``: search the gains that meet every requirement and minimise an objective.
 
 The search (:func:`tune`) is scipy's seeded ``differential_evolution`` over a box of
-gains (:class:`~balbot_cli.pipeline.tune_space.SearchSpace`, its module notes: the inner
+gains (:class:`~balbot_cli.tune.space.SearchSpace`, its module notes: the inner
 poles, the yaw k, the outer a1, a2, a3 and a0; every searched pole left of
 ``max_pole_real``).
 
@@ -47,7 +47,7 @@ vectorised call is used because it lets the batch engine run many candidates in 
 call and keeps the budget and time limit in one place). A generation is cut into
 ``parts`` contiguous parts, each evaluated by :func:`evaluate_part` through an
 ``executor`` (in this process by default; a Dask cluster with
-:func:`balbot_cli.pipeline.tune_dask.dask_tune_executor`). A candidate's evaluation
+:func:`balbot_cli.tune.dask.dask_tune_executor`). A candidate's evaluation
 depends on nothing but the candidate (the batch engine's rows are independent, the
 loop cache is a memo), so the result is the same, bit for bit, for any ``parts`` and
 any executor.
@@ -74,11 +74,11 @@ from ..catalogue import keys
 from ..config import Config
 from ..controller import InnerGains, OuterLoop
 from ..errors import BalbotError, ConfigError
-from .from_config import analyze_config, design_of, law_from_config, scenario_initial_state, simulate_scenario
-from .gate_spec import gate_limits
-from .run import run_pipeline
-from .summary import design_summary, loops_summary, scenario_summary, summarize
-from .tune_space import DEFAULT_MAX_POLE_REAL, Candidate, SearchSpace, candidate_config, pair_and_real, search_space
+from ..pipeline.from_config import analyze_config, design_of, law_from_config, scenario_initial_state, simulate_scenario
+from ..pipeline.gate_spec import gate_limits
+from ..pipeline.run import run_pipeline
+from ..pipeline.summary import design_summary, loops_summary, scenario_summary, summarize
+from .space import DEFAULT_MAX_POLE_REAL, Candidate, SearchSpace, candidate_config, pair_and_real, search_space
 
 __all__ = [
     "DEFAULT_MAX_POLE_REAL",
@@ -622,7 +622,7 @@ def evaluate_part(
 ) -> list[Evaluation]:
     """One unit of work of the search: :func:`evaluate_candidates`, then ``gate`` and ``robust`` on each.
 
-    What a Dask worker runs (:mod:`balbot_cli.pipeline.tune_dask`); every argument is
+    What a Dask worker runs (:mod:`balbot_cli.tune.dask`); every argument is
     picklable and the result depends on the candidates only (``cache`` is a memo).
     Only candidates meeting every nominal requirement are judged by ``gate`` (the
     robust requirements) and ``robust`` (the samples).
@@ -726,7 +726,7 @@ def tune(
         between equals.
     executor : Executor or None
         Runs the parts of each generation (default :func:`in_process`; a Dask cluster:
-        :func:`~balbot_cli.pipeline.tune_dask.dask_tune_executor`).
+        :func:`~balbot_cli.tune.dask.dask_tune_executor`).
     parts : int
         Parts each generation is cut into (:func:`split_parts`); the result does not
         depend on it, nor on the executor.

@@ -1,8 +1,8 @@
 """Evaluate the generations of ``balbot tune`` on a Dask distributed cluster (extra ``distributed``).
 
 ``pip install "balbot[distributed]"``. Each part of a generation
-(:func:`~balbot_cli.pipeline.tune.split_parts`) is one task,
-:func:`~balbot_cli.pipeline.tune.evaluate_part` with the config (sent once, scattered),
+(:func:`~balbot_cli.tune.search.split_parts`) is one task,
+:func:`~balbot_cli.tune.search.evaluate_part` with the config (sent once, scattered),
 the part's candidates, the judge, the engine, the ``--robust`` judge and the judge of
 the robust requirements. A candidate's
 evaluation depends only on the candidate, so the search is the same, bit for bit, as in
@@ -16,8 +16,8 @@ from collections.abc import Sequence
 from typing import Any
 
 from ..config import Config
-from .robust_dask import _distributed, dask_client
-from .tune import Candidate, Evaluation, Executor, Judge, RobustGate, RobustJudge, evaluate_part
+from ..pipeline.robust_dask import _distributed, dask_client
+from .search import Candidate, Evaluation, Executor, Judge, RobustGate, RobustJudge, evaluate_part
 
 __all__ = ["dask_client", "dask_parts", "dask_tune_executor"]
 
@@ -29,7 +29,7 @@ def dask_parts(client: Any, per_thread: int = 2) -> int:
 
 
 def dask_tune_executor(client: Any) -> Executor:
-    """An :data:`~balbot_cli.pipeline.tune.Executor` that runs the parts of a generation over ``client``."""
+    """An :data:`~balbot_cli.tune.search.Executor` that runs the parts of a generation over ``client``."""
     scattered: dict[int, tuple[Config, Any]] = {}
 
     def run(
