@@ -43,6 +43,7 @@ def stages(config: Path) -> None:
     t0 = time.perf_counter()
     from balbot_cli.cli.commands.report import environment
     from balbot_cli.config import load_config
+    from balbot_cli.gate.verdict import verdict
     from balbot_cli.pipeline import run_pipeline
     from balbot_cli.present.report import build_context, render_figures, render_html
 
@@ -58,7 +59,7 @@ def stages(config: Path) -> None:
     figures = render_figures(result)
     print(f"  figures ({len(figures)} inline SVG)      {time.perf_counter() - t0:7.3f} s")
     t0 = time.perf_counter()
-    html = render_html(build_context(result, environment(cfg.source), figures=figures))
+    html = render_html(build_context(result, verdict(result), environment(cfg.source), figures=figures))
     print(f"  context + templates         {time.perf_counter() - t0:7.3f} s  ({len(html) / 1e6:.2f} MB)")
 
 

@@ -26,7 +26,7 @@ from typing import Any
 
 from balbot_cli.config import default_config_text, loads_config
 from balbot_cli.gate.requirements import evaluate
-from balbot_cli.gate.robust_checks import RobustCount
+from balbot_cli.tune.judges import RobustCount
 from balbot_cli.tune.search import TuneResult, tune
 
 _LOOP_KEYS = (

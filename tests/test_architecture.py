@@ -240,6 +240,36 @@ def test_core_module_is_pure(name):
         assert layer_of(dep) != "config", f"{name} takes the config ({dep}): pass typed values instead"
 
 
+PRESENTED = {
+    "balbot_cli.gate.requirements": {"Check", "GateResult", "fmt_value"},
+    "balbot_cli.gate.diff": {"Change"},
+    "balbot_cli.gate.verdict": {"Verdict", "Robustness"},
+}
+"""What presentation may take from the gate: the types it shows and the one formatter."""
+
+
+@pytest.mark.parametrize("name", sorted(n for n in modules() if layer_of(n) == "present"))
+def test_presentation_never_checks_or_sweeps(name):
+    """``present`` shows a verdict: it imports no check, no sweep and no pipeline run."""
+    tree = ast.parse(modules()[name].read_text(encoding="utf-8"))
+    base = name.split(".")[:-1]
+    for node in ast.walk(tree):
+        if not isinstance(node, ast.ImportFrom):
+            continue
+        anchor = base[: len(base) - (node.level - 1)]
+        target = ".".join([*anchor, node.module or ""]) if node.level else node.module
+        names = {a.name for a in node.names}
+        assert not (target or "").startswith(("balbot_cli.pipeline.robust", "balbot_cli.gate.robust_checks")), (
+            f"{name} imports the robust sweep or its checks ({target})"
+        )
+        if target in PRESENTED:
+            assert names <= PRESENTED[target], f"{name} takes {sorted(names - PRESENTED[target])} from {target}"
+        elif (target or "").startswith("balbot_cli.gate"):
+            pytest.fail(f"{name} imports {target}: presentation takes only the types of PRESENTED from the gate")
+        if target == "balbot_cli.pipeline":
+            assert not names & {"run_pipeline", "summarize"}, f"{name} runs or summarises the pipeline"
+
+
 def test_state_unpacking_matches_the_named_state():
     """Every fast path that unpacks a whole state vector uses the names of STATE_NAMES."""
     from balbot_cli.model import STATE_ALIASES, STATE_NAMES

@@ -133,13 +133,14 @@ def default_report(tmp_path_factory):
     """The report of the built-in default robot, through the CLI layer's writer."""
     from balbot_cli.cli.commands.report import write_report_for
     from balbot_cli.config import load_config
+    from balbot_cli.gate.verdict import verdict
     from balbot_cli.pipeline import run_pipeline, summarize
 
     out = tmp_path_factory.mktemp("report") / "report.html"
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("SOURCE_DATE_EPOCH", EPOCH)
         result = run_pipeline(load_config(None))
-        rep = write_report_for(result, out)
+        rep = write_report_for(result, verdict(result, show_robustness=True), out)
     html = out.read_text(encoding="utf-8")
     return {"result": result, "summary": summarize(result), "html": html, "page": Page(html), "path": out,
             "checks": rep.checks}  # fmt: skip

@@ -322,9 +322,14 @@ def test_robust_requirement_boundary():
     from balbot_cli.gate.robust_checks import robust_requirement_checks
 
     summ = {"fraction": 0.9, "passed": 9, "samples": 10, "confidence_95": {"low": 0.6, "high": 0.98}, "region": None}
-    (c,) = robust_requirement_checks(Requirements.of(min_robust_fraction=0.9), summ)
+    (c,) = robust_requirement_checks(Requirements.of(min_robust_fraction=0.9), summ, None)
     assert c.passed  # equality holds
-    (c,) = robust_requirement_checks(Requirements.of(min_robust_fraction=0.9000001), summ)
+    (c,) = robust_requirement_checks(Requirements.of(min_robust_fraction=0.9000001), summ, None)
+    assert not c.passed
+    tilt = {"max_tilt_at_rest_deg": 20.0, "at_fall_limit": False, "fall_deg": 60.0}
+    (c,) = robust_requirement_checks(Requirements.of(min_recoverable_tilt_deg=20.0), None, tilt)
+    assert c.passed and c.value == 20.0
+    (c,) = robust_requirement_checks(Requirements.of(min_recoverable_tilt_deg=20.000001), None, tilt)
     assert not c.passed
 
 

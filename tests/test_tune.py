@@ -25,12 +25,13 @@ from typer.testing import CliRunner
 
 from balbot_cli.cli.app import app
 from balbot_cli.config import default_config_text, loads_config
-from balbot_cli.gate import robust_checks
 from balbot_cli.gate.requirements import evaluate
-from balbot_cli.gate.robust_checks import RobustCount, RobustRequirements, robust_gate
+from balbot_cli.gate.verdict import robust_checks, robustness
+from balbot_cli.pipeline import robust as sweeps
 from balbot_cli.pipeline import run_pipeline
 from balbot_cli.pipeline.gate_spec import gate_limits
 from balbot_cli.pipeline.summary import summarize
+from balbot_cli.tune.judges import RobustCount, RobustRequirements
 from balbot_cli.tune.search import (
     TIER_ERROR,
     TIER_FAILS,
@@ -400,7 +401,8 @@ def robust_req_text(line: str) -> str:
 
 
 def _robust_check(cfg, cand, name):
-    return next(c for c in robust_gate(candidate_config(cfg, cand))[0] if c.name == name)
+    config = candidate_config(cfg, cand)
+    return next(c for c in robust_checks(config.requirements, robustness(config)) if c.name == name)
 
 
 def test_tune_meets_min_robust_fraction_and_balbot_check_passes(tmp_path):
@@ -436,17 +438,18 @@ def test_robust_requirement_reuses_the_robust_sweep(cfg, monkeypatch):
     """With --robust on the same samples, min_robust_fraction reads the ranking's sweep: one sweep a candidate."""
     robust_cfg = loads_config(robust_req_text("min_robust_fraction = 0.9"))
     calls = []
-    real = robust_checks.run_robust
+    real = sweeps.run_robust
 
     def counted(config, **kw):
         calls.append(kw)
         return real(config, **kw)
 
-    monkeypatch.setattr(robust_checks, "run_robust", counted)
+    monkeypatch.setattr(sweeps, "run_robust", counted)
     count = RobustCount()
     r = tune(robust_cfg, judge=evaluate, budget=40, seed=1, robust=count, robust_gate=RobustRequirements())
     judged = [f for f in r.fitnesses if f < 2 * (TIER_ROBUST + 1) * (12 + 1)]  # tiers 0 and 1: swept
-    assert judged and len(calls) == len(judged) + 1  # and the starting gains' (shown beside the best)
+    # and the starting gains' (shown beside the best), and the confirmation's: the verdict of balbot check
+    assert judged and len(calls) == len(judged) + 2
     assert r.best.robust is not None and r.best.robust_checks
     frac = next(c for c in r.best.robust_checks if c.name == "min_robust_fraction")
     monkeypatch.undo()

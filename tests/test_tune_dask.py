@@ -16,7 +16,7 @@ from typer.testing import CliRunner
 from balbot_cli.cli.app import app
 from balbot_cli.config import loads_config
 from balbot_cli.gate.requirements import evaluate
-from balbot_cli.gate.robust_checks import RobustCount
+from balbot_cli.tune.judges import RobustCount
 from balbot_cli.tune.search import tune
 
 pytest.importorskip("distributed")

@@ -21,28 +21,15 @@ import numpy as np
 
 from ..catalogue import requirement, requirements
 from ..config import Config, Requirements
-from ..errors import ConfigError
-from ..pipeline import law_from_config
 from ..pipeline.gate_spec import limits_from
-from ..pipeline.robust import RobustRun, run_robust
-from ..robust import (
-    ROBOT_KEYS,
-    RegionSettings,
-    failure_correlations,
-    max_recoverable_tilt,
-    reaches_fall_limit,
-    robot_of,
-    wilson_interval,
-)
+from ..pipeline.robust import RobustRun
+from ..robust import ROBOT_KEYS, failure_correlations, robot_of, wilson_interval
 from .requirements import Check, at_least, evaluate
 
 __all__ = [
     "ROBUST_FORMAT",
-    "RobustCount",
-    "RobustRequirements",
     "SampleVerdicts",
     "fall_limit_note",
-    "robust_gate",
     "robust_requirement_checks",
     "robust_summary",
     "sample_limits",
@@ -358,11 +345,17 @@ def samples_csv(run: RobustRun, verdicts: SampleVerdicts) -> str:
     return "\n".join(lines) + "\n"
 
 
-def robust_requirement_checks(limits: Requirements, summary: dict[str, Any]) -> tuple[Check, ...]:
-    """``min_robust_fraction`` and ``min_recoverable_tilt_deg`` on a :func:`robust_summary`."""
+def robust_requirement_checks(
+    limits: Requirements, summary: dict[str, Any] | None, recoverable: dict[str, Any] | None
+) -> tuple[Check, ...]:
+    """``min_robust_fraction`` on a sweep's :func:`robust_summary`, ``min_recoverable_tilt_deg``
+    on the largest tilt recovered from rest (``recoverable``: ``max_tilt_at_rest_deg``,
+    ``at_fall_limit``, ``fall_deg``; :func:`balbot_cli.gate.verdict.robustness` finds both)."""
     out = []
     fraction_limit = limits.get("min_robust_fraction")
     if fraction_limit is not None:
+        if summary is None:
+            raise ValueError("min_robust_fraction is judged on a sweep: none was given")
         frac = summary["fraction"]
         ci = summary["confidence_95"]
         out.append(
@@ -380,8 +373,7 @@ def robust_requirement_checks(limits: Requirements, summary: dict[str, Any]) -> 
         )
     tilt_limit = limits.get("min_recoverable_tilt_deg")
     if tilt_limit is not None:
-        region = summary.get("region")
-        value = None if region is None else region["max_tilt_at_rest_deg"]
+        value = None if recoverable is None else recoverable["max_tilt_at_rest_deg"]
         out.append(
             Check(
                 name="min_recoverable_tilt_deg",
@@ -392,7 +384,7 @@ def robust_requirement_checks(limits: Requirements, summary: dict[str, Any]) -> 
                 passed=value is not None and at_least(value, tilt_limit),
                 relation=">=",
                 detail="largest initial tilt recovered from rest (region of attraction, nominal robot)"
-                + fall_limit_note(region),
+                + fall_limit_note(recoverable),
             )
         )
     return tuple(out)
@@ -412,95 +404,3 @@ def sample_robot_values(run: RobustRun, i: int, config: Config) -> dict[str, Any
     """The full robot of sample ``i`` (every [robot] key) for reports."""
     robot = robot_of(config.robot, run.names, run.values[i])
     return {k: getattr(robot, k) for k in ROBOT_KEYS}
-
-
-def robust_gate(config: Config, run: RobustRun | None = None) -> tuple[tuple[Check, ...], dict[str, Any] | None]:
-    """The robust requirements of ``balbot check``: run what they need, check them.
-
-    ``min_robust_fraction`` runs the ``[uncertainty]`` sweep (an error without that
-    table) unless ``run`` is that sweep already (``balbot check --report`` runs it once
-    for the gate and the report; ``balbot tune``: :class:`RobustRequirements`);
-    ``min_recoverable_tilt_deg`` maps ``[robust.region]`` when the config has one, else
-    finds only the largest tilt recovered from rest (also when ``run`` has no region).
-    Returns the checks and the sweep's summary (``None`` when no robust requirement is set).
-    """
-    req = config.requirements
-    fraction, tilt = req.get("min_robust_fraction"), req.get("min_recoverable_tilt_deg")
-    if fraction is None and tilt is None:
-        return (), None
-    if fraction is not None:
-        if config.uncertainty is None:
-            raise ConfigError(
-                f"{config.source}: requirements.min_robust_fraction = {fraction:g}: "
-                "needs an [uncertainty] table (the robots to sample)"
-            )
-        if run is None:
-            run = run_robust(config, region=tilt is not None)
-        summary = robust_summary(run)
-    else:
-        summary = {"fraction": None, "region": None}
-    if tilt is not None and summary.get("region") is None:
-        tilt = max_recoverable_tilt(
-            law_from_config(config), config.simulation, (config.region or RegionSettings()).duration
-        )
-        fall = config.simulation.fall_deg
-        summary["region"] = {
-            "max_tilt_at_rest_deg": tilt,
-            "at_fall_limit": reaches_fall_limit(tilt, fall),
-            "fall_deg": fall,
-        }
-    return robust_requirement_checks(req, summary), summary
-
-
-@dataclass(frozen=True)
-class RobustCount:
-    """``balbot tune --robust``'s judge: how many ``[uncertainty]`` samples meet every requirement.
-
-    The sweep of ``balbot robust`` (:func:`~balbot_cli.pipeline.robust.run_robust`, no
-    region of attraction) with the gains of the config it is called with, judged by
-    :func:`sample_verdicts` (a sample failing a solver run fails). Picklable: a Dask
-    worker runs it.
-
-    Attributes
-    ----------
-    samples : int or None
-        Samples per candidate (``None``: ``[uncertainty] samples``).
-    """
-
-    samples: int | None = None
-
-    def size(self, config: Config) -> int:
-        """Samples each candidate is judged on."""
-        if self.samples is not None:
-            return int(self.samples)
-        if config.uncertainty is None:
-            raise ConfigError(f"{config.source}: no [uncertainty] table: nothing varies (see balbot robust --help)")
-        return int(config.uncertainty.samples)
-
-    def __call__(self, config: Config) -> int:
-        """Samples meeting every requirement with the gains of ``config``."""
-        run = run_robust(config, samples=self.samples, region=False)
-        return int(np.count_nonzero(sample_verdicts(run).passed))
-
-
-@dataclass(frozen=True)
-class RobustRequirements:
-    """``balbot tune``'s judge of ``min_robust_fraction`` and ``min_recoverable_tilt_deg``.
-
-    :func:`robust_gate` on a candidate's config, so a candidate passes here exactly when
-    ``balbot check``'s robust gate passes with its gains. The ``[uncertainty]`` sweep is
-    run without the region map (the largest tilt from rest, which the requirement
-    reads, is found alone: the same figure). When ``--robust``'s :class:`RobustCount`
-    sweeps the same samples, that sweep is run once and serves both: the returned count
-    is its samples meeting every requirement. Picklable: a Dask worker runs it.
-    """
-
-    def __call__(self, config: Config, count: Any = None) -> tuple[int | None, tuple[Check, ...]]:
-        """The robust checks of ``config`` and, when the sweep is ``count``'s, its passing samples (else ``None``)."""
-        run = None
-        if config.requirements.get("min_robust_fraction") is not None and config.uncertainty is not None:
-            run = run_robust(config, region=False)
-        checks, summary = robust_gate(config, run=run)
-        if run is None or summary is None or not isinstance(count, RobustCount) or count.size(config) != run.samples:
-            return None, checks
-        return int(summary["passed"]), checks

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 from ..analysis import Analysis
 from ..config import Config
@@ -32,10 +31,6 @@ class PipelineResult:
     ideal_runs : tuple of balbot_cli.simulation.SimResult
         With ``[firmware]`` and ``run_pipeline(ideal=True)``: the same scenarios in the
         ideal continuous loop, for comparison; else empty.
-    robust : RobustRun or None
-        The ``[uncertainty]`` sweep (:func:`~balbot_cli.pipeline.robust.run_robust`) when
-        the caller ran it already (``balbot check --report``: the gate's sweep is the
-        report's); the report runs its own otherwise.
     """
 
     config: Config
@@ -43,7 +38,6 @@ class PipelineResult:
     analysis: Analysis
     runs: tuple[SimResult, ...]
     ideal_runs: tuple[SimResult, ...] = ()
-    robust: Any = None  # RobustRun (pipeline.robust imports summary, which imports this module)
 
 
 def run_pipeline(

@@ -23,7 +23,6 @@ the figures in :mod:`.report_figures`. This module puts them together and render
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import hashlib
 from collections.abc import Callable, Iterator, Mapping
@@ -36,6 +35,7 @@ from typing import Any
 from .. import __version__
 from ..config import DEFAULT_CONFIG_NAME
 from ..gate.requirements import GateResult
+from ..gate.verdict import Verdict
 from ..numfmt import fmt_complex, fmt_num
 from .report_common import ReportError
 from .report_design import design_section, robot_section
@@ -193,7 +193,7 @@ def _firmware_section(result: Any, figure_format: str) -> dict[str, Any] | None:
     return firmware_context(result, embed, fmt_num)
 
 
-def _robustness_section(result: Any, figure_format: str) -> dict[str, Any] | None:
+def _robustness_section(result: Any, judged: Verdict, figure_format: str) -> dict[str, Any] | None:
     """The robustness partial's context (:func:`~balbot_cli.present.report_robust.robustness_context`)."""
     from markupsafe import Markup
 
@@ -203,18 +203,18 @@ def _robustness_section(result: Any, figure_format: str) -> dict[str, Any] | Non
         markup = embed_figure(fig, figure_format, prefix=f"{key}-", title=caption)
         return EmbeddedFigure(id=f"fig-{key}", markup=Markup(markup), caption=caption, wide=True)
 
-    return robustness_context(result.config, embed, fmt_num, getattr(result, "robust", None))
+    return robustness_context(result.config, embed, fmt_num, judged)
 
 
 def build_context(
     result: Any,
+    judged: Verdict,
     env: ReportEnvironment,
     *,
     baseline: dict | None = None,
     baseline_label: str | None = None,
     figure_format: str = "svg",
     figures: Mapping[str, EmbeddedFigure] | None = None,
-    gate: GateResult | None = None,
     workers: Any = None,
 ) -> dict[str, Any]:
     """The template context of a report: formatted strings and embedded figures.
@@ -223,11 +223,14 @@ def build_context(
     ----------
     result : PipelineResult
         Design, analysis and runs of the config.
+    judged : Verdict
+        Its verdict (:func:`balbot_cli.gate.verdict.verdict`, with the baseline): every
+        check and the robust sweep the report shows; the report computes none itself.
     env : ReportEnvironment
         Date, git commit and versions to state.
     baseline : dict or None
-        Summary (:func:`~balbot_cli.pipeline.summarize`) to compare with; enables the
-        regression requirements and the "what changed" section.
+        Summary (:func:`~balbot_cli.pipeline.summarize`) to compare with: the "what
+        changed" section.
     baseline_label : str or None
         How the baseline is named (its path).
     figure_format : {"svg", "png"}
@@ -235,9 +238,6 @@ def build_context(
     figures : mapping or None
         Pre-rendered figures (:func:`render_figures`); when ``None`` they are drawn
         here, once the first section that shows one needs them (the tables before).
-    gate : GateResult or None
-        The gate's verdict when the caller has it (``balbot check --report``);
-        evaluated here otherwise.
     workers : FigureWorkers or None
         Worker processes that draw alongside this process (:func:`render_figures`).
 
@@ -249,23 +249,16 @@ def build_context(
         baseline), ``provenance``, ``checks`` (the :class:`~balbot_cli.requirements.Check`
         tuple).
     """
-    from ..gate.diff import summary_diff
-    from ..gate.requirements import evaluate_gate
-    from ..pipeline import summarize
-
     cfg = result.config
-    summary = summarize(result)
-    robustness = _robustness_section(result, figure_format)
-    if gate is None:
-        gate = evaluate_gate(summary, baseline)
-        if robustness is not None:  # the gate of `balbot check --report` has them already
-            gate = dataclasses.replace(gate, checks=gate.checks + tuple(robustness["checks"]))
+    summary = judged.summary
+    gate = judged.gate
+    robustness = _robustness_section(result, judged, figure_format)
     checks = gate.checks
     if figures is None:
         figures = _DrawnOnFirstUse(lambda: render_figures(result, figure_format, workers))
     changes = None
-    if baseline is not None:
-        changes = changes_section(summary_diff(baseline, summary), baseline, baseline_label or "baseline")
+    if baseline is not None and judged.changes is not None:
+        changes = changes_section(judged.changes, baseline, baseline_label or "baseline")
     prov = _provenance(result, env, baseline_label, baseline)
     sections = [
         ("verdict", "Verdict"),
@@ -395,13 +388,13 @@ class Report:
 
 def make_report(
     result: Any,
+    judged: Verdict,
     env: ReportEnvironment,
     *,
     baseline: dict | None = None,
     baseline_label: str | None = None,
     figure_format: str = "svg",
     progress: Callable[[str], None] | None = None,
-    gate: GateResult | None = None,
     workers: Any = None,
 ) -> Report:
     """Build the context and render the page (see :func:`build_context`).
@@ -420,11 +413,11 @@ def make_report(
         _compile_templates()  # while the workers draw
     ctx = build_context(
         result,
+        judged,
         env,
         baseline=baseline,
         baseline_label=baseline_label,
         figure_format=figure_format,
-        gate=gate,
         workers=workers,
     )
     return Report(html=render_html(ctx), checks=tuple(ctx["checks"]), gate=ctx["gate"])

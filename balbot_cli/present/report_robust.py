@@ -38,26 +38,21 @@ def _limit_of(figure: str, scope: Scope, limits: Any) -> float | None:
 
 
 def robustness_context(
-    config: Any, embed: Callable[[Any, str, str], Any], fmt: Callable[[Any], str], run: Any = None
+    config: Any, embed: Callable[[Any, str, str], Any], fmt: Callable[[Any], str], judged: Any
 ) -> dict[str, Any] | None:
-    """Context of the robustness section, or ``None`` for a config without ``[uncertainty]``.
+    """Context of the robustness section, or ``None`` without a sweep to show.
 
-    Shows ``run`` (a :class:`~balbot_cli.pipeline.robust.RobustRun` of this config, e.g.
-    the one ``balbot check --report`` gated on), else runs the sweep of
-    :func:`balbot_cli.pipeline.robust.run_robust` (the config's samples and seed) and its
-    region of attraction.
+    Shows the sweep of the verdict (:class:`~balbot_cli.gate.verdict.Verdict`: the
+    ``[uncertainty]`` robots, each judged, and the region of attraction), as the gate
+    judged it; nothing is computed here but the figures.
     """
     from ..analysis.batch_margins import FIELDS
-    from ..gate.robust_checks import robust_requirement_checks, robust_summary, sample_verdicts
-    from ..pipeline.robust import run_robust
     from .plots_robust import failure_scatter_figure, metric_histograms_figure, region_figure
 
-    if config.uncertainty is None:
+    evidence = judged.robustness
+    if evidence is None or evidence.run is None:
         return None
-    if run is None:
-        run = run_robust(config)
-    verdicts = sample_verdicts(run)
-    s = robust_summary(run, verdicts)
+    run, verdicts, s = evidence.run, evidence.samples, evidence.summary
     failed = ~verdicts.passed
     panels = []
     for name, res in run.runs.items():
@@ -145,5 +140,4 @@ def robustness_context(
             "grid": f"{len(run.region.tilt_deg)} x {len(run.region.tilt_rate_deg_s)}",
         },
         "n_failed": int(np.sum(failed)),
-        "checks": robust_requirement_checks(config.requirements, s),
     }

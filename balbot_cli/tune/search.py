@@ -74,10 +74,12 @@ from ..catalogue import keys
 from ..config import Config
 from ..controller import InnerGains, OuterLoop
 from ..errors import BalbotError, ConfigError
+from ..gate.verdict import verdict
+from ..pipeline import robust as sweeps
 from ..pipeline.from_config import analyze_config, design_of, law_from_config, scenario_initial_state, simulate_scenario
 from ..pipeline.gate_spec import gate_limits
 from ..pipeline.run import run_pipeline
-from ..pipeline.summary import design_summary, loops_summary, scenario_summary, summarize
+from ..pipeline.summary import design_summary, loops_summary, scenario_summary
 from .space import DEFAULT_MAX_POLE_REAL, Candidate, SearchSpace, candidate_config, pair_and_real, search_space
 
 __all__ = [
@@ -136,7 +138,7 @@ Judge = Callable[..., Sequence[Any]]
 class RobustJudge(Protocol):
     """How ``--robust`` judges a candidate on the ``[uncertainty]`` samples.
 
-    :class:`balbot_cli.gate.robust_checks.RobustCount` (the sweep of ``balbot robust``
+    :class:`balbot_cli.tune.judges.RobustCount` (the sweep of ``balbot robust``
     judged by its per-sample verdicts; the gate sits above this layer).
     """
 
@@ -152,7 +154,7 @@ class RobustJudge(Protocol):
 class RobustGate(Protocol):
     """How a candidate is judged on the robust requirements (:data:`ROBUST_REQUIREMENTS`).
 
-    :class:`balbot_cli.gate.robust_checks.RobustRequirements` (``balbot check``'s robust
+    :class:`balbot_cli.tune.judges.RobustRequirements` (``balbot check``'s robust
     gate with the candidate's gains; the gate sits above this layer).
     """
 
@@ -561,11 +563,23 @@ class _Stop(Exception):
     pass
 
 
-def _full_evaluation(config: Config, cand: Candidate, judge: Judge) -> Evaluation:
-    """A candidate judged as ``balbot check`` judges it (:func:`run_pipeline`, every check)."""
+def _confirmed(config: Config, cand: Candidate, count: RobustJudge | None = None) -> Evaluation:
+    """A candidate judged as ``balbot check`` judges it: :func:`run_pipeline` and the gate's
+    :func:`~balbot_cli.gate.verdict.verdict` (every check, the robust ones included).
+
+    With ``count`` (``--robust``) the candidate is also counted on the ``[uncertainty]``
+    samples; when the count sweeps the samples the verdict's ``min_robust_fraction``
+    sweeps, one sweep serves both.
+    """
     cfg = candidate_config(config, cand)
+    n = 0 if count is None else int(count.size(cfg))
     try:
         result = run_pipeline(cfg, cascade=False, loci=False)
+        sweep = None
+        if count is not None and cfg.uncertainty is not None and n == cfg.uncertainty.samples:
+            if cfg.requirements.get("min_robust_fraction") is not None:
+                sweep = sweeps.run_robust(cfg, region=False)
+        judged = verdict(result, sweep=sweep)
     except BalbotError as exc:
         return Evaluation(
             candidate=cand,
@@ -575,19 +589,24 @@ def _full_evaluation(config: Config, cand: Candidate, judge: Judge) -> Evaluatio
             objective=math.inf,
             error=str(exc),
         )
-    summary = summarize(result)
-    checks = tuple(judge(summary.get("limits", gate_limits(cfg)), summary))
-    objective = objective_of(cfg, summary)
-    return _scored(
-        Evaluation(
-            candidate=cand,
-            gains=result.design.gains,
-            checks=checks,
-            complete=True,
-            objective=objective,
-            robust_checks=None if robust_requirements(config) else (),
-        )
+    checks = tuple(c for c in judged.checks if c.scope != "robust")
+    robust_checks = tuple(c for c in judged.checks if c.scope == "robust")
+    ev = Evaluation(
+        candidate=cand,
+        gains=result.design.gains,
+        checks=checks,
+        complete=True,
+        objective=objective_of(cfg, judged.summary),
+        robust_checks=robust_checks,
     )
+    if count is None or not ev.nominal_passed:  # only a nominally feasible candidate is counted
+        return _scored(ev, n)
+    evidence = judged.robustness
+    if sweep is not None and evidence is not None and evidence.summary is not None:
+        passed = int(evidence.summary["passed"])
+    else:
+        passed = int(count(cfg))
+    return _scored(replace(ev, robust=(passed, n)), n)
 
 
 def _with_robust(config: Config, ev: Evaluation, robust: RobustJudge | None, gate: RobustGate | None) -> Evaluation:
@@ -717,7 +736,7 @@ def tune(
         first, until one passes there.
     robust : RobustJudge or None
         Judge every candidate that meets the requirements nominally also on the
-        ``[uncertainty]`` samples (:class:`~balbot_cli.gate.robust_checks.RobustCount`).
+        ``[uncertainty]`` samples (:class:`~balbot_cli.tune.judges.RobustCount`).
         Ranking (module notes): nominal tier first (meets every requirement / fails one
         / could not be evaluated); among the feasible, the number of samples failing a
         requirement, then J; among the failures, their violations (a candidate failing
@@ -733,7 +752,7 @@ def tune(
     robust_gate : RobustGate or None
         Judges the robust requirements (``min_robust_fraction``,
         ``min_recoverable_tilt_deg``) of every candidate meeting the nominal ones
-        (:class:`~balbot_cli.gate.robust_checks.RobustRequirements`); required when the
+        (:class:`~balbot_cli.tune.judges.RobustRequirements`); required when the
         config sets one. A candidate failing one is not feasible: it ranks after every
         feasible candidate and before every nominal failure, by its robust violation.
         With ``robust`` sweeping the same samples, the sweep runs once per candidate.
@@ -754,14 +773,9 @@ def tune(
     if needed and robust_gate is None:
         raise ValueError(f"{config.source}: requirements.{needed[0]} is set: tune needs a robust_gate")
     gate = robust_gate if needed else None
-    start = _full_evaluation(
-        config, Candidate(poles=None, yaw_k=config.controller.yaw.k, outer=config.controller.outer), judge
+    start = _confirmed(
+        config, Candidate(poles=None, yaw_k=config.controller.yaw.k, outer=config.controller.outer), robust
     )
-    if robust is not None or gate is not None:
-        start = _with_robust(config, start, robust, gate)
-    if gate is not None and start.robust_checks is None and not start.error:
-        # shown beside the best (the ranking of a nominal failure does not read them)
-        start = replace(start, robust_checks=tuple(gate(config)[1]))
     if parts < 1:
         raise ValueError(f"parts must be >= 1, got {parts}")
     run_parts = executor if executor is not None else in_process({})
@@ -825,19 +839,22 @@ def tune(
     chosen: Evaluation | None = None
     confirmed = False
     for ev in [e for e in ranked if e.passed][: max(1, confirm)]:
-        full = _full_evaluation(config, ev.candidate, judge)
-        if full.nominal_passed:
-            # the robust judgement depends on the candidate's config only: the search's stands
-            chosen = replace(full, robust=ev.robust, robust_checks=ev.robust_checks, fitness=ev.fitness)
+        full = _confirmed(config, ev.candidate)
+        if full.passed:
+            # the count depends on the candidate's config only: the search's stands
+            chosen = replace(full, robust=ev.robust, fitness=ev.fitness)
             confirmed = True
             break
+    if chosen is None and ranked:
+        top = ranked[0]
+        chosen = _confirmed(config, top.candidate)
+        if robust is not None:
+            counted = top.robust if chosen.nominal_passed else None
+            if counted is None and chosen.nominal_passed:
+                counted = (int(robust(candidate_config(config, top.candidate))), samples)
+            chosen = _scored(replace(chosen, robust=counted), samples)
     if chosen is None:
-        top = ranked[0] if ranked else start
-        chosen = _full_evaluation(config, top.candidate, judge) if ranked else start
-        if ranked and chosen.nominal_passed and top.nominal_passed and (robust is None or top.robust is not None):
-            chosen = _scored(replace(chosen, robust=top.robust, robust_checks=top.robust_checks), samples)
-        elif ranked and (robust is not None or gate is not None):
-            chosen = _with_robust(config, chosen, robust, gate)
+        chosen = start
     if start.passed and (not confirmed or start.fitness <= chosen.fitness):
         chosen, confirmed = start, True  # nothing found beats the starting gains
     return TuneResult(

@@ -106,9 +106,8 @@ def _check(
     bar: StageProgress | None = None,
 ) -> int:
     from ...config import load_config
-    from ...gate.diff import summary_diff
-    from ...gate.requirements import evaluate_gate
-    from ...pipeline import run_pipeline, summarize
+    from ...gate.verdict import verdict
+    from ...pipeline import run_pipeline
     from ...present.checks import junit_xml, markdown_summary, text_report
 
     t0 = time.perf_counter()
@@ -133,30 +132,11 @@ def _check(
 
     # the report shows the root loci (they need python-control, ~1 s to import) and the ideal loop too
     result = run_pipeline(cfg, progress=progress, tick=tick, loci=report is not None, ideal=report is not None)
-    summ = summarize(result)
-    gate = evaluate_gate(summ, base_summary, accept_loosened=accept_loosened)
-    from ...catalogue import keys
-
-    robust_keys = keys(scope="robust")
-    if any(gate.limits.get(k) is not None for k in robust_keys):
-        from dataclasses import replace
-
-        from ...gate.robust_checks import robust_gate
-
-        # the robust requirements at the limits the gate applies (the stricter of the baseline's)
-        limits = cfg.requirements.limits.updated(**{k: gate.limits.get(k) for k in robust_keys})
-        req = replace(cfg.requirements, limits=limits)
-        run = None
-        if report is not None and req.get("min_robust_fraction") is not None and cfg.uncertainty is not None:
-            # one sweep for the gate and the report's robustness section (it would run its own)
-            from ...pipeline.robust import run_robust
-
-            if progress is not None:
-                progress("robust sweep")
-            run = run_robust(cfg)
-            result = replace(result, robust=run)
-        gate = replace(gate, checks=gate.checks + robust_gate(replace(cfg, requirements=req), run=run)[0])
-    changes = summary_diff(base_summary, summ) if base_summary is not None else None
+    # with --report, the [uncertainty] sweep the report shows is the one the gate judges
+    judged = verdict(
+        result, base_summary, accept_loosened=accept_loosened, show_robustness=report is not None, progress=progress
+    )
+    gate, summ, changes = judged.gate, judged.summary, judged.changes
     elapsed = time.perf_counter() - t0
 
     if junit is not None:
@@ -166,7 +146,7 @@ def _check(
     if report is not None:
         from .report import write_report_for
 
-        write_report_for(result, report, baseline=base_summary, baseline_label=base_label, option="--report", gate=gate)
+        write_report_for(result, judged, report, baseline=base_summary, baseline_label=base_label, option="--report")
     if json_out:
         data = {
             "format": CHECK_FORMAT,

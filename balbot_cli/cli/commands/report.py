@@ -24,7 +24,7 @@ from ..output import check_file_target, write_file
 if TYPE_CHECKING:
     from datetime import datetime
 
-    from ...gate.requirements import GateResult
+    from ...gate.verdict import Verdict
     from ...present.report import Report, ReportEnvironment
 
 __all__ = ["DEFAULT_OUT", "environment", "figure_workers", "git_commit", "report", "report_time", "write_report_for"]
@@ -148,16 +148,16 @@ def check_out(out: Path) -> Path:
 
 def write_report_for(
     result: Any,
+    judged: Verdict,
     out: Path,
     *,
     baseline: dict | None = None,
     baseline_label: str | None = None,
     progress: Callable[[str], None] | None = None,
     option: str | None = "--out",
-    gate: GateResult | None = None,
     workers: Any = None,
 ) -> Report:
-    """Render the report of a computed pipeline and write it atomically to ``out``.
+    """Render the report of a computed and judged pipeline and write it atomically to ``out``.
 
     Used by ``balbot report`` and by ``balbot check --report``.
 
@@ -165,6 +165,8 @@ def write_report_for(
     ----------
     result : PipelineResult
         Design, analysis and runs.
+    judged : Verdict
+        The gate's verdict of ``result`` (:func:`balbot_cli.gate.verdict.verdict`).
     out : pathlib.Path
         The HTML file; missing parent folders are created.
     baseline : dict or None
@@ -192,12 +194,12 @@ def write_report_for(
     env = environment(result.config.source)
     rep = make_report(
         result,
+        judged,
         env,
         baseline=baseline,
         baseline_label=baseline_label,
         progress=progress,
         workers=workers,
-        gate=gate,
     )
     write_file(out, rep.html, option=option)
     return rep
@@ -237,6 +239,7 @@ def report(
     def run(bar: StageProgress | None) -> int:
         from ...config import load_config
         from ...gate.baseline import load_baseline
+        from ...gate.verdict import verdict
         from ...pipeline import run_pipeline
         from ...present.report import submit_analysis_figures, verdict_line
 
@@ -257,8 +260,10 @@ def report(
                 ideal=True,  # the firmware's runs beside the ideal ones
                 analysed=lambda analysis: submit_analysis_figures(workers, analysis),  # drawn while the runs go on
             )
+            judged = verdict(result, base, show_robustness=True, progress=progress)  # the sweep the report shows
             rep = write_report_for(
                 result,
+                judged,
                 target,
                 baseline=base,
                 baseline_label=None if baseline is None else str(baseline),

@@ -112,7 +112,8 @@ def robust(
 ) -> None:
     def run() -> int:
         from ...config import load_config
-        from ...gate.robust_checks import robust_requirement_checks, robust_summary, sample_verdicts, samples_csv
+        from ...gate.robust_checks import samples_csv
+        from ...gate.verdict import robust_checks, robustness
         from ...pipeline.robust import in_process, run_robust, sample_config
 
         if workers is not None and scheduler is not None:
@@ -145,9 +146,10 @@ def robust(
                 result = with_progress(dask_executor(client))
         else:
             result = with_progress(in_process)
-        verdicts = sample_verdicts(result)
-        summ = robust_summary(result, verdicts)
-        checks = robust_requirement_checks(cfg.requirements, summ)
+        evidence = robustness(cfg, run=result)  # judged as balbot check judges them
+        assert evidence is not None and evidence.samples is not None and evidence.summary is not None
+        verdicts, summ = evidence.samples, evidence.summary
+        checks = robust_checks(cfg.requirements, evidence)
         summ["checks"] = [
             {"name": c.name, "value": c.value, "limit": c.limit, "passed": c.passed, "detail": c.detail} for c in checks
         ]

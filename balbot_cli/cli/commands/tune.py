@@ -327,7 +327,7 @@ def tune(
         from ...config import load_config
         from ...config.tune import parse_vary
         from ...gate.requirements import evaluate
-        from ...gate.robust_checks import RobustCount, RobustRequirements
+        from ...tune.judges import RobustCount, RobustRequirements
         from ...tune.search import tune as search
 
         if workers is not None and scheduler is not None:
