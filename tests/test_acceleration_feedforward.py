@@ -211,8 +211,8 @@ def test_cascade_eigenvalues_and_margins_are_unchanged():
     a = an.cascade_analysis(with_ff(LAW, False, 0.5), 1.0)
     b = an.cascade_analysis(law, 1.0)
     np.testing.assert_array_equal(a.eigenvalues, b.eigenvalues)
-    plain = summarize(run_pipeline(CFG, cascade=False, loci=False))
-    on = summarize(run_pipeline(loads_config(ff_text()), cascade=False, loci=False))
+    plain = summarize(run_pipeline(CFG, cascade=False, loci=False)).to_json()
+    on = summarize(run_pipeline(loads_config(ff_text()), cascade=False, loci=False)).to_json()
     assert on["tilt_loop"] == plain["tilt_loop"] and on["yaw_loop"] == plain["yaw_loop"]
     assert on["design"].pop("acceleration_feedforward") is True
     assert on["design"] == plain["design"] and "acceleration_feedforward" not in plain["design"]

@@ -220,11 +220,11 @@ def _no_scenarios(text: str) -> str:
 
 def test_summary_has_a0_only_when_on():
     cfg = loads_config(_no_scenarios(config_text_with_a0(0.5)))
-    d = summarize(run_pipeline(cfg, loci=False))["design"]
+    d = summarize(run_pipeline(cfg, loci=False)).to_json()["design"]
     assert d["outer"]["a0"] == 0.5
     # the along-track rate joins the outer rate of the separation
     assert d["separation"]["outer_rate"] >= 0.5
-    d0 = summarize(run_pipeline(loads_config(_no_scenarios(default_config_text())), loci=False))["design"]
+    d0 = summarize(run_pipeline(loads_config(_no_scenarios(default_config_text())), loci=False)).to_json()["design"]
     assert "a0" not in d0["outer"]
 
 

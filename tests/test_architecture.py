@@ -50,7 +50,7 @@ LAYERS: dict[str, set[str]] = {
         "version",
     },
     # requirement checks, baselines, diffs
-    "gate": {"pipeline", "config", "analysis", "robust", "errors", "version"},
+    "gate": {"pipeline", "config", "analysis", "robust", "simulation", "errors", "version"},
     # the gain search of balbot tune, each candidate judged by the gate
     "tune": {
         "gate",
@@ -241,7 +241,7 @@ def test_core_module_is_pure(name):
 
 
 PRESENTED = {
-    "balbot_cli.gate.requirements": {"Check", "GateResult", "fmt_value"},
+    "balbot_cli.gate.check": {"Check", "GateResult", "fmt_value"},
     "balbot_cli.gate.diff": {"Change"},
     "balbot_cli.gate.verdict": {"Verdict", "Robustness"},
 }

@@ -25,10 +25,12 @@ from balbot_cli.errors import ConfigError
 from balbot_cli.figures import LOOP_FIGURES, SCENARIO_FIGURES, figure, scenario_figure
 from balbot_cli.gate.requirements import evaluate
 from balbot_cli.pipeline.gate_spec import gate_limits, limit_kind
+from balbot_cli.pipeline.summary_types import LOOP_FIELDS, DesignSummary, LoopSummary, ScenarioSummary, Summary
 
 ROOT = Path(__file__).resolve().parents[1]
 TEXT = default_config_text()
 REQ = TEXT.index("[requirements]\n")
+DESIGN = DesignSummary(k10=-17.5, k11=-2.9, k20=-2.9, poles=(), yaw_k=8.0, yaw_pole=-8.0)
 
 
 def with_limit(r: Requirement, value: float) -> str:
@@ -169,13 +171,9 @@ def test_a_new_scenario_requirement_is_one_entry(monkeypatch):
     cfg = loads_config(text)
     limits = gate_limits(cfg)
     assert [limits[f"scenarios.{s.name}.max_rms_error"] for s in cfg.scenarios] == [0.2, 0.2]
-    summary = {
-        "design": {"poles": [], "yaw_pole": -8.0},
-        "scenarios": {
-            "circle": {"fell": False, "max_tilt_deg": 1.0, "rms_error": 0.25},
-            "line": {"fell": False, "max_tilt_deg": 1.0, "rms_error": 0.15},
-        },
-    }
+    runs = {name: ScenarioSummary(max_tilt_deg=1.0, final_error=0.0, rms_error=rms)
+            for name, rms in (("circle", 0.25), ("line", 0.15))}  # fmt: skip
+    summary = Summary(design=DESIGN, scenarios=runs)
     got = {c.scope: c for c in evaluate(limits, summary) if c.name == "max_rms_error"}
     assert not got["scenario:circle"].passed and got["scenario:circle"].value == 0.25
     assert got["scenario:line"].passed and got["scenario:line"].unit == "m"
@@ -196,11 +194,12 @@ def test_a_model_requirement_is_judged_on_the_identified_model(monkeypatch):
     text = TEXT[:REQ] + "[requirements]\nmin_model_fit = 90.0\n" + TEXT[REQ + len("[requirements]\n") :]
     limits = gate_limits(loads_config(text))
     assert limits["min_model_fit"] == 90.0
-    base = {"design": {"poles": [], "yaw_pole": -8.0}, "scenarios": {}}
+    base = Summary(design=DESIGN)
     (missing,) = [c for c in evaluate(limits, base) if c.scope == "model"]
     assert not missing.passed and not missing.measured and "no identified model" in missing.detail
     for value, ok in ((95.0, True), (90.0, True), (89.9, False)):
-        (c,) = [c for c in evaluate(limits, {**base, "model": {"fit_percent": value}}) if c.scope == "model"]
+        fitted = dataclasses.replace(base, model={"fit_percent": value})
+        (c,) = [c for c in evaluate(limits, fitted) if c.scope == "model"]
         assert c.passed is ok and c.value == value and c.name == "min_model_fit"
 
 
@@ -217,8 +216,8 @@ def test_an_entry_breaking_the_rules_is_refused_at_import(monkeypatch):
 def test_loop_figure_order_decides_the_check_order():
     """The checks of a loop follow LOOP_FIGURES, so the catalogue's order does not reorder outputs."""
     limits = gate_limits(loads_config(TEXT))
-    loop = {f.key: 1.0 for f in LOOP_FIGURES} | {"stable": True, "max_growth_rate": -1.0, "stability_tolerance": 0.0}
-    summary = {"design": {"poles": [], "yaw_pole": -8.0}, "scenarios": {}, "tilt_loop": loop}
+    loop = LoopSummary(**dict.fromkeys(LOOP_FIELDS, 1.0), max_growth_rate=-1.0, stability_tolerance=0.0)
+    summary = Summary(design=DESIGN, tilt_loop=loop)
     names = [c.name for c in evaluate(limits, summary) if c.scope == "tilt_loop"]
     want = ["closed_loop_stable"]
     for f in LOOP_FIGURES:

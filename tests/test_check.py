@@ -14,8 +14,10 @@ from typer.testing import CliRunner
 
 from balbot_cli.cli import app
 from balbot_cli.config import Limits, Requirements, load_config
-from balbot_cli.gate.requirements import GateResult, at_least, at_most, evaluate
+from balbot_cli.gate.check import GateResult, at_least, at_most
+from balbot_cli.gate.requirements import evaluate
 from balbot_cli.pipeline.gate_spec import limits_from
+from balbot_cli.pipeline.summary_types import DesignSummary, LoopSummary, ScenarioSummary, Summary
 from balbot_cli.present.checks import junit_xml, markdown_summary, verdict
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -233,33 +235,27 @@ def test_boundaries_equality_holds():
     assert not at_most(None, 10.0)  # never settled
 
 
-def _summary(pm=40.0, stable=True, settle=5.0, fell=False, lower=-7.0):
-    loop = {
-        "stable": stable,
-        "phase_margin_deg": pm,
-        "gain_margin_db": None,
-        "gain_margin_lower_db": lower,
-        "disk_margin": 0.7,
-        "delay_margin_s": 0.05,
-        "peak_sensitivity_db": 1.0,
-        "peak_complementary_db": 5.0,
-        "max_pole_real": -4.0 if stable else 0.5,
-    }
-    return {
-        "design": {"poles": [[-4.0, 0.0], [-6.0, 0.0], [-8.0, 0.0]], "yaw_pole": -8.0},
-        "tilt_loop": loop,
-        "yaw_loop": dict(loop, phase_margin_deg=90.0),
-        "scenarios": {
-            "s": {
-                "max_tilt_deg": 10.0,
-                "final_error": 0.01,
-                "settling_time": settle,
-                "peak_torque": 1.0,
-                "fell": fell,
-                "fell_at": 1.5 if fell else None,
-            }
-        },
-    }
+def _summary(pm=40.0, stable=True, settle=5.0, fell=False, lower=-7.0, disk=0.7):
+    loop = LoopSummary(
+        stable=stable,
+        phase_margin_deg=pm,
+        gain_margin_db=None,
+        gain_margin_lower_db=lower,
+        disk_margin=disk,
+        delay_margin_s=0.05,
+        peak_sensitivity_db=1.0,
+        peak_complementary_db=5.0,
+        max_pole_real=-4.0 if stable else 0.5,
+    )
+    design = DesignSummary(k10=-17.5, k11=-2.9, k20=-2.9, poles=((-4.0, 0.0), (-6.0, 0.0), (-8.0, 0.0)),
+                           yaw_k=8.0, yaw_pole=-8.0)  # fmt: skip
+    scenario = ScenarioSummary(
+        max_tilt_deg=10.0, final_error=0.01, settling_time=settle, peak_torque=1.0, fell=fell,
+        fell_at=1.5 if fell else None,
+    )  # fmt: skip
+    return Summary(
+        design=design, tilt_loop=loop, yaw_loop=replace(loop, phase_margin_deg=90.0), scenarios={"s": scenario}
+    )
 
 
 CFG = load_config(None)
@@ -276,8 +272,7 @@ def test_evaluate_at_the_boundary():
 
 def test_unstable_loop_fails_every_margin_even_if_margins_are_missing():
     req = Requirements.of(min_phase_margin_deg=30.0, min_disk_margin=0.3)
-    s = _summary(pm=None, stable=False)
-    s["tilt_loop"]["disk_margin"] = None
+    s = _summary(pm=None, stable=False, disk=None)
     checks = evaluate(limits_from(req), s)
     failed = {(c.scope, c.name) for c in checks if not c.passed}
     assert ("tilt_loop", "closed_loop_stable") in failed

@@ -362,7 +362,7 @@ def test_the_pipeline_runs_every_scenario_on_one_engine(monkeypatch, duration):
     want = "compiled" if enough else "scipy"
     assert {r.engine for r in res.runs} == {want}
     assert calls.count("cached") == (1 if enough else 0)
-    assert {s["engine"] for s in summarize(res)["scenarios"].values()} == {want}
+    assert {s.engine for s in summarize(res).scenarios.values()} == {want}
 
 
 def test_simulate_cli_records_and_takes_the_engine(tmp_path):

@@ -295,7 +295,7 @@ def test_check_gates_the_firmware_runs_and_its_sampled_loops():
     from balbot_cli.pipeline import run_pipeline, summarize
 
     cfg = load_config(FIRMWARE_TOML)
-    summary = summarize(run_pipeline(cfg, cascade=False, loci=False))
+    summary = summarize(run_pipeline(cfg, cascade=False, loci=False)).to_json()
     assert summary["firmware"]["sample_time"] == 0.01 and summary["firmware"]["motor"]["kt"] == 0.5
     assert (summary["sample_time"], summary["delay"]) == (0.01, 0.002)
     fw = simulate_scenario(cfg, "line")
@@ -304,7 +304,7 @@ def test_check_gates_the_firmware_runs_and_its_sampled_loops():
     assert (
         summary["scenarios"]["line"]["max_tilt_deg"] != simulate_scenario(cfg, "line", ideal=True).metrics.max_tilt_deg
     )
-    assert "firmware" not in summarize(run_pipeline(CFG, cascade=False, loci=False))
+    assert "firmware" not in summarize(run_pipeline(CFG, cascade=False, loci=False)).to_json()
 
 
 def test_report_shows_the_firmware_runs_beside_the_ideal_ones(tmp_path, monkeypatch):

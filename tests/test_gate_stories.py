@@ -11,6 +11,7 @@ import json
 import re
 import subprocess
 import xml.etree.ElementTree as ET
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -297,9 +298,11 @@ def test_lower_gain_margin_has_one_sign_and_diffs_say_worse(tmp_path):
 
 def test_the_diff_shows_the_along_track_gain(tmp_path):
     from balbot_cli.gate.diff import summary_diff
+    from balbot_cli.pipeline.summary_types import DesignSummary, OuterSummary, Summary
 
-    base = {"design": {"outer": {"a1": 0.5, "a2": 1.0, "a3": 2.0, "d0": 1.0}}}
-    pr = {"design": {"outer": {"a1": 0.5, "a2": 1.0, "a3": 2.0, "d0": 1.0, "a0": 0.3}}}
+    design = DesignSummary(k10=-1.0, k11=-1.0, k20=-1.0, poles=(), yaw_k=8.0, yaw_pole=-8.0)
+    base = Summary(design=replace(design, outer=OuterSummary(a1=0.5, a2=1.0, a3=2.0, d0=1.0)))
+    pr = Summary(design=replace(design, outer=OuterSummary(a1=0.5, a2=1.0, a3=2.0, d0=1.0, a0=0.3)))
     (a0,) = [c for c in summary_diff(base, pr) if c.name == "a0"]
     assert a0.old == 0.0 and a0.new == 0.3 and a0.changed and a0.verdict == "changed"
     (same,) = [c for c in summary_diff(base, base) if c.name == "a0"]

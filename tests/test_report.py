@@ -179,10 +179,10 @@ def test_every_section_in_order(default_report):
 
 
 def test_verdict_lists_every_requirement(default_report):
-    from balbot_cli.gate.requirements import evaluate_gate
+    from balbot_cli.gate.verdict import verdict
 
     cfg = default_report["result"].config
-    checks = evaluate_gate(default_report["summary"]).checks
+    checks = verdict(default_report["result"]).checks
     # counted from the config: per loop its stability and the 7 margin limits it sets (GM up
     # and down, PM, delay, disk, |S|, |T|); max_pole_real; per scenario stays_upright + its 4 limits
     req = cfg.requirements
@@ -489,15 +489,15 @@ def test_failing_requirements_still_exit_0_with_toml_baseline(tmp_path, monkeypa
     stages: list[str] = []
     shown = common.StageProgress.stage
     monkeypatch.setattr(common.StageProgress, "stage", lambda self, name: (stages.append(name), shown(self, name)))
-    from balbot_cli.gate import diff
+    from balbot_cli.gate import verdict
 
-    diffs, real_diff = [], diff.summary_diff  # the changes the report computes (not both pipelines again here)
+    diffs, real_diff = [], verdict.summary_diff  # the changes the verdict computes (not both pipelines again here)
 
     def spy(baseline, summary):
         diffs.append(real_diff(baseline, summary))
         return diffs[-1]
 
-    monkeypatch.setattr(diff, "summary_diff", spy)
+    monkeypatch.setattr(verdict, "summary_diff", spy)
     res = runner.invoke(
         app, ["report", "--config", str(cfg), "--out", str(out), "--baseline", str(base)],
         env={"SOURCE_DATE_EPOCH": EPOCH},
@@ -533,14 +533,14 @@ def test_json_baseline_both_forms(tmp_path, no_figures):
 
     cfg = _fast_config(tmp_path)
     summary = load_baseline(cfg)
-    assert summary["format"] == "balbot-result/1"
+    assert summary.format == "balbot-result/1"
     check_out = tmp_path / "check.json"
-    check_out.write_text(json.dumps({"format": "balbot-check/1", "verdict": "pass", "summary": summary}))
+    check_out.write_text(json.dumps({"format": "balbot-check/1", "verdict": "pass", "summary": summary.to_json()}))
     bare = tmp_path / "summary.json"
-    bare.write_text(json.dumps(summary))
-    assert load_baseline(check_out) == load_baseline(bare) == json.loads(json.dumps(summary))
+    bare.write_text(json.dumps(summary.to_json()))
+    assert load_baseline(check_out) == load_baseline(bare) == summary  # the JSON round trip is exact
     noext = tmp_path / "saved-result"
-    noext.write_text(json.dumps(summary))
+    noext.write_text(json.dumps(summary.to_json()))
     assert load_baseline(noext) == load_baseline(bare)  # told apart by content
     out = tmp_path / "r.html"
     res = runner.invoke(app, ["report", "--config", str(cfg), "--baseline", str(check_out), "--out", str(out)])
@@ -582,7 +582,7 @@ def test_baseline_folder_and_incomplete_summary(tmp_path, no_figures):
 
     res = runner.invoke(app, ["report", "--baseline", str(tmp_path), "--out", str(tmp_path / "r.html")])
     _one_line_error(res, "is a folder")
-    summary = load_baseline(_fast_config(tmp_path))
+    summary = load_baseline(_fast_config(tmp_path)).to_json()
     for path, value, needle in (
         (("design", "poles"), [[1.0]], "design.poles"),
         (("tilt_loop",), None, "tilt_loop: missing"),

@@ -13,7 +13,8 @@ from typer.testing import CliRunner
 
 from balbot_cli.cli import app
 from balbot_cli.config import default_config_text, loads_config
-from balbot_cli.gate.robust_checks import robust_summary, sample_verdicts
+from balbot_cli.gate.robust_checks import sample_verdicts
+from balbot_cli.gate.robust_summary import robust_summary
 from balbot_cli.pipeline import law_from_config, simulate_scenario
 from balbot_cli.pipeline.robust import run_robust, sample_config
 from balbot_cli.robust import (
@@ -140,7 +141,7 @@ def test_sweep_is_reproducible_and_chunk_independent(sweep):
     for name in sweep.runs:
         np.testing.assert_array_equal(again.runs[name].table, sweep.runs[name].table)
     np.testing.assert_array_equal(again.margins.values, sweep.margins.values)
-    assert robust_summary(again) == {**robust_summary(sweep), "seconds": robust_summary(again)["seconds"]}
+    assert robust_summary(again) == dataclasses.replace(robust_summary(sweep), seconds=robust_summary(again).seconds)
 
 
 def test_exported_sample_reproduces_the_batch_result(sweep):
@@ -171,13 +172,13 @@ def test_a_fragile_design_fails_on_some_robots_and_a_robust_one_on_none():
         config('samples = 30\nseed = 1\nl = "40%"\nm0 = "30%"', requirements=req, poles="[-1.0, -1.5, -2.0]")
     )
     s = robust_summary(fragile)
-    assert 0.0 < s["fraction"] < 1.0
-    assert s["correlations"] and s["correlations"][0]["parameter"] in ("l", "m0")
-    assert any(r["requirement"].endswith("stays_upright") and r["fraction_failing"] > 0 for r in s["requirements"])
+    assert s.fraction is not None and 0.0 < s.fraction < 1.0
+    assert s.correlations and s.correlations[0].parameter in ("l", "m0")
+    assert any(r.requirement.endswith("stays_upright") and r.fraction_failing > 0 for r in s.requirements)
     robust = run_robust(config('samples = 30\nseed = 1\nl = "10%"\nm0 = "10%"', requirements=req))
     s = robust_summary(robust)
-    assert s["fraction"] == 1.0 and s["correlations"] == []
-    assert s["confidence_95"]["high"] == 1.0 and s["confidence_95"]["low"] < 1.0
+    assert s.fraction == 1.0 and s.correlations == ()
+    assert s.confidence_95.high == 1.0 and s.confidence_95.low < 1.0
 
 
 def test_sample_verdicts_are_the_checks_of_balbot_check(sweep):
@@ -240,7 +241,7 @@ def test_firmware_config_runs_the_firmware_loop_per_sample():
     cfg = loads_config(text + '\n[uncertainty]\nsamples = 2\nseed = 3\nl = "10%"\n', "fw.toml")
     assert cfg.firmware is not None
     run = run_robust(cfg, region=False)
-    assert run.model == "firmware" and robust_summary(run)["model"] == "firmware"
+    assert run.model == "firmware" and robust_summary(run).model == "firmware"
     cfg_1 = loads_config(sample_config(run, 1), "sample-1.toml")
     for name, res in run.runs.items():
         assert_metrics_close(res.metrics(1), simulate_scenario(cfg_1, name).metrics, name)
@@ -319,17 +320,24 @@ def test_check_report_runs_the_sweep_once(tmp_path, monkeypatch):
 
 def test_robust_requirement_boundary():
     from balbot_cli.config import Requirements
-    from balbot_cli.gate.robust_checks import robust_requirement_checks
+    from balbot_cli.gate.robust_summary import Confidence, RobustSummary
+    from balbot_cli.gate.verdict import RecoverableTilt, Robustness, robust_checks
 
-    summ = {"fraction": 0.9, "passed": 9, "samples": 10, "confidence_95": {"low": 0.6, "high": 0.98}, "region": None}
-    (c,) = robust_requirement_checks(Requirements.of(min_robust_fraction=0.9), summ, None)
+    summ = RobustSummary(
+        config="c", samples=10, seed=1, parameters=(), model="continuous", margins_checked=False,
+        sampled_loops_checked=False, sampled_loops_skipped=False, passed=9, fraction=0.9,
+        confidence_95=Confidence(low=0.6, high=0.98), solver_failures=0, requirements=(), worst=(), correlations=(),
+        region=None,
+    )  # fmt: skip
+    evidence = Robustness(summary=summ)
+    (c,) = robust_checks(Requirements.of(min_robust_fraction=0.9), evidence)
     assert c.passed  # equality holds
-    (c,) = robust_requirement_checks(Requirements.of(min_robust_fraction=0.9000001), summ, None)
+    (c,) = robust_checks(Requirements.of(min_robust_fraction=0.9000001), evidence)
     assert not c.passed
-    tilt = {"max_tilt_at_rest_deg": 20.0, "at_fall_limit": False, "fall_deg": 60.0}
-    (c,) = robust_requirement_checks(Requirements.of(min_recoverable_tilt_deg=20.0), None, tilt)
+    tilt = Robustness(recoverable=RecoverableTilt(max_tilt_at_rest_deg=20.0, at_fall_limit=False, fall_deg=60.0))
+    (c,) = robust_checks(Requirements.of(min_recoverable_tilt_deg=20.0), tilt)
     assert c.passed and c.value == 20.0
-    (c,) = robust_requirement_checks(Requirements.of(min_recoverable_tilt_deg=20.000001), None, tilt)
+    (c,) = robust_checks(Requirements.of(min_recoverable_tilt_deg=20.000001), tilt)
     assert not c.passed
 
 
@@ -523,7 +531,7 @@ def test_firmware_samples_are_gated_on_their_own_sampled_loops():
     label = "tilt_loop_sampled: min_phase_margin_deg"
     col = verdicts.failed[:, verdicts.labels.index(label)]
     delays = run.values[:, 0]
-    pm = [s["tilt_loop_sampled"]["phase_margin_deg"] for s in run.sampled]
+    pm = [s.tilt_loop_sampled.phase_margin_deg for s in run.sampled]
     # the independent figure: the exact analysis of the sampled loop at each delay
     law = law_from_config(cfg)
     for d, p in zip(delays, pm, strict=True):
@@ -532,9 +540,9 @@ def test_firmware_samples_are_gated_on_their_own_sampled_loops():
     assert np.array_equal(col, np.array(pm) < 30.0) and 0 < col.sum() < 6
     assert not verdicts.failed[:, verdicts.labels.index("tilt_loop: min_phase_margin_deg")].any()
     summary = robust_summary(run)
-    assert summary["sampled_loops_checked"]
-    worst = {w["metric"]: w for w in summary["worst"] if w["scope"] == "tilt_loop_sampled"}
-    assert worst["phase_margin_deg"]["sample"] == int(np.argmin(pm)) and worst["phase_margin_deg"]["value"] == min(pm)
+    assert summary.sampled_loops_checked
+    worst = {w.metric: w for w in summary.worst if w.scope == "tilt_loop_sampled"}
+    assert worst["phase_margin_deg"].sample == int(np.argmin(pm)) and worst["phase_margin_deg"].value == min(pm)
     k = int(np.argmax(delays))
     s_k = summarize(run_pipeline(loads_config(sample_config(run, k), "k.toml"), cascade=False, loci=False))
-    assert s_k["tilt_loop_sampled"]["phase_margin_deg"] == pm[k]
+    assert s_k.tilt_loop_sampled is not None and s_k.tilt_loop_sampled.phase_margin_deg == pm[k]

@@ -15,22 +15,17 @@ line that names the file.
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 from ..config import loads_config, read_user_file
 from ..errors import BalbotError, ConfigError
-from ..pipeline import LOOP_KEYS, SUMMARY_FORMAT, run_pipeline, summarize
+from ..pipeline import SUMMARY_FORMAT, Summary, run_pipeline, summarize
 
 __all__ = ["load_baseline", "summary_from_json", "summary_of_config_text"]
 
-_LOOP_NUMBERS = (*(k for k in LOOP_KEYS if k != "stable"), "max_pole_real")
-"""Loop figures a baseline summary must carry as numbers (or null)."""
 
-
-def load_baseline(path: str | Path, *, progress: Callable[[str], None] | None = None) -> dict:
+def load_baseline(path: str | Path, *, progress: Callable[[str], None] | None = None) -> Summary:
     """The result summary of a baseline file.
 
     Parameters
@@ -44,7 +39,7 @@ def load_baseline(path: str | Path, *, progress: Callable[[str], None] | None = 
 
     Returns
     -------
-    dict
+    Summary
         The summary, format ``balbot-result/1``.
 
     Raises
@@ -67,7 +62,7 @@ def summary_of_config_text(
     folder: Path | None,
     progress: Callable[[str], None] | None = None,
     read_file: Callable[[Path], str] | None = None,
-) -> dict:
+) -> Summary:
     """Run the pipeline on the text of a baseline config and summarise it.
 
     Parameters
@@ -108,7 +103,7 @@ def _reject_constant(name: str) -> float:
     raise ValueError(f"{name} is not a number JSON allows")
 
 
-def summary_from_json(text: str, source: str) -> dict:
+def summary_from_json(text: str, source: str) -> Summary:
     """The summary held by a saved result: ``balbot check --json`` or a bare summary.
 
     Parameters
@@ -147,74 +142,8 @@ def summary_from_json(text: str, source: str) -> dict:
             f'{where}: not a balbot result: no "format": "{SUMMARY_FORMAT}" tag '
             "(expected a saved `balbot check --json`, or its summary)"
         )
-    if tag != SUMMARY_FORMAT:
-        raise ConfigError(f"{where}: format {tag!r} is not supported (expected {SUMMARY_FORMAT!r})")
-    _validate(summary, where, path)
-    return summary
+    return Summary.from_json(summary, where, path)
 
 
-def _kind(v: Any) -> str:
+def _kind(v: object) -> str:
     return {dict: "an object", list: "an array", str: "a string", bool: "a boolean"}.get(type(v), repr(v))
-
-
-def _is_number(v: Any) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def _validate(summary: dict, where: str, root: str) -> None:
-    """Check the fields that the requirement checks and the diff read."""
-
-    def key(*parts: str) -> str:
-        return ".".join(p for p in (root, *parts) if p)
-
-    def bad(what: str, value: Any, expected: str) -> ConfigError:
-        return ConfigError(f"{where}: {what} = {json.dumps(value)[:60]}: expected {expected}")
-
-    def table(value: Any, *parts: str) -> dict:
-        if not isinstance(value, dict):
-            if value is None:
-                raise ConfigError(f"{where}: {key(*parts)}: missing (expected an object)")
-            raise bad(key(*parts), value, "an object")
-        return value
-
-    design = table(summary.get("design"), "design")
-    for name in ("k10", "k11", "k20", "yaw_k", "yaw_pole"):
-        if name not in design:
-            raise ConfigError(f"{where}: {key('design', name)}: missing (expected a number)")
-        if not _is_number(design[name]):
-            raise bad(key("design", name), design[name], "a number")
-    poles = design.get("poles")
-    if not isinstance(poles, list) or not all(
-        isinstance(p, list) and len(p) == 2 and all(_is_number(x) for x in p) for p in poles
-    ):
-        raise bad(key("design", "poles"), poles, "a list of [re, im] pairs")
-    outer = design.get("outer", {})
-    table(outer, "design", "outer")
-    for name, v in outer.items():
-        if not _is_number(v):
-            raise bad(key("design", "outer", name), v, "a number")
-    for loop in ("tilt_loop", "yaw_loop"):
-        t = table(summary.get(loop), loop)
-        if "stable" in t and not isinstance(t["stable"], bool):
-            raise bad(key(loop, "stable"), t["stable"], "true or false")
-        for name in _LOOP_NUMBERS:
-            v = t.get(name)
-            if v is not None and not _is_number(v):
-                raise bad(key(loop, name), v, "a number or null")
-    limits = summary.get("limits")
-    if limits is not None:
-        for name, v in table(limits, "limits").items():
-            if not isinstance(v, bool) and not _is_number(v):
-                raise bad(key("limits", name), v, "a number or true/false")
-    scenarios = table(summary.get("scenarios", {}), "scenarios")
-    for name, m in scenarios.items():
-        m = table(m, "scenarios", name)
-        for metric in ("max_tilt_deg", "final_error"):
-            if not _is_number(m.get(metric)):
-                raise bad(key("scenarios", name, metric), m.get(metric), "a number")
-        for metric, v in m.items():
-            if metric == "definition":
-                table(v, "scenarios", name, "definition")
-                continue
-            if v is not None and not isinstance(v, bool | str) and not _is_number(v):
-                raise bad(key("scenarios", name, metric), v, "a number, a boolean, a string or null")

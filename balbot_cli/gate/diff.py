@@ -1,7 +1,7 @@
 """What changed between two result summaries (gains, poles, margins, metrics), and whether
 each change is better or worse.
 
-Pure functions over the JSON-ready summaries of :func:`balbot_cli.pipeline.summarize`;
+Pure functions over the summaries of :func:`balbot_cli.pipeline.summarize`;
 used by ``balbot check --summary`` and by the report's baseline section. Which direction
 is worse comes from the figure schema (:mod:`balbot_cli.figures`): a smaller margin is
 worse, a lower gain margin closer to 0 dB is worse, a larger tilt or error is worse.
@@ -16,10 +16,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..figures import LOOP_FIGURES, SCENARIO_FIGURES, Figure
+from ..pipeline.summary_types import LOOPS, LoopSummary, Pole, Summary
 
 __all__ = ["LOOP_GROUPS", "Change", "summary_diff", "tolerance"]
 
-LOOP_GROUPS = ("tilt_loop", "yaw_loop", "tilt_loop_sampled", "yaw_loop_sampled")
+LOOP_GROUPS = LOOPS
 """Summary keys of the loops that are compared (the sampled ones only when present)."""
 
 _ABS_FLOOR = {"deg": 1e-3, "dB": 1e-3}
@@ -94,52 +95,51 @@ def _is_number(v: object) -> bool:
     return isinstance(v, int | float) and not isinstance(v, bool)
 
 
-def _get(loop: dict | None, key: str) -> object:
-    return None if loop is None else loop.get(key)
-
-
-def _margin(loop: dict | None, key: str) -> object:
+def _margin(loop: LoopSummary | None, key: str) -> object:
     """A loop figure; ``"unstable"`` when the loop has none because it is unstable."""
     if loop is None:
         return None
-    if not loop.get("stable", True):
+    if not loop.stable:
         return "unstable"
-    return loop.get(key)
+    return loop.figure(key)
 
 
-def _pole_text(p: list[float]) -> str:
+def _pole_text(p: Pole) -> str:
     from ..numfmt import fmt_complex
 
     return fmt_complex(p)
 
 
-def summary_diff(baseline: dict, summary: dict) -> tuple[Change, ...]:
+_GAINS = (("k10", "N m/rad"), ("k11", "N m s/rad"), ("k20", "N m s/m"), ("yaw_k", "1/s"))
+_OUTER = (("a1", "1/s"), ("a2", "rad/s"), ("a3", "1/s"), ("d0", "m"), ("a0", "1/s"))
+
+
+def summary_diff(baseline: Summary, summary: Summary) -> tuple[Change, ...]:
     """Every compared figure of two summaries, changed or not (see :attr:`Change.changed`)."""
     out: list[Change] = []
-    bd, nd = baseline.get("design", {}), summary.get("design", {})
-    for key, unit in (("k10", "N m/rad"), ("k11", "N m s/rad"), ("k20", "N m s/m"), ("yaw_k", "1/s")):
-        out.append(Change(group="gains", name=key, old=bd.get(key), new=nd.get(key), unit=unit))
-    for key, unit, absent in (
-        ("a1", "1/s", None),
-        ("a2", "rad/s", None),
-        ("a3", "1/s", None),
-        ("d0", "m", None),
-        ("a0", "1/s", 0.0),
-    ):
+    bd, nd = baseline.design, summary.design
+    for key, unit in _GAINS:
+        out.append(Change(group="gains", name=key, old=getattr(bd, key), new=getattr(nd, key), unit=unit))
+    for key, unit in _OUTER:
         # a0 (the along-track gain) is in a summary only when it is on: absent means 0
-        old, new = bd.get("outer", {}).get(key, absent), nd.get("outer", {}).get(key, absent)
-        out.append(Change(group="gains", name=key, old=old, new=new, unit=unit))
-    bp, np_ = bd.get("poles", []), nd.get("poles", [])
+        out.append(Change(group="gains", name=key, old=getattr(bd.outer, key), new=getattr(nd.outer, key), unit=unit))
+    bp, np_ = bd.poles, nd.poles
     for i in range(max(len(bp), len(np_))):
         old = _pole_text(bp[i]) if i < len(bp) else None
         new = _pole_text(np_[i]) if i < len(np_) else None
         out.append(Change(group="poles", name=f"pole {i + 1}", old=old, new=new, unit="1/s"))
     for loop in LOOP_GROUPS:
-        old_loop, new_loop = baseline.get(loop), summary.get(loop)
+        old_loop, new_loop = baseline.loop(loop), summary.loop(loop)
         if old_loop is None and new_loop is None:
             continue
         out.append(
-            Change(group=loop, name="stable", old=_get(old_loop, "stable"), new=_get(new_loop, "stable"), unit="")
+            Change(
+                group=loop,
+                name="stable",
+                old=None if old_loop is None else old_loop.stable,
+                new=None if new_loop is None else new_loop.stable,
+                unit="",
+            )
         )
         for f in _COMPARED_LOOP_FIGURES:
             out.append(
@@ -152,18 +152,30 @@ def summary_diff(baseline: dict, summary: dict) -> tuple[Change, ...]:
                     figure=f,
                 )
             )
-    names = list(summary.get("scenarios", {}))
-    names += [n for n in baseline.get("scenarios", {}) if n not in names]
+    names = list(summary.scenarios)
+    names += [n for n in baseline.scenarios if n not in names]
     for name in names:
-        old = baseline.get("scenarios", {}).get(name, {})
-        new = summary.get("scenarios", {}).get(name, {})
+        old_run, new_run = baseline.scenarios.get(name), summary.scenarios.get(name)
         for f in SCENARIO_FIGURES:
             if f.key == "switches":  # a count of events, not a figure of merit
                 continue
             out.append(
                 Change(
-                    group=f"scenario:{name}", name=f.key, old=old.get(f.key), new=new.get(f.key), unit=f.unit, figure=f
+                    group=f"scenario:{name}",
+                    name=f.key,
+                    old=None if old_run is None else old_run.figure(f.key),
+                    new=None if new_run is None else new_run.figure(f.key),
+                    unit=f.unit,
+                    figure=f,
                 )
             )
-        out.append(Change(group=f"scenario:{name}", name="fell", old=old.get("fell"), new=new.get("fell"), unit=""))
+        out.append(
+            Change(
+                group=f"scenario:{name}",
+                name="fell",
+                old=None if old_run is None else old_run.fell,
+                new=None if new_run is None else new_run.fell,
+                unit="",
+            )
+        )
     return tuple(out)

@@ -8,11 +8,10 @@ removed, a scenario removed.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
 
 from ..pipeline.gate_spec import is_stricter, limit_kind
+from ..pipeline.summary_types import Limits
 
 __all__ = ["Loosening", "tighten"]
 
@@ -25,18 +24,18 @@ class Loosening:
     ----------
     key : str
         The flat limit key (or ``scenarios.<name>`` for a removed scenario).
-    baseline, candidate : Any
+    baseline, candidate : float, bool or None
         The two values (``None``: not set there).
-    applied : Any
+    applied : float, bool or None
         The value the gate applies (the baseline's).
     what : str
         ``loosened``, ``removed`` or ``scenario removed``.
     """
 
     key: str
-    baseline: Any
-    candidate: Any
-    applied: Any
+    baseline: float | bool | None
+    candidate: float | bool | None
+    applied: float | bool | None
     what: str
 
     def describe(self) -> str:
@@ -51,7 +50,7 @@ class Loosening:
         )
 
 
-def _show(v: Any) -> str:
+def _show(v: float | bool | None) -> str:
     from ..numfmt import fmt_num
 
     if isinstance(v, bool):
@@ -65,14 +64,15 @@ def _scenario_of(key: str) -> str:
 
 
 def tighten(
-    candidate: Mapping[str, Any], baseline: Mapping[str, Any], candidate_scenarios: set[str] | None = None
-) -> tuple[dict[str, Any], tuple[Loosening, ...]]:
+    candidate: Limits, baseline: Limits, candidate_scenarios: set[str] | None = None
+) -> tuple[dict[str, float | bool], tuple[Loosening, ...]]:
     """The stricter of two gates, and what the candidate loosened.
 
     Parameters
     ----------
     candidate, baseline : mapping
-        Flat limits (:func:`gate_limits`) of the pull request and of the baseline.
+        Flat limits (:func:`~balbot_cli.pipeline.gate_spec.gate_limits`) of the pull
+        request and of the baseline.
     candidate_scenarios : set of str or None
         The candidate's scenario names; a baseline scenario missing there is a
         loosening (``scenario removed``) and its limits are not applied.
@@ -90,7 +90,7 @@ def tighten(
                 scen = _scenario_of(key)
                 if scen not in names:
                     removed.add(scen)
-    out: dict[str, Any] = dict(candidate)
+    out: dict[str, float | bool] = dict(candidate)
     loose: list[Loosening] = []
     for scen in sorted(removed):
         loose.append(

@@ -16,22 +16,37 @@ robust requirements.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
-from ..catalogue import keys
+from ..catalogue import keys, requirement
 from ..config import Config, Requirements
 from ..errors import ConfigError
-from ..pipeline import PipelineResult, law_from_config, summarize
+from ..pipeline import PipelineResult, Summary, law_from_config, summarize
 from ..pipeline import robust as sweeps
 from ..pipeline.robust import RobustRun
+from ..pipeline.summary_types import Limits
 from ..robust import RegionSettings, max_recoverable_tilt, reaches_fall_limit
+from .check import Check, GateResult, at_least
 from .diff import Change, summary_diff
-from .requirements import Check, GateResult, evaluate_gate
-from .robust_checks import SampleVerdicts, robust_requirement_checks, robust_summary, sample_verdicts
+from .requirements import evaluate_gate
+from .robust_checks import SampleVerdicts, sample_verdicts
+from .robust_summary import RobustSummary, fall_limit_note, robust_summary
 
-__all__ = ["Robustness", "Verdict", "robust_limits", "robustness", "verdict"]
+__all__ = ["RecoverableTilt", "Robustness", "Verdict", "robust_checks", "robust_limits", "robustness", "verdict"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class RecoverableTilt:
+    """The largest initial tilt recovered from rest (degrees), whether it is the fall limit itself, that limit."""
+
+    max_tilt_at_rest_deg: float
+    at_fall_limit: bool
+    fall_deg: float
+
+    def note(self) -> str:
+        """What the number means when it is the fall limit (:func:`~.robust_summary.fall_limit_note`)."""
+        return fall_limit_note(self.at_fall_limit, self.fall_deg)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -45,18 +60,17 @@ class Robustness:
         asked for it).
     samples : SampleVerdicts or None
         Which sample of ``run`` meets which requirement.
-    summary : dict or None
-        :func:`~balbot_cli.gate.robust_checks.robust_summary` of ``run``.
-    recoverable : dict or None
-        The largest initial tilt recovered from rest: ``max_tilt_at_rest_deg``,
-        ``at_fall_limit``, ``fall_deg`` (the region map's, or found alone); ``None`` when
-        no requirement asks for it and the sweep mapped no region.
+    summary : RobustSummary or None
+        :func:`~balbot_cli.gate.robust_summary.robust_summary` of ``run``.
+    recoverable : RecoverableTilt or None
+        The largest initial tilt recovered from rest (the region map's, or found alone);
+        ``None`` when no requirement asks for it and the sweep mapped no region.
     """
 
     run: RobustRun | None = None
     samples: SampleVerdicts | None = None
-    summary: dict[str, Any] | None = None
-    recoverable: dict[str, Any] | None = None
+    summary: RobustSummary | None = None
+    recoverable: RecoverableTilt | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -65,7 +79,7 @@ class Verdict:
 
     Attributes
     ----------
-    summary : dict
+    summary : Summary
         The result summary (:func:`~balbot_cli.pipeline.summarize`).
     gate : GateResult
         Every check, the robust ones included, what the candidate loosened, the limits
@@ -78,7 +92,7 @@ class Verdict:
         ``None`` without one).
     """
 
-    summary: dict[str, Any]
+    summary: Summary
     gate: GateResult
     robustness: Robustness | None = None
     changes: tuple[Change, ...] | None = None
@@ -94,21 +108,23 @@ class Verdict:
         return self.gate.passed
 
 
-def robust_limits(config: Config, limits: Mapping[str, Any]) -> Requirements:
+def robust_limits(config: Config, limits: Limits) -> Requirements:
     """The config's requirements with its robust ones at the limits the gate applies (``limits``)."""
-    robust = {k: limits.get(k) for k in keys(scope="robust")}
+    robust = {k: None if (v := limits.get(k)) is None else float(v) for k in keys(scope="robust")}
     return dataclasses.replace(config.requirements, limits=config.requirements.limits.updated(**robust))
 
 
-def _recoverable(config: Config, run: RobustRun | None) -> dict[str, Any]:
+def _recoverable(config: Config, run: RobustRun | None) -> RecoverableTilt:
     """The largest tilt from rest: the sweep's region map's, else found alone (the same bisection)."""
     fall = config.simulation.fall_deg
     if run is not None and run.region is not None:
         r = run.region
-        return {"max_tilt_at_rest_deg": r.max_tilt_at_rest_deg, "at_fall_limit": r.at_fall_limit, "fall_deg": fall}
+        return RecoverableTilt(
+            max_tilt_at_rest_deg=r.max_tilt_at_rest_deg, at_fall_limit=r.at_fall_limit, fall_deg=fall
+        )
     duration = (config.region or RegionSettings()).duration
     tilt = max_recoverable_tilt(law_from_config(config), config.simulation, duration)
-    return {"max_tilt_at_rest_deg": tilt, "at_fall_limit": reaches_fall_limit(tilt, fall), "fall_deg": fall}
+    return RecoverableTilt(max_tilt_at_rest_deg=tilt, at_fall_limit=reaches_fall_limit(tilt, fall), fall_deg=fall)
 
 
 def robustness(
@@ -162,15 +178,52 @@ def robustness(
 
 
 def robust_checks(requirements: Requirements, evidence: Robustness | None) -> tuple[Check, ...]:
-    """The checks of the robust requirements on their evidence (:func:`robustness`)."""
-    if evidence is None:
-        return ()
-    return robust_requirement_checks(requirements, evidence.summary, evidence.recoverable)
+    """``min_robust_fraction`` on the sweep's summary, ``min_recoverable_tilt_deg`` on the largest tilt
+    recovered from rest (the evidence of :func:`robustness`). Both hold at equality; the fraction is
+    the point estimate, not the confidence bound."""
+    out = []
+    fraction_limit = requirements.get("min_robust_fraction")
+    summary = None if evidence is None else evidence.summary
+    if fraction_limit is not None:
+        if summary is None:
+            raise ValueError("min_robust_fraction is judged on a sweep: none was given")
+        frac, ci = summary.fraction, summary.confidence_95
+        out.append(
+            Check(
+                name="min_robust_fraction",
+                scope="robust",
+                value=frac,
+                limit=fraction_limit,
+                unit=requirement("min_robust_fraction").unit,
+                passed=frac is not None and at_least(frac, fraction_limit),
+                relation=">=",
+                detail=f"{summary.passed} of {summary.samples} samples meet every requirement "
+                f"(95 % CI {ci.low:.3f}-{ci.high:.3f})",
+            )
+        )
+    tilt_limit = requirements.get("min_recoverable_tilt_deg")
+    if tilt_limit is not None:
+        recoverable = None if evidence is None else evidence.recoverable
+        value = None if recoverable is None else recoverable.max_tilt_at_rest_deg
+        out.append(
+            Check(
+                name="min_recoverable_tilt_deg",
+                scope="robust",
+                value=value,
+                limit=tilt_limit,
+                unit=requirement("min_recoverable_tilt_deg").unit,
+                passed=value is not None and at_least(value, tilt_limit),
+                relation=">=",
+                detail="largest initial tilt recovered from rest (region of attraction, nominal robot)"
+                + ("" if recoverable is None else recoverable.note()),
+            )
+        )
+    return tuple(out)
 
 
 def verdict(
     result: PipelineResult,
-    baseline: Mapping[str, Any] | None = None,
+    baseline: Summary | None = None,
     *,
     accept_loosened: bool = False,
     sweep: RobustRun | None = None,
@@ -183,7 +236,7 @@ def verdict(
     ----------
     result : PipelineResult
         The candidate's design, analysis and runs.
-    baseline : dict or None
+    baseline : Summary or None
         The baseline's summary (:mod:`balbot_cli.gate.baseline`).
     accept_loosened : bool
         Accept the limits the candidate loosened (``--accept-loosened``).
@@ -200,5 +253,5 @@ def verdict(
     req = robust_limits(result.config, gate.limits)
     evidence = robustness(result.config, req, run=sweep, show=show_robustness, progress=progress)
     gate = dataclasses.replace(gate, checks=gate.checks + robust_checks(req, evidence))
-    changes = None if baseline is None else summary_diff(dict(baseline), summary)
+    changes = None if baseline is None else summary_diff(baseline, summary)
     return Verdict(summary=summary, gate=gate, robustness=evidence, changes=changes)

@@ -17,12 +17,13 @@ from .from_config import (
     tracking_speed,
 )
 from .run import PipelineResult, run_pipeline
-from .summary import LOOP_KEYS, SUMMARY_FORMAT, summarize
+from .summary import SUMMARY_FORMAT, summarize
+from .summary_types import Summary
 
 __all__ = [
-    "LOOP_KEYS",
     "SUMMARY_FORMAT",
     "PipelineResult",
+    "Summary",
     "analyze_config",
     "design_of",
     "law_from_config",

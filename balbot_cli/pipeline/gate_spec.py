@@ -14,21 +14,18 @@ Which value is stricter follows from the name (:func:`limit_kind`): a ``min_*`` 
 stricter when larger, a ``max_*`` limit when smaller, ``simulation.fall_deg`` when
 smaller, and gated ``analysis.sampled_loops`` is stricter than none. Every limit a later
 ``[requirements]`` key adds is covered by the same rule. The summary of a run carries
-these (``limits``, and each scenario's ``definition``), so that a saved result can be a
-baseline; :mod:`balbot_cli.gate.limits` compares two of them.
+these (``limits``; each scenario's ``definition`` is in :mod:`.summary`), so that a saved
+result can be a baseline; :mod:`balbot_cli.gate.limits` compares two of them.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import math
 from collections.abc import Iterable
-from typing import Any
 
 from .. import catalogue
 from ..config import Config, Requirements, Scenario
 
-__all__ = ["gate_limits", "is_stricter", "limit_kind", "limits_from", "scenario_definition"]
+__all__ = ["gate_limits", "is_stricter", "limit_kind", "limits_from"]
 
 _SPECIAL_KINDS = {"simulation.fall_deg": "max", "analysis.sampled_loops": "flag"}
 
@@ -49,7 +46,7 @@ def limit_kind(key: str) -> str:
     raise ValueError(f"limit {key!r}: its name does not say which way is stricter")
 
 
-def is_stricter(key: str, a: Any, b: Any) -> bool:
+def is_stricter(key: str, a: float | bool, b: float | bool) -> bool:
     """True when limit value ``a`` is strictly stricter than ``b`` for ``key``."""
     kind = limit_kind(key)
     if kind == "flag":
@@ -63,13 +60,13 @@ def limits_from(
     *,
     fall_deg: float = 60.0,
     sampled_loops: bool = False,
-) -> dict[str, Any]:
+) -> dict[str, float | bool]:
     """The flat limits of requirements, scenarios (their limits in force) and settings.
 
     In the order of the catalogue (:mod:`balbot_cli.catalogue`): the ``[requirements]``
     limits but the scenario ones, each scenario's, the regression ones, then the settings.
     """
-    out: dict[str, Any] = {}
+    out: dict[str, float | bool] = {}
     for r in catalogue.requirements():
         if r.scope != "scenario" and (v := requirements.get(r.key)) is not None:
             out[r.key] = v
@@ -83,7 +80,7 @@ def limits_from(
     return out
 
 
-def gate_limits(config: Config) -> dict[str, Any]:
+def gate_limits(config: Config) -> dict[str, float | bool]:
     """The flat limits of a config's gate (see the module notes)."""
     return limits_from(
         config.requirements,
@@ -91,26 +88,3 @@ def gate_limits(config: Config) -> dict[str, Any]:
         fall_deg=config.simulation.fall_deg,
         sampled_loops=config.analysis.sample_time is not None,
     )
-
-
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, tuple | list):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, complex):
-        return [v.real, v.imag]
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    return v
-
-
-def scenario_definition(scenario: Scenario) -> dict[str, Any]:
-    """What makes a scenario the experiment it is: reference, its options, start, duration.
-
-    Its limits are not part of it (they are compared as limits).
-    """
-    return {
-        "reference": scenario.reference,
-        "options": {k: _jsonable(v) for k, v in scenario.options},
-        "initial": {k: _jsonable(v) for k, v in dataclasses.asdict(scenario.initial).items()},
-        "duration": scenario.duration,
-    }

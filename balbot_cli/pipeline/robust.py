@@ -15,7 +15,6 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -32,12 +31,14 @@ from ..simulation import FirmwareSettings, MotorModel, SensorModel
 from ..simulation.batch import BatchResult, ReferenceSpec, simulate_batch
 from ..simulation.firmware_batch import simulate_firmware_batch
 from .from_config import law_from_config, scenario_initial_state
-from .summary import _loop_summary
+from .summary import loop_summary
+from .summary_types import LoopSummary
 
 __all__ = [
     "DEFAULT_CHUNK",
     "Chunk",
     "RobustRun",
+    "SampledLoops",
     "needs_margins",
     "plant_models",
     "run_chunk",
@@ -76,10 +77,9 @@ class Chunk:
         One per scenario (config order).
     margins : BatchMargins or None
         Tilt-loop margins, when the requirements need them.
-    sampled : tuple of dict or None
+    sampled : tuple of SampledLoops or None
         With ``[firmware]`` and the margins: each sample's sampled loops at the firmware's
-        sample time and the sample's own delay (``tilt_loop_sampled``,
-        ``yaw_loop_sampled``, as in :func:`balbot_cli.pipeline.summarize`).
+        sample time and the sample's own delay.
     seconds : dict of str to float
         Wall time of the chunk's parts (simulation, margins), s.
     """
@@ -90,7 +90,7 @@ class Chunk:
     runs: tuple[BatchResult, ...]
     margins: BatchMargins | None
     seconds: dict[str, float]
-    sampled: tuple[dict[str, Any], ...] | None = None
+    sampled: tuple[SampledLoops, ...] | None = None
 
 
 def _laws(config: Config, values: np.ndarray) -> list[ControlLaw]:
@@ -136,7 +136,15 @@ def run_chunk(config: Config, start: int, stop: int, margins: bool) -> Chunk:
     )
 
 
-def _sampled_loops(config: Config, law: ControlLaw, row: Sequence[float]) -> dict[str, Any]:
+@dataclass(frozen=True, kw_only=True)
+class SampledLoops:
+    """One sample's loops as its firmware samples them (the summary's ``tilt_loop_sampled``, ``yaw_loop_sampled``)."""
+
+    tilt_loop_sampled: LoopSummary
+    yaw_loop_sampled: LoopSummary
+
+
+def _sampled_loops(config: Config, law: ControlLaw, row: Sequence[float]) -> SampledLoops:
     """A sample's loops as its firmware samples them: ZOH at the sample time, its own delay.
 
     The exact analysis of :func:`balbot_cli.analysis.analyze` (what ``balbot check`` gates
@@ -147,10 +155,9 @@ def _sampled_loops(config: Config, law: ControlLaw, row: Sequence[float]) -> dic
     ts, delay = firmware.sample_time, firmware.delay
     tilt = sampled_loop(tilt_loop(law.robot, law.gains), ts, delay)
     yaw = sampled_loop(yaw_loop(law.yaw.k), ts, delay)
-    return {
-        "tilt_loop_sampled": _loop_summary(analyze_loop(tilt)),
-        "yaw_loop_sampled": _loop_summary(analyze_loop(yaw)),
-    }
+    return SampledLoops(
+        tilt_loop_sampled=loop_summary(analyze_loop(tilt)), yaw_loop_sampled=loop_summary(analyze_loop(yaw))
+    )
 
 
 def plant_models(
@@ -232,9 +239,9 @@ class RobustRun:
         Scenario name -> metrics of every sample.
     margins : BatchMargins or None
         Tilt-loop margins of every sample (when a loop requirement is set).
-    sampled : tuple of dict or None
+    sampled : tuple of SampledLoops or None
         With ``[firmware]`` and the margins: each sample's sampled loops (see :class:`Chunk`).
-    yaw_loop : dict
+    yaw_loop : LoopSummary
         The yaw loop's summary (``L = k/s`` does not depend on the robot).
     yaw_pole : float
         The yaw error pole -k, 1/s.
@@ -254,12 +261,12 @@ class RobustRun:
     values: np.ndarray
     runs: dict[str, BatchResult]
     margins: BatchMargins | None
-    yaw_loop: dict[str, Any]
+    yaw_loop: LoopSummary
     yaw_pole: float
     region: RegionMap | None
     model: str
     seconds: dict[str, float]
-    sampled: tuple[dict[str, Any], ...] | None = None
+    sampled: tuple[SampledLoops, ...] | None = None
 
     @property
     def samples(self) -> int:
@@ -362,7 +369,7 @@ def run_robust(
         runs=runs,
         margins=_concat_margins([c.margins for c in chunks]) if need else None,
         sampled=None if any(c.sampled is None for c in chunks) else tuple(x for c in chunks for x in (c.sampled or ())),
-        yaw_loop=_loop_summary(yaw),
+        yaw_loop=loop_summary(yaw),
         yaw_pole=-law.yaw.k,
         region=rmap,
         model="continuous" if config.firmware is None else "firmware",

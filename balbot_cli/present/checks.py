@@ -14,8 +14,8 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 
+from ..gate.check import Check, GateResult, fmt_value
 from ..gate.diff import Change
-from ..gate.requirements import Check, GateResult, fmt_value
 from ..numfmt import fmt_num
 
 __all__ = [

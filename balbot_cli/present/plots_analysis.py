@@ -11,10 +11,11 @@ import math
 from pathlib import Path
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from ..analysis import Analysis, LoopAnalysis, RootLocus, frequency_grid, frequency_response, nyquist_curve
+from ..analysis import Analysis, LoopAnalysis, Margins, RootLocus, frequency_grid, frequency_response, nyquist_curve
 from .layout import log_minor_grid, plain_log_ticks, set_margins
 
 __all__ = ["FIGURE_NAMES", "figure_png", "make_figure", "make_figures", "save_figure"]
@@ -62,7 +63,7 @@ def figure_png(fig: Figure) -> bytes:
 # --------------------------------------------------------------------------- root locus
 
 
-def _locus_axes(ax, rl: RootLocus, title: str) -> None:
+def _locus_axes(ax: Axes, rl: RootLocus, title: str) -> None:
     loci = np.asarray(rl.loci)
     for j in range(loci.shape[1]):
         ax.plot(loci[:, j].real, loci[:, j].imag, "-", lw=1.3, color=f"C{j % 10}")
@@ -157,14 +158,14 @@ def _root_locus_yaw(a: Analysis) -> Figure:
 
 
 def _phase_deg(L: np.ndarray, w: np.ndarray, w_ref: float | None) -> np.ndarray:
-    ph = np.degrees(np.unwrap(np.angle(L)))
+    ph: np.ndarray = np.degrees(np.unwrap(np.angle(L)))
     if w_ref is not None and w.size:
         i = int(np.argmin(np.abs(np.log(w / w_ref))))
         ph = ph - 360.0 * np.floor((ph[i] + 360.0) / 360.0)  # phase at crossover in [-360, 0)
     return ph
 
 
-def _summary(m, label: str) -> str:
+def _summary(m: Margins, label: str) -> str:
     if not m.stable:
         return f"{label}: closed loop UNSTABLE"
     return (
@@ -175,7 +176,7 @@ def _summary(m, label: str) -> str:
     )
 
 
-def _bode_loop(axm, axp, la: LoopAnalysis, w: np.ndarray, color: str, label: str, side: int) -> None:
+def _bode_loop(axm: Axes, axp: Axes, la: LoopAnalysis, w: np.ndarray, color: str, label: str, side: int) -> None:
     """One loop's curves; margin arrows with short labels, left (side -1) or right (+1)."""
     m = la.margins
     L = frequency_response(la.loop, w)
@@ -295,7 +296,7 @@ def _compress(L: np.ndarray, R: float) -> np.ndarray:
     return np.where(r > 0, L / np.maximum(r, 1e-300) * out, 0)
 
 
-def _nyquist_loop(ax, la: LoopAnalysis, R: float, color: str, label: str) -> int:
+def _nyquist_loop(ax: Axes, la: LoopAnalysis, R: float, color: str, label: str) -> int:
     nc = nyquist_curve(la.loop)
     vals = _compress(np.asarray(nc.values), R)
     om = np.asarray(nc.omega)
@@ -325,7 +326,7 @@ def _nyquist_loop(ax, la: LoopAnalysis, R: float, color: str, label: str) -> int
     return nc.encirclements
 
 
-def _nyquist_inset(ax, la: LoopAnalysis, color: str) -> None:
+def _nyquist_inset(ax: Axes, la: LoopAnalysis, color: str) -> None:
     """Zoom on the origin, where a sampled loop crosses the real axis at -1/GM."""
     m = la.margins
     if m.gain_margin is None:

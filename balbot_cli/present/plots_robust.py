@@ -3,23 +3,26 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+if TYPE_CHECKING:  # matplotlib is imported where a figure is drawn
+    from matplotlib.figure import Figure
+
 __all__ = ["failure_scatter_figure", "metric_histograms_figure", "region_figure"]
 
-PASS = dict(color="#7f8c8d", s=10, alpha=0.6, label="meets every requirement")
-FAIL = dict(color="#c0392b", s=14, alpha=0.9, marker="x", label="fails a requirement")
+PASS: dict[str, Any] = dict(color="#7f8c8d", s=10, alpha=0.6, label="meets every requirement")
+FAIL: dict[str, Any] = dict(color="#c0392b", s=14, alpha=0.9, marker="x", label="fails a requirement")
 
 
-def _figure(size: tuple[float, float]) -> Any:
+def _figure(size: tuple[float, float]) -> Figure:
     from matplotlib.figure import Figure
 
     return Figure(figsize=size, dpi=100, layout="constrained")
 
 
-def metric_histograms_figure(panels: Sequence[tuple[str, np.ndarray, float | None, str]]) -> Any:
+def metric_histograms_figure(panels: Sequence[tuple[str, np.ndarray, float | None, str]]) -> Figure:
     """One histogram per ``(title, values, limit or None, unit)``; the limit as a dashed red line."""
     n = len(panels)
     cols = min(3, max(n, 1))
@@ -47,7 +50,7 @@ def metric_histograms_figure(panels: Sequence[tuple[str, np.ndarray, float | Non
     return fig
 
 
-def failure_scatter_figure(x: np.ndarray, y: np.ndarray, failed: np.ndarray, xlabel: str, ylabel: str) -> Any:
+def failure_scatter_figure(x: np.ndarray, y: np.ndarray, failed: np.ndarray, xlabel: str, ylabel: str) -> Figure:
     """Every sample over two parameters; failing samples marked."""
     fig = _figure((6.0, 4.2))
     ax = fig.subplots()
@@ -64,7 +67,7 @@ def failure_scatter_figure(x: np.ndarray, y: np.ndarray, failed: np.ndarray, xla
 
 def region_figure(
     tilt_deg: np.ndarray, rate_deg_s: np.ndarray, recovered: np.ndarray, max_tilt: float, tau: str
-) -> Any:
+) -> Figure:
     """The region of attraction: recovered (green) or fell (red) per initial tilt x tilt rate."""
     from matplotlib.colors import ListedColormap
 

@@ -6,10 +6,17 @@ output: Agg backend, fixed size and DPI, no timestamps in the files.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 
 from ..model import ALPHA, OMEGA4, X, Y
 from ..simulation import SimResult
+
+if TYPE_CHECKING:  # matplotlib is imported where a figure is drawn
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 __all__ = [
     "SIM_FIGURES",
@@ -21,14 +28,14 @@ __all__ = [
     "velocity_heading_figure",
 ]
 
-ACTUAL = dict(color="#c0392b", lw=1.6, ls="-", label="actual")
-REFERENCE = dict(color="black", lw=1.2, ls="--", label="reference")
-MEASURED = dict(color="#2471a3", lw=0.8, ls="-", alpha=0.8, label="measured by the firmware")
-REQUESTED = dict(color="black", lw=1.0, ls="--", label="requested by the law")
-APPLIED = dict(color="#c0392b", lw=1.4, ls="-", label="applied to the wheel")
+ACTUAL: dict[str, Any] = dict(color="#c0392b", lw=1.6, ls="-", label="actual")
+REFERENCE: dict[str, Any] = dict(color="black", lw=1.2, ls="--", label="reference")
+MEASURED: dict[str, Any] = dict(color="#2471a3", lw=0.8, ls="-", alpha=0.8, label="measured by the firmware")
+REQUESTED: dict[str, Any] = dict(color="black", lw=1.0, ls="--", label="requested by the law")
+APPLIED: dict[str, Any] = dict(color="#c0392b", lw=1.4, ls="-", label="applied to the wheel")
 
 
-def _fig(nrows: int = 1, size=(6.4, 4.2)):
+def _fig(nrows: int = 1, size: tuple[float, float] = (6.4, 4.2)) -> tuple[Figure, Sequence[Axes]]:
     """A figure of ``nrows`` axes over a shared time (or x) axis, at fixed margins (:mod:`.layout`).
 
     The margins, in inches, hold one line of title, y tick labels of up to six
@@ -43,10 +50,10 @@ def _fig(nrows: int = 1, size=(6.4, 4.2)):
     set_margins(fig, left=0.85, right=0.15, top=0.32, bottom=0.52, hspace=0.12, nrows=nrows)
     for ax in axes:
         ax.grid(True, alpha=0.3)
-    return fig, axes
+    return fig, list(axes)
 
 
-def path_figure(res: SimResult):
+def path_figure(res: SimResult) -> Figure:
     """x-y path of the robot against the reference (Figs. 7 and 10)."""
     fig, (ax,) = _fig(size=(5.6, 5.0))
     ax.plot(res.signal("x_ref"), res.signal("y_ref"), **REFERENCE)
@@ -62,7 +69,7 @@ def path_figure(res: SimResult):
     return fig
 
 
-def velocity_heading_figure(res: SimResult):
+def velocity_heading_figure(res: SimResult) -> Figure:
     """Path velocity v and heading theta (degrees) over time (Figs. 8 and 11)."""
     fig, (ax1, ax2) = _fig(2, size=(6.4, 5.0))
     ax1.plot(res.t, res.signal("v_ref"), **REFERENCE)
@@ -77,7 +84,7 @@ def velocity_heading_figure(res: SimResult):
     return fig
 
 
-def tilt_figure(res: SimResult):
+def tilt_figure(res: SimResult) -> Figure:
     """Tilt alpha (degrees) over time, reference 0 (Figs. 9 and 12)."""
     fig, (ax,) = _fig(size=(6.4, 3.6))
     ax.plot(res.t, np.zeros_like(res.t), **REFERENCE)
@@ -91,7 +98,7 @@ def tilt_figure(res: SimResult):
     return fig
 
 
-def torque_figure(res: SimResult):
+def torque_figure(res: SimResult) -> Figure:
     """Wheel torques over time: what the law requested against what reached each wheel.
 
     The two differ where the torque saturates at ``tau_max`` and, in a firmware run, by
@@ -122,7 +129,7 @@ SIM_FIGURES = (
 """(file stem, figure function) of the figures: the paper's three, then the torques."""
 
 
-def figure_bytes(fig, fmt: str = "png") -> bytes:
+def figure_bytes(fig: Figure, fmt: str = "png") -> bytes:
     """Render a figure to bytes; SVG/PNG metadata is stripped for reproducible files."""
     from .render import savefig_bytes
 
@@ -130,13 +137,13 @@ def figure_bytes(fig, fmt: str = "png") -> bytes:
     return savefig_bytes(fig, fmt, metadata=meta)
 
 
-def firmware_comparison_figure(firmware: SimResult, ideal: SimResult):
+def firmware_comparison_figure(firmware: SimResult, ideal: SimResult) -> Figure:
     """One scenario as the firmware runs it beside the ideal continuous loop: tilt and tracking error."""
     from .layout import plain_log_ticks
 
     fig, (ax1, ax2) = _fig(2, size=(6.4, 5.0))
-    ideal_style = dict(color="black", lw=1.1, ls="--", label="ideal continuous loop")
-    fw_style = dict(color="#c0392b", lw=1.4, ls="-", label="as the firmware runs it")
+    ideal_style: dict[str, Any] = dict(color="black", lw=1.1, ls="--", label="ideal continuous loop")
+    fw_style: dict[str, Any] = dict(color="#c0392b", lw=1.4, ls="-", label="as the firmware runs it")
     ax1.plot(ideal.t, np.degrees(ideal.states[:, ALPHA]), **ideal_style)
     ax1.plot(firmware.t, np.degrees(firmware.states[:, ALPHA]), **fw_style)
     ax1.set_ylabel("alpha in deg")

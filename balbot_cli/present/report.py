@@ -34,9 +34,11 @@ from typing import Any
 
 from .. import __version__
 from ..config import DEFAULT_CONFIG_NAME
-from ..gate.requirements import GateResult
+from ..gate.check import Check, GateResult
 from ..gate.verdict import Verdict
 from ..numfmt import fmt_complex, fmt_num
+from ..pipeline import PipelineResult
+from ..pipeline.summary_types import Summary
 from .report_common import ReportError
 from .report_design import design_section, robot_section
 from .report_figures import (
@@ -152,7 +154,9 @@ class _DrawnOnFirstUse(Mapping[str, EmbeddedFigure]):
 # --------------------------------------------------------------------------- provenance
 
 
-def _provenance(result: Any, env: ReportEnvironment, baseline_label: str | None, baseline: dict | None) -> dict:
+def _provenance(
+    result: PipelineResult, env: ReportEnvironment, baseline_label: str | None, baseline: Summary | None
+) -> dict[str, Any]:
     cfg = result.config
     sha = hashlib.sha256(cfg.text.encode("utf-8")).hexdigest()
     source = cfg.source
@@ -166,9 +170,9 @@ def _provenance(result: Any, env: ReportEnvironment, baseline_label: str | None,
         ("git commit", env.git_commit or "none"),
     ]
     if baseline_label is not None:
-        bconf = (baseline or {}).get("config") or {}
+        bconf = None if baseline is None else baseline.config
         rows.append(("baseline", baseline_label))
-        rows.append(("baseline config SHA-256", str(bconf.get("sha256", "unknown"))))
+        rows.append(("baseline config SHA-256", "unknown" if bconf is None else bconf.sha256))
     s = cfg.simulation
     rows.append(("solver", f"solve_ivp {s.method}, rtol = {fmt_num(s.rtol)}, atol = {fmt_num(s.atol)}"))
     rows.append(("python", env.python))
@@ -180,7 +184,7 @@ def _provenance(result: Any, env: ReportEnvironment, baseline_label: str | None,
 # --------------------------------------------------------------------------- context
 
 
-def _firmware_section(result: Any, figure_format: str) -> dict[str, Any] | None:
+def _firmware_section(result: PipelineResult, figure_format: str) -> dict[str, Any] | None:
     """The firmware partial's context (:func:`~balbot_cli.present.report_firmware.firmware_context`)."""
     from markupsafe import Markup
 
@@ -193,7 +197,7 @@ def _firmware_section(result: Any, figure_format: str) -> dict[str, Any] | None:
     return firmware_context(result, embed, fmt_num)
 
 
-def _robustness_section(result: Any, judged: Verdict, figure_format: str) -> dict[str, Any] | None:
+def _robustness_section(result: PipelineResult, judged: Verdict, figure_format: str) -> dict[str, Any] | None:
     """The robustness partial's context (:func:`~balbot_cli.present.report_robust.robustness_context`)."""
     from markupsafe import Markup
 
@@ -207,11 +211,11 @@ def _robustness_section(result: Any, judged: Verdict, figure_format: str) -> dic
 
 
 def build_context(
-    result: Any,
+    result: PipelineResult,
     judged: Verdict,
     env: ReportEnvironment,
     *,
-    baseline: dict | None = None,
+    baseline: Summary | None = None,
     baseline_label: str | None = None,
     figure_format: str = "svg",
     figures: Mapping[str, EmbeddedFigure] | None = None,
@@ -228,7 +232,7 @@ def build_context(
         check and the robust sweep the report shows; the report computes none itself.
     env : ReportEnvironment
         Date, git commit and versions to state.
-    baseline : dict or None
+    baseline : Summary or None
         Summary (:func:`~balbot_cli.pipeline.summarize`) to compare with: the "what
         changed" section.
     baseline_label : str or None
@@ -334,7 +338,8 @@ def render_html(context: Mapping[str, Any], templates: Path | None = None) -> st
     import jinja2
 
     try:
-        return _environment(str(templates or template_dir())).get_template("base.html.j2").render(**context)
+        html: str = _environment(str(templates or template_dir())).get_template("base.html.j2").render(**context)
+        return html
     except jinja2.TemplateError as exc:
         raise ReportError(f"cannot render the report: {exc}") from None
 
@@ -377,7 +382,7 @@ class Report:
     """
 
     html: str
-    checks: tuple
+    checks: tuple[Check, ...]
     gate: GateResult
 
     @property
@@ -387,11 +392,11 @@ class Report:
 
 
 def make_report(
-    result: Any,
+    result: PipelineResult,
     judged: Verdict,
     env: ReportEnvironment,
     *,
-    baseline: dict | None = None,
+    baseline: Summary | None = None,
     baseline_label: str | None = None,
     figure_format: str = "svg",
     progress: Callable[[str], None] | None = None,

@@ -6,6 +6,8 @@ from typing import Any
 
 from ..controller import outer_law
 from ..numfmt import fmt_complex
+from ..pipeline import PipelineResult
+from ..pipeline.summary_types import Summary
 from .report_common import cell, fmt_list
 
 __all__ = ["design_section", "robot_section"]
@@ -61,22 +63,19 @@ _OUTER = (
 )
 
 
-def _a0(design_summary: dict) -> float:
-    """The along-track gain a0 of a summary's design (absent: 0, the paper's law), 1/s."""
-    return float(design_summary["outer"].get("a0", 0.0))
-
-
-def design_section(result: Any, summary: dict) -> dict[str, Any]:
+def design_section(result: PipelineResult, summary: Summary) -> dict[str, Any]:
     """The design section: coefficients of eqs. (34)-(36), gains, poles, yaw and outer gains, separation."""
     from ..design import pole_info
 
     d = result.design
-    sd = summary["design"]
+    sd = summary.design
+    assert sd.coefficients is not None and sd.separation is not None  # a fresh summary has them
+    c = sd.coefficients.to_json()
     coeffs = [
-        {"name": k, "value": cell(f"design.coefficients.{k}", sd["coefficients"][k]), "unit": u, "formula": f, "eq": e}
+        {"name": k, "value": cell(f"design.coefficients.{k}", c[k]), "unit": u, "formula": f, "eq": e}
         for k, u, f, e in _COEFFICIENTS
     ]
-    gains = [{"name": k, "value": cell(f"design.{k}", sd[k]), "unit": u, "what": w} for k, u, w in _GAINS]
+    gains = [{"name": k, "value": cell(f"design.{k}", getattr(sd, k)), "unit": u, "what": w} for k, u, w in _GAINS]
     poles = [
         {
             "pole": {"key": f"design.poles.{i}", "text": fmt_complex(p.pole)},
@@ -87,19 +86,21 @@ def design_section(result: Any, summary: dict) -> dict[str, Any]:
         for i, p in enumerate(pole_info(d.poles))
     ]
     requested = None if d.requested is None else fmt_list(d.requested)
+    shown = sd.outer.to_json()  # a0 only when the along-track term is on
     outer = [
-        {"name": k, "value": cell(f"design.outer.{k}", sd["outer"][k]), "unit": u, "what": w}
+        {"name": k, "value": cell(f"design.outer.{k}", shown[k]), "unit": u, "what": w}
         for k, u, w in _OUTER
-        if k in sd["outer"]
+        if k in shown
     ]
-    s = sd["separation"]
+    sep = sd.separation
     separation = {
-        "inner_rate": cell("design.separation.inner_rate", s["inner_rate"]),
-        "outer_rate": cell("design.separation.outer_rate", s["outer_rate"]),
-        "ratio": cell("design.separation.ratio", s["ratio"]),
-        "required": cell("design.separation.required", s["required"]),
-        "ok": bool(s["ok"]),
+        "inner_rate": cell("design.separation.inner_rate", sep.inner_rate),
+        "outer_rate": cell("design.separation.outer_rate", sep.outer_rate),
+        "ratio": cell("design.separation.ratio", sep.ratio),
+        "required": cell("design.separation.required", sep.required),
+        "ok": bool(sep.ok),
     }
+    a0 = sd.outer.a0
     return {
         "source": "poles placed by eq. (39)"
         if d.requested is not None
@@ -108,12 +109,12 @@ def design_section(result: Any, summary: dict) -> dict[str, Any]:
         "coefficients": coeffs,
         "gains": gains,
         "poles": poles,
-        "yaw_k": cell("design.yaw_k", sd["yaw_k"]),
-        "yaw_pole": cell("design.yaw_pole", sd["yaw_pole"]),
-        "feedforward": "yes" if sd["feedforward"] else "no",
+        "yaw_k": cell("design.yaw_k", sd.yaw_k),
+        "yaw_pole": cell("design.yaw_pole", sd.yaw_pole),
+        "feedforward": "yes" if sd.feedforward else "no",
         "outer": outer,
         # the paper's law keeps the heading "eqs. (23)-(25)" alone (and its report as it was)
-        "outer_law": None if _a0(sd) == 0 else outer_law(_a0(sd)),
+        "outer_law": None if a0 == 0 else outer_law(a0),
         "separation": separation,
         "unstable": d.unstable,
     }

@@ -17,6 +17,7 @@ import struct
 from dataclasses import dataclass
 from typing import Any
 
+from ..pipeline import PipelineResult
 from .report_common import ReportError
 
 __all__ = [
@@ -227,7 +228,7 @@ def submit_analysis_figures(workers: Any, analysis: Any, fmt: str = "svg") -> No
     workers.submit(_analysis_jobs(analysis, fmt))
 
 
-def render_figures(result: Any, fmt: str = "svg", workers: Any = None) -> dict[str, EmbeddedFigure]:
+def render_figures(result: PipelineResult, fmt: str = "svg", workers: Any = None) -> dict[str, EmbeddedFigure]:
     """Every figure of the report, embedded, keyed ``analysis/<name>`` and ``scenario/<i>/<stem>``.
 
     Parameters

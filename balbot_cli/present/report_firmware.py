@@ -10,6 +10,8 @@ import math
 from collections.abc import Callable
 from typing import Any
 
+from ..pipeline import PipelineResult
+
 __all__ = ["FIRMWARE_METRICS", "firmware_context"]
 
 FIRMWARE_METRICS = (
@@ -59,7 +61,7 @@ def _settings_rows(cfg: Any, fmt: Callable[[Any], str]) -> list[dict[str, str]]:
 
 
 def firmware_context(
-    result: Any, embed: Callable[[Any, str, str], Any], fmt: Callable[[Any], str]
+    result: PipelineResult, embed: Callable[[Any, str, str], Any], fmt: Callable[[Any], str]
 ) -> dict[str, Any] | None:
     """Context of the firmware section, or ``None`` for a config without ``[firmware]``.
 

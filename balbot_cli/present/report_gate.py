@@ -5,8 +5,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from ..gate.requirements import GateResult
+from ..gate.check import GateResult
+from ..gate.diff import Change
 from ..numfmt import INFINITE, NOT_APPLICABLE, fmt_num
+from ..pipeline.summary_types import Summary
 from .report_common import cell
 
 __all__ = ["changes_section", "verdict_line", "verdict_section"]
@@ -85,7 +87,7 @@ def _fmt_change(value: Any, group: str, name: str) -> str:
     return fmt_num(value)
 
 
-def changes_section(changes: Sequence[Any], baseline: dict, label: str) -> dict[str, Any]:
+def changes_section(changes: Sequence[Change], baseline: Summary, label: str) -> dict[str, Any]:
     """The "what changed" section: every compared figure against the baseline, by group."""
     groups: dict[str, list[dict[str, Any]]] = {}
     for i, ch in enumerate(changes):
@@ -106,12 +108,12 @@ def changes_section(changes: Sequence[Any], baseline: dict, label: str) -> dict[
             }
         )
     n_changed = sum(1 for ch in changes if ch.changed)
-    bconf = baseline.get("config") or {}
+    bconf = baseline.config
     return {
         "label": label,
-        "source": str(bconf.get("source", "unknown")),
-        "sha256": str(bconf.get("sha256", "unknown")),
-        "version": str(baseline.get("balbot_version", "unknown")),
+        "source": "unknown" if bconf is None else bconf.source,
+        "sha256": "unknown" if bconf is None else bconf.sha256,
+        "version": baseline.balbot_version or "unknown",
         "headline": f"{n_changed} of {len(changes)} compared figures changed",
         "changed": n_changed,
         "groups": [

@@ -7,6 +7,7 @@ from typing import Any
 
 from ..figures import LOOP_FIGURES, Figure
 from ..numfmt import NOT_APPLICABLE, fmt_num
+from ..pipeline import PipelineResult
 from .report_common import cell, fmt_list
 from .report_figures import ANALYSIS_FIGURES, EmbeddedFigure
 
@@ -53,7 +54,7 @@ def _locus_name(rl: Any) -> tuple[str, str]:
     return names.get(rl.name, (rl.name, ""))
 
 
-def analysis_section(result: Any, figures: Mapping[str, EmbeddedFigure]) -> dict[str, Any]:
+def analysis_section(result: PipelineResult, figures: Mapping[str, EmbeddedFigure]) -> dict[str, Any]:
     """The analysis section: the margins table of every loop, poles, root-locus ranges, cascade, figures."""
     a = result.analysis
     loops = _loops(a)

@@ -12,6 +12,8 @@ from typing import Any
 import numpy as np
 
 from ..catalogue import Scope, limiting
+from ..config import Config, Limits, Requirements
+from ..gate.verdict import Verdict
 
 __all__ = ["robustness_context"]
 
@@ -30,7 +32,7 @@ _LOOP_HIST = (
 )
 
 
-def _limit_of(figure: str, scope: Scope, limits: Any) -> float | None:
+def _limit_of(figure: str, scope: Scope, limits: Limits | Requirements) -> float | None:
     """The limit (of ``limits``) of the requirement that limits ``figure`` (the catalogue's)."""
     for r, _ in limiting(figure, scope=scope):
         return limits.get(r.key)
@@ -38,7 +40,7 @@ def _limit_of(figure: str, scope: Scope, limits: Any) -> float | None:
 
 
 def robustness_context(
-    config: Any, embed: Callable[[Any, str, str], Any], fmt: Callable[[Any], str], judged: Any
+    config: Config, embed: Callable[[Any, str, str], Any], fmt: Callable[[Any], str], judged: Verdict
 ) -> dict[str, Any] | None:
     """Context of the robustness section, or ``None`` without a sweep to show.
 
@@ -53,6 +55,7 @@ def robustness_context(
     if evidence is None or evidence.run is None:
         return None
     run, verdicts, s = evidence.run, evidence.samples, evidence.summary
+    assert verdicts is not None and s is not None  # a sweep is judged with its samples
     failed = ~verdicts.passed
     panels = []
     for name, res in run.runs.items():
@@ -70,10 +73,10 @@ def robustness_context(
             "Key metrics over the samples; dashed red: the requirement's limit",
         )
     ]
-    corr = s["correlations"]
+    corr = s.correlations
     if len(corr) >= 1 and len(run.names) >= 2:
-        a = corr[0]["parameter"]
-        b = corr[1]["parameter"] if len(corr) > 1 else next(n for n in run.names if n != a)
+        a = corr[0].parameter
+        b = corr[1].parameter if len(corr) > 1 else next(n for n in run.names if n != a)
         ia, ib = run.names.index(a), run.names.index(b)
         figures.append(
             embed(
@@ -91,42 +94,40 @@ def robustness_context(
             "rob-region",
             "Region of attraction of the nominal robot (continuous loop): recovered green, fell red",
         )
-    ci = s["confidence_95"]
+    ci = s.confidence_95
     return {
-        "samples": s["samples"],
-        "seed": s["seed"],
-        "model": "the firmware-faithful loop" if s["model"] == "firmware" else "the continuous loop (batch engine)",
-        "parameters": [
-            {"name": p["name"], "nominal": fmt(p["nominal"]), "dist": p["distribution"]} for p in s["parameters"]
-        ],
-        "fraction": f"{100 * (s['fraction'] or 0.0):.1f} %",
-        "passed": s["passed"],
-        "ci": f"{100 * ci['low']:.1f}-{100 * ci['high']:.1f} %",
-        "all_passed": s["passed"] == s["samples"],
-        "margins_checked": s["margins_checked"],
+        "samples": s.samples,
+        "seed": s.seed,
+        "model": "the firmware-faithful loop" if s.model == "firmware" else "the continuous loop (batch engine)",
+        "parameters": [{"name": p.name, "nominal": fmt(p.nominal), "dist": p.distribution} for p in s.parameters],
+        "fraction": f"{100 * (s.fraction or 0.0):.1f} %",
+        "passed": s.passed,
+        "ci": f"{100 * ci.low:.1f}-{100 * ci.high:.1f} %",
+        "all_passed": s.passed == s.samples,
+        "margins_checked": s.margins_checked,
         "requirements": [
-            {"label": r["requirement"], "fraction": f"{100 * r['fraction_failing']:.1f} %"}
-            for r in sorted(s["requirements"], key=lambda r: -r["fraction_failing"])
-            if r["fraction_failing"] > 0
+            {"label": r.requirement, "fraction": f"{100 * r.fraction_failing:.1f} %"}
+            for r in sorted(s.requirements, key=lambda r: -r.fraction_failing)
+            if r.fraction_failing > 0
         ],
         "correlations": [
             {
-                "parameter": c["parameter"],
-                "r": f"{c['r']:+.2f}",
-                "failing": fmt(c["mean_failing"]),
-                "passing": fmt(c["mean_passing"]),
+                "parameter": c.parameter,
+                "r": f"{c.r:+.2f}",
+                "failing": fmt(c.mean_failing),
+                "passing": fmt(c.mean_passing),
             }
             for c in corr
         ],
         "worst": [
             {
-                "scope": w["scope"],
-                "metric": w["metric"],
-                "value": "never" if w["value"] is None and w["metric"] == "settling_time" else fmt(w["value"]),
-                "sample": w["sample"],
-                "parameters": ", ".join(f"{k} = {fmt(v)}" for k, v in w["parameters"].items()),
+                "scope": w.scope,
+                "metric": w.metric,
+                "value": "never" if w.value is None and w.metric == "settling_time" else fmt(w.value),
+                "sample": w.sample,
+                "parameters": ", ".join(f"{k} = {fmt(v)}" for k, v in w.parameters.items()),
             }
-            for w in s["worst"]
+            for w in s.worst
         ],
         "figures": figures,
         "region": None

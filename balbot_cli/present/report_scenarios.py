@@ -8,6 +8,7 @@ from typing import Any
 
 from ..catalogue import requirement
 from ..numfmt import NOT_APPLICABLE, fmt_num
+from ..pipeline import PipelineResult
 from .report_common import cell
 from .report_figures import EmbeddedFigure
 
@@ -58,7 +59,7 @@ def _fmt_option(name: str, value: Any) -> str:
     return str(value)
 
 
-def scenarios_section(result: Any, figures: Mapping[str, EmbeddedFigure]) -> list[dict[str, Any]]:
+def scenarios_section(result: PipelineResult, figures: Mapping[str, EmbeddedFigure]) -> list[dict[str, Any]]:
     """The simulations section: per scenario its definition, metrics and figures."""
     from .plots_sim import SIM_FIGURES
 

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..config import Config
 from ..errors import ConfigError
-from ..gate.requirements import Check
+from ..gate.check import Check
 from ..gate.robust_checks import sample_verdicts
 from ..gate.verdict import robust_checks, robustness
 from ..pipeline import robust as sweeps
@@ -75,4 +75,4 @@ class RobustRequirements:
             return None, checks
         if not isinstance(count, RobustCount) or count.size(config) != run.samples:
             return None, checks
-        return int(evidence.summary["passed"]), checks
+        return evidence.summary.passed, checks

@@ -79,7 +79,8 @@ from ..pipeline import robust as sweeps
 from ..pipeline.from_config import analyze_config, design_of, law_from_config, scenario_initial_state, simulate_scenario
 from ..pipeline.gate_spec import gate_limits
 from ..pipeline.run import run_pipeline
-from ..pipeline.summary import design_summary, loops_summary, scenario_summary
+from ..pipeline.summary import Loops, design_summary, loops_summary, scenario_summary
+from ..pipeline.summary_types import ScenarioSummary, Summary
 from .space import DEFAULT_MAX_POLE_REAL, Candidate, SearchSpace, candidate_config, pair_and_real, search_space
 
 __all__ = [
@@ -260,17 +261,15 @@ def _needs_analysis(config: Config) -> bool:
     )
 
 
-def objective_of(config: Config, summary: dict) -> float:
+def objective_of(config: Config, summary: Summary) -> float:
     """J: the weighted sum over the scenarios (see :class:`~balbot_cli.config.TuneObjective`)."""
     w = config.tune.objective
     total = 0.0
     for scen in config.scenarios:
-        m = summary["scenarios"][scen.name]
-        settle = m["settling_time"] if m["settling_time"] is not None else scen.duration
-        torque = m.get("peak_torque_requested", m.get("peak_torque"))
-        tilt = m["max_tilt_deg"]
-        vals = (tilt, settle, torque)
-        if any(v is None or not math.isfinite(v) for v in vals):
+        m = summary.scenarios[scen.name]
+        settle = m.settling_time if m.settling_time is not None else scen.duration
+        torque, tilt = m.peak_torque_requested, m.max_tilt_deg
+        if torque is None or not all(math.isfinite(v) for v in (tilt, settle, torque)):
             return math.inf
         total += w.max_tilt_deg * tilt + w.settling_time * settle + w.peak_torque * torque
     return total
@@ -342,11 +341,13 @@ def _scored(ev: Evaluation, samples: int = 0) -> Evaluation:
     return replace(ev, fitness=fitness(rank_key(ev, samples), samples))
 
 
-def _scenario_runs_batch(config: Config, cands: Sequence[Candidate], laws: Sequence[Any]) -> list[dict[str, dict]]:
+def _scenario_runs_batch(
+    config: Config, cands: Sequence[Candidate], laws: Sequence[Any]
+) -> list[dict[str, ScenarioSummary]]:
     """Scenario summaries of each candidate on the batch engine (grouped by outer gains)."""
     from ..simulation.batch import ReferenceSpec, simulate_batch
 
-    out: list[dict[str, dict]] = [{} for _ in cands]
+    out: list[dict[str, ScenarioSummary]] = [{} for _ in cands]
     groups: dict[OuterLoop, list[int]] = {}
     for i, c in enumerate(cands):
         groups.setdefault(c.outer, []).append(i)
@@ -384,7 +385,7 @@ def evaluate_candidates(
     judge: Judge,
     *,
     engine: str = "batch",
-    cache: dict[Any, dict[str, Any]] | None = None,
+    cache: dict[Any, Loops] | None = None,
 ) -> list[Evaluation]:
     """Judge candidates by the gate's requirement checks (staged; see the module notes).
 
@@ -433,7 +434,7 @@ def evaluate_candidates(
         designs.append(d)
         live.append(i)
     # stage 1: design and scenario checks
-    runs: dict[int, dict[str, dict]] = {}
+    runs: dict[int, dict[str, ScenarioSummary]] = {}
     if engine == "batch" and live:
         laws = [law_from_config(cfgs[i]) for i in live]
         pending = list(live)
@@ -473,7 +474,7 @@ def evaluate_candidates(
                 )
     analyse = _needs_analysis(config)
     for i in runs:
-        summary: dict[str, Any] = {"design": design_summary(cfgs[i], designs[i]), "scenarios": runs[i]}
+        summary = Summary(design=design_summary(cfgs[i], designs[i]), scenarios=runs[i])
         checks = tuple(judge(limits, summary))
         objective = objective_of(config, summary)
         complete = not analyse
@@ -497,7 +498,7 @@ def evaluate_candidates(
                     error=str(exc),
                 )
                 continue
-            summary.update(loops)
+            summary = loops.into(summary)
             checks = tuple(judge(limits, summary))
             complete = True
         results[i] = Evaluation(
@@ -603,7 +604,7 @@ def _confirmed(config: Config, cand: Candidate, count: RobustJudge | None = None
         return _scored(ev, n)
     evidence = judged.robustness
     if sweep is not None and evidence is not None and evidence.summary is not None:
-        passed = int(evidence.summary["passed"])
+        passed = evidence.summary.passed
     else:
         passed = int(count(cfg))
     return _scored(replace(ev, robust=(passed, n)), n)
@@ -636,7 +637,7 @@ def evaluate_part(
     judge: Judge,
     engine: str = "batch",
     robust: RobustJudge | None = None,
-    cache: dict[Any, dict[str, Any]] | None = None,
+    cache: dict[Any, Loops] | None = None,
     gate: RobustGate | None = None,
 ) -> list[Evaluation]:
     """One unit of work of the search: :func:`evaluate_candidates`, then ``gate`` and ``robust`` on each.
@@ -660,7 +661,7 @@ Executor = Callable[
 (:func:`evaluate_part` of each)."""
 
 
-def in_process(cache: dict[Any, dict[str, Any]] | None = None) -> Executor:
+def in_process(cache: dict[Any, Loops] | None = None) -> Executor:
     """The default executor: the parts one after the other in this process (sharing ``cache``)."""
 
     def run(

@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
 from ..common import ConfigOption, JsonOption, fail, guarded, import_numerics
 from ..output import check_file_target, check_folder_target, write_file, write_folder
+
+if TYPE_CHECKING:
+    from ...analysis import Analysis
 
 OutOption = Annotated[
     str | None,
@@ -102,7 +105,7 @@ def _check_export(export: str) -> Path:
     return p
 
 
-def _write_export(path: Path, result: Any, source: str) -> int:
+def _write_export(path: Path, result: Analysis, source: str) -> int:
     """Write the systems of ``result`` to ``path`` (format from the suffix); their number."""
     from ...analysis import loop_systems
     from ...present.export import export_bytes
@@ -112,7 +115,7 @@ def _write_export(path: Path, result: Any, source: str) -> int:
     return len(systems)
 
 
-def _write_out(out_dir: Path, result: Any, text: str) -> None:
+def _write_out(out_dir: Path, result: Analysis, text: str) -> None:
     """Write all figures and analysis.json into ``out_dir``, all or nothing.
 
     Other files in ``out_dir`` are kept (:func:`balbot_cli.cli.output.write_folder`).

@@ -187,7 +187,7 @@ def _check(
                 for ch in changes
                 if ch.changed
             ],
-            "summary": summ,
+            "summary": summ.to_json(),
         }
         typer.echo(json.dumps(_json_safe(data), indent=2, allow_nan=False))
     else:

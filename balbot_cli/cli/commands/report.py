@@ -25,6 +25,7 @@ if TYPE_CHECKING:
     from datetime import datetime
 
     from ...gate.verdict import Verdict
+    from ...pipeline import PipelineResult, Summary
     from ...present.report import Report, ReportEnvironment
 
 __all__ = ["DEFAULT_OUT", "environment", "figure_workers", "git_commit", "report", "report_time", "write_report_for"]
@@ -147,11 +148,11 @@ def check_out(out: Path) -> Path:
 
 
 def write_report_for(
-    result: Any,
+    result: PipelineResult,
     judged: Verdict,
     out: Path,
     *,
-    baseline: dict | None = None,
+    baseline: Summary | None = None,
     baseline_label: str | None = None,
     progress: Callable[[str], None] | None = None,
     option: str | None = "--out",
@@ -169,8 +170,8 @@ def write_report_for(
         The gate's verdict of ``result`` (:func:`balbot_cli.gate.verdict.verdict`).
     out : pathlib.Path
         The HTML file; missing parent folders are created.
-    baseline : dict or None
-        Baseline summary (:func:`balbot_cli.baseline.load_baseline`).
+    baseline : Summary or None
+        Baseline summary (:func:`balbot_cli.gate.baseline.load_baseline`).
     baseline_label : str or None
         Its name in the report (the path).
     progress : callable or None

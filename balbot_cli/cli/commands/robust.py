@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
 from ...errors import EXIT_FAILURE, EXIT_OK
 from ..common import ConfigOption, JsonOption, fail, guarded, is_tty
 from ..output import check_folder_target, write_folder
+
+if TYPE_CHECKING:
+    from ...gate.robust_summary import RobustSummary
 
 HELP = (
     "Will the gains hold on the real robot? Draws the robots of the config's \\[uncertainty] table (the "
@@ -27,58 +30,59 @@ HELP = (
 )
 
 
-def summary_text(s: dict[str, Any]) -> str:
+def summary_text(s: RobustSummary) -> str:
     """One screen of results."""
-    from ...gate.robust_checks import fall_limit_note
+    from ...gate.robust_summary import fall_limit_note
 
-    ci = s["confidence_95"]
-    frac = s["fraction"]
+    ci = s.confidence_95
+    frac = s.fraction
     lines = [
-        f"balbot robust: {s['config']}: {s['samples']} samples (seed {s['seed']}), nominal gains",
-        "  varying: " + ", ".join(f"{p['name']} ({p['distribution']})" for p in s["parameters"]),
-        f"  meet every requirement: {s['passed']} of {s['samples']} = {100 * (frac or 0):.1f} % "
-        f"(95 % {ci['method']} interval {100 * ci['low']:.1f}-{100 * ci['high']:.1f} %)",
+        f"balbot robust: {s.config}: {s.samples} samples (seed {s.seed}), nominal gains",
+        "  varying: " + ", ".join(f"{p.name} ({p.distribution})" for p in s.parameters),
+        f"  meet every requirement: {s.passed} of {s.samples} = {100 * (frac or 0):.1f} % "
+        f"(95 % {ci.method} interval {100 * ci.low:.1f}-{100 * ci.high:.1f} %)",
     ]
-    if s["model"] == "firmware":
+    if s.model == "firmware":
         lines.append(
             "  scenarios: the firmware-faithful loop of [firmware], compiled; region of attraction: the continuous loop"
         )
-    if not s["margins_checked"]:
+    if not s.margins_checked:
         lines.append("  (no loop limits in [requirements]: margins not computed)")
-    elif s.get("sampled_loops_checked"):
+    elif s.sampled_loops_checked:
         lines.append("  loops: continuous, and sampled at the firmware's sample time with each sample's own delay")
-    elif s.get("sampled_loops_skipped"):
+    elif s.sampled_loops_skipped:
         lines.append(
             "  loops: continuous only per sample (the sampled loops of [analysis] sample_time are checked per sample "
             "only with [firmware])"
         )
-    if s["solver_failures"]:
-        lines.append(f"  batch engine could not finish {s['solver_failures']} samples (counted as failing)")
-    failing = [r for r in s["requirements"] if r["fraction_failing"] > 0]
+    if s.solver_failures:
+        lines.append(f"  batch engine could not finish {s.solver_failures} samples (counted as failing)")
+    failing = [f for f in s.requirements if f.fraction_failing > 0]
     if failing:
         lines.append("  failing:")
-        for r in sorted(failing, key=lambda r: -r["fraction_failing"]):
-            lines.append(f"    {100 * r['fraction_failing']:5.1f} %  {r['requirement']}")
-    if s["correlations"]:
+        for f in sorted(failing, key=lambda f: -f.fraction_failing):
+            lines.append(f"    {100 * f.fraction_failing:5.1f} %  {f.requirement}")
+    if s.correlations:
         lines.append("  failures correlate with:")
-        for c in s["correlations"][:5]:
+        for c in s.correlations[:5]:
             lines.append(
-                f"    {c['parameter']:<8} r = {c['r']:+.2f}  (mean {c['mean_failing']:.4g} failing, "
-                f"{c['mean_passing']:.4g} passing)"
+                f"    {c.parameter:<8} r = {c.r:+.2f}  (mean {c.mean_failing:.4g} failing, "
+                f"{c.mean_passing:.4g} passing)"
             )
     lines.append("  worst samples:")
-    for w in s["worst"]:
-        params = ", ".join(f"{k}={v:.4g}" for k, v in w["parameters"].items())
-        value = "none" if w["value"] is None else f"{w['value']:.4g}"
-        lines.append(f"    {w['scope']}: {w['metric']} = {value} (sample {w['sample']}: {params})")
-    r = s["region"]
+    for w in s.worst:
+        params = ", ".join(f"{k}={v:.4g}" for k, v in w.parameters.items())
+        value = "none" if w.value is None else f"{w.value:.4g}"
+        lines.append(f"    {w.scope}: {w.metric} = {value} (sample {w.sample}: {params})")
+    r = s.region
     if r is not None:
-        tau = "unlimited" if r["tau_max"] is None else f"{r['tau_max']:g} N m"
+        tau = "unlimited" if r.tau_max is None else f"{r.tau_max:g} N m"
         lines.append(
-            f"  region of attraction (torque {tau}): {100 * r['fraction_recovered']:.1f} % of the grid recovered; "
-            f"largest tilt recovered from rest {r['max_tilt_at_rest_deg']:.2f} deg" + fall_limit_note(r)
+            f"  region of attraction (torque {tau}): {100 * r.fraction_recovered:.1f} % of the grid recovered; "
+            f"largest tilt recovered from rest {r.max_tilt_at_rest_deg:.2f} deg"
+            + fall_limit_note(r.at_fall_limit, r.fall_deg)
         )
-    sec = s["seconds"]
+    sec = s.seconds
     lines.append(
         f"  time: sweep {sec['sweep']:.2f} s (simulation {sec['simulation']:.2f} s, margins {sec['margins']:.2f} s), "
         f"region {sec['region']:.2f} s"
@@ -150,13 +154,14 @@ def robust(
         assert evidence is not None and evidence.samples is not None and evidence.summary is not None
         verdicts, summ = evidence.samples, evidence.summary
         checks = robust_checks(cfg.requirements, evidence)
-        summ["checks"] = [
+        data = summ.to_json()
+        data["checks"] = [
             {"name": c.name, "value": c.value, "limit": c.limit, "passed": c.passed, "detail": c.detail} for c in checks
         ]
         exported = sample_config(result, export_sample) if export_sample is not None else None
         if out is not None:
             files: dict[str, Any] = {
-                "robust.json": lambda: json.dumps(summ, indent=2, allow_nan=False) + "\n",
+                "robust.json": lambda: json.dumps(data, indent=2, allow_nan=False) + "\n",
                 "samples.csv": lambda: samples_csv(result, verdicts),
             }
             if exported is not None:
@@ -165,7 +170,7 @@ def robust(
         if exported is not None and out is None:
             typer.echo(exported, nl=False)
         elif json_out:
-            typer.echo(json.dumps(summ, indent=2, allow_nan=False))
+            typer.echo(json.dumps(data, indent=2, allow_nan=False))
         else:
             typer.echo(summary_text(summ))
             for c in checks:

@@ -4,13 +4,17 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
 from ...errors import EXIT_FAILURE, EXIT_OK
 from ..common import ConfigOption, JsonOption, StageProgress, fail, guarded
 from ..output import check_folder_target, write_folder
+
+if TYPE_CHECKING:
+    from ...config import Config
+    from ...simulation import SimResult
 
 CSV_COLUMNS = (
     "t", "x", "y", "theta", "alpha", "alpha_dot", "v", "theta_dot",
@@ -21,7 +25,7 @@ CSV_COLUMNS = (
 (:data:`balbot_cli.simulation.MEASURED_NAMES`)."""
 
 
-def trajectory_csv(res) -> str:
+def trajectory_csv(res: SimResult) -> str:
     """The run as CSV text, one row per logged sample, SI units and radians."""
     import numpy as np
 
@@ -36,13 +40,13 @@ def trajectory_csv(res) -> str:
     return "\n".join(lines) + "\n"
 
 
-def metrics_json(res) -> str:
+def metrics_json(res: SimResult) -> str:
     """The run's metrics as pretty JSON."""
     data = {"scenario": res.scenario, "status": res.status, **res.metrics.as_dict(), "engine": res.engine}
     return json.dumps(data, indent=2, sort_keys=False) + "\n"
 
 
-def write_run(res, out: Path) -> None:
+def write_run(res: SimResult, out: Path) -> None:
     """Write trajectory.csv, metrics.json and the PNG figures into ``out``.
 
     All or nothing, other files in ``out`` kept (:func:`balbot_cli.cli.output.write_folder`).
@@ -58,7 +62,7 @@ def write_run(res, out: Path) -> None:
     write_folder(out, files, option="--out")
 
 
-def summary_text(res, model: str = "") -> str:
+def summary_text(res: SimResult, model: str = "") -> str:
     """One screen of metrics; ``model`` says which loop ran."""
     m = res.metrics
     settle = "never" if m.settling_time is None else f"{m.settling_time:.2f} s"
@@ -85,7 +89,7 @@ ENGINE_TEXT = {
 """How :func:`model_text` names the engine of a continuous-loop run."""
 
 
-def model_text(cfg, ideal: bool, controller: str = "python", engine: str | None = None) -> str:
+def model_text(cfg: Config, ideal: bool, controller: str = "python", engine: str | None = None) -> str:
     """Which loop a run used, e.g. ``firmware loop, Ts = 0.01 s, delay 0.002 s`` or
     ``ideal continuous loop, compiled engine, Dormand-Prince 5(4)``."""
     fw = cfg.firmware

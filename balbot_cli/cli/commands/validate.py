@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import typer
 
 from ..common import ConfigOption, guarded
+
+if TYPE_CHECKING:
+    from ...config import Config
 
 
 def validate(config: ConfigOption = None) -> None:
@@ -19,7 +24,7 @@ def validate(config: ConfigOption = None) -> None:
     guarded(run)
 
 
-def config_summary(cfg) -> str:
+def config_summary(cfg: Config) -> str:
     """A short human summary of a valid config."""
     from ...design import closed_loop_poles, pole_info
     from ...pipeline import resolve_gains
