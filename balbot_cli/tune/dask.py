@@ -17,7 +17,9 @@ from typing import Any
 
 from ..config import Config
 from ..pipeline.robust_dask import _distributed, dask_client
-from .search import Candidate, Evaluation, Executor, Judge, RobustGate, RobustJudge, evaluate_part
+from .evaluate import Executor, Judge, RobustGate, RobustJudge, evaluate_part
+from .rank import Evaluation
+from .space import Candidate
 
 __all__ = ["dask_client", "dask_parts", "dask_tune_executor"]
 

@@ -1,0 +1,407 @@
+"""How ``balbot tune`` judges a candidate (see :mod:`balbot_cli.tune.search`'s module notes)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+from typing import Any, Protocol
+
+import numpy as np
+
+from ..catalogue import keys
+from ..config import Config
+from ..controller import OuterLoop
+from ..errors import BalbotError
+from ..gate.verdict import verdict
+from ..pipeline import robust as sweeps
+from ..pipeline.from_config import analyze_config, design_of, law_from_config, scenario_initial_state, simulate_scenario
+from ..pipeline.gate_spec import gate_limits
+from ..pipeline.run import run_pipeline
+from ..pipeline.summary import Loops, design_summary, loops_summary, scenario_summary
+from ..pipeline.summary_types import ScenarioSummary, Summary
+from .rank import Evaluation, _scored
+from .space import Candidate, candidate_config
+
+__all__ = [
+    "ENGINES",
+    "Executor",
+    "Judge",
+    "RobustGate",
+    "RobustJudge",
+    "evaluate_candidates",
+    "evaluate_part",
+    "in_process",
+    "objective_of",
+    "robust_requirements",
+    "split_parts",
+]
+
+ENGINES = ("batch", "single")
+"""Simulation engines of the evaluation."""
+ROBUST_REQUIREMENTS = keys(scope="robust")
+"""The ``[requirements]`` judged on more than the nominal run (:class:`RobustGate`)."""
+
+
+Judge = Callable[..., Sequence[Any]]
+"""``judge(limits, summary) -> checks`` (:func:`balbot_cli.gate.requirements.evaluate`)."""
+
+
+class RobustJudge(Protocol):
+    """How ``--robust`` judges a candidate on the ``[uncertainty]`` samples.
+
+    :class:`balbot_cli.tune.judges.RobustCount` (the sweep of ``balbot robust``
+    judged by its per-sample verdicts; the gate sits above this layer).
+    """
+
+    def size(self, config: Config) -> int:
+        """Number of samples each candidate is judged on."""
+        ...
+
+    def __call__(self, config: Config) -> int:
+        """Number of samples meeting every requirement with the gains of ``config``."""
+        ...
+
+
+class RobustGate(Protocol):
+    """How a candidate is judged on the robust requirements (:data:`ROBUST_REQUIREMENTS`).
+
+    :class:`balbot_cli.tune.judges.RobustRequirements` (``balbot check``'s robust
+    gate with the candidate's gains; the gate sits above this layer).
+    """
+
+    def __call__(self, config: Config, count: RobustJudge | None = None) -> tuple[int | None, Sequence[Any]]:
+        """The checks of the robust requirements of ``config`` (with its gains), and the
+        samples ``count`` would count as passing when the requirements ran its very
+        sweep (``None`` otherwise: ``count`` runs its own)."""
+        ...
+
+
+def robust_requirements(config: Config) -> tuple[str, ...]:
+    """The robust requirements (:data:`ROBUST_REQUIREMENTS`) ``config`` sets."""
+    return tuple(k for k in ROBUST_REQUIREMENTS if config.requirements.get(k) is not None)
+
+
+def _needs_analysis(config: Config) -> bool:
+    """Whether the gate needs the loops: a loop limit in force, or sampled loops (firmware)."""
+    limits = gate_limits(config)
+    return (
+        any(limits.get(k) is not None for k in keys(scope="loop"))
+        or bool(limits.get("analysis.sampled_loops"))
+        or config.analysis.sample_time is not None
+        or config.firmware is not None
+    )
+
+
+def objective_of(config: Config, summary: Summary) -> float:
+    """J: the weighted sum over the scenarios (see :class:`~balbot_cli.config.TuneObjective`)."""
+    w = config.tune.objective
+    total = 0.0
+    for scen in config.scenarios:
+        m = summary.scenarios[scen.name]
+        settle = m.settling_time if m.settling_time is not None else scen.duration
+        torque, tilt = m.peak_torque_requested, m.max_tilt_deg
+        if torque is None or not all(math.isfinite(v) for v in (tilt, settle, torque)):
+            return math.inf
+        total += w.max_tilt_deg * tilt + w.settling_time * settle + w.peak_torque * torque
+    return total
+
+
+def _scenario_runs_batch(
+    config: Config, cands: Sequence[Candidate], laws: Sequence[Any]
+) -> list[dict[str, ScenarioSummary]]:
+    """Scenario summaries of each candidate on the batch engine (grouped by outer gains)."""
+    from ..simulation.batch import ReferenceSpec, simulate_batch
+
+    out: list[dict[str, ScenarioSummary]] = [{} for _ in cands]
+    groups: dict[OuterLoop, list[int]] = {}
+    for i, c in enumerate(cands):
+        groups.setdefault(c.outer, []).append(i)
+    for scen in config.scenarios:
+        spec = ReferenceSpec(kind=scen.reference, options=scen.options)
+        x0 = scenario_initial_state(config, scen)
+        for idx in groups.values():
+            res = simulate_batch(
+                laws=[laws[i] for i in idx],
+                reference=spec,
+                x0=np.repeat(x0[None, :], len(idx), axis=0),
+                duration=scen.duration,
+                settings=config.simulation,
+            )
+            for row, i in enumerate(idx):
+                if int(res.status[row]) != 0:
+                    raise _EngineFailure(
+                        i, f"scenario {scen.name}: the batch engine stopped (status {res.status[row]})"
+                    )
+                m = res.metrics(row)
+                duration = m.fell_at if m.fell and m.fell_at is not None else scen.duration
+                out[i][scen.name] = scenario_summary(m, duration, config.simulation.fall_deg)
+    return out
+
+
+class _EngineFailure(Exception):
+    def __init__(self, index: int, message: str):
+        super().__init__(message)
+        self.index = index
+
+
+def evaluate_candidates(
+    config: Config,
+    cands: Sequence[Candidate],
+    judge: Judge,
+    *,
+    engine: str = "batch",
+    cache: dict[Any, Loops] | None = None,
+) -> list[Evaluation]:
+    """Judge candidates by the gate's requirement checks (staged; see the module notes).
+
+    Parameters
+    ----------
+    config : Config
+        The config being tuned.
+    cands : sequence of Candidate
+        The candidates.
+    judge : callable
+        ``judge(limits, summary) -> checks`` (:func:`balbot_cli.gate.requirements.evaluate`;
+        the limits are :func:`~balbot_cli.pipeline.gate_spec.gate_limits` of the config).
+    engine : str
+        ``batch`` or ``single`` (:data:`ENGINES`); a ``[firmware]`` config always runs
+        ``single`` (the batch engine runs the ideal continuous loop only).
+    cache : dict or None
+        Loop summaries by (k10, k11, k20, k): the loops of :func:`analyze_config` depend
+        on nothing else, so a search that leaves the inner and yaw gains alone analyses
+        them once.
+    """
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+    if config.firmware is not None:
+        engine = "single"
+    limits, scens = gate_limits(config), config.scenarios
+    results: list[Evaluation | None] = [None] * len(cands)
+    cfgs: list[Config] = []
+    designs: list[Any] = []
+    live: list[int] = []
+    for i, cand in enumerate(cands):
+        cfg = candidate_config(config, cand)
+        cfgs.append(cfg)
+        try:
+            d = design_of(cfg)
+        except BalbotError as exc:
+            designs.append(None)
+            results[i] = Evaluation(
+                candidate=cand,
+                gains=None,
+                checks=(),
+                complete=False,
+                objective=math.inf,
+                error=str(exc),
+            )
+            continue
+        designs.append(d)
+        live.append(i)
+    # stage 1: design and scenario checks
+    runs: dict[int, dict[str, ScenarioSummary]] = {}
+    if engine == "batch" and live:
+        laws = [law_from_config(cfgs[i]) for i in live]
+        pending = list(live)
+        while pending:
+            try:
+                got = _scenario_runs_batch(config, [cands[i] for i in pending], [laws[live.index(i)] for i in pending])
+            except _EngineFailure as exc:
+                bad = pending[exc.index]
+                results[bad] = Evaluation(
+                    candidate=cands[bad],
+                    gains=designs[bad].gains,
+                    checks=(),
+                    complete=False,
+                    objective=math.inf,
+                    error=str(exc),
+                )
+                pending.remove(bad)
+                continue
+            runs.update(zip(pending, got, strict=True))
+            pending = []
+    else:
+        for i in live:
+            try:
+                rs = {}
+                for scen in scens:
+                    r = simulate_scenario(cfgs[i], scen.name)
+                    rs[scen.name] = scenario_summary(r.metrics, float(r.t[-1]), config.simulation.fall_deg)
+                runs[i] = rs
+            except BalbotError as exc:
+                results[i] = Evaluation(
+                    candidate=cands[i],
+                    gains=designs[i].gains,
+                    checks=(),
+                    complete=False,
+                    objective=math.inf,
+                    error=str(exc),
+                )
+    analyse = _needs_analysis(config)
+    for i in runs:
+        summary = Summary(design=design_summary(cfgs[i], designs[i]), scenarios=runs[i])
+        checks = tuple(judge(limits, summary))
+        objective = objective_of(config, summary)
+        complete = not analyse
+        if analyse and all(c.passed for c in checks):
+            # stage 2: the linear analysis, only for candidates that pass everything else
+            g = designs[i].gains
+            key = (g.k10, g.k11, g.k20, cands[i].yaw_k)
+            try:
+                loops = cache.get(key) if cache is not None else None
+                if loops is None:
+                    loops = loops_summary(analyze_config(cfgs[i], gains=g, cascade=False, loci=False))
+                    if cache is not None:
+                        cache[key] = loops
+            except BalbotError as exc:
+                results[i] = Evaluation(
+                    candidate=cands[i],
+                    gains=designs[i].gains,
+                    checks=checks,
+                    complete=False,
+                    objective=objective,
+                    error=str(exc),
+                )
+                continue
+            summary = loops.into(summary)
+            checks = tuple(judge(limits, summary))
+            complete = True
+        results[i] = Evaluation(
+            candidate=cands[i],
+            gains=designs[i].gains,
+            checks=checks,
+            complete=complete,
+            objective=objective,
+        )
+    assert all(r is not None for r in results)
+    unjudged = None if robust_requirements(config) else ()  # judged by evaluate_part's robust stage
+    return [_scored(replace(r, robust_checks=unjudged)) for r in results if r is not None]
+
+
+def _confirmed(config: Config, cand: Candidate, count: RobustJudge | None = None) -> Evaluation:
+    """A candidate judged as ``balbot check`` judges it: :func:`run_pipeline` and the gate's
+    :func:`~balbot_cli.gate.verdict.verdict` (every check, the robust ones included).
+
+    With ``count`` (``--robust``) the candidate is also counted on the ``[uncertainty]``
+    samples; when the count sweeps the samples the verdict's ``min_robust_fraction``
+    sweeps, one sweep serves both.
+    """
+    cfg = candidate_config(config, cand)
+    n = 0 if count is None else int(count.size(cfg))
+    try:
+        result = run_pipeline(cfg, cascade=False, loci=False)
+        sweep = None
+        if count is not None and cfg.uncertainty is not None and n == cfg.uncertainty.samples:
+            if cfg.requirements.get("min_robust_fraction") is not None:
+                sweep = sweeps.run_robust(cfg, region=False)
+        judged = verdict(result, sweep=sweep)
+    except BalbotError as exc:
+        return Evaluation(
+            candidate=cand,
+            gains=None,
+            checks=(),
+            complete=False,
+            objective=math.inf,
+            error=str(exc),
+        )
+    checks = tuple(c for c in judged.checks if c.scope != "robust")
+    robust_checks = tuple(c for c in judged.checks if c.scope == "robust")
+    ev = Evaluation(
+        candidate=cand,
+        gains=result.design.gains,
+        checks=checks,
+        complete=True,
+        objective=objective_of(cfg, judged.summary),
+        robust_checks=robust_checks,
+    )
+    if count is None or not ev.nominal_passed:  # only a nominally feasible candidate is counted
+        return _scored(ev, n)
+    evidence = judged.robustness
+    if sweep is not None and evidence is not None and evidence.summary is not None:
+        passed = evidence.summary.passed
+    else:
+        passed = int(count(cfg))
+    return _scored(replace(ev, robust=(passed, n)), n)
+
+
+def _with_robust(config: Config, ev: Evaluation, robust: RobustJudge | None, gate: RobustGate | None) -> Evaluation:
+    """``ev`` judged on the robust requirements (``gate``) and the ``[uncertainty]`` samples
+    (``robust``) too, when it meets every nominal requirement; one sweep when ``gate``
+    runs ``robust``'s."""
+    cfg = candidate_config(config, ev.candidate)
+    n = 0 if robust is None else int(robust.size(cfg))
+    if not ev.nominal_passed:
+        return _scored(replace(ev, robust=None), n)
+    counted: int | None = None
+    checks = ev.robust_checks
+    if gate is not None and robust_requirements(config):
+        counted, got = gate(cfg, robust)
+        checks = tuple(got)
+    if robust is None:
+        return _scored(replace(ev, robust_checks=checks), n)
+    passed = int(robust(cfg)) if counted is None else int(counted)
+    if not 0 <= passed <= n:
+        raise ValueError(f"robust judge: {passed} of {n} samples passed")
+    return _scored(replace(ev, robust=(passed, n), robust_checks=checks), n)
+
+
+def evaluate_part(
+    config: Config,
+    cands: Sequence[Candidate],
+    judge: Judge,
+    engine: str = "batch",
+    robust: RobustJudge | None = None,
+    cache: dict[Any, Loops] | None = None,
+    gate: RobustGate | None = None,
+) -> list[Evaluation]:
+    """One unit of work of the search: :func:`evaluate_candidates`, then ``gate`` and ``robust`` on each.
+
+    What a Dask worker runs (:mod:`balbot_cli.tune.dask`); every argument is
+    picklable and the result depends on the candidates only (``cache`` is a memo).
+    Only candidates meeting every nominal requirement are judged by ``gate`` (the
+    robust requirements) and ``robust`` (the samples).
+    """
+    evs = evaluate_candidates(config, cands, judge, engine=engine, cache=cache)
+    if robust is not None or gate is not None:
+        evs = [_with_robust(config, e, robust, gate) for e in evs]
+    return evs
+
+
+Executor = Callable[
+    [Config, Sequence[Sequence[Candidate]], Judge, str, RobustJudge | None, RobustGate | None],
+    list[list[Evaluation]],
+]
+"""``(config, parts, judge, engine, robust, gate) -> evaluations of each part, in order``
+(:func:`evaluate_part` of each)."""
+
+
+def in_process(cache: dict[Any, Loops] | None = None) -> Executor:
+    """The default executor: the parts one after the other in this process (sharing ``cache``)."""
+
+    def run(
+        config: Config,
+        parts: Sequence[Sequence[Candidate]],
+        judge: Judge,
+        engine: str,
+        robust: RobustJudge | None,
+        gate: RobustGate | None,
+    ) -> list[list[Evaluation]]:
+        return [evaluate_part(config, part, judge, engine, robust, cache, gate) for part in parts]
+
+    return run
+
+
+def split_parts(items: Sequence[Any], parts: int) -> list[list[Any]]:
+    """``items`` cut into at most ``parts`` contiguous, non-empty parts of near-equal size (order kept)."""
+    n = len(items)
+    k = max(1, min(int(parts), n))
+    size, extra = divmod(n, k)
+    out: list[list[Any]] = []
+    i = 0
+    for j in range(k):
+        m = size + (1 if j < extra else 0)
+        if m:
+            out.append(list(items[i : i + m]))
+        i += m
+    return out
