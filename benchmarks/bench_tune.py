@@ -25,8 +25,6 @@ import time
 from typing import Any
 
 from balbot_cli.config import default_config_text, loads_config
-from balbot_cli.gate.requirements import evaluate
-from balbot_cli.tune.judges import RobustCount
 from balbot_cli.tune.search import TuneResult, tune
 
 _LOOP_KEYS = (
@@ -58,7 +56,7 @@ def _line(name: str, r: TuneResult, total: float) -> None:
 
 def _run(name: str, cfg: Any, **kw: Any) -> TuneResult:
     t0 = time.perf_counter()
-    r = tune(cfg, judge=evaluate, seed=0, **kw)
+    r = tune(cfg, seed=0, **kw)
     _line(name, r, time.perf_counter() - t0)
     return r
 
@@ -71,28 +69,28 @@ def main() -> None:
     plain = loads_config(_without_loop_limits(text))
     full = loads_config(text)
     robust = loads_config(_without_loop_limits(text) + _UNCERTAINTY)
-    count = RobustCount()
-    tune(plain, judge=evaluate, budget=5, seed=0)  # warm-up: numba's compile or cache load
+    tune(plain, budget=5, seed=0)  # warm-up: numba's compile or cache load
     local = {
         "plain": _run("batch, no loop limits", plain, budget=budget),
         "full": _run("batch, with loop limits", full, budget=budget),
     }
     _run("single (solve_ivp)", plain, budget=max(10, budget // 5), engine="single")
-    local["robust"] = _run("--robust (20 samples)", robust, budget=budget, robust=count)
+    local["robust"] = _run("--robust (20 samples)", robust, budget=budget, robust=True)
     try:
-        from balbot_cli.tune.dask import dask_client, dask_parts, dask_tune_executor
+        import distributed  # noqa: F401
     except ImportError:  # pragma: no cover - the extra is missing
         print("(no distributed extra: Dask cases skipped)")
         return
-    with dask_client(workers=workers) as client:
-        ex, parts = dask_tune_executor(client), dask_parts(client)
-        tune(plain, judge=evaluate, budget=5, seed=0, executor=ex, parts=parts)  # warm up the workers
+    from balbot_cli.pipeline.executor import dask_executor
+
+    with dask_executor(workers=workers) as ex:
+        tune(plain, budget=5, seed=0, executor=ex)  # warm up the workers
         for key, name, cfg, kw in (
             ("plain", "batch, no loop limits", plain, {"budget": budget}),
             ("full", "batch, with loop limits", full, {"budget": budget}),
-            ("robust", "--robust (20 samples)", robust, {"budget": budget, "robust": count}),
+            ("robust", "--robust (20 samples)", robust, {"budget": budget, "robust": True}),
         ):
-            r = _run(f"{name}, Dask {workers} workers", cfg, executor=ex, parts=parts, **kw)
+            r = _run(f"{name}, Dask {workers} workers", cfg, executor=ex, **kw)
             assert r.fitnesses == local[key].fitnesses, f"{name}: Dask and in-process searches differ"
     print(f"load average after {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 

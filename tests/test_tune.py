@@ -31,7 +31,7 @@ from balbot_cli.pipeline import robust as sweeps
 from balbot_cli.pipeline import run_pipeline
 from balbot_cli.pipeline.gate_spec import gate_limits
 from balbot_cli.pipeline.summary import summarize
-from balbot_cli.tune.judges import RobustCount, RobustRequirements
+from balbot_cli.tune.evaluate import TuneJob, count_passing
 from balbot_cli.tune.search import (
     TIER_ERROR,
     TIER_FAILS,
@@ -85,7 +85,7 @@ def cfg():
 
 @pytest.fixture(scope="module")
 def nominal(cfg):
-    return tune(cfg, judge=evaluate, budget=BUDGET, seed=0)
+    return tune(cfg, budget=BUDGET, seed=0)
 
 
 def test_starting_gains_fail(cfg):
@@ -121,7 +121,7 @@ def test_candidates_are_judged_as_balbot_check_judges_them(cfg):
     lo, hi = np.array(space.bounds).T
     cands = [space.decode(lo + rng.random(lo.size) * (hi - lo)) for _ in range(4)]
     cands.append(Candidate(poles=None, yaw_k=cfg.controller.yaw.k, outer=cfg.controller.outer))
-    evs = evaluate_candidates(cfg, cands, evaluate)
+    evs = evaluate_candidates(cfg, cands)
     for c, ev in zip(cands, evs, strict=True):
         full = summarize(run_pipeline(candidate_config(cfg, c), cascade=False, loci=False))
         checks = {x.label: x for x in evaluate(gate_limits(cfg), full)}
@@ -142,10 +142,10 @@ def test_tune_finds_gains_that_pass_and_same_seed_same_result(cfg, nominal):
     assert nominal.best.passed and nominal.confirmed
     assert nominal.evaluations == BUDGET and nominal.stopped == "budget"
     assert math.isfinite(nominal.best.objective)
-    again = tune(cfg, judge=evaluate, budget=BUDGET, seed=0)
+    again = tune(cfg, budget=BUDGET, seed=0)
     assert again.best.candidate == nominal.best.candidate
     assert again.best.gains == nominal.best.gains
-    other = tune(cfg, judge=evaluate, budget=20, seed=1)
+    other = tune(cfg, budget=20, seed=1)
     assert other.best.candidate != nominal.best.candidate
 
 
@@ -163,15 +163,14 @@ def test_robust_tuning_is_at_least_as_robust_as_the_nominal(cfg, seed):
     nominal optimum already passes every sample; ranking nominal failures by their
     fraction (tried) made the robust search miss every feasible candidate there.
     """
-    count = RobustCount()
-    n = count.size(cfg)
-    nominal = tune(cfg, judge=evaluate, budget=ROBUST_BUDGET, seed=seed)
+    n = cfg.uncertainty.samples
+    nominal = tune(cfg, budget=ROBUST_BUDGET, seed=seed)
     assert nominal.best.passed and nominal.confirmed
-    nominal_frac = count(candidate_config(cfg, nominal.best.candidate)) / n
-    robust = tune(cfg, judge=evaluate, budget=ROBUST_BUDGET, seed=seed, robust=count)
+    nominal_frac = count_passing(candidate_config(cfg, nominal.best.candidate), n) / n
+    robust = tune(cfg, budget=ROBUST_BUDGET, seed=seed, robust=True)
     assert robust.best.passed and robust.confirmed and robust.best.robust is not None
     # the reported fraction is the sweep's, re-run independently on the chosen gains
-    assert robust.best.robust_fraction == count(candidate_config(cfg, robust.best.candidate)) / n
+    assert robust.best.robust_fraction == count_passing(candidate_config(cfg, robust.best.candidate), n) / n
     assert robust.best.robust_fraction >= nominal_frac
     if seed == 1:
         assert nominal_frac < 1.0  # there is robustness to gain, and it is gained
@@ -183,8 +182,8 @@ def test_robust_search_is_the_nominal_one_until_a_candidate_is_feasible(cfg):
     """Nominal failures rank by their violations in both searches, so both evaluate the same candidates
     until the first one that meets every requirement (the fitness differs by the tier offset only)."""
     n = 6
-    nominal = tune(cfg, judge=evaluate, budget=40, seed=3)
-    robust = tune(cfg, judge=evaluate, budget=40, seed=3, robust=RobustCount(samples=n))
+    nominal = tune(cfg, budget=40, seed=3)
+    robust = tune(cfg, budget=40, seed=3, robust=True, samples=n)
     first = next(i for i, f in enumerate(nominal.fitnesses) if f < 2.0)  # tier 0 in the nominal encoding
     assert first >= 20  # (35 for this seed)
     for f_nom, f_rob in zip(nominal.fitnesses[: first + 1], robust.fitnesses[: first + 1], strict=True):
@@ -197,13 +196,12 @@ def test_robust_search_is_the_nominal_one_until_a_candidate_is_feasible(cfg):
 
 
 def test_robust_sweeps_the_nominally_feasible_candidates_only(cfg):
-    count = RobustCount(samples=6)
     start = Candidate(poles=None, yaw_k=cfg.controller.yaw.k, outer=cfg.controller.outer)
-    good = tune(cfg, judge=evaluate, budget=BUDGET, seed=0).best.candidate
+    good = tune(cfg, budget=BUDGET, seed=0).best.candidate
     broken = Candidate(poles=(-1.0, -1.0, -1.0, -1.0), yaw_k=1.0, outer=cfg.controller.outer)  # four poles
-    ev, ok, bad = evaluate_part(cfg, [start, good, broken], evaluate, robust=count)
+    ev, ok, bad = evaluate_part(TuneJob(config=cfg, samples=6), [start, good, broken])
     assert ev.tier == TIER_FAILS and ev.robust is None
-    assert ok.tier == TIER_PASSES and ok.robust == (count(candidate_config(cfg, good)), 6)
+    assert ok.tier == TIER_PASSES and ok.robust == (count_passing(candidate_config(cfg, good), 6), 6)
     assert bad.tier == TIER_ERROR and bad.robust is None
     assert ok.fitness < ev.fitness < bad.fitness
     assert ev.fitness == fitness(rank_key(ev, 6), 6)
@@ -314,7 +312,7 @@ def test_split_parts_keeps_order_and_sizes():
 
 def test_parts_do_not_change_the_search_bit_for_bit(cfg, nominal):
     """A generation cut into parts (as for Dask workers) gives the same search, every evaluation equal."""
-    cut = tune(cfg, judge=evaluate, budget=BUDGET, seed=0, parts=3)
+    cut = tune(cfg, budget=BUDGET, seed=0, parts=3)
     assert cut.fitnesses == nominal.fitnesses and len(cut.fitnesses) == BUDGET
     assert cut.history == nominal.history
     assert cut.best.candidate == nominal.best.candidate and cut.best.gains == nominal.best.gains
@@ -389,7 +387,7 @@ def test_tune_table_sets_the_defaults():
     )
     t = cfg.tune
     assert (t.vary, t.budget, t.seed, t.objective.peak_torque, t.objective.max_tilt_deg) == (("outer",), 7, 4, 0.0, 1.0)
-    r = tune(cfg, judge=evaluate)
+    r = tune(cfg)
     assert r.evaluations == 7 and r.seed == 4 and r.space.names == ("a1", "a2", "a3")
 
 
@@ -414,7 +412,7 @@ def test_tune_meets_min_robust_fraction_and_balbot_check_passes(tmp_path):
     f = tmp_path / "robust.toml"
     f.write_text(robust_req_text("min_robust_fraction = 0.9"), encoding="utf-8")
     cfg = loads_config(f.read_text(encoding="utf-8"))
-    plain = tune(loads_config(tune_text()), judge=evaluate, budget=BUDGET, seed=1)
+    plain = tune(loads_config(tune_text()), budget=BUDGET, seed=1)
     assert plain.best.passed and not _robust_check(cfg, plain.best.candidate, "min_robust_fraction").passed
     res = runner.invoke(app, ["check", "--config", str(f)])
     assert res.exit_code == 1 and "min_robust_fraction" in res.stdout
@@ -445,29 +443,26 @@ def test_robust_requirement_reuses_the_robust_sweep(cfg, monkeypatch):
         return real(config, **kw)
 
     monkeypatch.setattr(sweeps, "run_robust", counted)
-    count = RobustCount()
-    r = tune(robust_cfg, judge=evaluate, budget=40, seed=1, robust=count, robust_gate=RobustRequirements())
+    r = tune(robust_cfg, budget=40, seed=1, robust=True)
     judged = [f for f in r.fitnesses if f < 2 * (TIER_ROBUST + 1) * (12 + 1)]  # tiers 0 and 1: swept
     # and the starting gains' (shown beside the best), and the confirmation's: the verdict of balbot check
     assert judged and len(calls) == len(judged) + 2
     assert r.best.robust is not None and r.best.robust_checks
     frac = next(c for c in r.best.robust_checks if c.name == "min_robust_fraction")
     monkeypatch.undo()
-    again = count(candidate_config(robust_cfg, r.best.candidate))  # the count, swept independently
+    again = count_passing(candidate_config(robust_cfg, r.best.candidate), 12)  # the count, swept independently
     assert r.best.robust == (again, 12) and frac.value == again / 12
 
 
 def test_a_candidate_failing_a_robust_requirement_is_not_feasible(cfg):
     robust_cfg = loads_config(robust_req_text("min_robust_fraction = 0.9"))
-    good = tune(cfg, judge=evaluate, budget=BUDGET, seed=1).best.candidate  # 6 of 12 samples
-    (ev,) = evaluate_part(robust_cfg, [good], evaluate, gate=RobustRequirements())
+    good = tune(cfg, budget=BUDGET, seed=1).best.candidate  # 6 of 12 samples
+    (ev,) = evaluate_part(TuneJob(config=robust_cfg), [good])
     assert ev.nominal_passed and ev.tier == TIER_ROBUST and not ev.passed
     assert [c.label for c in ev.failed] == ["robust: min_robust_fraction"]
     assert ev.failed[0].value == pytest.approx(0.5)
-    (bare,) = evaluate_candidates(robust_cfg, [good], evaluate)  # not judged: not feasible either
+    (bare,) = evaluate_candidates(robust_cfg, [good])  # not judged: not feasible either
     assert bare.robust_checks is None and bare.tier == TIER_ROBUST and bare.fitness > ev.fitness
-    with pytest.raises(ValueError, match="min_robust_fraction"):
-        tune(robust_cfg, judge=evaluate, budget=1)
 
 
 def test_cli_unmeetable_robust_requirement_exits_1_naming_it(tmp_path):

@@ -22,10 +22,8 @@ from typer.testing import CliRunner
 from balbot_cli.catalogue import keys
 from balbot_cli.cli import app
 from balbot_cli.config import load_config
-from balbot_cli.gate.requirements import evaluate
 from balbot_cli.numfmt import NOT_APPLICABLE, fmt_num
 from balbot_cli.present.render import FigureWorkers
-from balbot_cli.tune.judges import RobustRequirements
 from balbot_cli.tune.search import tune
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -108,7 +106,7 @@ def report_rows(path: Path, out: Path, monkeypatch, *args: str) -> tuple[list[tu
 def tune_rows(path: Path) -> tuple[list[tuple], bool]:
     """The rows of tune's confirmation of the starting gains (one evaluation of search besides)."""
     cfg = load_config(path)
-    start = tune(cfg, judge=evaluate, budget=1, seed=0, robust_gate=RobustRequirements()).start
+    start = tune(cfg, budget=1, seed=0).start
     rows = [
         (c.scope, c.name, c.passed, fmt_num(c.value) if c.measured else NOT_APPLICABLE, fmt_num(c.limit), c.detail)
         for c in start.all_checks

@@ -6,11 +6,14 @@ import os
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import Annotated, Any, NoReturn
+from typing import TYPE_CHECKING, Annotated, Any, NoReturn
 
 import typer
 
 from ..errors import EXIT_USAGE, BalbotError
+
+if TYPE_CHECKING:
+    from ..pipeline.executor import Executor
 
 ConfigOption = Annotated[
     str | None,
@@ -68,6 +71,20 @@ def import_numerics(*, integrate: bool = True) -> None:
 
     if integrate:
         import scipy.integrate  # noqa: F401
+
+
+@contextmanager
+def executor(workers: int | None, scheduler: str | None) -> Iterator[Executor]:
+    """Where ``--workers N`` / ``--scheduler ADDRESS`` run the work: this process, or a Dask cluster."""
+    from ..pipeline.executor import InProcess, dask_executor
+
+    if workers is not None and scheduler is not None:
+        fail("give --workers or --scheduler, not both")
+    if workers is None and scheduler is None:
+        yield InProcess()
+        return
+    with dask_executor(workers=workers, scheduler=scheduler) as ex:
+        yield ex
 
 
 def is_tty() -> bool:

@@ -30,6 +30,7 @@ from ..robust import RegionMap, draw_samples, plant_of, region_of_attraction, ro
 from ..simulation import FirmwareSettings, MotorModel, SensorModel
 from ..simulation.batch import BatchResult, ReferenceSpec, simulate_batch
 from ..simulation.firmware_batch import simulate_firmware_batch
+from .executor import Executor, InProcess
 from .from_config import law_from_config, scenario_initial_state
 from .summary import loop_summary
 from .summary_types import LoopSummary
@@ -39,6 +40,7 @@ __all__ = [
     "Chunk",
     "RobustRun",
     "SampledLoops",
+    "chunk_task",
     "needs_margins",
     "plant_models",
     "run_chunk",
@@ -274,20 +276,10 @@ class RobustRun:
         return int(self.values.shape[0])
 
 
-Executor = Callable[[Config, Sequence[tuple[int, int]], bool, Callable[[int], None] | None], list[Chunk]]
-"""``(config, [(start, stop), ...], margins, progress) -> chunks in order``; progress gets the samples done."""
-
-
-def in_process(
-    config: Config, bounds: Sequence[tuple[int, int]], margins: bool, progress: Callable[[int], None] | None
-) -> list[Chunk]:
-    """Run the chunks one after the other in this process (the default executor)."""
-    out = []
-    for a, b in bounds:
-        out.append(run_chunk(config, a, b, margins))
-        if progress is not None:
-            progress(b - a)
-    return out
+def chunk_task(job: tuple[Config, bool], bounds: tuple[int, int]) -> Chunk:
+    """One unit of work of a sweep for an :class:`~balbot_cli.pipeline.executor.Executor`: :func:`run_chunk`."""
+    config, margins = job
+    return run_chunk(config, bounds[0], bounds[1], margins)
 
 
 def _concat(parts: Sequence[BatchResult]) -> BatchResult:
@@ -314,7 +306,7 @@ def run_robust(
     samples: int | None = None,
     seed: int | None = None,
     chunk: int = DEFAULT_CHUNK,
-    executor: Executor = in_process,
+    executor: Executor | None = None,
     progress: Callable[[int], None] | None = None,
     region: bool = True,
     margins: bool | None = None,
@@ -329,8 +321,9 @@ def run_robust(
         Override ``[uncertainty] samples`` and ``seed``.
     chunk : int
         Samples per chunk.
-    executor : callable
-        Runs the chunks (:func:`in_process`, or the Dask executor of the CLI).
+    executor : Executor or None
+        Runs the chunks (:class:`~balbot_cli.pipeline.executor.InProcess` by default, or
+        a Dask cluster: :func:`~balbot_cli.pipeline.executor.dask_executor`).
     progress : callable or None
         Called with the number of samples finished, after each chunk.
     region : bool
@@ -350,7 +343,8 @@ def run_robust(
     need = needs_margins(config) if margins is None else margins
     bounds = [(a, min(a + chunk, unc.samples)) for a in range(0, unc.samples, chunk)]
     t0 = time.perf_counter()
-    chunks = executor(config, bounds, need, progress)
+    done = None if progress is None else (lambda c: progress(c.stop - c.start))
+    chunks = (executor or InProcess()).map(chunk_task, (config, need), bounds, done)
     t1 = time.perf_counter()
     law = law_from_config(config)
     runs = {sc.name: _concat([c.runs[j] for c in chunks]) for j, sc in enumerate(config.scenarios)}

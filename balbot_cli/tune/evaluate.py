@@ -1,11 +1,18 @@
-"""How ``balbot tune`` judges a candidate (see :mod:`balbot_cli.tune.search`'s module notes)."""
+"""How ``balbot tune`` judges a candidate: by the gate itself (see :mod:`balbot_cli.tune.search`'s module notes).
+
+The staged evaluation (:func:`evaluate_candidates`: the design and scenario checks on the
+batch engine, the loops only for candidates passing those), the robust requirements and
+``--robust``'s count on the nominally feasible ones (:func:`judge_robust`), one unit of
+work of a generation (:func:`evaluate_part`, what an executor runs) and the confirmation
+of the best candidates by the gate's verdict of the full pipeline (:func:`confirm`).
+"""
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
-from dataclasses import replace
-from typing import Any, Protocol
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -13,25 +20,27 @@ from ..catalogue import keys
 from ..config import Config
 from ..controller import OuterLoop
 from ..errors import BalbotError
-from ..gate.verdict import verdict
+from ..gate.requirements import evaluate
+from ..gate.robust_checks import sample_verdicts
+from ..gate.verdict import robust_checks, robustness, verdict
 from ..pipeline import robust as sweeps
 from ..pipeline.from_config import analyze_config, design_of, law_from_config, scenario_initial_state, simulate_scenario
 from ..pipeline.gate_spec import gate_limits
 from ..pipeline.run import run_pipeline
 from ..pipeline.summary import Loops, design_summary, loops_summary, scenario_summary
 from ..pipeline.summary_types import ScenarioSummary, Summary
-from .rank import Evaluation, _scored
+from .rank import Evaluation, scored
 from .space import Candidate, candidate_config
 
 __all__ = [
     "ENGINES",
-    "Executor",
-    "Judge",
-    "RobustGate",
-    "RobustJudge",
+    "ROBUST_REQUIREMENTS",
+    "TuneJob",
+    "confirmed",
+    "count_passing",
     "evaluate_candidates",
     "evaluate_part",
-    "in_process",
+    "judge_robust",
     "objective_of",
     "robust_requirements",
     "split_parts",
@@ -40,41 +49,31 @@ __all__ = [
 ENGINES = ("batch", "single")
 """Simulation engines of the evaluation."""
 ROBUST_REQUIREMENTS = keys(scope="robust")
-"""The ``[requirements]`` judged on more than the nominal run (:class:`RobustGate`)."""
+"""The ``[requirements]`` judged on more than the nominal run (:func:`judge_robust`)."""
 
 
-Judge = Callable[..., Sequence[Any]]
-"""``judge(limits, summary) -> checks`` (:func:`balbot_cli.gate.requirements.evaluate`)."""
+@dataclass(frozen=True)
+class TuneJob:
+    """What every unit of the search needs besides its candidates (sent once to each Dask worker).
 
-
-class RobustJudge(Protocol):
-    """How ``--robust`` judges a candidate on the ``[uncertainty]`` samples.
-
-    :class:`balbot_cli.tune.judges.RobustCount` (the sweep of ``balbot robust``
-    judged by its per-sample verdicts; the gate sits above this layer).
+    Attributes
+    ----------
+    config : Config
+        The config being tuned.
+    engine : str
+        ``batch`` or ``single`` (:data:`ENGINES`).
+    samples : int or None
+        ``--robust``: every nominally feasible candidate is counted on this many
+        ``[uncertainty]`` samples (``None``: not counted).
+    memo : dict
+        Loop summaries by (k10, k11, k20, k): the loops depend on nothing else, so a
+        search that leaves the inner and yaw gains alone analyses them once (per process).
     """
 
-    def size(self, config: Config) -> int:
-        """Number of samples each candidate is judged on."""
-        ...
-
-    def __call__(self, config: Config) -> int:
-        """Number of samples meeting every requirement with the gains of ``config``."""
-        ...
-
-
-class RobustGate(Protocol):
-    """How a candidate is judged on the robust requirements (:data:`ROBUST_REQUIREMENTS`).
-
-    :class:`balbot_cli.tune.judges.RobustRequirements` (``balbot check``'s robust
-    gate with the candidate's gains; the gate sits above this layer).
-    """
-
-    def __call__(self, config: Config, count: RobustJudge | None = None) -> tuple[int | None, Sequence[Any]]:
-        """The checks of the robust requirements of ``config`` (with its gains), and the
-        samples ``count`` would count as passing when the requirements ran its very
-        sweep (``None`` otherwise: ``count`` runs its own)."""
-        ...
+    config: Config
+    engine: str = "batch"
+    samples: int | None = None
+    memo: dict[tuple[float, float, float, float], Loops] = field(default_factory=dict, compare=False, repr=False)
 
 
 def robust_requirements(config: Config) -> tuple[str, ...]:
@@ -148,12 +147,15 @@ class _EngineFailure(Exception):
 def evaluate_candidates(
     config: Config,
     cands: Sequence[Candidate],
-    judge: Judge,
     *,
     engine: str = "batch",
-    cache: dict[Any, Loops] | None = None,
+    cache: dict[tuple[float, float, float, float], Loops] | None = None,
 ) -> list[Evaluation]:
     """Judge candidates by the gate's requirement checks (staged; see the module notes).
+
+    The checks are the gate's (:func:`balbot_cli.gate.requirements.evaluate` at the
+    config's :func:`~balbot_cli.pipeline.gate_spec.gate_limits`), on the candidate's
+    design and scenarios first, then, for a candidate passing those, on its loops.
 
     Parameters
     ----------
@@ -161,9 +163,6 @@ def evaluate_candidates(
         The config being tuned.
     cands : sequence of Candidate
         The candidates.
-    judge : callable
-        ``judge(limits, summary) -> checks`` (:func:`balbot_cli.gate.requirements.evaluate`;
-        the limits are :func:`~balbot_cli.pipeline.gate_spec.gate_limits` of the config).
     engine : str
         ``batch`` or ``single`` (:data:`ENGINES`); a ``[firmware]`` config always runs
         ``single`` (the batch engine runs the ideal continuous loop only).
@@ -241,7 +240,7 @@ def evaluate_candidates(
     analyse = _needs_analysis(config)
     for i in runs:
         summary = Summary(design=design_summary(cfgs[i], designs[i]), scenarios=runs[i])
-        checks = tuple(judge(limits, summary))
+        checks = evaluate(limits, summary)
         objective = objective_of(config, summary)
         complete = not analyse
         if analyse and all(c.passed for c in checks):
@@ -265,7 +264,7 @@ def evaluate_candidates(
                 )
                 continue
             summary = loops.into(summary)
-            checks = tuple(judge(limits, summary))
+            checks = evaluate(limits, summary)
             complete = True
         results[i] = Evaluation(
             candidate=cands[i],
@@ -276,120 +275,91 @@ def evaluate_candidates(
         )
     assert all(r is not None for r in results)
     unjudged = None if robust_requirements(config) else ()  # judged by evaluate_part's robust stage
-    return [_scored(replace(r, robust_checks=unjudged)) for r in results if r is not None]
+    return [scored(replace(r, robust_checks=unjudged)) for r in results if r is not None]
 
 
-def _confirmed(config: Config, cand: Candidate, count: RobustJudge | None = None) -> Evaluation:
+def count_passing(config: Config, samples: int) -> int:
+    """``--robust``'s count: how many of ``samples`` ``[uncertainty]`` robots meet every requirement
+    with the gains of ``config`` (the sweep of ``balbot robust`` without the region map, each sample
+    judged by the gate's :func:`~balbot_cli.gate.robust_checks.sample_verdicts`)."""
+    run = sweeps.run_robust(config, samples=samples, region=False)
+    return int(np.count_nonzero(sample_verdicts(run).passed))
+
+
+def judge_robust(job: TuneJob, ev: Evaluation) -> Evaluation:
+    """``ev`` judged on the robust requirements (as the gate judges them, :func:`~balbot_cli.gate.verdict.robustness`)
+    and counted on ``job.samples`` samples, when it meets every nominal requirement.
+
+    When the count sweeps the samples ``min_robust_fraction`` sweeps, one sweep serves both;
+    the largest tilt from rest is found by its bisection alone (the figure the region map
+    would give).
+    """
+    n = job.samples or 0
+    if not ev.nominal_passed:
+        return scored(replace(ev, robust=None), n)
+    cfg = candidate_config(job.config, ev.candidate)
+    run = None
+    checks = ev.robust_checks
+    if robust_requirements(cfg):
+        if cfg.requirements.get("min_robust_fraction") is not None and cfg.uncertainty is not None:
+            run = sweeps.run_robust(cfg, region=False)
+        checks = robust_checks(cfg.requirements, robustness(cfg, run=run))
+    if job.samples is None:
+        return scored(replace(ev, robust_checks=checks), n)
+    if run is not None and run.samples == n:
+        passed = int(np.count_nonzero(sample_verdicts(run).passed))
+    else:
+        passed = count_passing(cfg, n)
+    return scored(replace(ev, robust=(passed, n), robust_checks=checks), n)
+
+
+def evaluate_part(job: TuneJob, cands: Sequence[Candidate]) -> list[Evaluation]:
+    """One unit of work of the search: :func:`evaluate_candidates`, then :func:`judge_robust` on each.
+
+    What an :class:`~balbot_cli.pipeline.executor.Executor` runs (``fn(job, part)``); the
+    result depends on the candidates only (the job's memo saves work, nothing else).
+    """
+    evs = evaluate_candidates(job.config, cands, engine=job.engine, cache=job.memo)
+    if job.samples is not None or robust_requirements(job.config):
+        evs = [judge_robust(job, e) for e in evs]
+    return evs
+
+
+def confirmed(config: Config, cand: Candidate, samples: int | None = None) -> Evaluation:
     """A candidate judged as ``balbot check`` judges it: :func:`run_pipeline` and the gate's
     :func:`~balbot_cli.gate.verdict.verdict` (every check, the robust ones included).
 
-    With ``count`` (``--robust``) the candidate is also counted on the ``[uncertainty]``
-    samples; when the count sweeps the samples the verdict's ``min_robust_fraction``
-    sweeps, one sweep serves both.
+    With ``samples`` (``--robust``) a nominally feasible candidate is also counted on that
+    many ``[uncertainty]`` samples; when they are the samples the verdict's
+    ``min_robust_fraction`` sweeps, one sweep serves both.
     """
     cfg = candidate_config(config, cand)
-    n = 0 if count is None else int(count.size(cfg))
+    n = samples or 0
     try:
         result = run_pipeline(cfg, cascade=False, loci=False)
         sweep = None
-        if count is not None and cfg.uncertainty is not None and n == cfg.uncertainty.samples:
+        if samples is not None and cfg.uncertainty is not None and n == cfg.uncertainty.samples:
             if cfg.requirements.get("min_robust_fraction") is not None:
                 sweep = sweeps.run_robust(cfg, region=False)
         judged = verdict(result, sweep=sweep)
     except BalbotError as exc:
-        return Evaluation(
-            candidate=cand,
-            gains=None,
-            checks=(),
-            complete=False,
-            objective=math.inf,
-            error=str(exc),
-        )
-    checks = tuple(c for c in judged.checks if c.scope != "robust")
-    robust_checks = tuple(c for c in judged.checks if c.scope == "robust")
+        return Evaluation(candidate=cand, gains=None, checks=(), complete=False, objective=math.inf, error=str(exc))
     ev = Evaluation(
         candidate=cand,
         gains=result.design.gains,
-        checks=checks,
+        checks=tuple(c for c in judged.checks if c.scope != "robust"),
         complete=True,
         objective=objective_of(cfg, judged.summary),
-        robust_checks=robust_checks,
+        robust_checks=tuple(c for c in judged.checks if c.scope == "robust"),
     )
-    if count is None or not ev.nominal_passed:  # only a nominally feasible candidate is counted
-        return _scored(ev, n)
+    if samples is None or not ev.nominal_passed:  # only a nominally feasible candidate is counted
+        return scored(ev, n)
     evidence = judged.robustness
     if sweep is not None and evidence is not None and evidence.summary is not None:
         passed = evidence.summary.passed
     else:
-        passed = int(count(cfg))
-    return _scored(replace(ev, robust=(passed, n)), n)
-
-
-def _with_robust(config: Config, ev: Evaluation, robust: RobustJudge | None, gate: RobustGate | None) -> Evaluation:
-    """``ev`` judged on the robust requirements (``gate``) and the ``[uncertainty]`` samples
-    (``robust``) too, when it meets every nominal requirement; one sweep when ``gate``
-    runs ``robust``'s."""
-    cfg = candidate_config(config, ev.candidate)
-    n = 0 if robust is None else int(robust.size(cfg))
-    if not ev.nominal_passed:
-        return _scored(replace(ev, robust=None), n)
-    counted: int | None = None
-    checks = ev.robust_checks
-    if gate is not None and robust_requirements(config):
-        counted, got = gate(cfg, robust)
-        checks = tuple(got)
-    if robust is None:
-        return _scored(replace(ev, robust_checks=checks), n)
-    passed = int(robust(cfg)) if counted is None else int(counted)
-    if not 0 <= passed <= n:
-        raise ValueError(f"robust judge: {passed} of {n} samples passed")
-    return _scored(replace(ev, robust=(passed, n), robust_checks=checks), n)
-
-
-def evaluate_part(
-    config: Config,
-    cands: Sequence[Candidate],
-    judge: Judge,
-    engine: str = "batch",
-    robust: RobustJudge | None = None,
-    cache: dict[Any, Loops] | None = None,
-    gate: RobustGate | None = None,
-) -> list[Evaluation]:
-    """One unit of work of the search: :func:`evaluate_candidates`, then ``gate`` and ``robust`` on each.
-
-    What a Dask worker runs (:mod:`balbot_cli.tune.dask`); every argument is
-    picklable and the result depends on the candidates only (``cache`` is a memo).
-    Only candidates meeting every nominal requirement are judged by ``gate`` (the
-    robust requirements) and ``robust`` (the samples).
-    """
-    evs = evaluate_candidates(config, cands, judge, engine=engine, cache=cache)
-    if robust is not None or gate is not None:
-        evs = [_with_robust(config, e, robust, gate) for e in evs]
-    return evs
-
-
-Executor = Callable[
-    [Config, Sequence[Sequence[Candidate]], Judge, str, RobustJudge | None, RobustGate | None],
-    list[list[Evaluation]],
-]
-"""``(config, parts, judge, engine, robust, gate) -> evaluations of each part, in order``
-(:func:`evaluate_part` of each)."""
-
-
-def in_process(cache: dict[Any, Loops] | None = None) -> Executor:
-    """The default executor: the parts one after the other in this process (sharing ``cache``)."""
-
-    def run(
-        config: Config,
-        parts: Sequence[Sequence[Candidate]],
-        judge: Judge,
-        engine: str,
-        robust: RobustJudge | None,
-        gate: RobustGate | None,
-    ) -> list[list[Evaluation]]:
-        return [evaluate_part(config, part, judge, engine, robust, cache, gate) for part in parts]
-
-    return run
+        passed = count_passing(cfg, n)
+    return scored(replace(ev, robust=(passed, n)), n)
 
 
 def split_parts(items: Sequence[Any], parts: int) -> list[list[Any]]:

@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import Any, Protocol
 
 from ..controller import InnerGains
+from ..gate.check import Check
 from .space import Candidate
 
 __all__ = [
@@ -15,28 +15,15 @@ __all__ = [
     "TIER_FAILS",
     "TIER_PASSES",
     "TIER_ROBUST",
-    "CheckLike",
     "Evaluation",
     "fitness",
     "rank_key",
+    "scored",
     "violation",
 ]
 
 TIER_PASSES, TIER_ROBUST, TIER_FAILS, TIER_ERROR = 0, 1, 2, 3
 """Tiers of the ranking (see the module notes)."""
-
-
-class CheckLike(Protocol):
-    """What the search reads of a requirement check (:class:`balbot_cli.gate.requirements.Check`)."""
-
-    name: str
-    scope: str
-    value: float | None
-    limit: float
-    passed: bool
-
-    @property
-    def label(self) -> str: ...
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -72,13 +59,13 @@ class Evaluation:
 
     candidate: Candidate
     gains: InnerGains | None
-    checks: tuple[Any, ...]
+    checks: tuple[Check, ...]
     complete: bool
     objective: float
     fitness: float = math.nan
     error: str = ""
     robust: tuple[int, int] | None = None
-    robust_checks: tuple[Any, ...] | None = ()
+    robust_checks: tuple[Check, ...] | None = ()
 
     @property
     def nominal_passed(self) -> bool:
@@ -100,7 +87,7 @@ class Evaluation:
         return TIER_PASSES if self.passed else TIER_ROBUST
 
     @property
-    def all_checks(self) -> tuple[Any, ...]:
+    def all_checks(self) -> tuple[Check, ...]:
         """The nominal checks, then the robust ones."""
         return self.checks + (self.robust_checks or ())
 
@@ -113,12 +100,12 @@ class Evaluation:
         return passed / total if total else 0.0
 
     @property
-    def failed(self) -> tuple[Any, ...]:
+    def failed(self) -> tuple[Check, ...]:
         """The checks that failed (nominal, then robust)."""
         return tuple(c for c in self.all_checks if not c.passed)
 
 
-def violation(checks: Sequence[CheckLike]) -> float:
+def violation(checks: Sequence[Check]) -> float:
     """Summed relative distance of the failed checks from their limits (each capped at 10)."""
     total = 0.0
     for c in checks:
@@ -180,5 +167,5 @@ def fitness(key: tuple[int, int, float], samples: int = 0) -> float:
     return 2.0 * (tier * (samples + 1) + failing) + r01
 
 
-def _scored(ev: Evaluation, samples: int = 0) -> Evaluation:
+def scored(ev: Evaluation, samples: int = 0) -> Evaluation:
     return replace(ev, fitness=fitness(rank_key(ev, samples), samples))

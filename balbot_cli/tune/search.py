@@ -5,20 +5,21 @@ gains (:class:`~balbot_cli.tune.space.SearchSpace`, its module notes: the inner
 poles, the yaw k, the outer a1, a2, a3 and a0; every searched pole left of
 ``max_pole_real``).
 
-Each candidate is judged by the gate itself: the candidate's config goes through the
-pipeline's own design, the scenarios are simulated, and the requirement checks are those
-of ``balbot check`` (``judge``, normally :func:`balbot_cli.gate.requirements.evaluate`,
-passed in by the caller: the gate sits above this layer). The evaluation is staged: the
-linear analysis (margins, ~1 s) runs only for candidates that pass the design and
-scenario checks, and only when the config has a loop requirement or a sample time.
+Each candidate is judged by the gate itself (:mod:`.evaluate`; the search sits above the
+gate): the candidate's config goes through the pipeline's own design, the scenarios are
+simulated, and the requirement checks are those of ``balbot check``
+(:func:`balbot_cli.gate.requirements.evaluate`). The evaluation is staged: the linear
+analysis (margins, ~1 s) runs only for candidates that pass the design and scenario
+checks, and only when the config has a loop requirement or a sample time.
 
 Ranking (:func:`rank_key`, :func:`fitness`; ``docs/tune.md``): lexicographic, smaller is
 better, the feasibility rules of constrained evolutionary search with the robust
 fraction in the objective:
 
 1. the tier: 0 meets every requirement, 1 meets the nominal ones but fails a robust one
-   (:data:`ROBUST_REQUIREMENTS`, judged by ``robust_gate`` as ``balbot check`` judges
-   them, only for candidates meeting every nominal requirement), 2 fails a nominal one
+   (``min_robust_fraction``, ``min_recoverable_tilt_deg``, judged by the gate's
+   :func:`~balbot_cli.gate.verdict.robustness` as ``balbot check`` judges them, only for
+   candidates meeting every nominal requirement), 2 fails a nominal one
    (or was stopped by a failing stage), 3 could not be evaluated (the design or the
    engine failed);
 2. tier 0 with ``robust``: the number of ``[uncertainty]`` samples failing a requirement
@@ -45,19 +46,19 @@ Parallel evaluation: differential evolution runs with ``updating="deferred"`` an
 population (scipy's ``workers=`` map does the same with ``deferred`` updating; the
 vectorised call is used because it lets the batch engine run many candidates in one
 call and keeps the budget and time limit in one place). A generation is cut into
-``parts`` contiguous parts, each evaluated by :func:`evaluate_part` through an
-``executor`` (in this process by default; a Dask cluster with
-:func:`balbot_cli.tune.dask.dask_tune_executor`). A candidate's evaluation
-depends on nothing but the candidate (the batch engine's rows are independent, the
-loop cache is a memo), so the result is the same, bit for bit, for any ``parts`` and
-any executor.
+``parts`` contiguous parts, each evaluated by :func:`~.evaluate.evaluate_part` through an
+executor (:mod:`balbot_cli.pipeline.executor`: in this process by default, or on a Dask
+cluster, the executor of ``balbot robust`` too). A candidate's evaluation depends on
+nothing but the candidate (the batch engine's rows are independent, the loop cache is a
+memo), so the result is the same, bit for bit, for any ``parts`` and any executor.
 
 Simulation engines (:data:`ENGINES`): ``batch`` runs the scenarios on the compiled batch
 engine (:mod:`balbot_cli.simulation.batch`, the ideal continuous loop, many candidates
-with the same outer gains in one call); ``single`` uses :func:`simulate_scenario` (also
+with the same outer gains in one call); ``single`` uses :func:`~balbot_cli.pipeline.simulate_scenario` (also
 the firmware-faithful loop of a ``[firmware]`` config, which the batch engine does not
-model). The best candidates are finally re-run by :func:`run_pipeline` (exactly what
-``balbot check`` runs) and the first that passes there is the result.
+model). The best candidates are finally confirmed by the gate's verdict of the full
+pipeline (:func:`~.evaluate.confirmed`: exactly what ``balbot check`` runs and judges)
+and the first that passes there is the result.
 """
 
 from __future__ import annotations
@@ -71,20 +72,9 @@ import numpy as np
 
 from ..config import Config
 from ..errors import ConfigError
-from .evaluate import (
-    ENGINES,
-    Executor,
-    Judge,
-    RobustGate,
-    RobustJudge,
-    _confirmed,
-    evaluate_candidates,
-    evaluate_part,
-    in_process,
-    robust_requirements,
-    split_parts,
-)
-from .rank import TIER_ERROR, TIER_FAILS, TIER_PASSES, TIER_ROBUST, Evaluation, _scored, fitness, rank_key
+from ..pipeline.executor import Executor, InProcess
+from .evaluate import ENGINES, TuneJob, confirmed, count_passing, evaluate_candidates, evaluate_part, split_parts
+from .rank import TIER_ERROR, TIER_FAILS, TIER_PASSES, TIER_ROBUST, Evaluation, fitness, rank_key, scored
 from .space import DEFAULT_MAX_POLE_REAL, Candidate, SearchSpace, candidate_config, pair_and_real, search_space
 
 __all__ = [
@@ -103,7 +93,6 @@ __all__ = [
     "evaluate_candidates",
     "evaluate_part",
     "fitness",
-    "in_process",
     "pair_and_real",
     "rank_key",
     "search_space",
@@ -123,7 +112,7 @@ class TuneResult:
     best : Evaluation
         The best candidate (confirmed by the full pipeline when it passed).
     confirmed : bool
-        ``best`` passed when re-run by :func:`run_pipeline` (what ``balbot check`` runs).
+        ``best`` passed when confirmed by the full pipeline and the gate's verdict (what ``balbot check`` runs).
     evaluations : int
         Candidates evaluated by the search.
     elapsed : float
@@ -166,7 +155,6 @@ class _Stop(Exception):
 def tune(
     config: Config,
     *,
-    judge: Judge,
     vary: Sequence[str] | None = None,
     budget: int | None = None,
     seed: int | None = None,
@@ -175,10 +163,10 @@ def tune(
     progress: Callable[[int, int, Evaluation | None], None] | None = None,
     clock: Callable[[], float] = time.monotonic,
     confirm: int = 5,
-    robust: RobustJudge | None = None,
+    robust: bool = False,
+    samples: int | None = None,
     executor: Executor | None = None,
-    parts: int = 1,
-    robust_gate: RobustGate | None = None,
+    parts: int | None = None,
 ) -> TuneResult:
     """Search the gains of ``config`` (see the module notes).
 
@@ -186,9 +174,10 @@ def tune(
     ----------
     config : Config
         The config to tune (its ``[tune]`` table gives the defaults of the options below).
-    judge : callable
-        ``judge(limits, summary) -> checks``: the gate's
-        :func:`~balbot_cli.gate.requirements.evaluate`.
+        Its robust requirements (``min_robust_fraction``, ``min_recoverable_tilt_deg``)
+        are judged as ``balbot check`` judges them on every candidate meeting the
+        nominal ones: a candidate failing one is not feasible, it ranks after every
+        feasible candidate and before every nominal failure, by its robust violation.
     vary : sequence of str or None
         Gain groups to search (``inner``, ``yaw``, ``outer``).
     budget : int or None
@@ -206,28 +195,26 @@ def tune(
     confirm : int
         How many of the best feasible candidates are re-run by the full pipeline, best
         first, until one passes there.
-    robust : RobustJudge or None
+    robust : bool
         Judge every candidate that meets the requirements nominally also on the
-        ``[uncertainty]`` samples (:class:`~balbot_cli.tune.judges.RobustCount`).
+        ``[uncertainty]`` samples (:func:`~balbot_cli.tune.evaluate.count_passing`).
         Ranking (module notes): nominal tier first (meets every requirement / fails one
         / could not be evaluated); among the feasible, the number of samples failing a
         requirement, then J; among the failures, their violations (a candidate failing
         nominally but passing most samples ranks as any nominal failure). The result
         passes nominally (``balbot check``) and is the most robust seen, J deciding
-        between equals.
+        between equals. When the count sweeps the samples ``min_robust_fraction``
+        sweeps, the sweep runs once per candidate.
+    samples : int or None
+        With ``robust``: samples per candidate (default ``[uncertainty] samples``).
     executor : Executor or None
-        Runs the parts of each generation (default :func:`in_process`; a Dask cluster:
-        :func:`~balbot_cli.tune.dask.dask_tune_executor`).
-    parts : int
-        Parts each generation is cut into (:func:`split_parts`); the result does not
-        depend on it, nor on the executor.
-    robust_gate : RobustGate or None
-        Judges the robust requirements (``min_robust_fraction``,
-        ``min_recoverable_tilt_deg``) of every candidate meeting the nominal ones
-        (:class:`~balbot_cli.tune.judges.RobustRequirements`); required when the
-        config sets one. A candidate failing one is not feasible: it ranks after every
-        feasible candidate and before every nominal failure, by its robust violation.
-        With ``robust`` sweeping the same samples, the sweep runs once per candidate.
+        Runs the parts of each generation (default
+        :class:`~balbot_cli.pipeline.executor.InProcess`; a Dask cluster:
+        :func:`~balbot_cli.pipeline.executor.dask_executor`).
+    parts : int or None
+        Parts each generation is cut into (:func:`split_parts`; default 1 in this
+        process, two per worker of the executor); the result does not depend on it, nor
+        on the executor.
     """
     from scipy.optimize import differential_evolution
 
@@ -241,17 +228,20 @@ def tune(
     if not config.scenarios:
         raise ConfigError(f"{config.source}: tune needs at least one scenario (the objective is taken from them)")
     space = search_space(config, vary)
-    needed = robust_requirements(config)
-    if needed and robust_gate is None:
-        raise ValueError(f"{config.source}: requirements.{needed[0]} is set: tune needs a robust_gate")
-    gate = robust_gate if needed else None
-    start = _confirmed(
-        config, Candidate(poles=None, yaw_k=config.controller.yaw.k, outer=config.controller.outer), robust
+    counted: int | None = None
+    if robust:
+        if config.uncertainty is None:
+            raise ConfigError(f"{config.source}: no [uncertainty] table: nothing varies (see balbot robust --help)")
+        counted = int(config.uncertainty.samples if samples is None else samples)
+    n = counted or 0
+    start = confirmed(
+        config, Candidate(poles=None, yaw_k=config.controller.yaw.k, outer=config.controller.outer), counted
     )
+    run_parts = executor if executor is not None else InProcess()
+    parts = (1 if run_parts.workers == 1 else 2 * run_parts.workers) if parts is None else parts
     if parts < 1:
         raise ValueError(f"parts must be >= 1, got {parts}")
-    run_parts = executor if executor is not None else in_process({})
-    samples = 0 if robust is None else int(robust.size(config))
+    job = TuneJob(config=config, engine=engine, samples=counted)
     seen: list[Evaluation] = []
     history: list[float] = []
     t0 = clock()
@@ -273,7 +263,7 @@ def tune(
             raise _Stop
         n = min(S, left)
         cands = [space.decode(X[:, j]) for j in range(n)]
-        evs = [e for got in run_parts(config, split_parts(cands, parts), judge, engine, robust, gate) for e in got]
+        evs = [e for got in run_parts.map(evaluate_part, job, split_parts(cands, parts)) for e in got]
         if len(evs) != n:
             raise RuntimeError(f"the executor returned {len(evs)} evaluations for {n} candidates")
         seen.extend(evs)
@@ -281,7 +271,7 @@ def tune(
         history.append(b.fitness if b else math.inf)
         if progress is not None:
             progress(len(seen), budget, b)
-        f = np.full(S, fitness((TIER_ERROR, samples, 0.0), samples))
+        f = np.full(S, fitness((TIER_ERROR, n, 0.0), n))
         f[:n] = [e.fitness for e in evs]
         if n < S:
             stopped = "budget"
@@ -309,30 +299,30 @@ def tune(
     elapsed = clock() - t0
     ranked = sorted(seen, key=lambda e: e.fitness)
     chosen: Evaluation | None = None
-    confirmed = False
+    passed_confirmation = False
     for ev in [e for e in ranked if e.passed][: max(1, confirm)]:
-        full = _confirmed(config, ev.candidate)
+        full = confirmed(config, ev.candidate)
         if full.passed:
             # the count depends on the candidate's config only: the search's stands
             chosen = replace(full, robust=ev.robust, fitness=ev.fitness)
-            confirmed = True
+            passed_confirmation = True
             break
     if chosen is None and ranked:
         top = ranked[0]
-        chosen = _confirmed(config, top.candidate)
-        if robust is not None:
-            counted = top.robust if chosen.nominal_passed else None
-            if counted is None and chosen.nominal_passed:
-                counted = (int(robust(candidate_config(config, top.candidate))), samples)
-            chosen = _scored(replace(chosen, robust=counted), samples)
+        chosen = confirmed(config, top.candidate)
+        if counted is not None:
+            count = top.robust if chosen.nominal_passed else None
+            if count is None and chosen.nominal_passed:
+                count = (count_passing(candidate_config(config, top.candidate), counted), counted)
+            chosen = scored(replace(chosen, robust=count), n)
     if chosen is None:
         chosen = start
-    if start.passed and (not confirmed or start.fitness <= chosen.fitness):
-        chosen, confirmed = start, True  # nothing found beats the starting gains
+    if start.passed and (not passed_confirmation or start.fitness <= chosen.fitness):
+        chosen, passed_confirmation = start, True  # nothing found beats the starting gains
     return TuneResult(
         start=start,
         best=chosen,
-        confirmed=confirmed,
+        confirmed=passed_confirmation,
         evaluations=len(seen),
         elapsed=elapsed,
         stopped=stopped,

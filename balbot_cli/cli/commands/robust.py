@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 
 from ...errors import EXIT_FAILURE, EXIT_OK
-from ..common import ConfigOption, JsonOption, fail, guarded, is_tty
+from ..common import ConfigOption, JsonOption, executor, fail, guarded, is_tty
 from ..output import check_folder_target, write_folder
 
 if TYPE_CHECKING:
@@ -118,7 +118,7 @@ def robust(
         from ...config import load_config
         from ...gate.robust_checks import samples_csv
         from ...gate.verdict import robust_checks, robustness
-        from ...pipeline.robust import in_process, run_robust, sample_config
+        from ...pipeline.robust import run_robust, sample_config
 
         if workers is not None and scheduler is not None:
             fail("give --workers or --scheduler, not both")
@@ -143,13 +143,8 @@ def robust(
                 task = bar.add_task("samples", total=n_total)
                 return sweep(executor, lambda k: bar.advance(task, k))
 
-        if workers is not None or scheduler is not None:
-            from ...pipeline.robust_dask import dask_client, dask_executor
-
-            with dask_client(workers=workers, scheduler=scheduler) as client:
-                result = with_progress(dask_executor(client))
-        else:
-            result = with_progress(in_process)
+        with executor(workers, scheduler) as where:
+            result = with_progress(where)
         evidence = robustness(cfg, run=result)  # judged as balbot check judges them
         assert evidence is not None and evidence.samples is not None and evidence.summary is not None
         verdicts, summ = evidence.samples, evidence.summary

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 
 from ...errors import EXIT_FAILURE, ConfigError
-from ..common import ConfigOption, JsonOption, fail, guarded, is_tty
+from ..common import ConfigOption, JsonOption, executor, fail, guarded, is_tty
 from ..output import check_file_target, write_file
 
 if TYPE_CHECKING:  # the core imports numpy: keep ``balbot --help`` fast
@@ -326,8 +326,6 @@ def tune(
     def run() -> None:
         from ...config import load_config
         from ...config.tune import parse_vary
-        from ...gate.requirements import evaluate
-        from ...tune.judges import RobustCount, RobustRequirements
         from ...tune.search import tune as search
 
         if workers is not None and scheduler is not None:
@@ -345,7 +343,6 @@ def tune(
         cfg = load_config(config if config is not None else write)
         if robust and cfg.uncertainty is None:
             fail(f"--robust: {cfg.source} has no [uncertainty] table (see balbot robust --help)")
-        judge_samples = RobustCount(samples) if robust else None
         show = is_tty() and not json_out
 
         def progress(n: int, total: int, best: Any) -> None:
@@ -355,28 +352,18 @@ def tune(
             j = "" if best is None or not best.passed else f", J = {best.objective:.4g}"
             typer.echo(f"\rbalbot tune: {n}/{total} evaluations, best {state}{j}   ", err=True, nl=False)
 
-        def searched(executor: Any = None, parts: int = 1) -> TuneResult:
-            return search(
+        with executor(workers, scheduler) as where:
+            result = search(
                 cfg,
-                judge=evaluate,
                 vary=groups,
                 budget=budget,
                 seed=seed,
                 time_limit=time_limit,
                 progress=progress,
-                robust=judge_samples,
-                executor=executor,
-                parts=parts,
-                robust_gate=RobustRequirements(),
+                robust=robust,
+                samples=samples,
+                executor=where,
             )
-
-        if workers is not None or scheduler is not None:
-            from ...tune.dask import dask_client, dask_parts, dask_tune_executor
-
-            with dask_client(workers=workers, scheduler=scheduler) as client:
-                result = searched(dask_tune_executor(client), dask_parts(client))
-        else:
-            result = searched()
         if show:
             typer.echo("", err=True)
         ok = result.best.passed and result.confirmed
