@@ -41,7 +41,7 @@ def command_time(config: Path, runs: int = 3) -> tuple[float, int]:
 def stages(config: Path) -> None:
     """Where the time of one report goes (in this process, modules imported once)."""
     t0 = time.perf_counter()
-    from balbot_cli.cli.commands.report import environment
+    from balbot_cli.cli.reporting import environment
     from balbot_cli.config import load_config
     from balbot_cli.gate.verdict import verdict
     from balbot_cli.pipeline import run_pipeline

@@ -81,7 +81,7 @@ def memo_pipeline(_pipeline_results):
     run returned. Progress callbacks are not replayed for a memoised run.
     """
     from balbot_cli import pipeline
-    from balbot_cli.gate import baseline
+    from balbot_cli.gate import baseline, verdict
 
     real = pipeline.run_pipeline
 
@@ -94,4 +94,5 @@ def memo_pipeline(_pipeline_results):
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(pipeline, "run_pipeline", run_pipeline)
         mp.setattr(baseline, "run_pipeline", run_pipeline)
+        mp.setattr(verdict, "run_pipeline", run_pipeline)
         yield

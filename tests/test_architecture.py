@@ -67,8 +67,9 @@ LAYERS: dict[str, set[str]] = {
     },
     # the verified controller as code for the firmware (C from Jinja templates, compiled via ctypes)
     "export": {"pipeline", "config", "controller", "reference", "errors", "version"},
-    # figures, report, gate outputs
+    # figures, report, the outputs of the commands
     "present": {
+        "tune",
         "gate",
         "robust",
         "pipeline",
@@ -244,8 +245,9 @@ PRESENTED = {
     "balbot_cli.gate.check": {"Check", "GateResult", "fmt_value"},
     "balbot_cli.gate.diff": {"Change"},
     "balbot_cli.gate.verdict": {"Verdict", "Robustness"},
+    "balbot_cli.gate.robust_summary": {"RobustSummary", "fall_limit_note"},
 }
-"""What presentation may take from the gate: the types it shows and the one formatter."""
+"""What presentation may take from the gate: the types it shows and their formatters."""
 
 
 @pytest.mark.parametrize("name", sorted(n for n in modules() if layer_of(n) == "present"))
@@ -268,6 +270,14 @@ def test_presentation_never_checks_or_sweeps(name):
             pytest.fail(f"{name} imports {target}: presentation takes only the types of PRESENTED from the gate")
         if target == "balbot_cli.pipeline":
             assert not names & {"run_pipeline", "summarize"}, f"{name} runs or summarises the pipeline"
+
+
+def test_no_command_imports_another():
+    """A command parses, calls the library, presents and writes: what two commands share lives below
+    them (``cli/common.py``, ``cli/output.py``, ``cli/reporting.py``, the library), not in a command."""
+    commands = {n for n in modules() if n.startswith("balbot_cli.cli.commands.")}
+    bad = [f"{name} imports {dep}" for name in sorted(commands) for dep in sorted(graph()[name] & commands)]
+    assert not bad, "commands importing commands:\n" + "\n".join(bad)
 
 
 def test_state_unpacking_matches_the_named_state():

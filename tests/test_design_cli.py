@@ -16,7 +16,7 @@ from independent import eq31_state_space, example_outer_rate
 from typer.testing import CliRunner
 
 from balbot_cli.cli import app
-from balbot_cli.cli.commands import design as design_cmd
+from balbot_cli.config import edit as toml_edit
 from balbot_cli.config import load_config
 from balbot_cli.model import RobotParams
 from balbot_cli.numfmt import fmt_num
@@ -222,7 +222,7 @@ def test_write_refuses_a_file_with_another_robot(tmp_path):
 
 def test_write_never_leaves_a_broken_file(tmp_path, monkeypatch):
     path = write_config(tmp_path, BASE)
-    monkeypatch.setattr(design_cmd, "with_gains", lambda text, gains, note="": text + "\n[robot]\n")
+    monkeypatch.setattr(toml_edit, "with_gains", lambda text, gains, note="": text + "\n[robot]\n")
     r = invoke("--poles", "-5,-6,-7", "--write", str(path))
     assert r.exit_code == 2
     assert "not valid TOML" in r.stderr and len(r.stderr.splitlines()) == 1
@@ -246,7 +246,7 @@ def test_with_gains_in_an_inline_table():
     ).replace("[controller.yaw]", "[controller]\ninner = { poles = [-4, -6, -8] }\n\n[controller.yaw]")
     assert "[controller.inner]" not in text
     gains = type("G", (), {"k10": -1.5, "k11": -2.5, "k20": -3.5})()
-    new = design_cmd.with_gains(text, gains)
+    new = toml_edit.with_gains(text, gains)
     assert tomllib.loads(new)["controller"]["inner"] == {"k10": -1.5, "k11": -2.5, "k20": -3.5}
 
 

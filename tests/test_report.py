@@ -131,7 +131,7 @@ def no_figures(monkeypatch):
 @pytest.fixture(scope="module")
 def default_report(tmp_path_factory):
     """The report of the built-in default robot, through the CLI layer's writer."""
-    from balbot_cli.cli.commands.report import write_report_for
+    from balbot_cli.cli.reporting import write_report_for
     from balbot_cli.config import load_config
     from balbot_cli.gate.verdict import verdict
     from balbot_cli.pipeline import run_pipeline, summarize
@@ -438,7 +438,7 @@ def test_default_run_writes_balbot_report_html_byte_identical(default_report, tm
 def test_report_time(monkeypatch):
     from datetime import UTC, datetime
 
-    from balbot_cli.cli.commands.report import report_time
+    from balbot_cli.cli.reporting import report_time
     from balbot_cli.errors import ConfigError
 
     assert report_time({"SOURCE_DATE_EPOCH": EPOCH}) == (datetime(2023, 11, 14, 22, 13, 20, tzinfo=UTC),
@@ -458,7 +458,7 @@ def test_bad_source_date_epoch_is_a_usage_error(tmp_path):
 
 
 def test_git_commit_of_the_config_folder(tmp_path, monkeypatch):
-    from balbot_cli.cli.commands.report import git_commit
+    from balbot_cli.cli.reporting import git_commit
 
     sha = "0123456789abcdef0123456789abcdef01234567"
     cfg_dir = tmp_path / "proj"

@@ -1,4 +1,4 @@
-"""The ``[uncertainty]`` and ``[robust.region]`` tables (``balbot robust``), and a sample's own config.
+"""The ``[uncertainty]`` and ``[robust.region]`` tables (``balbot robust``).
 
 ``[uncertainty]``::
 
@@ -35,7 +35,6 @@ truncation to physical values works, are in :mod:`balbot_cli.robust.sampling`.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from typing import Any
 
 from ..errors import ConfigError
@@ -53,7 +52,6 @@ __all__ = [
     "parse_region",
     "parse_robust_tables",
     "parse_uncertainty",
-    "sample_config_text",
 ]
 
 MAX_SAMPLES = 10_000_000
@@ -258,58 +256,6 @@ def parse_region(t: Table | None, fall_deg: float) -> RegionSettings | None:
     assert speed is not None and duration is not None
     del fall_deg  # the fall limit of [simulation] applies as it is
     return RegionSettings(tilt_deg=tilt, tilt_rate_deg_s=rate, points=points, speed=speed, duration=duration)
-
-
-def sample_config_text(
-    text: str,
-    robot: RobotParams,
-    gains: tuple[float, float, float],
-    note: str,
-    plant: Mapping[str, Mapping[str, float]] | None = None,
-) -> str:
-    """A config's text with ``[robot]`` set to ``robot`` and the inner gains fixed, ``[uncertainty]`` dropped.
-
-    ``plant`` (:func:`~balbot_cli.robust.plant_of`) sets the sample's firmware-model keys
-    (``{"motor": {"kt": ...}}``) in their tables, creating ``[sensors]`` if needed.
-
-    The nominal controller (gains designed on the nominal robot) is written as the
-    gains k10, k11, k20 themselves, so that the sample's config runs the same controller
-    as the sweep; every number is written with round-trip precision. Comments and the
-    other tables are kept.
-
-    Raises
-    ------
-    ConfigError
-        When the text cannot be edited as TOML.
-    """
-    import tomlkit
-    from tomlkit.exceptions import TOMLKitError
-
-    try:
-        doc = tomlkit.parse(text)
-    except TOMLKitError as exc:
-        raise ConfigError(f"cannot edit the TOML: {exc}") from None
-    rob = doc["robot"]
-    for key in ROBOT_KEYS:
-        value = getattr(robot, key)
-        if value is None:
-            continue
-        rob[key] = tomlkit.item(float(value))
-    inner = doc["controller"]["inner"]
-    for key in ("poles", "lqr", "k10", "k11", "k20"):
-        if key in inner:
-            del inner[key]
-    for key, value in zip(("k10", "k11", "k20"), gains, strict=True):
-        inner[key] = float(value)
-    for table, values in (plant or {}).items():
-        if table not in doc:
-            doc[table] = tomlkit.table()
-        for key, value in values.items():
-            doc[table][key] = tomlkit.item(float(value))
-    if "uncertainty" in doc:
-        del doc["uncertainty"]
-    out = f"# {note}\n" + tomlkit.dumps(doc)
-    return out
 
 
 def parse_robust_tables(

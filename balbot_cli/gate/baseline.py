@@ -22,7 +22,7 @@ from ..config import loads_config, read_user_file
 from ..errors import BalbotError, ConfigError
 from ..pipeline import SUMMARY_FORMAT, Summary, run_pipeline, summarize
 
-__all__ = ["load_baseline", "summary_from_json", "summary_of_config_text"]
+__all__ = ["baseline_of", "load_baseline", "summary_from_json", "summary_of_config_text"]
 
 
 def load_baseline(path: str | Path, *, progress: Callable[[str], None] | None = None) -> Summary:
@@ -54,6 +54,37 @@ def load_baseline(path: str | Path, *, progress: Callable[[str], None] | None = 
     if suffix == ".json" or (suffix != ".toml" and text.lstrip().startswith("{")):
         return summary_from_json(text, str(p))
     return summary_of_config_text(text, str(p), p.parent, progress)
+
+
+def baseline_of(
+    *,
+    path: str | Path | None = None,
+    ref: str | None = None,
+    config: str | Path | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> tuple[Summary | None, str | None]:
+    """The baseline of ``--baseline path`` or ``--baseline-ref ref`` (``config`` read at that revision), and its label.
+
+    ``(None, None)`` without either.
+
+    Raises
+    ------
+    ConfigError
+        Both given, ``ref`` without ``config``, or any problem of the baseline (see
+        :func:`load_baseline`, :func:`~balbot_cli.gate.revision.config_at_revision`).
+    """
+    if path is not None and ref is not None:
+        raise ConfigError("give --baseline or --baseline-ref, not both")
+    if path is not None:
+        return load_baseline(path, progress=progress), str(path)
+    if ref is None:
+        return None, None
+    if config is None:
+        raise ConfigError("--baseline-ref needs --config: the file to read at that revision")
+    from .revision import config_at_revision
+
+    text, label, folder, read_file = config_at_revision(config, ref)
+    return summary_of_config_text(text, label, folder, progress, read_file), label
 
 
 def summary_of_config_text(

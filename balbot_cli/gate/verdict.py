@@ -19,11 +19,13 @@ import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from ..analysis import Analysis
 from ..catalogue import keys, requirement
 from ..config import Config, Requirements
 from ..errors import ConfigError
-from ..pipeline import PipelineResult, Summary, law_from_config, summarize
+from ..pipeline import PipelineResult, Summary, law_from_config, run_pipeline, summarize
 from ..pipeline import robust as sweeps
+from ..pipeline.executor import Executor
 from ..pipeline.robust import RobustRun
 from ..pipeline.summary_types import Limits
 from ..robust import RegionSettings, max_recoverable_tilt, reaches_fall_limit
@@ -33,7 +35,17 @@ from .requirements import evaluate_gate
 from .robust_checks import SampleVerdicts, sample_verdicts
 from .robust_summary import RobustSummary, fall_limit_note, robust_summary
 
-__all__ = ["RecoverableTilt", "Robustness", "Verdict", "robust_checks", "robust_limits", "robustness", "verdict"]
+__all__ = [
+    "RecoverableTilt",
+    "Robustness",
+    "Verdict",
+    "judge_config",
+    "judge_sweep",
+    "robust_checks",
+    "robust_limits",
+    "robustness",
+    "verdict",
+]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -255,3 +267,58 @@ def verdict(
     gate = dataclasses.replace(gate, checks=gate.checks + robust_checks(req, evidence))
     changes = None if baseline is None else summary_diff(baseline, summary)
     return Verdict(summary=summary, gate=gate, robustness=evidence, changes=changes)
+
+
+def judge_config(
+    config: Config,
+    baseline: Summary | None = None,
+    *,
+    accept_loosened: bool = False,
+    for_report: bool = False,
+    progress: Callable[[str], None] | None = None,
+    tick: Callable[[float], None] | None = None,
+    analysed: Callable[[Analysis], None] | None = None,
+) -> tuple[PipelineResult, Verdict]:
+    """A config run through the pipeline and judged: what ``balbot check`` and ``balbot report`` compute.
+
+    Parameters
+    ----------
+    config : Config
+        The candidate.
+    baseline : Summary or None
+        The baseline's summary (:func:`~balbot_cli.gate.baseline.baseline_of`).
+    accept_loosened : bool
+        Accept the limits the candidate loosened (``--accept-loosened``).
+    for_report : bool
+        Also compute what the report shows: the root loci, the ideal loop beside a
+        ``[firmware]`` one, the ``[uncertainty]`` sweep (the one the gate judges).
+    progress, tick : callable or None
+        Stage and fraction callbacks (:func:`~balbot_cli.pipeline.run_pipeline`).
+    analysed : callable or None
+        Called with the analysis before the scenarios run (the report's figures are
+        drawn meanwhile).
+    """
+    result = run_pipeline(config, progress=progress, tick=tick, loci=for_report, ideal=for_report, analysed=analysed)
+    judged = verdict(result, baseline, accept_loosened=accept_loosened, show_robustness=for_report, progress=progress)
+    return result, judged
+
+
+def judge_sweep(
+    config: Config,
+    *,
+    samples: int | None = None,
+    seed: int | None = None,
+    chunk: int = sweeps.DEFAULT_CHUNK,
+    executor: Executor | None = None,
+    progress: Callable[[int], None] | None = None,
+    region: bool = True,
+) -> tuple[Robustness, tuple[Check, ...]]:
+    """``balbot robust``: the ``[uncertainty]`` sweep (:func:`~balbot_cli.pipeline.robust.run_robust`, the
+    options are its own), its evidence and the checks of the config's robust requirements on it, judged
+    as ``balbot check`` judges them (the largest tilt from rest found alone without a region map)."""
+    run = sweeps.run_robust(
+        config, samples=samples, seed=seed, chunk=chunk, executor=executor, progress=progress, region=region
+    )
+    evidence = robustness(config, run=run)
+    assert evidence is not None  # a sweep was run
+    return evidence, robust_checks(config.requirements, evidence)

@@ -382,7 +382,7 @@ def sample_config(run: RobustRun, k: int) -> str:
     ``balbot simulate --config`` on it reproduces sample ``k``'s runs (the single-run
     simulator; the sweep's batch engine agrees with it to 1e-6).
     """
-    from ..config.uncertainty import sample_config_text
+    from ..config.edit import sample_config_text
 
     if not 0 <= k < run.samples:
         raise ConfigError(f"--export-sample {k}: expected a sample index in [0, {run.samples - 1}]")

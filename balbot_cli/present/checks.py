@@ -11,14 +11,19 @@ CI steps that publish these files show why the gate did not run.
 
 from __future__ import annotations
 
+import json
+import math
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 
 from ..gate.check import Check, GateResult, fmt_value
 from ..gate.diff import Change
+from ..gate.verdict import Verdict
 from ..numfmt import fmt_num
 
 __all__ = [
+    "CHECK_FORMAT",
+    "check_json",
     "error_junit_xml",
     "error_markdown",
     "junit_xml",
@@ -27,6 +32,9 @@ __all__ = [
     "verdict",
     "verdict_line",
 ]
+
+CHECK_FORMAT = "balbot-check/1"
+"""Format tag of ``balbot check --json``."""
 
 DEFAULTS_NOTE = (
     "no [requirements] in the config: the documented defaults apply (stable loops, |GM| >= 6 dB up and down, "
@@ -267,3 +275,54 @@ def error_markdown(message: str, source: str) -> str:
         "The gate could not run: the config (or an option) is invalid.\n\n"
         f"```\n{message}\n```\n"
     )
+
+
+def check_json(judged: Verdict, baseline_label: str | None = None) -> str:
+    """``balbot check --json``: the verdict, every check, what was loosened, what changed, the summary."""
+    gate, changes = judged.gate, judged.changes
+    data = {
+        "format": CHECK_FORMAT,
+        "verdict": "pass" if gate.passed else "fail",
+        "checks": [
+            {
+                "name": c.name,
+                "scope": c.scope,
+                "value": c.value,
+                "limit": c.limit,
+                "unit": c.unit,
+                "relation": c.relation,
+                "passed": c.passed,
+                "measured": c.measured,
+                "detail": c.detail,
+            }
+            for c in gate.checks
+        ],
+        "requirements_defaulted": gate.defaulted,
+        "loosened": [
+            {"key": lo.key, "baseline": lo.baseline, "now": lo.candidate, "applied": lo.applied, "what": lo.what}
+            for lo in gate.loosened
+        ],
+        "changed_scenarios": [{"name": ch.name, "fields": list(ch.fields)} for ch in gate.changed_scenarios],
+        "accepted_loosened": gate.accepted,
+        "baseline": baseline_label,
+        "changes": None
+        if changes is None
+        else [
+            {"group": ch.group, "name": ch.name, "old": ch.old, "new": ch.new, "unit": ch.unit, "verdict": ch.verdict}
+            for ch in changes
+            if ch.changed
+        ],
+        "summary": judged.summary.to_json(),
+    }
+    return json.dumps(_json_safe(data), indent=2, allow_nan=False)
+
+
+def _json_safe(obj: object) -> object:
+    """Replace non-finite floats by None (JSON has no inf)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_json_safe(v) for v in obj]
+    return obj

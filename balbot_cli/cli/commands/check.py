@@ -2,19 +2,16 @@
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import typer
 
 from ...errors import EXIT_FAILURE, EXIT_OK, EXIT_USAGE, BalbotError
 from ..common import ConfigOption, JsonOption, StageProgress, fail, guarded, import_numerics
 from ..output import check_file_target, write_file
-
-CHECK_FORMAT = "balbot-check/1"
-"""Format tag of ``balbot check --json``."""
+from ..reporting import write_report_for
 
 HELP = (
     "Check every \\[requirements] limit of the config: exit 0 when all hold, 1 when any fails (or a robot "
@@ -106,104 +103,35 @@ def _check(
     bar: StageProgress | None = None,
 ) -> int:
     from ...config import load_config
-    from ...gate.verdict import verdict
-    from ...pipeline import run_pipeline
-    from ...present.checks import junit_xml, markdown_summary, text_report
+    from ...gate.baseline import baseline_of
+    from ...gate.verdict import judge_config
+    from ...present.checks import check_json, junit_xml, markdown_summary, text_report
 
     t0 = time.perf_counter()
     cfg = load_config(config)
     progress = bar.stage if bar is not None else None
-    tick = bar.tick if bar is not None else None
-
-    base_summary = None
-    base_label = None
-    if baseline is not None:
-        from ...gate.baseline import load_baseline
-
-        base_summary = load_baseline(baseline)
-        base_label = str(baseline)
-    elif baseline_ref is not None:
-        from ...gate.baseline import summary_of_config_text
-        from ...gate.revision import config_at_revision
-
-        assert config is not None
-        text, base_label, folder, read_file = config_at_revision(config, baseline_ref)
-        base_summary = summary_of_config_text(text, base_label, folder, progress, read_file)
-
-    # the report shows the root loci (they need python-control, ~1 s to import) and the ideal loop too
-    result = run_pipeline(cfg, progress=progress, tick=tick, loci=report is not None, ideal=report is not None)
-    # with --report, the [uncertainty] sweep the report shows is the one the gate judges
-    judged = verdict(
-        result, base_summary, accept_loosened=accept_loosened, show_robustness=report is not None, progress=progress
+    # a saved result or an older config (run with its stages shown), or the config at a git revision
+    base, label = baseline_of(
+        path=baseline, ref=baseline_ref, config=config, progress=progress if baseline_ref else None
     )
-    gate, summ, changes = judged.gate, judged.summary, judged.changes
+    # with --report: the root loci, the ideal loop, and the [uncertainty] sweep the gate judges
+    result, judged = judge_config(
+        cfg,
+        base,
+        accept_loosened=accept_loosened,
+        for_report=report is not None,
+        progress=progress,
+        tick=bar.tick if bar is not None else None,
+    )
     elapsed = time.perf_counter() - t0
-
     if junit is not None:
-        write_file(junit, junit_xml(gate, cfg.source, elapsed), option="--junit")
+        write_file(junit, junit_xml(judged.gate, cfg.source, elapsed), option="--junit")
     if summary is not None:
-        write_file(summary, markdown_summary(gate, cfg.source, changes, base_label), option="--summary")
+        write_file(summary, markdown_summary(judged.gate, cfg.source, judged.changes, label), option="--summary")
     if report is not None:
-        from .report import write_report_for
-
-        write_report_for(result, judged, report, baseline=base_summary, baseline_label=base_label, option="--report")
-    if json_out:
-        data = {
-            "format": CHECK_FORMAT,
-            "verdict": "pass" if gate.passed else "fail",
-            "checks": [
-                {
-                    "name": c.name,
-                    "scope": c.scope,
-                    "value": c.value,
-                    "limit": c.limit,
-                    "unit": c.unit,
-                    "relation": c.relation,
-                    "passed": c.passed,
-                    "measured": c.measured,
-                    "detail": c.detail,
-                }
-                for c in gate.checks
-            ],
-            "requirements_defaulted": gate.defaulted,
-            "loosened": [
-                {"key": lo.key, "baseline": lo.baseline, "now": lo.candidate, "applied": lo.applied, "what": lo.what}
-                for lo in gate.loosened
-            ],
-            "changed_scenarios": [{"name": ch.name, "fields": list(ch.fields)} for ch in gate.changed_scenarios],
-            "accepted_loosened": gate.accepted,
-            "baseline": base_label,
-            "changes": None
-            if changes is None
-            else [
-                {
-                    "group": ch.group,
-                    "name": ch.name,
-                    "old": ch.old,
-                    "new": ch.new,
-                    "unit": ch.unit,
-                    "verdict": ch.verdict,
-                }
-                for ch in changes
-                if ch.changed
-            ],
-            "summary": summ.to_json(),
-        }
-        typer.echo(json.dumps(_json_safe(data), indent=2, allow_nan=False))
-    else:
-        typer.echo(text_report(gate, cfg.source))
+        write_report_for(result, judged, report, baseline=base, baseline_label=label, option="--report")
+    typer.echo(check_json(judged, label) if json_out else text_report(judged.gate, cfg.source))
     for run_ in result.runs:
         if run_.metrics.fell:
             typer.echo(f"balbot: scenario {run_.scenario}: the robot {run_.status}", err=True)
-    return EXIT_OK if gate.passed else EXIT_FAILURE
-
-
-def _json_safe(obj: Any) -> Any:
-    """Replace non-finite floats by None (JSON has no inf)."""
-    if isinstance(obj, float):
-        return obj if obj == obj and abs(obj) != float("inf") else None
-    if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    return obj
+    return EXIT_OK if judged.passed else EXIT_FAILURE

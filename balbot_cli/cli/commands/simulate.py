@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
@@ -13,37 +12,7 @@ from ..common import ConfigOption, JsonOption, StageProgress, fail, guarded
 from ..output import check_folder_target, write_folder
 
 if TYPE_CHECKING:
-    from ...config import Config
     from ...simulation import SimResult
-
-CSV_COLUMNS = (
-    "t", "x", "y", "theta", "alpha", "alpha_dot", "v", "theta_dot",
-    "x_ref", "y_ref", "theta_ref", "v_ref", "theta_dot_ref", "v_d", "theta_dot_d",
-    "tau1", "tau2", "d", "d_v", "d_n", "e1", "e2", "e3", "saturated", "tau1_requested", "tau2_requested",
-)  # fmt: skip
-"""Columns of trajectory.csv; a firmware run adds the measurement its controller saw
-(:data:`balbot_cli.simulation.MEASURED_NAMES`)."""
-
-
-def trajectory_csv(res: SimResult) -> str:
-    """The run as CSV text, one row per logged sample, SI units and radians."""
-    import numpy as np
-
-    cols = [res.t, res.states[:, 0], res.states[:, 1], res.theta, res.states[:, 4], res.states[:, 5],
-            res.states[:, 6], res.states[:, 7]]  # fmt: skip
-    names = list(CSV_COLUMNS)
-    names += [n for n in res.signal_names if n not in CSV_COLUMNS and n not in names]
-    cols += [res.signal(n) for n in names[8:]]
-    table = np.column_stack(cols)
-    lines = [",".join(names)]
-    lines += [",".join(f"{v:.10g}" for v in row) for row in table]
-    return "\n".join(lines) + "\n"
-
-
-def metrics_json(res: SimResult) -> str:
-    """The run's metrics as pretty JSON."""
-    data = {"scenario": res.scenario, "status": res.status, **res.metrics.as_dict(), "engine": res.engine}
-    return json.dumps(data, indent=2, sort_keys=False) + "\n"
 
 
 def write_run(res: SimResult, out: Path) -> None:
@@ -52,6 +21,7 @@ def write_run(res: SimResult, out: Path) -> None:
     All or nothing, other files in ``out`` kept (:func:`balbot_cli.cli.output.write_folder`).
     """
     from ...present.plots_sim import SIM_FIGURES, figure_bytes
+    from ...present.simulate_text import metrics_json, trajectory_csv
 
     files: dict[str, Any] = {
         "trajectory.csv": lambda: trajectory_csv(res),
@@ -60,52 +30,6 @@ def write_run(res: SimResult, out: Path) -> None:
     for stem, make in SIM_FIGURES:
         files[f"{stem}.png"] = lambda make=make: figure_bytes(make(res), "png")
     write_folder(out, files, option="--out")
-
-
-def summary_text(res: SimResult, model: str = "") -> str:
-    """One screen of metrics; ``model`` says which loop ran."""
-    m = res.metrics
-    settle = "never" if m.settling_time is None else f"{m.settling_time:.2f} s"
-    rows = [
-        f"scenario {res.scenario}: {res.status}" + (f" ({model})" if model else ""),
-        f"  max |alpha|        {m.max_tilt_deg:9.3f} deg",
-        f"  RMS error d        {m.rms_error:9.4f} m",
-        f"  final error d      {m.final_error:9.4f} m",
-        f"  settling (5 cm)    {settle:>9}",
-        f"  peak |tau|         {m.peak_torque:9.3f} N m applied",
-        f"  peak |tau| asked   {m.peak_torque_requested:9.3f} N m requested by the law",
-        f"  min v              {m.min_v:9.3f} m/s",
-        f"  time saturated     {m.saturated_time:9.3f} s",
-        f"  sgn(d_v) switches  {m.switches:9d}",
-        f"  duration           {res.t[-1]:9.2f} s ({res.nfev} rhs evaluations)",
-    ]
-    return "\n".join(rows)
-
-
-ENGINE_TEXT = {
-    "scipy": "scipy solve_ivp",
-    "compiled": "compiled engine, Dormand-Prince 5(4)",
-}
-"""How :func:`model_text` names the engine of a continuous-loop run."""
-
-
-def model_text(cfg: Config, ideal: bool, controller: str = "python", engine: str | None = None) -> str:
-    """Which loop a run used, e.g. ``firmware loop, Ts = 0.01 s, delay 0.002 s`` or
-    ``ideal continuous loop, compiled engine, Dormand-Prince 5(4)``."""
-    fw = cfg.firmware
-    if fw is None or ideal:
-        text = "ideal continuous loop"
-        if engine is not None:
-            method = f" {cfg.simulation.method}" if engine == "scipy" else ""
-            text += f", {ENGINE_TEXT.get(engine, engine)}{method}"
-        return text
-    parts = [f"firmware loop, Ts = {fw.sample_time:g} s, delay {fw.delay:g} s"]
-    parts.append("sensors modelled" if cfg.sensors is not None else "exact sensors")
-    if cfg.motor is not None:
-        parts.append("motor limit")
-    if controller != "python":
-        parts.append(f"{controller} controller")
-    return ", ".join(parts)
 
 
 def simulate(
@@ -152,6 +76,7 @@ def simulate(
     def run(bar: StageProgress | None) -> int:
         from ...config import load_config
         from ...pipeline import simulate_scenario
+        from ...present.simulate_text import metrics_json, model_text, summary_text
 
         check_folder_target("--out", out)
         cfg = load_config(config)

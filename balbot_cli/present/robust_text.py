@@ -1,0 +1,85 @@
+"""The output of ``balbot robust``: one screen of the sweep's result."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+
+from ..gate.check import Check
+from ..gate.robust_summary import RobustSummary
+
+__all__ = ["checks_text", "robust_json", "summary_text"]
+
+
+def summary_text(s: RobustSummary) -> str:
+    """One screen of results."""
+    from ..gate.robust_summary import fall_limit_note
+
+    ci = s.confidence_95
+    frac = s.fraction
+    lines = [
+        f"balbot robust: {s.config}: {s.samples} samples (seed {s.seed}), nominal gains",
+        "  varying: " + ", ".join(f"{p.name} ({p.distribution})" for p in s.parameters),
+        f"  meet every requirement: {s.passed} of {s.samples} = {100 * (frac or 0):.1f} % "
+        f"(95 % {ci.method} interval {100 * ci.low:.1f}-{100 * ci.high:.1f} %)",
+    ]
+    if s.model == "firmware":
+        lines.append(
+            "  scenarios: the firmware-faithful loop of [firmware], compiled; region of attraction: the continuous loop"
+        )
+    if not s.margins_checked:
+        lines.append("  (no loop limits in [requirements]: margins not computed)")
+    elif s.sampled_loops_checked:
+        lines.append("  loops: continuous, and sampled at the firmware's sample time with each sample's own delay")
+    elif s.sampled_loops_skipped:
+        lines.append(
+            "  loops: continuous only per sample (the sampled loops of [analysis] sample_time are checked per sample "
+            "only with [firmware])"
+        )
+    if s.solver_failures:
+        lines.append(f"  batch engine could not finish {s.solver_failures} samples (counted as failing)")
+    failing = [f for f in s.requirements if f.fraction_failing > 0]
+    if failing:
+        lines.append("  failing:")
+        for f in sorted(failing, key=lambda f: -f.fraction_failing):
+            lines.append(f"    {100 * f.fraction_failing:5.1f} %  {f.requirement}")
+    if s.correlations:
+        lines.append("  failures correlate with:")
+        for c in s.correlations[:5]:
+            lines.append(
+                f"    {c.parameter:<8} r = {c.r:+.2f}  (mean {c.mean_failing:.4g} failing, "
+                f"{c.mean_passing:.4g} passing)"
+            )
+    lines.append("  worst samples:")
+    for w in s.worst:
+        params = ", ".join(f"{k}={v:.4g}" for k, v in w.parameters.items())
+        value = "none" if w.value is None else f"{w.value:.4g}"
+        lines.append(f"    {w.scope}: {w.metric} = {value} (sample {w.sample}: {params})")
+    r = s.region
+    if r is not None:
+        tau = "unlimited" if r.tau_max is None else f"{r.tau_max:g} N m"
+        lines.append(
+            f"  region of attraction (torque {tau}): {100 * r.fraction_recovered:.1f} % of the grid recovered; "
+            f"largest tilt recovered from rest {r.max_tilt_at_rest_deg:.2f} deg"
+            + fall_limit_note(r.at_fall_limit, r.fall_deg)
+        )
+    sec = s.seconds
+    lines.append(
+        f"  time: sweep {sec['sweep']:.2f} s (simulation {sec['simulation']:.2f} s, margins {sec['margins']:.2f} s), "
+        f"region {sec['region']:.2f} s"
+    )
+    return "\n".join(lines)
+
+
+def checks_text(checks: Sequence[Check]) -> str:
+    """The robust requirements' lines under the summary (``PASS  min_robust_fraction: ...``)."""
+    return "\n".join(f"  {'PASS' if c.passed else 'FAIL'}  {c.name}: {c.describe()}  ({c.detail})" for c in checks)
+
+
+def robust_json(summary: RobustSummary, checks: Sequence[Check]) -> str:
+    """``balbot robust --json`` (and ``robust.json``): the summary and the robust requirements' checks."""
+    data = summary.to_json()
+    data["checks"] = [
+        {"name": c.name, "value": c.value, "limit": c.limit, "passed": c.passed, "detail": c.detail} for c in checks
+    ]
+    return json.dumps(data, indent=2, allow_nan=False)

@@ -1,0 +1,98 @@
+"""Writing values back into a config (``config/edit.py``): only the edited lines change, and balbot loads the result.
+
+The editor is the one of ``design --write``, ``tune --write`` and ``robust --export-sample``,
+and of a later ``identify --write`` (``[robot]`` and ``[sensors]`` keys, ``[uncertainty]``
+entries): each edit is checked line by line against the original text, and the edited
+config is loaded by the config reader itself.
+"""
+
+from __future__ import annotations
+
+import difflib
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from balbot_cli.config import loads_config
+from balbot_cli.config.edit import TomlEdit, checked, sample_config_text, with_gains
+from balbot_cli.errors import ConfigError
+
+ROOT = Path(__file__).resolve().parents[1]
+TEXT = (ROOT / "examples" / "robot.toml").read_text(encoding="utf-8")
+
+
+def changed_lines(old: str, new: str) -> tuple[list[str], list[str]]:
+    """The lines removed from ``old`` and added in ``new``."""
+    diff = list(difflib.unified_diff(old.splitlines(), new.splitlines(), lineterm="", n=0))
+    removed = [ln[1:] for ln in diff if ln.startswith("-") and not ln.startswith("---")]
+    added = [ln[1:] for ln in diff if ln.startswith("+") and not ln.startswith("+++")]
+    return removed, added
+
+
+def test_identify_style_edits_touch_only_their_lines_and_load():
+    """[robot] keys set (their comments kept), a [sensors] table made, [uncertainty] entries as inline tables."""
+    edit = TomlEdit(TEXT)
+    edit.set("robot", "m0", 8.25, comment="kg, balbot identify")
+    edit.set("robot", "Jy", 0.2625)
+    edit.set("sensors", "gyro_bias_dps", 0.05, comment="deg/s, balbot identify")
+    edit.set("uncertainty", "m0", {"normal": "3%"})
+    edit.set("uncertainty", "samples", 50)
+    new = edit.text()
+    removed, added = changed_lines(TEXT, new)
+    assert [ln.split("=")[0].strip() for ln in removed] == ["m0", "Jy"]
+    assert added[0].startswith("m0 = 8.25") and added[0].endswith("# kg, body mass (kg, balbot identify)")
+    assert added[1].startswith("Jy = 0.2625") and added[1].endswith("# kg m^2, about the axle (tilt)")  # kept
+    assert 'm0 = {normal = "3%"}' in added and "samples = 50" in added
+    data = tomllib.loads(new)
+    assert data["sensors"] == {"gyro_bias_dps": 0.05} and data["uncertainty"]["m0"] == {"normal": "3%"}
+    cfg = loads_config(new + "\n[firmware]\nsample_time = 0.01\ndelay = 0.002\n")  # [sensors] needs [firmware]
+    assert cfg.robot.m0 == 8.25 and cfg.robot.Jy == 0.2625
+    assert cfg.uncertainty is not None and cfg.uncertainty.samples == 50
+
+
+def test_a_note_replaces_the_last_note_and_keeps_the_users_comment():
+    edit = TomlEdit(TEXT)
+    edit.set("controller.yaw", "k", 9.0, comment="1/s, balbot tune (seed 0)")
+    again = TomlEdit(edit.text())
+    again.set("controller.yaw", "k", 9.5, comment="1/s, balbot tune (seed 1)")
+    line = next(ln for ln in again.text().splitlines() if ln.startswith("k = "))
+    assert line.endswith("# 1/s, yaw-rate gain of eq. (29); the yaw error pole is -k (1/s, balbot tune (seed 1))")
+    assert "seed 0" not in again.text()
+
+
+def test_remove_leaves_the_old_line_readable_and_drop_removes_a_table():
+    edit = TomlEdit(TEXT)
+    edit.remove("controller.inner", "poles", leave="replaced by hand")
+    edit.drop("requirements.regression")
+    new = edit.text()
+    assert "# replaced by hand: poles = [-4.0, -6.0, -8.0]" in new
+    assert "requirements" in tomllib.loads(new) and "regression" not in tomllib.loads(new)["requirements"]
+    edit.remove("controller.inner", "nothing")  # nothing to remove: nothing happens
+    assert edit.text() == new
+
+
+def test_checked_refuses_what_balbot_would_reject():
+    with pytest.raises(ConfigError, match=r"not valid TOML|robot"):
+        checked(TEXT + "\n[robot]\n", "f.toml", None, lambda c: True, "the gains")
+    with pytest.raises(ConfigError, match=r"^--write f.toml: the gains did not survive the round trip through TOML$"):
+        checked(TEXT, "f.toml", None, lambda c: False, "--write f.toml: the gains")
+    assert checked(TEXT, "f.toml", None, lambda c: True, "x") == TEXT
+    with pytest.raises(ConfigError, match="cannot edit the TOML"):
+        TomlEdit("[robot\nm0 = 1")
+
+
+def test_gains_and_samples_are_written_with_every_digit():
+    gains = type("G", (), {"k10": -17.550089552238806, "k11": -2.9178707380528546, "k20": -1.0 / 3.0})()
+    cfg = loads_config(with_gains(TEXT, gains, note="balbot design"))
+    assert (cfg.controller.inner.k10, cfg.controller.inner.k11, cfg.controller.inner.k20) == (
+        gains.k10, gains.k11, gains.k20,
+    )  # fmt: skip
+    base = loads_config(TEXT)
+    robot = type(base.robot)(**{**vars(base.robot), "m0": 8.123456789012345})
+    text = sample_config_text(TEXT, robot, (gains.k10, gains.k11, gains.k20), "sample 3", {"motor": {"kt": 0.5}},
+                              settings=[("simulation", "engine", "compiled")])  # fmt: skip
+    assert text.startswith("# sample 3\n")
+    data = tomllib.loads(text)
+    assert data["robot"]["m0"] == 8.123456789012345 and data["motor"] == {"kt": 0.5}
+    assert data["simulation"]["engine"] == "compiled" and "uncertainty" not in data
