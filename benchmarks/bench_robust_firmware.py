@@ -48,7 +48,7 @@ def main() -> None:
     run = run_robust(cfg, region=False)
     wall = time.perf_counter() - t0
     n, scen = run.samples, len(cfg.scenarios)
-    sim, margins = run.seconds["simulation"], run.seconds["margins"]
+    sim, margins = run.timings["simulation"], run.timings["margins"]
     print(
         f"{n} samples x {scen} scenarios (20 s each, firmware-faithful): {wall:.2f} s wall; "
         f"simulation {sim / n:.3f} s/sample ({sim / (n * scen):.3f} s per run), "

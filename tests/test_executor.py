@@ -64,7 +64,7 @@ def test_dask_cluster_gives_the_in_process_results_bit_for_bit():
 
 
 @pytest.mark.slow
-def test_cli_workers_gives_the_same_json(tmp_path):
+def test_cli_workers_gives_the_same_json_bytes(tmp_path):
     pytest.importorskip("distributed")
     f = tmp_path / "robot.toml"
     f.write_text(tune_text(), encoding="utf-8")
@@ -72,11 +72,8 @@ def test_cli_workers_gives_the_same_json(tmp_path):
     a = runner.invoke(app, args)
     b = runner.invoke(app, [*args, "--workers", "2"])
     assert a.exit_code == b.exit_code, (a.output, b.output)
-    da, db = json.loads(a.stdout), json.loads(b.stdout)
-    for d in (da, db):
-        for key in ("elapsed_s", "evals_per_s"):
-            d.pop(key, None)
-    assert da == db
+    assert json.loads(a.stdout)["evaluations"] == 30
+    assert a.stdout == b.stdout  # the same bytes: no wall-clock time in the result
 
 
 @pytest.mark.parametrize("command", ["tune", "robust"])

@@ -141,27 +141,28 @@ def test_sweep_is_reproducible_and_chunk_independent(sweep):
     for name in sweep.runs:
         np.testing.assert_array_equal(again.runs[name].table, sweep.runs[name].table)
     np.testing.assert_array_equal(again.margins.values, sweep.margins.values)
-    assert robust_summary(again) == dataclasses.replace(robust_summary(sweep), seconds=robust_summary(again).seconds)
+    assert robust_summary(again) == robust_summary(sweep)  # no wall-clock time in the result
 
 
 def test_exported_sample_reproduces_the_batch_result(sweep):
-    """batch = single run: the exported config of random samples, simulated by `balbot simulate`'s
-    path (scipy), gives the sweep's metrics to 1e-6."""
+    """batch = single run: the exported config of random samples pins the sweep's engine, so `balbot
+    simulate` on it gives the sweep's metrics to 1e-9; scipy's solve_ivp on it, to 1e-6."""
     rng = np.random.default_rng(0)
     saturated = 0
     for k in rng.choice(sweep.samples, size=4, replace=False):
         cfg_k = loads_config(sample_config(sweep, int(k)), f"sample-{k}.toml")
-        assert cfg_k.uncertainty is None
+        assert cfg_k.uncertainty is None and cfg_k.simulation.engine == "compiled"
         assert law_from_config(cfg_k).gains == sweep.law.gains  # the nominal controller
         for name, res in sweep.runs.items():
-            single = simulate_scenario(cfg_k, name).metrics.as_dict()
             batch = res.metrics(int(k)).as_dict()
-            assert batch["fell"] == single["fell"] and batch["switches"] == single["switches"]
-            for key, sv in single.items():
-                if isinstance(sv, float):
-                    assert abs(batch[key] - sv) <= 1e-6 * max(1.0, abs(sv)), (k, name, key, batch[key], sv)
-                else:
-                    assert batch[key] == sv, (k, name, key)
+            for engine, tol in (("compiled", 1e-9), ("scipy", 1e-6)):
+                single = simulate_scenario(cfg_k, name, engine=engine if engine == "scipy" else None).metrics.as_dict()
+                assert batch["fell"] == single["fell"] and batch["switches"] == single["switches"]
+                for key, sv in single.items():
+                    if isinstance(sv, float):
+                        assert abs(batch[key] - sv) <= tol * max(1.0, abs(sv)), (k, name, engine, key, batch[key], sv)
+                    else:
+                        assert batch[key] == sv, (k, name, key)
             saturated += single["saturated_time"] > 0
     assert saturated > 0  # the torque limit is active in some of them
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -186,8 +186,6 @@ class RobustSummary(_Record):
     worst : tuple of WorstSample
     correlations : tuple of Correlation
     region : RegionSummary or None
-    seconds : dict of str to float
-        Wall time by part, s.
     """
 
     format: str = ROBUST_FORMAT
@@ -208,7 +206,6 @@ class RobustSummary(_Record):
     worst: tuple[WorstSample, ...]
     correlations: tuple[Correlation, ...]
     region: RegionSummary | None
-    seconds: Mapping[str, float] = field(default_factory=dict)
 
 
 def fall_limit_note(at_fall_limit: bool, fall_deg: float) -> str:
@@ -353,5 +350,4 @@ def robust_summary(run: RobustRun, verdicts: SampleVerdicts | None = None) -> Ro
             for c in correlations
         ),
         region=region,
-        seconds=dict(run.seconds),
     )

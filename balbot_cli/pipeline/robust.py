@@ -14,7 +14,7 @@ import dataclasses
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -27,7 +27,7 @@ from ..config import Config, Scenario
 from ..controller import ControlLaw
 from ..errors import ConfigError
 from ..robust import RegionMap, draw_samples, plant_of, region_of_attraction, robot_of
-from ..simulation import FirmwareSettings, MotorModel, SensorModel
+from ..simulation import COMPILED_METHODS, FirmwareSettings, MotorModel, SensorModel
 from ..simulation.batch import BatchResult, ReferenceSpec, simulate_batch
 from ..simulation.firmware_batch import simulate_firmware_batch
 from .executor import Executor, InProcess
@@ -82,8 +82,9 @@ class Chunk:
     sampled : tuple of SampledLoops or None
         With ``[firmware]`` and the margins: each sample's sampled loops at the firmware's
         sample time and the sample's own delay.
-    seconds : dict of str to float
-        Wall time of the chunk's parts (simulation, margins), s.
+    timings : dict of str to float
+        Wall time of the chunk's parts (simulation, margins), s: not part of the result
+        (not compared; ``balbot robust --timings`` shows them).
     """
 
     start: int
@@ -91,7 +92,7 @@ class Chunk:
     values: np.ndarray
     runs: tuple[BatchResult, ...]
     margins: BatchMargins | None
-    seconds: dict[str, float]
+    timings: dict[str, float] = field(default_factory=dict, compare=False)
     sampled: tuple[SampledLoops, ...] | None = None
 
 
@@ -133,7 +134,7 @@ def run_chunk(config: Config, start: int, stop: int, margins: bool) -> Chunk:
         values=values,
         runs=tuple(runs),
         margins=bm,
-        seconds={"simulation": t1 - t0, "margins": t2 - t1},
+        timings={"simulation": t1 - t0, "margins": t2 - t1},
         sampled=sampled,
     )
 
@@ -253,8 +254,9 @@ class RobustRun:
     model : str
         ``"continuous"`` (batch engine) or ``"firmware"`` (the firmware-faithful loop,
         compiled too).
-    seconds : dict of str to float
-        Wall time by part, s (simulation and margins summed over chunks).
+    timings : dict of str to float
+        Wall time by part, s (simulation and margins summed over chunks): not part of the
+        result (not compared, in no output but ``balbot robust --timings``).
     """
 
     config: Config
@@ -267,7 +269,7 @@ class RobustRun:
     yaw_pole: float
     region: RegionMap | None
     model: str
-    seconds: dict[str, float]
+    timings: dict[str, float] = field(default_factory=dict, compare=False)
     sampled: tuple[SampledLoops, ...] | None = None
 
     @property
@@ -367,10 +369,10 @@ def run_robust(
         yaw_pole=-law.yaw.k,
         region=rmap,
         model="continuous" if config.firmware is None else "firmware",
-        seconds={
+        timings={
             "sweep": t1 - t0,
-            "simulation": sum(c.seconds["simulation"] for c in chunks),
-            "margins": sum(c.seconds["margins"] for c in chunks),
+            "simulation": sum(c.timings["simulation"] for c in chunks),
+            "margins": sum(c.timings["margins"] for c in chunks),
             "region": t2 - t1,
         },
     )
@@ -379,8 +381,13 @@ def run_robust(
 def sample_config(run: RobustRun, k: int) -> str:
     """The config text of sample ``k``: its robot, the nominal gains, no ``[uncertainty]``.
 
-    ``balbot simulate --config`` on it reproduces sample ``k``'s runs (the single-run
-    simulator; the sweep's batch engine agrees with it to 1e-6).
+    ``balbot simulate --config`` on it reproduces sample ``k``'s runs: the config pins the
+    engine the sweep ran (``[simulation] engine = "compiled"``, the batch kernel as a
+    single run, with ``method = "RK45"`` when the config's was a stiff one: the kernel
+    integrates with Dormand-Prince 5(4)), so each metric equals the sweep's row to
+    round-off (1e-9). A ``[firmware]`` sweep runs the compiled firmware loop, a single
+    run the firmware loop of :func:`~balbot_cli.simulation.simulate_firmware`: they
+    agree to 1e-6.
     """
     from ..config.edit import sample_config_text
 
@@ -394,4 +401,9 @@ def sample_config(run: RobustRun, k: int) -> str:
         "its robot, the nominal gains"
     )
     plant = plant_of(run.names, run.values[k])
-    return sample_config_text(run.config.text, robot, (g.k10, g.k11, g.k20), note, plant)
+    settings: list[tuple[str, str, object]] = []
+    if run.model == "continuous":
+        settings.append(("simulation", "engine", "compiled"))
+        if run.config.simulation.method not in COMPILED_METHODS:
+            settings.append(("simulation", "method", "RK45"))
+    return sample_config_text(run.config.text, robot, (g.k10, g.k11, g.k20), note, plant, settings)

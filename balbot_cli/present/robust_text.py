@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 from ..gate.check import Check
 from ..gate.robust_summary import RobustSummary
 
-__all__ = ["checks_text", "robust_json", "summary_text"]
+__all__ = ["checks_text", "robust_json", "summary_text", "timings_text"]
 
 
 def summary_text(s: RobustSummary) -> str:
@@ -63,11 +63,6 @@ def summary_text(s: RobustSummary) -> str:
             f"largest tilt recovered from rest {r.max_tilt_at_rest_deg:.2f} deg"
             + fall_limit_note(r.at_fall_limit, r.fall_deg)
         )
-    sec = s.seconds
-    lines.append(
-        f"  time: sweep {sec['sweep']:.2f} s (simulation {sec['simulation']:.2f} s, margins {sec['margins']:.2f} s), "
-        f"region {sec['region']:.2f} s"
-    )
     return "\n".join(lines)
 
 
@@ -83,3 +78,12 @@ def robust_json(summary: RobustSummary, checks: Sequence[Check]) -> str:
         {"name": c.name, "value": c.value, "limit": c.limit, "passed": c.passed, "detail": c.detail} for c in checks
     ]
     return json.dumps(data, indent=2, allow_nan=False)
+
+
+def timings_text(timings: Mapping[str, float]) -> str:
+    """Where the wall time of a sweep went (``--timings``, on stderr: no output carries it)."""
+    t = timings
+    return (
+        f"balbot robust: time: sweep {t['sweep']:.2f} s (simulation {t['simulation']:.2f} s, "
+        f"margins {t['margins']:.2f} s), region {t['region']:.2f} s"
+    )

@@ -10,7 +10,7 @@ from typing import Any
 from ..tune.rank import Evaluation
 from ..tune.search import TuneResult
 
-__all__ = ["TUNE_FORMAT", "binding", "poles_text", "result_json", "result_text"]
+__all__ = ["TUNE_FORMAT", "binding", "poles_text", "result_json", "result_text", "timings_text"]
 
 
 TUNE_FORMAT = "balbot-tune/1"
@@ -81,8 +81,6 @@ def result_json(result: TuneResult, written: Path | None = None) -> str:
         "seed": result.seed,
         "engine": result.engine,
         "evaluations": result.evaluations,
-        "elapsed_s": result.elapsed,
-        "evals_per_s": result.evals_per_s if math.isfinite(result.evals_per_s) else None,
         "stopped": result.stopped,
         "passed": result.best.passed and result.confirmed,
         "start": ev_dict(result.start),
@@ -127,12 +125,11 @@ def poles_text(ev: Evaluation) -> str:
 def result_text(result: TuneResult, source: str) -> str:
     """The outcome for a human: gains and requirement tables of start and best side by side."""
     s, b = result.start, result.best
-    rate = f"{result.evals_per_s:.3g}" if math.isfinite(result.evals_per_s) else "-"
     lines = [
         f"balbot tune: {source}",
         f"searched {', '.join(result.space.names)} (seed {result.seed}, engine {result.engine}); "
         f"every pole left of {result.space.max_pole_real:g} 1/s",
-        f"{result.evaluations} evaluations in {result.elapsed:.3g} s ({rate} per s); stopped: {result.stopped}",
+        f"{result.evaluations} evaluations; stopped: {result.stopped}",
         "",
         f"{'':<12}{'start':>24}{'best':>24}",
     ]
@@ -182,3 +179,9 @@ def result_text(result: TuneResult, source: str) -> str:
         why = "; ".join(f"{c.label} ({c.describe()})" for c in failed) or (b.error or "not evaluated")
         lines.append(f"verdict: no candidate met every requirement; could not meet: {why}")
     return "\n".join(lines)
+
+
+def timings_text(result: TuneResult) -> str:
+    """Where the wall time of the search went (``--timings``, on stderr: no output carries it)."""
+    rate = f"{result.evals_per_s:.3g}" if math.isfinite(result.evals_per_s) else "-"
+    return f"balbot tune: {result.evaluations} evaluations in {result.elapsed:.3g} s ({rate} per s)"

@@ -116,7 +116,8 @@ class TuneResult:
     evaluations : int
         Candidates evaluated by the search.
     elapsed : float
-        Wall-clock time of the search, s.
+        Wall-clock time of the search, s: not part of the result (not compared, in no
+        output but ``balbot tune --timings``).
     stopped : str
         ``budget``, ``time limit`` or ``converged``.
     space : SearchSpace
@@ -134,7 +135,7 @@ class TuneResult:
     best: Evaluation
     confirmed: bool
     evaluations: int
-    elapsed: float
+    elapsed: float = field(compare=False)
     stopped: str
     space: SearchSpace
     seed: int

@@ -51,13 +51,16 @@ def robust(
         bool, typer.Option("--region/--no-region", help="Map the region of attraction of [robust.region].")
     ] = True,
     chunk: Annotated[int, typer.Option("--chunk", min=1, help="Samples per chunk (unit of work).")] = 250,
+    timings: Annotated[
+        bool, typer.Option("--timings", help="Print where the wall time went on stderr (no output carries it).")
+    ] = False,
 ) -> None:
     def run() -> int:
         from ...config import load_config
         from ...gate.robust_checks import samples_csv
         from ...gate.verdict import judge_sweep
         from ...pipeline.robust import sample_config
-        from ...present.robust_text import checks_text, robust_json, summary_text
+        from ...present.robust_text import checks_text, robust_json, summary_text, timings_text
 
         if workers is not None and scheduler is not None:
             fail("give --workers or --scheduler, not both")
@@ -70,6 +73,8 @@ def robust(
             )
         run, verdicts, summ = evidence.run, evidence.samples, evidence.summary
         assert run is not None and verdicts is not None and summ is not None
+        if timings:
+            typer.echo(timings_text(run.timings), err=True)
         exported = sample_config(run, export_sample) if export_sample is not None else None
         if out is not None:
             files: dict[str, Any] = {

@@ -124,11 +124,14 @@ def tune(
     scheduler: Annotated[
         str | None, typer.Option("--scheduler", help="Evaluate on the Dask cluster at ADDRESS (e.g. tcp://host:8786).")
     ] = None,
+    timings: Annotated[
+        bool, typer.Option("--timings", help="Print where the wall time went on stderr (no output carries it).")
+    ] = False,
 ) -> None:
     def run() -> None:
         from ...config import load_config
         from ...config.tune import parse_vary
-        from ...present.tune_text import result_json, result_text
+        from ...present.tune_text import result_json, result_text, timings_text
         from ...tune.search import tune as search
 
         if workers is not None and scheduler is not None:
@@ -169,6 +172,8 @@ def tune(
             )
         if show:
             typer.echo("", err=True)
+        if timings:
+            typer.echo(timings_text(result), err=True)
         ok = result.best.passed and result.confirmed
         if write is not None and ok:
             _write(write, cfg, result)

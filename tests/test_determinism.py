@@ -1,0 +1,62 @@
+"""Deterministic outputs: every command's JSON, run twice in fresh processes, is the same bytes.
+
+No output carries a wall-clock time (``--timings`` prints it on stderr), nothing depends
+on what a process did before (the engine ``auto`` picks, the numba cache), and a sweep on
+a two-worker Dask cluster prints the very bytes of the in-process one.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+ROBUST = str(ROOT / "examples" / "robust.toml")
+FIRMWARE = str(ROOT / "examples" / "firmware.toml")
+
+COMMANDS = {
+    "design": ["design", "--json"],
+    "analyze": ["analyze", "--json", "-c", FIRMWARE],
+    "simulate": ["simulate", "line", "--json"],
+    "simulate firmware": ["simulate", "circle", "--json", "-c", FIRMWARE],
+    "check": ["check", "--json", "-c", ROBUST],
+    "robust": ["robust", "--json", "-c", ROBUST, "-n", "16"],
+    "tune": ["tune", "--json", "--budget", "6", "--vary", "yaw"],
+}
+
+
+def balbot(*args: str) -> subprocess.CompletedProcess[bytes]:
+    """``balbot ARGS`` in a fresh process (no terminal, no progress bar)."""
+    env = {**os.environ, "CI": "1", "COLUMNS": "120"}
+    code = "import sys; from balbot_cli.cli import main; sys.argv = ['balbot', *sys.argv[1:]]; main()"
+    return subprocess.run([sys.executable, "-c", code, *args], capture_output=True, env=env, cwd=ROOT, check=False)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(COMMANDS))
+def test_the_json_of_every_command_is_the_same_bytes_twice(name):
+    a, b = balbot(*COMMANDS[name]), balbot(*COMMANDS[name])
+    assert a.returncode in (0, 1) and a.returncode == b.returncode, a.stderr.decode()
+    assert a.stdout and a.stdout == b.stdout
+
+
+@pytest.mark.slow
+def test_robust_on_two_workers_prints_the_in_process_bytes():
+    pytest.importorskip("distributed")
+    local = balbot(*COMMANDS["robust"])
+    remote = balbot(*COMMANDS["robust"], "--workers", "2", "--chunk", "5")
+    assert local.returncode == remote.returncode and local.stdout == remote.stdout
+
+
+def test_timings_go_to_stderr_only():
+    from typer.testing import CliRunner
+
+    from balbot_cli.cli import app
+
+    res = CliRunner().invoke(app, ["robust", "-c", ROBUST, "-n", "4", "--no-region", "--json", "--timings"])
+    assert res.exit_code in (0, 1), res.output
+    assert "time: sweep" in res.stderr and "time: sweep" not in res.stdout and '"seconds"' not in res.stdout
