@@ -734,3 +734,72 @@ def test_templates_ship_in_the_wheel_and_load_installed(tmp_path):
                         env={"SOURCE_DATE_EPOCH": EPOCH})  # fmt: skip
     assert res.exit_code == 0, res.stderr
     assert (tmp_path / "local.html").read_bytes() == (tmp_path / "installed.html").read_bytes()
+
+
+# --------------------------------------------------------------------------- what each run was
+
+
+def _html_of(path: Path, tmp_path: Path, monkeypatch) -> str:
+    from balbot_cli.present.render import FigureWorkers
+
+    monkeypatch.setattr("balbot_cli.cli.commands.report.figure_workers", lambda: FigureWorkers([]))
+    out = tmp_path / f"{path.stem}.html"
+    res = runner.invoke(app, ["report", "--config", str(path), "--out", str(out)], env={"SOURCE_DATE_EPOCH": EPOCH})
+    assert res.exit_code == 0, res.output
+    return out.read_text(encoding="utf-8")
+
+
+def test_the_design_says_whether_the_acceleration_feedforward_is_on(tmp_path, monkeypatch, no_figures):
+    plain = _fast_config(tmp_path)
+    on = tmp_path / "ff.toml"
+    on.write_text(
+        plain.read_text(encoding="utf-8").replace("poles = [", "acceleration_feedforward = true\npoles = [", 1),
+        encoding="utf-8",
+    )
+    assert "Acceleration feedforward: off (the paper&rsquo;s law)." in _html_of(plain, tmp_path, monkeypatch)
+    assert "Acceleration feedforward: <strong>on</strong>" in _html_of(on, tmp_path, monkeypatch)
+
+
+@pytest.mark.parametrize(("engine", "shown"), [("scipy", "scipy solve_ivp DOP853"), ("compiled", "compiled engine")])
+def test_each_scenario_says_which_engine_ran_it(tmp_path, monkeypatch, no_figures, engine, shown):
+    html = _html_of(_fast_config(tmp_path, engine=engine), tmp_path, monkeypatch)
+    section = html[html.index('<section id="simulations"') :]
+    assert f"Run by {shown}" in section[: section.index("</section>")]
+
+
+def test_a_firmware_report_names_the_firmware_loop_and_the_ideal_loops_engine(tmp_path, monkeypatch, no_figures):
+    import tomlkit
+
+    doc = tomlkit.parse((ROOT / "examples" / "firmware.toml").read_text(encoding="utf-8"))
+    del doc["scenarios"]["line"]
+    doc["scenarios"]["circle"]["duration"] = 3.0
+    path = tmp_path / "fw.toml"
+    path.write_text(tomlkit.dumps(doc), encoding="utf-8")
+    html = _html_of(path, tmp_path, monkeypatch)
+    assert "Run by the firmware loop (the sampled controller every 0.01 s)" in html
+    assert "The ideal loop run by scipy solve_ivp DOP853" in html or "The ideal loop run by compiled engine" in html
+
+
+def test_the_histograms_of_a_firmware_sweep_show_its_sampled_loops(monkeypatch):
+    """The loop panels of a [firmware] sweep are each sample's sampled loop (at its own delay), not the continuous."""
+    from test_robust import _firmware_text
+
+    from balbot_cli.analysis.batch_margins import FIELDS
+    from balbot_cli.config import loads_config
+    from balbot_cli.gate.verdict import robustness
+    from balbot_cli.present import plots_robust
+    from balbot_cli.present.report_robust import robustness_context
+
+    unc = "\n[uncertainty]\nsamples = 5\nseed = 4\n[uncertainty.firmware]\ndelay = { uniform = [0.0, 0.03] }\n"
+    cfg = loads_config(_firmware_text(duration=1.0) + unc, "fw.toml")
+    judged = type("V", (), {"robustness": robustness(cfg, show=True), "checks": ()})()
+    run = judged.robustness.run
+    assert run.sampled is not None and run.margins is not None
+    panels = {}
+    monkeypatch.setattr(plots_robust, "metric_histograms_figure", lambda p: panels.update((t, v) for t, v, *_ in p))
+    robustness_context(cfg, lambda fig, key, caption: None, fmt_num, judged)
+    sampled = [s.tilt_loop_sampled.phase_margin_deg for s in run.sampled]
+    assert list(panels["tilt loop, sampled: phase margin"]) == sampled
+    assert "tilt loop: phase margin" not in panels  # the continuous loop is not the firmware's
+    continuous = list(run.margins.values[:, FIELDS.index("phase_margin_deg")])  # the batch margins
+    assert sampled != continuous

@@ -112,6 +112,7 @@ def design_section(result: PipelineResult, summary: Summary) -> dict[str, Any]:
         "yaw_k": cell("design.yaw_k", sd.yaw_k),
         "yaw_pole": cell("design.yaw_pole", sd.yaw_pole),
         "feedforward": "yes" if sd.feedforward else "no",
+        "acceleration_feedforward": sd.acceleration_feedforward,
         "outer": outer,
         # the paper's law keeps the heading "eqs. (23)-(25)" alone (and its report as it was)
         "outer_law": None if a0 == 0 else outer_law(a0),

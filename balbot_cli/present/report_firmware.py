@@ -75,6 +75,7 @@ def firmware_context(
         The report's number formatter.
     """
     from .plots_sim import firmware_comparison_figure
+    from .simulate_text import engine_text
 
     cfg = result.config
     if cfg.firmware is None:
@@ -107,6 +108,7 @@ def firmware_context(
                 "name": run.scenario,
                 "status": run.status,
                 "ideal_status": None if other is None else other.status,
+                "ideal_engine": None if other is None else engine_text(cfg, other.engine, firmware=False),
                 "fell": run.metrics.fell,
                 "rows": rows,
                 "figure": figure,

@@ -62,8 +62,14 @@ def robustness_context(
         sc = config.scenario(name)
         for metric, label, unit in _HIST:
             panels.append((f"{name}: {label}", res.column(metric), _limit_of(metric, "scenario", sc.limits), unit))
-    if run.margins is not None:
-        req = config.requirements
+    req = config.requirements
+    if run.sampled is not None:  # a firmware sweep: the loops its firmware samples, each at its own delay
+        for field, label, unit in _LOOP_HIST:
+            values = np.array([np.nan if (v := s.tilt_loop_sampled.figure(field)) is None else v for s in run.sampled])
+            panels.append(
+                (label.replace("tilt loop", "tilt loop, sampled"), values, _limit_of(field, "loop", req), unit)
+            )
+    elif run.margins is not None:
         for field, label, unit in _LOOP_HIST:
             panels.append((label, run.margins.values[:, FIELDS.index(field)], _limit_of(field, "loop", req), unit))
     figures = [

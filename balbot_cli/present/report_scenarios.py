@@ -62,6 +62,7 @@ def _fmt_option(name: str, value: Any) -> str:
 def scenarios_section(result: PipelineResult, figures: Mapping[str, EmbeddedFigure]) -> list[dict[str, Any]]:
     """The simulations section: per scenario its definition, metrics and figures."""
     from .plots_sim import SIM_FIGURES
+    from .simulate_text import engine_text
 
     cfg = result.config
     out = []
@@ -102,6 +103,7 @@ def scenarios_section(result: PipelineResult, figures: Mapping[str, EmbeddedFigu
                 "initial": initial,
                 "duration": fmt_num(scen.duration),
                 "limits": ", ".join(limits) or "none",
+                "engine": engine_text(cfg, run.engine, firmware=cfg.firmware is not None),
                 "metrics": rows,
                 "figures": [
                     figures[f"scenario/{i}/{stem}"] for stem, _ in SIM_FIGURES if f"scenario/{i}/{stem}" in figures

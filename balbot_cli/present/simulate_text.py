@@ -7,7 +7,7 @@ import json
 from ..config import Config
 from ..simulation import SimResult
 
-__all__ = ["CSV_COLUMNS", "ENGINE_TEXT", "metrics_json", "model_text", "summary_text", "trajectory_csv"]
+__all__ = ["CSV_COLUMNS", "ENGINE_TEXT", "engine_text", "metrics_json", "model_text", "summary_text", "trajectory_csv"]
 
 
 CSV_COLUMNS = (
@@ -84,3 +84,25 @@ def model_text(cfg: Config, ideal: bool, controller: str = "python", engine: str
     if controller != "python":
         parts.append(f"{controller} controller")
     return ", ".join(parts)
+
+
+def engine_text(cfg: Config, engine: str, *, firmware: bool) -> str:
+    """What integrated a run, for the report: the firmware loop's stepper, the compiled kernel or scipy.
+
+    Parameters
+    ----------
+    cfg : Config
+        The config the run is of (its ``[simulation] method`` and ``[firmware]``).
+    engine : str
+        The run's ``engine`` (:attr:`balbot_cli.simulation.SimResult.engine`).
+    firmware : bool
+        The run is the firmware-faithful loop (it takes its own stepper whatever the engine).
+    """
+    if firmware and cfg.firmware is not None:
+        return (
+            f"the firmware loop (the sampled controller every {cfg.firmware.sample_time:g} s), "
+            "integrated between its instants by scipy DOP853"
+        )
+    if engine == "scipy":
+        return f"{ENGINE_TEXT['scipy']} {cfg.simulation.method}"
+    return ENGINE_TEXT.get(engine, engine)
