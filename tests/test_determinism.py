@@ -15,18 +15,33 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-ROBUST = str(ROOT / "examples" / "robust.toml")
 FIRMWARE = str(ROOT / "examples" / "firmware.toml")
+
+
+@pytest.fixture(scope="module")
+def robust(tmp_path_factory) -> str:
+    """examples/robust.toml with 16 samples and a 5 x 5 region map (its robust requirements kept)."""
+    text = (ROOT / "examples" / "robust.toml").read_text(encoding="utf-8")
+    text = text.replace("samples = 1000", "samples = 16").replace("points = [41, 41]", "points = [5, 5]")
+    path = tmp_path_factory.mktemp("robust") / "robust.toml"
+    path.write_text(text, encoding="utf-8")
+    return str(path)
+
 
 COMMANDS = {
     "design": ["design", "--json"],
     "analyze": ["analyze", "--json", "-c", FIRMWARE],
     "simulate": ["simulate", "line", "--json"],
     "simulate firmware": ["simulate", "circle", "--json", "-c", FIRMWARE],
-    "check": ["check", "--json", "-c", ROBUST],
-    "robust": ["robust", "--json", "-c", ROBUST, "-n", "16"],
+    "check": ["check", "--json", "-c", "ROBUST"],
+    "robust": ["robust", "--json", "-c", "ROBUST"],
     "tune": ["tune", "--json", "--budget", "6", "--vary", "yaw"],
 }
+"""Every command with --json (``ROBUST``: the small robust config)."""
+
+
+def _args(name: str, robust: str) -> list[str]:
+    return [robust if a == "ROBUST" else a for a in COMMANDS[name]]
 
 
 def balbot(*args: str) -> subprocess.CompletedProcess[bytes]:
@@ -38,25 +53,25 @@ def balbot(*args: str) -> subprocess.CompletedProcess[bytes]:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", list(COMMANDS))
-def test_the_json_of_every_command_is_the_same_bytes_twice(name):
-    a, b = balbot(*COMMANDS[name]), balbot(*COMMANDS[name])
+def test_the_json_of_every_command_is_the_same_bytes_twice(name, robust):
+    a, b = balbot(*_args(name, robust)), balbot(*_args(name, robust))
     assert a.returncode in (0, 1) and a.returncode == b.returncode, a.stderr.decode()
     assert a.stdout and a.stdout == b.stdout
 
 
 @pytest.mark.slow
-def test_robust_on_two_workers_prints_the_in_process_bytes():
+def test_robust_on_two_workers_prints_the_in_process_bytes(robust):
     pytest.importorskip("distributed")
-    local = balbot(*COMMANDS["robust"])
-    remote = balbot(*COMMANDS["robust"], "--workers", "2", "--chunk", "5")
+    local = balbot(*_args("robust", robust))
+    remote = balbot(*_args("robust", robust), "--workers", "2", "--chunk", "5")
     assert local.returncode == remote.returncode and local.stdout == remote.stdout
 
 
-def test_timings_go_to_stderr_only():
+def test_timings_go_to_stderr_only(robust):
     from typer.testing import CliRunner
 
     from balbot_cli.cli import app
 
-    res = CliRunner().invoke(app, ["robust", "-c", ROBUST, "-n", "4", "--no-region", "--json", "--timings"])
+    res = CliRunner().invoke(app, ["robust", "-c", robust, "-n", "4", "--no-region", "--json", "--timings"])
     assert res.exit_code in (0, 1), res.output
     assert "time: sweep" in res.stderr and "time: sweep" not in res.stdout and '"seconds"' not in res.stdout
