@@ -181,3 +181,26 @@ def test_the_report_judges_the_tilt_requirement_without_uncertainty(tmp_path, mo
     reported, _ = report_rows(path, tmp_path / "r.html", monkeypatch)
     (row,) = [r for r in reported if r[1] == "min_recoverable_tilt_deg"]
     assert row[0] == "robust" and row[2] is True and float(row[3]) > 10.0
+
+
+def test_a_check_of_the_config_itself_is_a_row_of_every_verdict(tmp_path, monkeypatch):
+    """A check beyond [requirements] (a firmware target's step time, say) joins check, report and tune alike."""
+    from balbot_cli.gate import verdict as verdict_mod
+    from balbot_cli.gate.check import Check
+
+    def step_time(cfg):
+        return (Check(name="target_step_time", scope="firmware", value=0.004, limit=0.002, unit="s", passed=False),)
+
+    monkeypatch.setattr(verdict_mod, "CONFIG_CHECKS", (step_time,))
+    monkeypatch.setattr(verdict_mod, "CONFIG_WARNINGS", (lambda cfg: ["the delay is below the step"],))
+    path = _make(tmp_path, "robust requirements")
+    checked, passed = check_rows(path)
+    names = [(scope, name) for scope, name, *_ in checked]
+    assert names.index(("firmware", "target_step_time")) == names.index(("robust", "min_robust_fraction")) - 1
+    assert not passed
+    reported, report_passed = report_rows(path, tmp_path / "r.html", monkeypatch)
+    assert reported == checked and not report_passed
+    tuned, tune_passed = tune_rows(path)
+    assert tuned == checked and not tune_passed
+    res = runner.invoke(app, ["check", "--config", str(path)])
+    assert "balbot: warning: the delay is below the step" in res.stderr

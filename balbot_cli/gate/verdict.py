@@ -9,14 +9,14 @@ ran already). ``balbot check``, ``balbot report`` and ``balbot tune``'s confirma
 the same rows and the same verdict for the same config and baseline; presentation shows a
 :class:`Verdict` and never computes a check or runs a sweep.
 
-Order of the rows: design, loops, scenarios, model, regression (the gate's), then the
-robust requirements.
+Order of the rows: design, loops, scenarios, model, regression (the gate's), the config's
+own checks (:data:`CONFIG_CHECKS`), then the robust requirements.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from ..analysis import Analysis
@@ -102,12 +102,15 @@ class Verdict:
     changes : tuple of Change or None
         Every compared figure against the baseline (:func:`~balbot_cli.gate.diff.summary_diff`;
         ``None`` without one).
+    warnings : tuple of str
+        What the config's own checks warn about without failing it (:data:`CONFIG_WARNINGS`).
     """
 
     summary: Summary
     gate: GateResult
     robustness: Robustness | None = None
     changes: tuple[Change, ...] | None = None
+    warnings: tuple[str, ...] = ()
 
     @property
     def checks(self) -> tuple[Check, ...]:
@@ -118,6 +121,16 @@ class Verdict:
     def passed(self) -> bool:
         """Every requirement holds, and the gate was not weakened (or that was accepted)."""
         return self.gate.passed
+
+
+CONFIG_CHECKS: tuple[Callable[[Config], tuple[Check, ...]], ...] = ()
+"""Checks of the config itself, beyond its ``[requirements]`` (a firmware target's step time
+against the sample period, say): each ``check(config) -> checks`` is judged in every verdict,
+its rows before the robust ones."""
+
+CONFIG_WARNINGS: tuple[Callable[[Config], Sequence[str]], ...] = ()
+"""What a config's own checks warn about without failing it: each ``warn(config) -> lines``
+(the verdict carries them, the commands print them on stderr)."""
 
 
 def robust_limits(config: Config, limits: Limits) -> Requirements:
@@ -264,9 +277,11 @@ def verdict(
     gate = evaluate_gate(summary, baseline, accept_loosened=accept_loosened)
     req = robust_limits(result.config, gate.limits)
     evidence = robustness(result.config, req, run=sweep, show=show_robustness, progress=progress)
-    gate = dataclasses.replace(gate, checks=gate.checks + robust_checks(req, evidence))
+    own = tuple(c for check in CONFIG_CHECKS for c in check(result.config))
+    gate = dataclasses.replace(gate, checks=gate.checks + own + robust_checks(req, evidence))
     changes = None if baseline is None else summary_diff(baseline, summary)
-    return Verdict(summary=summary, gate=gate, robustness=evidence, changes=changes)
+    warnings = tuple(w for warn in CONFIG_WARNINGS for w in warn(result.config))
+    return Verdict(summary=summary, gate=gate, robustness=evidence, changes=changes, warnings=warnings)
 
 
 def judge_config(

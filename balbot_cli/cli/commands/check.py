@@ -124,6 +124,8 @@ def _check(
         tick=bar.tick if bar is not None else None,
     )
     elapsed = time.perf_counter() - t0
+    for w in judged.warnings:
+        typer.echo(f"balbot: warning: {w}", err=True)
     if junit is not None:
         write_file(junit, junit_xml(judged.gate, cfg.source, elapsed), option="--junit")
     if summary is not None:

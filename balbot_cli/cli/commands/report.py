@@ -73,6 +73,8 @@ def report(
                 tick=bar.tick if bar is not None else None,
                 analysed=lambda analysis: submit_analysis_figures(workers, analysis),  # drawn while the runs go on
             )
+            for w in judged.warnings:
+                typer.echo(f"balbot: warning: {w}", err=True)
             rep = write_report_for(
                 result, judged, target, baseline=base, baseline_label=label, progress=progress, workers=workers
             )
