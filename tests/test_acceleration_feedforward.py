@@ -32,10 +32,10 @@ from balbot_cli.model import dynamics, linearize
 from balbot_cli.pipeline import law_from_config, run_pipeline
 from balbot_cli.pipeline.robust import _laws
 from balbot_cli.pipeline.summary import summarize
-from balbot_cli.pipeline.tune import Candidate, candidate_config
 from balbot_cli.reference import figure8_reference
 from balbot_cli.simulation import SIGNAL_NAMES, simulate
 from balbot_cli.simulation.batch import ReferenceSpec, simulate_batch
+from balbot_cli.tune.search import Candidate, candidate_config
 
 CFG = load_config(None)
 LAW = law_from_config(CFG)
@@ -212,8 +212,8 @@ def test_cascade_eigenvalues_and_margins_are_unchanged():
     a = an.cascade_analysis(with_ff(LAW, False, 0.5), 1.0)
     b = an.cascade_analysis(law, 1.0)
     np.testing.assert_array_equal(a.eigenvalues, b.eigenvalues)
-    plain = summarize(run_pipeline(CFG, cascade=False, loci=False))
-    on = summarize(run_pipeline(loads_config(ff_text()), cascade=False, loci=False))
+    plain = summarize(run_pipeline(CFG, cascade=False, loci=False)).to_json()
+    on = summarize(run_pipeline(loads_config(ff_text()), cascade=False, loci=False)).to_json()
     assert on["tilt_loop"] == plain["tilt_loop"] and on["yaw_loop"] == plain["yaw_loop"]
     assert on["design"].pop("acceleration_feedforward") is True
     assert on["design"] == plain["design"] and "acceleration_feedforward" not in plain["design"]

@@ -16,7 +16,7 @@ import pytest
 
 PKG = Path(__file__).resolve().parents[1] / "balbot_cli"
 
-BASE = {"errors", "version", "numfmt", "figures"}
+BASE = {"errors", "version", "numfmt", "figures", "catalogue"}
 """Modules every layer may import (they import nothing of balbot's)."""
 
 LAYERS: dict[str, set[str]] = {
@@ -25,6 +25,7 @@ LAYERS: dict[str, set[str]] = {
     "version": set(),
     "numfmt": set(),
     "figures": set(),
+    "catalogue": set(),
     # pure core
     "model": {"errors"},
     "reference": {"errors"},
@@ -50,11 +51,26 @@ LAYERS: dict[str, set[str]] = {
         "version",
     },
     # requirement checks, baselines, diffs
-    "gate": {"pipeline", "config", "analysis", "robust", "errors", "version"},
+    "gate": {"pipeline", "config", "analysis", "robust", "simulation", "errors", "version"},
+    # the gain search of balbot tune, each candidate judged by the gate
+    "tune": {
+        "gate",
+        "pipeline",
+        "config",
+        "controller",
+        "design",
+        "reference",
+        "simulation",
+        "analysis",
+        "robust",
+        "errors",
+        "version",
+    },
     # the verified controller as code for the firmware (C from Jinja templates, compiled via ctypes)
     "export": {"pipeline", "config", "controller", "reference", "errors", "version"},
-    # figures, report, gate outputs
+    # figures, report, the outputs of the commands
     "present": {
+        "tune",
         "gate",
         "robust",
         "pipeline",
@@ -69,6 +85,7 @@ LAYERS: dict[str, set[str]] = {
     },
     # the command line
     "cli": {
+        "tune",
         "export",
         "present",
         "robust",
@@ -223,6 +240,45 @@ def test_core_module_is_pure(name):
             pytest.fail(f"{name} uses global state ({', '.join(node.names)})")
     for dep in graph()[name]:
         assert layer_of(dep) != "config", f"{name} takes the config ({dep}): pass typed values instead"
+
+
+PRESENTED = {
+    "balbot_cli.gate.check": {"Check", "GateResult", "fmt_value"},
+    "balbot_cli.gate.diff": {"Change"},
+    "balbot_cli.gate.verdict": {"Verdict", "Robustness"},
+    "balbot_cli.gate.robust_summary": {"RobustSummary", "fall_limit_note"},
+}
+"""What presentation may take from the gate: the types it shows and their formatters."""
+
+
+@pytest.mark.parametrize("name", sorted(n for n in modules() if layer_of(n) == "present"))
+def test_presentation_never_checks_or_sweeps(name):
+    """``present`` shows a verdict: it imports no check, no sweep and no pipeline run."""
+    tree = ast.parse(modules()[name].read_text(encoding="utf-8"))
+    base = name.split(".")[:-1]
+    for node in ast.walk(tree):
+        if not isinstance(node, ast.ImportFrom):
+            continue
+        anchor = base[: len(base) - (node.level - 1)]
+        target = ".".join([*anchor, node.module or ""]) if node.level else node.module
+        names = {a.name for a in node.names}
+        assert not (target or "").startswith(("balbot_cli.pipeline.robust", "balbot_cli.gate.robust_checks")), (
+            f"{name} imports the robust sweep or its checks ({target})"
+        )
+        if target in PRESENTED:
+            assert names <= PRESENTED[target], f"{name} takes {sorted(names - PRESENTED[target])} from {target}"
+        elif (target or "").startswith("balbot_cli.gate"):
+            pytest.fail(f"{name} imports {target}: presentation takes only the types of PRESENTED from the gate")
+        if target == "balbot_cli.pipeline":
+            assert not names & {"run_pipeline", "summarize"}, f"{name} runs or summarises the pipeline"
+
+
+def test_no_command_imports_another():
+    """A command parses, calls the library, presents and writes: what two commands share lives below
+    them (``cli/common.py``, ``cli/output.py``, ``cli/reporting.py``, the library), not in a command."""
+    commands = {n for n in modules() if n.startswith("balbot_cli.cli.commands.")}
+    bad = [f"{name} imports {dep}" for name in sorted(commands) for dep in sorted(graph()[name] & commands)]
+    assert not bad, "commands importing commands:\n" + "\n".join(bad)
 
 
 def test_state_unpacking_matches_the_named_state():

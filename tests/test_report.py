@@ -131,15 +131,16 @@ def no_figures(monkeypatch):
 @pytest.fixture(scope="module")
 def default_report(tmp_path_factory):
     """The report of the built-in default robot, through the CLI layer's writer."""
-    from balbot_cli.cli.commands.report import write_report_for
+    from balbot_cli.cli.reporting import write_report_for
     from balbot_cli.config import load_config
+    from balbot_cli.gate.verdict import verdict
     from balbot_cli.pipeline import run_pipeline, summarize
 
     out = tmp_path_factory.mktemp("report") / "report.html"
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("SOURCE_DATE_EPOCH", EPOCH)
         result = run_pipeline(load_config(None))
-        rep = write_report_for(result, out)
+        rep = write_report_for(result, verdict(result, show_robustness=True), out)
     html = out.read_text(encoding="utf-8")
     return {"result": result, "summary": summarize(result), "html": html, "page": Page(html), "path": out,
             "checks": rep.checks}  # fmt: skip
@@ -178,25 +179,26 @@ def test_every_section_in_order(default_report):
 
 
 def test_verdict_lists_every_requirement(default_report):
-    from balbot_cli.gate.requirements import evaluate_gate
+    from balbot_cli.gate.verdict import verdict
 
     cfg = default_report["result"].config
-    checks = evaluate_gate(default_report["summary"]).checks
+    checks = verdict(default_report["result"]).checks
     # counted from the config: per loop its stability and the 7 margin limits it sets (GM up
     # and down, PM, delay, disk, |S|, |T|); max_pole_real; per scenario stays_upright + its 4 limits
     req = cfg.requirements
     n_loop = 1 + sum(
         2 if v is not None and k in ("min_gain_margin_db", "max_sensitivity_db") else int(v is not None)
         for k, v in (
-            ("min_gain_margin_db", req.min_gain_margin_db),
-            ("min_phase_margin_deg", req.min_phase_margin_deg),
-            ("min_delay_margin_s", req.min_delay_margin_s),
-            ("min_disk_margin", req.min_disk_margin),
-            ("max_sensitivity_db", req.max_sensitivity_db),
+            ("min_gain_margin_db", req.get("min_gain_margin_db")),
+            ("min_phase_margin_deg", req.get("min_phase_margin_deg")),
+            ("min_delay_margin_s", req.get("min_delay_margin_s")),
+            ("min_disk_margin", req.get("min_disk_margin")),
+            ("max_sensitivity_db", req.get("max_sensitivity_db")),
         )
     )
-    n_scen = sum(1 + sum(v is not None for v in vars(s.limits).values()) for s in cfg.scenarios)
-    n = 2 * n_loop + int(req.max_pole_real is not None) + int(req.min_time_scale_separation is not None) + n_scen
+    n_scen = sum(1 + len(s.limits.values) for s in cfg.scenarios)
+    n = 2 * n_loop + int(req.get("max_pole_real") is not None) + int(req.get("min_time_scale_separation") is not None)
+    n += n_scen
     assert len(checks) == n and checks == default_report["checks"]
     cells, html = default_report["page"].cells, default_report["html"]
     for i, c in enumerate(checks):
@@ -437,7 +439,7 @@ def test_default_run_writes_balbot_report_html_byte_identical(default_report, tm
 def test_report_time(monkeypatch):
     from datetime import UTC, datetime
 
-    from balbot_cli.cli.commands.report import report_time
+    from balbot_cli.cli.reporting import report_time
     from balbot_cli.errors import ConfigError
 
     assert report_time({"SOURCE_DATE_EPOCH": EPOCH}) == (datetime(2023, 11, 14, 22, 13, 20, tzinfo=UTC),
@@ -457,7 +459,7 @@ def test_bad_source_date_epoch_is_a_usage_error(tmp_path):
 
 
 def test_git_commit_of_the_config_folder(tmp_path, monkeypatch):
-    from balbot_cli.cli.commands.report import git_commit
+    from balbot_cli.cli.reporting import git_commit
 
     sha = "0123456789abcdef0123456789abcdef01234567"
     cfg_dir = tmp_path / "proj"
@@ -488,15 +490,15 @@ def test_failing_requirements_still_exit_0_with_toml_baseline(tmp_path, monkeypa
     stages: list[str] = []
     shown = common.StageProgress.stage
     monkeypatch.setattr(common.StageProgress, "stage", lambda self, name: (stages.append(name), shown(self, name)))
-    from balbot_cli.gate import diff
+    from balbot_cli.gate import verdict
 
-    diffs, real_diff = [], diff.summary_diff  # the changes the report computes (not both pipelines again here)
+    diffs, real_diff = [], verdict.summary_diff  # the changes the verdict computes (not both pipelines again here)
 
     def spy(baseline, summary):
         diffs.append(real_diff(baseline, summary))
         return diffs[-1]
 
-    monkeypatch.setattr(diff, "summary_diff", spy)
+    monkeypatch.setattr(verdict, "summary_diff", spy)
     res = runner.invoke(
         app, ["report", "--config", str(cfg), "--out", str(out), "--baseline", str(base)],
         env={"SOURCE_DATE_EPOCH": EPOCH},
@@ -532,14 +534,14 @@ def test_json_baseline_both_forms(tmp_path, no_figures):
 
     cfg = _fast_config(tmp_path)
     summary = load_baseline(cfg)
-    assert summary["format"] == "balbot-result/1"
+    assert summary.format == "balbot-result/1"
     check_out = tmp_path / "check.json"
-    check_out.write_text(json.dumps({"format": "balbot-check/1", "verdict": "pass", "summary": summary}))
+    check_out.write_text(json.dumps({"format": "balbot-check/1", "verdict": "pass", "summary": summary.to_json()}))
     bare = tmp_path / "summary.json"
-    bare.write_text(json.dumps(summary))
-    assert load_baseline(check_out) == load_baseline(bare) == json.loads(json.dumps(summary))
+    bare.write_text(json.dumps(summary.to_json()))
+    assert load_baseline(check_out) == load_baseline(bare) == summary  # the JSON round trip is exact
     noext = tmp_path / "saved-result"
-    noext.write_text(json.dumps(summary))
+    noext.write_text(json.dumps(summary.to_json()))
     assert load_baseline(noext) == load_baseline(bare)  # told apart by content
     out = tmp_path / "r.html"
     res = runner.invoke(app, ["report", "--config", str(cfg), "--baseline", str(check_out), "--out", str(out)])
@@ -581,7 +583,7 @@ def test_baseline_folder_and_incomplete_summary(tmp_path, no_figures):
 
     res = runner.invoke(app, ["report", "--baseline", str(tmp_path), "--out", str(tmp_path / "r.html")])
     _one_line_error(res, "is a folder")
-    summary = load_baseline(_fast_config(tmp_path))
+    summary = load_baseline(_fast_config(tmp_path)).to_json()
     for path, value, needle in (
         (("design", "poles"), [[1.0]], "design.poles"),
         (("tilt_loop",), None, "tilt_loop: missing"),
@@ -733,3 +735,72 @@ def test_templates_ship_in_the_wheel_and_load_installed(tmp_path):
                         env={"SOURCE_DATE_EPOCH": EPOCH})  # fmt: skip
     assert res.exit_code == 0, res.stderr
     assert (tmp_path / "local.html").read_bytes() == (tmp_path / "installed.html").read_bytes()
+
+
+# --------------------------------------------------------------------------- what each run was
+
+
+def _html_of(path: Path, tmp_path: Path, monkeypatch) -> str:
+    from balbot_cli.present.render import FigureWorkers
+
+    monkeypatch.setattr("balbot_cli.cli.commands.report.figure_workers", lambda: FigureWorkers([]))
+    out = tmp_path / f"{path.stem}.html"
+    res = runner.invoke(app, ["report", "--config", str(path), "--out", str(out)], env={"SOURCE_DATE_EPOCH": EPOCH})
+    assert res.exit_code == 0, res.output
+    return out.read_text(encoding="utf-8")
+
+
+def test_the_design_says_whether_the_acceleration_feedforward_is_on(tmp_path, monkeypatch, no_figures):
+    plain = _fast_config(tmp_path)
+    on = tmp_path / "ff.toml"
+    on.write_text(
+        plain.read_text(encoding="utf-8").replace("poles = [", "acceleration_feedforward = true\npoles = [", 1),
+        encoding="utf-8",
+    )
+    assert "Acceleration feedforward: off (the paper&rsquo;s law)." in _html_of(plain, tmp_path, monkeypatch)
+    assert "Acceleration feedforward: <strong>on</strong>" in _html_of(on, tmp_path, monkeypatch)
+
+
+@pytest.mark.parametrize(("engine", "shown"), [("scipy", "scipy solve_ivp DOP853"), ("compiled", "compiled engine")])
+def test_each_scenario_says_which_engine_ran_it(tmp_path, monkeypatch, no_figures, engine, shown):
+    html = _html_of(_fast_config(tmp_path, engine=engine), tmp_path, monkeypatch)
+    section = html[html.index('<section id="simulations"') :]
+    assert f"Run by {shown}" in section[: section.index("</section>")]
+
+
+def test_a_firmware_report_names_the_firmware_loop_and_the_ideal_loops_engine(tmp_path, monkeypatch, no_figures):
+    import tomlkit
+
+    doc = tomlkit.parse((ROOT / "examples" / "firmware.toml").read_text(encoding="utf-8"))
+    del doc["scenarios"]["line"]
+    doc["scenarios"]["circle"]["duration"] = 3.0
+    path = tmp_path / "fw.toml"
+    path.write_text(tomlkit.dumps(doc), encoding="utf-8")
+    html = _html_of(path, tmp_path, monkeypatch)
+    assert "Run by the firmware loop (the sampled controller every 0.01 s)" in html
+    assert "The ideal loop run by scipy solve_ivp DOP853" in html or "The ideal loop run by compiled engine" in html
+
+
+def test_the_histograms_of_a_firmware_sweep_show_its_sampled_loops(monkeypatch):
+    """The loop panels of a [firmware] sweep are each sample's sampled loop (at its own delay), not the continuous."""
+    from test_robust import _firmware_text
+
+    from balbot_cli.analysis.batch_margins import FIELDS
+    from balbot_cli.config import loads_config
+    from balbot_cli.gate.verdict import robustness
+    from balbot_cli.present import plots_robust
+    from balbot_cli.present.report_robust import robustness_context
+
+    unc = "\n[uncertainty]\nsamples = 5\nseed = 4\n[uncertainty.firmware]\ndelay = { uniform = [0.0, 0.03] }\n"
+    cfg = loads_config(_firmware_text(duration=1.0) + unc, "fw.toml")
+    judged = type("V", (), {"robustness": robustness(cfg, show=True), "checks": ()})()
+    run = judged.robustness.run
+    assert run.sampled is not None and run.margins is not None
+    panels = {}
+    monkeypatch.setattr(plots_robust, "metric_histograms_figure", lambda p: panels.update((t, v) for t, v, *_ in p))
+    robustness_context(cfg, lambda fig, key, caption: None, fmt_num, judged)
+    sampled = [s.tilt_loop_sampled.phase_margin_deg for s in run.sampled]
+    assert list(panels["tilt loop, sampled: phase margin"]) == sampled
+    assert "tilt loop: phase margin" not in panels  # the continuous loop is not the firmware's
+    continuous = list(run.margins.values[:, FIELDS.index("phase_margin_deg")])  # the batch margins
+    assert sampled != continuous

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from ..config import Config
 from ..config.targets import MCU_TARGETS, describe_step
-from .requirements import Check
+from .check import Check
 
 __all__ = ["firmware_target_checks", "firmware_target_warnings"]
 

@@ -13,29 +13,33 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..analysis import analyze_loop, firmware_tilt_loop, firmware_yaw_loop
 from ..analysis.batch_margins import BatchMargins, tilt_margins_batch
 from ..analysis.loops import yaw_loop
+from ..catalogue import requirements
 from ..config import Config, Scenario
 from ..config.firmware import firmware_with, sensors_with
 from ..controller import ControlLaw
 from ..errors import ConfigError
 from ..robust import FirmwarePlant, RegionMap, draw_samples, plant_of, region_of_attraction, robot_of
-from ..simulation import FirmwareSettings, MotorModel, SensorModel
+from ..simulation import COMPILED_METHODS, FirmwareSettings, MotorModel, SensorModel
 from ..simulation.batch import BatchResult, ReferenceSpec, simulate_batch
 from ..simulation.firmware_batch import simulate_firmware_batch
+from .executor import Executor, InProcess
 from .from_config import firmware_model_of, law_from_config, scenario_initial_state
-from .summary import _loop_summary
+from .summary import loop_summary
+from .summary_types import LoopSummary
 
 __all__ = [
     "DEFAULT_CHUNK",
     "Chunk",
     "RobustRun",
+    "SampledLoops",
+    "chunk_task",
     "firmware_plant",
     "needs_margins",
     "plant_models",
@@ -47,19 +51,18 @@ __all__ = [
 DEFAULT_CHUNK = 250
 """Samples per chunk (the unit of work of a worker)."""
 
-_LOOP_LIMITS = (
-    "min_phase_margin_deg",
-    "min_gain_margin_db",
-    "min_disk_margin",
-    "min_delay_margin_s",
-    "max_sensitivity_db",
-    "max_pole_real",
-)
-
 
 def needs_margins(config: Config) -> bool:
-    """Whether the requirements need the tilt loop of every sample (a loop limit is set)."""
-    return any(getattr(config.requirements, k) is not None for k in _LOOP_LIMITS)
+    """Whether the requirements need the tilt loop of every sample.
+
+    They do when a requirement judged per sample (:attr:`~balbot_cli.catalogue.Requirement.per_sample`)
+    reads the loop: a loop limit, or a design limit (the sample's closed-loop poles).
+    """
+    return any(
+        config.requirements.get(r.key) is not None
+        for r in requirements()
+        if r.per_sample and r.scope in ("loop", "design")
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -76,12 +79,12 @@ class Chunk:
         One per scenario (config order).
     margins : BatchMargins or None
         Tilt-loop margins, when the requirements need them.
-    sampled : tuple of dict or None
+    sampled : tuple of SampledLoops or None
         With ``[firmware]`` and the margins: each sample's sampled loops at the firmware's
-        sample time and the sample's own delay (``tilt_loop_sampled``,
-        ``yaw_loop_sampled``, as in :func:`balbot_cli.pipeline.summarize`).
-    seconds : dict of str to float
-        Wall time of the chunk's parts (simulation, margins), s.
+        sample time and the sample's own delay.
+    timings : dict of str to float
+        Wall time of the chunk's parts (simulation, margins), s: not part of the result
+        (not compared; ``balbot robust --timings`` shows them).
     """
 
     start: int
@@ -89,8 +92,8 @@ class Chunk:
     values: np.ndarray
     runs: tuple[BatchResult, ...]
     margins: BatchMargins | None
-    seconds: dict[str, float]
-    sampled: tuple[dict[str, Any], ...] | None = None
+    timings: dict[str, float] = field(default_factory=dict, compare=False)
+    sampled: tuple[SampledLoops, ...] | None = None
 
 
 def _laws(config: Config, values: np.ndarray) -> list[ControlLaw]:
@@ -131,12 +134,20 @@ def run_chunk(config: Config, start: int, stop: int, margins: bool) -> Chunk:
         values=values,
         runs=tuple(runs),
         margins=bm,
-        seconds={"simulation": t1 - t0, "margins": t2 - t1},
+        timings={"simulation": t1 - t0, "margins": t2 - t1},
         sampled=sampled,
     )
 
 
-def _sampled_loops(config: Config, law: ControlLaw, row: Sequence[float]) -> dict[str, Any]:
+@dataclass(frozen=True, kw_only=True)
+class SampledLoops:
+    """One sample's loops as its firmware runs them (the summary's ``tilt_loop_sampled``, ``yaw_loop_sampled``)."""
+
+    tilt_loop_sampled: LoopSummary
+    yaw_loop_sampled: LoopSummary
+
+
+def _sampled_loops(config: Config, law: ControlLaw, row: Sequence[float]) -> SampledLoops:
     """A sample's loops as its firmware runs them: ZOH at the sample time, its own delay,
     the velocity filter and the measurement path (:mod:`balbot_cli.analysis.firmware_loop`).
 
@@ -148,10 +159,9 @@ def _sampled_loops(config: Config, law: ControlLaw, row: Sequence[float]) -> dic
     fw = firmware_model_of(config, firmware.sample_time, firmware.delay, firmware=firmware, sensors=sensors)
     tilt = firmware_tilt_loop(law.robot, law.gains, fw)
     yaw = firmware_yaw_loop(law.yaw.k, fw)
-    return {
-        "tilt_loop_sampled": _loop_summary(analyze_loop(tilt)),
-        "yaw_loop_sampled": _loop_summary(analyze_loop(yaw)),
-    }
+    return SampledLoops(
+        tilt_loop_sampled=loop_summary(analyze_loop(tilt)), yaw_loop_sampled=loop_summary(analyze_loop(yaw))
+    )
 
 
 def firmware_plant(config: Config) -> FirmwarePlant | None:
@@ -234,9 +244,9 @@ class RobustRun:
         Scenario name -> metrics of every sample.
     margins : BatchMargins or None
         Tilt-loop margins of every sample (when a loop requirement is set).
-    sampled : tuple of dict or None
+    sampled : tuple of SampledLoops or None
         With ``[firmware]`` and the margins: each sample's sampled loops (see :class:`Chunk`).
-    yaw_loop : dict
+    yaw_loop : LoopSummary
         The yaw loop's summary (``L = k/s`` does not depend on the robot).
     yaw_pole : float
         The yaw error pole -k, 1/s.
@@ -246,8 +256,9 @@ class RobustRun:
     model : str
         ``"continuous"`` (batch engine) or ``"firmware"`` (the firmware-faithful loop,
         compiled too).
-    seconds : dict of str to float
-        Wall time by part, s (simulation and margins summed over chunks).
+    timings : dict of str to float
+        Wall time by part, s (simulation and margins summed over chunks): not part of the
+        result (not compared, in no output but ``balbot robust --timings``).
     """
 
     config: Config
@@ -256,12 +267,12 @@ class RobustRun:
     values: np.ndarray
     runs: dict[str, BatchResult]
     margins: BatchMargins | None
-    yaw_loop: dict[str, Any]
+    yaw_loop: LoopSummary
     yaw_pole: float
     region: RegionMap | None
     model: str
-    seconds: dict[str, float]
-    sampled: tuple[dict[str, Any], ...] | None = None
+    timings: dict[str, float] = field(default_factory=dict, compare=False)
+    sampled: tuple[SampledLoops, ...] | None = None
 
     @property
     def samples(self) -> int:
@@ -269,20 +280,10 @@ class RobustRun:
         return int(self.values.shape[0])
 
 
-Executor = Callable[[Config, Sequence[tuple[int, int]], bool, Callable[[int], None] | None], list[Chunk]]
-"""``(config, [(start, stop), ...], margins, progress) -> chunks in order``; progress gets the samples done."""
-
-
-def in_process(
-    config: Config, bounds: Sequence[tuple[int, int]], margins: bool, progress: Callable[[int], None] | None
-) -> list[Chunk]:
-    """Run the chunks one after the other in this process (the default executor)."""
-    out = []
-    for a, b in bounds:
-        out.append(run_chunk(config, a, b, margins))
-        if progress is not None:
-            progress(b - a)
-    return out
+def chunk_task(job: tuple[Config, bool], bounds: tuple[int, int]) -> Chunk:
+    """One unit of work of a sweep for an :class:`~balbot_cli.pipeline.executor.Executor`: :func:`run_chunk`."""
+    config, margins = job
+    return run_chunk(config, bounds[0], bounds[1], margins)
 
 
 def _concat(parts: Sequence[BatchResult]) -> BatchResult:
@@ -309,7 +310,7 @@ def run_robust(
     samples: int | None = None,
     seed: int | None = None,
     chunk: int = DEFAULT_CHUNK,
-    executor: Executor = in_process,
+    executor: Executor | None = None,
     progress: Callable[[int], None] | None = None,
     region: bool = True,
     margins: bool | None = None,
@@ -324,8 +325,9 @@ def run_robust(
         Override ``[uncertainty] samples`` and ``seed``.
     chunk : int
         Samples per chunk.
-    executor : callable
-        Runs the chunks (:func:`in_process`, or the Dask executor of the CLI).
+    executor : Executor or None
+        Runs the chunks (:class:`~balbot_cli.pipeline.executor.InProcess` by default, or
+        a Dask cluster: :func:`~balbot_cli.pipeline.executor.dask_executor`).
     progress : callable or None
         Called with the number of samples finished, after each chunk.
     region : bool
@@ -345,7 +347,8 @@ def run_robust(
     need = needs_margins(config) if margins is None else margins
     bounds = [(a, min(a + chunk, unc.samples)) for a in range(0, unc.samples, chunk)]
     t0 = time.perf_counter()
-    chunks = executor(config, bounds, need, progress)
+    done = None if progress is None else (lambda c: progress(c.stop - c.start))
+    chunks = (executor or InProcess()).map(chunk_task, (config, need), bounds, done)
     t1 = time.perf_counter()
     law = law_from_config(config)
     runs = {sc.name: _concat([c.runs[j] for c in chunks]) for j, sc in enumerate(config.scenarios)}
@@ -364,14 +367,14 @@ def run_robust(
         runs=runs,
         margins=_concat_margins([c.margins for c in chunks]) if need else None,
         sampled=None if any(c.sampled is None for c in chunks) else tuple(x for c in chunks for x in (c.sampled or ())),
-        yaw_loop=_loop_summary(yaw),
+        yaw_loop=loop_summary(yaw),
         yaw_pole=-law.yaw.k,
         region=rmap,
         model="continuous" if config.firmware is None else "firmware",
-        seconds={
+        timings={
             "sweep": t1 - t0,
-            "simulation": sum(c.seconds["simulation"] for c in chunks),
-            "margins": sum(c.seconds["margins"] for c in chunks),
+            "simulation": sum(c.timings["simulation"] for c in chunks),
+            "margins": sum(c.timings["margins"] for c in chunks),
             "region": t2 - t1,
         },
     )
@@ -380,10 +383,15 @@ def run_robust(
 def sample_config(run: RobustRun, k: int) -> str:
     """The config text of sample ``k``: its robot, the nominal gains, no ``[uncertainty]``.
 
-    ``balbot simulate --config`` on it reproduces sample ``k``'s runs (the single-run
-    simulator; the sweep's batch engine agrees with it to 1e-6).
+    ``balbot simulate --config`` on it reproduces sample ``k``'s runs: the config pins the
+    engine the sweep ran (``[simulation] engine = "compiled"``, the batch kernel as a
+    single run, with ``method = "RK45"`` when the config's was a stiff one: the kernel
+    integrates with Dormand-Prince 5(4)), so each metric equals the sweep's row to
+    round-off (1e-9). A ``[firmware]`` sweep runs the compiled firmware loop, a single
+    run the firmware loop of :func:`~balbot_cli.simulation.simulate_firmware`: they
+    agree to 1e-6.
     """
-    from ..config.uncertainty import sample_config_text
+    from ..config.edit import sample_config_text
 
     if not 0 <= k < run.samples:
         raise ConfigError(f"--export-sample {k}: expected a sample index in [0, {run.samples - 1}]")
@@ -395,4 +403,9 @@ def sample_config(run: RobustRun, k: int) -> str:
         "its robot, the nominal gains"
     )
     plant = plant_of(run.names, run.values[k])
-    return sample_config_text(run.config.text, robot, (g.k10, g.k11, g.k20), note, plant)
+    settings: list[tuple[str, str, object]] = []
+    if run.model == "continuous":
+        settings.append(("simulation", "engine", "compiled"))
+        if run.config.simulation.method not in COMPILED_METHODS:
+            settings.append(("simulation", "method", "RK45"))
+    return sample_config_text(run.config.text, robot, (g.k10, g.k11, g.k20), note, plant, settings)

@@ -11,54 +11,67 @@ from typing import Any
 
 import numpy as np
 
+from ..catalogue import Scope, limiting
+from ..config import Config, Limits, Requirements
+from ..gate.verdict import Verdict
+
 __all__ = ["robustness_context"]
 
 _HIST = (
-    # (scenario metric, label, unit, limit key of ScenarioLimits)
-    ("max_tilt_deg", "max |alpha|", "deg", "max_tilt_deg"),
-    ("final_error", "final error d", "m", "max_final_error"),
-    ("settling_time", "settling time", "s", "max_settling_time"),
-    ("peak_torque_requested", "peak |tau| requested", "N m", "max_torque"),
+    # (scenario metric, label, unit)
+    ("max_tilt_deg", "max |alpha|", "deg"),
+    ("final_error", "final error d", "m"),
+    ("settling_time", "settling time", "s"),
+    ("peak_torque_requested", "peak |tau| requested", "N m"),
 )
 _LOOP_HIST = (
-    # (margin field, label, unit, requirement)
-    ("phase_margin_deg", "tilt loop: phase margin", "deg", "min_phase_margin_deg"),
-    ("disk_margin", "tilt loop: disk margin", "", "min_disk_margin"),
-    ("peak_complementary_db", "tilt loop: peak |T|", "dB", "max_sensitivity_db"),
+    # (margin field, label, unit)
+    ("phase_margin_deg", "tilt loop: phase margin", "deg"),
+    ("disk_margin", "tilt loop: disk margin", ""),
+    ("peak_complementary_db", "tilt loop: peak |T|", "dB"),
 )
+
+
+def _limit_of(figure: str, scope: Scope, limits: Limits | Requirements) -> float | None:
+    """The limit (of ``limits``) of the requirement that limits ``figure`` (the catalogue's)."""
+    for r, _ in limiting(figure, scope=scope):
+        return limits.get(r.key)
+    return None
 
 
 def robustness_context(
-    config: Any, embed: Callable[[Any, str, str], Any], fmt: Callable[[Any], str], run: Any = None
+    config: Config, embed: Callable[[Any, str, str], Any], fmt: Callable[[Any], str], judged: Verdict
 ) -> dict[str, Any] | None:
-    """Context of the robustness section, or ``None`` for a config without ``[uncertainty]``.
+    """Context of the robustness section, or ``None`` without a sweep to show.
 
-    Shows ``run`` (a :class:`~balbot_cli.pipeline.robust.RobustRun` of this config, e.g.
-    the one ``balbot check --report`` gated on), else runs the sweep of
-    :func:`balbot_cli.pipeline.robust.run_robust` (the config's samples and seed) and its
-    region of attraction.
+    Shows the sweep of the verdict (:class:`~balbot_cli.gate.verdict.Verdict`: the
+    ``[uncertainty]`` robots, each judged, and the region of attraction), as the gate
+    judged it; nothing is computed here but the figures.
     """
     from ..analysis.batch_margins import FIELDS
-    from ..gate.robust_checks import robust_requirement_checks, robust_summary, sample_verdicts
-    from ..pipeline.robust import run_robust
     from .plots_robust import failure_scatter_figure, metric_histograms_figure, region_figure
 
-    if config.uncertainty is None:
+    evidence = judged.robustness
+    if evidence is None or evidence.run is None:
         return None
-    if run is None:
-        run = run_robust(config)
-    verdicts = sample_verdicts(run)
-    s = robust_summary(run, verdicts)
+    run, verdicts, s = evidence.run, evidence.samples, evidence.summary
+    assert verdicts is not None and s is not None  # a sweep is judged with its samples
     failed = ~verdicts.passed
     panels = []
     for name, res in run.runs.items():
         sc = config.scenario(name)
-        for metric, label, unit, limit_key in _HIST:
-            panels.append((f"{name}: {label}", res.column(metric), getattr(sc.limits, limit_key), unit))
-    if run.margins is not None:
-        req = config.requirements
-        for field, label, unit, limit_key in _LOOP_HIST:
-            panels.append((label, run.margins.values[:, FIELDS.index(field)], getattr(req, limit_key), unit))
+        for metric, label, unit in _HIST:
+            panels.append((f"{name}: {label}", res.column(metric), _limit_of(metric, "scenario", sc.limits), unit))
+    req = config.requirements
+    if run.sampled is not None:  # a firmware sweep: the loops its firmware samples, each at its own delay
+        for field, label, unit in _LOOP_HIST:
+            values = np.array([np.nan if (v := s.tilt_loop_sampled.figure(field)) is None else v for s in run.sampled])
+            panels.append(
+                (label.replace("tilt loop", "tilt loop, sampled"), values, _limit_of(field, "loop", req), unit)
+            )
+    elif run.margins is not None:
+        for field, label, unit in _LOOP_HIST:
+            panels.append((label, run.margins.values[:, FIELDS.index(field)], _limit_of(field, "loop", req), unit))
     figures = [
         embed(
             metric_histograms_figure(panels),
@@ -66,10 +79,10 @@ def robustness_context(
             "Key metrics over the samples; dashed red: the requirement's limit",
         )
     ]
-    corr = s["correlations"]
+    corr = s.correlations
     if len(corr) >= 1 and len(run.names) >= 2:
-        a = corr[0]["parameter"]
-        b = corr[1]["parameter"] if len(corr) > 1 else next(n for n in run.names if n != a)
+        a = corr[0].parameter
+        b = corr[1].parameter if len(corr) > 1 else next(n for n in run.names if n != a)
         ia, ib = run.names.index(a), run.names.index(b)
         figures.append(
             embed(
@@ -87,42 +100,40 @@ def robustness_context(
             "rob-region",
             "Region of attraction of the nominal robot (continuous loop): recovered green, fell red",
         )
-    ci = s["confidence_95"]
+    ci = s.confidence_95
     return {
-        "samples": s["samples"],
-        "seed": s["seed"],
-        "model": "the firmware-faithful loop" if s["model"] == "firmware" else "the continuous loop (batch engine)",
-        "parameters": [
-            {"name": p["name"], "nominal": fmt(p["nominal"]), "dist": p["distribution"]} for p in s["parameters"]
-        ],
-        "fraction": f"{100 * (s['fraction'] or 0.0):.1f} %",
-        "passed": s["passed"],
-        "ci": f"{100 * ci['low']:.1f}-{100 * ci['high']:.1f} %",
-        "all_passed": s["passed"] == s["samples"],
-        "margins_checked": s["margins_checked"],
+        "samples": s.samples,
+        "seed": s.seed,
+        "model": "the firmware-faithful loop" if s.model == "firmware" else "the continuous loop (batch engine)",
+        "parameters": [{"name": p.name, "nominal": fmt(p.nominal), "dist": p.distribution} for p in s.parameters],
+        "fraction": f"{100 * (s.fraction or 0.0):.1f} %",
+        "passed": s.passed,
+        "ci": f"{100 * ci.low:.1f}-{100 * ci.high:.1f} %",
+        "all_passed": s.passed == s.samples,
+        "margins_checked": s.margins_checked,
         "requirements": [
-            {"label": r["requirement"], "fraction": f"{100 * r['fraction_failing']:.1f} %"}
-            for r in sorted(s["requirements"], key=lambda r: -r["fraction_failing"])
-            if r["fraction_failing"] > 0
+            {"label": r.requirement, "fraction": f"{100 * r.fraction_failing:.1f} %"}
+            for r in sorted(s.requirements, key=lambda r: -r.fraction_failing)
+            if r.fraction_failing > 0
         ],
         "correlations": [
             {
-                "parameter": c["parameter"],
-                "r": f"{c['r']:+.2f}",
-                "failing": fmt(c["mean_failing"]),
-                "passing": fmt(c["mean_passing"]),
+                "parameter": c.parameter,
+                "r": f"{c.r:+.2f}",
+                "failing": fmt(c.mean_failing),
+                "passing": fmt(c.mean_passing),
             }
             for c in corr
         ],
         "worst": [
             {
-                "scope": w["scope"],
-                "metric": w["metric"],
-                "value": "never" if w["value"] is None and w["metric"] == "settling_time" else fmt(w["value"]),
-                "sample": w["sample"],
-                "parameters": ", ".join(f"{k} = {fmt(v)}" for k, v in w["parameters"].items()),
+                "scope": w.scope,
+                "metric": w.metric,
+                "value": "never" if w.value is None and w.metric == "settling_time" else fmt(w.value),
+                "sample": w.sample,
+                "parameters": ", ".join(f"{k} = {fmt(v)}" for k, v in w.parameters.items()),
             }
-            for w in s["worst"]
+            for w in s.worst
         ],
         "figures": figures,
         "region": None
@@ -136,5 +147,4 @@ def robustness_context(
             "grid": f"{len(run.region.tilt_deg)} x {len(run.region.tilt_rate_deg_s)}",
         },
         "n_failed": int(np.sum(failed)),
-        "checks": robust_requirement_checks(config.requirements, s),
     }

@@ -2,19 +2,16 @@
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import typer
 
 from ...errors import EXIT_FAILURE, EXIT_NUMERICAL, EXIT_OK, EXIT_USAGE, BalbotError
 from ..common import ConfigOption, JsonOption, StageProgress, fail, guarded, import_numerics
 from ..output import check_file_target, write_file
-
-CHECK_FORMAT = "balbot-check/1"
-"""Format tag of ``balbot check --json``."""
+from ..reporting import write_report_for
 
 HELP = (
     "Check every \\[requirements] limit of the config: exit 0 when all hold, 1 when any fails (or a robot "
@@ -77,17 +74,6 @@ def check(
     raise typer.Exit(guarded(run, progress="check"))
 
 
-def _with_firmware_target(cfg: Any, gate: Any) -> Any:
-    """The gate with ``[firmware] target``'s step-time check; its delay warning on stderr."""
-    from dataclasses import replace
-
-    from ...gate.firmware_target import firmware_target_checks, firmware_target_warnings
-
-    for w in firmware_target_warnings(cfg):
-        typer.echo(f"balbot: warning: {w}", err=True)
-    return replace(gate, checks=gate.checks + firmware_target_checks(cfg))
-
-
 def _write_error_outputs(message: str, source: str, junit: Path | None, summary: Path | None) -> None:
     """On a config error or a numerical failure, JUnit and Markdown files that say so (the CI steps show them)."""
     from ...present.checks import error_junit_xml, error_markdown
@@ -117,126 +103,37 @@ def _check(
     bar: StageProgress | None = None,
 ) -> int:
     from ...config import load_config
-    from ...gate.diff import summary_diff
-    from ...gate.requirements import evaluate_gate
-    from ...pipeline import run_pipeline, summarize
-    from ...present.checks import junit_xml, markdown_summary, text_report
+    from ...gate.baseline import baseline_of
+    from ...gate.verdict import judge_config
+    from ...present.checks import check_json, junit_xml, markdown_summary, text_report
 
     t0 = time.perf_counter()
     cfg = load_config(config)
     progress = bar.stage if bar is not None else None
-    tick = bar.tick if bar is not None else None
-
-    base_summary = None
-    base_label = None
-    if baseline is not None:
-        from ...gate.baseline import load_baseline
-
-        base_summary = load_baseline(baseline)
-        base_label = str(baseline)
-    elif baseline_ref is not None:
-        from ...gate.baseline import summary_of_config_text
-        from ...gate.revision import config_at_revision
-
-        assert config is not None
-        text, base_label, folder, read_file = config_at_revision(config, baseline_ref)
-        base_summary = summary_of_config_text(text, base_label, folder, progress, read_file)
-
-    # the report shows the root loci (they need python-control, ~1 s to import) and the ideal loop too
-    result = run_pipeline(cfg, progress=progress, tick=tick, loci=report is not None, ideal=report is not None)
-    summ = summarize(result)
-    gate = evaluate_gate(summ, base_summary, accept_loosened=accept_loosened)
-    robust_keys = ("min_robust_fraction", "min_recoverable_tilt_deg")
-    if any(gate.limits.get(k) is not None for k in robust_keys):
-        from dataclasses import replace
-
-        from ...gate.robust_checks import robust_gate
-
-        # the robust requirements at the limits the gate applies (the stricter of the baseline's)
-        req = replace(
-            cfg.requirements,
-            min_robust_fraction=gate.limits.get("min_robust_fraction"),
-            min_recoverable_tilt_deg=gate.limits.get("min_recoverable_tilt_deg"),
-        )
-        run = None
-        if report is not None and req.min_robust_fraction is not None and cfg.uncertainty is not None:
-            # one sweep for the gate and the report's robustness section (it would run its own)
-            from ...pipeline.robust import run_robust
-
-            if progress is not None:
-                progress("robust sweep")
-            run = run_robust(cfg)
-            result = replace(result, robust=run)
-        gate = replace(gate, checks=gate.checks + robust_gate(replace(cfg, requirements=req), run=run)[0])
-    gate = _with_firmware_target(cfg, gate)
-    changes = summary_diff(base_summary, summ) if base_summary is not None else None
+    # a saved result or an older config (run with its stages shown), or the config at a git revision
+    base, label = baseline_of(
+        path=baseline, ref=baseline_ref, config=config, progress=progress if baseline_ref else None
+    )
+    # with --report: the root loci, the ideal loop, and the [uncertainty] sweep the gate judges
+    result, judged = judge_config(
+        cfg,
+        base,
+        accept_loosened=accept_loosened,
+        for_report=report is not None,
+        progress=progress,
+        tick=bar.tick if bar is not None else None,
+    )
     elapsed = time.perf_counter() - t0
-
+    for w in judged.warnings:
+        typer.echo(f"balbot: warning: {w}", err=True)
     if junit is not None:
-        write_file(junit, junit_xml(gate, cfg.source, elapsed), option="--junit")
+        write_file(junit, junit_xml(judged.gate, cfg.source, elapsed), option="--junit")
     if summary is not None:
-        write_file(summary, markdown_summary(gate, cfg.source, changes, base_label), option="--summary")
+        write_file(summary, markdown_summary(judged.gate, cfg.source, judged.changes, label), option="--summary")
     if report is not None:
-        from .report import write_report_for
-
-        write_report_for(result, report, baseline=base_summary, baseline_label=base_label, option="--report", gate=gate)
-    if json_out:
-        data = {
-            "format": CHECK_FORMAT,
-            "verdict": "pass" if gate.passed else "fail",
-            "checks": [
-                {
-                    "name": c.name,
-                    "scope": c.scope,
-                    "value": c.value,
-                    "limit": c.limit,
-                    "unit": c.unit,
-                    "relation": c.relation,
-                    "passed": c.passed,
-                    "measured": c.measured,
-                    "detail": c.detail,
-                }
-                for c in gate.checks
-            ],
-            "requirements_defaulted": gate.defaulted,
-            "loosened": [
-                {"key": lo.key, "baseline": lo.baseline, "now": lo.candidate, "applied": lo.applied, "what": lo.what}
-                for lo in gate.loosened
-            ],
-            "changed_scenarios": [{"name": ch.name, "fields": list(ch.fields)} for ch in gate.changed_scenarios],
-            "accepted_loosened": gate.accepted,
-            "baseline": base_label,
-            "changes": None
-            if changes is None
-            else [
-                {
-                    "group": ch.group,
-                    "name": ch.name,
-                    "old": ch.old,
-                    "new": ch.new,
-                    "unit": ch.unit,
-                    "verdict": ch.verdict,
-                }
-                for ch in changes
-                if ch.changed
-            ],
-            "summary": summ,
-        }
-        typer.echo(json.dumps(_json_safe(data), indent=2, allow_nan=False))
-    else:
-        typer.echo(text_report(gate, cfg.source))
+        write_report_for(result, judged, report, baseline=base, baseline_label=label, option="--report")
+    typer.echo(check_json(judged, label) if json_out else text_report(judged.gate, cfg.source))
     for run_ in result.runs:
         if run_.metrics.fell:
             typer.echo(f"balbot: scenario {run_.scenario}: the robot {run_.status}", err=True)
-    return EXIT_OK if gate.passed else EXIT_FAILURE
-
-
-def _json_safe(obj: Any) -> Any:
-    """Replace non-finite floats by None (JSON has no inf)."""
-    if isinstance(obj, float):
-        return obj if obj == obj and abs(obj) != float("inf") else None
-    if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    return obj
+    return EXIT_OK if judged.passed else EXIT_FAILURE
