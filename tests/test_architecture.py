@@ -8,6 +8,7 @@ fast is still a dependency). The allowed graph is written down once, here and in
 from __future__ import annotations
 
 import ast
+import math
 import subprocess
 import sys
 from functools import lru_cache
@@ -17,7 +18,7 @@ import pytest
 
 PKG = Path(__file__).resolve().parents[1] / "balbot_cli"
 
-BASE = {"errors", "version", "numfmt", "figures"}
+BASE = {"errors", "version", "numfmt", "figures", "catalogue"}
 """Modules every layer may import (they import nothing of balbot's)."""
 
 LAYERS: dict[str, set[str]] = {
@@ -26,6 +27,7 @@ LAYERS: dict[str, set[str]] = {
     "version": set(),
     "numfmt": set(),
     "figures": set(),
+    "catalogue": set(),
     # pure core
     "model": {"errors"},
     "reference": {"errors"},
@@ -34,6 +36,7 @@ LAYERS: dict[str, set[str]] = {
     "simulation": {"model", "controller", "reference", "errors"},
     "analysis": {"model", "controller", "design", "reference", "errors"},
     "robust": {"model", "controller", "reference", "simulation", "errors"},
+    "identify": {"model", "simulation", "errors"},
     # the file format
     "config": {"model", "controller", "design", "reference", "simulation", "robust", "errors"},
     # the only layer that turns a Config into core inputs
@@ -50,11 +53,26 @@ LAYERS: dict[str, set[str]] = {
         "version",
     },
     # requirement checks, baselines, diffs
-    "gate": {"pipeline", "config", "analysis", "robust", "errors", "version"},
+    "gate": {"pipeline", "config", "analysis", "robust", "simulation", "errors", "version"},
+    # the gain search of balbot tune, each candidate judged by the gate
+    "tune": {
+        "gate",
+        "pipeline",
+        "config",
+        "controller",
+        "design",
+        "reference",
+        "simulation",
+        "analysis",
+        "robust",
+        "errors",
+        "version",
+    },
     # the verified controller as code for the firmware (C from Jinja templates, compiled via ctypes)
     "export": {"pipeline", "config", "controller", "reference", "errors", "version"},
-    # figures, report, gate outputs
+    # figures, report, the outputs of the commands
     "present": {
+        "tune",
         "gate",
         "robust",
         "pipeline",
@@ -69,6 +87,7 @@ LAYERS: dict[str, set[str]] = {
     },
     # the command line
     "cli": {
+        "tune",
         "export",
         "present",
         "robust",
@@ -88,7 +107,7 @@ LAYERS: dict[str, set[str]] = {
 }
 """Layer -> the layers it may import."""
 
-CORE = ("model", "reference", "controller", "design", "simulation", "analysis", "robust")
+CORE = ("model", "reference", "controller", "design", "simulation", "analysis", "robust", "identify")
 FORBIDDEN_IN_CORE = ("matplotlib", "jinja2", "typer", "click", "rich", "markupsafe", "tomlkit")
 NO_CONFIG = CORE
 """Layers that must not know the config (they take RobotParams, gains and arrays)."""
@@ -226,6 +245,45 @@ def test_core_module_is_pure(name):
             pytest.fail(f"{name} uses global state ({', '.join(node.names)})")
     for dep in graph()[name]:
         assert layer_of(dep) != "config", f"{name} takes the config ({dep}): pass typed values instead"
+
+
+PRESENTED = {
+    "balbot_cli.gate.check": {"Check", "GateResult", "fmt_value"},
+    "balbot_cli.gate.diff": {"Change"},
+    "balbot_cli.gate.verdict": {"Verdict", "Robustness"},
+    "balbot_cli.gate.robust_summary": {"RobustSummary", "fall_limit_note"},
+}
+"""What presentation may take from the gate: the types it shows and their formatters."""
+
+
+@pytest.mark.parametrize("name", sorted(n for n in modules() if layer_of(n) == "present"))
+def test_presentation_never_checks_or_sweeps(name):
+    """``present`` shows a verdict: it imports no check, no sweep and no pipeline run."""
+    tree = ast.parse(modules()[name].read_text(encoding="utf-8"))
+    base = name.split(".")[:-1]
+    for node in ast.walk(tree):
+        if not isinstance(node, ast.ImportFrom):
+            continue
+        anchor = base[: len(base) - (node.level - 1)]
+        target = ".".join([*anchor, node.module or ""]) if node.level else node.module
+        names = {a.name for a in node.names}
+        assert not (target or "").startswith(("balbot_cli.pipeline.robust", "balbot_cli.gate.robust_checks")), (
+            f"{name} imports the robust sweep or its checks ({target})"
+        )
+        if target in PRESENTED:
+            assert names <= PRESENTED[target], f"{name} takes {sorted(names - PRESENTED[target])} from {target}"
+        elif (target or "").startswith("balbot_cli.gate"):
+            pytest.fail(f"{name} imports {target}: presentation takes only the types of PRESENTED from the gate")
+        if target == "balbot_cli.pipeline":
+            assert not names & {"run_pipeline", "summarize"}, f"{name} runs or summarises the pipeline"
+
+
+def test_no_command_imports_another():
+    """A command parses, calls the library, presents and writes: what two commands share lives below
+    them (``cli/common.py``, ``cli/output.py``, ``cli/reporting.py``, the library), not in a command."""
+    commands = {n for n in modules() if n.startswith("balbot_cli.cli.commands.")}
+    bad = [f"{name} imports {dep}" for name in sorted(commands) for dep in sorted(graph()[name] & commands)]
+    assert not bad, "commands importing commands:\n" + "\n".join(bad)
 
 
 def test_state_unpacking_matches_the_named_state():
@@ -392,3 +450,34 @@ def test_kernel_table_fields_are_the_unpacking_orders():
     params = tuple(inspect.signature(outer_core).parameters)
     start = params.index(OUTER_FIELDS[0])
     assert params[start : start + len(OUTER_FIELDS)] == OUTER_FIELDS
+
+
+def test_firmware_kernel_tables_are_the_controllers_and_sensors_layouts():
+    """The firmware kernel's dropout, excitation and controller-state tables are those of the
+    sensors and the sampled controller: a dropout row per measurement field (drop_core's),
+    the excitation's constants in the order of its fields, the controller's state as
+    STATE_FIELDS with sgn(d_v) where the kernel reads it."""
+    import inspect
+
+    from balbot_cli.controller import sampled
+    from balbot_cli.simulation.sensors import SensorModel, drop_core, dropout_draws
+    from balbot_cli.simulation.tables import (
+        CS_SGN,
+        EX_LFSR0,
+        EXCITATION_FIELDS,
+        N_CONTROLLER_STATE,
+        N_DROP,
+        N_EXCITATION,
+    )
+
+    assert dropout_draws(SensorModel(dropout_rate=0.5), 4).shape == (4, N_DROP)
+    lost = drop_core(tuple(float(i) for i in range(N_DROP)), [1.0] + [0.0] * (N_DROP - 1))
+    assert len(lost) == N_DROP and math.isnan(lost[0]) and lost[1:] == tuple(float(i) for i in range(1, N_DROP))
+    values = tuple(range(1, N_EXCITATION + 1))
+    assert sampled.Excitation(*values).constants() == tuple(float(v) for v in values)
+    assert len(sampled.NO_EXCITATION) == N_EXCITATION and EXCITATION_FIELDS[EX_LFSR0] == "lfsr0"
+    assert len(sampled.initial_state(3.0)) == N_CONTROLLER_STATE
+    tree = ast.parse(inspect.getsource(sampled.sampled_core))
+    (new,) = [n for n in ast.walk(tree) if isinstance(n, ast.Assign) and ast.unparse(n.targets[0]) == "new"]
+    names = [ast.unparse(e) for e in new.value.elts]
+    assert len(names) == N_CONTROLLER_STATE and names.index("sgn") == CS_SGN

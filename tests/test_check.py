@@ -13,9 +13,11 @@ import pytest
 from typer.testing import CliRunner
 
 from balbot_cli.cli import app
-from balbot_cli.config import Requirements, ScenarioLimits, load_config
-from balbot_cli.gate.requirements import GateResult, at_least, at_most, evaluate
+from balbot_cli.config import Limits, Requirements, load_config
+from balbot_cli.gate.check import GateResult, at_least, at_most
+from balbot_cli.gate.requirements import evaluate
 from balbot_cli.pipeline.gate_spec import limits_from
+from balbot_cli.pipeline.summary_types import DesignSummary, LoopSummary, ScenarioSummary, Summary
 from balbot_cli.present.checks import junit_xml, markdown_summary, verdict
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -233,41 +235,35 @@ def test_boundaries_equality_holds():
     assert not at_most(None, 10.0)  # never settled
 
 
-def _summary(pm=40.0, stable=True, settle=5.0, fell=False, lower=-7.0):
-    loop = {
-        "stable": stable,
-        "phase_margin_deg": pm,
-        "gain_margin_db": None,
-        "gain_margin_lower_db": lower,
-        "disk_margin": 0.7,
-        "delay_margin_s": 0.05,
-        "peak_sensitivity_db": 1.0,
-        "peak_complementary_db": 5.0,
-        "max_pole_real": -4.0 if stable else 0.5,
-    }
-    return {
-        "design": {"poles": [[-4.0, 0.0], [-6.0, 0.0], [-8.0, 0.0]], "yaw_pole": -8.0},
-        "tilt_loop": loop,
-        "yaw_loop": dict(loop, phase_margin_deg=90.0),
-        "scenarios": {
-            "s": {
-                "max_tilt_deg": 10.0,
-                "final_error": 0.01,
-                "settling_time": settle,
-                "peak_torque": 1.0,
-                "fell": fell,
-                "fell_at": 1.5 if fell else None,
-            }
-        },
-    }
+def _summary(pm=40.0, stable=True, settle=5.0, fell=False, lower=-7.0, disk=0.7):
+    loop = LoopSummary(
+        stable=stable,
+        phase_margin_deg=pm,
+        gain_margin_db=None,
+        gain_margin_lower_db=lower,
+        disk_margin=disk,
+        delay_margin_s=0.05,
+        peak_sensitivity_db=1.0,
+        peak_complementary_db=5.0,
+        max_pole_real=-4.0 if stable else 0.5,
+    )
+    design = DesignSummary(k10=-17.5, k11=-2.9, k20=-2.9, poles=((-4.0, 0.0), (-6.0, 0.0), (-8.0, 0.0)),
+                           yaw_k=8.0, yaw_pole=-8.0)  # fmt: skip
+    scenario = ScenarioSummary(
+        max_tilt_deg=10.0, final_error=0.01, settling_time=settle, peak_torque=1.0, fell=fell,
+        fell_at=1.5 if fell else None,
+    )  # fmt: skip
+    return Summary(
+        design=design, tilt_loop=loop, yaw_loop=replace(loop, phase_margin_deg=90.0), scenarios={"s": scenario}
+    )
 
 
 CFG = load_config(None)
-SCEN = (replace(CFG.scenarios[0], name="s", limits=ScenarioLimits(max_tilt_deg=10.0, max_settling_time=5.0)),)
+SCEN = (replace(CFG.scenarios[0], name="s", limits=Limits.of(max_tilt_deg=10.0, max_settling_time=5.0)),)
 
 
 def test_evaluate_at_the_boundary():
-    req = Requirements(min_phase_margin_deg=40.0, min_gain_margin_db=7.0)
+    req = Requirements.of(min_phase_margin_deg=40.0, min_gain_margin_db=7.0)
     checks = evaluate(limits_from(req, SCEN), _summary(pm=40.0, lower=-7.0))
     assert verdict(checks), [c for c in checks if not c.passed]
     checks = evaluate(limits_from(req, SCEN), _summary(pm=39.99))
@@ -275,9 +271,8 @@ def test_evaluate_at_the_boundary():
 
 
 def test_unstable_loop_fails_every_margin_even_if_margins_are_missing():
-    req = Requirements(min_phase_margin_deg=30.0, min_disk_margin=0.3)
-    s = _summary(pm=None, stable=False)
-    s["tilt_loop"]["disk_margin"] = None
+    req = Requirements.of(min_phase_margin_deg=30.0, min_disk_margin=0.3)
+    s = _summary(pm=None, stable=False, disk=None)
     checks = evaluate(limits_from(req), s)
     failed = {(c.scope, c.name) for c in checks if not c.passed}
     assert ("tilt_loop", "closed_loop_stable") in failed
@@ -328,10 +323,21 @@ def test_ci_examples_use_real_options():
         assert "--junit" in used and "--summary" in used and "--report" in used
 
 
-def test_regression_against_an_unstable_baseline_and_to_an_unstable_loop():
-    from balbot_cli.config import RegressionLimits
+def test_ci_examples_run_the_gate_whatever_file_a_pull_request_changes():
+    """No path filter: a pull request that edits only a waypoint CSV (or a log, or the
+    exported C) must still run the gate; a static filter cannot know what a config reads."""
+    import re
 
-    req = Requirements(regression=RegressionLimits(max_phase_margin_loss_deg=5.0))
+    gh = (ROOT / "examples" / "ci" / "github-actions.yml").read_text()
+    on = gh[gh.index("\non:") : gh.index("\npermissions:")]
+    assert "pull_request" in on and not re.search(r"^\s+paths(-ignore)?:", on, re.M), on
+    gl = (ROOT / "examples" / "ci" / "gitlab-ci.yml").read_text()
+    rules = gl[gl.index("  rules:") : gl.index("  script:")]
+    assert "merge_request_event" in rules and "changes:" not in rules.replace("`changes:`", ""), rules
+
+
+def test_regression_against_an_unstable_baseline_and_to_an_unstable_loop():
+    req = Requirements.of(max_phase_margin_loss_deg=5.0)
     good, bad = _summary(pm=60.0), _summary(pm=None, stable=False)
     checks = evaluate(limits_from(req), good, baseline=bad)
     reg = [c for c in checks if c.name == "max_phase_margin_loss_deg"]

@@ -367,7 +367,7 @@ def test_the_pipeline_runs_every_scenario_on_one_engine(monkeypatch, duration):
     want = "compiled" if enough else "scipy"
     assert {r.engine for r in res.runs} == {want}
     assert calls.count("cached") == (1 if enough else 0)
-    assert {s["engine"] for s in summarize(res)["scenarios"].values()} == {want}
+    assert {s.engine for s in summarize(res).scenarios.values()} == {want}
 
 
 @pytest.mark.slow

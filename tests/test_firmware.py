@@ -73,7 +73,7 @@ def test_sampled_step_with_exact_measurements_is_the_continuous_law():
         t = float(rng.uniform(0, 10))
         meas = (s[0], s[1], LAW.robot.r / LAW.robot.b * (s[2] - s[3]), s[4], s[5], s[6], s[7])
         sgn = float(rng.choice([-1.0, 1.0]))
-        state, out = c.step((sgn, 0.0, 0.0), meas, ref.raw(t))
+        state, out = c.step((sgn, *c.initial()[1:]), meas, ref.raw(t))
         want = control_torques(s, ref(t), replace(LAW, robot=replace(LAW.robot, tau_max=2.0)), state[0])
         assert np.allclose([out.tau1, out.tau2], want.tau, rtol=1e-13, atol=1e-13)
         assert np.allclose([out.tau1_requested, out.tau2_requested], want.tau_raw, rtol=1e-13, atol=1e-13)
@@ -85,7 +85,7 @@ def test_velocity_filter_is_the_exact_first_order_step():
     beta = 1 - math.exp(-2 * math.pi * 5.0 * 0.01)
     meas = (0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.5)
     state, _ = c.step(c.initial(), meas, REST.raw(0.0))
-    assert state[1:] == (1.0, 0.5)  # the first step starts the filter at the measurement
+    assert state[1:3] == (1.0, 0.5)  # the first step starts the filter at the measurement
     state, _ = c.step(state, (*meas[:5], 2.0, 0.0), REST.raw(0.0))
     assert state[1] == pytest.approx(1.0 + beta * 1.0, rel=1e-15)
     assert state[2] == pytest.approx(0.5 * (1 - beta), rel=1e-15)
@@ -301,7 +301,7 @@ def test_check_gates_the_firmware_runs_and_its_sampled_loops():
     from balbot_cli.pipeline import run_pipeline, summarize
 
     cfg = load_config(FIRMWARE_TOML)
-    summary = summarize(run_pipeline(cfg, cascade=False, loci=False))
+    summary = summarize(run_pipeline(cfg, cascade=False, loci=False)).to_json()
     assert summary["firmware"]["sample_time"] == 0.01 and summary["firmware"]["motor"]["kt"] == 0.5
     assert (summary["sample_time"], summary["delay"]) == (0.01, 0.002)
     fw = simulate_scenario(cfg, "line")
@@ -310,7 +310,7 @@ def test_check_gates_the_firmware_runs_and_its_sampled_loops():
     assert (
         summary["scenarios"]["line"]["max_tilt_deg"] != simulate_scenario(cfg, "line", ideal=True).metrics.max_tilt_deg
     )
-    assert "firmware" not in summarize(run_pipeline(CFG, cascade=False, loci=False))
+    assert "firmware" not in summarize(run_pipeline(CFG, cascade=False, loci=False)).to_json()
 
 
 @pytest.mark.slow

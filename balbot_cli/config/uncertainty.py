@@ -1,4 +1,4 @@
-"""The ``[uncertainty]`` and ``[robust.region]`` tables (``balbot robust``), and a sample's own config.
+"""The ``[uncertainty]`` and ``[robust.region]`` tables (``balbot robust``).
 
 ``[uncertainty]``::
 
@@ -35,7 +35,6 @@ truncation to physical values works, are in :mod:`balbot_cli.robust.sampling`.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from typing import Any
 
 from ..errors import ConfigError
@@ -43,7 +42,7 @@ from ..model import RobotParams
 from ..robust import ROBOT_KEYS, Distribution, Normal, PlantParameter, RegionSettings, Relative, Uncertainty, Uniform
 from ..simulation import FirmwareSettings, MotorModel, SensorModel
 from .bounds import RANGES
-from .firmware import MAX_DELAY_SAMPLES
+from .firmware import MAX_DELAY_SAMPLES, SENSOR_KEYS, sensor_value
 from .reader import Table, fmt_toml_value
 
 __all__ = [
@@ -53,8 +52,6 @@ __all__ = [
     "parse_region",
     "parse_robust_tables",
     "parse_uncertainty",
-    "robust_requirement_limits",
-    "sample_config_text",
 ]
 
 MAX_SAMPLES = 10_000_000
@@ -78,7 +75,7 @@ _UNITS = {
 
 PLANT_KEYS: dict[str, tuple[str, ...]] = {
     "motor": ("kt", "resistance", "supply_voltage"),
-    "sensors": ("tilt_noise_deg", "gyro_noise_dps", "gyro_bias_dps"),
+    "sensors": tuple(SENSOR_KEYS),
     "firmware": ("delay",),
 }
 """The firmware-model keys that may vary, by table (``[uncertainty.<table>]``)."""
@@ -158,8 +155,7 @@ def _plant_nominal(
             raise t.error(key, t.data[key], "[motor] is not set: there is no nominal motor to vary")
         return PlantParameter(name=name, nominal=float(getattr(motor, key)), low=rng.lo, high=rng.hi)
     model = sensors if sensors is not None else SensorModel()
-    field = {"tilt_noise_deg": model.tilt_noise, "gyro_noise_dps": model.gyro_noise, "gyro_bias_dps": model.gyro_bias}
-    return PlantParameter(name=name, nominal=math.degrees(field[key]), low=rng.lo, high=rng.hi)
+    return PlantParameter(name=name, nominal=sensor_value(model, key), low=rng.lo, high=rng.hi)
 
 
 def parse_uncertainty(
@@ -261,58 +257,6 @@ def parse_region(t: Table | None, fall_deg: float) -> RegionSettings | None:
     return RegionSettings(tilt_deg=tilt, tilt_rate_deg_s=rate, points=points, speed=speed, duration=duration)
 
 
-def sample_config_text(
-    text: str,
-    robot: RobotParams,
-    gains: tuple[float, float, float],
-    note: str,
-    plant: Mapping[str, Mapping[str, float]] | None = None,
-) -> str:
-    """A config's text with ``[robot]`` set to ``robot`` and the inner gains fixed, ``[uncertainty]`` dropped.
-
-    ``plant`` (:func:`~balbot_cli.robust.plant_of`) sets the sample's firmware-model keys
-    (``{"motor": {"kt": ...}}``) in their tables, creating ``[sensors]`` if needed.
-
-    The nominal controller (gains designed on the nominal robot) is written as the
-    gains k10, k11, k20 themselves, so that the sample's config runs the same controller
-    as the sweep; every number is written with round-trip precision. Comments and the
-    other tables are kept.
-
-    Raises
-    ------
-    ConfigError
-        When the text cannot be edited as TOML.
-    """
-    import tomlkit
-    from tomlkit.exceptions import TOMLKitError
-
-    try:
-        doc = tomlkit.parse(text)
-    except TOMLKitError as exc:
-        raise ConfigError(f"cannot edit the TOML: {exc}") from None
-    rob = doc["robot"]
-    for key in ROBOT_KEYS:
-        value = getattr(robot, key)
-        if value is None:
-            continue
-        rob[key] = tomlkit.item(float(value))
-    inner = doc["controller"]["inner"]
-    for key in ("poles", "lqr", "k10", "k11", "k20"):
-        if key in inner:
-            del inner[key]
-    for key, value in zip(("k10", "k11", "k20"), gains, strict=True):
-        inner[key] = float(value)
-    for table, values in (plant or {}).items():
-        if table not in doc:
-            doc[table] = tomlkit.table()
-        for key, value in values.items():
-            doc[table][key] = tomlkit.item(float(value))
-    if "uncertainty" in doc:
-        del doc["uncertainty"]
-    out = f"# {note}\n" + tomlkit.dumps(doc)
-    return out
-
-
 def parse_robust_tables(
     top: Table,
     robot: RobotParams,
@@ -326,24 +270,4 @@ def parse_robust_tables(
     return {
         "uncertainty": parse_uncertainty(top.sub("uncertainty", required=False), robot, firmware, sensors, motor),
         "region": parse_region(top.sub("robust", required=False), fall_deg),
-    }
-
-
-def robust_requirement_limits(t: Table) -> dict[str, float | None]:
-    """``min_robust_fraction`` and ``min_recoverable_tilt_deg`` of ``[requirements]``."""
-    return {
-        "min_robust_fraction": t.number(
-            "min_robust_fraction",
-            "fraction of the [uncertainty] samples meeting every requirement (balbot robust)",
-            default=None,
-            check=lambda v: 0 < v <= 1,
-            expected="in (0, 1]",
-        ),
-        "min_recoverable_tilt_deg": t.number(
-            "min_recoverable_tilt_deg",
-            "largest initial tilt recovered from rest, degrees ([robust.region])",
-            default=None,
-            check=lambda v: 0 < v < 90,
-            expected="in (0, 90)",
-        ),
     }

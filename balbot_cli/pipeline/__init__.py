@@ -8,6 +8,7 @@ core with typed values (``from_config``); ``run`` computes everything once and
 from .from_config import (
     analyze_config,
     design_of,
+    firmware_model_of,
     law_from_config,
     make_reference,
     resolve_gains,
@@ -17,14 +18,16 @@ from .from_config import (
     tracking_speed,
 )
 from .run import PipelineResult, run_pipeline
-from .summary import LOOP_KEYS, SUMMARY_FORMAT, summarize
+from .summary import SUMMARY_FORMAT, summarize
+from .summary_types import Summary
 
 __all__ = [
-    "LOOP_KEYS",
     "SUMMARY_FORMAT",
     "PipelineResult",
+    "Summary",
     "analyze_config",
     "design_of",
+    "firmware_model_of",
     "law_from_config",
     "make_reference",
     "resolve_gains",

@@ -11,32 +11,36 @@ the same, bit for bit, in one process or spread over a Dask cluster.
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..analysis import analyze_loop
+from ..analysis import analyze_loop, firmware_tilt_loop, firmware_yaw_loop
 from ..analysis.batch_margins import BatchMargins, tilt_margins_batch
-from ..analysis.loops import tilt_loop, yaw_loop
-from ..analysis.sampled import sampled_loop
+from ..analysis.loops import yaw_loop
+from ..catalogue import requirements
 from ..config import Config, Scenario
+from ..config.firmware import firmware_with, sensors_with
 from ..controller import ControlLaw
 from ..errors import ConfigError
-from ..robust import RegionMap, draw_samples, plant_of, region_of_attraction, robot_of
-from ..simulation import FirmwareSettings, MotorModel, SensorModel
+from ..robust import FirmwarePlant, RegionMap, draw_samples, plant_of, region_of_attraction, robot_of
+from ..simulation import COMPILED_METHODS, FirmwareSettings, MotorModel, SensorModel
 from ..simulation.batch import BatchResult, ReferenceSpec, simulate_batch
 from ..simulation.firmware_batch import simulate_firmware_batch
-from .from_config import law_from_config, scenario_initial_state
-from .summary import _loop_summary
+from .executor import Executor, InProcess
+from .from_config import firmware_model_of, law_from_config, scenario_initial_state
+from .summary import loop_summary
+from .summary_types import LoopSummary
 
 __all__ = [
     "DEFAULT_CHUNK",
     "Chunk",
     "RobustRun",
+    "SampledLoops",
+    "chunk_task",
+    "firmware_plant",
     "needs_margins",
     "plant_models",
     "run_chunk",
@@ -47,19 +51,18 @@ __all__ = [
 DEFAULT_CHUNK = 250
 """Samples per chunk (the unit of work of a worker)."""
 
-_LOOP_LIMITS = (
-    "min_phase_margin_deg",
-    "min_gain_margin_db",
-    "min_disk_margin",
-    "min_delay_margin_s",
-    "max_sensitivity_db",
-    "max_pole_real",
-)
-
 
 def needs_margins(config: Config) -> bool:
-    """Whether the requirements need the tilt loop of every sample (a loop limit is set)."""
-    return any(getattr(config.requirements, k) is not None for k in _LOOP_LIMITS)
+    """Whether the requirements need the tilt loop of every sample.
+
+    They do when a requirement judged per sample (:attr:`~balbot_cli.catalogue.Requirement.per_sample`)
+    reads the loop: a loop limit, or a design limit (the sample's closed-loop poles).
+    """
+    return any(
+        config.requirements.get(r.key) is not None
+        for r in requirements()
+        if r.per_sample and r.scope in ("loop", "design")
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -76,12 +79,12 @@ class Chunk:
         One per scenario (config order).
     margins : BatchMargins or None
         Tilt-loop margins, when the requirements need them.
-    sampled : tuple of dict or None
+    sampled : tuple of SampledLoops or None
         With ``[firmware]`` and the margins: each sample's sampled loops at the firmware's
-        sample time and the sample's own delay (``tilt_loop_sampled``,
-        ``yaw_loop_sampled``, as in :func:`balbot_cli.pipeline.summarize`).
-    seconds : dict of str to float
-        Wall time of the chunk's parts (simulation, margins), s.
+        sample time and the sample's own delay.
+    timings : dict of str to float
+        Wall time of the chunk's parts (simulation, margins), s: not part of the result
+        (not compared; ``balbot robust --timings`` shows them).
     """
 
     start: int
@@ -89,8 +92,8 @@ class Chunk:
     values: np.ndarray
     runs: tuple[BatchResult, ...]
     margins: BatchMargins | None
-    seconds: dict[str, float]
-    sampled: tuple[dict[str, Any], ...] | None = None
+    timings: dict[str, float] = field(default_factory=dict, compare=False)
+    sampled: tuple[SampledLoops, ...] | None = None
 
 
 def _laws(config: Config, values: np.ndarray) -> list[ControlLaw]:
@@ -131,26 +134,41 @@ def run_chunk(config: Config, start: int, stop: int, margins: bool) -> Chunk:
         values=values,
         runs=tuple(runs),
         margins=bm,
-        seconds={"simulation": t1 - t0, "margins": t2 - t1},
+        timings={"simulation": t1 - t0, "margins": t2 - t1},
         sampled=sampled,
     )
 
 
-def _sampled_loops(config: Config, law: ControlLaw, row: Sequence[float]) -> dict[str, Any]:
-    """A sample's loops as its firmware samples them: ZOH at the sample time, its own delay.
+@dataclass(frozen=True, kw_only=True)
+class SampledLoops:
+    """One sample's loops as its firmware runs them (the summary's ``tilt_loop_sampled``, ``yaw_loop_sampled``)."""
+
+    tilt_loop_sampled: LoopSummary
+    yaw_loop_sampled: LoopSummary
+
+
+def _sampled_loops(config: Config, law: ControlLaw, row: Sequence[float]) -> SampledLoops:
+    """A sample's loops as its firmware runs them: ZOH at the sample time, its own delay,
+    the velocity filter and the measurement path (:mod:`balbot_cli.analysis.firmware_loop`).
 
     The exact analysis of :func:`balbot_cli.analysis.analyze` (what ``balbot check`` gates
-    on for the nominal robot), one sample at a time (about 0.1 s each).
+    on for the nominal robot), one sample at a time (about 0.2 s each).
     """
     assert config.uncertainty is not None
-    firmware, _, _ = plant_models(config, config.uncertainty.names, row)
-    ts, delay = firmware.sample_time, firmware.delay
-    tilt = sampled_loop(tilt_loop(law.robot, law.gains), ts, delay)
-    yaw = sampled_loop(yaw_loop(law.yaw.k), ts, delay)
-    return {
-        "tilt_loop_sampled": _loop_summary(analyze_loop(tilt)),
-        "yaw_loop_sampled": _loop_summary(analyze_loop(yaw)),
-    }
+    firmware, sensors, _ = plant_models(config, config.uncertainty.names, row)
+    fw = firmware_model_of(config, firmware.sample_time, firmware.delay, firmware=firmware, sensors=sensors)
+    tilt = firmware_tilt_loop(law.robot, law.gains, fw)
+    yaw = firmware_yaw_loop(law.yaw.k, fw)
+    return SampledLoops(
+        tilt_loop_sampled=loop_summary(analyze_loop(tilt)), yaw_loop_sampled=loop_summary(analyze_loop(yaw))
+    )
+
+
+def firmware_plant(config: Config) -> FirmwarePlant | None:
+    """The loop the firmware runs (``[firmware]``, ``[sensors]``, ``[motor]``), or ``None``."""
+    if config.firmware is None:
+        return None
+    return FirmwarePlant(firmware=config.firmware, sensors=config.sensors, motor=config.motor)
 
 
 def plant_models(
@@ -165,15 +183,9 @@ def plant_models(
     plant = plant_of(names, row)
     firmware, sensors, motor = config.firmware, config.sensors, config.motor
     if "firmware" in plant:
-        firmware = dataclasses.replace(firmware, **plant["firmware"])
+        firmware = firmware_with(firmware, plant["firmware"])
     if "sensors" in plant:
-        s, deg = sensors if sensors is not None else SensorModel(), plant["sensors"]
-        sensors = dataclasses.replace(
-            s,
-            tilt_noise=math.radians(deg["tilt_noise_deg"]) if "tilt_noise_deg" in deg else s.tilt_noise,
-            gyro_noise=math.radians(deg["gyro_noise_dps"]) if "gyro_noise_dps" in deg else s.gyro_noise,
-            gyro_bias=math.radians(deg["gyro_bias_dps"]) if "gyro_bias_dps" in deg else s.gyro_bias,
-        )
+        sensors = sensors_with(sensors, plant["sensors"])
     if "motor" in plant:
         assert motor is not None  # the config refuses to vary a motor it does not have
         motor = dataclasses.replace(motor, **plant["motor"])
@@ -232,20 +244,21 @@ class RobustRun:
         Scenario name -> metrics of every sample.
     margins : BatchMargins or None
         Tilt-loop margins of every sample (when a loop requirement is set).
-    sampled : tuple of dict or None
+    sampled : tuple of SampledLoops or None
         With ``[firmware]`` and the margins: each sample's sampled loops (see :class:`Chunk`).
-    yaw_loop : dict
+    yaw_loop : LoopSummary
         The yaw loop's summary (``L = k/s`` does not depend on the robot).
     yaw_pole : float
         The yaw error pole -k, 1/s.
     region : RegionMap or None
-        Region of attraction of the nominal robot (the continuous loop, also with
-        ``[firmware]``: the map is of the control law itself).
+        Region of attraction of the nominal robot (with ``[firmware]`` on the loop the
+        firmware runs, :func:`firmware_plant`).
     model : str
         ``"continuous"`` (batch engine) or ``"firmware"`` (the firmware-faithful loop,
         compiled too).
-    seconds : dict of str to float
-        Wall time by part, s (simulation and margins summed over chunks).
+    timings : dict of str to float
+        Wall time by part, s (simulation and margins summed over chunks): not part of the
+        result (not compared, in no output but ``balbot robust --timings``).
     """
 
     config: Config
@@ -254,12 +267,12 @@ class RobustRun:
     values: np.ndarray
     runs: dict[str, BatchResult]
     margins: BatchMargins | None
-    yaw_loop: dict[str, Any]
+    yaw_loop: LoopSummary
     yaw_pole: float
     region: RegionMap | None
     model: str
-    seconds: dict[str, float]
-    sampled: tuple[dict[str, Any], ...] | None = None
+    timings: dict[str, float] = field(default_factory=dict, compare=False)
+    sampled: tuple[SampledLoops, ...] | None = None
 
     @property
     def samples(self) -> int:
@@ -267,20 +280,10 @@ class RobustRun:
         return int(self.values.shape[0])
 
 
-Executor = Callable[[Config, Sequence[tuple[int, int]], bool, Callable[[int], None] | None], list[Chunk]]
-"""``(config, [(start, stop), ...], margins, progress) -> chunks in order``; progress gets the samples done."""
-
-
-def in_process(
-    config: Config, bounds: Sequence[tuple[int, int]], margins: bool, progress: Callable[[int], None] | None
-) -> list[Chunk]:
-    """Run the chunks one after the other in this process (the default executor)."""
-    out = []
-    for a, b in bounds:
-        out.append(run_chunk(config, a, b, margins))
-        if progress is not None:
-            progress(b - a)
-    return out
+def chunk_task(job: tuple[Config, bool], bounds: tuple[int, int]) -> Chunk:
+    """One unit of work of a sweep for an :class:`~balbot_cli.pipeline.executor.Executor`: :func:`run_chunk`."""
+    config, margins = job
+    return run_chunk(config, bounds[0], bounds[1], margins)
 
 
 def _concat(parts: Sequence[BatchResult]) -> BatchResult:
@@ -307,7 +310,7 @@ def run_robust(
     samples: int | None = None,
     seed: int | None = None,
     chunk: int = DEFAULT_CHUNK,
-    executor: Executor = in_process,
+    executor: Executor | None = None,
     progress: Callable[[int], None] | None = None,
     region: bool = True,
     margins: bool | None = None,
@@ -322,8 +325,9 @@ def run_robust(
         Override ``[uncertainty] samples`` and ``seed``.
     chunk : int
         Samples per chunk.
-    executor : callable
-        Runs the chunks (:func:`in_process`, or the Dask executor of the CLI).
+    executor : Executor or None
+        Runs the chunks (:class:`~balbot_cli.pipeline.executor.InProcess` by default, or
+        a Dask cluster: :func:`~balbot_cli.pipeline.executor.dask_executor`).
     progress : callable or None
         Called with the number of samples finished, after each chunk.
     region : bool
@@ -343,14 +347,15 @@ def run_robust(
     need = needs_margins(config) if margins is None else margins
     bounds = [(a, min(a + chunk, unc.samples)) for a in range(0, unc.samples, chunk)]
     t0 = time.perf_counter()
-    chunks = executor(config, bounds, need, progress)
+    done = None if progress is None else (lambda c: progress(c.stop - c.start))
+    chunks = (executor or InProcess()).map(chunk_task, (config, need), bounds, done)
     t1 = time.perf_counter()
     law = law_from_config(config)
     runs = {sc.name: _concat([c.runs[j] for c in chunks]) for j, sc in enumerate(config.scenarios)}
     yaw = analyze_loop(yaw_loop(law.yaw.k))
     rmap = None
     if region and config.region is not None:
-        rmap = region_of_attraction(law, config.region, config.simulation)
+        rmap = region_of_attraction(law, config.region, config.simulation, firmware=firmware_plant(config))
     t2 = time.perf_counter()
     values = np.concatenate([c.values for c in chunks]) if chunks else np.zeros((0, len(unc.parameters)))
     values.setflags(write=False)
@@ -362,14 +367,14 @@ def run_robust(
         runs=runs,
         margins=_concat_margins([c.margins for c in chunks]) if need else None,
         sampled=None if any(c.sampled is None for c in chunks) else tuple(x for c in chunks for x in (c.sampled or ())),
-        yaw_loop=_loop_summary(yaw),
+        yaw_loop=loop_summary(yaw),
         yaw_pole=-law.yaw.k,
         region=rmap,
         model="continuous" if config.firmware is None else "firmware",
-        seconds={
+        timings={
             "sweep": t1 - t0,
-            "simulation": sum(c.seconds["simulation"] for c in chunks),
-            "margins": sum(c.seconds["margins"] for c in chunks),
+            "simulation": sum(c.timings["simulation"] for c in chunks),
+            "margins": sum(c.timings["margins"] for c in chunks),
             "region": t2 - t1,
         },
     )
@@ -378,10 +383,15 @@ def run_robust(
 def sample_config(run: RobustRun, k: int) -> str:
     """The config text of sample ``k``: its robot, the nominal gains, no ``[uncertainty]``.
 
-    ``balbot simulate --config`` on it reproduces sample ``k``'s runs (the single-run
-    simulator; the sweep's batch engine agrees with it to 1e-6).
+    ``balbot simulate --config`` on it reproduces sample ``k``'s runs: the config pins the
+    engine the sweep ran (``[simulation] engine = "compiled"``, the batch kernel as a
+    single run, with ``method = "RK45"`` when the config's was a stiff one: the kernel
+    integrates with Dormand-Prince 5(4)), so each metric equals the sweep's row to
+    round-off (1e-9). A ``[firmware]`` sweep runs the compiled firmware loop, a single
+    run the firmware loop of :func:`~balbot_cli.simulation.simulate_firmware`: they
+    agree to 1e-6.
     """
-    from ..config.uncertainty import sample_config_text
+    from ..config.edit import sample_config_text
 
     if not 0 <= k < run.samples:
         raise ConfigError(f"--export-sample {k}: expected a sample index in [0, {run.samples - 1}]")
@@ -393,4 +403,9 @@ def sample_config(run: RobustRun, k: int) -> str:
         "its robot, the nominal gains"
     )
     plant = plant_of(run.names, run.values[k])
-    return sample_config_text(run.config.text, robot, (g.k10, g.k11, g.k20), note, plant)
+    settings: list[tuple[str, str, object]] = []
+    if run.model == "continuous":
+        settings.append(("simulation", "engine", "compiled"))
+        if run.config.simulation.method not in COMPILED_METHODS:
+            settings.append(("simulation", "method", "RK45"))
+    return sample_config_text(run.config.text, robot, (g.k10, g.k11, g.k20), note, plant, settings)

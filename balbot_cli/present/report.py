@@ -23,7 +23,6 @@ the figures in :mod:`.report_figures`. This module puts them together and render
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import hashlib
 from collections.abc import Callable, Iterator, Mapping
@@ -35,8 +34,11 @@ from typing import Any
 
 from .. import __version__
 from ..config import DEFAULT_CONFIG_NAME
-from ..gate.requirements import GateResult
+from ..gate.check import Check, GateResult
+from ..gate.verdict import Verdict
 from ..numfmt import fmt_complex, fmt_num
+from ..pipeline import PipelineResult
+from ..pipeline.summary_types import Summary
 from .report_common import ReportError
 from .report_design import design_section, robot_section
 from .report_figures import (
@@ -152,7 +154,9 @@ class _DrawnOnFirstUse(Mapping[str, EmbeddedFigure]):
 # --------------------------------------------------------------------------- provenance
 
 
-def _provenance(result: Any, env: ReportEnvironment, baseline_label: str | None, baseline: dict | None) -> dict:
+def _provenance(
+    result: PipelineResult, env: ReportEnvironment, baseline_label: str | None, baseline: Summary | None
+) -> dict[str, Any]:
     cfg = result.config
     sha = hashlib.sha256(cfg.text.encode("utf-8")).hexdigest()
     source = cfg.source
@@ -166,9 +170,9 @@ def _provenance(result: Any, env: ReportEnvironment, baseline_label: str | None,
         ("git commit", env.git_commit or "none"),
     ]
     if baseline_label is not None:
-        bconf = (baseline or {}).get("config") or {}
+        bconf = None if baseline is None else baseline.config
         rows.append(("baseline", baseline_label))
-        rows.append(("baseline config SHA-256", str(bconf.get("sha256", "unknown"))))
+        rows.append(("baseline config SHA-256", "unknown" if bconf is None else bconf.sha256))
     s = cfg.simulation
     rows.append(("solver", f"solve_ivp {s.method}, rtol = {fmt_num(s.rtol)}, atol = {fmt_num(s.atol)}"))
     rows.append(("python", env.python))
@@ -180,7 +184,7 @@ def _provenance(result: Any, env: ReportEnvironment, baseline_label: str | None,
 # --------------------------------------------------------------------------- context
 
 
-def _firmware_section(result: Any, figure_format: str) -> dict[str, Any] | None:
+def _firmware_section(result: PipelineResult, figure_format: str) -> dict[str, Any] | None:
     """The firmware partial's context (:func:`~balbot_cli.present.report_firmware.firmware_context`)."""
     from markupsafe import Markup
 
@@ -193,7 +197,7 @@ def _firmware_section(result: Any, figure_format: str) -> dict[str, Any] | None:
     return firmware_context(result, embed, fmt_num)
 
 
-def _robustness_section(result: Any, figure_format: str) -> dict[str, Any] | None:
+def _robustness_section(result: PipelineResult, judged: Verdict, figure_format: str) -> dict[str, Any] | None:
     """The robustness partial's context (:func:`~balbot_cli.present.report_robust.robustness_context`)."""
     from markupsafe import Markup
 
@@ -203,18 +207,18 @@ def _robustness_section(result: Any, figure_format: str) -> dict[str, Any] | Non
         markup = embed_figure(fig, figure_format, prefix=f"{key}-", title=caption)
         return EmbeddedFigure(id=f"fig-{key}", markup=Markup(markup), caption=caption, wide=True)
 
-    return robustness_context(result.config, embed, fmt_num, getattr(result, "robust", None))
+    return robustness_context(result.config, embed, fmt_num, judged)
 
 
 def build_context(
-    result: Any,
+    result: PipelineResult,
+    judged: Verdict,
     env: ReportEnvironment,
     *,
-    baseline: dict | None = None,
+    baseline: Summary | None = None,
     baseline_label: str | None = None,
     figure_format: str = "svg",
     figures: Mapping[str, EmbeddedFigure] | None = None,
-    gate: GateResult | None = None,
     workers: Any = None,
 ) -> dict[str, Any]:
     """The template context of a report: formatted strings and embedded figures.
@@ -223,11 +227,14 @@ def build_context(
     ----------
     result : PipelineResult
         Design, analysis and runs of the config.
+    judged : Verdict
+        Its verdict (:func:`balbot_cli.gate.verdict.verdict`, with the baseline): every
+        check and the robust sweep the report shows; the report computes none itself.
     env : ReportEnvironment
         Date, git commit and versions to state.
-    baseline : dict or None
-        Summary (:func:`~balbot_cli.pipeline.summarize`) to compare with; enables the
-        regression requirements and the "what changed" section.
+    baseline : Summary or None
+        Summary (:func:`~balbot_cli.pipeline.summarize`) to compare with: the "what
+        changed" section.
     baseline_label : str or None
         How the baseline is named (its path).
     figure_format : {"svg", "png"}
@@ -235,9 +242,6 @@ def build_context(
     figures : mapping or None
         Pre-rendered figures (:func:`render_figures`); when ``None`` they are drawn
         here, once the first section that shows one needs them (the tables before).
-    gate : GateResult or None
-        The gate's verdict when the caller has it (``balbot check --report``);
-        evaluated here otherwise.
     workers : FigureWorkers or None
         Worker processes that draw alongside this process (:func:`render_figures`).
 
@@ -249,23 +253,16 @@ def build_context(
         baseline), ``provenance``, ``checks`` (the :class:`~balbot_cli.requirements.Check`
         tuple).
     """
-    from ..gate.diff import summary_diff
-    from ..gate.requirements import evaluate_gate
-    from ..pipeline import summarize
-
     cfg = result.config
-    summary = summarize(result)
-    robustness = _robustness_section(result, figure_format)
-    if gate is None:
-        gate = evaluate_gate(summary, baseline)
-        if robustness is not None:  # the gate of `balbot check --report` has them already
-            gate = dataclasses.replace(gate, checks=gate.checks + tuple(robustness["checks"]))
+    summary = judged.summary
+    gate = judged.gate
+    robustness = _robustness_section(result, judged, figure_format)
     checks = gate.checks
     if figures is None:
         figures = _DrawnOnFirstUse(lambda: render_figures(result, figure_format, workers))
     changes = None
-    if baseline is not None:
-        changes = changes_section(summary_diff(baseline, summary), baseline, baseline_label or "baseline")
+    if baseline is not None and judged.changes is not None:
+        changes = changes_section(judged.changes, baseline, baseline_label or "baseline")
     prov = _provenance(result, env, baseline_label, baseline)
     sections = [
         ("verdict", "Verdict"),
@@ -341,7 +338,8 @@ def render_html(context: Mapping[str, Any], templates: Path | None = None) -> st
     import jinja2
 
     try:
-        return _environment(str(templates or template_dir())).get_template("base.html.j2").render(**context)
+        html: str = _environment(str(templates or template_dir())).get_template("base.html.j2").render(**context)
+        return html
     except jinja2.TemplateError as exc:
         raise ReportError(f"cannot render the report: {exc}") from None
 
@@ -384,7 +382,7 @@ class Report:
     """
 
     html: str
-    checks: tuple
+    checks: tuple[Check, ...]
     gate: GateResult
 
     @property
@@ -394,14 +392,14 @@ class Report:
 
 
 def make_report(
-    result: Any,
+    result: PipelineResult,
+    judged: Verdict,
     env: ReportEnvironment,
     *,
-    baseline: dict | None = None,
+    baseline: Summary | None = None,
     baseline_label: str | None = None,
     figure_format: str = "svg",
     progress: Callable[[str], None] | None = None,
-    gate: GateResult | None = None,
     workers: Any = None,
 ) -> Report:
     """Build the context and render the page (see :func:`build_context`).
@@ -420,11 +418,11 @@ def make_report(
         _compile_templates()  # while the workers draw
     ctx = build_context(
         result,
+        judged,
         env,
         baseline=baseline,
         baseline_label=baseline_label,
         figure_format=figure_format,
-        gate=gate,
         workers=workers,
     )
     return Report(html=render_html(ctx), checks=tuple(ctx["checks"]), gate=ctx["gate"])

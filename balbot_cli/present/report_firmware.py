@@ -10,6 +10,8 @@ import math
 from collections.abc import Callable
 from typing import Any
 
+from ..pipeline import PipelineResult
+
 __all__ = ["FIRMWARE_METRICS", "firmware_context"]
 
 FIRMWARE_METRICS = (
@@ -59,7 +61,7 @@ def _settings_rows(cfg: Any, fmt: Callable[[Any], str]) -> list[dict[str, str]]:
 
 
 def firmware_context(
-    result: Any, embed: Callable[[Any, str, str], Any], fmt: Callable[[Any], str]
+    result: PipelineResult, embed: Callable[[Any, str, str], Any], fmt: Callable[[Any], str]
 ) -> dict[str, Any] | None:
     """Context of the firmware section, or ``None`` for a config without ``[firmware]``.
 
@@ -73,6 +75,7 @@ def firmware_context(
         The report's number formatter.
     """
     from .plots_sim import firmware_comparison_figure
+    from .simulate_text import engine_text
 
     cfg = result.config
     if cfg.firmware is None:
@@ -105,6 +108,7 @@ def firmware_context(
                 "name": run.scenario,
                 "status": run.status,
                 "ideal_status": None if other is None else other.status,
+                "ideal_engine": None if other is None else engine_text(cfg, other.engine, firmware=False),
                 "fell": run.metrics.fell,
                 "rows": rows,
                 "figure": figure,

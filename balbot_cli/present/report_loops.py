@@ -6,7 +6,8 @@ from collections.abc import Mapping
 from typing import Any
 
 from ..figures import LOOP_FIGURES, Figure
-from ..numfmt import NOT_APPLICABLE, fmt_num
+from ..numfmt import NOT_APPLICABLE, fmt_margin, fmt_num
+from ..pipeline import PipelineResult
 from .report_common import cell, fmt_list
 from .report_figures import ANALYSIS_FIGURES, EmbeddedFigure
 
@@ -25,7 +26,7 @@ def _margin_text(m: Any, f: Figure) -> str:
         if getattr(m, f.parent) is None:
             return NOT_APPLICABLE  # the margin it belongs to does not exist
         return fmt_num(value, none=NOT_APPLICABLE)
-    return fmt_num(f.shown(value))
+    return fmt_margin(f.shown(value), toward_zero=f.worse == "toward_zero")  # the rule analyze's table follows
 
 
 def _loops(a: Any) -> list[tuple[str, str, Any]]:
@@ -53,7 +54,7 @@ def _locus_name(rl: Any) -> tuple[str, str]:
     return names.get(rl.name, (rl.name, ""))
 
 
-def analysis_section(result: Any, figures: Mapping[str, EmbeddedFigure]) -> dict[str, Any]:
+def analysis_section(result: PipelineResult, figures: Mapping[str, EmbeddedFigure]) -> dict[str, Any]:
     """The analysis section: the margins table of every loop, poles, root-locus ranges, cascade, figures."""
     a = result.analysis
     loops = _loops(a)

@@ -6,7 +6,9 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from ..catalogue import requirement
 from ..numfmt import NOT_APPLICABLE, fmt_num
+from ..pipeline import PipelineResult
 from .report_common import cell
 from .report_figures import EmbeddedFigure
 
@@ -33,13 +35,6 @@ _INITIAL = (
     ("theta_dot", "rad/s"),
     ("alpha_dot", "rad/s"),
 )
-_LIMITS = (
-    ("max_tilt_deg", "deg"),
-    ("max_final_error", "m"),
-    ("max_settling_time", "s"),
-    ("max_torque", "N m"),
-    ("max_saturated_time", "s"),
-)
 
 
 _OPTION_UNITS = {"radius": "m", "center": "m", "speed": "m/s", "start": "m", "heading": "rad", "size": "m",
@@ -64,9 +59,10 @@ def _fmt_option(name: str, value: Any) -> str:
     return str(value)
 
 
-def scenarios_section(result: Any, figures: Mapping[str, EmbeddedFigure]) -> list[dict[str, Any]]:
+def scenarios_section(result: PipelineResult, figures: Mapping[str, EmbeddedFigure]) -> list[dict[str, Any]]:
     """The simulations section: per scenario its definition, metrics and figures."""
     from .plots_sim import SIM_FIGURES
+    from .simulate_text import engine_text
 
     cfg = result.config
     out = []
@@ -95,9 +91,7 @@ def scenarios_section(result: Any, figures: Mapping[str, EmbeddedFigure]) -> lis
                      "unit": ""})  # fmt: skip
         options = [{"name": k, "value": _fmt_option(k, v)} for k, v in scen.options]
         initial = ", ".join(f"{k} = {fmt_num(getattr(scen.initial, k))} {u}" for k, u in _INITIAL)
-        limits = [
-            f"{k} = {fmt_num(getattr(scen.limits, k))} {u}" for k, u in _LIMITS if getattr(scen.limits, k) is not None
-        ]
+        limits = [f"{k} = {fmt_num(v)} {requirement(k).unit}" for k, v in scen.limits.values]
         out.append(
             {
                 "id": f"scenario-{i + 1}",
@@ -109,6 +103,7 @@ def scenarios_section(result: Any, figures: Mapping[str, EmbeddedFigure]) -> lis
                 "initial": initial,
                 "duration": fmt_num(scen.duration),
                 "limits": ", ".join(limits) or "none",
+                "engine": engine_text(cfg, run.engine, firmware=cfg.firmware is not None),
                 "metrics": rows,
                 "figures": [
                     figures[f"scenario/{i}/{stem}"] for stem, _ in SIM_FIGURES if f"scenario/{i}/{stem}" in figures

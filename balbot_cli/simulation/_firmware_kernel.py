@@ -2,15 +2,19 @@
 
 The firmware-faithful loop of :func:`~balbot_cli.simulation.simulate_firmware` for many
 robots, with the functions that loop calls compiled as they are: the sampled controller
-(``sampled_core``), the sensors (``measure_core``, with the generator's draws passed in),
-the motor limit (``motor_torque``), the plant (``dynamics_core``) and the outer law for
-the logged tracking error. Between two instants (a controller sample, a command
-reaching the motors, the end) the command is constant and the plant is integrated by
-the stepper of :mod:`._batch_kernel` (Dormand-Prince 5(4) at the simulation tolerances,
-its first trial step the whole interval, as the single run's DOP853), the fall located
-by bisection on its dense output. The metrics are those of ``compute_metrics`` on the
+(``sampled_core``: its fault policy, then ``sampled_law``, with the identification
+excitation of ``[firmware.excitation]``; its state the flat tuple of
+``sampled.STATE_FIELDS``), the sensors (``measure_core`` and ``drop_core``, with the
+generators' draws passed in), the motor limit (``motor_torque``), the plant
+(``dynamics_core``) and the outer law for the logged tracking error. Between two instants
+(a controller sample, a command reaching the motors, the end) the command is constant and
+the plant is integrated by the stepper of :mod:`._stepper` (Dormand-Prince 5(4) at the
+simulation tolerances, its first trial step the whole interval, as the single run's
+DOP853), the fall located by bisection on its dense output
+(:func:`._batch_kernel.locate_fall`). The metrics are those of ``compute_metrics`` on the
 single run's logged signals: the true tracking error d, the torque applied (the command
-in force through the motor limit), the one requested, and whether they differ.
+in force through the motor limit), the one requested, and whether they differ. Every
+table is sized and indexed by the names of :mod:`.tables`.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
-from ..controller.sampled import sampled_core
+from ..controller.sampled import _hold, initial_state, lfsr_shift, sampled_core, sampled_law
 from ..controller.switching import initial_sign, switch_sign
 from ..model import ALPHA, OMEGA3, OMEGA4, OMEGA5, PHI1, PHI2, X, Y
 from ._batch_kernel import (
@@ -46,12 +50,14 @@ from ._batch_kernel import (
 )
 from ._stepper import N_STAGES, advance, dense, integrator, jit
 from .motor import motor_torque
-from .sensors import _angle, measure_core
+from .sensors import _angle, drop_core, measure_core
 from .tables import (
     C_TAU1,
     C_TAU1_REQ,
     C_TAU2,
     C_TAU2_REQ,
+    CS_SGN,
+    EX_LFSR0,
     MC_B2R,
     MC_INV_R,
     MC_RB,
@@ -60,6 +66,7 @@ from .tables import (
     MO_RESISTANCE,
     MO_VOLTAGE,
     N_COMMAND,
+    N_EXCITATION,
     N_INNER,
     N_METRICS,
     N_MODEL,
@@ -73,14 +80,19 @@ Arr = npt.NDArray[np.float64]
 Consts = Any
 
 
-sampled_nb = compiled(
-    sampled_core,
+law_nb = compiled(
+    sampled_law,
     outer_core=outer_nb,
     inner_core=inner_nb,
     initial_sign=numba.njit(initial_sign, nogil=True),
     switch_sign=numba.njit(switch_sign, nogil=True),
 )
+sampled_nb = compiled(
+    sampled_core, sampled_law=law_nb, _hold=numba.njit(_hold, nogil=True), lfsr_shift=numba.njit(lfsr_shift, nogil=True)
+)
+initial_nb = numba.njit(initial_state, nogil=True)
 measure_nb = compiled(measure_core, _angle=numba.njit(_angle, nogil=True))
+drop_nb = numba.njit(drop_core, nogil=True)
 motor_nb = numba.njit(motor_torque, nogil=True)
 
 INSTANT = 1e-9
@@ -163,6 +175,9 @@ def run_firmware_one(
     sensing: int,
     sc: Consts,
     noise: Arr,
+    drop: Arr,
+    max_hold: float,
+    exc: Consts,
     motor: Arr,
     rtol: float,
     atol: float,
@@ -173,6 +188,9 @@ def run_firmware_one(
     final: Arr,
 ) -> None:
     """One firmware-faithful run: its metric row (METRIC_COLUMNS) and last logged state.
+
+    ``drop`` is the dropout table (DROP_COLUMNS, one row of zeros: none), ``max_hold`` the
+    fault policy's bridge (samples), ``exc`` the excitation row (EXCITATION_FIELDS).
 
     Between two instants the plant is integrated by the stepper of :mod:`._stepper` (its
     first trial step the whole interval); after ``max_nfev`` evaluations the run stops
@@ -186,8 +204,8 @@ def run_firmware_one(
     a1, a2, a3, d0, a0 = outer
     x = x0.copy()
     t = 0.0
-    sgn, v_f, thd_f = 0.0, 0.0, 0.0
-    log_sgn = 1.0  # sgn(d_v) of the last sample (1 before any)
+    cs = initial_nb(max_hold, exc[EX_LFSR0])  # the controller's state (CONTROLLER_STATE_FIELDS)
+    log_sgn = 1.0  # sgn(d_v) of the last sample (1 before any, or at a restart)
     odo = (x0[X], x0[Y], 0.0, 0.0, 0.0, False)
     k = 0  # samples taken
     n_applied = 0  # commands in force so far
@@ -213,15 +231,15 @@ def run_firmware_one(
                 meas = (x[X], x[Y], mct[MC_RB] * (x[PHI1] - x[PHI2]), x[ALPHA], x[OMEGA3], x[OMEGA4], x[OMEGA5])
             else:
                 meas, odo = measure_nb(x, noise[k], odo, sc)
-            mx, my, mth, malpha, malpha_dot, mv, mthd = meas
-            new_sgn, v_f, thd_f, tau1, tau2, req1, req2, _ = sampled_nb(
-                sgn, v_f, thd_f, mx, my, mth, malpha, malpha_dot, mv, mthd, ref_raw(kind, p, wx, wc, hg, hv, k * ts),
-                a1, a2, a3, d0, a0, ict, beta,
+                if drop.shape[0] > 1:
+                    meas = drop_nb(meas, drop[k])
+            ns, tau1, tau2, req1, req2, _, _ = sampled_nb(
+                cs, meas, ref_raw(kind, p, wx, wc, hg, hv, k * ts), a1, a2, a3, d0, a0, ict, beta, max_hold, exc
             )  # fmt: skip
-            if k > 0 and new_sgn != sgn:
+            if ns[CS_SGN] != cs[CS_SGN] and ns[CS_SGN] != 0.0 and cs[CS_SGN] != 0.0:  # a switch, not a (re)start
                 switches += 1
-            sgn = new_sgn
-            log_sgn = sgn
+            cs = ns
+            log_sgn = cs[CS_SGN] if cs[CS_SGN] != 0.0 else 1.0
             c = cmd[k + 1]
             c[C_TAU1], c[C_TAU2], c[C_TAU1_REQ], c[C_TAU2_REQ] = tau1, tau2, req1, req2
             k += 1
@@ -288,7 +306,8 @@ def make_firmware_kernel(digest: str) -> Any:
     """The firmware batch kernel, a closure over ``digest`` (see :func:`._batch_kernel.make_kernel`).
 
     Its tables are those of :mod:`.tables`: ``mc`` (N_MODEL columns), ``ic`` (N_INNER),
-    ``outer`` (N_OUTER), ``sens`` (N_SENSOR), ``noise`` (N_NOISE), ``motor`` (N_MOTOR).
+    ``outer`` (N_OUTER), ``sens`` (N_SENSOR), ``noise`` (N_NOISE), ``drop`` (N_DROP),
+    ``excitation`` (N_EXCITATION), ``motor`` (N_MOTOR).
     Parallel over the robots (prange), as the batch kernel.
     """
 
@@ -312,6 +331,9 @@ def make_firmware_kernel(digest: str) -> Any:
         sensing: int,
         sens: Arr,
         noise: Arr,
+        drop: Arr,
+        max_hold: float,
+        excitation: Arr,
         motor: Arr,
         rtol: float,
         atol: float,
@@ -324,12 +346,14 @@ def make_firmware_kernel(digest: str) -> Any:
         table = np.empty((n, N_METRICS))
         final = np.empty((n, N_STATES))
         og = to_fixed_tuple(outer, N_OUTER)
+        exc = to_fixed_tuple(excitation, N_EXCITATION)
         for i in numba.prange(n):
             mct = to_fixed_tuple(mc[i], N_MODEL)
             ict = to_fixed_tuple(ic[i], N_INNER)
             sc = to_fixed_tuple(sens[i], N_SENSOR)  # SensorConstants of robot i (yaw_gyro as 0/1)
             run_firmware_one(mct, ict, og, beta, kind, p, wx, wc, hg, hv, x0[i], tg, duration, ts, delay, sensing, sc,
-                             noise, motor, rtol, atol, fall, max_nfev, settle_r, table[i], final[i])  # fmt: skip
+                             noise, drop, max_hold, exc, motor, rtol, atol, fall, max_nfev, settle_r, table[i],
+                             final[i])  # fmt: skip
         return table, final
 
     return firmware_kernel

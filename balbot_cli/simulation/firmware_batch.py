@@ -24,7 +24,7 @@ import numpy as np
 from ..controller import ControlLaw, filter_coefficient
 from ..controller import sampled as _sampled_mod
 from ..controller import switching as _switching_mod
-from ..controller.sampled import NO_FILTER
+from ..controller.sampled import NO_EXCITATION, NO_FILTER
 from . import motor as _motor_mod
 from . import sensors as _sensors_mod
 from .batch import (
@@ -42,9 +42,9 @@ from .batch import (
 from .firmware import FirmwareSettings, firmware_grid
 from .metrics import SETTLE_RADIUS
 from .motor import MotorModel
-from .sensors import SensorModel, noise_draws, sensor_constants
+from .sensors import SensorModel, dropout_draws, noise_draws, sensor_constants
 from .settings import SimulationSettings, evaluation_budget
-from .tables import MOTOR_FIELDS, N_METRICS, N_MOTOR, N_NOISE, N_SENSOR, N_STATES
+from .tables import MOTOR_FIELDS, N_DROP, N_METRICS, N_MOTOR, N_NOISE, N_SENSOR, N_STATES
 
 __all__ = ["COMPILE_NOTICE", "compile_notice", "firmware_kernel_cached", "simulate_firmware_batch"]
 
@@ -87,16 +87,20 @@ def simulate_firmware_batch(
     ts = float(firmware.sample_time)
     beta = filter_coefficient(ts, firmware.velocity_cutoff_hz)
     n_samples = math.floor(duration / ts + 1e-9) + 1
+    drop = np.zeros((1, N_DROP))  # one row: no dropouts (the kernel reads a row per sample only with more)
     if sensors is None:
         sensing, noise, sens = 0, np.zeros((1, N_NOISE)), np.zeros((len(laws), N_SENSOR))
     else:
         sensing, noise = 1, noise_draws(sensors, n_samples)
+        if sensors.dropout_rate > 0.0:
+            drop = dropout_draws(sensors, max(n_samples, 2))
         sens = np.array(
             [
                 [float(v) for v in sensor_constants(sensors, law.robot.r, law.robot.b, ts, x0[i])]
                 for i, law in enumerate(laws)
             ]
         )
+    exc = NO_EXCITATION if firmware.excitation is None else firmware.excitation.constants()
     mot = np.zeros(N_MOTOR)
     if motor is not None:
         mot[:] = [1.0 if f == "present" else float(getattr(motor, f)) for f in MOTOR_FIELDS]
@@ -110,7 +114,8 @@ def simulate_firmware_batch(
     args = (
         arr(mc), arr(ic), arr(outer_table(o)), float(NO_FILTER if beta is None else beta), int(kind),
         arr(rp), arr(wx), arr(wc), arr(hg), arr(hv), arr(x0), arr(firmware_grid(duration, settings.output_dt)),
-        float(duration), ts, float(firmware.delay), int(sensing), arr(sens), arr(noise), arr(mot),
+        float(duration), ts, float(firmware.delay), int(sensing), arr(sens), arr(noise), arr(drop),
+        float(firmware.max_hold), arr(exc), arr(mot),
         float(settings.rtol), float(settings.atol), math.radians(settings.fall_deg), int(budget), float(SETTLE_RADIUS),
     )  # fmt: skip
     table, final = _firmware_kernel()(*args)

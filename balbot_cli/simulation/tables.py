@@ -17,16 +17,22 @@ from __future__ import annotations
 import dataclasses
 
 from ..controller import InnerConstants, OuterLoop
+from ..controller.sampled import MEASUREMENT_FIELDS, STATE_FIELDS, Excitation
 from ..model import N_STATES, ModelConstants
 from ..reference import REF_FIELDS
 from .signals import SIGNAL_NAMES
 
 __all__ = [
     "COMMAND_FIELDS",
+    "CONTROLLER_STATE_FIELDS",
+    "CS_SGN",
     "C_TAU1",
     "C_TAU1_REQ",
     "C_TAU2",
     "C_TAU2_REQ",
+    "DROP_COLUMNS",
+    "EXCITATION_FIELDS",
+    "EX_LFSR0",
     "INFO_COLUMNS",
     "I_SAMPLES",
     "I_T_END",
@@ -49,6 +55,9 @@ __all__ = [
     "M_SWITCHES",
     "NOISE_COLUMNS",
     "N_COMMAND",
+    "N_CONTROLLER_STATE",
+    "N_DROP",
+    "N_EXCITATION",
     "N_INFO",
     "N_INNER",
     "N_METRICS",
@@ -171,6 +180,7 @@ SENSOR_FIELDS: tuple[str, ...] = (
     "theta0",
     "v0",
     "w0",
+    "tilt_offset",
 )
 """The sensor table of the firmware kernel: :data:`~.sensors.SensorConstants` per robot
 (``yaw_gyro`` as 0/1), in the order ``measure_core`` unpacks them."""
@@ -189,3 +199,23 @@ COMMAND_FIELDS: tuple[str, ...] = ("tau1", "tau2", "tau1_requested", "tau2_reque
 """A command of the firmware kernel's history: the torques commanded and those the law asked for, N m."""
 N_COMMAND = len(COMMAND_FIELDS)
 C_TAU1, C_TAU2, C_TAU1_REQ, C_TAU2_REQ = (COMMAND_FIELDS.index(f) for f in COMMAND_FIELDS)
+
+DROP_COLUMNS: tuple[str, ...] = MEASUREMENT_FIELDS
+"""The dropout table of the firmware kernel: one row per controller sample
+(:func:`~.sensors.dropout_draws`), 1.0 where that measurement field is lost, in the order of
+:data:`~balbot_cli.controller.sampled.MEASUREMENT_FIELDS` (``drop_core``'s); one row of
+zeros: no dropouts."""
+N_DROP = len(DROP_COLUMNS)
+
+EXCITATION_FIELDS: tuple[str, ...] = Excitation._fields
+"""The excitation row of the firmware kernel: :meth:`~balbot_cli.controller.sampled.Excitation.constants`
+(or ``NO_EXCITATION``), in the order ``sampled_core`` unpacks them."""
+N_EXCITATION = len(EXCITATION_FIELDS)
+EX_LFSR0 = EXCITATION_FIELDS.index("lfsr0")
+
+CONTROLLER_STATE_FIELDS: tuple[str, ...] = STATE_FIELDS
+"""The sampled controller's state the firmware kernel threads through ``sampled_core``
+(:data:`~balbot_cli.controller.sampled.STATE_FIELDS`: sgn(d_v), the filter, the sample count,
+the fault policy's held values and ages, the excitation's LFSR)."""
+N_CONTROLLER_STATE = len(CONTROLLER_STATE_FIELDS)
+CS_SGN = CONTROLLER_STATE_FIELDS.index("sgn")

@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
 from ..common import ConfigOption, JsonOption, fail, guarded, import_numerics
 from ..output import check_file_target, check_folder_target, write_file, write_folder
+
+if TYPE_CHECKING:
+    from ...analysis import Analysis
 
 OutOption = Annotated[
     str | None,
@@ -32,9 +35,11 @@ ExportOption = Annotated[
     str | None,
     typer.Option(
         "--export",
-        help="Write the loops as linear systems (A, B, C, D, sample time, state/input/output names and units) "
-        "to this file: .json, .npz or .mat (MATLAB). Tilt loop at u2, yaw loop at u1, the sampled loops when "
-        "a sample time is set, the linearised cascade.",
+        help="Write the loops, closed loops, plant and controller as linear systems (A, B, C, D, sample time "
+        "(0: continuous), state/input/output names and units, feedback sign, delay in the states, marginal "
+        "modes) to this file: .json, .npz or .mat (MATLAB/Octave). The tilt loop at u2, the inner yaw loop at w, "
+        "the cascade broken at u1 and at u2, their sampled versions as the firmware runs them when a sample "
+        "time is set, the cascade, the closed loops, the plant and the controller.",
     ),
 ]
 _EXPORT_SUFFIXES = (".json", ".npz", ".mat")
@@ -102,7 +107,7 @@ def _check_export(export: str) -> Path:
     return p
 
 
-def _write_export(path: Path, result: Any, source: str) -> int:
+def _write_export(path: Path, result: Analysis, source: str) -> int:
     """Write the systems of ``result`` to ``path`` (format from the suffix); their number."""
     from ...analysis import loop_systems
     from ...present.export import export_bytes
@@ -112,7 +117,7 @@ def _write_export(path: Path, result: Any, source: str) -> int:
     return len(systems)
 
 
-def _write_out(out_dir: Path, result: Any, text: str) -> None:
+def _write_out(out_dir: Path, result: Analysis, text: str) -> None:
     """Write all figures and analysis.json into ``out_dir``, all or nothing.
 
     Other files in ``out_dir`` are kept (:func:`balbot_cli.cli.output.write_folder`).
