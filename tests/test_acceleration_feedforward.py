@@ -368,6 +368,7 @@ def test_config_errors_are_one_line(tmp_path):
     assert res.stderr.count("\n") == 1
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None, reason="no C compiler")
 def test_c_export_runs_the_feedforward(tmp_path):
     """The exported C runs the feedforward too: in the firmware loop on a figure 8 (whose speed

@@ -136,6 +136,7 @@ def _string_constants(path: Path) -> set[str]:
             and isinstance(n.value, str)}  # fmt: skip
 
 
+@pytest.mark.slow
 def test_no_module_keeps_a_list_of_requirement_keys():
     """Only the catalogue names more than two requirement keys; the others ask it.
 

@@ -213,6 +213,7 @@ def test_malformed_requirements_are_config_errors(tmp_path, old, new, pattern):
     assert "ERROR" in text and re.search(pattern, text)
 
 
+@pytest.mark.slow
 def test_scenario_override_of_a_limit(tmp_path):
     text = EXAMPLE.replace(
         "initial = { x = 1.0, y = 0.0, theta = 0.0 }\nduration = 20.0",

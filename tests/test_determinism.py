@@ -67,6 +67,7 @@ def test_robust_on_two_workers_prints_the_in_process_bytes(robust):
     assert local.returncode == remote.returncode and local.stdout == remote.stdout
 
 
+@pytest.mark.slow
 def test_timings_go_to_stderr_only(robust):
     from typer.testing import CliRunner
 

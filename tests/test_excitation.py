@@ -126,6 +126,7 @@ def test_the_excitation_adds_plus_or_minus_a_to_u2_and_u1_inside_its_window():
     assert all(signs[i] == signs[i - 1] for i in range(1, len(signs)) if i % 3)  # held over each period
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("precision", "rtol"), [("double", 1e-12), ("float", 1e-5)])
 def test_c_adds_the_same_prbs_bit_for_bit(precision, rtol):
     try:

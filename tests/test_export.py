@@ -118,6 +118,7 @@ ALL = {
 }  # fmt: skip
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("suffix", [".json", ".npz", ".mat"])
 def test_reloaded_systems_have_the_analysed_eigenvalues_and_margins(tmp_path, analysis, systems, suffix):
     f = tmp_path / f"loops{suffix}"

@@ -66,6 +66,7 @@ int main() {
 """
 
 
+@pytest.mark.slow
 @needs_gxx
 def test_the_header_links_from_cpp(tmp_path):
     cfg = load_config(FIRMWARE_TOML)
@@ -114,10 +115,9 @@ def _c_array(ctype: str, name: str, values) -> str:
     return f"static const {ctype} {name}[] = {{{', '.join(fmt(v) for v in values)}}};\n"
 
 
+@pytest.mark.slow
 @needs_gcc
-@pytest.mark.parametrize(
-    "offset", [pytest.param(0, marks=pytest.mark.slow), 2**31 - 3000], ids=["counts-from-0", "counts-wrap-int32"]
-)
+@pytest.mark.parametrize("offset", [0, 2**31 - 3000], ids=["counts-from-0", "counts-wrap-int32"])
 def test_main_c_odometry_commands_what_the_simulated_firmware_commands(tmp_path, offset):
     """The circle scenario (three laps: the heading passes +pi six times) run in Python with
     quantised encoders: its logged states give the counts (the counters start at ``offset``;
@@ -222,6 +222,7 @@ int main() {
 """
 
 
+@pytest.mark.slow
 @needs_gxx
 def test_the_sketch_sets_every_measurement_field(tmp_path):
     cfg = load_config(FIRMWARE_TOML)

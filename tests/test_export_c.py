@@ -232,6 +232,7 @@ def test_float_export_cross_compiles_for_a_cortex_m4(tmp_path):
     assert 200 < text < 8192 and data == 0 and bss == 0, size.stdout  # no globals
 
 
+@pytest.mark.slow
 def test_export_cli_writes_and_checks(tmp_path):
     out = tmp_path / "fw"
     r = runner.invoke(app, ["export", "c", "--config", str(FIRMWARE_TOML), "--out", str(out), "--float", "float"])

@@ -72,11 +72,8 @@ def test_every_corner_of_the_matrix_compiles_strictly_with_gcc(tmp_path):
     assert len(seen) == 64
 
 
-@pytest.mark.parametrize(
-    "compiler",
-    [pytest.param(c, marks=() if c.name == "gcc" else pytest.mark.slow) for c in COMPILERS],
-    ids=[c.name for c in COMPILERS],
-)
+@pytest.mark.slow
+@pytest.mark.parametrize("compiler", COMPILERS, ids=[c.name for c in COMPILERS])
 def test_the_covering_configs_compile_strictly_on_every_compiler(tmp_path, compiler):
     if not compiler.available:
         pytest.skip(f"{compiler.command} not installed")
@@ -93,6 +90,7 @@ def _float(values):
     return tuple(float(np.float32(v)) for v in values)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("row", COVERING, ids=COVERING_IDS)
 def test_the_covering_configs_compute_what_python_computes(row):
     try:

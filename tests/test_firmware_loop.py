@@ -177,8 +177,9 @@ def _linear(cfg, law, V):
 W = np.geomspace(0.05, 0.98 * math.pi / 0.01, 50)
 
 
+@pytest.mark.slow
 @pytest.mark.usefixtures("_hold_sign")
-@pytest.mark.parametrize("case", [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("case", [0, 1, 2])
 def test_sampled_cascade_is_the_linearised_firmware(case):
     name, cfg = _cases()[case]
     a = analyze_config(cfg, loci=False)
@@ -199,6 +200,7 @@ def test_sampled_cascade_is_the_linearised_firmware(case):
     assert all(abs(z - 1.0) < 1e-6 or abs(z) < 1e-6 for z in rest), (name, rest)
 
 
+@pytest.mark.slow
 @pytest.mark.usefixtures("_hold_sign")
 @pytest.mark.parametrize("case", range(3))
 def test_sampled_inner_loops_are_the_linearised_firmware(case):
@@ -214,6 +216,7 @@ def test_sampled_inner_loops_are_the_linearised_firmware(case):
         )
 
 
+@pytest.mark.slow
 @pytest.mark.usefixtures("_hold_sign")
 def test_sampled_delay_margin_is_the_firmwares_critical_delay():
     """The firmware's tilt loop loses stability at exactly delay + its delay margin (the loop
@@ -274,6 +277,7 @@ def test_region_of_attraction_runs_the_firmware_loop():
             assert ok == bool(rmap.recovered[j, i]), (tilt, rate)
 
 
+@pytest.mark.slow
 def test_analysis_pickles_for_the_report_workers():
     """The report draws in worker processes: an analysis (its loops' rebuild included) pickles."""
     import pickle

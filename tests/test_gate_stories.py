@@ -161,6 +161,7 @@ def test_a_removed_scenario_is_a_loosening(repo):
     assert "FAIL  scenarios.line: scenario removed" in out
 
 
+@pytest.mark.slow
 def test_baseline_ref_reads_data_files_at_the_revision(repo):
     points = "t,x,y\n0,0,0\n2,1,0\n4,2,0.5\n6,3,1.5\n8,4,2\n10,5,2\n"
     (repo / "path.csv").write_text(points, encoding="utf-8")
@@ -189,6 +190,7 @@ def test_baseline_ref_reads_data_files_at_the_revision(repo):
     assert code == 2 and "path.csv does not exist at HEAD" in err and "git says:" in err
 
 
+@pytest.mark.slow
 def test_git_errors_name_the_revision_the_file_and_git(repo):
     code, _, _ = check(repo)
     assert code == 0

@@ -60,6 +60,7 @@ def turning_log() -> Telemetry:
     )  # fmt: skip
 
 
+@pytest.mark.slow
 def test_the_compiled_predictor_is_scipys_integration_of_the_model(random_robot):
     """Random robots, states and held torques, delay pieces: RK4 (h lambda <= 0.1, ~1e-6) vs
     DOP853 at 1e-12; a torque one row off would be ~1e-2 away."""
@@ -92,6 +93,7 @@ def test_the_compiled_predictor_is_scipys_integration_of_the_model(random_robot)
             assert np.all(np.abs(got[s] - np.array(want)) <= 1e-5 * scale)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("delay", [0.002, 0.013])
 def test_a_noise_free_log_gives_the_robot_exactly(delay):
     """Exact sensors: the estimate is the simulated robot to the integration's accuracy,
@@ -104,6 +106,7 @@ def test_a_noise_free_log_gives_the_robot_exactly(delay):
     assert res.robot.l == pytest.approx(EXAMPLE.l, rel=1e-6) and res.robot.m0 == EXAMPLE.m0
 
 
+@pytest.mark.slow
 def test_round_trip_of_the_example_robot_with_its_sensor_nuisances(turning_log):
     """Noise, 2048-count encoders, 2 ms delay, gyro bias and IMU offset; a start 20-30 % off."""
     start = replace(EXAMPLE, l=0.36, Jy=0.2, Jz=0.1)
@@ -192,6 +195,7 @@ def test_the_95_percent_intervals_hold_over_noise_seeds():
         assert 0.7 <= float(np.sqrt(np.mean(zk**2))) <= 1.35, (k, zk)
 
 
+@pytest.mark.slow
 def test_jz_without_yaw_motion_is_not_identifiable(planar_log):
     start = replace(EXAMPLE, l=0.33, Jz=0.1)
     res = identify([planar_log], robot=start, fit=["l", "Jz", "tau_max"], delay=0.002)
@@ -205,12 +209,14 @@ def test_jz_without_yaw_motion_is_not_identifiable(planar_log):
     assert res.correlated == ("l",)
 
 
+@pytest.mark.slow
 def test_jz_with_yaw_motion_is(turning_log):
     res = identify([turning_log], robot=replace(EXAMPLE, Jz=0.1), fit=["Jz", "tilt_offset_deg"], delay=0.002)
     e = res.estimate("Jz")
     assert e.identifiable and abs(e.value - EXAMPLE.Jz) < 4 * e.sd and e.sd < 0.01 * EXAMPLE.Jz
 
 
+@pytest.mark.slow
 def test_masses_with_l_and_jy_from_planar_motion_are_not_identifiable(planar_log):
     """Planar motion fixes Jy + m0 l^2, m0 l and m0 + 3 mw: four keys, three numbers."""
     res = identify([planar_log], robot=EXAMPLE, fit=["m0", "mw", "l", "Jy"], delay=0.002)
@@ -232,6 +238,7 @@ def test_masses_with_l_and_jy_from_planar_motion_are_not_identifiable(planar_log
     assert all(e.identifiable for e in res.estimates)
 
 
+@pytest.mark.slow
 def test_a_weak_key_gets_no_made_up_sd(turning_log):
     """Jx enters only through sin^2(alpha): from a few degrees of tilt its sd is large; with
     a tight limit it is reported not identifiable, with a loose one it gets its honest sd."""
@@ -244,6 +251,7 @@ def test_a_weak_key_gets_no_made_up_sd(turning_log):
     assert jx.identifiable and jx.sd > 0.01 * jx.value and abs(jx.value - EXAMPLE.Jx) < 4.0 * jx.sd
 
 
+@pytest.mark.slow
 def test_the_fit_tells_the_true_robot_from_an_edited_one(turning_log):
     """What min_model_fit compares: the true robot explains its log, Jy halved does not."""
     true = model_fit(turning_log, robot=EXAMPLE, delay=0.002)
@@ -260,6 +268,7 @@ def test_the_fit_tells_the_true_robot_from_an_edited_one(turning_log):
     assert np.allclose(true.fit, want) and true.overall == pytest.approx(float(np.mean(want)))
 
 
+@pytest.mark.slow
 def test_validation_logs_and_the_json_document(planar_log, turning_log):
     start = replace(EXAMPLE, l=0.33, Jy=0.23)
     res = identify([planar_log], robot=start, fit=["l", "Jy", "Jz"], validate=[turning_log], delay=0.002)
@@ -308,6 +317,7 @@ def test_the_nuisances_of_a_sensor_model():
     assert nuisances_from(s) == SensorNuisances(gyro_bias=0.01, tilt_offset=float(getattr(s, "tilt_offset", 0.0)))
 
 
+@pytest.mark.slow
 def test_a_robot_whose_prediction_diverges(planar_log):
     """A start absurdly far off: identify stops with a numerical error (exit 3); the replay
     says the robot explains nothing of the log (-inf: the gate fails it), JSON-safe."""

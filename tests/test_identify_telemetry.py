@@ -230,6 +230,7 @@ def test_too_short_for_the_horizon_and_the_fall():
     assert "fall_deg = 60 deg" in str(info.value)
 
 
+@pytest.mark.slow
 def test_reading_a_log_imports_no_numba():
     code = (
         "import sys\n"

@@ -20,6 +20,7 @@ def test_the_rule():
     assert fmt_margin(59.03, "deg") == "59.03 deg"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sample_time", [None, 0.01])
 def test_analyze_and_the_report_show_every_margin_alike(sample_time):
     a = analyze_config(load_config(None), sample_time=sample_time, loci=False)

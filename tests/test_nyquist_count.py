@@ -51,9 +51,8 @@ def _check(m: an.Margins, loop: an.Loop, expected_count: int) -> None:
     assert m.encirclements == m.open_loop_unstable_poles - Z  # the Nyquist criterion, N = P - Z
 
 
-@pytest.mark.parametrize(
-    "seed", [0, 1, pytest.param(2, marks=pytest.mark.slow), pytest.param(3, marks=pytest.mark.slow)]
-)
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
 def test_cascade_count_with_along_track_gain_matches_python_control_and_eigenvalues(random_robot, seed):
     rng = np.random.default_rng(seed)
     law = random_law(rng, random_robot(rng))
@@ -94,6 +93,7 @@ def test_sampled_loops_count_matches_python_control(random_robot, seed):
         _check(an.margins(s), s, _python_control_ccw(s))
 
 
+@pytest.mark.slow
 def test_the_reported_transporter_shows_one_encirclement_at_u2():
     """92 kg, a0 = 0.3, both feedforwards, poles -3, -4, -5, yaw k 4, outer 0.3/0.5/1.0, d0 2."""
     from balbot_cli.controller import ControlLaw, OuterLoop, YawLoop

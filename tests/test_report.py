@@ -754,6 +754,7 @@ def _html_of(path: Path, tmp_path: Path, monkeypatch) -> str:
     return out.read_text(encoding="utf-8")
 
 
+@pytest.mark.slow
 def test_the_design_says_whether_the_acceleration_feedforward_is_on(tmp_path, monkeypatch, no_figures):
     plain = _fast_config(tmp_path)
     on = tmp_path / "ff.toml"
@@ -765,6 +766,7 @@ def test_the_design_says_whether_the_acceleration_feedforward_is_on(tmp_path, mo
     assert "Acceleration feedforward: <strong>on</strong>" in _html_of(on, tmp_path, monkeypatch)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("engine", "shown"), [("scipy", "scipy solve_ivp DOP853"), ("compiled", "compiled engine")])
 def test_each_scenario_says_which_engine_ran_it(tmp_path, monkeypatch, no_figures, engine, shown):
     html = _html_of(_fast_config(tmp_path, engine=engine), tmp_path, monkeypatch)
@@ -772,6 +774,7 @@ def test_each_scenario_says_which_engine_ran_it(tmp_path, monkeypatch, no_figure
     assert f"Run by {shown}" in section[: section.index("</section>")]
 
 
+@pytest.mark.slow
 def test_a_firmware_report_names_the_firmware_loop_and_the_ideal_loops_engine(tmp_path, monkeypatch, no_figures):
     import tomlkit
 
@@ -785,6 +788,7 @@ def test_a_firmware_report_names_the_firmware_loop_and_the_ideal_loops_engine(tm
     assert "The ideal loop run by scipy solve_ivp DOP853" in html or "The ideal loop run by compiled engine" in html
 
 
+@pytest.mark.slow
 def test_the_histograms_of_a_firmware_sweep_show_its_sampled_loops(monkeypatch):
     """The loop panels of a [firmware] sweep are each sample's sampled loop (at its own delay), not the continuous."""
     from test_robust import _firmware_text

@@ -145,6 +145,7 @@ def test_sweep_is_reproducible_and_chunk_independent(sweep):
     assert robust_summary(again) == robust_summary(sweep)  # no wall-clock time in the result
 
 
+@pytest.mark.slow
 def test_exported_sample_reproduces_the_batch_result(sweep):
     """batch = single run: the exported config of random samples pins the sweep's engine, so `balbot
     simulate` on it gives the sweep's metrics to 1e-9; scipy's solve_ivp on it, to 1e-6."""
@@ -486,6 +487,7 @@ EXTREME_ENTRIES = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("entry", EXTREME_ENTRIES)
 def test_extreme_uncertainty_entries_end_cleanly(tmp_path, entry):
     """Like the config fuzz of issue 10: every extreme [uncertainty] entry ends in exit 0, 1
@@ -500,6 +502,7 @@ def test_extreme_uncertainty_entries_end_cleanly(tmp_path, entry):
         assert r.output.count("\n") == 1 and r.output.startswith("balbot: error:"), (entry, r.output)
 
 
+@pytest.mark.slow
 def test_a_tilt_recovered_up_to_the_fall_limit_is_reported_as_that_limit():
     """Without a torque limit the example robot recovers from any tilt below the fall limit:
     the bisection ends at the limit, and the map says so (the number is the limit's, not the

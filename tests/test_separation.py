@@ -112,9 +112,8 @@ def _config_text(a0: float) -> str:
     return text.replace("\nd0 = 1.0", f"\na0 = {a0!r}\nd0 = 1.0", 1)
 
 
-@pytest.mark.parametrize(
-    "a0", [pytest.param(0.0, marks=pytest.mark.slow), 0.5, pytest.param(2.5, marks=pytest.mark.slow)]
-)
+@pytest.mark.slow
+@pytest.mark.parametrize("a0", [0.0, 0.5, 2.5])
 def test_one_number_in_design_analyze_and_the_summary(tmp_path, a0):
     """With a0 = 0.5 design said 6.67x (a0 left out) and analyze/the report 4.74x (coupled eigenvalues)."""
     path = tmp_path / "balbot.toml"

@@ -117,6 +117,7 @@ def test_root_locus_summary_without_control_agrees_with_its_branches(cfg):
 # --------------------------------------------------------------------------- exact poles
 
 
+@pytest.mark.slow
 def test_loop_at_exact_poles_has_the_digits_of_single_solves(cfg, monkeypatch):
     a = analyze_config(cfg, cascade=False, loci=False)
     for loop in (a.tilt.loop, a.yaw.loop):

@@ -29,7 +29,7 @@ TOP_KEYS = [
 ]  # fmt: skip
 
 
-@pytest.fixture(scope="module", params=["robot", "firmware", "robust"])
+@pytest.fixture(scope="module", params=["robot", pytest.param("firmware", marks=pytest.mark.slow), "robust"])
 def summary(request):
     return summarize(run_pipeline(load_config(ROOT / "examples" / f"{request.param}.toml"), loci=False))
 

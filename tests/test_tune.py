@@ -339,6 +339,7 @@ def test_cli_write_then_an_independent_balbot_check_passes(tmp_path):
     assert res.exit_code == 0, res.output
 
 
+@pytest.mark.slow
 def test_cli_json_and_unmeetable_requirement(tmp_path):
     f = tmp_path / "hard.toml"
     f.write_text(tune_text().replace("max_tilt_deg = 20.0", "max_tilt_deg = 0.5"), encoding="utf-8")
@@ -387,6 +388,7 @@ def test_tune_table_errors(table, needle):
     assert needle in str(exc.value)
 
 
+@pytest.mark.slow
 def test_tune_table_sets_the_defaults():
     cfg = loads_config(
         tune_text('\n[tune]\nvary = ["outer"]\nbudget = 7\nseed = 4\n[tune.objective]\npeak_torque = 0.0\n')

@@ -175,6 +175,7 @@ def test_with_a_baseline_check_and_report_agree(name, tmp_path, monkeypatch):
     assert [r for r in accepted if not r[1].startswith(keys(regression=True))] == own
 
 
+@pytest.mark.slow
 def test_the_report_judges_the_tilt_requirement_without_uncertainty(tmp_path, monkeypatch):
     """The case the report used to skip: min_recoverable_tilt_deg without [uncertainty]."""
     path = _make(tmp_path, "tilt requirement, no [uncertainty]")
@@ -183,6 +184,7 @@ def test_the_report_judges_the_tilt_requirement_without_uncertainty(tmp_path, mo
     assert row[0] == "robust" and row[2] is True and float(row[3]) > 10.0
 
 
+@pytest.mark.slow
 def test_a_check_of_the_config_itself_is_a_row_of_every_verdict(tmp_path, monkeypatch):
     """A check beyond [requirements] (a firmware target's step time, say) joins check, report and tune alike."""
     from balbot_cli.gate import verdict as verdict_mod

@@ -205,6 +205,7 @@ def test_the_path_is_c2_passes_its_waypoints_and_lands_on_stops_at_rest(seed):
                 assert nearer <= 0.02 * near + 1e-12, (t, side, near, nearer)
 
 
+@pytest.mark.slow
 def test_the_compiled_kernel_evaluates_the_python_formula():
     """The kernel's logged reference signals are waypoint_raw's at the same times."""
     pytest.importorskip("numba")
@@ -230,6 +231,7 @@ def _settings(**kw) -> SimulationSettings:
     return SimulationSettings(**kw)
 
 
+@pytest.mark.slow
 def test_the_stop_after_a_turn_finishes_quickly_on_both_engines():
     law = law_from_config(load_config(None))
     x0 = np.zeros(8)
