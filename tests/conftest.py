@@ -22,6 +22,21 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as the CLI: tiny matrices,
 sys.path.insert(0, str(Path(__file__).parent))
 
 
+@pytest.hookimpl(tryfirst=True)
+def pytest_xdist_auto_num_workers(config: pytest.Config) -> int | None:
+    """How many workers ``-n auto`` (pyproject's addopts) starts: none for the quick loop.
+
+    A run whose ``-m`` leaves out the slow tests (``-m "not slow"``) runs in this process:
+    there each worker's start-up (numpy, scipy, matplotlib, the kernels from numba's cache)
+    costs more than the second core saves (measured: README). Everything else, the whole
+    suite first, gets xdist's count (one worker per core). ``PYTEST_XDIST_AUTO_NUM_WORKERS``
+    or an explicit ``-n N`` still decide.
+    """
+    if os.environ.get("PYTEST_XDIST_AUTO_NUM_WORKERS") is None and "not slow" in (config.option.markexpr or ""):
+        return 0
+    return None
+
+
 def _random_robot(rng: np.random.Generator) -> RobotParams:
     """One physically plausible robot, toy to heavy, drawn from ``rng``.
 

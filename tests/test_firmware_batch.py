@@ -176,6 +176,42 @@ def test_compile_notice_only_when_a_kernel_must_be_compiled(monkeypatch):
     assert "firmware simulation kernel" in (firmware_batch.compile_notice(firmware=True) or "")
 
 
+def test_the_robust_notice_is_for_a_sweep_in_this_process(monkeypatch):
+    """present.robust_text.compile_notice_text: the firmware kernel's notice with [firmware],
+    the continuous one's without, and none for Dask workers or an empty sweep."""
+    from balbot_cli.present.robust_text import compile_notice_text
+    from balbot_cli.simulation import firmware_batch
+
+    asked: list[bool] = []
+    monkeypatch.setattr(firmware_batch, "compile_notice", lambda firmware=False: asked.append(firmware) or "line")
+    fw, plain = load_config(CFG_FIRMWARE), load_config(None)
+    assert compile_notice_text(fw, samples=5, in_process=True) == "line"
+    assert compile_notice_text(plain, samples=5, in_process=True) == "line"
+    assert asked == [True, False]
+    assert compile_notice_text(fw, samples=5, in_process=False) is None
+    assert compile_notice_text(plain, samples=0, in_process=True) is None
+    assert asked == [True, False]
+
+
+@pytest.mark.slow
+def test_balbot_robust_prints_the_notice_on_a_terminal_only(monkeypatch, tmp_path):
+    """The command prints the notice on stderr before the sweep, on a terminal only."""
+    from typer.testing import CliRunner
+
+    from balbot_cli.cli.app import app
+    from balbot_cli.cli.commands import robust as robust_cmd
+    from balbot_cli.simulation import firmware_batch
+
+    monkeypatch.setattr(firmware_batch, "kernel_cached", lambda: False)
+    args = ["robust", "-c", str(CFG_FIRMWARE.parent / "robust.toml"), "--samples", "2", "--no-region", "--json"]
+    quiet = CliRunner().invoke(app, args)
+    assert "compiling the simulation kernel" not in quiet.stderr
+    monkeypatch.setattr(robust_cmd, "is_tty", lambda: True)
+    loud = CliRunner().invoke(app, args)
+    assert loud.stderr.startswith(firmware_batch.COMPILE_NOTICE.format(what="simulation kernel"))
+    assert loud.stdout == quiet.stdout and loud.exit_code == quiet.exit_code
+
+
 def test_the_firmware_cache_probe_sees_an_empty_cache(tmp_path, monkeypatch):
     from balbot_cli.simulation import firmware_batch
 
