@@ -207,6 +207,7 @@ def test_the_feedback_is_unchanged_along_the_figure8():
     assert moved > 1e-2  # the feedforward does act
 
 
+@pytest.mark.slow
 def test_cascade_eigenvalues_and_margins_are_unchanged():
     law = with_ff(LAW, True, 0.5)
     a = an.cascade_analysis(with_ff(LAW, False, 0.5), 1.0)
@@ -303,6 +304,7 @@ def test_feedforward_removes_most_of_the_figure8_lag_as_predicted(random_robot):
     assert checked >= 3
 
 
+@pytest.mark.slow
 def test_default_figure8_lag_with_the_papers_outer_law():
     """a0 = 0 (no linear along-track feedback): the lag at 20 s drops from ~0.2 m to under a tenth of it."""
     lag_paper = _lag(with_ff(LAW, False), duration=20.0)
@@ -314,6 +316,7 @@ def test_default_figure8_lag_with_the_papers_outer_law():
 # --------------------------------------------------------------------------- engines, config, CLI
 
 
+@pytest.mark.slow
 def test_batch_engine_equals_the_single_run_with_the_feedforward():
     """Perturbed robots (the controller keeps the nominal feedforward, as a robust sample) on the figure eight."""
     rng = np.random.default_rng(8)
@@ -365,6 +368,7 @@ def test_config_errors_are_one_line(tmp_path):
     assert res.stderr.count("\n") == 1
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None, reason="no C compiler")
 def test_c_export_runs_the_feedforward(tmp_path):
     """The exported C runs the feedforward too: in the firmware loop on a figure 8 (whose speed
@@ -390,6 +394,7 @@ def test_c_export_runs_the_feedforward(tmp_path):
     assert np.max(np.abs(off.states - a.states)) > 1e-3  # and the feedforward does change the run
 
 
+@pytest.mark.slow
 def test_firmware_loop_runs_it(tmp_path):
     """The sampled controller (simulate with [firmware]) uses the feedforward too."""
     text = ff_text() + (

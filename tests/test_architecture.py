@@ -8,8 +8,10 @@ fast is still a dependency). The allowed graph is written down once, here and in
 from __future__ import annotations
 
 import ast
+import math
 import subprocess
 import sys
+from functools import lru_cache
 from pathlib import Path
 
 import pytest
@@ -122,8 +124,9 @@ def layer_of(module: str) -> str:
     return top
 
 
+@lru_cache(maxsize=1)
 def modules() -> dict[str, Path]:
-    """Every module of the package by dotted name."""
+    """Every module of the package by dotted name (read once per session; treat as read-only)."""
     out = {}
     for path in sorted(PKG.rglob("*.py")):
         rel = path.relative_to(PKG.parent).with_suffix("")
@@ -163,7 +166,9 @@ def imports_of(name: str, path: Path, known: set[str]) -> set[str]:
     return {m for m in found if m in known}
 
 
+@lru_cache(maxsize=1)
 def graph() -> dict[str, set[str]]:
+    """The import graph of the package (parsed once per session: the parametrized tests share it)."""
     mods = modules()
     known = set(mods)
     return {name: imports_of(name, path, known) - {name} for name, path in mods.items()}
@@ -359,3 +364,120 @@ def test_command_functions_are_importable_at_module_level():
     for name in ("validate", "design", "simulate", "analyze", "report", "check"):
         module = importlib.import_module(f"balbot_cli.cli.commands.{name}")
         assert callable(getattr(module, name)), f"balbot_cli.cli.commands.{name}.{name}"
+
+
+TABLE_MODULES = (
+    "balbot_cli.simulation._batch_kernel",
+    "balbot_cli.simulation.batch",
+    "balbot_cli.simulation.compiled",
+    "balbot_cli.simulation._firmware_kernel",
+    "balbot_cli.simulation.firmware_batch",
+)
+"""The modules that pack and unpack the compiled kernels' tables (simulation/tables.py names them)."""
+ALLOCATORS = ("empty", "zeros", "ones", "full")
+
+
+def _int_literal(node: ast.AST) -> int | None:
+    """The value of an integer literal (``3``, ``-1``), else None."""
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
+        inner = _int_literal(node.operand)
+        return None if inner is None else -inner
+    if isinstance(node, ast.Constant) and isinstance(node.value, int) and not isinstance(node.value, bool):
+        return node.value
+    return None
+
+
+def literal_table_positions(source: str) -> list[str]:
+    """Where ``source`` indexes by an integer literal (``row[10]``, ``info[0, 1]``, but not an
+    array's extent ``a.shape[0]``) or gives a new array a literal extent other than 0 or 1
+    rows (``np.empty((n, 11))``): ``line: code`` for each."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Subscript) and not (
+            isinstance(node.value, ast.Attribute) and node.value.attr == "shape"
+        ):
+            index = node.slice
+            parts = index.elts if isinstance(index, ast.Tuple) else [index]
+            if any(_int_literal(p) is not None for p in parts):
+                found.append(f"{node.lineno}: {ast.unparse(node)}")
+        elif (
+            isinstance(node, ast.Call)
+            and isinstance(node.func, ast.Attribute)
+            and node.func.attr in ALLOCATORS
+            and node.args
+        ):
+            shape = node.args[0]
+            extents = shape.elts if isinstance(shape, ast.Tuple) else [shape]
+            if any(_int_literal(e) not in (None, 0, 1) for e in extents):
+                found.append(f"{node.lineno}: {ast.unparse(node)}")
+    return found
+
+
+def test_literal_table_positions_are_found():
+    """The check below finds what it is for (and leaves names and slices alone)."""
+    code = (
+        "a = row[10]\nb = info[0, I_T]\nc = np.empty((n, 11))\nd = x[-1]\n"
+        "e = row[M_X]\nf = np.zeros((0, N))\ng = y[1:]\nh = a.shape[0]\ni = np.zeros((1, N))\n"
+    )
+    assert [f.split(":")[0] for f in literal_table_positions(code)] == ["1", "2", "3", "4"]
+
+
+@pytest.mark.parametrize("name", TABLE_MODULES)
+def test_kernel_tables_have_no_literal_widths_or_columns(name):
+    """The kernel and batch modules size and index their tables by the names of
+    simulation/tables.py (from the NamedTuple fields and the column tuples), never by a
+    literal width or position: a field added to ModelConstants or InnerConstants, or a
+    column to METRIC_COLUMNS, then widens every table that holds it."""
+    found = literal_table_positions(modules()[name].read_text(encoding="utf-8"))
+    assert not found, f"{name}: literal table widths or columns:\n" + "\n".join(found)
+
+
+def test_kernel_table_fields_are_the_unpacking_orders():
+    """The tables named in simulation/tables.py hold their fields in the order the compiled
+    functions unpack them: the sensor table as measure_core unpacks SensorConstants, the outer
+    gains in the order of outer_core's parameters."""
+    import inspect
+    import typing
+
+    from balbot_cli.controller.outer import outer_core
+    from balbot_cli.simulation import sensors
+    from balbot_cli.simulation.tables import OUTER_FIELDS, SENSOR_FIELDS
+
+    tree = ast.parse(inspect.getsource(sensors.measure_core))
+    (unpack,) = [n for n in ast.walk(tree) if isinstance(n, ast.Assign) and ast.unparse(n.value) == "c"]
+    assert tuple(ast.unparse(e) for e in unpack.targets[0].elts) == SENSOR_FIELDS
+    assert len(typing.get_args(sensors.SensorConstants)) == len(SENSOR_FIELDS)
+    params = tuple(inspect.signature(outer_core).parameters)
+    start = params.index(OUTER_FIELDS[0])
+    assert params[start : start + len(OUTER_FIELDS)] == OUTER_FIELDS
+
+
+def test_firmware_kernel_tables_are_the_controllers_and_sensors_layouts():
+    """The firmware kernel's dropout, excitation and controller-state tables are those of the
+    sensors and the sampled controller: a dropout row per measurement field (drop_core's),
+    the excitation's constants in the order of its fields, the controller's state as
+    STATE_FIELDS with sgn(d_v) where the kernel reads it."""
+    import inspect
+
+    from balbot_cli.controller import sampled
+    from balbot_cli.simulation.sensors import SensorModel, drop_core, dropout_draws
+    from balbot_cli.simulation.tables import (
+        CS_SGN,
+        EX_LFSR0,
+        EXCITATION_FIELDS,
+        N_CONTROLLER_STATE,
+        N_DROP,
+        N_EXCITATION,
+    )
+
+    assert dropout_draws(SensorModel(dropout_rate=0.5), 4).shape == (4, N_DROP)
+    lost = drop_core(tuple(float(i) for i in range(N_DROP)), [1.0] + [0.0] * (N_DROP - 1))
+    assert len(lost) == N_DROP and math.isnan(lost[0]) and lost[1:] == tuple(float(i) for i in range(1, N_DROP))
+    values = tuple(range(1, N_EXCITATION + 1))
+    assert sampled.Excitation(*values).constants() == tuple(float(v) for v in values)
+    assert len(sampled.NO_EXCITATION) == N_EXCITATION and EXCITATION_FIELDS[EX_LFSR0] == "lfsr0"
+    assert len(sampled.initial_state(3.0)) == N_CONTROLLER_STATE
+    tree = ast.parse(inspect.getsource(sampled.sampled_core))
+    (new,) = [n for n in ast.walk(tree) if isinstance(n, ast.Assign) and ast.unparse(n.targets[0]) == "new"]
+    names = [ast.unparse(e) for e in new.value.elts]
+    assert len(names) == N_CONTROLLER_STATE and names.index("sgn") == CS_SGN

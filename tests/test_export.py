@@ -118,6 +118,7 @@ ALL = {
 }  # fmt: skip
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("suffix", [".json", ".npz", ".mat"])
 def test_reloaded_systems_have_the_analysed_eigenvalues_and_margins(tmp_path, analysis, systems, suffix):
     f = tmp_path / f"loops{suffix}"
@@ -240,6 +241,7 @@ def test_export_bytes_are_deterministic(systems):
     assert export_bytes(systems, ".mat", "x")[:24] == b"MATLAB 5.0 MAT-file, wri"
 
 
+@pytest.mark.slow
 def test_cli_export_and_errors(tmp_path):
     cfg = tmp_path / "s.toml"
     cfg.write_text(sampled_text(), encoding="utf-8")

@@ -121,6 +121,7 @@ def _compare(c: CompiledController, precision: str, cfg, rtol: float) -> dict[st
     return seen
 
 
+@pytest.mark.slow
 @needs_cc
 @pytest.mark.parametrize(("precision", "rtol"), [("double", 1e-12), ("float", 1e-5)])
 def test_c_step_equals_the_python_controller_on_10000_random_cases(tmp_path, precision, rtol):
@@ -161,6 +162,7 @@ def test_c_reference_generators_equal_the_python_references():
             assert np.allclose(got, want, rtol=1e-12, atol=1e-12), (cname, t, got, want)
 
 
+@pytest.mark.slow
 @needs_cc
 def test_simulate_with_the_c_controller_equals_the_python_one():
     cfg = _config(tau_max=1.2, figure8=False)
@@ -174,6 +176,7 @@ def test_simulate_with_the_c_controller_equals_the_python_one():
     assert np.allclose(a.signals, b.signals, rtol=0, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_simulate_cli_controller_c_and_without_a_compiler(monkeypatch):
     if CC is not None:
         r = runner.invoke(app, ["simulate", "line", "--config", str(FIRMWARE_TOML), "--controller", "c", "--json"])
@@ -229,6 +232,7 @@ def test_float_export_cross_compiles_for_a_cortex_m4(tmp_path):
     assert 200 < text < 8192 and data == 0 and bss == 0, size.stdout  # no globals
 
 
+@pytest.mark.slow
 def test_export_cli_writes_and_checks(tmp_path):
     out = tmp_path / "fw"
     r = runner.invoke(app, ["export", "c", "--config", str(FIRMWARE_TOML), "--out", str(out), "--float", "float"])

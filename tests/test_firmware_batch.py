@@ -63,6 +63,7 @@ CASES = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("ts", "delay", "cutoff", "sensing", "with_motor"), CASES)
 def test_firmware_batch_equals_the_single_firmware_run(random_robot, ts, delay, cutoff, sensing, with_motor):
     """Random robots (their own inner poles, sampled fast enough to be stable: |p| Ts <= 0.25),
@@ -104,6 +105,7 @@ def test_firmware_batch_equals_the_single_firmware_run(random_robot, ts, delay, 
             np.testing.assert_allclose(batch.final_state[i], single.states[-1], rtol=1e-6, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_firmware_batch_falls_like_the_single_run():
     """Pushed over under a weak motor: the same fall; beyond the fall limit at t = 0: fallen at 0."""
     robot = dataclasses.replace(BASE.robot, tau_max=1.0)
@@ -120,6 +122,30 @@ def test_firmware_batch_falls_like_the_single_run():
     assert batch.metrics(2).fell_at == 0.0
 
 
+@pytest.mark.slow
+def test_firmware_batch_has_the_single_runs_budget_of_evaluations():
+    """A run past its budget of evaluations (the Python loop's: a restart per sample and per
+    command on top) stops with STATUS_STALLED where the single run raises; within it, as before."""
+    from balbot_cli.errors import SimulationError
+    from balbot_cli.simulation.batch import STATUS_OK, STATUS_STALLED
+    from balbot_cli.simulation.settings import evaluation_budget
+
+    firmware = FirmwareSettings(sample_time=0.01)
+    spec = ReferenceSpec(kind="line", options=(("start", (0.0, 0.0)), ("heading", 0.0), ("speed", 0.5)))
+    x0 = initial_state(BASE.robot, alpha=0.05)
+    tight = SimulationSettings(max_evaluations=400)
+    batch = simulate_firmware_batch(laws=[BASE], reference=spec, x0=x0[None, :], duration=2.0, settings=tight,
+                                    firmware=firmware)  # fmt: skip
+    assert list(batch.status) == [STATUS_STALLED] and batch.column("nfev")[0] > 400
+    with pytest.raises(SimulationError, match="stalled"):
+        simulate_firmware(law=BASE, reference=spec.reference(), x0=x0, duration=2.0, settings=tight, firmware=firmware)
+    batch = simulate_firmware_batch(laws=[BASE], reference=spec, x0=x0[None, :], duration=2.0, settings=SETTINGS,
+                                    firmware=firmware)  # fmt: skip
+    assert list(batch.status) == [STATUS_OK]
+    assert batch.column("nfev")[0] <= evaluation_budget(SETTINGS, 2.0, restarts=2 * 201)
+
+
+@pytest.mark.slow
 def test_the_example_firmware_config_in_the_batch():
     """examples/firmware.toml (20 s circle and line, noise, encoders, motor, delay, filter)."""
     from balbot_cli.pipeline import scenario_initial_state
@@ -136,6 +162,65 @@ def test_the_example_firmware_config_in_the_batch():
         assert single.metrics.switches >= 1
 
 
+def test_compile_notice_only_when_a_kernel_must_be_compiled(monkeypatch):
+    """The progress line before a first compilation: none when the kernel is cached or loaded."""
+    from balbot_cli.simulation import firmware_batch
+
+    monkeypatch.setattr(firmware_batch, "kernel_cached", lambda: False)
+    monkeypatch.setattr(firmware_batch, "firmware_kernel_cached", lambda: True)
+    assert "compiling the simulation kernel" in (firmware_batch.compile_notice() or "")
+    assert firmware_batch.compile_notice(firmware=True) is None
+    monkeypatch.setattr(firmware_batch, "kernel_cached", lambda: True)
+    monkeypatch.setattr(firmware_batch, "firmware_kernel_cached", lambda: False)
+    assert firmware_batch.compile_notice() is None
+    assert "firmware simulation kernel" in (firmware_batch.compile_notice(firmware=True) or "")
+
+
+def test_the_robust_notice_is_for_a_sweep_in_this_process(monkeypatch):
+    """present.robust_text.compile_notice_text: the firmware kernel's notice with [firmware],
+    the continuous one's without, and none for Dask workers or an empty sweep."""
+    from balbot_cli.present.robust_text import compile_notice_text
+    from balbot_cli.simulation import firmware_batch
+
+    asked: list[bool] = []
+    monkeypatch.setattr(firmware_batch, "compile_notice", lambda firmware=False: asked.append(firmware) or "line")
+    fw, plain = load_config(CFG_FIRMWARE), load_config(None)
+    assert compile_notice_text(fw, samples=5, in_process=True) == "line"
+    assert compile_notice_text(plain, samples=5, in_process=True) == "line"
+    assert asked == [True, False]
+    assert compile_notice_text(fw, samples=5, in_process=False) is None
+    assert compile_notice_text(plain, samples=0, in_process=True) is None
+    assert asked == [True, False]
+
+
+@pytest.mark.slow
+def test_balbot_robust_prints_the_notice_on_a_terminal_only(monkeypatch, tmp_path):
+    """The command prints the notice on stderr before the sweep, on a terminal only."""
+    from typer.testing import CliRunner
+
+    from balbot_cli.cli.app import app
+    from balbot_cli.cli.commands import robust as robust_cmd
+    from balbot_cli.simulation import firmware_batch
+
+    monkeypatch.setattr(firmware_batch, "kernel_cached", lambda: False)
+    args = ["robust", "-c", str(CFG_FIRMWARE.parent / "robust.toml"), "--samples", "2", "--no-region", "--json"]
+    quiet = CliRunner().invoke(app, args)
+    assert "compiling the simulation kernel" not in quiet.stderr
+    monkeypatch.setattr(robust_cmd, "is_tty", lambda: True)
+    loud = CliRunner().invoke(app, args)
+    assert loud.stderr.startswith(firmware_batch.COMPILE_NOTICE.format(what="simulation kernel"))
+    assert loud.stdout == quiet.stdout and loud.exit_code == quiet.exit_code
+
+
+def test_the_firmware_cache_probe_sees_an_empty_cache(tmp_path, monkeypatch):
+    from balbot_cli.simulation import firmware_batch
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(firmware_batch._firmware_kernel, "cache_info", lambda: type("I", (), {"currsize": 0})())
+    assert firmware_batch.firmware_kernel_cached() is False
+
+
+@pytest.mark.slow
 def test_firmware_batch_with_dropouts_a_tilt_offset_and_an_excitation_equals_the_single_run():
     """Sensor dropouts (seeded NaN fields) through the fault policy, an IMU offset and the
     identification PRBS: the batch runs the same draws, policy and LFSR as the single run."""

@@ -57,6 +57,7 @@ def edit(repo: Path, *pairs: tuple[str, str]) -> None:
     p.write_text(text, encoding="utf-8")
 
 
+@pytest.mark.slow
 def test_loosening_a_limit_in_the_same_pull_request_is_refused_and_listed(repo):
     # a worse design (slower poles: less phase margin? whatever it is, the limits are what matters)
     edit(
@@ -97,6 +98,7 @@ def test_loosening_a_limit_in_the_same_pull_request_is_refused_and_listed(repo):
     assert "accepted with --accept-loosened" in junit.read_text(encoding="utf-8")
 
 
+@pytest.mark.slow
 def test_a_worse_design_cannot_pass_by_relaxing_its_own_limits(repo):
     """Cut a gain and relax the limits it breaks, in one commit: still FAIL."""
     cfg = repo / "balbot.toml"
@@ -128,6 +130,7 @@ def test_a_worse_design_cannot_pass_by_relaxing_its_own_limits(repo):
     assert still == failed  # judged by the baseline's limits, the same checks fail
 
 
+@pytest.mark.slow
 def test_a_redefined_scenario_is_reported_and_not_compared(repo):
     edit(
         repo, ("radius = 1.0", "radius = 3.0"), ("speed = 1.0\ninitial = { x = 0.5", "speed = 0.5\ninitial = { x = 0.5")
@@ -158,6 +161,7 @@ def test_a_removed_scenario_is_a_loosening(repo):
     assert "FAIL  scenarios.line: scenario removed" in out
 
 
+@pytest.mark.slow
 def test_baseline_ref_reads_data_files_at_the_revision(repo):
     points = "t,x,y\n0,0,0\n2,1,0\n4,2,0.5\n6,3,1.5\n8,4,2\n10,5,2\n"
     (repo / "path.csv").write_text(points, encoding="utf-8")
@@ -186,6 +190,7 @@ def test_baseline_ref_reads_data_files_at_the_revision(repo):
     assert code == 2 and "path.csv does not exist at HEAD" in err and "git says:" in err
 
 
+@pytest.mark.slow
 def test_git_errors_name_the_revision_the_file_and_git(repo):
     code, _, _ = check(repo)
     assert code == 0
@@ -276,6 +281,7 @@ def test_every_row_agrees_with_its_verdict(tmp_path, change):
             assert (m.group(1) == "PASS") == _holds(value, rel, float(m.group(5))), line
 
 
+@pytest.mark.slow
 def test_lower_gain_margin_has_one_sign_and_diffs_say_worse(tmp_path):
     base = tmp_path / "base.toml"
     base.write_text(EXAMPLE, encoding="utf-8")

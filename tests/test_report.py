@@ -165,6 +165,7 @@ def cli_json():
 # --------------------------------------------------------------------------- structure
 
 
+@pytest.mark.slow
 def test_every_section_in_order(default_report):
     page, html = default_report["page"], default_report["html"]
     assert page.sections == SECTIONS  # no "changes" without a baseline
@@ -529,6 +530,7 @@ def test_failing_requirements_still_exit_0_with_toml_baseline(tmp_path, monkeypa
     assert f"of {len(changes)} compared figures changed" in html
 
 
+@pytest.mark.slow
 def test_json_baseline_both_forms(tmp_path, no_figures):
     from balbot_cli.gate.baseline import load_baseline
 
@@ -609,6 +611,7 @@ def test_out_is_checked_first(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_a_failure_never_leaves_a_half_written_file(tmp_path, monkeypatch, no_figures):
     cfg = _fast_config(tmp_path)
     out = tmp_path / "r.html"
@@ -661,6 +664,7 @@ def test_help_says_exit_0_and_stays_light():
     assert out.stdout.strip() == "[]"  # heavy modules are imported inside the command
 
 
+@pytest.mark.slow
 def test_unstable_design_and_fallen_robot_are_shown(tmp_path, no_figures):
     import tomlkit
 
@@ -750,6 +754,7 @@ def _html_of(path: Path, tmp_path: Path, monkeypatch) -> str:
     return out.read_text(encoding="utf-8")
 
 
+@pytest.mark.slow
 def test_the_design_says_whether_the_acceleration_feedforward_is_on(tmp_path, monkeypatch, no_figures):
     plain = _fast_config(tmp_path)
     on = tmp_path / "ff.toml"
@@ -761,6 +766,7 @@ def test_the_design_says_whether_the_acceleration_feedforward_is_on(tmp_path, mo
     assert "Acceleration feedforward: <strong>on</strong>" in _html_of(on, tmp_path, monkeypatch)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("engine", "shown"), [("scipy", "scipy solve_ivp DOP853"), ("compiled", "compiled engine")])
 def test_each_scenario_says_which_engine_ran_it(tmp_path, monkeypatch, no_figures, engine, shown):
     html = _html_of(_fast_config(tmp_path, engine=engine), tmp_path, monkeypatch)
@@ -768,6 +774,7 @@ def test_each_scenario_says_which_engine_ran_it(tmp_path, monkeypatch, no_figure
     assert f"Run by {shown}" in section[: section.index("</section>")]
 
 
+@pytest.mark.slow
 def test_a_firmware_report_names_the_firmware_loop_and_the_ideal_loops_engine(tmp_path, monkeypatch, no_figures):
     import tomlkit
 
@@ -781,6 +788,7 @@ def test_a_firmware_report_names_the_firmware_loop_and_the_ideal_loops_engine(tm
     assert "The ideal loop run by scipy solve_ivp DOP853" in html or "The ideal loop run by compiled engine" in html
 
 
+@pytest.mark.slow
 def test_the_histograms_of_a_firmware_sweep_show_its_sampled_loops(monkeypatch):
     """The loop panels of a [firmware] sweep are each sample's sampled loop (at its own delay), not the continuous."""
     from test_robust import _firmware_text

@@ -135,6 +135,7 @@ def sweep():
     return run_robust(c, chunk=10)
 
 
+@pytest.mark.slow
 def test_sweep_is_reproducible_and_chunk_independent(sweep):
     again = run_robust(sweep.config, chunk=7)
     np.testing.assert_array_equal(again.values, sweep.values)
@@ -144,6 +145,7 @@ def test_sweep_is_reproducible_and_chunk_independent(sweep):
     assert robust_summary(again) == robust_summary(sweep)  # no wall-clock time in the result
 
 
+@pytest.mark.slow
 def test_exported_sample_reproduces_the_batch_result(sweep):
     """batch = single run: the exported config of random samples pins the sweep's engine, so `balbot
     simulate` on it gives the sweep's metrics to 1e-9; scipy's solve_ivp on it, to 1e-6."""
@@ -167,6 +169,7 @@ def test_exported_sample_reproduces_the_batch_result(sweep):
     assert saturated > 0  # the torque limit is active in some of them
 
 
+@pytest.mark.slow
 def test_a_fragile_design_fails_on_some_robots_and_a_robust_one_on_none():
     req = "max_tilt_deg = 30.0"
     fragile = run_robust(
@@ -207,6 +210,7 @@ def test_region_of_attraction_grows_with_the_torque_limit():
     assert not small.recovered.all()
 
 
+@pytest.mark.slow
 def test_robust_command_writes_json_csv_and_a_sample(tmp_path):
     p = tmp_path / "r.toml"
     p.write_text(
@@ -229,6 +233,7 @@ def test_robust_command_writes_json_csv_and_a_sample(tmp_path):
     assert json.loads(r2.output)["samples"] == 5
 
 
+@pytest.mark.slow
 def test_firmware_config_runs_the_firmware_loop_per_sample():
     """With [firmware] each sample runs the firmware-faithful loop (compiled): what `balbot
     simulate` runs on the exported sample, to 1e-6 in every metric."""
@@ -257,6 +262,7 @@ def test_exported_sample_of_an_lqr_design_keeps_the_nominal_gains():
     assert exported.robot.m0 == run.values[0, 0]
 
 
+@pytest.mark.slow
 def test_check_gates_on_the_robust_requirements(tmp_path):
     p = tmp_path / "c.toml"
     p.write_text(
@@ -278,6 +284,7 @@ def test_check_gates_on_the_robust_requirements(tmp_path):
     assert r.exit_code == 2 and "needs an [uncertainty] table" in r.output
 
 
+@pytest.mark.slow
 def test_check_report_runs_the_sweep_once(tmp_path, monkeypatch):
     """``balbot check --report`` with robust requirements: one sweep (and one region map)
     serves the gate and the report's robustness section, and both show the same verdict."""
@@ -342,6 +349,7 @@ def test_robust_requirement_boundary():
     assert not c.passed
 
 
+@pytest.mark.slow
 def test_report_has_a_robustness_section(tmp_path):
     p = tmp_path / "rep.toml"
     p.write_text(
@@ -414,6 +422,7 @@ def test_bad_firmware_uncertainty_entries_are_one_line_errors(tmp_path, tables, 
     assert message in r.output and r.output.count("\n") == 1 and "Traceback" not in r.output
 
 
+@pytest.mark.slow
 def test_firmware_model_samples_run_their_own_values_and_export_them():
     """Each sample's motor, sensor and delay values reach its firmware-faithful run: the
     exported config of a sample carries them and `balbot simulate` reproduces its metrics
@@ -478,6 +487,7 @@ EXTREME_ENTRIES = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("entry", EXTREME_ENTRIES)
 def test_extreme_uncertainty_entries_end_cleanly(tmp_path, entry):
     """Like the config fuzz of issue 10: every extreme [uncertainty] entry ends in exit 0, 1
@@ -492,6 +502,7 @@ def test_extreme_uncertainty_entries_end_cleanly(tmp_path, entry):
         assert r.output.count("\n") == 1 and r.output.startswith("balbot: error:"), (entry, r.output)
 
 
+@pytest.mark.slow
 def test_a_tilt_recovered_up_to_the_fall_limit_is_reported_as_that_limit():
     """Without a torque limit the example robot recovers from any tilt below the fall limit:
     the bisection ends at the limit, and the map says so (the number is the limit's, not the
@@ -509,6 +520,7 @@ def test_a_tilt_recovered_up_to_the_fall_limit_is_reported_as_that_limit():
     assert not reaches_fall_limit(m.max_tilt_at_rest_deg, 45.0)
 
 
+@pytest.mark.slow
 def test_firmware_samples_are_gated_on_their_own_sampled_loops():
     """With [firmware] and loop limits each sample's sampled loops (ZOH at Ts, its own delay,
     the velocity filter and the measurement path) are checked, as `balbot check` checks the nominal robot: a delay spread towards the

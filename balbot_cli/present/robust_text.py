@@ -4,11 +4,30 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
 
 from ..gate.check import Check
 from ..gate.robust_summary import RobustSummary
 
-__all__ = ["checks_text", "robust_json", "summary_text", "timings_text"]
+if TYPE_CHECKING:
+    from ..config import Config
+
+__all__ = ["checks_text", "compile_notice_text", "robust_json", "summary_text", "timings_text"]
+
+
+def compile_notice_text(cfg: Config, *, samples: int, in_process: bool) -> str | None:
+    """The progress line to print before a sweep whose kernel is not compiled yet, else ``None``.
+
+    Only a sweep run in this process (``in_process``: Dask workers compile, or load, their
+    own) of at least one sample waits for a compilation here; its scenarios run the firmware
+    kernel with ``[firmware]``, the continuous one without
+    (:func:`~balbot_cli.simulation.firmware_batch.compile_notice`: nothing is compiled or loaded).
+    """
+    if not in_process or samples <= 0:
+        return None
+    from ..simulation.firmware_batch import compile_notice
+
+    return compile_notice(firmware=cfg.firmware is not None)
 
 
 def summary_text(s: RobustSummary) -> str:

@@ -43,27 +43,36 @@ from typing import Any
 
 import numpy as np
 
-from ..controller import ControlLaw, InnerConstants, inner_constants
+from ..controller import ControlLaw, InnerConstants, OuterLoop, inner_constants
 from ..controller import inner as _inner_mod
 from ..controller import outer as _outer_mod
 from ..model import dynamics as _dynamics_mod
 from ..model import model_constants
 from ..model import state as _state_mod
-from ..reference import (
-    Reference,
-    circle_reference,
-    figure8_reference,
-    line_reference,
-    waypoint_path,
-    waypoints_reference,
-)
+from ..reference import Reference, RefSpec, reference_spec
 from ..reference import base as _ref_base_mod
+from ..reference import shapes as _ref_shapes_mod
+from ..reference import specs as _ref_specs_mod
 from ..reference import waypoints as _waypoints_mod
-from ..reference.waypoints import PACK_ORDERS
+from ..reference.specs import KernelArrays
 from . import signals as _signals_mod
-from .continuous import MAX_SWITCHES, SWITCH_HYSTERESIS, output_grid
+from . import tables as _tables_mod
+from .continuous import MAX_SWITCHES, SWITCH_HYSTERESIS
 from .metrics import SETTLE_RADIUS, Metrics
-from .settings import SimulationSettings, evaluation_budget
+from .plan import output_grid, run_plan
+from .settings import SimulationSettings
+from .tables import (
+    METRIC_COLUMNS,
+    N_INNER,
+    N_MODEL,
+    N_OUTER,
+    N_STATES,
+    OUTER_FIELDS,
+    STATUS_CHATTER,
+    STATUS_OK,
+    STATUS_STALLED,
+    STATUS_STEP,
+)
 
 __all__ = [
     "METRIC_COLUMNS",
@@ -77,38 +86,11 @@ __all__ = [
     "kernel_args",
     "kernel_cached",
     "kernel_loaded",
+    "outer_table",
     "output_grid",
     "simulate_batch",
     "simulate_batch_arrays",
 ]
-
-STATUS_OK = 0
-"""The run ended normally (reached the end, or fell: a fall is a result)."""
-STATUS_CHATTER = 1
-"""sgn(d_v) switched :data:`MAX_SWITCHES` times (the single run raises SimulationError)."""
-STATUS_STEP = 2
-"""The step size fell below round-off (the single run's solver would fail)."""
-STATUS_STALLED = 3
-"""The run used up its budget of right-hand-side evaluations (:func:`~.settings.evaluation_budget`)."""
-
-METRIC_COLUMNS = (
-    "max_tilt_deg",
-    "rms_error",
-    "final_error",
-    "settling_time",
-    "peak_torque",
-    "min_v",
-    "saturated_time",
-    "fell",
-    "fell_at",
-    "switches",
-    "status",
-    "nfev",
-    "peak_torque_requested",
-)
-"""Columns of the kernel's metric table (``nan`` for ``None``; fell, switches, status, nfev as floats)."""
-
-_KINDS = {"circle": 0, "line": 1, "figure8": 2, "waypoints": 3}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -132,51 +114,39 @@ class ReferenceSpec:
         """One parameter."""
         return dict(self.options)[key]
 
+    @property
+    def spec(self) -> RefSpec:
+        """The typed spec of the kind (:func:`~balbot_cli.reference.reference_spec`)."""
+        return reference_spec(self.kind, self.options)
+
     def reference(self) -> Reference:
         """The single-run :class:`~balbot_cli.reference.Reference` of the same trajectory."""
-        o = dict(self.options)
-        if self.kind == "circle":
-            return circle_reference(o["center"], o["radius"], o["speed"])
-        if self.kind == "line":
-            return line_reference(o["start"], o["heading"], o["speed"])
-        if self.kind == "figure8":
-            return figure8_reference(o["center"], o["size"], o["period"])
-        if self.kind == "waypoints":
-            return waypoints_reference(o["points"])
-        raise ValueError(f"unknown reference kind {self.kind!r}")
+        return self.spec.reference()
 
-    def arrays(self) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``(kind code, params, breaks, coeffs, heading grid, held heading)`` for the kernel.
+    def arrays(self) -> KernelArrays:
+        """``(kind code, params, breaks, coeffs, heading grid, held heading)`` for the kernel
+        (:meth:`~balbot_cli.reference.CircleSpec.kernel_arrays`)."""
+        return self.spec.kernel_arrays()
 
-        A waypoint reference is the tables of :func:`~balbot_cli.reference.waypoint_path`
-        (the ones the single run evaluates) as :meth:`~balbot_cli.reference.WaypointPath.packed`
-        gives them: its stops in ``params`` (count, then t0, t1, theta_in, turn per stop),
-        its breaks, the polynomial tables stacked, and its rest-heading table; the other
-        kinds use ``params`` only.
-        """
-        o = dict(self.options)
-        empty1 = np.zeros(1)
-        empty3 = np.zeros((PACK_ORDERS + 1, 1, 2))
-        if self.kind == "circle":
-            p = [o["center"][0], o["center"][1], o["radius"], o["speed"]]
-        elif self.kind == "line":
-            p = [o["start"][0], o["start"][1], o["heading"], o["speed"]]
-        elif self.kind == "figure8":
-            p = [o["center"][0], o["center"][1], o["size"], o["period"]]
-        elif self.kind == "waypoints":
-            path = waypoint_path(o["points"])
-            stops, table, breaks = path.packed()
-            return (
-                _KINDS["waypoints"],
-                stops,
-                breaks,
-                table,
-                np.ascontiguousarray(path.grid, dtype=float),
-                np.ascontiguousarray(path.held, dtype=float),
-            )
-        else:
-            raise ValueError(f"unknown reference kind {self.kind!r}")
-        return _KINDS[self.kind], np.asarray(p, dtype=float), empty1, empty3, empty1, empty1
+
+def shared_outer(laws: Sequence[ControlLaw]) -> OuterLoop:
+    """The outer gains every law of a batch shares (the kernels take one set).
+
+    Raises
+    ------
+    ValueError
+        When the laws differ in their outer gains.
+    """
+    outers = {law.outer for law in laws}
+    if len(outers) != 1:
+        raise ValueError("every law of a batch must share the outer gains")
+    (o,) = outers
+    return o
+
+
+def outer_table(outer: OuterLoop) -> np.ndarray:
+    """The outer gains as the kernels take them (:data:`~.tables.OUTER_FIELDS`)."""
+    return np.array([float(getattr(outer, f)) for f in OUTER_FIELDS])
 
 
 def batch_constants(laws: Sequence[ControlLaw]) -> tuple[np.ndarray, np.ndarray]:
@@ -186,8 +156,8 @@ def batch_constants(laws: Sequence[ControlLaw]) -> tuple[np.ndarray, np.ndarray]
     :func:`~balbot_cli.controller.inner_constants` of each law (``feedforward`` as 0/1,
     an unlimited torque as ``inf``).
     """
-    mc = np.empty((len(laws), 11))
-    ic = np.empty((len(laws), len(InnerConstants._fields)))
+    mc = np.empty((len(laws), N_MODEL))
+    ic = np.empty((len(laws), N_INNER))
     lim = InnerConstants._fields.index("lim")
     for i, law in enumerate(laws):
         mc[i] = model_constants(law.robot)
@@ -277,15 +247,13 @@ def simulate_batch(
         stepper is Dormand-Prince 5(4) at the same ``rtol``/``atol``).
     """
     if not laws:
-        return BatchResult(table=np.zeros((0, len(METRIC_COLUMNS))), final_state=np.zeros((0, 8)))
-    o = laws[0].outer
-    if any(law.outer != o for law in laws):
-        raise ValueError("every law of a batch must share the outer gains")
+        return BatchResult(table=np.zeros((0, len(METRIC_COLUMNS))), final_state=np.zeros((0, N_STATES)))
+    o = shared_outer(laws)
     mc, ic = batch_constants(laws)
     return simulate_batch_arrays(
         mc=mc,
         ic=ic,
-        outer=np.array([o.a1, o.a2, o.a3, o.d0, o.a0], dtype=float),
+        outer=outer_table(o),
         reference=reference,
         x0=x0,
         duration=duration,
@@ -332,9 +300,10 @@ def kernel_args(
         return np.array(a, dtype=float, order="C")  # a copy: writable (numba types read-only arrays apart)
 
     kind, rp, wx, wc, hg, hv = reference.arrays()
+    plan = run_plan(settings, duration)
     x0 = arr(np.atleast_2d(np.asarray(x0, dtype=float)))
-    if x0.shape != (mc.shape[0], 8):
-        raise ValueError(f"x0 must have shape ({mc.shape[0]}, 8), got {x0.shape}")
+    if x0.shape != (mc.shape[0], N_STATES):
+        raise ValueError(f"x0 must have shape ({mc.shape[0]}, {N_STATES}), got {x0.shape}")
     return (
         arr(mc),
         arr(ic),
@@ -346,29 +315,50 @@ def kernel_args(
         arr(hg),
         arr(hv),
         x0,
-        arr(output_grid(duration, settings.output_dt)),
-        float(duration),
-        float(settings.rtol),
-        float(settings.atol),
-        math.radians(settings.fall_deg),
+        arr(plan.grid),
+        plan.duration,
+        plan.rtol,
+        plan.atol,
+        float(plan.fall),
         float(SWITCH_HYSTERESIS),
         int(MAX_SWITCHES),
-        int(evaluation_budget(settings, duration)),
+        int(plan.budget),
         float(SETTLE_RADIUS),
         bool(log),
     )
 
 
-_DIGEST_MODULES = (_outer_mod, _inner_mod, _dynamics_mod, _state_mod, _ref_base_mod, _waypoints_mod, _signals_mod)
+_DIGEST_MODULES = (
+    _outer_mod,
+    _inner_mod,
+    _dynamics_mod,
+    _state_mod,
+    _ref_base_mod,
+    _waypoints_mod,
+    _ref_shapes_mod,
+    _ref_specs_mod,
+    _signals_mod,
+    _tables_mod,
+)
 """The modules whose functions or constants the kernel compiles in (besides its own file)."""
+KERNEL_FILES = ("_stepper.py", "_batch_kernel.py")
+"""The numba modules of this folder the kernels compile (read as files: importing them imports numba)."""
+
+
+def source_digest(modules: Sequence[Any], files: Sequence[str] = KERNEL_FILES) -> str:
+    """Digest of the sources of ``modules`` and of this folder's ``files`` (ties a kernel's
+    numba cache entry to everything it compiles: numba itself only checks the kernel's file)."""
+    h = hashlib.sha256()
+    for mod in modules:
+        h.update(inspect.getsource(mod).encode("utf-8"))
+    for name in files:
+        h.update((Path(__file__).parent / name).read_bytes())
+    return h.hexdigest()
 
 
 def _source_digest() -> str:
-    """Digest of every source the kernel compiles (ties numba's cache entry to them)."""
-    h = hashlib.sha256()
-    for mod in _DIGEST_MODULES:
-        h.update(inspect.getsource(mod).encode("utf-8"))
-    return h.hexdigest()
+    """Digest of every source the kernel compiles."""
+    return source_digest(_DIGEST_MODULES)
 
 
 KERNEL_INDEX_PATTERN = "_batch_kernel.make_kernel.locals.kernel-*.py{major}{minor}*.nbi"
@@ -420,17 +410,17 @@ def kernel_cached() -> bool:
     if kernel_loaded():
         return True
     folder = _cache_folder()
-    pattern = KERNEL_INDEX_PATTERN.format(major=sys.version_info[0], minor=sys.version_info[1])
+    pattern = KERNEL_INDEX_PATTERN.format(major=sys.version_info.major, minor=sys.version_info.minor)
     if "numba" not in sys.modules and folder is not None and not any(folder.glob(pattern)):
         return False
     try:
         kernel = _kernel()
         probe = kernel_args(
-            mc=np.zeros((1, 11)),
-            ic=np.zeros((1, 12)),
-            outer=np.zeros(5),
+            mc=np.zeros((1, N_MODEL)),
+            ic=np.zeros((1, N_INNER)),
+            outer=np.zeros(N_OUTER),
             reference=ReferenceSpec(kind="circle", options=(("center", (0.0, 0.0)), ("radius", 1.0), ("speed", 1.0))),
-            x0=np.zeros((1, 8)),
+            x0=np.zeros((1, N_STATES)),
             duration=1.0,
             settings=SimulationSettings(),
             log=True,

@@ -13,9 +13,8 @@ like the continuous batch's; like it, it imports numba only when called.
 
 from __future__ import annotations
 
-import hashlib
-import inspect
 import math
+import sys
 from collections.abc import Sequence
 from functools import lru_cache
 from typing import Any
@@ -28,14 +27,26 @@ from ..controller import switching as _switching_mod
 from ..controller.sampled import NO_EXCITATION, NO_FILTER
 from . import motor as _motor_mod
 from . import sensors as _sensors_mod
-from .batch import _DIGEST_MODULES, METRIC_COLUMNS, BatchResult, ReferenceSpec, batch_constants
+from .batch import (
+    _DIGEST_MODULES,
+    KERNEL_FILES,
+    BatchResult,
+    ReferenceSpec,
+    _cache_folder,
+    batch_constants,
+    kernel_cached,
+    outer_table,
+    shared_outer,
+    source_digest,
+)
 from .firmware import FirmwareSettings, firmware_grid
 from .metrics import SETTLE_RADIUS
 from .motor import MotorModel
 from .sensors import SensorModel, dropout_draws, noise_draws, sensor_constants
-from .settings import SimulationSettings
+from .settings import SimulationSettings, evaluation_budget
+from .tables import MOTOR_FIELDS, N_DROP, N_METRICS, N_MOTOR, N_NOISE, N_SENSOR, N_STATES
 
-__all__ = ["simulate_firmware_batch"]
+__all__ = ["COMPILE_NOTICE", "compile_notice", "firmware_kernel_cached", "simulate_firmware_batch"]
 
 
 def simulate_firmware_batch(
@@ -68,19 +79,17 @@ def simulate_firmware_batch(
         every run sees the same draws, as each single run would).
     """
     if not laws:
-        return BatchResult(table=np.zeros((0, len(METRIC_COLUMNS))), final_state=np.zeros((0, 8)))
-    o = laws[0].outer
-    if any(law.outer != o for law in laws):
-        raise ValueError("every law of a batch must share the outer gains")
+        return BatchResult(table=np.zeros((0, N_METRICS)), final_state=np.zeros((0, N_STATES)))
+    o = shared_outer(laws)
     x0 = np.atleast_2d(np.asarray(x0, dtype=float))
-    if x0.shape != (len(laws), 8):
-        raise ValueError(f"x0 must have shape ({len(laws)}, 8), got {x0.shape}")
+    if x0.shape != (len(laws), N_STATES):
+        raise ValueError(f"x0 must have shape ({len(laws)}, {N_STATES}), got {x0.shape}")
     ts = float(firmware.sample_time)
     beta = filter_coefficient(ts, firmware.velocity_cutoff_hz)
     n_samples = math.floor(duration / ts + 1e-9) + 1
-    drop = np.zeros((1, 7))
+    drop = np.zeros((1, N_DROP))  # one row: no dropouts (the kernel reads a row per sample only with more)
     if sensors is None:
-        sensing, noise, sens = 0, np.zeros((1, 3)), np.zeros((len(laws), 14))
+        sensing, noise, sens = 0, np.zeros((1, N_NOISE)), np.zeros((len(laws), N_SENSOR))
     else:
         sensing, noise = 1, noise_draws(sensors, n_samples)
         if sensors.dropout_rate > 0.0:
@@ -92,20 +101,24 @@ def simulate_firmware_batch(
             ]
         )
     exc = NO_EXCITATION if firmware.excitation is None else firmware.excitation.constants()
-    mot = np.zeros(4) if motor is None else np.array([1.0, motor.kt, motor.resistance, motor.supply_voltage])
+    mot = np.zeros(N_MOTOR)
+    if motor is not None:
+        mot[:] = [1.0 if f == "present" else float(getattr(motor, f)) for f in MOTOR_FIELDS]
     mc, ic = batch_constants(laws)
     kind, rp, wx, wc, hg, hv = reference.arrays()
 
     def arr(a: Any) -> np.ndarray:
         return np.array(a, dtype=float, order="C")
 
-    table, final = _firmware_kernel()(
-        arr(mc), arr(ic), arr([o.a1, o.a2, o.a3, o.d0, o.a0]), float(NO_FILTER if beta is None else beta), int(kind),
+    budget = evaluation_budget(settings, duration, restarts=2 * n_samples)  # a sample and a command each
+    args = (
+        arr(mc), arr(ic), arr(outer_table(o)), float(NO_FILTER if beta is None else beta), int(kind),
         arr(rp), arr(wx), arr(wc), arr(hg), arr(hv), arr(x0), arr(firmware_grid(duration, settings.output_dt)),
         float(duration), ts, float(firmware.delay), int(sensing), arr(sens), arr(noise), arr(drop),
         float(firmware.max_hold), arr(exc), arr(mot),
-        float(settings.rtol), float(settings.atol), math.radians(settings.fall_deg), float(SETTLE_RADIUS),
+        float(settings.rtol), float(settings.atol), math.radians(settings.fall_deg), int(budget), float(SETTLE_RADIUS),
     )  # fmt: skip
+    table, final = _firmware_kernel()(*args)
     table.setflags(write=False)
     final.setflags(write=False)
     return BatchResult(table=table, final_state=final)
@@ -113,10 +126,41 @@ def simulate_firmware_batch(
 
 def _source_digest() -> str:
     """Digest of every source the firmware kernel compiles (ties numba's cache entry to them)."""
-    h = hashlib.sha256()
-    for mod in (*_DIGEST_MODULES, _sampled_mod, _switching_mod, _sensors_mod, _motor_mod):
-        h.update(inspect.getsource(mod).encode("utf-8"))
-    return h.hexdigest()
+    modules = (*_DIGEST_MODULES, _sampled_mod, _switching_mod, _sensors_mod, _motor_mod)
+    return source_digest(modules, (*KERNEL_FILES, "_firmware_kernel.py"))
+
+
+FIRMWARE_INDEX_PATTERN = "_firmware_kernel.make_firmware_kernel.locals.firmware_kernel-*.py{major}{minor}*.nbi"
+"""numba's index file of the firmware kernel (see :data:`~.batch.KERNEL_INDEX_PATTERN`)."""
+
+
+def firmware_kernel_cached() -> bool:
+    """Whether numba's cache folder holds an index of the firmware kernel (or it is loaded).
+
+    A quicker, looser probe than :func:`~.batch.kernel_cached`: an index written for other
+    sources answers True (numba then compiles anyway); no index answers False. Imports no numba.
+    """
+    if _firmware_kernel.cache_info().currsize > 0:
+        return True
+    folder = _cache_folder()
+    pattern = FIRMWARE_INDEX_PATTERN.format(major=sys.version_info.major, minor=sys.version_info.minor)
+    return folder is not None and any(folder.glob(pattern))
+
+
+COMPILE_NOTICE = "balbot: compiling the {what} (once per machine and balbot version, ~15 s; then cached by numba)"
+"""The progress line a command prints before a kernel's first compilation (:func:`compile_notice`)."""
+
+
+def compile_notice(firmware: bool = False) -> str | None:
+    """The line to print before a run that will compile a kernel first, else ``None``.
+
+    ``firmware``: the firmware-faithful kernel (:mod:`.firmware_batch`, whose cache is
+    judged by its index file alone), else the continuous one (:func:`kernel_cached`).
+    Nothing is compiled or loaded.
+    """
+    if firmware:
+        return None if firmware_kernel_cached() else COMPILE_NOTICE.format(what="firmware simulation kernel")
+    return None if kernel_cached() else COMPILE_NOTICE.format(what="simulation kernel")
 
 
 @lru_cache(maxsize=1)

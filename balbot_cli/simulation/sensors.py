@@ -197,9 +197,9 @@ def measure_core(
     """One sample's measurement from the true state ``s`` and the draws ``noise`` (tilt, tilt
     rate, yaw rate); returns it and the advanced odometry (plain floats: compiled as it is by
     the firmware batch kernel)."""
-    tilt_noise, gyro_noise, gyro_bias, quantum, yaw_gyro, r, rb, ts, phi1_0, phi2_0, theta0, v0, w0, offset = c
+    tilt_noise, gyro_noise, gyro_bias, quantum, yaw_gyro, r, rb, ts, phi1_0, phi2_0, theta0, v0, w0, tilt_offset = c
     x, y, p_avg, p_alpha, p_theta, has_prev = odo
-    alpha = s[ALPHA] + offset + tilt_noise * noise[0]
+    alpha = s[ALPHA] + tilt_offset + tilt_noise * noise[0]
     alpha_dot = s[OMEGA3] + gyro_bias + gyro_noise * noise[1]
     q1, q2 = _angle(s[PHI1], phi1_0, quantum), _angle(s[PHI2], phi2_0, quantum)
     theta = theta0 + rb * (q1 - q2)

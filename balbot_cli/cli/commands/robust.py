@@ -60,13 +60,23 @@ def robust(
         from ...gate.robust_checks import samples_csv
         from ...gate.verdict import judge_sweep
         from ...pipeline.robust import sample_config
-        from ...present.robust_text import checks_text, robust_json, summary_text, timings_text
+        from ...present.robust_text import (
+            checks_text,
+            compile_notice_text,
+            robust_json,
+            summary_text,
+            timings_text,
+        )
 
         if workers is not None and scheduler is not None:
             fail("give --workers or --scheduler, not both")
         check_folder_target("--out", out)
         cfg = load_config(config)
         n_total = samples if samples is not None else (cfg.uncertainty.samples if cfg.uncertainty else 0)
+        if is_tty():  # beside the progress bar: say so before a first compilation takes its seconds
+            notice = compile_notice_text(cfg, samples=n_total, in_process=workers is None and scheduler is None)
+            if notice is not None:
+                typer.echo(notice, err=True)
         with executor(workers, scheduler) as where, _progress_bar(n_total) as advance:
             evidence, checks = judge_sweep(
                 cfg, samples=samples, seed=seed, chunk=chunk, executor=where, progress=advance, region=region
