@@ -36,7 +36,7 @@ LAYERS: dict[str, set[str]] = {
     "robust": {"model", "controller", "reference", "simulation", "errors"},
     "identify": {"model", "simulation", "errors"},
     # the file format
-    "config": {"model", "controller", "design", "reference", "simulation", "robust", "errors"},
+    "config": {"model", "controller", "design", "reference", "simulation", "robust", "identify", "errors"},
     # the only layer that turns a Config into core inputs
     "pipeline": {
         "config",
@@ -47,6 +47,7 @@ LAYERS: dict[str, set[str]] = {
         "simulation",
         "analysis",
         "robust",
+        "identify",
         "errors",
         "version",
     },
@@ -77,6 +78,7 @@ LAYERS: dict[str, set[str]] = {
         "config",
         "analysis",
         "simulation",
+        "identify",
         "design",
         "model",
         "controller",
@@ -94,6 +96,7 @@ LAYERS: dict[str, set[str]] = {
         "config",
         "analysis",
         "simulation",
+        "identify",
         "design",
         "model",
         "controller",

@@ -49,7 +49,7 @@ def _root(
 
 def _register() -> None:
     """Add every subcommand; the command functions live at module level in ``commands``."""
-    from .commands import analyze, check, design, report, robust, simulate, tune, validate
+    from .commands import analyze, check, design, identify, report, robust, simulate, tune, validate
 
     for module, fn in (
         (validate, validate.validate),
@@ -60,6 +60,7 @@ def _register() -> None:
         (check, check.check),
         (robust, robust.robust),
         (tune, tune.tune),
+        (identify, identify.identify),
     ):
         app.command(help=getattr(module, "HELP", None))(fn)
 

@@ -10,8 +10,9 @@ file balbot would reject; the file itself is written atomically by the CLI
 (:mod:`balbot_cli.cli.output`).
 
 On top of it: the gains of ``balbot design --write`` (:func:`with_gains`), those of
-``balbot tune --write`` (:func:`with_tuned_gains`) and the config of one sample of
-``balbot robust --export-sample`` (:func:`sample_config_text`). Every number is written
+``balbot tune --write`` (:func:`with_tuned_gains`), the config of one sample of
+``balbot robust --export-sample`` (:func:`sample_config_text`) and any keys set at once
+(:func:`with_settings`: the estimates of ``balbot identify --write``). Every number is written
 with round-trip precision.
 """
 
@@ -27,7 +28,7 @@ from ..model import RobotParams
 from ..robust import ROBOT_KEYS
 from .schema import Config
 
-__all__ = ["TomlEdit", "checked", "sample_config_text", "with_gains", "with_tuned_gains"]
+__all__ = ["TomlEdit", "checked", "sample_config_text", "with_gains", "with_settings", "with_tuned_gains"]
 
 GAIN_UNITS = {"k10": "N m/rad", "k11": "N m s/rad", "k20": "N m s/m"}
 """Unit of each gain of eq. (32), written beside it."""
@@ -165,7 +166,8 @@ def _users_part(comment: str) -> str:
     A command writes ``unit, note`` beside a value of its own and ``user (unit, note)``
     beside one that had the user's comment; the next write keeps ``user`` only.
     """
-    at = min((i for i in (comment.find("balbot design"), comment.find("balbot tune")) if i >= 0), default=-1)
+    notes = ("balbot design", "balbot tune", "balbot identify")
+    at = min((i for i in (comment.find(n) for n in notes) if i >= 0), default=-1)
     if at < 0:
         return comment
     start = comment.rfind(" (", 0, at)
@@ -229,6 +231,15 @@ def with_tuned_gains(
         edit.set("controller.outer", key, float(getattr(outer, key)), comment=f"{unit}, {note}")
     if outer.a0 or edit.has("controller.outer", "a0"):
         edit.set("controller.outer", "a0", float(outer.a0), comment=f"1/s, {note}")
+    return edit.text()
+
+
+def with_settings(text: str, settings: Iterable[tuple[str, str, object, str | None]]) -> str:
+    """TOML text with each ``(table, key, value, comment)`` set (:meth:`TomlEdit.set`; tables made when
+    missing, every other line and comment kept): the estimates of ``balbot identify --write``."""
+    edit = TomlEdit(text)
+    for table, key, value, comment in settings:
+        edit.set(table, key, value, comment=comment)
     return edit.text()
 
 

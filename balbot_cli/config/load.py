@@ -24,6 +24,7 @@ from ..model import RobotParams
 from ..simulation import COMPILED_METHODS, ENGINES, SimulationSettings
 from .bounds import RANGES
 from .firmware import read_firmware
+from .identify import read_identify, read_model_validation
 from .reader import Table, fmt_toml_value, parse_complex
 from .schema import (
     DEFAULT_CONFIG_NAME,
@@ -360,7 +361,7 @@ def loads_config(
     source : str
         Name used in error messages (normally the file path).
     base_dir : pathlib.Path or None
-        Folder relative to which data files (waypoints) are found.
+        Folder relative to which data files (waypoints, ``[model_validation]`` logs) are found.
     read_file : callable or None
         Reads a data file's text (default: from the file system); the baseline of
         ``balbot check --baseline-ref`` reads them at the git revision.
@@ -395,6 +396,15 @@ def loads_config(
     firmware, sensors, motor, analysis = read_firmware(top, analysis, tuple(scenarios))
     robust = parse_robust_tables(top, robot, simulation.fall_deg, firmware, sensors, motor)
     tune = read_tune(top.sub("tune", required=False))
+    columns = read_identify(top.sub("identify", required=False), sensors)
+    validation = read_model_validation(
+        top.sub("model_validation", required=False),
+        base_dir=base_dir,
+        read_file=read_file,
+        columns=columns,
+        firmware=firmware,
+        fall_deg=simulation.fall_deg,
+    )
     top.finish()
     return Config(
         source=source,
@@ -409,6 +419,8 @@ def loads_config(
         sensors=sensors,
         motor=motor,
         tune=tune,
+        identify=columns,
+        model_validation=validation,
         **robust,
     )
 

@@ -16,9 +16,11 @@ from ..catalogue import keys, requirement, requirements
 from ..controller import OuterLoop, YawLoop
 from ..design import LqrWeights
 from ..errors import ConfigError
+from ..identify import TelemetryColumns
 from ..model import RobotParams
 from ..robust import RegionSettings, Uncertainty
 from ..simulation import FirmwareSettings, MotorModel, SensorModel, SimulationSettings
+from .identify import ModelValidation
 from .reader import did_you_mean
 from .tune import TuneSettings
 
@@ -256,6 +258,10 @@ class Config:
         ``[sensors]`` (``None``: the firmware sees the true state).
     motor : MotorModel or None
         ``[motor]``: the motors' torque-speed limit (``None``: none).
+    identify : TelemetryColumns
+        ``[identify]``: how the robot's telemetry logs are read (column names, units).
+    model_validation : ModelValidation or None
+        ``[model_validation]``: the robot's logs ``balbot check`` replays on ``robot``.
     """
 
     source: str
@@ -272,6 +278,8 @@ class Config:
     sensors: SensorModel | None = None
     motor: MotorModel | None = None
     tune: TuneSettings = field(default_factory=TuneSettings)
+    identify: TelemetryColumns = field(default_factory=TelemetryColumns)
+    model_validation: ModelValidation | None = None
 
     def plausibility(self) -> list[str]:
         """What is physically implausible about the robot (a unit slip inside every key's

@@ -52,6 +52,7 @@ __all__ = [
     "Telemetry",
     "TelemetryColumns",
     "TelemetryError",
+    "channel_units",
     "format_telemetry",
     "parse_telemetry",
     "telemetry_from_firmware",
@@ -95,6 +96,18 @@ UNITS: dict[str, float] = {
     "mN m": 1e-3,
 }
 """SI factor of each unit (``counts``: ``2 pi / encoder_cpr``, not listed)."""
+
+
+def channel_units(channel: str) -> tuple[str, ...]:
+    """The units a channel (:data:`COLUMNS`, :data:`OPTIONAL_COLUMNS`) may be given in, the format's own first.
+
+    Raises
+    ------
+    KeyError
+        For a name that is not a channel.
+    """
+    return CHANNEL_UNITS[_KIND[channel]]
+
 
 SAMPLE_TIME_TOLERANCE = 0.01
 """How far one sample interval may differ from the log's (the median), relative."""
