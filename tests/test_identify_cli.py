@@ -348,3 +348,104 @@ def test_an_estimator_that_does_not_converge_is_exit_3(logs, tmp_path, monkeypat
     (line,) = r.stderr.splitlines()
     assert line.startswith("balbot: error: the estimator did not converge in 2 iterations")
     assert not (tmp_path / "out").exists()
+
+
+# --------------------------------------------------------------------------- simulate --telemetry
+
+
+def _short(text: str, seconds: float = 2.0) -> str:
+    return text.replace("duration = 20.0", f"duration = {seconds!r}")
+
+
+def test_simulate_writes_the_firmware_run_as_a_telemetry_log(tmp_path):
+    from balbot_cli.pipeline.identify import telemetry_run
+
+    cfg_path = tmp_path / "fw.toml"
+    cfg_path.write_text(_short(FIRMWARE) + "\n[firmware.excitation]\namplitude = 1.0\nperiod = 0.05\nseed = 2\n")
+    r = CliRunner().invoke(app, ["simulate", "line", "-c", str(cfg_path), "--telemetry", str(tmp_path / "t.csv")])
+    assert r.exit_code == EXIT_OK, r.output
+    text = (tmp_path / "t.csv").read_text()
+    assert text.startswith("# balbot-telemetry/1\n# balbot simulate line --telemetry: scenario line of")
+    assert "a row's torque acts from t + delay = t + 0.002 s" in text and "PRBS amplitude 1.0 N m" in text
+    log = parse_telemetry(text, source="t.csv")
+    _, want = telemetry_run(load_config(cfg_path), "line")
+    assert len(log) == len(want) == 200 and log.sample_time == pytest.approx(0.01)
+    for name in ("t", "tilt", "tilt_rate", "phi1", "phi2", "tau1", "tau2"):
+        np.testing.assert_allclose(getattr(log, name), getattr(want, name), rtol=1e-11, atol=1e-12)
+    assert f"wrote {tmp_path / 't.csv'} (200 samples)" in r.stderr
+
+
+@pytest.mark.parametrize(
+    ("text", "args", "want"),
+    [
+        (_short(NO_FIRMWARE), (), r"--telemetry: needs a \[firmware\] table in .*c.toml"),
+        (_short(FIRMWARE), ("--ideal",), r"--telemetry writes the firmware's samples: not with --ideal"),
+        (_short(FIRMWARE).replace("dropout_rate = 0.0", "dropout_rate = 0.01"), (), r"dropout_rate = 0.01 .* \(NaN\)"),
+    ],
+)
+def test_simulate_telemetry_refuses_what_a_log_cannot_hold(tmp_path, text, args, want):
+    (tmp_path / "c.toml").write_text(text)
+    out = tmp_path / "t.csv"
+    r = CliRunner().invoke(app, ["simulate", "line", "-c", str(tmp_path / "c.toml"), "--telemetry", str(out), *args])
+    assert r.exit_code == EXIT_USAGE, r.output
+    (line,) = r.stderr.splitlines()
+    assert re.search(want, line), line
+    assert not out.exists()
+
+
+def _robot_config(robot, *, ts: float, seed: int, start: dict[str, float] | None = None) -> str:
+    """A config of ``robot`` (keys in ``start`` replaced) with its own tilt poles, [firmware] at ``ts`` with a
+    delay, the example's IMU and encoders with a gyro bias and a mounting offset, and a PRBS excitation."""
+    from identify_logs import divergence_rate
+
+    lam = divergence_rate(robot)
+    keys = {k: getattr(robot, k) for k in ("m0", "mw", "Jx", "Jy", "Jz", "l", "r", "b", "g")} | (start or {})
+    poles = ", ".join(repr(-f * lam) for f in (1.2, 1.6, 2.0))
+    return (
+        "[robot]\n" + "".join(f"{k} = {v!r}\n" for k, v in keys.items())
+        + f"[controller.inner]\npoles = [{poles}]\n[controller.yaw]\nk = 8.0\n"
+        + "[controller.outer]\na1 = 0.5\na2 = 1.0\na3 = 2.0\nd0 = 1.0\n"
+        + f"[simulation]\noutput_dt = {ts!r}\n"
+        + f"[firmware]\nsample_time = {ts!r}\ndelay = {0.3 * ts!r}\n"
+        + f"[firmware.excitation]\namplitude = {0.1 * robot.m0 * robot.l * robot.g!r}\nperiod = {5 * ts!r}\n"
+        + f"seed = {seed}\n"
+        + "[sensors]\ntilt_noise_deg = 0.1\ngyro_noise_dps = 0.2\nencoder_cpr = 2048\n"
+        + ("gyro_bias_dps = 0.3\ntilt_offset_deg = 0.4\n" if start is None else "")
+        + f"seed = {seed}\n"
+        + '[scenarios.hold]\nreference = "line"\nspeed = 0.05\ninitial = { x = 0.0, y = 0.0 }\nduration = 10.0\n'
+    )  # fmt: skip
+
+
+@pytest.mark.slow
+def test_round_trip_through_the_commands_on_random_robots(random_robot, tmp_path):
+    """simulate --telemetry (noise, 2048-count encoders, a delay, a gyro bias, a mounting offset, the firmware's
+    own PRBS excitation) -> identify from a start 25 % off: l within 1 %, Jy within 2 %."""
+    from dataclasses import replace
+
+    from identify_logs import divergence_rate
+
+    rng = np.random.default_rng(21)
+    done = 0
+    while done < 3:
+        robot = replace(random_robot(rng), g=9.81)
+        if robot.Jy < 0.05 * robot.m0 * robot.l**2:
+            continue  # Jy a few % of Jy + m0 l^2: only the sum is measurable to 2 %
+        ts = float(f"{min(0.01, 0.04 / divergence_rate(robot)):.1g}")
+        (tmp_path / "true.toml").write_text(_robot_config(robot, ts=ts, seed=done + 1))
+        jx, jz = robot.Jx, robot.Jz
+        jy = next(f * robot.Jy for f in (0.75, 1.25) if max(jx, jz, f * robot.Jy) <= (jx + jz + f * robot.Jy) / 2)
+        start = {"l": 1.25 * robot.l, "Jy": jy}  # a start the triangle inequality of inertias allows
+        (tmp_path / "start.toml").write_text(_robot_config(robot, ts=ts, seed=done + 1, start=start))
+        log = tmp_path / f"robot{done}.csv"
+        r = CliRunner().invoke(app, ["simulate", "hold", "-c", str(tmp_path / "true.toml"), "--telemetry", str(log)])
+        assert r.exit_code == EXIT_OK, (robot, r.output)
+        r = run(log, "-c", tmp_path / "start.toml", "--fit", "l,Jy,gyro_bias_dps,tilt_offset_deg", "--json")
+        assert r.exit_code == EXIT_OK, (robot, r.output)
+        est = json.loads(r.stdout)["estimates"]
+        for key, tol in (("l", 0.01), ("Jy", 0.02)):
+            e, true = est[key], getattr(robot, key)
+            assert abs(e["value"] / true - 1) < tol, (key, e, true, robot)
+            assert abs(e["value"] - true) < 4.5 * e["sd"], (key, e, true, robot)
+        assert abs(est["gyro_bias_dps"]["value"] - 0.3) < 4.5 * est["gyro_bias_dps"]["sd"] + 0.01
+        assert abs(est["tilt_offset_deg"]["value"] - 0.4) < 4.5 * est["tilt_offset_deg"]["sd"] + 0.01
+        done += 1

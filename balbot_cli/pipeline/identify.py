@@ -10,8 +10,8 @@ and every key not fitted), the sensor nuisances' start (``[sensors]`` ``gyro_bia
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from ..config import Config
@@ -32,7 +32,10 @@ from ..identify import (
     model_fit,
     nuisances_from,
     parse_telemetry,
+    telemetry_from_firmware,
 )
+from ..simulation import SampledControllerLike, SimResult
+from .from_config import simulate_scenario
 
 __all__ = [
     "IdentifiedConfig",
@@ -42,6 +45,8 @@ __all__ = [
     "identify_config",
     "read_logs",
     "replay_logs",
+    "telemetry_comments",
+    "telemetry_run",
 ]
 
 SENSOR_TABLE_KEYS = ("tilt_noise_deg", "gyro_noise_dps", "encoder_cpr", "yaw_rate", "seed", "dropout_rate")
@@ -146,6 +151,61 @@ def replay_logs(config: Config) -> tuple[LogFit, ...]:
         )
         for log in mv.logs
     )
+
+
+def telemetry_run(
+    config: Config,
+    name: str,
+    *,
+    controller: SampledControllerLike | None = None,
+    progress: Callable[[float], None] | None = None,
+    option: str = "--telemetry",
+) -> tuple[SimResult, Telemetry]:
+    """Scenario ``name`` run as the firmware runs it, and the ``balbot-telemetry/1`` log it would print.
+
+    The run is logged at every controller sample (``[simulation] output_dt`` made the
+    largest divisor of the sample time not above it, when it is not one already); the log
+    holds what the controller saw and the torques it commanded
+    (:func:`~balbot_cli.identify.telemetry_from_firmware`), its ``# `` lines say where it
+    came from.
+
+    Raises
+    ------
+    ConfigError
+        Without ``[firmware]`` (the log is the firmware's samples), or with
+        ``[sensors] dropout_rate`` (a lost measurement is a NaN, which a log cannot hold).
+    """
+    fw = config.firmware
+    if fw is None:
+        raise ConfigError(
+            f"{option}: needs a [firmware] table in {config.source}: the log is the firmware's samples "
+            "(sample time, delay, sensors)"
+        )
+    if config.sensors is not None and config.sensors.dropout_rate > 0.0:
+        raise ConfigError(
+            f"{option}: [sensors] dropout_rate = {config.sensors.dropout_rate:g} in {config.source} loses "
+            "measurements (NaN), which a balbot-telemetry/1 log cannot hold; set it to 0 for a log"
+        )
+    ts = fw.sample_time
+    per = math.ceil(ts / config.simulation.output_dt - 1e-9)
+    logged = replace(config, simulation=replace(config.simulation, output_dt=ts / per))
+    res = simulate_scenario(logged, name, controller=controller, progress=progress)
+    log = telemetry_from_firmware(res, firmware=fw, sensors=config.sensors, source=name)
+    return res, log
+
+
+def telemetry_comments(config: Config, name: str) -> tuple[str, ...]:
+    """The provenance lines of a log of :func:`telemetry_run` (written as ``# `` lines)."""
+    fw = config.firmware
+    assert fw is not None
+    lines = [
+        f"balbot simulate {name} --telemetry: scenario {name} of {config.source}, as the firmware runs it",
+        f"sample_time {fw.sample_time!r} s; a row's torque acts from t + delay = t + {fw.delay!r} s ([firmware] delay)",
+    ]
+    if fw.excitation is not None:
+        e = fw.excitation
+        lines.append(f"[firmware.excitation] PRBS amplitude {e.amplitude!r} N m, a new level every {e.period} samples")
+    return tuple(lines)
 
 
 # --------------------------------------------------------------------------- --write

@@ -60,6 +60,16 @@ def _fig(nrows: int, hspace: float = 0.12) -> tuple[Figure, Sequence[Axes]]:
     return fig, list(axes)
 
 
+def _note(ax: Axes, text: str, *, with_lines: bool = False) -> None:
+    """``text`` in a box where the axes' data leaves room (a legend's ``best`` place), with the
+    line styles' legend when ``with_lines``."""
+    kw: dict[str, Any] = dict(loc="best", fontsize=8, title=text, title_fontsize=8, framealpha=0.9)
+    if with_lines:
+        ax.legend(ncol=2, **kw)
+    else:
+        ax.legend(handles=[], **kw)
+
+
 def _fit_label(value: float) -> str:
     from .identify_text import fit_text
 
@@ -94,13 +104,11 @@ def prediction_figure(fit: LogFit) -> Figure:
         if not diverged:
             ax.plot(*_segments(t, scale * fit.predicted[:n, :, j]), **PREDICTED)
         ax.set_ylabel(label, fontsize=9)
-        ax.text(0.995, 0.94, _fit_label(fit.fit[j]), transform=ax.transAxes, ha="right", va="top", fontsize=8,
-                bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="0.8", alpha=0.9))  # fmt: skip
+        _note(ax, _fit_label(fit.fit[j]), with_lines=j == 0)
     shown = "" if n == fit.t.shape[0] else f", the first {n} of {fit.t.shape[0]}"
     axes[0].set_title(
         f"{fit.file}: {fit.horizon:g} s segments{shown} ({_fit_label(fit.overall)} overall, whole log)", fontsize=10
     )
-    axes[0].legend(loc="upper left", fontsize=8, ncol=2)
     axes[-1].set_xlabel("t in s")
     return fig
 
@@ -123,9 +131,7 @@ def whiteness_figure(fit: LogFit) -> Figure:
         ax.set_xlim(0.0, rho.size + 1.0)
         ax.set_ylabel(name, fontsize=9)
         white = "white" if w.white else "NOT white"
-        verdict = "diverged" if w.allowed < 0 else f"{w.outside}/{rho.size} outside, {white}"
-        ax.text(0.995, 0.94, verdict, transform=ax.transAxes, ha="right", va="top", fontsize=8,
-                bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="0.8", alpha=0.9))  # fmt: skip
+        _note(ax, "diverged" if w.allowed < 0 else f"{w.outside}/{rho.size} outside, {white}")
     band = fit.whiteness[0].band if fit.whiteness else math.nan
     shown = f"\u00b1{band:.3g}" if math.isfinite(band) else "none"
     axes[0].set_title(f"{fit.file}: residual autocorrelation (95 % band {shown}, dashed)", fontsize=10)

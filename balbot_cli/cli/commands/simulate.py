@@ -9,7 +9,7 @@ import typer
 
 from ...errors import EXIT_FAILURE, EXIT_OK
 from ..common import ConfigOption, JsonOption, StageProgress, fail, guarded
-from ..output import check_folder_target, write_folder
+from ..output import check_file_target, check_folder_target, write_file, write_folder
 
 if TYPE_CHECKING:
     from ...simulation import SimResult
@@ -55,6 +55,14 @@ def simulate(
             "and called through ctypes).",
         ),
     ] = "python",
+    telemetry: Annotated[
+        Path | None,
+        typer.Option(
+            "--telemetry",
+            help="Also write the run as a balbot-telemetry/1 log (CSV, one row per controller sample: what the "
+            "firmware saw and the torques it commanded), the input of balbot identify; needs \\[firmware].",
+        ),
+    ] = None,
     engine: Annotated[
         str | None,
         typer.Option(
@@ -69,8 +77,11 @@ def simulate(
 
     With a \[firmware] table the scenario runs as the firmware runs it: the sampled
     controller at firmware.sample_time with its delay, the \[sensors] and \[motor] models;
-    --ideal runs the continuous controller with exact state instead. Exit code 1 when
-    the robot falls over (|alpha| beyond simulation.fall_deg).
+    --ideal runs the continuous controller with exact state instead. --telemetry F.csv
+    writes that run as the firmware would log it (balbot-telemetry/1: a row per sample,
+    the sensors as the controller saw them and the torques it commanded; with
+    \[firmware.excitation] an identification run), the input of balbot identify. Exit
+    code 1 when the robot falls over (|alpha| beyond simulation.fall_deg).
     """
 
     def run(bar: StageProgress | None) -> int:
@@ -79,6 +90,7 @@ def simulate(
         from ...present.simulate_text import metrics_json, model_text, summary_text
 
         check_folder_target("--out", out)
+        check_file_target("--telemetry", telemetry)
         cfg = load_config(config)
         if list_:
             for s in cfg.scenarios:
@@ -110,12 +122,27 @@ def simulate(
             if not kernel_cached():
                 typer.echo("balbot: compiling the simulation kernel (once, ~20 s; then cached by numba)", err=True)
         tick = bar.tick if bar is not None else None
-        res = simulate_scenario(cfg, scenario, ideal=ideal, controller=sampled, progress=tick, engine=which)
+        log = None
+        if telemetry is not None:
+            from ...pipeline.identify import telemetry_comments, telemetry_run
+
+            if ideal:
+                fail("--telemetry writes the firmware's samples: not with --ideal")
+            res, log = telemetry_run(cfg, scenario, controller=sampled, progress=tick)
+        else:
+            res = simulate_scenario(cfg, scenario, ideal=ideal, controller=sampled, progress=tick, engine=which)
         if bar is not None and out is not None:
             bar.stage(f"writing {out}/")
         model = model_text(cfg, ideal, controller, res.engine)
         if out is not None:
             write_run(res, out)
+        if log is not None and telemetry is not None:
+            from ...identify import format_telemetry
+
+            text = format_telemetry(log, comments=telemetry_comments(cfg, res.scenario))
+            write_file(telemetry, text, option="--telemetry")
+            where = f"balbot: wrote {telemetry} ({len(log)} samples)"
+            typer.echo(where, err=True)
         if json_out:
             typer.echo(metrics_json(res), nl=False)
         elif out is None:
