@@ -50,8 +50,8 @@ Scope = Literal["loop", "scenario", "design", "robust", "model"]
   own ``requirements`` table overrides it);
 * ``design``: the gains and poles of the design;
 * ``robust``: the design over the ``[uncertainty]`` robots or from tilted starts;
-* ``model``: the identified robot model (``balbot identify``: how well it fits the
-  measurements).
+* ``model``: the config's robot against the robot's own telemetry (``[model_validation]``
+  logs replayed on ``[robot]``: how well it explains them).
 """
 
 REQUIREMENTS_TABLE = "requirements"
@@ -277,6 +277,14 @@ REQUIREMENTS: tuple[Requirement, ...] = (
         figures=(("saturated_time", None),),
     ),
     Requirement(
+        key="min_model_fit",
+        scope="model",
+        unit="%",
+        description="lowest overall fit of the [model_validation] logs replayed on [robot], percent",
+        allowed=Allowed(low=0.0, high=100.0, high_open=False),
+        per_sample=False,
+    ),
+    Requirement(
         key="max_phase_margin_loss_deg",
         scope="loop",
         unit="deg",
@@ -358,6 +366,8 @@ def _check_catalogue() -> None:
             raise ValueError(f"requirement {r.key}: a regression limit compares loop or scenario figures")
         if r.scope == "robust" and r.per_sample:
             raise ValueError(f"requirement {r.key}: a robust requirement is judged on the sweep, not per sample")
+        if r.scope == "model" and r.per_sample:
+            raise ValueError(f"requirement {r.key}: a model requirement judges the config's robot, not a sample")
         if r.default is not None and not (math.isfinite(r.default) and r.default in r.allowed):
             raise ValueError(f"requirement {r.key}: default {r.default} outside {r.allowed.text()}")
 

@@ -23,6 +23,7 @@ from typing import Literal
 
 __all__ = [
     "LOOP_FIGURES",
+    "MODEL_FIGURES",
     "SCENARIO_FIGURES",
     "Figure",
     "Worse",
@@ -95,8 +96,8 @@ class Figure:
     def change(self, old: float | None, new: float | None, tolerance: float = 0.0) -> str:
         """``better``, ``worse`` or ``unchanged`` for a move from ``old`` to ``new``.
 
-        ``None`` is the best value of a margin (infinite) and the worst of a metric
-        whose absence means failure (never settled: ``none_text == "never"``).
+        ``None`` is the best value of a margin (infinite, ``none_text == "inf"``) and the
+        worst of a figure whose absence means failure (never settled, a diverged fit).
         Changes of at most ``tolerance`` (in ``unit``) are ``unchanged``.
         """
         if self.worse == "none":
@@ -104,7 +105,7 @@ class Figure:
         if old is None or new is None:
             if old is None and new is None:
                 return "unchanged"
-            none_is_best = self.none_text != "never"
+            none_is_best = self.none_text == "inf"  # a margin; a metric that never settled, a diverged fit: worst
             return ("worse" if none_is_best else "better") if old is None else ("better" if none_is_best else "worse")
         a, b = float(old), float(new)
         if self.worse == "toward_zero":
@@ -218,6 +219,12 @@ SCENARIO_FIGURES: tuple[Figure, ...] = (
     Figure(key="switches", label="sgn(d_v) switches", unit="", worse="none"),
 )
 """Every figure of a scenario run (:class:`balbot_cli.simulation.Metrics`), in table order."""
+
+
+MODEL_FIGURES: tuple[Figure, ...] = (
+    Figure(key="fit", label="fit of the log replayed on the robot", unit="%", worse="lower", none_text="diverged"),
+)
+"""The figures of a ``[model_validation]`` log replayed on the config's robot (``min_model_fit``)."""
 
 
 def figure(key: str) -> Figure:

@@ -181,26 +181,29 @@ def test_a_new_scenario_requirement_is_one_entry(monkeypatch):
         loads_config(text.replace("max_rms_error = 0.2", "max_rms_error = -1.0"))
 
 
-def test_a_model_requirement_is_judged_on_the_identified_model(monkeypatch):
-    fit = Requirement(
-        key="min_model_fit",
-        scope="model",
-        unit="%",
-        description="fit of the identified model to the measurements, percent",
-        allowed=Allowed(low=0.0, high=100.0, high_open=False),
-        figures=(("fit_percent", None),),
-    )
-    _add(monkeypatch, fit)
+def test_a_model_requirement_is_judged_on_each_replayed_log():
+    """``min_model_fit`` (scope model): one row per [model_validation] log, at equality it holds, a diverged
+    replay (no fit) fails, and without replayed logs it is not measured and fails."""
+    from balbot_cli.pipeline.summary_types import ModelLogSummary, ModelSummary
+
+    fit = requirement("min_model_fit")
+    assert fit.scope == "model" and fit.unit == "%" and not fit.per_sample and fit.figures == ()
     text = TEXT[:REQ] + "[requirements]\nmin_model_fit = 90.0\n" + TEXT[REQ + len("[requirements]\n") :]
     limits = gate_limits(loads_config(text))
     assert limits["min_model_fit"] == 90.0
     base = Summary(design=DESIGN)
-    (missing,) = [c for c in evaluate(limits, base) if c.scope == "model"]
-    assert not missing.passed and not missing.measured and "no identified model" in missing.detail
-    for value, ok in ((95.0, True), (90.0, True), (89.9, False)):
-        fitted = dataclasses.replace(base, model={"fit_percent": value})
-        (c,) = [c for c in evaluate(limits, fitted) if c.scope == "model"]
-        assert c.passed is ok and c.value == value and c.name == "min_model_fit"
+    (missing,) = [c for c in evaluate(limits, base) if c.scope.startswith("model")]
+    assert not missing.passed and not missing.measured and "no [model_validation] logs" in missing.detail
+
+    def log(value: float | None) -> ModelLogSummary:
+        return ModelLogSummary(fit=value, channels={"tilt": value}, samples=100, sample_time=0.01)
+
+    for value, ok in ((95.0, True), (90.0, True), (89.9, False), (None, False)):
+        model = ModelSummary(horizon=0.5, logs={"a.csv": log(99.0), "b.csv": log(value)})
+        rows = {c.scope: c for c in evaluate(limits, dataclasses.replace(base, model=model)) if c.name == fit.key}
+        assert set(rows) == {"model:a.csv", "model:b.csv"} and rows["model:a.csv"].passed
+        assert rows["model:b.csv"].passed is ok and rows["model:b.csv"].value == value
+        assert rows["model:b.csv"].measured is (value is not None)
 
 
 def test_an_entry_breaking_the_rules_is_refused_at_import(monkeypatch):

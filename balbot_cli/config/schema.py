@@ -278,7 +278,7 @@ class Config:
     sensors: SensorModel | None = None
     motor: MotorModel | None = None
     tune: TuneSettings = field(default_factory=TuneSettings)
-    identify: TelemetryColumns = field(default_factory=TelemetryColumns)
+    identify: TelemetryColumns = field(default_factory=TelemetryColumns, hash=False)  # (its column map is a dict)
     model_validation: ModelValidation | None = None
 
     def plausibility(self) -> list[str]:

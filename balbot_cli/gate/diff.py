@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..figures import LOOP_FIGURES, SCENARIO_FIGURES, Figure
+from ..figures import LOOP_FIGURES, MODEL_FIGURES, SCENARIO_FIGURES, Figure
 from ..pipeline.summary_types import LOOPS, LoopSummary, Pole, Summary
 
 __all__ = ["LOOP_GROUPS", "Change", "summary_diff", "tolerance"]
@@ -39,7 +39,7 @@ class Change:
     Attributes
     ----------
     group : str
-        ``gains``, ``poles``, a loop of :data:`LOOP_GROUPS` or ``scenario:<name>``.
+        ``gains``, ``poles``, a loop of :data:`LOOP_GROUPS`, ``scenario:<name>`` or ``model:<log>``.
     name : str
         Figure name (its summary key).
     old, new : float, str, bool or None
@@ -178,4 +178,24 @@ def summary_diff(baseline: Summary, summary: Summary) -> tuple[Change, ...]:
                 unit="",
             )
         )
+    out += _model_changes(baseline, summary)
     return tuple(out)
+
+
+def _model_changes(baseline: Summary, summary: Summary) -> list[Change]:
+    """The fit of every ``[model_validation]`` log either summary replayed (group ``model:<log>``)."""
+    old_logs = {} if baseline.model is None else baseline.model.logs
+    new_logs = {} if summary.model is None else summary.model.logs
+    (fit,) = MODEL_FIGURES
+    names = list(new_logs) + [n for n in old_logs if n not in new_logs]
+    return [
+        Change(
+            group=f"model:{name}",
+            name=fit.key,
+            old=None if (o := old_logs.get(name)) is None else o.fit,
+            new=None if (n := new_logs.get(name)) is None else n.fit,
+            unit=fit.unit,
+            figure=fit,
+        )
+        for name in names
+    ]

@@ -224,36 +224,43 @@ def _scenario_check(r: Requirement, f: Figure, lim: float, m: ScenarioSummary, s
 
 
 def _model_checks(limits: Limits, summary: Summary) -> list[Check]:
-    """The model-scope requirements on the identified model's figures (``summary.model``).
+    """The model-scope requirements on each ``[model_validation]`` log replayed on the robot (``summary.model``).
 
-    Without an identified model in the summary a model requirement cannot be measured:
-    it fails, saying so.
+    One row per log (scope ``model:<log>``): the lowest fit fails when any does. Without
+    replayed logs (no ``[model_validation]``: a baseline's limit on a config that dropped
+    it) a model requirement cannot be measured: it fails, saying so.
     """
     out: list[Check] = []
-    fit = summary.model
+    model = summary.model
     for r in requirements(scope="model"):
         lim = _limit(limits, r.key)
         if lim is None:
             continue
         relation = ">=" if r.kind == "min" else "<="
-        for key, part in r.figures:
-            if fit is None:
-                out.append(
-                    unmeasured(
-                        name=r.name(part),
-                        scope="model",
-                        limit=lim,
-                        unit=r.unit,
-                        detail="not measured: the summary holds no identified model",
-                        relation=relation,
-                    )
-                )
-                continue
-            value = fit.get(key)
-            passed = at_least(value, lim, none_passes=False) if r.kind == "min" else at_most(value, lim)
+        if model is None or not model.logs:
             out.append(
-                Check(name=r.name(part), scope="model", value=value, limit=lim, unit=r.unit, passed=passed,
-                      relation=relation)
+                unmeasured(
+                    name=r.key,
+                    scope="model",
+                    limit=lim,
+                    unit=r.unit,
+                    detail="not measured: the config has no [model_validation] logs to replay on its robot",
+                    relation=relation,
+                )
+            )
+            continue
+        for name, log in model.logs.items():
+            value = log.fit
+            passed = at_least(value, lim, none_passes=False) if r.kind == "min" else at_most(value, lim)
+            fits = ", ".join(f"{c} {fmt_value(v, r.unit) if v is not None else '-'}" for c, v in log.channels.items())
+            detail = (
+                "the robot's prediction diverged: it explains nothing of the log"
+                if value is None
+                else f"{fmt_value(model.horizon, 's')} prediction: {fits}"
+            )
+            out.append(
+                Check(name=r.key, scope=f"model:{name}", value=value, limit=lim, unit=r.unit, passed=passed,
+                      relation=relation, measured=value is not None, detail=detail)
             )  # fmt: skip
     return out
 

@@ -8,8 +8,10 @@ from dataclasses import dataclass
 from ..analysis import Analysis
 from ..config import Config
 from ..design import DesignResult
+from ..identify import LogFit
 from ..simulation import SimResult
 from .from_config import analyze_config, design_of, simulate_scenario, simulation_engine
+from .identify import replay_logs
 
 __all__ = ["PipelineResult", "run_pipeline"]
 
@@ -31,6 +33,9 @@ class PipelineResult:
     ideal_runs : tuple of balbot_cli.simulation.SimResult
         With ``[firmware]`` and ``run_pipeline(ideal=True)``: the same scenarios in the
         ideal continuous loop, for comparison; else empty.
+    model_fits : tuple of balbot_cli.identify.LogFit
+        Each ``[model_validation]`` log replayed on the config's robot (only the initial
+        states and the sensor nuisances free), in config order; empty without the table.
     """
 
     config: Config
@@ -38,6 +43,7 @@ class PipelineResult:
     analysis: Analysis
     runs: tuple[SimResult, ...]
     ideal_runs: tuple[SimResult, ...] = ()
+    model_fits: tuple[LogFit, ...] = ()
 
 
 def run_pipeline(
@@ -71,6 +77,8 @@ def run_pipeline(
     analysed : callable or None
         Called with the analysis as soon as it is computed, before the scenarios run
         (``balbot report`` hands its figures to worker processes then).
+
+    The ``[model_validation]`` logs are replayed on the robot last (stage ``"model validation"``).
     """
 
     def say(stage: str) -> None:
@@ -100,6 +108,15 @@ def run_pipeline(
         for scen in config.scenarios:
             say(f"scenario {scen.name} (ideal loop)")
             ideal_runs.append(simulate_scenario(config, scen.name, ideal=True, progress=tick, engine=engine))
+    fits: tuple[LogFit, ...] = ()
+    if config.model_validation is not None:
+        say("model validation")
+        fits = replay_logs(config)
     return PipelineResult(
-        config=config, design=design, analysis=analysis, runs=tuple(runs), ideal_runs=tuple(ideal_runs)
+        config=config,
+        design=design,
+        analysis=analysis,
+        runs=tuple(runs),
+        ideal_runs=tuple(ideal_runs),
+        model_fits=fits,
     )

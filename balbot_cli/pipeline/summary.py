@@ -18,6 +18,7 @@ from ..analysis import Analysis, LoopAnalysis
 from ..analysis.kernel import stability_tolerance
 from ..config import Config, Scenario
 from ..design import DesignResult
+from ..identify import LogFit
 from ..simulation import Metrics, run_status
 from .gate_spec import gate_limits
 from .run import PipelineResult
@@ -29,6 +30,8 @@ from .summary_types import (
     DesignSummary,
     FirmwareSummary,
     LoopSummary,
+    ModelLogSummary,
+    ModelSummary,
     MotorSummary,
     OuterSummary,
     Pole,
@@ -47,6 +50,7 @@ __all__ = [
     "firmware_summary",
     "loop_summary",
     "loops_summary",
+    "model_summary",
     "scenario_summary",
     "summarize",
 ]
@@ -235,6 +239,22 @@ def definition_summary(scenario: Scenario) -> ScenarioDefinition:
     )
 
 
+def model_summary(fits: tuple[LogFit, ...], horizon: float) -> ModelSummary:
+    """The model part of the summary: each replayed log's overall and channel fits (%; ``None``: diverged)."""
+    return ModelSummary(
+        horizon=float(horizon),
+        logs={
+            f.file: ModelLogSummary(
+                fit=_num(f.overall),
+                channels={c: _num(v) for c, v in zip(f.channels, f.fit, strict=True)},
+                samples=f.samples,
+                sample_time=float(f.sample_time),
+            )
+            for f in fits
+        },
+    )
+
+
 def summarize(result: PipelineResult) -> Summary:
     """The result summary (format :data:`SUMMARY_FORMAT`).
 
@@ -242,8 +262,9 @@ def summarize(result: PipelineResult) -> Summary:
     ``tilt_loop`` and ``yaw_loop`` (margins, poles, stability), ``tilt_loop_sampled`` and
     ``yaw_loop_sampled`` (the same for the loops sampled at ``[analysis] sample_time``, or
     ``None``), ``cascade`` (eigenvalues, separation), ``limits`` (the gate's), ``firmware``
-    (only for a config with ``[firmware]``: how the scenarios ran) and ``scenarios`` (the
-    metrics of each run, its ``definition`` and the ``engine`` that integrated it).
+    (only for a config with ``[firmware]``: how the scenarios ran), ``scenarios`` (the
+    metrics of each run, its ``definition`` and the ``engine`` that integrated it) and
+    ``model`` (only for a config with ``[model_validation]``: the fit of each log).
     Infinite or missing margins are ``None``.
     """
     cfg = result.config
@@ -263,5 +284,6 @@ def summarize(result: PipelineResult) -> Summary:
         requirements_defaulted=cfg.requirements.defaulted,
         scenarios=scenarios,
         firmware=None if cfg.firmware is None else firmware_summary(cfg),
+        model=None if cfg.model_validation is None else model_summary(result.model_fits, cfg.model_validation.horizon),
     )
     return loops_summary(result.analysis).into(summary)

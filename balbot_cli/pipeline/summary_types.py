@@ -17,11 +17,13 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
-from typing import ClassVar, TypeAlias
+from typing import TypeAlias
 
 from ..errors import ConfigError
 from ..figures import LOOP_FIGURES, SCENARIO_FIGURES
 from .json_reader import JSON, JsonReader, is_number
+from .summary_model import ModelLogSummary, ModelSummary
+from .summary_part import _Part
 
 __all__ = [
     "JSON",
@@ -34,6 +36,8 @@ __all__ = [
     "FirmwareSummary",
     "Limits",
     "LoopSummary",
+    "ModelLogSummary",
+    "ModelSummary",
     "MotorSummary",
     "OuterSummary",
     "Pole",
@@ -53,33 +57,6 @@ Limits: TypeAlias = Mapping[str, float | bool]
 """The gate's flat limits (:func:`~balbot_cli.pipeline.gate_spec.gate_limits`)."""
 LOOPS = ("tilt_loop", "yaw_loop", "tilt_loop_sampled", "yaw_loop_sampled")
 """The loops of a summary (the sampled ones with ``[analysis] sample_time``)."""
-
-
-def _json(value: object) -> object:
-    if isinstance(value, _Part):
-        return value.to_json()
-    if isinstance(value, tuple | list):
-        return [_json(v) for v in value]
-    if isinstance(value, Mapping):
-        return {k: _json(v) for k, v in value.items()}
-    return value
-
-
-class _Part:
-    """A part of the summary: written field by field, in field order."""
-
-    _omitted: ClassVar[tuple[str, ...]] = ()
-    """Fields written only when they differ from their default."""
-
-    def to_json(self) -> JSON:
-        """The JSON-ready dict."""
-        out: JSON = {}
-        for f in fields(self):  # type: ignore[arg-type]  # every _Part is a dataclass
-            value = getattr(self, f.name)
-            if f.name in self._omitted and value == f.default:
-                continue
-            out[f.name] = _json(value)
-        return out
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -476,9 +453,9 @@ class Summary(_Part):
         Each scenario's run, in config order.
     firmware : FirmwareSummary or None
         How the scenarios ran, for a config with ``[firmware]`` (written only then).
-    model : dict or None
-        The figures of the identified model (``balbot identify``) that model-scope
-        requirements judge (written only when present).
+    model : ModelSummary or None
+        How well the robot explains its own ``[model_validation]`` logs, which the
+        model-scope requirements judge (written only for a config with the table).
     """
 
     _omitted = ("firmware", "model")
@@ -497,7 +474,7 @@ class Summary(_Part):
     requirements_defaulted: bool = False
     scenarios: Mapping[str, ScenarioSummary] = field(default_factory=dict)
     firmware: FirmwareSummary | None = None
-    model: Mapping[str, float] | None = None
+    model: ModelSummary | None = None
 
     def loop(self, name: str) -> LoopSummary | None:
         """The loop called ``name`` (one of :data:`LOOPS`)."""
@@ -546,7 +523,7 @@ class Summary(_Part):
             if scenarios is None
             else {name: ScenarioSummary.read(scenarios.sub(name, v)) for name, v in scenarios.data.items()},
             firmware=None if firmware is None else FirmwareSummary.read(firmware),
-            model=None if model is None else {k: model.number(k) for k in model.data},
+            model=None if model is None else ModelSummary.read(model),
         )
 
 

@@ -84,6 +84,7 @@ TEMPLATE_NAMES: tuple[str, ...] = (
     "_analysis.html.j2",
     "_simulations.html.j2",
     "_firmware.html.j2",
+    "_model.html.j2",
     "_robustness.html.j2",
     "_changes.html.j2",
     "_provenance.html.j2",
@@ -197,6 +198,19 @@ def _firmware_section(result: PipelineResult, figure_format: str) -> dict[str, A
     return firmware_context(result, embed, fmt_num)
 
 
+def _model_section(result: PipelineResult, judged: Verdict, figure_format: str) -> dict[str, Any] | None:
+    """The "Model vs robot" partial's context (:func:`~balbot_cli.present.report_model.model_context`)."""
+    from markupsafe import Markup
+
+    from .report_model import model_context
+
+    def embed(fig: Any, key: str, caption: str, wide: bool) -> EmbeddedFigure:
+        markup = embed_figure(fig, figure_format, prefix=f"{key}-", title=caption)
+        return EmbeddedFigure(id=f"fig-{key}", markup=Markup(markup), caption=caption, wide=wide)
+
+    return model_context(result, judged, embed, fmt_num)
+
+
 def _robustness_section(result: PipelineResult, judged: Verdict, figure_format: str) -> dict[str, Any] | None:
     """The robustness partial's context (:func:`~balbot_cli.present.report_robust.robustness_context`)."""
     from markupsafe import Markup
@@ -274,6 +288,9 @@ def build_context(
     firmware = _firmware_section(result, figure_format)
     if firmware is not None:
         sections.append(("firmware", "Firmware"))
+    model = _model_section(result, judged, figure_format)
+    if model is not None:
+        sections.append(("model", "Model vs robot"))
     if robustness is not None:
         sections.append(("robustness", "Robustness"))
     if changes is not None:
@@ -293,6 +310,8 @@ def build_context(
         "changes": changes,
         "firmware": firmware,
         "firmware_number": next((i + 1 for i, (k, _) in enumerate(sections) if k == "firmware"), None),
+        "model": model,
+        "model_number": next((i + 1 for i, (k, _) in enumerate(sections) if k == "model"), None),
         "robustness": robustness,
         "robustness_number": next((i + 1 for i, (k, _) in enumerate(sections) if k == "robustness"), None),
         "provenance": prov,

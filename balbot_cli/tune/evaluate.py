@@ -175,7 +175,11 @@ def evaluate_candidates(
         raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
     if config.firmware is not None:
         engine = "single"
-    limits, scens = gate_limits(config), config.scenarios
+    # the model requirements judge the config's robot against its logs, which no candidate's gains
+    # change: the confirmation's verdict judges them (its pipeline replays the logs)
+    model = set(keys(scope="model"))
+    limits = {k: v for k, v in gate_limits(config).items() if k not in model}
+    scens = config.scenarios
     results: list[Evaluation | None] = [None] * len(cands)
     cfgs: list[Config] = []
     designs: list[Any] = []
