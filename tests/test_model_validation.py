@@ -241,3 +241,15 @@ def test_a_bad_log_names_its_file_line_and_column_at_load(repo):
             loads_config(ROBOT + CONTROLLER + GATE, "robot.toml", repo, lambda p, text=text: text)
     with pytest.raises(ConfigError, match="a relative path needs a config file"):
         loads_config(ROBOT + CONTROLLER + GATE)
+
+
+def test_tune_leaves_the_model_rows_to_its_confirmation(repo):
+    """The gains a candidate changes do not change the robot: the search judges no model row, the
+    confirmation's verdict (the pipeline with the replay) does."""
+    from balbot_cli.tune.evaluate import evaluate_candidates
+    from balbot_cli.tune.space import Candidate
+
+    cfg = load_config(repo / "robot.toml")
+    ctl = cfg.controller
+    (ev,) = evaluate_candidates(cfg, [Candidate(poles=None, yaw_k=ctl.yaw.k, outer=ctl.outer)], engine="single")
+    assert ev.checks and not [c for c in ev.checks if c.scope.startswith("model")]
