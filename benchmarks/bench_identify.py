@@ -20,6 +20,12 @@ gyro_bias_dps, tilt_offset_deg, from a start 20-30 % off.
   and covariance only (less work than balbot's row), same log, same process.
 
 Both must agree on every estimate within a tenth of its sd; the ratio is reported.
+
+* the command: ``balbot identify LOG --config START --fit l,Jy,Jz,gyro_bias_dps,tilt_offset_deg
+  --json`` on the same log written as a ``balbot-telemetry/1`` file, in a fresh process each
+  time (start-up, imports, reading and parsing the log, the library call, the JSON), warm
+  (numba's cache on disk filled by the first run), best of N; its estimates must be the
+  library call's. The machine's load (1-minute average) is printed before and after.
 """
 
 from __future__ import annotations
@@ -28,6 +34,9 @@ import argparse
 import math
 import os
 import platform
+import subprocess
+import sys
+import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -87,7 +96,7 @@ def make_log(duration: float):
         controller=Excited(SampledController(law, TS), 1.0, 0.3, seed=11),
     )
     log = telemetry_from_firmware(res, firmware=fw, sensors=sensors, source="bench.csv")
-    return replace(log, tilt=np.asarray(log.tilt + TILT_OFFSET)), law.robot
+    return log, law.robot  # its tilt is what the controller used: the mounting offset once
 
 
 # ---------------------------------------------------------------------------------------
@@ -235,6 +244,44 @@ def best_of(fn, repeat):
     return best, cpu, out
 
 
+def start_config(start) -> str:
+    """examples/robot.toml with the start's l, Jy, Jz and the log's [firmware] (sample time, delay)."""
+    import re
+
+    text = (ROOT / "examples" / "robot.toml").read_text(encoding="utf-8")
+    for key in ("l", "Jy", "Jz"):
+        text = re.sub(rf"^{key} = [0-9.]+", f"{key} = {getattr(start, key)!r}", text, count=1, flags=re.M)
+    return text + f"\n[firmware]\nsample_time = {TS!r}\ndelay = {DELAY!r}\n"
+
+
+def command_run(log, start, repeat: int):
+    """``balbot identify`` on the log as a file, fresh processes: (best wall, its child CPU, JSON, first wall)."""
+    import json
+
+    from balbot_cli.identify import format_telemetry
+
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        (folder / "bench.csv").write_text(format_telemetry(log))
+        (folder / "start.toml").write_text(start_config(start))
+        cmd = [sys.executable, "-m", "balbot_cli", "identify", "bench.csv", "-c", "start.toml", "--fit", ",".join(KEYS),
+               "--json"]  # fmt: skip
+        best, cpu, out, first = math.inf, math.inf, "", math.nan
+        for i in range(repeat + 1):
+            before = os.times()
+            t0 = time.perf_counter()
+            proc = subprocess.run(cmd, cwd=folder, capture_output=True, text=True, check=True)
+            t = time.perf_counter() - t0
+            after = os.times()
+            c = (after.children_user - before.children_user) + (after.children_system - before.children_system)
+            if i == 0:
+                first = t  # fills numba's cache on a fresh checkout
+                continue
+            if t < best:
+                best, cpu, out = t, c, proc.stdout
+    return best, cpu, json.loads(out), first
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
@@ -254,10 +301,14 @@ def main() -> None:
     t_load = time.perf_counter() - t_load
     t_ours, c_ours, res = best_of(ours, args.repeat)
     t_peer, c_peer, peer = best_of(lambda: peer_identify(log, start), max(1, args.repeat // 2))
+    load_before = os.getloadavg()[0]
+    t_cmd, c_cmd, doc, t_first = command_run(log, start, args.repeat)
+    load_after = os.getloadavg()[0]
     truth_v = {"l": truth.l, "Jy": truth.Jy, "Jz": truth.Jz, "gyro_bias_dps": math.degrees(BIAS),
                "tilt_offset_deg": math.degrees(TILT_OFFSET)}  # fmt: skip
     print(f"machine: {platform.machine()} {platform.processor() or ''} python {platform.python_version()}, "
-          f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}")  # fmt: skip
+          f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.2f} (around the command's runs: "
+          f"{load_before:.2f} before, {load_after:.2f} after)")  # fmt: skip
     print(f"log: {len(log)} samples at {1 / log.sample_time:g} Hz ({args.duration:g} s), keys {', '.join(KEYS)}")
     print(f"{'key':16s} {'truth':>10s} {'balbot':>12s} {'sd':>10s} {'peer':>12s} {'sd':>10s} {'|diff|/sd':>9s}")
     worst = 0.0
@@ -272,6 +323,14 @@ def main() -> None:
     print(f"peer (numpy + least_squares):       {t_peer:7.3f} s wall, {c_peer:6.3f} s CPU")
     print(f"ratio peer / balbot: {t_peer / t_ours:.1f} x wall, {c_peer / c_ours:.1f} x CPU"
           f"   (estimates agree within {worst:.3f} sd)")  # fmt: skip
+    # the file holds 12 significant digits of each cell: the same estimates to far below their sds
+    off = max(abs(doc["estimates"][k]["value"] - res.estimate(k).value) / res.estimate(k).sd for k in KEYS)
+    print(
+        f"balbot identify, the command (warm):  {t_cmd:7.3f} s wall, {c_cmd:6.3f} s CPU   (a fresh process each: "
+        f"start-up, parse, the call, JSON; {t_cmd - t_ours:.2f} s beyond the library call)"
+    )
+    print(f"  its first run (fills numba's cache when empty) {t_first:.2f} s; its estimates are the library call's "
+          f"within {off:.1e} sd")  # fmt: skip
     fits = ", ".join(f"{c} {f:.1f}" for c, f in zip(res.logs[0].channels, res.logs[0].fit, strict=True))
     print(f"fit: {res.fit_estimation:.2f} % ({fits})")
 
