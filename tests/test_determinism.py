@@ -28,6 +28,19 @@ def robust(tmp_path_factory) -> str:
     return str(path)
 
 
+@pytest.fixture(scope="module")
+def log(tmp_path_factory) -> str:
+    """A 4 s identification log of examples/firmware.toml (its [firmware.excitation] on), from simulate --telemetry."""
+    text = (
+        (ROOT / "examples" / "firmware.toml").read_text(encoding="utf-8").replace("duration = 20.0", "duration = 4.0")
+    )
+    folder = tmp_path_factory.mktemp("log")
+    (folder / "fw.toml").write_text(text + "\n[firmware.excitation]\namplitude = 1.2\nperiod = 0.05\n")
+    out = balbot("simulate", "line", "-c", str(folder / "fw.toml"), "--telemetry", str(folder / "line.csv"))
+    assert out.returncode == 0, out.stderr.decode()
+    return str(folder / "line.csv")
+
+
 COMMANDS = {
     "design": ["design", "--json"],
     "analyze": ["analyze", "--json", "-c", FIRMWARE],
@@ -36,12 +49,13 @@ COMMANDS = {
     "check": ["check", "--json", "-c", "ROBUST"],
     "robust": ["robust", "--json", "-c", "ROBUST"],
     "tune": ["tune", "--json", "--budget", "6", "--vary", "yaw"],
+    "identify": ["identify", "LOG", "--json", "-c", FIRMWARE, "--fit", "l,Jy,Jz,gyro_bias_dps"],
 }
-"""Every command with --json (``ROBUST``: the small robust config)."""
+"""Every command with --json (``ROBUST``: the small robust config, ``LOG``: a telemetry log of the firmware example)."""
 
 
-def _args(name: str, robust: str) -> list[str]:
-    return [robust if a == "ROBUST" else a for a in COMMANDS[name]]
+def _args(name: str, robust: str, log: str = "") -> list[str]:
+    return [{"ROBUST": robust, "LOG": log}.get(a, a) for a in COMMANDS[name]]
 
 
 def balbot(*args: str) -> subprocess.CompletedProcess[bytes]:
@@ -53,8 +67,8 @@ def balbot(*args: str) -> subprocess.CompletedProcess[bytes]:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", list(COMMANDS))
-def test_the_json_of_every_command_is_the_same_bytes_twice(name, robust):
-    a, b = balbot(*_args(name, robust)), balbot(*_args(name, robust))
+def test_the_json_of_every_command_is_the_same_bytes_twice(name, robust, log):
+    a, b = balbot(*_args(name, robust, log)), balbot(*_args(name, robust, log))
     assert a.returncode in (0, 1) and a.returncode == b.returncode, a.stderr.decode()
     assert a.stdout and a.stdout == b.stdout
 
