@@ -449,3 +449,46 @@ def test_round_trip_through_the_commands_on_random_robots(random_robot, tmp_path
         assert abs(est["gyro_bias_dps"]["value"] - 0.3) < 4.5 * est["gyro_bias_dps"]["sd"] + 0.01
         assert abs(est["tilt_offset_deg"]["value"] - 0.4) < 4.5 * est["tilt_offset_deg"]["sd"] + 0.01
         done += 1
+
+
+def test_the_figures_keep_their_text_inside_and_clear_of_the_other_axes(result):
+    """Fixed margins (present/layout.py): every title, label and tick label inside the figure, a title
+    above its axes, nothing of one axes over another's frame (the tick labels of stacked axes included)."""
+    from balbot_cli.present.plots_identify import prediction_figure, whiteness_figure
+
+    def box(t, r):
+        return t.get_window_extent(r)
+
+    for fit in result.logs:
+        for fig in (prediction_figure(fit), whiteness_figure(fit)):
+            fig.draw_without_rendering()
+            r = fig._get_renderer()
+            page = fig.bbox
+            for ax in fig.axes:
+                texts = [ax.title, ax.xaxis.label, ax.yaxis.label]
+                texts += [t.label1 for axis in (ax.xaxis, ax.yaxis) for t in axis._update_ticks()]
+                texts = [t for t in texts if t.get_visible() and t.get_text()]
+                for t in texts:
+                    bb = box(t, r)
+                    assert page.x0 - 0.5 <= bb.x0 and bb.x1 <= page.x1 + 0.5, t.get_text()
+                    assert page.y0 - 0.5 <= bb.y0 and bb.y1 <= page.y1 + 0.5, t.get_text()
+                assert ax.title.get_text() == "" or box(ax.title, r).y0 >= ax.get_window_extent(r).y1 - 0.5
+                for other in fig.axes:
+                    if other is ax:
+                        continue
+                    frame = other.get_window_extent(r)
+                    for t in texts:
+                        bb = box(t, r)
+                        over = bb.x0 < frame.x1 - 0.5 and frame.x0 < bb.x1 - 0.5
+                        over &= bb.y0 < frame.y1 - 0.5 and frame.y0 < bb.y1 - 0.5
+                        assert not over, f"{t.get_text()!r} of one axes over another"
+
+
+def test_a_figure_title_names_the_log_without_its_folders_and_elides_a_long_name():
+    from balbot_cli.present.plots_identify import _title_name
+
+    assert _title_name("/a/very/long/folder/run.csv") == "run.csv"
+    assert _title_name("C:\\logs\\run.csv") == "run.csv"
+    long = "x" * 20 + "-middle-" + "y" * 20 + ".csv"
+    short = _title_name(long)
+    assert len(short) == 32 and short.startswith("xxxx") and short.endswith("y.csv") and "\u2026" in short

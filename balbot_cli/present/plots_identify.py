@@ -106,9 +106,9 @@ def prediction_figure(fit: LogFit) -> Figure:
         ax.set_ylabel(label, fontsize=9)
         _note(ax, _fit_label(fit.fit[j]), with_lines=j == 0)
     shown = "" if n == fit.t.shape[0] else f", the first {n} of {fit.t.shape[0]}"
-    axes[0].set_title(
-        f"{fit.file}: {fit.horizon:g} s segments{shown} ({_fit_label(fit.overall)} overall, whole log)", fontsize=10
-    )
+    overall = _fit_label(fit.overall)
+    title = f"{_title_name(fit.file)}: {fit.horizon:g} s segments{shown} ({overall} overall, whole log)"
+    axes[0].set_title(title, fontsize=10)
     axes[-1].set_xlabel("t in s")
     return fig
 
@@ -134,9 +134,19 @@ def whiteness_figure(fit: LogFit) -> Figure:
         _note(ax, "diverged" if w.allowed < 0 else f"{w.outside}/{rho.size} outside, {white}")
     band = fit.whiteness[0].band if fit.whiteness else math.nan
     shown = f"\u00b1{band:.3g}" if math.isfinite(band) else "none"
-    axes[0].set_title(f"{fit.file}: residual autocorrelation (95 % band {shown}, dashed)", fontsize=10)
+    axes[0].set_title(f"{_title_name(fit.file)}: residual autocorrelation (95 % band {shown}, dashed)", fontsize=10)
     axes[-1].set_xlabel("lag in samples")
     return fig
+
+
+def _title_name(file: str, room: int = 32) -> str:
+    """The log's file name as a title shows it: no folders, and at most ``room`` characters
+    (the middle elided), so the title stays inside the figure whatever the path."""
+    name = re.split(r"[\\/]", file)[-1]
+    if len(name) <= room:
+        return name
+    keep = room - 1
+    return name[: keep - keep // 2] + "\u2026" + name[len(name) - keep // 2 :]
 
 
 def _stem(file: str) -> str:
