@@ -38,7 +38,7 @@ LAYERS: dict[str, set[str]] = {
     "robust": {"model", "controller", "reference", "simulation", "errors"},
     "identify": {"model", "simulation", "errors"},
     # the file format
-    "config": {"model", "controller", "design", "reference", "simulation", "robust", "errors"},
+    "config": {"model", "controller", "design", "reference", "simulation", "robust", "identify", "errors"},
     # the only layer that turns a Config into core inputs
     "pipeline": {
         "config",
@@ -49,6 +49,7 @@ LAYERS: dict[str, set[str]] = {
         "simulation",
         "analysis",
         "robust",
+        "identify",
         "errors",
         "version",
     },
@@ -79,6 +80,7 @@ LAYERS: dict[str, set[str]] = {
         "config",
         "analysis",
         "simulation",
+        "identify",
         "design",
         "model",
         "controller",
@@ -96,6 +98,7 @@ LAYERS: dict[str, set[str]] = {
         "config",
         "analysis",
         "simulation",
+        "identify",
         "design",
         "model",
         "controller",
