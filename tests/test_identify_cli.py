@@ -101,6 +101,7 @@ def test_the_text_shows_every_key_the_fits_and_the_whiteness(logs, result):
     assert all(str(logs / n) in white for n in ("est.csv", "val.csv")) and "/25 " in white
 
 
+@pytest.mark.slow
 def test_json_is_the_library_document_byte_for_byte_and_out_writes_it_with_the_figures(logs, result, tmp_path):
     args = (logs / "est.csv", "--validate", logs / "val.csv", "-c", logs / "start.toml", "--fit", KEYS, "--json")
     first, second = run(*args), run(*args, "--out", tmp_path / "out")
@@ -116,6 +117,7 @@ def test_json_is_the_library_document_byte_for_byte_and_out_writes_it_with_the_f
     assert f"wrote {tmp_path / 'out'}/" in second.stderr
 
 
+@pytest.mark.slow
 def test_a_log_in_the_users_names_and_units_reads_as_the_format_does(logs, result, tmp_path):
     """[identify.columns]: degrees, encoder counts, mN m, other names, an ignored column: the same estimates."""
     log = parse_telemetry((logs / "est.csv").read_text(), source="est.csv")
@@ -148,6 +150,7 @@ def test_a_log_in_the_users_names_and_units_reads_as_the_format_does(logs, resul
 # --------------------------------------------------------------------------- --write
 
 
+@pytest.mark.slow
 def test_write_stores_the_estimates_and_their_sds_keeping_every_comment(logs, tmp_path):
     from balbot_cli.robust import Normal, draw_samples
 
@@ -204,6 +207,7 @@ def test_write_leaves_out_what_the_logs_cannot_determine_and_says_so(logs, tmp_p
     assert cfg.robot.l != 0.36
 
 
+@pytest.mark.slow
 def test_write_of_sensor_keys_needs_firmware_and_a_robot_the_estimate_started_from(logs, tmp_path):
     plain = tmp_path / "plain.toml"
     no_fw = start_text(NO_FIRMWARE)
@@ -451,6 +455,7 @@ def test_round_trip_through_the_commands_on_random_robots(random_robot, tmp_path
         done += 1
 
 
+@pytest.mark.slow
 def test_the_figures_keep_their_text_inside_and_clear_of_the_other_axes(result):
     """Fixed margins (present/layout.py): every title, label and tick label inside the figure, a title
     above its axes, nothing of one axes over another's frame (the tick labels of stacked axes included)."""

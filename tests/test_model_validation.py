@@ -121,6 +121,7 @@ def test_the_pipeline_replays_each_log_on_the_robot_and_the_summary_carries_the_
     assert "model" not in summarize(run_pipeline(loads_config(ROBOT + CONTROLLER), loci=False)).to_json()
 
 
+@pytest.mark.slow
 def test_the_true_robot_passes_on_its_own_log_and_halving_jy_fails_on_it(repo, tmp_path):
     r = run("check", "-c", repo / "robot.toml")
     assert r.exit_code == EXIT_OK, r.output
@@ -146,6 +147,7 @@ def test_the_true_robot_passes_on_its_own_log_and_halving_jy_fails_on_it(repo, t
     assert doc["summary"]["model"]["logs"]["logs/run1.csv"]["fit"] == pytest.approx(want, rel=1e-12)
 
 
+@pytest.mark.slow
 def test_a_pull_request_cannot_loosen_the_model_gate_and_the_baseline_reads_the_log_at_its_revision(repo):
     """Against --baseline-ref HEAD: the PR halves Jy and drops min_model_fit -> the baseline's 90 % applies
     and fails, the loosening is listed, the diff shows the fit's fall; the baseline's replay is of the
