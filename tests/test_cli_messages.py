@@ -76,3 +76,33 @@ def test_every_help_text_keeps_its_square_brackets():
                     assert " ".join(bracket.split()) in out, (args, bracket)
                     checked += 1
     assert checked >= 5  # the help texts do use brackets: the test looks at something
+
+
+def test_help_shows_no_markup_escapes_and_lists_every_command_in_a_whole_line():
+    """Plain-text help: no ``\\[`` escape left from rich markup in any command's help, and the
+    command list gives each command a whole line of its own (click would cut a help text at its
+    first full stop, "by eq.", or at a fixed width with "...")."""
+    import typer.main
+    from typer.testing import CliRunner
+
+    from balbot_cli.cli import app
+    from balbot_cli.cli.app import SHORT_HELP
+
+    runner = CliRunner()
+    group = typer.main.get_command(app)
+    names = list(group.commands)  # type: ignore[attr-defined]
+    assert set(names) == set(SHORT_HELP)
+    top = runner.invoke(app, ["--help"], terminal_width=200).output
+    for name in names:
+        line = next(ln for ln in top.splitlines() if ln.strip().startswith(name + " "))
+        assert line.split(None, 1)[1] == SHORT_HELP[name], line
+        assert not line.endswith("...") and not line.endswith("eq."), line
+        cmd = group.commands[name]  # type: ignore[attr-defined]
+        subs = list(getattr(cmd, "commands", {})) or [None]
+        for sub in subs:
+            args = [name, sub, "--help"] if sub else [name, "--help"]
+            out = runner.invoke(app, args, terminal_width=200).output
+            assert "\\[" not in out, (args, out)
+            if sub:
+                listing = runner.invoke(app, [name, "--help"], terminal_width=200).output.split("Commands:")[1]
+                assert "..." not in listing, listing

@@ -47,6 +47,22 @@ def _root(
     """balbot: exact, scriptable analysis of a balancing robot's controller."""
 
 
+SHORT_HELP: dict[str, str] = {
+    "validate": "Load a config: its first error (exit 2), else a summary.",
+    "design": "Place the tilt/velocity poles (eq. 39) and judge the cascade.",
+    "simulate": "Run one scenario on the nonlinear model.",
+    "analyze": "Margins, |S|, |T|, poles and root loci of the loops.",
+    "report": "Write the self-contained HTML report of a config.",
+    "check": "Gate the config: exit 0 when every requirement holds, 1 if not.",
+    "robust": "Sweep the [uncertainty] robots with the nominal gains.",
+    "tune": "Search gains that meet every requirement.",
+    "identify": "Fit robot keys to the robot's own telemetry logs.",
+    "export": "Export the controller for the robot's firmware (C99).",
+}
+"""The one line ``balbot --help`` lists for each command (click would cut the help text at
+its first full stop, "by eq." say, or at a fixed width with "...")."""
+
+
 def _register() -> None:
     """Add every subcommand; the command functions live at module level in ``commands``."""
     from .commands import analyze, check, design, identify, report, robust, simulate, tune, validate
@@ -62,7 +78,7 @@ def _register() -> None:
         (tune, tune.tune),
         (identify, identify.identify),
     ):
-        app.command(help=getattr(module, "HELP", None))(fn)
+        app.command(help=getattr(module, "HELP", None), short_help=SHORT_HELP[fn.__name__])(fn)
 
 
 _register()
@@ -72,7 +88,7 @@ def _register_groups() -> None:
     """Add the command groups (``balbot export c``)."""
     from .commands import export
 
-    app.add_typer(export.app, name="export", help=export.HELP)
+    app.add_typer(export.app, name="export", help=export.HELP, short_help=SHORT_HELP["export"])
 
 
 _register_groups()

@@ -14,14 +14,14 @@ from ..output import check_file_target, write_file
 from ..reporting import write_report_for
 
 HELP = (
-    "Check every \\[requirements] limit of the config: exit 0 when all hold, 1 when any fails (or a robot "
+    "Check every [requirements] limit of the config: exit 0 when all hold, 1 when any fails (or a robot "
     "falls in a scenario, or the pull request weakens the gate), 2 on a usage or config error.\n\n"
     "Runs the same pipeline as `balbot report` (design, loop analysis, every scenario). A config without "
-    "\\[requirements] is held to documented defaults. With --baseline (an older config, or a saved "
+    "[requirements] is held to documented defaults. With --baseline (an older config, or a saved "
     "`balbot check --json`) or --baseline-ref (the same config file, and every data file it names, at a git "
     "revision, e.g. origin/main) the stricter of the baseline's and the config's limit applies for every "
     "limit, every limit the config loosens (or removes) and every scenario it redefines or removes is listed "
-    "and fails the check unless --accept-loosened is given, and the \\[requirements.regression] limits are "
+    "and fails the check unless --accept-loosened is given, and the [requirements.regression] limits are "
     "checked. --junit writes JUnit XML (one testcase per requirement), --summary Markdown for "
     "$GITHUB_STEP_SUMMARY or a merge-request comment, --report the HTML report of the same run; on a config "
     "error the JUnit and Markdown files state the error."

@@ -183,7 +183,7 @@ def design(
         typer.Option(
             "--write",
             "-w",
-            help="Store k10, k11, k20 in this TOML file's \\[controller.inner] (replacing poles), "
+            help="Store k10, k11, k20 in this TOML file's [controller.inner] (replacing poles), "
             "keeping its comments; the file is checked and written atomically.",
         ),
     ] = None,

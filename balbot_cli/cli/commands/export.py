@@ -31,7 +31,7 @@ class Precision(StrEnum):
     float = "float"
 
 
-@app.command("c")
+@app.command("c", short_help="Write the sampled controller as C99 (a header and its source).")
 def export_c(
     out: Annotated[Path, typer.Option("--out", "-o", help="Folder for balbot_controller.h and balbot_controller.c.")],
     config: ConfigOption = None,
@@ -50,7 +50,7 @@ def export_c(
 ) -> None:
     r"""Write the sampled controller of the config as C99: balbot_controller.h and .c.
 
-    The controller is the one the firmware-faithful simulation runs (\[firmware] table):
+    The controller is the one the firmware-faithful simulation runs ([firmware] table):
     velocity filter, sgn(d_v) switching with hysteresis, outer law, yaw law, tilt law,
     saturation; plus a reference generator for each circle, line and figure-8 scenario.
     No heap, no globals, only <math.h>. The header carries the balbot version, the

@@ -18,11 +18,11 @@ if TYPE_CHECKING:
 __all__ = ["HELP", "identify", "read_log"]
 
 HELP = (
-    "Identify the robot from its own telemetry: fit --fit keys of \\[robot] (and the sensors' gyro_bias_dps, "
+    "Identify the robot from its own telemetry: fit --fit keys of [robot] (and the sensors' gyro_bias_dps, "
     "tilt_offset_deg) to one or more balbot-telemetry/1 logs (CSV: t, tilt, tilt_rate, phi_right, phi_left, "
-    "tau_right, tau_left [, yaw_rate]; other names and units through \\[identify.columns]).\n\n"
-    "The config gives the start and every key not fitted. A row's torque acts from its t plus \\[firmware] delay "
-    "(0 without \\[firmware]) until the next row's. Each log is cut into segments of --horizon seconds, each "
+    "tau_right, tau_left [, yaw_rate]; other names and units through [identify.columns]).\n\n"
+    "The config gives the start and every key not fitted. A row's torque acts from its t plus [firmware] delay "
+    "(0 without [firmware]) until the next row's. Each log is cut into segments of --horizon seconds, each "
     "with its own initial state (multiple shooting), and the keys are fitted by Levenberg-Marquardt with the "
     "initial states profiled out.\n\n"
     "Prints each key's start, estimate, sd, 95 % interval and change (a key the logs cannot determine is "
@@ -30,8 +30,8 @@ HELP = (
     "(% of the horizon's prediction, as MATLAB's compare) and the whiteness of the residuals. --json prints "
     "the balbot-identify/1 document; --out DIR writes identify.json and, per log, fit-LOG.png (measured and "
     "predicted) and whiteness-LOG.png (residual autocorrelation with its 95 % band).\n\n"
-    "--write F stores the estimates in F's \\[robot] / \\[sensors] and each fitted key's sd as its "
-    '\\[uncertainty] entry { normal = "x%" } (so that balbot robust sweeps the robot as measured), keeping '
+    "--write F stores the estimates in F's [robot] / [sensors] and each fitted key's sd as its "
+    '[uncertainty] entry { normal = "x%" } (so that balbot robust sweeps the robot as measured), keeping '
     "every comment; a key that is not identifiable is not written. Without --config, F is also the config.\n\n"
     "Exit 0; 2 for bad input (one line naming the file, line and column of a bad log), 3 when the estimator "
     "does not converge."
@@ -73,7 +73,7 @@ def identify(
         str | None,
         typer.Option(
             "--fit",
-            help="Keys to fit, comma-separated: any \\[robot] key but tau_max (m0, mw, Jx, Jy, Jz, l, r, b, g), "
+            help="Keys to fit, comma-separated: any [robot] key but tau_max (m0, mw, Jx, Jy, Jz, l, r, b, g), "
             "gyro_bias_dps, tilt_offset_deg; e.g. l,Jy,Jz,gyro_bias_dps. The others keep the config's values.",
         ),
     ] = None,
@@ -94,7 +94,7 @@ def identify(
         typer.Option(
             "--write",
             "-w",
-            help="Store the estimates in this TOML file's \\[robot] / \\[sensors] and their sds in \\[uncertainty], "
+            help="Store the estimates in this TOML file's [robot] / [sensors] and their sds in [uncertainty], "
             "keeping its comments; checked and written atomically.",
         ),
     ] = None,

@@ -14,17 +14,17 @@ from ..common import ConfigOption, JsonOption, executor, fail, guarded, is_tty
 from ..output import check_folder_target, write_folder
 
 HELP = (
-    "Will the gains hold on the real robot? Draws the robots of the config's \\[uncertainty] table (the "
+    "Will the gains hold on the real robot? Draws the robots of the config's [uncertainty] table (the "
     "controller keeps its nominal gains), runs every scenario on the nonlinear model (compiled batch "
-    "engine) and, when \\[requirements] has loop limits, the tilt loop's margins, checks every sample "
-    "against \\[requirements], and prints the fraction that meets them all (95 % Wilson interval), the "
+    "engine) and, when [requirements] has loop limits, the tilt loop's margins, checks every sample "
+    "against [requirements], and prints the fraction that meets them all (95 % Wilson interval), the "
     "fraction failing each requirement, the worst sample of each metric and the parameters the failures "
-    "correlate with. With \\[robust.region] it maps the region of attraction (initial tilt x tilt rate, "
+    "correlate with. With [robust.region] it maps the region of attraction (initial tilt x tilt rate, "
     "holding a point, under the torque limit). --out writes robust.json and samples.csv (one row per "
     "sample); --export-sample K writes sample K as a config (to --out, else to stdout) that `balbot "
     "simulate` reproduces. --workers N runs on a local Dask cluster (127.0.0.1), --scheduler ADDRESS on an "
     'existing one (pip install "balbot[distributed]"); results are identical either way. Exit 1 when '
-    "min_robust_fraction or min_recoverable_tilt_deg of \\[requirements] fails."
+    "min_robust_fraction or min_recoverable_tilt_deg of [requirements] fails."
 )
 
 

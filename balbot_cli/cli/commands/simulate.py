@@ -45,7 +45,7 @@ def simulate(
     list_: Annotated[bool, typer.Option("--list", help="List the config's scenarios and exit.")] = False,
     ideal: Annotated[
         bool,
-        typer.Option("--ideal", help="Run the ideal continuous loop even when the config has a \\[firmware] table."),
+        typer.Option("--ideal", help="Run the ideal continuous loop even when the config has a [firmware] table."),
     ] = False,
     controller: Annotated[
         str,
@@ -60,7 +60,7 @@ def simulate(
         typer.Option(
             "--telemetry",
             help="Also write the run as a balbot-telemetry/1 log (CSV, one row per controller sample: what the "
-            "firmware saw and the torques it commanded), the input of balbot identify; needs \\[firmware].",
+            "firmware saw and the torques it commanded), the input of balbot identify; needs [firmware].",
         ),
     ] = None,
     engine: Annotated[
@@ -69,18 +69,18 @@ def simulate(
             "--engine",
             help="What integrates the continuous loop: auto (the compiled kernel when numba's cache already "
             "holds it, else scipy), scipy (solve_ivp), or compiled (the numba kernel; compiles it the first "
-            "time, ~20 s, then cached). Default: \\[simulation] engine, else auto.",
+            "time, ~20 s, then cached). Default: [simulation] engine, else auto.",
         ),
     ] = None,
 ) -> None:
     r"""Simulate a scenario: the full cascade controller on the nonlinear model.
 
-    With a \[firmware] table the scenario runs as the firmware runs it: the sampled
-    controller at firmware.sample_time with its delay, the \[sensors] and \[motor] models;
+    With a [firmware] table the scenario runs as the firmware runs it: the sampled
+    controller at firmware.sample_time with its delay, the [sensors] and [motor] models;
     --ideal runs the continuous controller with exact state instead. --telemetry F.csv
     writes that run as the firmware would log it (balbot-telemetry/1: a row per sample,
     the sensors as the controller saw them and the torques it commanded; with
-    \[firmware.excitation] an identification run), the input of balbot identify. Exit
+    [firmware.excitation] an identification run), the input of balbot identify. Exit
     code 1 when the robot falls over (|alpha| beyond simulation.fall_deg).
     """
 

@@ -20,20 +20,20 @@ __all__ = ["tune"]
 
 
 HELP = (
-    "Search the gains that meet every \\[requirements] limit and minimise an objective.\n\n"
+    "Search the gains that meet every [requirements] limit and minimise an objective.\n\n"
     "A seeded differential evolution (scipy) searches the groups of --vary: inner (three tilt/velocity "
     "poles, real or a conjugate pair plus a real one, placed by eq. 39), yaw (k of eq. 29), outer (a1, a2, "
     "a3 of eq. 25; a0 too when tune.bounds.a0 has an upper bound > 0). Every searched pole, the yaw pole "
-    "included, lies left of max_pole_real (\\[tune], else \\[requirements], else -0.5 1/s). Each candidate is "
+    "included, lies left of max_pole_real ([tune], else [requirements], else -0.5 1/s). Each candidate is "
     "judged by the checks of balbot check (scenarios on the compiled batch engine, or the firmware loop of "
-    "a \\[firmware] config; margins only for candidates that pass the rest). Objective J (default): the sum "
+    "a [firmware] config; margins only for candidates that pass the rest). Objective J (default): the sum "
     "over the scenarios of max tilt (deg) + settling time (s; the duration if it never settles) + peak "
-    "requested torque (N m), weights in \\[tune.objective]. Ranking: candidates meeting every requirement "
+    "requested torque (N m), weights in [tune.objective]. Ranking: candidates meeting every requirement "
     "first (by J), then those failing one (by their summed relative violations), then those that could not be "
     "evaluated. The robust requirements (min_robust_fraction, min_recoverable_tilt_deg) are judged as "
     "balbot check judges them on every candidate meeting the others: one failing them is not feasible, it ranks "
     "after the feasible ones by how far it misses and before the nominal failures. --robust judges every "
-    "candidate that meets the requirements also on the \\[uncertainty] "
+    "candidate that meets the requirements also on the [uncertainty] "
     "samples (as balbot robust): among those the number of samples failing a requirement comes first, J "
     "second, so the tuned gains do not trade robustness for nominal speed; nominal failures rank by their "
     "violations as before, and the result still passes balbot check (docs/tune.md).\n\n"
@@ -83,19 +83,15 @@ def tune(
     config: ConfigOption = None,
     vary: Annotated[
         str | None,
-        typer.Option(
-            "--vary", help="Gain groups to search, comma-separated: inner, yaw, outer. Default: \\[tune] vary."
-        ),
+        typer.Option("--vary", help="Gain groups to search, comma-separated: inner, yaw, outer. Default: [tune] vary."),
     ] = None,
     budget: Annotated[
-        int | None, typer.Option("--budget", help="Most candidate evaluations. Default: \\[tune] budget (300).")
+        int | None, typer.Option("--budget", help="Most candidate evaluations. Default: [tune] budget (300).")
     ] = None,
-    seed: Annotated[
-        int | None, typer.Option("--seed", help="Seed of the optimiser. Default: \\[tune] seed (0).")
-    ] = None,
+    seed: Annotated[int | None, typer.Option("--seed", help="Seed of the optimiser. Default: [tune] seed (0).")] = None,
     time_limit: Annotated[
         float | None,
-        typer.Option("--time-limit", help="Wall-clock limit of the search, s. Default: \\[tune] time_limit (600)."),
+        typer.Option("--time-limit", help="Wall-clock limit of the search, s. Default: [tune] time_limit (600)."),
     ] = None,
     write: Annotated[
         Path | None,
@@ -109,13 +105,13 @@ def tune(
         bool,
         typer.Option(
             "--robust",
-            help="Judge each candidate that meets the requirements also on the \\[uncertainty] samples (as balbot "
+            help="Judge each candidate that meets the requirements also on the [uncertainty] samples (as balbot "
             "robust): the fraction of samples meeting them ranks first, the objective second.",
         ),
     ] = False,
     samples: Annotated[
         int | None,
-        typer.Option("--samples", help="With --robust: samples per candidate. Default: \\[uncertainty] samples."),
+        typer.Option("--samples", help="With --robust: samples per candidate. Default: [uncertainty] samples."),
     ] = None,
     json_out: JsonOption = False,
     workers: Annotated[
