@@ -201,6 +201,20 @@ def test_a_model_requirement_without_logs_is_not_measured_and_fails(tmp_path):
     assert "FAIL  model: min_model_fit" in r.output and "no [model_validation] logs" in r.output
 
 
+@pytest.mark.slow
+def test_logs_without_a_model_requirement_are_said_to_be_judged_by_nothing(repo):
+    """Logs named but no min_model_fit: one warning on stderr (the gate judges no model row), the
+    verdict unchanged; with the requirement, no warning."""
+    unjudged = repo / "unjudged.toml"
+    unjudged.write_text((repo / "robot.toml").read_text().replace("min_model_fit = 90.0", ""))
+    r = run("check", "-c", unjudged)
+    assert r.exit_code == EXIT_OK, r.output
+    warnings = [ln for ln in r.stderr.splitlines() if "[model_validation]" in ln]
+    assert len(warnings) == 1 and "sets no min_model_fit" in warnings[0] and "model:" not in r.stdout
+    judged = run("check", "-c", repo / "robot.toml")
+    assert "[model_validation]" not in judged.stderr and "model:logs/run1.csv" in judged.stdout
+
+
 @pytest.mark.parametrize(
     ("table", "want"),
     [

@@ -32,6 +32,7 @@ from ..robust import RegionSettings, max_recoverable_tilt, reaches_fall_limit
 from .check import Check, GateResult, at_least
 from .diff import Change, summary_diff
 from .firmware_target import firmware_target_checks, firmware_target_warnings
+from .model_gate import model_validation_warnings
 from .requirements import evaluate_gate
 from .robust_checks import SampleVerdicts, sample_verdicts
 from .robust_summary import RobustSummary, fall_limit_note, robust_summary
@@ -129,7 +130,7 @@ CONFIG_CHECKS: tuple[Callable[[Config], tuple[Check, ...]], ...] = (firmware_tar
 against the sample period, say): each ``check(config) -> checks`` is judged in every verdict,
 its rows before the robust ones."""
 
-CONFIG_WARNINGS: tuple[Callable[[Config], Sequence[str]], ...] = (firmware_target_warnings,)
+CONFIG_WARNINGS: tuple[Callable[[Config], Sequence[str]], ...] = (firmware_target_warnings, model_validation_warnings)
 """What a config's own checks warn about without failing it: each ``warn(config) -> lines``
 (the verdict carries them, the commands print them on stderr)."""
 
