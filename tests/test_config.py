@@ -6,6 +6,7 @@ import re
 from pathlib import Path
 
 import pytest
+from cli_run import one_line_error, run, write
 from typer.testing import CliRunner
 
 from balbot_cli.cli import app
@@ -250,3 +251,35 @@ def test_a_misspelt_table_is_an_unknown_table_with_the_right_name(tmp_path, old,
     with pytest.raises(ConfigError) as err:
         load_config(p)
     assert str(err.value) == f"{p}: {message}"
+
+
+def test_missing_controller_tables_are_reported_together(tmp_path):
+    start, end = BASE.index("[controller.inner]"), BASE.index("[simulation]")
+    cfg = write(tmp_path, BASE[:start] + BASE[end:])
+    line = one_line_error(run("validate", "--config", str(cfg)))
+    assert line == f"balbot: error: {cfg}: missing tables [controller.inner], [controller.yaw], [controller.outer]"
+    typo = write(tmp_path, BASE.replace("[controller.yaw]", "[controller.yaww]").replace("[robot]", "[robo]"))
+    line = one_line_error(run("validate", "--config", str(typo)))
+    assert line.endswith(
+        ": unknown tables [robo] (did you mean [robot]?), [controller.yaww] (did you mean [controller.yaw]?)"
+    )
+
+
+def test_the_example_documents_figure8_and_waypoints_and_its_examples_load(tmp_path):
+    text = BASE
+    for kind in ("figure8", "waypoints"):
+        assert f'#   reference = "{kind}"' in text
+    # uncomment the two example tables: they must load as they are written
+    head, block = text.split("# Two more kinds of reference", 1)
+    body, tail = block.split("\n[requirements]", 1)
+    body = "\n".join(ln[4:] if ln.startswith("#   ") else ln for ln in body.splitlines())
+    lines = (head + "#" + body + "\n[requirements]" + tail).splitlines()
+    (tmp_path / "route.csv").write_text("t,x,y\n0,0,0\n2,1,0\n4,1,0\n6,2,1\n8,3,1\n")
+    cfg = load_config(write(tmp_path, "\n".join(lines) + "\n"))
+    assert {s.name: s.reference for s in cfg.scenarios} == {
+        "circle": "circle",
+        "line": "line",
+        "eight": "figure8",
+        "route": "waypoints",
+    }
+    assert (ROOT / "balbot_cli" / "data" / "robot.toml").read_text(encoding="utf-8") == text

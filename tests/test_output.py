@@ -7,8 +7,10 @@ import signal
 import subprocess
 import sys
 import textwrap
+import time
 
 import pytest
+from cli_run import EXAMPLE, write
 
 from balbot_cli.cli import output
 from balbot_cli.cli.output import OutputError, check_file_target, check_folder_target, write_file, write_folder
@@ -175,11 +177,42 @@ def test_sigterm_removes_the_staging_folder(tmp_path):
             break
         proc.poll()
         assert proc.returncode is None, proc.stderr.read() if proc.stderr else ""
-        import time
-
         time.sleep(0.05)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=20)
     assert proc.returncode == 143, err
     assert err.strip() == "balbot: error: terminated"
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
+def test_sigterm_during_simulate_out_of_a_long_run_leaves_nothing(tmp_path):
+    """``simulate --out`` killed while it writes a long run: exit 143, one line, no staging folder."""
+    cfg = write(tmp_path, EXAMPLE.replace("duration = 20.0", "duration = 600.0"))
+    out = tmp_path / "run"
+    cmd = [
+        sys.executable,
+        "-c",
+        "from balbot_cli.cli import app; app()",
+        "simulate",
+        "line",
+        "-c",
+        str(cfg),
+        "-o",
+        str(out),
+    ]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    staged = False
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and proc.poll() is None:
+        if out.exists() and any(p.name.startswith(".balbot-") for p in out.iterdir()):
+            staged = True
+            break
+        time.sleep(0.01)
+    assert staged, "the run ended before it wrote anything"
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert err.strip() == "balbot: error: terminated"
+    assert not out.exists() or not any(p.name.startswith(".balbot-") for p in out.iterdir())
+    assert not out.exists() or not list(out.iterdir())  # nothing half-written

@@ -14,6 +14,8 @@
 
 from __future__ import annotations
 
+import csv
+import io
 import math
 import re
 from pathlib import Path
@@ -21,6 +23,7 @@ from pathlib import Path
 import mpmath
 import numpy as np
 import pytest
+from cli_run import one_line_error, run, write
 from typer.testing import CliRunner
 
 from balbot_cli.cli import app
@@ -314,3 +317,96 @@ def test_rest_speed_is_below_every_moving_sample():
         if np.any(path.wred[:, i, :]):
             for t in np.linspace(path.breaks[i], path.breaks[i + 1], 50)[1:-1]:
                 assert path.raw(float(t), i)[4] > REST_SPEED
+
+
+# --------------------------------------------------------------------------- stops through the commands
+
+
+def waypoint_config(tmp_path: Path, rows: list[tuple[float, float, float]], duration: float) -> Path:
+    (tmp_path / "route.csv").write_text("t,x,y\n" + "".join(f"{t},{x},{y}\n" for t, x, y in rows))
+    text = EXAMPLE + (
+        f'\n[scenarios.route]\nreference = "waypoints"\nfile = "route.csv"\n'
+        f"initial = {{ x = 0.0, y = 0.0 }}\nduration = {duration}\n"
+    )
+    return write(tmp_path, text)
+
+
+def simulate_route(tmp_path: Path, rows, duration: float) -> dict[str, np.ndarray]:
+    cfg = waypoint_config(tmp_path, rows, duration)
+    out = tmp_path / "run"
+    r = run("simulate", "route", "--config", str(cfg), "--out", str(out))
+    assert r.exit_code == 0, r.output
+    data = list(csv.reader(io.StringIO((out / "trajectory.csv").read_text())))
+    cols = np.array(data[1:], dtype=float)
+    return {name: cols[:, i] for i, name in enumerate(data[0])}
+
+
+STOP = [(0, 0, 0), (0.5, 0.5, 0), (1, 1, 0), (2, 1, 0), (3, 1, 0), (4, 2, 0), (5, 3, 0), (6, 4, 0)]
+
+
+def test_a_stop_is_exact_rest_and_the_spline_does_not_overshoot():
+    ref = waypoints_reference(STOP)
+    for t in np.linspace(1.0, 3.0, 41):
+        s = ref(float(t))
+        assert s.speed == 0.0 and tuple(s.pos) == (1.0, 0.0) and s.theta == 0.0 and s.theta_dot == 0.0
+    xs = [ref(float(t)).pos[0] for t in np.linspace(0.0, 6.0, 601)]
+    assert np.all(np.diff(xs) >= -1e-12)  # x never goes back: no overshoot and reversal
+    assert max(xs) <= 4.0 + 1e-12
+
+
+@pytest.mark.slow
+def test_the_robot_stops_at_a_stop_without_spinning(tmp_path):
+    d = simulate_route(tmp_path, STOP, 6.0)
+    assert np.all(np.abs(np.unwrap(d["theta_ref"])) < 1e-9)  # the reference never turns
+    assert np.max(np.abs(d["theta"])) < math.radians(1.0)  # nor does the robot
+    wait = (d["t"] >= 2.0) & (d["t"] <= 3.0)
+    assert np.ptp(d["x"][wait]) < 0.1 and np.max(np.abs(d["y"])) < 0.01
+    assert np.max(np.abs(np.degrees(d["alpha"]))) < 20.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("rows", "turn_deg"), [
+    ([(0, 0, 0), (1, 1, 0), (2, 2, 0), (3, 2, 0), (5, 2, 0), (6, 2, 1), (7, 2, 2), (8, 2, 3)], 90.0),
+    ([(0, 0, 0), (1, 1, 0), (2, 2, 0), (3, 2, 0), (5, 2, 0), (6, 1, 0), (7, 0, 0), (8, -1, 0)], -180.0),
+], ids=["new direction", "reversal"])  # fmt: skip
+def test_stop_and_go_in_a_new_direction_turns_in_place(tmp_path, rows, turn_deg):
+    ref = waypoints_reference(rows)  # the stop lasts from t = 2 s to t = 5 s
+    # while waiting the reference heading turns smoothly, with rate and acceleration consistent
+    h = 1e-5
+    for t in np.linspace(2.1, 4.9, 7):
+        a, b, c = ref(float(t) - h), ref(float(t)), ref(float(t) + h)
+        rate = math.remainder(c.theta - a.theta, 2 * math.pi) / (2 * h)
+        assert b.speed == 0.0 and rate == pytest.approx(b.theta_dot, rel=1e-5, abs=1e-8)
+        assert (c.theta_dot - a.theta_dot) / (2 * h) == pytest.approx(b.theta_ddot, rel=1e-4, abs=1e-6)
+    turned = sum(ref(float(t)).theta_dot for t in np.linspace(2.0, 5.0, 3001)[:-1]) * 1e-3  # integral of theta'
+    assert math.degrees(turned) == pytest.approx(turn_deg, abs=1e-3)
+    assert ref(2.0).theta_dot == 0.0 and ref(5.0).theta_dot == 0.0
+    d = simulate_route(tmp_path, rows, 8.0)
+    wait = (d["t"] >= 3.0) & (d["t"] <= 5.0)
+    theta = np.degrees(np.unwrap(d["theta"]))
+    # the robot turns in place by the turn of the path (within a few degrees), not by more
+    assert theta[d["t"] <= 5.0][-1] == pytest.approx(turn_deg, abs=5.0)
+    assert np.max(np.abs(theta)) < abs(turn_deg) + 5.0
+    assert np.ptp(d["x"][wait]) < 0.05 and np.ptp(d["y"][wait]) < 0.05
+    assert np.max(np.abs(np.degrees(d["alpha"]))) < 20.0
+
+
+@pytest.mark.parametrize("rows", [
+    [(0, 0, 0), (1, 1, 0), (2, 2, 0), (3, 1, 0), (4, 0, 0)],  # reversal without a stop
+    [(0, 0, 0), (1, 1, 0), (2, 1, 1e-3), (3, 0, 0), (4, -1, 0)],  # a hairpin tighter than a robot can turn
+], ids=["reversal", "hairpin"])  # fmt: skip
+def test_a_heading_jump_between_stops_is_refused(tmp_path, rows):
+    cfg = waypoint_config(tmp_path, rows, 4.0)
+    for args in (["validate"], ["simulate", "route"], ["check"]):
+        one_line_error(
+            run(*args, "--config", str(cfg)),
+            r"route\.csv: the path reverses or has a cusp near t = [0-9.]+ s: its heading jumps by \d+ deg",
+            r"repeat the waypoint",
+        )
+    with pytest.raises(WaypointError):
+        waypoints_reference(rows)
+
+
+def test_a_waypoint_path_faster_than_a_robot_is_refused(tmp_path):
+    cfg = waypoint_config(tmp_path, [(0, 0, 0), (1, 500, 0), (2, 1000, 0)], 2.0)
+    one_line_error(run("validate", "--config", str(cfg)), r"reaches 500 m/s at t = .*, faster than 100 m/s")
