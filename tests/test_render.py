@@ -1,17 +1,16 @@
-"""What makes the everyday commands fast keeps them right (issue 12, "Speed").
+"""Drawing the figures (``present/render.py``): one layout pass, and the figure workers.
 
-The timings themselves are a benchmark (benchmarks/bench_commands.py), not a test. Here:
-the gate and ``analyze`` never import python-control; the root-locus summaries made
-without it agree with python-control's branches; the masked solves at exact poles give
-the digits of point-by-point solves; one layout pass draws the same bytes as
-``savefig`` (the figures that keep constrained layout); figure workers give the same bytes, fail in one line and never outlive
-their block.
+``savefig_bytes`` draws a figure that keeps constrained layout in one layout pass and gives
+the bytes of matplotlib's ``savefig``. The figure workers give the results drawn in this
+process, hand a batch over early and take back what they had not begun, fail in one line
+(a raising renderer, a dying worker), end with their block and never outlive their parent;
+``balbot report`` drawing with them writes the same markup, and a figure that cannot be
+drawn is one line, exit 2, nothing written.
 """
 
 from __future__ import annotations
 
 import io
-import math
 import multiprocessing
 import os
 import subprocess
@@ -22,11 +21,9 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from balbot_cli import analysis as an
-from balbot_cli.analysis.frequency import _loop_at
 from balbot_cli.cli import app
 from balbot_cli.config import load_config
-from balbot_cli.pipeline import analyze_config, run_pipeline
+from balbot_cli.pipeline import run_pipeline
 from balbot_cli.present import render
 from balbot_cli.present.render import FigureError, FigureWorkers, Job, run_jobs, savefig_bytes
 
@@ -36,116 +33,6 @@ runner = CliRunner()
 @pytest.fixture(scope="module")
 def cfg():
     return load_config(None)
-
-
-@pytest.fixture(scope="module")
-def result(cfg):
-    return run_pipeline(cfg)
-
-
-# --------------------------------------------------------------------------- no python-control
-
-
-@pytest.mark.slow
-def test_check_and_analyze_do_not_import_python_control():
-    code = (
-        "import sys\n"
-        "from typer.testing import CliRunner\n"
-        "from balbot_cli.cli import app\n"
-        "for args in (['check'], ['analyze', '--json', '--sample-time', '0.01']):\n"
-        "    r = CliRunner().invoke(app, args)\n"
-        "    assert r.exit_code == 0, r.output\n"
-        "    print(args, sorted(m for m in ('control', 'matplotlib') if m in sys.modules))\n"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.splitlines() == [
-        "['check'] []",
-        "['analyze', '--json', '--sample-time', '0.01'] []",
-    ], out.stderr
-
-
-@pytest.mark.slow
-def test_check_imports_no_spline_and_never_computes_the_cascade_margins(cfg):
-    """The gate reads neither the cascade's broken-loop margins nor (without waypoints) a spline."""
-    from balbot_cli.gate.requirements import evaluate_gate
-    from balbot_cli.pipeline import summarize
-
-    code = (
-        "import sys\n"
-        "from typer.testing import CliRunner\n"
-        "from balbot_cli.cli import app\n"
-        "r = CliRunner().invoke(app, ['check'])\n"
-        "assert r.exit_code == 0, r.output\n"
-        "print('scipy.interpolate' in sys.modules, 'scipy.integrate' in sys.modules)\n"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.split() == ["False", "True"], out.stderr  # solve_ivp yes, CubicSpline no
-    res = run_pipeline(cfg, loci=False)
-    c = res.analysis.cascade
-    evaluate_gate(summarize(res), None)
-    assert c.available and "loops" not in c.__dict__  # not computed by the gate
-    assert [la.loop.name for la in c.loops] == ["cascade-u1", "cascade-u2"]
-    for la, loop in zip(c.loops, c.broken_loops, strict=True):  # on first read: the same analysis
-        assert la.loop is loop
-        assert la.margins == an.analyze_loop(loop).margins
-
-
-@pytest.mark.slow
-def test_root_locus_summary_without_control_agrees_with_its_branches(cfg):
-    """Crossings and stable interval (no python-control) against control.root_locus_map."""
-    a = analyze_config(cfg, sample_time=0.01, delay=0.002, cascade=False)
-    loops = [an.tilt_loop(cfg.robot, a.gains), an.sampled_loop(an.tilt_loop(cfg.robot, a.gains), 0.01, 0.002)]
-    loops.append(an.tilt_gain_loop(cfg.robot, a.gains, "k20"))  # a stable interval with both ends
-    for loop in loops:
-        rl = an.root_locus(loop)
-        assert "loci" not in rl.__dict__  # not computed yet
-        branches = rl.loci  # python-control, on first read
-        assert branches is rl.loci and branches.shape == (rl.gains.size, loop.order)
-        grow = np.abs(branches).max(axis=1) - 1.0 if loop.discrete else branches.real.max(axis=1)
-        lo = rl.lower.kappa if rl.lower else 0.0
-        hi = rl.upper.kappa if rl.upper else math.inf
-        for kappa, g in zip(rl.gains, grow, strict=True):
-            if any(abs(kappa - b.kappa) <= 2e-3 * b.kappa for b in rl.crossings):
-                continue  # at a crossing the branch sits on the boundary
-            assert (g < 0) == (lo < kappa < hi), (loop.name, kappa, g)
-        for b in rl.crossings:  # a branch passes through each crossing pole
-            i = int(np.argmin(np.abs(rl.gains - b.kappa)))
-            assert rl.gains[i] == b.kappa
-            assert np.min(np.abs(branches[i] - b.pole)) < 1e-6 * max(1.0, abs(b.pole))
-
-
-# --------------------------------------------------------------------------- exact poles
-
-
-@pytest.mark.slow
-def test_loop_at_exact_poles_has_the_digits_of_single_solves(cfg, monkeypatch):
-    a = analyze_config(cfg, cascade=False, loci=False)
-    for loop in (a.tilt.loop, a.yaw.loop):
-        w = np.concatenate([[0.0], np.asarray(an.frequency_grid(loop))])  # w = 0 is an open-loop pole
-        p = 1j * w
-        calls = []
-        real_solve = np.linalg.solve
-
-        def counting(*args, real_solve=real_solve, calls=calls):
-            calls.append(1)
-            return real_solve(*args)
-
-        monkeypatch.setattr(np.linalg, "solve", counting)
-        L = _loop_at(loop, p)
-        monkeypatch.undo()
-        assert len(calls) < 40  # not one per point (4001 points)
-        A, b, c = loop.A, loop.B, loop.C.ravel()
-        ref = np.empty(p.size, complex)
-        for k, pk in enumerate(p):  # the old fallback, point by point
-            try:
-                ref[k] = np.linalg.solve(pk * np.eye(loop.order) - A, b.astype(complex))[:, 0] @ c
-            except np.linalg.LinAlgError:
-                ref[k] = complex(math.inf, 0.0)
-        assert math.isinf(ref[0].real)
-        np.testing.assert_array_equal(L, ref)
-
-
-# --------------------------------------------------------------------------- drawing
 
 
 def _plain(fig, fmt: str, **kw) -> bytes:
