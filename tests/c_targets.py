@@ -32,7 +32,7 @@ STRICT = (
     "-Wdouble-promotion",
     "-Wfloat-conversion",
 )
-"""The flags every export must compile with (issue 20, item 1)."""
+"""The strict warnings every export must compile with, warnings as errors."""
 
 FACTORS = ("yaw_feedforward", "tau_max", "motor", "velocity_filter", "acceleration_feedforward", "a0")
 """The config switches of the matrix (each on or off)."""

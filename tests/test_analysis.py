@@ -232,7 +232,7 @@ def test_tilt_lower_gm_matches_routh(cfg):
 @pytest.mark.slow
 def test_tilt_cross_check_python_control(tilt, tilt_m):
     gm, pm, _, wpc, wgc, _ = control.stability_margins(tilt.to_control())
-    # python-control hands back the lower margin (ratio < 1) here: issue #784 / #947
+    # python-control hands back the lower margin (ratio < 1) here (python-control GitHub #784, #947)
     assert gm == pytest.approx(tilt_m.gain_margin_lower, rel=1e-6)
     assert wpc == pytest.approx(tilt_m.phase_crossover_lower_rad_s, rel=1e-6)
     assert pm == pytest.approx(tilt_m.phase_margin_deg, rel=1e-6)
@@ -317,7 +317,7 @@ def test_sampled_gain_margins_put_a_pole_on_the_unit_circle(cfg, tilt, sampled_d
         assert np.min(np.abs(np.abs(ev) - 1.0)) < 1e-8
         assert _max_re(sampled_delay, k) == pytest.approx(0.0, abs=1e-8)
     assert _max_re(sampled_delay, m.gain_margin * 1.001) > 0 > _max_re(sampled_delay, m.gain_margin * 0.999)
-    # the delay margin of the sampled loop: the exact critical delay (issue 20, item 6), by the
+    # the delay margin of the sampled loop: the exact critical delay, by the
     # eigenvalues of the loop rebuilt independently with the delay, and a pole on the circle there
     w, tau = m.delay_crossover_rad_s, m.delay_margin_s
     A, B = eq31_state_space(cfg.robot)
@@ -325,7 +325,7 @@ def test_sampled_gain_margins_put_a_pole_on_the_unit_circle(cfg, tilt, sampled_d
     assert tau == pytest.approx(critical_delay_by_eigenvalues(A, B, K, 0.01, 0.015, tau), rel=1e-9)
     assert abs(on_the_boundary(A, B, K, 0.01, 0.015 + tau, w)) < 1e-9
     # L(e^{jwTs}) e^{-jw tau} = -1, the phase estimate, is only exact for whole samples: here it is
-    # optimistic by 13 us (the issue measured up to 0.44 ms on other loops)
+    # optimistic by 13 us (up to 0.44 ms on other loops)
     est = min(
         np.mod(np.angle(an.frequency_response(sampled_delay, m.gain_crossovers_rad_s)) + math.pi, 2 * math.pi)
         / m.gain_crossovers_rad_s

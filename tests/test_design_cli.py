@@ -57,7 +57,7 @@ def write_config(tmp_path: Path, text: str, name: str = "balbot.toml") -> Path:
 
 
 def test_json_gains_place_exactly_the_requested_poles():
-    """The issue's done-criterion, on examples/robot.toml."""
+    """``--poles --json`` gains place exactly the requested poles, on examples/robot.toml."""
     r = invoke("--config", str(EXAMPLE), "--poles", "-5,-6,-7", "--json")
     assert r.exit_code == 0, r.output
     data = json.loads(r.stdout)  # exactly one JSON object on stdout

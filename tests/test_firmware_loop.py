@@ -1,4 +1,4 @@
-"""The sampled-loop analysis is of the loop that ships (issue 20, item 6).
+"""The sampled-loop analysis is of the loop that ships.
 
 The firmware's loop is built here from the code that runs: the sensors' measurement
 (``simulation.sensors.measure_core``, with its odometry state) and the Python sampled

@@ -1,4 +1,4 @@
-"""Every numeric config value, at the extremes, through every command (issue 10, item 8).
+"""Every numeric config value, at the extremes, through every command.
 
 Each numeric key of a config (robot, controller, simulation, analysis, requirements,
 every scenario kind, waypoint file cells) is set in turn to values no robot has

@@ -1,8 +1,8 @@
-"""Pull-request stories through `balbot check`, in a throw-away git repository (issue 10).
+"""Pull-request stories through `balbot check`, in a throw-away git repository.
 
 Each story is a change a pull request could make to beat the gate; the gate must see
 it. The rules are general (every limit, every scenario), so the stories use keys and
-values of their own rather than the ones the issue lists.
+values of their own rather than any one listed case.
 """
 
 from __future__ import annotations

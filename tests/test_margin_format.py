@@ -1,5 +1,5 @@
-"""One rule for showing a margin (issue 19, item 21: the yaw loop's lower gain margin read
-"-inf" in ``balbot analyze`` and "∞" in the report): ``numfmt.fmt_margin``, used by both."""
+"""One rule for showing a margin (the yaw loop's lower gain margin once read "-inf" in
+``balbot analyze`` and "∞" in the report): ``numfmt.fmt_margin``, used by both."""
 
 from __future__ import annotations
 

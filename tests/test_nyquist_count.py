@@ -1,4 +1,4 @@
-"""The Nyquist encirclement count agrees with closed-loop stability for every loop (issue 19, item 1).
+"""The Nyquist encirclement count agrees with closed-loop stability for every loop.
 
 The reported case: the cascade broken at u2 with an along-track gain a0 > 0 showed
 "0 / 1" (no encirclement, one unstable open-loop pole) for a stable closed loop. The

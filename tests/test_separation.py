@@ -1,4 +1,4 @@
-"""The one time-scale separation (issue 19, item 2): its definition, derived independently,
+"""The one time-scale separation: its definition, derived independently,
 and the same number in ``design``, ``analyze``, the summary and the report.
 
 The definition (``balbot_cli/design/separation.py``): the slowest inner pole (eq. 33 and

@@ -1,4 +1,4 @@
-"""Issue 10, item 5: `max_torque` is judged on the torque the law asked for, not the clipped one;
+"""Torque requirements: `max_torque` is judged on the torque the law asked for, not the clipped one;
 `max_saturated_time` limits the time at the limit; both are plotted and reported."""
 
 from __future__ import annotations

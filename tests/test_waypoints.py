@@ -39,7 +39,7 @@ ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = (ROOT / "examples" / "robot.toml").read_text(encoding="utf-8")
 HANG = [(0, 0, 0), (2, 1, 0), (4, 2, 1), (6, 2, 1), (8, 3, 1), (10, 4, 1)]
 """A stop after a turn: hung the scipy engine for minutes and the compiled one for 13.9 M
-evaluations before the factored heading terms (the issue's path)."""
+evaluations before the factored heading terms (a reported path)."""
 runner = CliRunner()
 
 
