@@ -1,6 +1,10 @@
 """Time ``balbot analyze`` on the default config: core analysis, sampled loops, figures.
 
 Run: ``python benchmarks/bench_analyze.py`` (prints one line per stage, best of N).
+
+Figure recorded behind ``balbot_cli.cli.common.import_numerics``: scipy.special's import
+parses ~340 docstrings in a hot loop; first imported deep inside the analysis, that cost
+``balbot analyze`` ~28,000 mmap/munmap pairs (~0.25 s) on CPython 3.11.
 """
 
 from __future__ import annotations

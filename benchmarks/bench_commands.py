@@ -1,4 +1,4 @@
-"""Benchmark: the everyday commands against the imports they are measured by (issue 12, "Speed").
+"""Benchmark: the everyday commands against the imports they are measured by.
 
 Run:  python benchmarks/bench_commands.py [--repeat N] [--config FILE]
 
@@ -18,6 +18,10 @@ command                reference                      target
 The report is written to a temporary folder with ``SOURCE_DATE_EPOCH`` set. Exit status 0
 when every target holds, 1 otherwise (a benchmark, not a test: the numbers depend on the
 machine and its load; the ratios much less).
+
+Figure recorded behind ``balbot_cli/analysis/rootlocus.py`` (the root-locus branches and
+python-control imported only when something reads them): importing python-control takes
+about 1 s.
 """
 
 from __future__ import annotations

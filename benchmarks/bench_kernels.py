@@ -15,6 +15,10 @@ other, ...) so that a change in the machine's load hits both alike:
 
 Medians over the rounds; the load (``os.getloadavg``) before and after. A benchmark, not a
 test: the figures depend on the machine and its load, the ratios much less.
+
+Figure recorded behind the batch kernel's ``parallel=True`` (``simulation/_batch_kernel.py``):
+compiled without it and run on threads from Python, the kernel compiles 3 s faster but runs
+30 % slower.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Benchmark of ``balbot robust``: every figure of issue 13, side by side in one run.
+"""Benchmark of ``balbot robust``: the batch sweep, its margins and region, the engines, side by side.
 
 1. ``balbot robust`` over 1000 samples x the 20 s circle, metrics included, requirements
    on scenario metrics only, as a fresh process (start-up included): cold numba cache
@@ -26,6 +26,15 @@
    difference.
 
 Run:  python benchmarks/bench_robust.py [--dask]
+
+Figures recorded with part 5 on the 2-core machine, behind ``engine = "auto"``
+(``balbot_cli/simulation/engine.py``, ``AUTO_MIN_SECONDS = 120``): compiling the kernel
+the first time (a cold cache) takes ~20 s; once loaded, a run costs milliseconds instead of scipy's
+~0.15 s; a fresh ``balbot simulate circle`` (20 s) takes ~0.3 s longer on the compiled
+engine than on scipy (importing numba, ~0.3 s, and loading the cached kernel, ~0.5 s in
+all, against scipy's import of ``scipy.integrate`` and its 0.08 s run); scipy then costs
+~2-4 ms per simulated second of the default robot at the default tolerances, the kernel
+~0.1-0.3 ms, so the load pays for itself after ~100-160 simulated seconds.
 """
 
 from __future__ import annotations
@@ -184,7 +193,7 @@ def main() -> None:
     tmp = tempfile.mkdtemp(prefix="bench-robust-")
     path = Path(tmp) / "bench.toml"
     path.write_text(text)
-    cache = str(Path(tmp) / "numba-cache")  # cold now, warm after the first run (item 5 uses it too)
+    cache = str(Path(tmp) / "numba-cache")  # cold now, warm after the first run (part 5 uses it too)
     cold = run_cli(path, cache)
     warm = min(run_cli(path, cache) for _ in range(2))
     print(f"1. balbot robust, 1000 samples x 20 s circle (fresh process): cold cache {cold:.2f} s, warm {warm:.2f} s")
@@ -258,7 +267,7 @@ def main() -> None:
             times.append(time.perf_counter() - t0)
         return min(times)
 
-    t_scipy, t_comp = best("scipy", 5), best("compiled", 20)  # the kernel is loaded (item 2)
+    t_scipy, t_comp = best("scipy", 5), best("compiled", 20)  # the kernel is loaded (part 2)
     t_pc = min(lean_python_control(cfg, law, sc, scenario_initial_state(cfg, sc)) for _ in range(3))
     print(
         f"5. one balbot simulate circle run, in-process (best of 5 / 20 / 3): scipy engine {t_scipy:.3f} s, "
@@ -298,7 +307,7 @@ def main() -> None:
 
 
 def bench_firmware_sweep() -> None:
-    """Item 7: the firmware-faithful sweep, compiled, beside the loop of single firmware runs."""
+    """Part 7: the firmware-faithful sweep, compiled, beside the loop of single firmware runs."""
     from balbot_cli.config import loads_config
     from balbot_cli.pipeline import make_reference, scenario_initial_state
     from balbot_cli.pipeline.robust import _laws

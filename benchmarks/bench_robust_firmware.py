@@ -7,6 +7,9 @@ parts over 20 samples of ``examples/firmware.toml`` (its two 20 s scenarios), va
 the mass, the motor's torque constant and the delay, and scales to 1000 samples.
 
 Run:  python benchmarks/bench_robust_firmware.py [--samples N]
+
+Figure recorded behind ``balbot_cli/pipeline/robust.py``: the exact analysis of one
+sample's sampled loops takes about 0.2 s.
 """
 
 from __future__ import annotations

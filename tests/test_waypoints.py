@@ -38,8 +38,8 @@ from balbot_cli.simulation.settings import evaluation_budget
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = (ROOT / "examples" / "robot.toml").read_text(encoding="utf-8")
 HANG = [(0, 0, 0), (2, 1, 0), (4, 2, 1), (6, 2, 1), (8, 3, 1), (10, 4, 1)]
-"""A stop after a turn: hung the scipy engine for minutes and the compiled one for 13.9 M
-evaluations before the factored heading terms (a reported path)."""
+"""A stop after a turn: hung both engines (millions of evaluations) before the factored
+heading terms (a reported path)."""
 runner = CliRunner()
 
 
@@ -268,7 +268,7 @@ def test_200_random_paths_with_stops_turns_and_reversals_finish_on_both_engines(
         comp = simulate_compiled(law=law, reference=spec, x0=x0, duration=duration, settings=settings, name=f"p{k}")
         assert comp.nfev <= budget
         worst = max(worst, comp.nfev / duration)
-        if k % 20 == 0:  # the scipy engine on every twentieth (it is ~100x slower per run)
+        if k % 20 == 0:  # the scipy engine on every twentieth (it is the far slower one per run)
             res = simulate(law=law, reference=spec.reference(), x0=x0, duration=duration, settings=settings)
             assert res.nfev <= budget
             assert res.metrics.fell == comp.metrics.fell

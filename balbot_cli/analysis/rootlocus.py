@@ -4,7 +4,8 @@ Everything but the branches themselves (the gains, the crossings of the stabilit
 boundary, the stable interval, the open-loop poles and zeros) comes from
 :func:`~balbot_cli.analysis.margins.stability_boundaries` and eigenvalues, without
 python-control. The branches (:attr:`RootLocus.loci`, ``control.root_locus_map``) are
-computed, and python-control imported (about 1 s), only when something reads them:
+computed, and python-control imported (slow: ``benchmarks/bench_commands.py``), only
+when something reads them:
 the root-locus figures.
 """
 

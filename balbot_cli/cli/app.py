@@ -82,8 +82,9 @@ def _single_threaded_blas() -> None:
     """One BLAS thread, unless the user set it (before numpy is imported by a command).
 
     balbot's matrices are tiny (n <= 12); threaded BLAS only adds start-up and hand-off
-    costs, and on a busy 2-core CI runner a multi-threaded ``(2000, 6) @ (6,)`` takes
-    ~20 ms instead of ~20 us. The results are the same either way.
+    costs, and on a busy CI runner a multi-threaded ``(2000, 6) @ (6,)`` takes orders of
+    magnitude longer than a single-threaded one (figures: CHANGELOG). The results are the same
+    either way.
     """
     for var in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")

@@ -62,9 +62,10 @@ def import_numerics(*, integrate: bool = True) -> None:
     Not only start-up order: CPython 3.11 keeps its frames in 16 KiB chunks and frees a
     chunk as soon as the frame that opened it returns, so a hot loop that runs across a
     chunk boundary maps and unmaps one on every call. scipy.special's import parses
-    ~340 docstrings in such a loop; first imported deep inside the analysis (scipy.linalg
-    in ``_p_zeros``), that cost ``balbot analyze`` ~28,000 mmap/munmap pairs (~0.25 s).
-    Imported here, a few frames below the command, it does not.
+    its docstrings in such a loop; first imported deep inside the analysis (scipy.linalg
+    in ``_p_zeros``), that cost ``balbot analyze`` an mmap/munmap pair on every call of that loop
+    (figures: ``benchmarks/bench_analyze.py``). Imported here, a few frames below the
+    command, it does not.
 
     Parameters
     ----------

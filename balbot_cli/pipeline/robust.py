@@ -152,7 +152,8 @@ def _sampled_loops(config: Config, law: ControlLaw, row: Sequence[float]) -> Sam
     the velocity filter and the measurement path (:mod:`balbot_cli.analysis.firmware_loop`).
 
     The exact analysis of :func:`balbot_cli.analysis.analyze` (what ``balbot check`` gates
-    on for the nominal robot), one sample at a time (about 0.2 s each).
+    on for the nominal robot), one sample at a time (its cost per sample:
+    ``benchmarks/bench_robust_firmware.py``).
     """
     assert config.uncertainty is not None
     firmware, sensors, _ = plant_models(config, config.uncertainty.names, row)

@@ -512,8 +512,8 @@ def make_kernel(digest: str) -> Any:
 
     # parallel: the samples are independent (each writes its own rows), so the result does
     # not depend on the number of threads; prange spreads them over the cores. (Compiled
-    # without it and run on threads from Python, the kernel compiles 3 s faster but runs
-    # 30 % slower: measured with benchmarks/bench_kernels.py.)
+    # without it and run on threads from Python, the kernel compiles faster but runs
+    # slower: benchmarks/bench_kernels.py, figures in its module docstring.)
     @numba.njit(cache=True, nogil=True, parallel=True)
     def kernel(
         mc: Arr,

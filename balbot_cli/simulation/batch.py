@@ -404,7 +404,7 @@ def kernel_cached() -> bool:
     holds an entry for the kernel's one signature (:func:`kernel_args`) on this machine
     (CPU name and features, numba version, the kernel's code and the digest of the sources
     it compiles). Nothing is compiled or loaded; without an index file at all, numba is not
-    even imported (importing it costs ~0.3 s). Any surprise (a numba whose internals
+    even imported (importing it costs a noticeable part of a command's start-up). Any surprise (a numba whose internals
     differ) answers False: the caller then takes the scipy path, never a compilation.
     """
     if kernel_loaded():

@@ -14,7 +14,7 @@ It differs from the scipy path in the integrator only: Dormand-Prince 5(4) at th
 configured ``rtol``/``atol`` whatever ``method`` says (both are accurate to those
 tolerances; tests hold the two engines to 1e-6 in every metric). Whether to use it is
 the caller's choice (:func:`~balbot_cli.simulation.batch.kernel_cached` tells whether it
-would compile first: ~20 s once, then cached on disk).
+would compile first: once, then cached on disk).
 """
 
 from __future__ import annotations

@@ -1,17 +1,19 @@
 """Which engine integrates a continuous-loop run: scipy's ``solve_ivp`` or the compiled kernel.
 
 ``engine = "auto"`` takes the compiled kernel only where it is faster *including its
-start-up*, and never when it would have to compile (~20 s the first time):
+start-up*, and never when it would have to compile (a first compilation takes far longer
+than any single run):
 
 * the kernel is already loaded in this process (``balbot robust``, ``balbot tune``, a
-  batch run, a notebook, the benchmarks): every further run costs milliseconds instead
-  of ~0.15 s;
+  batch run, a notebook, the benchmarks): every further run costs a fraction of what
+  scipy's does;
 * or numba's disk cache holds it (:func:`~.batch.kernel_cached`: read from numba's index
   files, nothing compiled) and the runs ahead simulate at least :data:`AUTO_MIN_SECONDS`
   seconds: loading it into a fresh process (importing numba, which imports
   ``scipy.linalg`` for its BLAS check, and the cached machine code) costs about what
   scipy needs for that much simulated time, so below it the scipy path finishes first
-  (a single 20 s ``balbot simulate`` is ~0.3 s slower compiled, start-up included).
+  (a single ``balbot simulate`` of the example's scenarios is slower compiled, start-up
+  included).
 
 Otherwise scipy. A stiff ``method`` (Radau, LSODA) always stays on scipy: the kernel
 is explicit Runge-Kutta.
@@ -26,13 +28,14 @@ __all__ = ["AUTO_MIN_SECONDS", "choose_engine"]
 AUTO_MIN_SECONDS = 120.0
 """Simulated time, s, from which ``auto`` loads a cached kernel into a fresh process.
 
-Measured by ``benchmarks/bench_robust.py`` (item 5) on the 2-core machine: a fresh
-``balbot simulate circle`` (20 s) takes ~0.3 s longer on the compiled engine than on
-scipy (importing numba and loading the cached kernel, ~0.5 s, against scipy's import
-of ``scipy.integrate`` and its 0.08 s run); scipy then costs ~2-4 ms per simulated
-second of the default robot at the default tolerances, the kernel ~0.1-0.3 ms, so the
-load pays for itself after ~100-160 simulated seconds. Stiffer robots or tighter
-tolerances make scipy slower per second and the kernel pay off sooner.
+The break-even of a fresh process: loading the cached kernel (importing numba, the
+machine code) costs a fixed time more than scipy's import of ``scipy.integrate``, and
+per simulated second of the default robot at the default tolerances the kernel costs an
+order of magnitude less than scipy, so the load pays for itself after the simulated time
+where the two meet. Both costs, and the break-even this constant rounds, are measured by
+part 5 of ``benchmarks/bench_robust.py`` (the figures are in its module docstring).
+Stiffer robots or tighter tolerances make scipy slower per second and the kernel pay off
+sooner.
 """
 
 

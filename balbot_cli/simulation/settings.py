@@ -40,7 +40,7 @@ class SimulationSettings:
         What integrates a run of the continuous loop: ``"scipy"`` (``solve_ivp`` with
         ``method``), ``"compiled"`` (the numba kernel of
         :mod:`~balbot_cli.simulation.compiled`, Dormand-Prince 5(4) at ``rtol``/``atol``;
-        compiled on first use, ~20 s, then cached on disk) or ``"auto"``: compiled when
+        compiled on first use, then cached on disk) or ``"auto"``: compiled when
         numba's cache already holds the kernel and ``method`` is one it stands in for
         (:data:`COMPILED_METHODS`), else scipy, so that auto never compiles. The
         firmware-faithful loop has its own stepper and ignores it.
