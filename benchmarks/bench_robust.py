@@ -28,13 +28,13 @@
 Run:  python benchmarks/bench_robust.py [--dask]
 
 Figures recorded with part 5 on the 2-core machine, behind ``engine = "auto"``
-(``balbot_cli/simulation/engine.py``, ``AUTO_MIN_SECONDS = 120``): compiling the kernel
-the first time (a cold cache) takes ~20 s; once loaded, a run costs milliseconds instead of scipy's
-~0.15 s; a fresh ``balbot simulate circle`` (20 s) takes ~0.3 s longer on the compiled
-engine than on scipy (importing numba, ~0.3 s, and loading the cached kernel, ~0.5 s in
-all, against scipy's import of ``scipy.integrate`` and its 0.08 s run); scipy then costs
-~2-4 ms per simulated second of the default robot at the default tolerances, the kernel
-~0.1-0.3 ms, so the load pays for itself after ~100-160 simulated seconds.
+(``balbot_cli/simulation/engine.py``, ``AUTO_MIN_SECONDS = 120``): compiling the kernel the
+first time (a cold cache) takes ~20 s; once loaded, a run costs milliseconds instead of
+scipy's ~0.15 s; a fresh ``balbot simulate circle`` (20 s) takes ~0.3 s longer on the
+compiled engine than on scipy (importing numba, ~0.3 s, and loading the cached kernel,
+~0.5 s in all, against scipy's import of ``scipy.integrate`` and its 0.08 s run); scipy then
+costs ~2-4 ms per simulated second of the default robot at the default tolerances, the
+kernel ~0.1-0.3 ms, so the load pays for itself after ~100-160 simulated seconds.
 """
 
 from __future__ import annotations
