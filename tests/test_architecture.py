@@ -3,14 +3,21 @@
 Every import counts, also one inside a function (``from ..x import y`` to keep start-up
 fast is still a dependency). The allowed graph is written down once, here and in
 ``docs/architecture.md``.
+
+And the code's own order by subject: every test file is named for what it tests, and no
+docstring or comment of the package, the tests or the benchmarks cites an issue or item
+number (the errata's own items excepted).
 """
 
 from __future__ import annotations
 
 import ast
+import io
 import math
+import re
 import subprocess
 import sys
+import tokenize
 from functools import lru_cache
 from pathlib import Path
 
@@ -484,3 +491,95 @@ def test_firmware_kernel_tables_are_the_controllers_and_sensors_layouts():
     (new,) = [n for n in ast.walk(tree) if isinstance(n, ast.Assign) and ast.unparse(n.targets[0]) == "new"]
     names = [ast.unparse(e) for e in new.value.elts]
     assert len(names) == N_CONTROLLER_STATE and names.index("sgn") == CS_SGN
+
+
+# --------------------------------------------------------------------------- by subject
+
+ROOT = PKG.parent
+
+CITATION = re.compile(r"\b(?P<word>issues?|items?)\s*#?\s*\d+", re.IGNORECASE)
+"""An issue or item number: the word issue(s) or item(s), then a number (a ``#`` between allowed)."""
+
+ERRATA_BEFORE = re.compile(r"errata(\.md)?`{0,2}\s*[,(]?\s*$", re.IGNORECASE)
+"""What may come right before ``item N``: the errata's own numbering (``docs/errata.md``, item 3)."""
+
+CITING_FOR_NOW = {"tests/test_robust.py"}
+"""Files still citing an issue that another change is editing; each must still cite one."""
+
+SUBJECT_NAME = re.compile(r"test_[a-z][a-z0-9]*(_[a-z0-9]+)*\.py")
+"""A test file's name: lower-case words after ``test_``."""
+
+NOT_A_SUBJECT = {"issue", "issues", "item", "items", "hardening", "misc", "various", "fixes", "bugs", "todo", "pr"}
+"""Words that name where a test came from or a grab-bag, not what it tests."""
+
+
+def comments_and_docstrings(source: str) -> list[tuple[int, str]]:
+    """``(line, text)`` of every comment and every docstring (a bare string statement) of ``source``."""
+    out = [
+        (tok.start[0], tok.string)
+        for tok in tokenize.generate_tokens(io.StringIO(source).readline)
+        if tok.type == tokenize.COMMENT
+    ]
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant) and isinstance(node.value.value, str):
+            out.append((node.lineno, node.value.value))
+    return out
+
+
+def issue_citations(source: str) -> list[str]:
+    """The issue and item numbers the comments and docstrings of ``source`` cite (errata items excepted)."""
+    found = []
+    for line, text in comments_and_docstrings(source):
+        for m in CITATION.finditer(text):
+            if m["word"].lower().startswith("item") and ERRATA_BEFORE.search(text[max(0, m.start() - 30) : m.start()]):
+                continue
+            found.append(f"{line}: {m.group(0)!r}")
+    return found
+
+
+def own_sources() -> list[Path]:
+    return sorted([*PKG.rglob("*.py"), *(ROOT / "tests").glob("*.py"), *(ROOT / "benchmarks").glob("*.py")])
+
+
+def test_no_docstring_or_comment_cites_an_issue_number():
+    """Docstrings and comments say what is checked or done; where it came from is in git."""
+    citing = {}
+    for path in own_sources():
+        rel = path.relative_to(ROOT).as_posix()
+        found = issue_citations(path.read_text(encoding="utf-8"))
+        if rel in CITING_FOR_NOW:
+            assert found, f"{rel} cites no issue any more: take it out of CITING_FOR_NOW"
+        elif found:
+            citing[rel] = found
+    assert not citing, "issue or item numbers in docstrings or comments:\n" + "\n".join(
+        f"{rel}:{line}" for rel, lines in citing.items() for line in lines
+    )
+
+
+def test_the_citation_finder_sees_comments_and_docstrings_only():
+    """The finder above is not vacuous: planted citations are found, errata items and strings are not."""
+    source = (
+        '"""Issue 10, items 4 and 9, played through the commands."""\n'
+        "X = 1  # the fix of issue #12\n"
+        "def f():\n"
+        '    """Eq. (27) as corrected (``docs/errata.md``, item 3)."""\n'
+        "    return \"item 2 ('x') is not a number\"  # docs/errata.md (item 7)\n"
+        "class C:\n"
+        '    """See item 5."""\n'
+    )
+    assert issue_citations(source) == ["2: 'issue #12'", "1: 'Issue 10'", "1: 'items 4'", "7: 'item 5'"]
+
+
+def test_every_test_file_is_named_for_its_subject():
+    """``test_<subject>.py``: what it tests (end-to-end stories may say ``stories``), never where it came from."""
+    bad = [
+        p.name
+        for p in (ROOT / "tests").glob("test_*.py")
+        if not SUBJECT_NAME.fullmatch(p.name)
+        or NOT_A_SUBJECT & set(p.stem.split("_")[1:])
+        or any(word.isdigit() for word in p.stem.split("_"))
+    ]
+    assert not bad, f"test files not named for what they test: {sorted(bad)}"
+    for planted in ("test_hardening.py", "test_issue_18.py", "test_misc.py", "test_items.py", "test_Config.py"):
+        words = set(planted[:-3].split("_")[1:])
+        assert not SUBJECT_NAME.fullmatch(planted) or words & NOT_A_SUBJECT or any(w.isdigit() for w in words)
