@@ -528,7 +528,9 @@ def comments_and_docstrings(source: str) -> list[tuple[int, str]]:
 
 def issue_citations(source: str) -> list[str]:
     """The issue and item numbers the comments and docstrings of ``source`` cite (errata items excepted)."""
-    found = []
+    found: list[str] = []
+    if not CITATION.search(source):
+        return found  # nothing to look for (most files): no need to tokenize
     for line, text in comments_and_docstrings(source):
         for m in CITATION.finditer(text):
             if m["word"].lower().startswith("item") and ERRATA_BEFORE.search(text[max(0, m.start() - 30) : m.start()]):
