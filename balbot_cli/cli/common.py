@@ -14,6 +14,7 @@ import typer
 from ..errors import EXIT_USAGE, BalbotError
 
 if TYPE_CHECKING:
+    from ..config import Config
     from ..pipeline.executor import Executor
 
 ConfigOption = Annotated[
@@ -27,6 +28,27 @@ def fail(message: str, code: int = EXIT_USAGE) -> NoReturn:
     """Print ``balbot: error: message`` (one line) to stderr and exit with ``code``."""
     typer.echo(f"balbot: error: {message}", err=True)
     raise typer.Exit(code)
+
+
+def warn(message: str) -> None:
+    """Print ``balbot: warning: message`` (one line) to stderr; the command goes on."""
+    typer.echo(f"balbot: warning: {message}", err=True)
+
+
+def load(path: str | os.PathLike[str] | None) -> Config:
+    """The config of ``--config`` (``None``: the built-in robot), its plausibility warnings on stderr.
+
+    Every command loads its config through here, so that a unit slip that stays inside
+    every key's range (``m0 = 620`` for grams) is named by every command
+    (:meth:`~balbot_cli.config.Config.plausibility`), without failing it and without
+    touching stdout (``--json`` stays one JSON object).
+    """
+    from ..config import load_config
+
+    cfg = load_config(path)
+    for sentence in cfg.plausibility():
+        warn(f"{cfg.source}: {sentence}")
+    return cfg
 
 
 def guarded(fn: Callable[..., Any], *, progress: str | None = None) -> Any:

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from ..common import ConfigOption, JsonOption, fail, guarded, import_numerics
+from ..common import ConfigOption, JsonOption, fail, guarded, import_numerics, load
 from ..output import check_file_target, check_folder_target, write_file, write_folder
 
 if TYPE_CHECKING:
@@ -59,7 +59,6 @@ def analyze(
         import json
 
         from ...analysis import as_dict
-        from ...config import load_config
         from ...pipeline import analyze_config
         from ...present.analysis_text import format_text
 
@@ -69,7 +68,7 @@ def analyze(
             fail(f"--delay must be >= 0 s, got {delay:g}")
         out_dir = _check_out(out) if out is not None else None
         export_path = _check_export(export) if export is not None else None
-        cfg = load_config(config)
+        cfg = load(config)
         import_numerics(integrate=False)
         ts = sample_time if sample_time is not None else cfg.analysis.sample_time
         dl = delay if delay is not None else cfg.analysis.delay

@@ -9,7 +9,7 @@ from typing import Annotated
 import typer
 
 from ...errors import EXIT_FAILURE, EXIT_NUMERICAL, EXIT_OK, EXIT_USAGE, BalbotError
-from ..common import ConfigOption, JsonOption, StageProgress, fail, guarded, import_numerics
+from ..common import ConfigOption, JsonOption, StageProgress, fail, guarded, import_numerics, load
 from ..output import check_file_target, write_file
 from ..reporting import write_report_for
 
@@ -102,13 +102,12 @@ def _check(
     json_out: bool,
     bar: StageProgress | None = None,
 ) -> int:
-    from ...config import load_config
     from ...gate.baseline import baseline_of
     from ...gate.verdict import judge_config
     from ...present.checks import check_json, junit_xml, markdown_summary, text_report
 
     t0 = time.perf_counter()
-    cfg = load_config(config)
+    cfg = load(config)
     progress = bar.stage if bar is not None else None
     # a saved result or an older config (run with its stages shown), or the config at a git revision
     base, label = baseline_of(

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from ...errors import DesignError
-from ..common import ConfigOption, JsonOption, guarded
+from ..common import ConfigOption, JsonOption, guarded, load
 from ..output import write_file
 
 if TYPE_CHECKING:  # the core imports numpy: keep ``balbot --help`` fast
@@ -189,7 +189,6 @@ def design(
     ] = None,
 ) -> None:
     def run() -> None:
-        from ...config import load_config
         from ...present.design_text import result_json, result_text, warnings_for
 
         if lqr is not None and poles is not None:
@@ -198,7 +197,7 @@ def design(
             raise DesignError(f"--r {r_weight!r}: needs --lqr Q1,Q2,Q3")
         wanted = parse_poles(poles) if poles is not None else None
         weights = parse_lqr(lqr, r_weight) if lqr is not None else None
-        cfg = load_config(config if config is not None else write)
+        cfg = load(config if config is not None else write)
         result = run_design(cfg, wanted, allow_unstable=allow_unstable, lqr=weights)
         if write is not None:
             _write(write, result)

@@ -9,7 +9,7 @@ from typing import Annotated
 import typer
 
 from ...errors import EXIT_FAILURE, EXIT_OK
-from ..common import ConfigOption, fail, guarded
+from ..common import ConfigOption, fail, guarded, load
 from ..output import check_folder_target, write_folder
 
 HELP = "Export the controller for the robot's firmware (balbot export c)."
@@ -58,12 +58,11 @@ def export_c(
     """
 
     def run() -> int:
-        from ...config import load_config
         from ...export import check_folder, render_c
 
         if not check:
             check_folder_target("--out", out)
-        cfg = load_config(config)
+        cfg = load(config)
         export = render_c(cfg, float_.value)
         if check:
             if out.exists() and not out.is_dir():

@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from ...errors import EXIT_OK
-from ..common import ConfigOption, StageProgress, guarded, import_numerics
+from ..common import ConfigOption, StageProgress, guarded, import_numerics, load
 from ..reporting import DEFAULT_OUT, check_out, figure_workers, report_time, write_report_for
 
 __all__ = ["report"]
@@ -52,7 +52,6 @@ def report(
     ] = None,
 ) -> None:
     def run(bar: StageProgress | None) -> int:
-        from ...config import load_config
         from ...gate.baseline import baseline_of
         from ...gate.verdict import judge_config
         from ...present.report import submit_analysis_figures, verdict_line
@@ -60,7 +59,7 @@ def report(
         target = check_out(out)
         report_time()  # a bad SOURCE_DATE_EPOCH is a usage error: fail before computing
         progress = bar.stage if bar is not None else None
-        cfg = load_config(config)
+        cfg = load(config)
         import_numerics()  # here, before the workers fork (they inherit it)
         with figure_workers() as workers:  # they import matplotlib and python-control meanwhile
             base_progress = (lambda stage: bar.stage(f"baseline {stage}")) if bar is not None else None

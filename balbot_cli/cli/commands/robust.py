@@ -10,7 +10,7 @@ from typing import Annotated, Any
 import typer
 
 from ...errors import EXIT_FAILURE, EXIT_OK
-from ..common import ConfigOption, JsonOption, executor, fail, guarded, is_tty
+from ..common import ConfigOption, JsonOption, executor, fail, guarded, is_tty, load
 from ..output import check_folder_target, write_folder
 
 HELP = (
@@ -56,7 +56,6 @@ def robust(
     ] = False,
 ) -> None:
     def run() -> int:
-        from ...config import load_config
         from ...gate.robust_checks import samples_csv
         from ...gate.verdict import judge_sweep
         from ...pipeline.robust import sample_config
@@ -65,7 +64,7 @@ def robust(
         if workers is not None and scheduler is not None:
             fail("give --workers or --scheduler, not both")
         check_folder_target("--out", out)
-        cfg = load_config(config)
+        cfg = load(config)
         n_total = samples if samples is not None else (cfg.uncertainty.samples if cfg.uncertainty else 0)
         with executor(workers, scheduler) as where, _progress_bar(n_total) as advance:
             evidence, checks = judge_sweep(

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 
 from ...errors import EXIT_FAILURE, EXIT_OK
-from ..common import ConfigOption, JsonOption, StageProgress, fail, guarded
+from ..common import ConfigOption, JsonOption, StageProgress, fail, guarded, load
 from ..output import check_folder_target, write_folder
 
 if TYPE_CHECKING:
@@ -74,12 +74,11 @@ def simulate(
     """
 
     def run(bar: StageProgress | None) -> int:
-        from ...config import load_config
         from ...pipeline import simulate_scenario
         from ...present.simulate_text import metrics_json, model_text, summary_text
 
         check_folder_target("--out", out)
-        cfg = load_config(config)
+        cfg = load(config)
         if list_:
             for s in cfg.scenarios:
                 typer.echo(f"{s.name}\t{s.reference}\t{s.duration:g} s")

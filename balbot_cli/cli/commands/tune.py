@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 
 from ...errors import EXIT_FAILURE, ConfigError
-from ..common import ConfigOption, JsonOption, executor, fail, guarded, is_tty
+from ..common import ConfigOption, JsonOption, executor, fail, guarded, is_tty, load
 from ..output import check_file_target, write_file
 
 if TYPE_CHECKING:  # the core imports numpy: keep ``balbot --help`` fast
@@ -129,7 +129,6 @@ def tune(
     ] = False,
 ) -> None:
     def run() -> None:
-        from ...config import load_config
         from ...config.tune import parse_vary
         from ...present.tune_text import result_json, result_text, timings_text
         from ...tune.search import tune as search
@@ -146,7 +145,7 @@ def tune(
         if time_limit is not None and not (math.isfinite(time_limit) and time_limit > 0):
             fail(f"--time-limit {time_limit:g}: expected a positive number of seconds")
         check_file_target("--write", write)
-        cfg = load_config(config if config is not None else write)
+        cfg = load(config if config is not None else write)
         if robust and cfg.uncertainty is None:
             fail(f"--robust: {cfg.source} has no [uncertainty] table (see balbot robust --help)")
         show = is_tty() and not json_out

@@ -4,17 +4,16 @@ from __future__ import annotations
 
 import typer
 
-from ..common import ConfigOption, guarded
+from ..common import ConfigOption, guarded, load
 
 
 def validate(config: ConfigOption = None) -> None:
     """Load a balbot.toml, report the first error (exit 2), else summarise it."""
 
     def run() -> None:
-        from ...config import load_config
         from ...present.config_text import config_summary
 
-        cfg = load_config(config)
+        cfg = load(config)
         typer.echo(config_summary(cfg))
 
     guarded(run)
