@@ -376,3 +376,35 @@ def test_outputs_are_written_through_a_symlink(tmp_path):
     link.symlink_to(real)
     write_file(link, "new")
     assert link.is_symlink() and real.read_text() == "new"
+
+
+def test_every_output_says_which_limit_is_applied_and_tells_redefined_from_loosened():
+    """Item 19.4/19.5 on the outputs alone: a loosening names the value applied; a redefined scenario is not a loosening."""
+    from balbot_cli.gate.check import Check, ScenarioChange
+    from balbot_cli.gate.limits import Loosening
+    from balbot_cli.present.checks import text_report
+    from balbot_cli.present.report_gate import verdict_section
+
+    row = Check(name="max_tilt_deg", scope="scenario:path", value=9.0, limit=20.0, unit="deg", passed=True)
+    lo = Loosening(key="max_tilt_deg", baseline=12.0, candidate=20.0, applied=12.0, what="loosened")
+    redefined = ScenarioChange(name="path", fields=("options.points",))
+    for accepted in (False, True):
+        gate = GateResult(
+            checks=(row,),
+            loosened=(lo.accepted if accepted else lo,),
+            changed_scenarios=(redefined,),
+            accepted=accepted,
+        )
+        applied = "the config's 20 is applied" if accepted else "the baseline's 12 is applied"
+        text, md, xml = text_report(gate, "c.toml"), markdown_summary(gate, "c.toml"), junit_xml(gate, "c.toml")
+        section = verdict_section(gate)["against_baseline"]
+        for out in (text, md, xml, str(section)):
+            assert f"max_tilt_deg: loosened from 12 to 20; {applied}" in out
+            assert "scenario path: redefined (options.points): another experiment" in out
+        assert [s["kind"] for s in section] == ["loosened", "redefined"]
+        assert "the pull request loosens 1 limit and redefines 1 scenario" in text.splitlines()[-1]
+        assert ("ACCEPTED  " if accepted else "FAIL  ") + "scenario path: redefined" in text
+    lone = GateResult(checks=(row,), changed_scenarios=(redefined,))
+    for out in (text_report(lone, "c.toml"), markdown_summary(lone, "c.toml"), junit_xml(lone, "c.toml")):
+        words = out.replace("--accept-loosened", "")
+        assert "loosen" not in words and "weaken" not in words and "baseline's" not in words

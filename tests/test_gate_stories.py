@@ -22,6 +22,7 @@ from balbot_cli.cli import app
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = (ROOT / "examples" / "robot.toml").read_text(encoding="utf-8")
 runner = CliRunner()
+pytestmark = pytest.mark.usefixtures("memo_pipeline")  # one pipeline run per config (see conftest)
 
 
 def git(repo: Path, *args: str) -> str:
@@ -84,7 +85,7 @@ def test_loosening_a_limit_in_the_same_pull_request_is_refused_and_listed(repo):
     assert "scenario:circle: max_tilt_increase_deg" in out  # the baseline's regression limit still runs
     # the same list in the Markdown summary and in the JUnit file
     summary = md.read_text(encoding="utf-8")
-    assert "weakens the gate" in summary and "min_disk_margin: loosened from 0.4 to 0.1" in summary
+    assert "Loosened against the baseline" in summary and "min_disk_margin: loosened from 0.4 to 0.1" in summary
     root = ET.parse(junit).getroot()
     gate = [s for s in root.iter("testsuite") if s.get("name") == "balbot.gate"]
     assert gate and gate[0].get("failures") == "4"  # disk margin, tilt of both scenarios, the regression limit
@@ -145,7 +146,7 @@ def test_a_redefined_scenario_is_reported_and_not_compared(repo):
     assert data["accepted_loosened"] is True and data["changed_scenarios"]
     assert code == (0 if all(c["passed"] for c in data["checks"]) else 1)  # only the requirements decide now
     _, text, _ = check(repo, "--accept-loosened")
-    assert "ACCEPTED  scenario circle: its definition changed (options.radius, options.speed)" in text
+    assert "ACCEPTED  scenario circle: redefined (options.radius, options.speed)" in text
 
 
 def test_a_removed_scenario_is_a_loosening(repo):
@@ -307,3 +308,92 @@ def test_the_diff_shows_the_along_track_gain(tmp_path):
     assert a0.old == 0.0 and a0.new == 0.3 and a0.changed and a0.verdict == "changed"
     (same,) = [c for c in summary_diff(base, base) if c.name == "a0"]
     assert not same.changed
+
+
+@pytest.mark.slow
+def test_accept_loosened_says_the_loosened_limit_is_applied(repo):
+    """Accepted, the config's own (loosened) limit is applied: every output says so, none says the baseline's."""
+    edit(repo, ("max_tilt_deg = 15.0", "max_tilt_deg = 20.0"))
+    junit, md = repo / "j.xml", repo / "s.md"
+    code, out, _ = check(repo, "--junit", str(junit), "--summary", str(md))
+    assert code == 1
+    said = "scenarios.circle.max_tilt_deg: loosened from 15 to 20; the baseline's 15 is applied"
+    assert f"FAIL  {said}" in out and re.search(r"PASS  scenario:circle: max_tilt_deg +\S+ deg <= 15 deg", out)
+    assert said in md.read_text(encoding="utf-8") and said in junit.read_text(encoding="utf-8")
+    code, out, _ = check(repo, "--accept-loosened", "--junit", str(junit), "--summary", str(md))
+    assert code == 0, out
+    said = "scenarios.circle.max_tilt_deg: loosened from 15 to 20; the config's 20 is applied"
+    assert f"ACCEPTED  {said}" in out and re.search(r"PASS  scenario:circle: max_tilt_deg +\S+ deg <= 20 deg", out)
+    for text in (out, md.read_text(encoding="utf-8"), junit.read_text(encoding="utf-8")):
+        assert said in text
+        assert "baseline's 15 is applied" not in text and "baseline's limits are applied" not in text
+    _, out, _ = check(repo, "--accept-loosened", "--json")
+    loose = {lo["key"]: lo for lo in json.loads(out)["loosened"]}
+    assert loose["scenarios.circle.max_tilt_deg"]["applied"] == 20.0
+
+
+@pytest.mark.slow
+def test_a_changed_waypoint_file_is_a_redefined_scenario_not_a_weaker_gate(repo):
+    (repo / "path.csv").write_text("t,x,y\n0,0,0\n4,1,0\n8,2,1\n", encoding="utf-8")
+    scenario = '\n[scenarios.path]\nreference = "waypoints"\nfile = "path.csv"\ninitial = { x = 0.0, y = 0.1 }\nduration = 8.0\n'
+    edit(repo, ("[requirements]", scenario + "\n[requirements]"))
+    git(repo, "add", "balbot.toml", "path.csv")
+    git(repo, "commit", "-qm", "waypoints")
+    (repo / "path.csv").write_text("t,x,y\n0,0,0\n4,1,0\n8,2,1.2\n", encoding="utf-8")
+    junit, md = repo / "j.xml", repo / "s.md"
+    code, out, _ = check(repo, "--junit", str(junit), "--summary", str(md))
+    assert code == 1
+    said = "scenario path: redefined (options.points): another experiment"
+    summary, xml = md.read_text(encoding="utf-8"), junit.read_text(encoding="utf-8")
+    for text in (out, summary, xml):
+        assert said in text
+        words = text.replace("--accept-loosened", "")
+        assert "weaken" not in words and "baseline's limit" not in words and "loosen" not in words
+    assert "scenarios redefined against the baseline:" in out and "FAIL  " + said in out
+    assert "the pull request redefines 1 scenario (see above))" in out.splitlines()[-1]
+    (case,) = [c for c in ET.parse(junit).getroot().iter("testcase") if c.get("classname") == "balbot.gate"]
+    assert case.get("name") == "not_redefined: scenarios.path"
+    assert case.find("failure").get("type") == "ScenarioRedefined"
+
+
+@pytest.mark.slow
+def test_junit_gate_cases_are_named_by_what_they_check(repo):
+    """Stable names: the same loosening has the same testcase name whatever else changed; no two cases share one."""
+    junit = repo / "j.xml"
+
+    def names() -> list[str]:
+        return [f"{c.get('classname')}.{c.get('name')}" for c in ET.parse(junit).getroot().iter("testcase")]
+
+    edit(repo, ("min_disk_margin = 0.4", "min_disk_margin = 0.1"))
+    check(repo, "--junit", str(junit))
+    first = names()
+    assert "balbot.gate.not_loosened: min_disk_margin" in first
+    edit(repo, ("max_tilt_deg = 15.0", "max_tilt_deg = 40.0"), ("radius = 1.0", "radius = 2.0"))
+    text = (repo / "balbot.toml").read_text(encoding="utf-8")
+    (repo / "balbot.toml").write_text(text[: text.index("[scenarios.line]")] + text[text.index("[requirements]") :])
+    check(repo, "--junit", str(junit))
+    second = names()
+    assert len(second) == len(set(second)), second
+    assert "balbot.gate.not_loosened: min_disk_margin" in second  # the same case, the same name
+    assert "balbot.gate.not_loosened: scenarios.circle.max_tilt_deg" in second
+    assert "balbot.gate.not_removed: scenarios.line" in second
+    assert "balbot.gate.not_redefined: scenarios.circle" in second
+    assert not [n for n in second if re.search(r"\.\d+$", n)]  # no positions
+
+
+@pytest.mark.slow
+def test_the_summary_puts_failures_and_changes_first_and_collapses_the_rest(repo):
+    edit(repo, ("min_disk_margin = 0.4", "min_disk_margin = 0.1"), ("max_torque = 5.0", "max_torque = 1.0"))
+    md = repo / "s.md"
+    check(repo, "--summary", str(md))
+    text = md.read_text(encoding="utf-8")
+    failed = text.index("requirements failed")
+    loosened = text.index("Loosened against the baseline")
+    changes = text.index("### Changes against the baseline")
+    details = text.index("<details>")
+    assert failed < loosened < changes < details
+    shown, rest = text[:details], text[details:]
+    assert "max_torque" in shown and "| ✅ |" not in shown  # only the failures are listed before
+    assert "| ❌ |" not in rest and rest.count("| ✅ |") > 20
+    assert re.search(r"<summary>✅ \d+ requirements hold</summary>\n\n\| \| requirement", rest)
+    assert rest.rstrip().endswith("</details>")

@@ -103,8 +103,8 @@ class ScenarioChange:
     def describe(self) -> str:
         """One line for a reader."""
         return (
-            f"scenario {self.name}: its definition changed ({', '.join(self.fields)}); "
-            "it is a different experiment, so its regression checks were not run"
+            f"scenario {self.name}: redefined ({', '.join(self.fields)}): another experiment, so its "
+            "regression checks against the baseline were not run"
         )
 
 
@@ -118,7 +118,8 @@ class GateResult:
         Every requirement, in a stable order: design, loops, scenarios, model, regression
         (and the robust ones of :mod:`balbot_cli.gate.verdict`).
     loosened : tuple of Loosening
-        Limits the candidate loosened against the baseline (the baseline's applied).
+        Limits the candidate loosened against the baseline, and scenarios it removed (each
+        with the value applied: the baseline's, or the candidate's when accepted).
     changed_scenarios : tuple of ScenarioChange
         Scenarios redefined against the baseline.
     accepted : bool
@@ -140,6 +141,16 @@ class GateResult:
     def gate_weakened(self) -> bool:
         """The pull request loosened a limit or changed what a scenario tests."""
         return bool(self.loosened or self.changed_scenarios)
+
+    @property
+    def removed_scenarios(self) -> tuple[Loosening, ...]:
+        """The baseline's scenarios the candidate removed."""
+        return tuple(lo for lo in self.loosened if lo.what == "scenario removed")
+
+    @property
+    def loosened_limits(self) -> tuple[Loosening, ...]:
+        """The limits the candidate loosened or removed (not the removed scenarios)."""
+        return tuple(lo for lo in self.loosened if lo.what != "scenario removed")
 
     @property
     def passed(self) -> bool:

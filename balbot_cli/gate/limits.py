@@ -8,6 +8,7 @@ removed, a scenario removed.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 from ..pipeline.gate_spec import is_stricter, limit_kind
@@ -27,7 +28,8 @@ class Loosening:
     baseline, candidate : float, bool or None
         The two values (``None``: not set there).
     applied : float, bool or None
-        The value the gate applies (the baseline's).
+        The value the gate applies: the baseline's, or the candidate's when the
+        loosening was accepted (``None``: no limit).
     what : str
         ``loosened``, ``removed`` or ``scenario removed``.
     """
@@ -39,15 +41,23 @@ class Loosening:
     what: str
 
     def describe(self) -> str:
-        """One line for a reader."""
+        """One line for a reader: what changed and which value the gate applies."""
         if self.what == "scenario removed":
             return f"{self.key}: scenario removed (its checks no longer run)"
+        if self.applied == self.baseline:
+            now = f"the baseline's {_show(self.applied)} is applied"
+        elif self.applied is None:
+            now = "no limit is applied"
+        else:
+            now = f"the config's {_show(self.applied)} is applied"
         if self.candidate is None:
-            return f"{self.key}: removed (baseline {_show(self.baseline)}); the baseline's limit is applied"
-        return (
-            f"{self.key}: loosened from {_show(self.baseline)} to {_show(self.candidate)}; "
-            f"the baseline's {_show(self.applied)} is applied"
-        )
+            return f"{self.key}: removed (baseline {_show(self.baseline)}); {now}"
+        return f"{self.key}: loosened from {_show(self.baseline)} to {_show(self.candidate)}; {now}"
+
+    @property
+    def accepted(self) -> Loosening:
+        """This loosening accepted (``--accept-loosened``): the candidate's value is applied."""
+        return dataclasses.replace(self, applied=self.candidate)
 
 
 def _show(v: float | bool | None) -> str:

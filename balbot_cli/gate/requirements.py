@@ -318,8 +318,10 @@ def evaluate_gate(summary: Summary, baseline: Summary | None = None, *, accept_l
     if baseline is not None:
         if baseline.limits is not None:
             tightened, loosened = tighten(limits, baseline.limits, set(summary.scenarios))
-            if not accept_loosened:
-                limits = tightened  # accepted: the candidate's own limits are the new gate
+            if accept_loosened:  # the candidate's own limits are the new gate
+                loosened = tuple(lo.accepted for lo in loosened)
+            else:
+                limits = tightened
         changed = changed_scenarios(summary, baseline)
     checks = evaluate(limits, summary, baseline, skip_regression=[c.name for c in changed])
     return GateResult(

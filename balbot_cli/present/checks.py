@@ -15,6 +15,7 @@ import json
 import math
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 from ..gate.check import Check, GateResult, fmt_value
 from ..gate.diff import Change
@@ -23,9 +24,12 @@ from ..numfmt import fmt_num
 
 __all__ = [
     "CHECK_FORMAT",
+    "GateSection",
     "check_json",
     "error_junit_xml",
     "error_markdown",
+    "gate_changes",
+    "gate_sections",
     "junit_xml",
     "markdown_summary",
     "text_report",
@@ -47,9 +51,92 @@ def verdict(checks: Sequence[Check]) -> bool:
     return all(c.passed for c in checks)
 
 
-def _weakened_lines(gate: GateResult) -> list[str]:
-    lines = [lo.describe() for lo in gate.loosened] + [ch.describe() for ch in gate.changed_scenarios]
-    return lines
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}{'s' if n != 1 else ''}"
+
+
+def _and(parts: Sequence[str]) -> str:
+    return parts[0] if len(parts) == 1 else ", ".join(parts[:-1]) + " and " + parts[-1]
+
+
+def gate_changes(gate: GateResult) -> str:
+    """What the pull request changed in the gate itself, in words ("" when nothing):
+    ``the pull request loosens 2 limits and redefines 1 scenario``."""
+    parts = []
+    if n := len(gate.loosened_limits):
+        parts.append(f"loosens {_plural(n, 'limit')}")
+    if n := len(gate.removed_scenarios):
+        parts.append(f"removes {_plural(n, 'scenario')}")
+    if n := len(gate.changed_scenarios):
+        parts.append(f"redefines {_plural(n, 'scenario')}")
+    return "the pull request " + _and(parts) if parts else ""
+
+
+@dataclass(frozen=True, kw_only=True)
+class GateSection:
+    """One kind of change of the gate against the baseline, as every output lists it.
+
+    Attributes
+    ----------
+    kind : str
+        ``loosened`` (limits loosened or removed, scenarios removed) or ``redefined``.
+    heading : str
+        What the lines are, and whether they were accepted.
+    lines : tuple of str
+        One line per change (what changed, and the value the gate applies).
+    note : str
+        What the gate did with them, and how to accept them.
+    cases : tuple of str
+        The JUnit testcase of each line, named by what it checks (stable across runs).
+    """
+
+    kind: str
+    heading: str
+    lines: tuple[str, ...]
+    note: str
+    cases: tuple[str, ...]
+
+
+def gate_sections(gate: GateResult) -> tuple[GateSection, ...]:
+    """The loosened limits and the redefined scenarios against the baseline, each with its note.
+
+    A loosened limit is judged at the baseline's value unless accepted; a redefined
+    scenario (changed reference, options, waypoints, start or duration) is another
+    experiment: nothing of the baseline's is applied to it, its regression checks are
+    not run, and it fails the gate until accepted.
+    """
+    accepted = " (accepted with --accept-loosened)" if gate.accepted else ""
+    out = []
+    if gate.loosened:
+        note = (
+            "accepted with --accept-loosened: the config's own limits are applied"
+            if gate.accepted
+            else "the baseline's limits are applied; pass --accept-loosened to accept these changes "
+            "(the config's own limits are then applied)"
+        )
+        cases = tuple(
+            f"not_removed: {lo.key}" if lo.what == "scenario removed" else f"not_loosened: {lo.key}"
+            for lo in gate.loosened
+        )
+        lines = tuple(lo.describe() for lo in gate.loosened)
+        out.append(GateSection(kind="loosened", heading="loosened against the baseline" + accepted,
+                               lines=lines, note=note, cases=cases))  # fmt: skip
+    if gate.changed_scenarios:
+        note = (
+            "accepted with --accept-loosened: judged by the config's requirements"
+            if gate.accepted
+            else "a redefined scenario fails the gate until it is accepted: pass --accept-loosened"
+        )
+        out.append(
+            GateSection(
+                kind="redefined",
+                heading="scenarios redefined against the baseline" + accepted,
+                lines=tuple(ch.describe() for ch in gate.changed_scenarios),
+                note=note,
+                cases=tuple(f"not_redefined: scenarios.{ch.name}" for ch in gate.changed_scenarios),
+            )
+        )
+    return tuple(out)
 
 
 def verdict_line(gate: GateResult) -> str:
@@ -60,9 +147,7 @@ def verdict_line(gate: GateResult) -> str:
     if failed:
         parts.append(f"{len(failed)} of {len(checks)} requirements failed: " + ", ".join(c.label for c in failed))
     if gate.gate_weakened:
-        n = len(gate.loosened) + len(gate.changed_scenarios)
-        what = f"the pull request weakens the gate in {n} place{'s' if n != 1 else ''}"
-        parts.append(what + (" (accepted with --accept-loosened)" if gate.accepted else " (see above)"))
+        parts.append(gate_changes(gate) + (" (accepted with --accept-loosened)" if gate.accepted else " (see above)"))
     if gate.passed:
         head = f"verdict: PASS ({len(checks)} requirements hold"
         if gate.gate_weakened:
@@ -72,7 +157,7 @@ def verdict_line(gate: GateResult) -> str:
 
 
 def text_report(gate: GateResult, source: str) -> str:
-    """One line per requirement (value vs limit, PASS/FAIL), what was loosened, the verdict."""
+    """One line per requirement (value vs limit, PASS/FAIL), what was loosened or redefined, the verdict."""
     checks = gate.checks
     width = max((len(c.label) for c in checks), default=10)
     lines = [f"balbot check: {source}"]
@@ -82,15 +167,11 @@ def text_report(gate: GateResult, source: str) -> str:
         status = "PASS" if c.passed else "FAIL"
         extra = f"  ({c.detail})" if c.detail and c.measured and not c.passed else ""
         lines.append(f"  {status}  {c.label:<{width}}  {c.describe()}{extra}")
-    weak = _weakened_lines(gate)
-    if weak:
-        tag = "ACCEPTED" if gate.accepted else "FAIL"
-        lines.append("the pull request weakens the gate:")
-        lines += [f"  {tag}  {w}" for w in weak]
-        if not gate.accepted:
-            lines.append("  (the baseline's limits were applied; pass --accept-loosened to accept these changes)")
-        else:
-            lines.append("  (accepted with --accept-loosened: the config's own limits were applied)")
+    tag = "ACCEPTED" if gate.accepted else "FAIL"
+    for section in gate_sections(gate):
+        lines.append(f"{section.heading}:")
+        lines += [f"  {tag}  {w}" for w in section.lines]
+        lines.append(f"  ({section.note})")
     lines.append(verdict_line(gate))
     return "\n".join(lines)
 
@@ -135,14 +216,16 @@ def _xml(root: ET.Element) -> str:
 
 def junit_xml(gate: GateResult, source: str, elapsed_s: float = 0.0) -> str:
     """JUnit XML: one testsuite per scope, one testcase per requirement, and a
-    ``balbot.gate`` suite with one testcase per loosened limit or redefined scenario.
+    ``balbot.gate`` suite with one testcase per loosened limit, removed or redefined
+    scenario, named by what it checks (``not_loosened: min_disk_margin``,
+    ``not_redefined: scenarios.path``), so a case keeps its meaning between runs.
 
     The layout (``testsuites > testsuite > testcase > failure``, with ``tests``,
     ``failures``, ``errors``, ``skipped`` and ``time`` counts) is the common subset
     read by GitHub, GitLab and Jenkins.
     """
     checks = gate.checks
-    weak = _weakened_lines(gate)
+    weak = [w for section in gate_sections(gate) for w in section.lines]
     weak_fail = 0 if gate.accepted else len(weak)
     failed = [c for c in checks if not c.passed]
     root = _root(len(checks) + len(weak), len(failed) + weak_fail, 0, elapsed_s)
@@ -163,17 +246,20 @@ def junit_xml(gate: GateResult, source: str, elapsed_s: float = 0.0) -> str:
             else:
                 out = ET.SubElement(case, "system-out")
                 out.text = c.describe()
-    if weak or gate.defaulted:
+    sections = gate_sections(gate)
+    if sections or gate.defaulted:
         suite = _suite(root, "balbot.gate", len(weak), weak_fail, 0, source)
         if gate.defaulted:
             ET.SubElement(suite, "system-out").text = DEFAULTS_NOTE
-        for i, w in enumerate(weak):
-            case = ET.SubElement(suite, "testcase", classname="balbot.gate", name=f"gate_not_weakened.{i + 1}")
-            if gate.accepted:
-                ET.SubElement(case, "system-out").text = f"accepted with --accept-loosened: {w}"
-            else:
-                fail = ET.SubElement(case, "failure", message=w, type="GateWeakened")
-                fail.text = "the baseline's limit was applied; pass --accept-loosened to accept this change"
+        for section in sections:
+            for name, w in zip(section.cases, section.lines, strict=True):
+                case = ET.SubElement(suite, "testcase", classname="balbot.gate", name=name, time="0.000")
+                if gate.accepted:
+                    ET.SubElement(case, "system-out").text = f"{w} ({section.note})"
+                else:
+                    kind = "GateLoosened" if section.kind == "loosened" else "ScenarioRedefined"
+                    fail = ET.SubElement(case, "failure", message=w, type=kind)
+                    fail.text = section.note
     return _xml(root)
 
 
@@ -202,6 +288,18 @@ def _fmt_change_value(v: object, unit: str) -> str:
 _MARK = {"better": "🟢 better", "worse": "🔴 worse", "changed": "changed", "unchanged": "unchanged"}
 
 
+def _md_rows(checks: Sequence[Check]) -> list[str]:
+    lines = ["| | requirement | scope | value | limit |", "|---|---|---|---|---|"]
+    for c in checks:
+        mark = "✅" if c.passed else "❌"
+        value = fmt_value(c.value, c.unit) if c.measured else c.detail
+        if c.relation == "|x| >=" and c.measured:
+            value = f"|{value}|"
+        lim = f"{c.relation.replace('|x| ', '')} {fmt_value(c.limit, c.unit)}"
+        lines.append(f"| {mark} | {_md(c.name)} | {_md(c.scope)} | {_md(value)} | {_md(lim)} |")
+    return lines
+
+
 def markdown_summary(
     gate: GateResult,
     source: str,
@@ -210,8 +308,10 @@ def markdown_summary(
 ) -> str:
     """Markdown for ``$GITHUB_STEP_SUMMARY`` or a merge-request comment.
 
-    The verdict, what the pull request loosened, the requirement table and, with a
-    baseline, the table of what changed (better or worse by the figure's direction).
+    What a reviewer needs first comes first: the verdict, the requirements that fail,
+    what the pull request loosened or redefined against the baseline, the figures that
+    changed (better or worse by the figure's direction); then the requirements that hold,
+    collapsed (``<details>``).
     """
     checks = gate.checks
     failed = gate.failed
@@ -223,34 +323,21 @@ def markdown_summary(
     if gate.defaulted:
         lines += [f"> **Note:** {_md(DEFAULTS_NOTE)}", ""]
     if failed:
-        lines.append(
-            f"**{len(failed)} of {len(checks)} requirements failed:** " + ", ".join(f"`{_md(c.label)}`" for c in failed)
-        )
+        lines += [f"### ❌ {len(failed)} of {len(checks)} requirements failed", ""]
+        lines += _md_rows(failed)
         lines.append("")
-    weak = _weakened_lines(gate)
-    if weak:
-        if gate.accepted:
-            lines.append("### ⚠️ The pull request weakens the gate (accepted with `--accept-loosened`)")
-        else:
-            lines.append("### ❌ The pull request weakens the gate")
-        lines.append("")
-        lines += [f"- {_md(w)}" for w in weak]
-        if not gate.accepted:
-            lines += ["", "The baseline's limits were applied. Pass `--accept-loosened` to accept these changes."]
-        lines.append("")
-    lines += ["| | requirement | scope | value | limit |", "|---|---|---|---|---|"]
-    for c in checks:
-        mark = "✅" if c.passed else "❌"
-        value = fmt_value(c.value, c.unit) if c.measured else c.detail
-        if c.relation == "|x| >=" and c.measured:
-            value = f"|{value}|"
-        lim = f"{c.relation.replace('|x| ', '')} {fmt_value(c.limit, c.unit)}"
-        lines.append(f"| {mark} | {_md(c.name)} | {_md(c.scope)} | {_md(value)} | {_md(lim)} |")
+    for section in gate_sections(gate):
+        mark = "⚠️" if gate.accepted else "❌"
+        title = section.heading.replace("--accept-loosened", "`--accept-loosened`")
+        lines += [f"### {mark} {title[0].upper()}{title[1:]}", ""]
+        lines += [f"- {_md(w)}" for w in section.lines]
+        note = section.note.replace("--accept-loosened", "`--accept-loosened`")
+        lines += ["", f"{note[0].upper()}{note[1:]}.", ""]
     if changes is not None:
         moved = [ch for ch in changes if ch.changed]
-        lines += ["", "### Changes against the baseline", ""]
+        lines += ["### Changes against the baseline", ""]
         if not moved:
-            lines.append("No figure changed.")
+            lines.append(f"No figure changed ({len(changes)} compared).")
         else:
             lines += ["| group | figure | baseline | now | change | |", "|---|---|---|---|---|---|"]
             for ch in moved:
@@ -264,6 +351,17 @@ def markdown_summary(
                     f"| {_md(ch.group)} | {_md(ch.name)} | {_md(_fmt_change_value(ch.old, ch.unit))} | "
                     f"{_md(_fmt_change_value(ch.new, ch.unit))} | {_md(dtext)} | {_MARK[ch.verdict]} |"
                 )
+            lines.append("")
+            lines.append(f"{len(changes) - len(moved)} other compared figures are unchanged.")
+        lines.append("")
+    passing = [c for c in checks if c.passed]
+    if passing:
+        what = "requirement holds" if len(passing) == 1 else "requirements hold"
+        lines += ["<details>", f"<summary>✅ {len(passing)} {what}</summary>", ""]
+        lines += _md_rows(passing)
+        lines += ["", "</details>"]
+    while lines and lines[-1] == "":
+        lines.pop()
     return "\n".join(lines) + "\n"
 
 

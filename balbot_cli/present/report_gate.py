@@ -9,6 +9,7 @@ from ..gate.check import GateResult
 from ..gate.diff import Change
 from ..numfmt import INFINITE, NOT_APPLICABLE, fmt_num
 from ..pipeline.summary_types import Summary
+from .checks import gate_changes, gate_sections
 from .report_common import cell
 
 __all__ = ["changes_section", "verdict_line", "verdict_section"]
@@ -45,11 +46,14 @@ def verdict_section(gate: GateResult) -> dict[str, Any]:
         if failed:
             parts.append(f"{len(failed)} of {len(checks)} requirements fail")
         if gate.gate_weakened and not gate.accepted:
-            parts.append("the config weakens the gate against the baseline")
+            parts.append(gate_changes(gate).replace("the pull request", "the config") + " against the baseline")
         headline = "FAIL: " + "; ".join(parts)
     else:
         headline = f"PASS: all {len(checks)} requirements hold"
-    weakened = [lo.describe() for lo in gate.loosened] + [ch.describe() for ch in gate.changed_scenarios]
+    sections = [
+        {"heading": sec.heading, "lines": list(sec.lines), "note": sec.note, "kind": sec.kind}
+        for sec in gate_sections(gate)
+    ]
     return {
         "passed": gate.passed,
         "headline": headline,
@@ -57,7 +61,7 @@ def verdict_section(gate: GateResult) -> dict[str, Any]:
         "failed": [c.label for c in failed],
         "rows": rows,
         "defaulted": gate.defaulted,
-        "weakened": weakened,
+        "against_baseline": sections,
         "accepted": gate.accepted,
     }
 

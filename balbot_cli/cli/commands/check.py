@@ -15,7 +15,8 @@ from ..reporting import write_report_for
 
 HELP = (
     "Check every \\[requirements] limit of the config: exit 0 when all hold, 1 when any fails (or a robot "
-    "falls in a scenario, or the pull request weakens the gate), 2 on a usage or config error.\n\n"
+    "falls in a scenario, or the pull request loosens a limit or redefines a scenario), 2 on a usage or config "
+    "error, 3 on a numerical failure.\n\n"
     "Runs the same pipeline as `balbot report` (design, loop analysis, every scenario). A config without "
     "\\[requirements] is held to documented defaults. With --baseline (an older config, or a saved "
     "`balbot check --json`) or --baseline-ref (the same config file, and every data file it names, at a git "
@@ -45,8 +46,9 @@ def check(
         bool,
         typer.Option(
             "--accept-loosened",
-            help="Accept limits the config loosens against the baseline and scenarios it redefines "
-            "(listed and recorded in every output); without it they fail the check.",
+            help="Accept the limits the config loosens (or removes) against the baseline and the scenarios it "
+            "redefines: the config's own limits are then applied, and every output lists what was accepted. "
+            "Without it they fail the check and the baseline's limits are applied.",
         ),
     ] = False,
     junit: Annotated[Path | None, typer.Option("--junit", help="Write JUnit XML here.")] = None,
