@@ -397,3 +397,30 @@ def test_the_summary_puts_failures_and_changes_first_and_collapses_the_rest(repo
     assert "| ❌ |" not in rest and rest.count("| ✅ |") > 20
     assert re.search(r"<summary>✅ \d+ requirements hold</summary>\n\n\| \| requirement", rest)
     assert rest.rstrip().endswith("</details>")
+
+
+@pytest.mark.slow
+def test_the_pull_request_that_adds_the_config_has_no_baseline(tmp_path):
+    """A config absent at the revision: no baseline, said in one line; its own requirements judge it."""
+    git(tmp_path, "init", "-q")
+    (tmp_path / "README").write_text("a firmware repository\n", encoding="utf-8")
+    git(tmp_path, "add", "README")
+    git(tmp_path, "commit", "-qm", "before balbot")
+    (tmp_path / "balbot.toml").write_text(EXAMPLE, encoding="utf-8")
+    junit = tmp_path / "j.xml"
+    code, out, err = check(tmp_path, "--json", "--junit", str(junit))
+    data = json.loads(out)
+    assert code == (0 if data["verdict"] == "pass" else 1) and code == 0
+    assert data["baseline"] is None and data["changes"] is None and data["loosened"] == []
+    (line,) = err.strip().splitlines()
+    assert line.startswith("balbot: note: --baseline-ref HEAD: balbot.toml does not exist at HEAD (")
+    assert line.endswith("): no baseline, the config's own requirements judge it")
+    assert not [c for c in data["checks"] if "increase" in c["name"] or "loss" in c["name"]]  # no regression rows
+    # committed (the pull request merged), the same revision is a baseline again
+    git(tmp_path, "add", "balbot.toml")
+    git(tmp_path, "commit", "-qm", "add balbot")
+    code, out, err = check(tmp_path, "--json")
+    assert code == 0 and json.loads(out)["baseline"] == "balbot.toml@HEAD" and "no baseline" not in err
+    # a revision that does not exist stays a usage error
+    r = runner.invoke(app, ["check", "--config", str(tmp_path / "balbot.toml"), "--baseline-ref", "no-such-branch"])
+    assert r.exit_code == 2 and "no such revision" in r.stderr

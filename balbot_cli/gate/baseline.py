@@ -62,10 +62,13 @@ def baseline_of(
     ref: str | None = None,
     config: str | Path | None = None,
     progress: Callable[[str], None] | None = None,
+    notice: Callable[[str], None] | None = None,
 ) -> tuple[Summary | None, str | None]:
     """The baseline of ``--baseline path`` or ``--baseline-ref ref`` (``config`` read at that revision), and its label.
 
-    ``(None, None)`` without either.
+    ``(None, None)`` without either, and when ``config`` does not exist at ``ref`` (the
+    pull request that adds it: the config's own requirements judge it); ``notice`` is
+    then called with one line that says so.
 
     Raises
     ------
@@ -81,9 +84,14 @@ def baseline_of(
         return None, None
     if config is None:
         raise ConfigError("--baseline-ref needs --config: the file to read at that revision")
-    from .revision import config_at_revision
+    from .revision import AbsentAtRevision, config_at_revision
 
-    text, label, folder, read_file = config_at_revision(config, ref)
+    try:
+        text, label, folder, read_file = config_at_revision(config, ref)
+    except AbsentAtRevision as exc:
+        if notice is not None:
+            notice(f"{exc}: no baseline, the config's own requirements judge it")
+        return None, None
     return summary_of_config_text(text, label, folder, progress, read_file), label
 
 

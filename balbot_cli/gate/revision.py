@@ -14,7 +14,7 @@ from pathlib import Path
 
 from ..errors import ConfigError
 
-__all__ = ["config_at_revision"]
+__all__ = ["AbsentAtRevision", "config_at_revision"]
 
 
 def _git(cwd: Path, ref: str, what: str, *args: str) -> str:
@@ -28,6 +28,11 @@ def _git(cwd: Path, ref: str, what: str, *args: str) -> str:
     return proc.stdout
 
 
+class AbsentAtRevision(ConfigError):
+    """The config file itself does not exist at the revision: there is no baseline (the
+    pull request that adds it). Its message says so in one line."""
+
+
 def config_at_revision(config: str | Path, ref: str) -> tuple[str, str, Path, Callable[[Path], str]]:
     """``(text, label, folder, read_file)`` of ``config`` at git revision ``ref``.
 
@@ -36,10 +41,12 @@ def config_at_revision(config: str | Path, ref: str) -> tuple[str, str, Path, Ca
 
     Raises
     ------
+    AbsentAtRevision
+        When the revision exists but has no such file (the commit that adds the config).
     ConfigError
-        When the folder is not in a git work tree, the revision does not exist, or the
-        file is not in that revision; the message names the revision, the file and
-        what git said.
+        When the folder is not in a git work tree, the revision does not exist, or a
+        file the config reads is not in that revision; the message names the revision,
+        the file and what git said.
     """
     path = Path(config).resolve()
     folder = path.parent
@@ -68,6 +75,11 @@ def config_at_revision(config: str | Path, ref: str) -> tuple[str, str, Path, Ca
             ) from None
         return _git(folder, ref, f"{rel} does not exist at {ref} ({commit[:12]})", "show", f"{commit}:{rel}"), rel
 
+    probe = subprocess.run(
+        ["git", "-C", str(folder), "cat-file", "-e", f"{commit}:{rel_config}"], capture_output=True, check=False
+    )
+    if probe.returncode != 0 and path.is_relative_to(top):
+        raise AbsentAtRevision(f"--baseline-ref {ref}: {rel_config} does not exist at {ref} ({commit[:12]})")
     text, rel = show(path)
 
     def read_file(p: Path) -> str:

@@ -113,7 +113,11 @@ def _check(
     progress = bar.stage if bar is not None else None
     # a saved result or an older config (run with its stages shown), or the config at a git revision
     base, label = baseline_of(
-        path=baseline, ref=baseline_ref, config=config, progress=progress if baseline_ref else None
+        path=baseline,
+        ref=baseline_ref,
+        config=config,
+        progress=progress if baseline_ref else None,
+        notice=lambda line: typer.echo(f"balbot: note: {line}", err=True),
     )
     # with --report: the root loci, the ideal loop, and the [uncertainty] sweep the gate judges
     result, judged = judge_config(
