@@ -37,7 +37,7 @@ def summary(request):
 def test_the_json_has_its_keys_in_their_order(summary):
     data = summary.to_json()
     firmware = ["firmware"] if summary.firmware is not None else []
-    assert list(data) == [*TOP_KEYS, *firmware]
+    assert list(data) == [*TOP_KEYS, *firmware, "settings"]  # settings: every config setting, last
     assert list(data["tilt_loop"]) == LOOP_KEYS and list(data["yaw_loop"]) == LOOP_KEYS
     for run in data["scenarios"].values():
         assert list(run)[: len(METRIC_FIELDS) + 2] == [

@@ -7,6 +7,7 @@ import sys
 import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, NoReturn
 
 import typer
@@ -35,7 +36,7 @@ def warn(message: str) -> None:
     typer.echo(f"balbot: warning: {message}", err=True)
 
 
-def load(path: str | os.PathLike[str] | None) -> Config:
+def load(path: str | Path | None) -> Config:
     """The config of ``--config`` (``None``: the built-in robot), its plausibility warnings on stderr.
 
     Every command loads its config through here, so that a unit slip that stays inside

@@ -16,9 +16,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..figures import LOOP_FIGURES, SCENARIO_FIGURES, Figure
+from ..pipeline.settings import setting_unit
 from ..pipeline.summary_types import LOOPS, LoopSummary, Pole, Summary
 
-__all__ = ["LOOP_GROUPS", "Change", "summary_diff", "tolerance"]
+__all__ = ["LOOP_GROUPS", "Change", "settings_diff", "summary_diff", "tolerance"]
 
 LOOP_GROUPS = LOOPS
 """Summary keys of the loops that are compared (the sampled ones only when present)."""
@@ -39,7 +40,8 @@ class Change:
     Attributes
     ----------
     group : str
-        ``gains``, ``poles``, a loop of :data:`LOOP_GROUPS` or ``scenario:<name>``.
+        ``config`` (a setting), ``gains``, ``poles``, a loop of :data:`LOOP_GROUPS` or
+        ``scenario:<name>``.
     name : str
         Figure name (its summary key).
     old, new : float, str, bool or None
@@ -49,6 +51,9 @@ class Change:
         Unit.
     figure : Figure or None
         The figure's schema entry (``None`` for gains and poles: no better or worse).
+    exact : bool
+        Any difference is a change (a config setting: what the user wrote), not only
+        one beyond :func:`tolerance` (a computed figure).
     """
 
     group: str
@@ -57,10 +62,13 @@ class Change:
     new: object
     unit: str
     figure: Figure | None = None
+    exact: bool = False
 
     @property
     def changed(self) -> bool:
-        """Whether old and new differ beyond :func:`tolerance`."""
+        """Whether old and new differ beyond :func:`tolerance` (at all, when :attr:`exact`)."""
+        if self.exact:
+            return self.old != self.new or type(self.old) is not type(self.new)
         if _is_number(self.old) and _is_number(self.new):
             a, b = float(self.old), float(self.new)  # type: ignore[arg-type]
             return abs(a - b) > tolerance(self.unit, a, b)
@@ -114,9 +122,22 @@ _GAINS = (("k10", "N m/rad"), ("k11", "N m s/rad"), ("k20", "N m s/m"), ("yaw_k"
 _OUTER = (("a1", "1/s"), ("a2", "rad/s"), ("a3", "1/s"), ("d0", "m"), ("a0", "1/s"))
 
 
+def settings_diff(baseline: Summary, summary: Summary) -> list[Change]:
+    """Every setting of the two configs (group ``config``; none when the baseline is a
+    saved result from before settings were recorded), in the config's order."""
+    old, new = baseline.settings, summary.settings
+    if old is None or new is None:
+        return []
+    keys = list(new) + [k for k in old if k not in new]
+    return [
+        Change(group="config", name=k, old=old.get(k), new=new.get(k), unit=setting_unit(k), exact=True) for k in keys
+    ]
+
+
 def summary_diff(baseline: Summary, summary: Summary) -> tuple[Change, ...]:
-    """Every compared figure of two summaries, changed or not (see :attr:`Change.changed`)."""
-    out: list[Change] = []
+    """Every compared figure of two summaries, changed or not (see :attr:`Change.changed`):
+    the config's settings, the gains, the poles, the loops, the scenarios."""
+    out: list[Change] = settings_diff(baseline, summary)
     bd, nd = baseline.design, summary.design
     for key, unit in _GAINS:
         out.append(Change(group="gains", name=key, old=getattr(bd, key), new=getattr(nd, key), unit=unit))

@@ -21,6 +21,7 @@ from ..design import DesignResult
 from ..simulation import Metrics, run_status
 from .gate_spec import gate_limits
 from .run import PipelineResult
+from .settings import config_settings
 from .summary_types import (
     SUMMARY_FORMAT,
     CascadeSummary,
@@ -242,8 +243,9 @@ def summarize(result: PipelineResult) -> Summary:
     ``tilt_loop`` and ``yaw_loop`` (margins, poles, stability), ``tilt_loop_sampled`` and
     ``yaw_loop_sampled`` (the same for the loops sampled at ``[analysis] sample_time``, or
     ``None``), ``cascade`` (eigenvalues, separation), ``limits`` (the gate's), ``firmware``
-    (only for a config with ``[firmware]``: how the scenarios ran) and ``scenarios`` (the
-    metrics of each run, its ``definition`` and the ``engine`` that integrated it).
+    (only for a config with ``[firmware]``: how the scenarios ran), ``scenarios`` (the
+    metrics of each run, its ``definition`` and the ``engine`` that integrated it) and
+    ``settings`` (every setting of the config, :func:`~.settings.config_settings`).
     Infinite or missing margins are ``None``.
     """
     cfg = result.config
@@ -263,5 +265,6 @@ def summarize(result: PipelineResult) -> Summary:
         requirements_defaulted=cfg.requirements.defaulted,
         scenarios=scenarios,
         firmware=None if cfg.firmware is None else firmware_summary(cfg),
+        settings=config_settings(cfg),
     )
     return loops_summary(result.analysis).into(summary)

@@ -479,9 +479,13 @@ class Summary(_Part):
     model : dict or None
         The figures of the identified model (``balbot identify``) that model-scope
         requirements judge (written only when present).
+    settings : dict or None
+        Every setting of the config that changes what runs, ``table.key`` to a JSON
+        scalar (:func:`~balbot_cli.pipeline.settings.config_settings`; ``None``: a saved
+        result from before they were recorded).
     """
 
-    _omitted = ("firmware", "model")
+    _omitted = ("firmware", "model", "settings")
     format: str = SUMMARY_FORMAT
     balbot_version: str | None = None
     config: ConfigRef | None = None
@@ -498,6 +502,7 @@ class Summary(_Part):
     scenarios: Mapping[str, ScenarioSummary] = field(default_factory=dict)
     firmware: FirmwareSummary | None = None
     model: Mapping[str, float] | None = None
+    settings: Mapping[str, float | int | bool | str | None] | None = None
 
     def loop(self, name: str) -> LoopSummary | None:
         """The loop called ``name`` (one of :data:`LOOPS`)."""
@@ -529,6 +534,11 @@ class Summary(_Part):
                     raise limits.bad(name, v, "a number or true/false")
         scenarios = r.table("scenarios") if "scenarios" in data else None
         cascade, firmware, config, model = (r.optional_table(k) for k in ("cascade", "firmware", "config", "model"))
+        settings = r.optional_table("settings")
+        if settings is not None:
+            for name, v in settings.data.items():
+                if v is not None and not isinstance(v, bool | int | float | str):
+                    raise settings.bad(name, v, "a number, true/false, a string or null")
         return cls(
             balbot_version=r.text("balbot_version"),
             config=None if config is None else ConfigRef.read(config),
@@ -547,6 +557,7 @@ class Summary(_Part):
             else {name: ScenarioSummary.read(scenarios.sub(name, v)) for name, v in scenarios.data.items()},
             firmware=None if firmware is None else FirmwareSummary.read(firmware),
             model=None if model is None else {k: model.number(k) for k in model.data},
+            settings=None if settings is None else dict(settings.data),  # type: ignore[arg-type]  # checked above
         )
 
 

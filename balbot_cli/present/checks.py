@@ -20,7 +20,8 @@ from dataclasses import dataclass
 from ..gate.check import Check, GateResult, fmt_value
 from ..gate.diff import Change
 from ..gate.verdict import Verdict
-from ..numfmt import fmt_num
+from ..numfmt import NOT_APPLICABLE, fmt_margin, fmt_num
+from ..pipeline.summary_types import LOOPS
 
 __all__ = [
     "CHECK_FORMAT",
@@ -28,6 +29,7 @@ __all__ = [
     "check_json",
     "error_junit_xml",
     "error_markdown",
+    "fmt_change",
     "gate_changes",
     "gate_sections",
     "junit_xml",
@@ -277,12 +279,27 @@ def _md(text: object) -> str:
     return str(text).replace("|", "\\|").replace("\n", " ")
 
 
-def _fmt_change_value(v: object, unit: str) -> str:
-    if v is None:
-        return "–"
-    if isinstance(v, bool) or isinstance(v, str):
-        return str(v)
-    return fmt_value(float(v), unit)  # type: ignore[arg-type]
+def fmt_change(value: object, change: Change, *, unit: bool = True) -> str:
+    """One side of a compared figure or setting, for a reader (the summary's and the report's rule).
+
+    ``None`` reads as what it means there: a setting not set, a margin that does not
+    exist (infinite: ``fmt_margin``, ``-∞`` for a lower gain margin), a run that never
+    settled, else not applicable; ``"unstable"`` (a loop without margins) as it is.
+    """
+    if value is None:
+        if change.group == "config":
+            return "not set"
+        f = change.figure
+        if f is not None and f.key == "settling_time":
+            return "never"
+        if change.group in LOOPS and f is not None:
+            return fmt_margin(None, change.unit if unit else "", toward_zero=f.worse == "toward_zero")
+        return NOT_APPLICABLE
+    if isinstance(value, bool):
+        return ("true" if value else "false") if change.group == "config" else ("yes" if value else "no")
+    if isinstance(value, str):
+        return value
+    return fmt_value(float(value), change.unit) if unit else fmt_num(value)  # type: ignore[arg-type]
 
 
 _MARK = {"better": "🟢 better", "worse": "🔴 worse", "changed": "changed", "unchanged": "unchanged"}
@@ -348,11 +365,11 @@ def markdown_summary(
                     else ("+" if delta > 0 else "") + fmt_num(delta) + (f" {ch.unit}" if ch.unit else "")
                 )
                 lines.append(
-                    f"| {_md(ch.group)} | {_md(ch.name)} | {_md(_fmt_change_value(ch.old, ch.unit))} | "
-                    f"{_md(_fmt_change_value(ch.new, ch.unit))} | {_md(dtext)} | {_MARK[ch.verdict]} |"
+                    f"| {_md(ch.group)} | {_md(ch.name)} | {_md(fmt_change(ch.old, ch))} | "
+                    f"{_md(fmt_change(ch.new, ch))} | {_md(dtext)} | {_MARK[ch.verdict]} |"
                 )
             lines.append("")
-            lines.append(f"{len(changes) - len(moved)} other compared figures are unchanged.")
+            lines.append(f"{len(changes) - len(moved)} other compared figures and settings are unchanged.")
         lines.append("")
     passing = [c for c in checks if c.passed]
     if passing:

@@ -63,6 +63,43 @@ _OUTER = (
 )
 
 
+_FEEDFORWARD = (
+    ("n", "n = m0 l + r (m0 + 3 mw)", "kg m"),
+    ("mlg", "m0 l g", "N m"),
+    ("q", "q = Jx \u2212 Jz + m0 l\u00b2 + r m0 l", "kg m\u00b2"),
+    ("rm", "r (m0 + 3 mw)", "kg m"),
+    ("rml", "r m0 l", "kg m\u00b2"),
+)
+TILT_LAW = "u2 = \u2212k11 \u03b1\u2032 \u2212 k10 \u03b1 + k20 (v_d \u2212 v), eq. (32)"
+TILT_LAW_FF = (
+    "u2 = u_r \u2212 k11 (\u03b1\u2032 \u2212 \u03b1_r\u2032) \u2212 k10 (\u03b1 \u2212 \u03b1_r) "
+    "+ k20 (v_d \u2212 v), "
+    "with \u03b1_r = n v_r\u2032 / D, D = m0 l g + q \u03b8_r\u2032\u00b2 (at least m0 l g / 2), "
+    "u_r = r (m0 + 3 mw) v_r\u2032 \u2212 r m0 l \u03b8_r\u2032\u00b2 \u03b1_r: eq. (32) about the reference's lean"
+)
+YAW_LAW = "w = \u03b8\u2033_d \u2212 k (\u03b8\u2032 \u2212 \u03b8\u2032_d), eq. (29)"
+YAW_LAW_NO_FF = "w = \u2212k (\u03b8\u2032 \u2212 \u03b8\u2032_d): eq. (29) without the feed-forward of \u03b8\u2033_d"
+
+
+def _laws(cfg: Any) -> dict[str, Any]:
+    """The tilt and yaw laws the controller runs, with the feedforward's constants when it is on."""
+    from ..design import acceleration_feedforward
+
+    on = cfg.controller.inner.acceleration_feedforward
+    constants = []
+    if on:
+        ff = acceleration_feedforward(cfg.robot)
+        constants = [
+            {"name": formula, "value": cell(f"design.feedforward.{key}", getattr(ff, key)), "unit": unit}
+            for key, formula, unit in _FEEDFORWARD
+        ]
+    return {
+        "tilt_law": TILT_LAW_FF if on else TILT_LAW,
+        "feedforward_constants": constants,
+        "yaw_law": YAW_LAW if cfg.controller.yaw.feedforward else YAW_LAW_NO_FF,
+    }
+
+
 def design_section(result: PipelineResult, summary: Summary) -> dict[str, Any]:
     """The design section: coefficients of eqs. (34)-(36), gains, poles, yaw and outer gains, separation."""
     from ..design import pole_info
@@ -118,4 +155,5 @@ def design_section(result: PipelineResult, summary: Summary) -> dict[str, Any]:
         "outer_law": None if a0 == 0 else outer_law(a0),
         "separation": separation,
         "unstable": d.unstable,
+        **_laws(result.config),
     }

@@ -7,9 +7,9 @@ from typing import Any
 
 from ..gate.check import GateResult
 from ..gate.diff import Change
-from ..numfmt import INFINITE, NOT_APPLICABLE, fmt_num
+from ..numfmt import NOT_APPLICABLE, fmt_num
 from ..pipeline.summary_types import Summary
-from .checks import gate_changes, gate_sections
+from .checks import fmt_change, gate_changes, gate_sections
 from .report_common import cell
 
 __all__ = ["changes_section", "verdict_line", "verdict_section"]
@@ -74,6 +74,7 @@ def verdict_line(gate: GateResult) -> str:
 
 
 _GROUP_TITLES = {
+    "config": "config settings that changed",
     "gains": "gains",
     "poles": "tilt/velocity poles",
     "tilt_loop": "tilt/velocity loop margins",
@@ -81,20 +82,14 @@ _GROUP_TITLES = {
 }
 
 
-def _fmt_change(value: Any, group: str, name: str) -> str:
-    if value is None:
-        if group in ("tilt_loop", "yaw_loop"):
-            return INFINITE
-        return "never" if name == "settling_time" else NOT_APPLICABLE
-    if isinstance(value, str):
-        return value
-    return fmt_num(value)
-
-
 def changes_section(changes: Sequence[Change], baseline: Summary, label: str) -> dict[str, Any]:
-    """The "what changed" section: every compared figure against the baseline, by group."""
+    """The "what changed" section: every compared figure against the baseline, by group, and
+    the config settings that changed (the unchanged ones are counted, not listed)."""
     groups: dict[str, list[dict[str, Any]]] = {}
+    same_settings = sum(1 for ch in changes if ch.group == "config" and not ch.changed)
     for i, ch in enumerate(changes):
+        if ch.group == "config" and not ch.changed:
+            continue
         delta = ch.delta
         if delta is None or not ch.changed:
             dtext = ""
@@ -103,25 +98,29 @@ def changes_section(changes: Sequence[Change], baseline: Summary, label: str) ->
         groups.setdefault(ch.group, []).append(
             {
                 "name": ch.name,
-                "old": {"key": f"change.{i}.old", "text": _fmt_change(ch.old, ch.group, ch.name)},
-                "new": {"key": f"change.{i}.new", "text": _fmt_change(ch.new, ch.group, ch.name)},
+                "old": {"key": f"change.{i}.old", "text": fmt_change(ch.old, ch, unit=False)},
+                "new": {"key": f"change.{i}.new", "text": fmt_change(ch.new, ch, unit=False)},
                 "delta": dtext,
                 "unit": ch.unit,
                 "changed": ch.changed,
                 "verdict": ch.verdict,
             }
         )
-    n_changed = sum(1 for ch in changes if ch.changed)
+    figures = [ch for ch in changes if ch.group != "config"]
+    n_changed = sum(1 for ch in figures if ch.changed)
+    n_settings = sum(1 for ch in changes if ch.group == "config" and ch.changed)
     bconf = baseline.config
     return {
         "label": label,
         "source": "unknown" if bconf is None else bconf.source,
         "sha256": "unknown" if bconf is None else bconf.sha256,
         "version": baseline.balbot_version or "unknown",
-        "headline": f"{n_changed} of {len(changes)} compared figures changed",
+        "headline": f"{n_changed} of {len(figures)} compared figures changed"
+        + (f", {n_settings} config setting{'s' if n_settings != 1 else ''} changed" if n_settings else ""),
         "changed": n_changed,
         "groups": [
             {"title": _GROUP_TITLES.get(g, g.replace("scenario:", "scenario ")), "rows": rows}
             for g, rows in groups.items()
         ],
+        "settings_unchanged": same_settings,
     }
