@@ -8,6 +8,8 @@ included): 1e-12 relative in double, 1e-5 in float (relative to max(|value|, 1))
 
 from __future__ import annotations
 
+import json
+
 import hashlib
 import math
 import re
@@ -178,6 +180,8 @@ def test_simulate_cli_controller_c_and_without_a_compiler(monkeypatch):
     if CC is not None:
         r = runner.invoke(app, ["simulate", "line", "--config", str(FIRMWARE_TOML), "--controller", "c", "--json"])
         assert r.exit_code == 0, r.output
+        run = json.loads(r.stdout)
+        assert run["loop"] == "firmware" and run["controller"] == "c"  # metrics.json says what ran
     monkeypatch.setenv("PATH", "/nonexistent")
     monkeypatch.delenv("CC", raising=False)
     r = runner.invoke(app, ["simulate", "line", "--config", str(FIRMWARE_TOML), "--controller", "c"])

@@ -158,6 +158,8 @@ def test_cli_writes_outputs(tmp_path):
     out = tmp_path / "run"
     r = runner.invoke(app, ["simulate", "line", "--out", str(out)])
     assert r.exit_code == 0, r.output
+    assert "max |alpha|" in r.stdout and "final error d" in r.stdout  # the metrics, as without --out
+    assert r.stdout.rstrip().endswith(f"wrote {out}/ (trajectory.csv, metrics.json and the figures)")
     header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
     for col in "t x y theta alpha v theta_dot x_ref y_ref theta_ref v_ref v_d theta_dot_d tau1 tau2 d".split():
         assert col in header
@@ -166,6 +168,7 @@ def test_cli_writes_outputs(tmp_path):
     m = json.loads((out / "metrics.json").read_text())
     for key in ("max_tilt_deg", "rms_error", "final_error", "settling_time", "peak_torque", "min_v", "fell"):
         assert key in m
+    assert m["loop"] == "continuous" and "controller" not in m
     for name in ("path", "velocity_heading", "tilt"):
         img = mpimg.imread(out / f"{name}.png")
         assert img.shape[0] > 200 and img.shape[1] > 300
@@ -250,3 +253,20 @@ def test_cli_out_is_a_file(tmp_path):
     r = runner.invoke(app, ["simulate", "line", "--out", str(f)])
     assert r.exit_code == 2 and "not a folder" in r.stderr
     assert f.read_text() == "x"
+
+
+@pytest.mark.slow
+def test_a_firmware_run_says_it_was_the_firmware_loop(tmp_path):
+    fw = ROOT / "examples" / "firmware.toml"
+    text = fw.read_text(encoding="utf-8").replace("duration = 20.0", "duration = 2.0")
+    short = tmp_path / "fw.toml"
+    short.write_text(text, encoding="utf-8")
+    out = tmp_path / "run"
+    r = runner.invoke(app, ["simulate", "line", "--config", str(short), "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    assert "firmware loop, Ts = 0.01 s" in r.stdout and "max |alpha|" in r.stdout
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["loop"] == "firmware" and m["controller"] == "python"
+    assert (m["sample_time"], m["delay"], m["sensors"], m["motor"]) == (0.01, 0.002, True, True)
+    r = runner.invoke(app, ["simulate", "line", "--config", str(short), "--ideal", "--json"])
+    assert json.loads(r.stdout)["loop"] == "continuous"

@@ -7,7 +7,16 @@ import json
 from ..config import Config
 from ..simulation import SimResult
 
-__all__ = ["CSV_COLUMNS", "ENGINE_TEXT", "engine_text", "metrics_json", "model_text", "summary_text", "trajectory_csv"]
+__all__ = [
+    "CSV_COLUMNS",
+    "ENGINE_TEXT",
+    "engine_text",
+    "loop_of",
+    "metrics_json",
+    "model_text",
+    "summary_text",
+    "trajectory_csv",
+]
 
 
 CSV_COLUMNS = (
@@ -34,9 +43,27 @@ def trajectory_csv(res: SimResult) -> str:
     return "\n".join(lines) + "\n"
 
 
-def metrics_json(res: SimResult) -> str:
-    """The run's metrics as pretty JSON."""
+def loop_of(cfg: Config, ideal: bool, controller: str = "python") -> dict[str, object]:
+    """Which loop a run is, for ``metrics.json``: ``{"loop": "continuous"}``, or the firmware
+    loop with the controller that ran in it (``python``, or ``c``: the compiled export), its
+    sample time and delay (s) and whether sensors and a motor were modelled."""
+    fw = cfg.firmware
+    if fw is None or ideal:
+        return {"loop": "continuous"}
+    return {
+        "loop": "firmware",
+        "controller": controller,
+        "sample_time": fw.sample_time,
+        "delay": fw.delay,
+        "sensors": cfg.sensors is not None,
+        "motor": cfg.motor is not None,
+    }
+
+
+def metrics_json(res: SimResult, loop: dict[str, object] | None = None) -> str:
+    """The run's metrics as pretty JSON, with the engine and, given, the loop (:func:`loop_of`)."""
     data = {"scenario": res.scenario, "status": res.status, **res.metrics.as_dict(), "engine": res.engine}
+    data.update(loop or {})
     return json.dumps(data, indent=2, sort_keys=False) + "\n"
 
 

@@ -15,8 +15,8 @@ if TYPE_CHECKING:
     from ...simulation import SimResult
 
 
-def write_run(res: SimResult, out: Path) -> None:
-    """Write trajectory.csv, metrics.json and the PNG figures into ``out``.
+def write_run(res: SimResult, out: Path, loop: dict[str, object] | None = None) -> None:
+    """Write trajectory.csv, metrics.json (with ``loop``: which loop ran) and the PNG figures into ``out``.
 
     All or nothing, other files in ``out`` kept (:func:`balbot_cli.cli.output.write_folder`).
     """
@@ -25,7 +25,7 @@ def write_run(res: SimResult, out: Path) -> None:
 
     files: dict[str, Any] = {
         "trajectory.csv": lambda: trajectory_csv(res),
-        "metrics.json": lambda: metrics_json(res),
+        "metrics.json": lambda: metrics_json(res, loop),
     }
     for stem, make in SIM_FIGURES:
         files[f"{stem}.png"] = lambda make=make: figure_bytes(make(res), "png")
@@ -75,7 +75,7 @@ def simulate(
 
     def run(bar: StageProgress | None) -> int:
         from ...pipeline import simulate_scenario
-        from ...present.simulate_text import metrics_json, model_text, summary_text
+        from ...present.simulate_text import loop_of, metrics_json, model_text, summary_text
 
         check_folder_target("--out", out)
         cfg = load(config)
@@ -113,14 +113,15 @@ def simulate(
         if bar is not None and out is not None:
             bar.stage(f"writing {out}/")
         model = model_text(cfg, ideal, controller, res.engine)
+        loop = loop_of(cfg, ideal, controller)
         if out is not None:
-            write_run(res, out)
+            write_run(res, out, loop)
         if json_out:
-            typer.echo(metrics_json(res), nl=False)
-        elif out is None:
-            typer.echo(summary_text(res, model))
+            typer.echo(metrics_json(res, loop), nl=False)
         else:
-            typer.echo(f"{res.scenario}: {res.status}; wrote {out}/")
+            typer.echo(summary_text(res, model))
+            if out is not None:
+                typer.echo(f"wrote {out}/ (trajectory.csv, metrics.json and the figures)")
         if res.metrics.fell:
             typer.echo(f"balbot: {res.scenario}: the robot {res.status}", err=True)
             return EXIT_FAILURE
