@@ -804,3 +804,23 @@ def test_the_histograms_of_a_firmware_sweep_show_its_sampled_loops(monkeypatch):
     assert "tilt loop: phase margin" not in panels  # the continuous loop is not the firmware's
     continuous = list(run.margins.values[:, FIELDS.index("phase_margin_deg")])  # the batch margins
     assert sampled != continuous
+
+
+@pytest.mark.slow
+def test_the_robustness_section_names_a_failing_nominal_robot_and_marks_broken_limits(tmp_path):
+    """The report's worst-sample table marks the values that break a limit, leaves out those the same in
+    every sample, and says when the nominal robot itself fails; the same words as `balbot robust`."""
+    from balbot_cli.cli import app
+
+    text = (ROOT / "examples" / "robust.toml").read_text(encoding="utf-8")
+    text = text.replace("max_sensitivity_db = 6.0", "max_sensitivity_db = 5.0")
+    text = text.replace("samples = 1000", "samples = 12").replace("points = [41, 41]", "points = [5, 5]")
+    cfg = tmp_path / "r.toml"
+    cfg.write_text(text, encoding="utf-8")
+    out = tmp_path / "r.html"
+    r = CliRunner().invoke(app, ["report", "-c", str(cfg), "--out", str(out)])
+    assert r.exit_code == 0, r.stderr
+    page = out.read_text(encoding="utf-8")
+    assert "The nominal robot itself fails (judged as every sample is): tilt_loop: max_sensitivity_db (|T|)" in page
+    assert '<span class="badge fail">FAILS</span> max_sensitivity_db (|T|), limit &lt;= 5 dB' in page
+    assert "The same in every sample (no worst one):" in page and "saturated_time = 0 s" in page

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -216,7 +217,7 @@ def test_robust_command_writes_json_csv_and_a_sample(tmp_path):
         + "\n[robust.region]\npoints = [5, 3]\nduration = 2.0\n"
     )
     out = tmp_path / "out"
-    r = CliRunner().invoke(app, ["robust", "-c", str(p), "--out", str(out), "--export-sample", "3"])
+    r = CliRunner().invoke(app, ["robust", "-c", str(p), "--out", str(out)])
     assert r.exit_code == 1, r.output  # some robots tilt beyond 11 degrees: fraction < 0.99
     assert "FAIL  min_robust_fraction" in r.output and "PASS  min_recoverable_tilt_deg" in r.output
     data = json.loads((out / "robust.json").read_text())
@@ -224,9 +225,14 @@ def test_robust_command_writes_json_csv_and_a_sample(tmp_path):
     assert 0 < data["fraction"] < 1
     rows = (out / "samples.csv").read_text().splitlines()
     assert len(rows) == 13 and rows[0].startswith("sample,m0,passed,failed,circle.max_tilt_deg")
-    assert (out / "sample-3.toml").exists()
     r2 = CliRunner().invoke(app, ["robust", "-c", str(p), "--json", "--no-region", "-n", "5"])
     assert json.loads(r2.output)["samples"] == 5
+    r3 = CliRunner().invoke(app, ["robust", "-c", str(p), "--out", str(out), "--export-sample", "3"])
+    assert r3.exit_code == 0, r3.output
+    assert (out / "sample-3.toml").exists() and r3.stdout == f"wrote {out}/sample-3.toml\n"
+    row = next(line for line in rows if line.startswith("3,")).split(",")
+    said = "meets every requirement" if row[2] == "1" else "fails "
+    assert r3.stderr.startswith("balbot: sample 3 (m0 = ") and said in r3.stderr  # what the sweep said of it
 
 
 def test_firmware_config_runs_the_firmware_loop_per_sample():
@@ -545,3 +551,74 @@ def test_firmware_samples_are_gated_on_their_own_sampled_loops():
     k = int(np.argmax(delays))
     s_k = summarize(run_pipeline(loads_config(sample_config(run, k), "k.toml"), cascade=False, loci=False))
     assert s_k.tilt_loop_sampled is not None and s_k.tilt_loop_sampled.phase_margin_deg == pm[k]
+
+
+def _counting_samples(monkeypatch) -> list[int]:
+    """The number of robots each evaluation of the sweep runs (the nominal one included)."""
+    from balbot_cli.pipeline import robust as robust_mod
+
+    rows: list[int] = []
+    real = robust_mod.evaluate_values
+
+    def counted(config, values, start, margins):
+        rows.append(int(values.shape[0]))
+        return real(config, values, start, margins)
+
+    monkeypatch.setattr(robust_mod, "evaluate_values", counted)
+    return rows
+
+
+@pytest.mark.slow
+def test_export_sample_checks_the_index_first_and_runs_that_sample_alone(tmp_path, monkeypatch):
+    p = tmp_path / "r.toml"
+    p.write_text(BASE + '\n[uncertainty]\nsamples = 40\nseed = 2\nm0 = "20%"\n', encoding="utf-8")
+    rows = _counting_samples(monkeypatch)
+    r = CliRunner().invoke(app, ["robust", "-c", str(p), "--export-sample", "40"])
+    assert r.exit_code == 2 and rows == []  # refused before anything ran
+    assert r.stderr == "balbot: error: --export-sample 40: expected a sample index in [0, 39] (40 samples)\n"
+    r = CliRunner().invoke(app, ["robust", "-c", str(p), "--export-sample", "12", "-n", "10"])
+    assert r.exit_code == 2 and "[0, 9] (10 samples)" in r.stderr and rows == []
+    r = CliRunner().invoke(app, ["robust", "-c", str(p), "--export-sample", "37"])
+    assert r.exit_code == 0, r.output
+    assert rows == [1]  # one robot: sample 37, not the sweep (nor the nominal robot)
+    whole = run_robust(loads_config(p.read_text(), str(p)), region=False)
+    assert r.stdout == sample_config(whole, 37)  # the robot sample 37 is in the whole sweep
+
+
+def _sweep_text(tmp_path, requirements: str) -> tuple[str, dict]:
+    p = tmp_path / "r.toml"
+    text = NO_REQUIREMENTS + "\n[requirements]\n" + requirements + '\n[uncertainty]\nsamples = 20\nseed = 3\nm0 = "20%"\n'
+    p.write_text(text, encoding="utf-8")
+    r = CliRunner().invoke(app, ["robust", "-c", str(p), "--no-region"])
+    j = CliRunner().invoke(app, ["robust", "-c", str(p), "--no-region", "--json"])
+    return r.stdout, json.loads(j.stdout)
+
+
+@pytest.mark.slow
+def test_robust_says_when_the_nominal_robot_itself_fails(tmp_path):
+    ok, data = _sweep_text(tmp_path, "max_sensitivity_db = 6.0\nmax_tilt_deg = 15.0")
+    assert "nominal robot" not in ok and data["nominal_failing"] == []
+    # the example's tilt loop has a peak |T| of 5.43 dB: a 5 dB limit fails the nominal robot itself
+    bad, data = _sweep_text(tmp_path, "max_sensitivity_db = 5.0\nmax_tilt_deg = 15.0")
+    assert data["nominal_failing"] == ["tilt_loop: max_sensitivity_db (|T|)"]
+    assert "  the nominal robot itself fails: tilt_loop: max_sensitivity_db (|T|) (judged as every sample is)" in bad
+
+
+@pytest.mark.slow
+def test_worst_samples_leave_out_the_same_for_all_and_mark_what_breaks_a_limit(tmp_path):
+    text, data = _sweep_text(tmp_path, "max_sensitivity_db = 6.0\nmax_tilt_deg = 11.5\nmin_phase_margin_deg = 35.0")
+    worst, same = text[text.index("worst samples") :].split("  the same in every sample: ")
+    assert "scenario:circle: saturated_time = 0 s" in same  # no saturation at all: no worst sample
+    for w in data["worst"]:
+        label = f"{w['scope']}: {w['metric']} = "
+        assert (label in same) == (w["value"] == w["best"]) and (label in worst) == (w["value"] != w["best"])
+        limit = {"max_tilt_deg": 11.5, "peak_complementary_db": 6.0, "peak_sensitivity_db": 6.0}.get(w["metric"])
+        if limit is not None:  # marked exactly when the worst value is beyond the limit
+            assert (w["breaks"] is not None) == (w["value"] > limit), w
+        elif w["metric"] == "phase_margin_deg":
+            assert (w["breaks"] is not None) == (w["value"] < 35.0), w
+        else:
+            assert w["breaks"] is None, w
+    marked = [line for line in worst.splitlines()[1:] if "FAILS" in line]
+    assert marked and all(re.search(r"FAILS \S+( \(\S+\))?, limit (<=|>=|\|x\| >=) ", line) for line in marked)
+    assert "scenario:circle: max_tilt_deg = " in worst and " deg (sample " in worst  # with its unit

@@ -18,14 +18,24 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..catalogue import requirements
-from ..config import Requirements
+from ..config import Config, Requirements
 from ..pipeline.gate_spec import limits_from
 from ..pipeline.robust import RobustRun
 from ..pipeline.summary_types import DesignSummary, Limits, LoopSummary, ScenarioSummary, Summary
 from ..simulation import Metrics
+from .check import Check
 from .requirements import evaluate
 
-__all__ = ["SampleVerdicts", "sample_limits", "sample_summary", "sample_verdicts", "samples_csv"]
+__all__ = [
+    "SampleVerdicts",
+    "judge_sample",
+    "nominal_failures",
+    "sample_checks",
+    "sample_limits",
+    "sample_summary",
+    "sample_verdicts",
+    "samples_csv",
+]
 
 
 def _sample_scenario(m: Metrics, fall_deg: float) -> ScenarioSummary:
@@ -141,6 +151,41 @@ def sample_verdicts(run: RobustRun) -> SampleVerdicts:
     return SampleVerdicts(labels=tuple(labels), failed=failed, solver=solver)
 
 
+def sample_checks(run: RobustRun, i: int) -> tuple[Check, ...]:
+    """Every check of sample ``i`` (a row of ``run.values``), as :func:`sample_verdicts` judges it."""
+    return tuple(evaluate(sample_limits(run), sample_summary(run, i)))
+
+
+def judge_sample(
+    config: Config, k: int, *, samples: int | None = None, seed: int | None = None
+) -> tuple[RobustRun, tuple[Check, ...]]:
+    """Sample ``k`` of the ``[uncertainty]`` sweep alone (``balbot robust --export-sample K``): its run,
+    as the whole sweep runs it (each sample has its own seeded stream), and its checks.
+
+    Raises
+    ------
+    ConfigError
+        No ``[uncertainty]``, or ``k`` outside the ``samples`` (checked before any run).
+    """
+    from ..pipeline.robust import run_robust
+
+    run = run_robust(config, samples=samples, seed=seed, only=k)
+    return run, sample_checks(run, 0)
+
+
+def nominal_failures(run: RobustRun) -> tuple[str, ...]:
+    """What the nominal robot itself fails, judged as every sample is (the sweep's engine,
+    the same limits): the labels of the checks it fails, and ``solver`` when a run of it
+    did not finish. Empty when it meets every requirement (or the sweep has no nominal run)."""
+    if run.nominal is None:
+        return ()
+    one = run.of(run.nominal)
+    failed = [c.label for c in sample_checks(one, 0) if not c.passed]
+    if any(int(res.status[0]) != 0 for res in one.runs.values()):
+        failed.append("solver")
+    return tuple(failed)
+
+
 def samples_csv(run: RobustRun, verdicts: SampleVerdicts) -> str:
     """One row per sample: index, parameters, pass, failed requirements, every scenario metric (and margins)."""
     from ..analysis.batch_margins import FIELDS
@@ -167,7 +212,7 @@ def samples_csv(run: RobustRun, verdicts: SampleVerdicts) -> str:
         failing = ";".join(lab for j, lab in enumerate(verdicts.labels) if verdicts.failed[i, j])
         if verdicts.solver[i]:
             failing = ";".join(x for x in (failing, "solver") if x)
-        row = [str(i), *(repr(float(x)) for x in run.values[i]), "1" if passed[i] else "0", f'"{failing}"']
+        row = [str(run.first + i), *(repr(float(x)) for x in run.values[i]), "1" if passed[i] else "0", f'"{failing}"']
         row += ["" if math.isnan(float(c[i])) else repr(float(c[i])) for c in cols]
         lines.append(",".join(row))
     return "\n".join(lines) + "\n"

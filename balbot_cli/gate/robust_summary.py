@@ -10,16 +10,19 @@ gives ``balbot robust --json`` (format :data:`ROBUST_FORMAT`), keys in written o
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 
 import numpy as np
 
+from ..catalogue import limiting
 from ..pipeline.robust import RobustRun
 from ..pipeline.summary_types import JSON, LoopSummary
 from ..robust import failure_correlations, wilson_interval
-from .robust_checks import SampleVerdicts, sample_verdicts
+from .check import Check, fmt_value
+from .robust_checks import SampleVerdicts, nominal_failures, sample_checks, sample_verdicts
 
 __all__ = [
     "LOOP_METRICS",
@@ -117,7 +120,13 @@ class Failing(_Record):
 
 @dataclass(frozen=True, kw_only=True)
 class WorstSample(_Record):
-    """The worst sample of one metric: which, its value (``None``: infinite or never), its parameters."""
+    """The worst sample of one metric: which, its value (``None``: infinite or never), its parameters.
+
+    ``best`` is the best sample's value of the same metric (``worst == best``: every sample
+    has the same value, there is no worst one: :attr:`same_for_all`); ``breaks`` the
+    requirement the worst value breaks, with its limit (``"max_tilt_deg, limit <= 10 deg"``), ``None``
+    when it breaks none.
+    """
 
     _omitted = ("stable",)
     scope: str
@@ -126,6 +135,13 @@ class WorstSample(_Record):
     value: float | None
     stable: bool | None = None
     parameters: Mapping[str, float]
+    best: float | None = None
+    breaks: str | None = None
+
+    @property
+    def same_for_all(self) -> bool:
+        """Every sample has the worst value (no saturation at all, say): no sample is worse than another."""
+        return self.value == self.best
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -186,6 +202,9 @@ class RobustSummary(_Record):
     worst : tuple of WorstSample
     correlations : tuple of Correlation
     region : RegionSummary or None
+    nominal_failing : tuple of str
+        The requirements the nominal robot itself fails, judged as the samples are
+        (:func:`~.robust_checks.nominal_failures`; empty: it meets them all).
     """
 
     format: str = ROBUST_FORMAT
@@ -206,6 +225,7 @@ class RobustSummary(_Record):
     worst: tuple[WorstSample, ...]
     correlations: tuple[Correlation, ...]
     region: RegionSummary | None
+    nominal_failing: tuple[str, ...] = ()
 
 
 def fall_limit_note(at_fall_limit: bool, fall_deg: float) -> str:
@@ -239,9 +259,10 @@ def _worst(run: RobustRun) -> list[WorstSample]:
             if col.size == 0:
                 continue
             i = int(np.argmax(col) if larger else np.argmin(col))
+            best = _num(np.min(col) if larger else np.max(col))
             out.append(
-                WorstSample(scope=f"scenario:{name}", metric=metric, sample=i, value=_num(col[i]),
-                            parameters=_params(run, i))
+                WorstSample(scope=f"scenario:{name}", metric=metric, sample=run.first + i, value=_num(col[i]),
+                            parameters=_params(run, i), best=best)
             )  # fmt: skip
     if run.margins is not None and run.samples:
         from ..analysis.batch_margins import FIELDS
@@ -262,9 +283,10 @@ def _worst(run: RobustRun) -> list[WorstSample]:
             if metric != "max_pole_real":
                 col = np.where(unstable, -np.inf if not larger else np.inf, col)
             i = int(np.argmax(col) if larger else np.argmin(col))
+            best = _num(np.min(col) if larger else np.max(col))
             out.append(
-                WorstSample(scope="tilt_loop", metric=metric, sample=i, value=_num(col[i]),
-                            stable=bool(run.margins.stable[i]), parameters=_params(run, i))
+                WorstSample(scope="tilt_loop", metric=metric, sample=run.first + i, value=_num(col[i]),
+                            stable=bool(run.margins.stable[i]), parameters=_params(run, i), best=best)
             )  # fmt: skip
     if run.sampled is not None and run.samples:
         out.extend(_worst_sampled(run))
@@ -293,10 +315,31 @@ def _worst_sampled(run: RobustRun) -> list[WorstSample]:
         if metric != "max_growth_rate":
             col = np.where(stable, col, np.inf if larger else -np.inf)
         i = int(np.argmax(col) if larger else np.argmin(col))
+        best = _num(np.min(col) if larger else np.max(col))
         out.append(
-            WorstSample(scope="tilt_loop_sampled", metric=metric, sample=i, value=_num(col[i]),
-                        stable=bool(stable[i]), parameters=_params(run, i))
+            WorstSample(scope="tilt_loop_sampled", metric=metric, sample=run.first + i, value=_num(col[i]),
+                        stable=bool(stable[i]), parameters=_params(run, i), best=best)
         )  # fmt: skip
+    return out
+
+
+def _breaking(run: RobustRun, worst: list[WorstSample]) -> list[WorstSample]:
+    """Each worst sample with the requirement its value breaks (re-checked as the sweep checked it)."""
+    checks: dict[int, tuple[Check, ...]] = {}
+    out = []
+    for w in worst:
+        i = w.sample - run.first
+        if i not in checks:
+            checks[i] = sample_checks(run, i)
+        names = {r.name(part) for scope in ("loop", "scenario") for r, part in limiting(w.metric, scope=scope)}
+        scope = w.scope
+        if w.metric == "max_pole_real":  # the design requirement of the same name (the sample's poles)
+            names, scope = {"max_pole_real"}, "design"
+        broken = [c for c in checks[i] if c.scope == scope and c.name in names and not c.passed]
+        if broken:
+            c = broken[0]
+            w = dataclasses.replace(w, breaks=f"{c.name}, limit {c.relation} {fmt_value(c.limit, c.unit)}")
+        out.append(w)
     return out
 
 
@@ -344,10 +387,11 @@ def robust_summary(run: RobustRun, verdicts: SampleVerdicts | None = None) -> Ro
             Failing(requirement=lab, fraction_failing=float(v.failed[:, j].mean()) if n else 0.0)
             for j, lab in enumerate(v.labels)
         ),
-        worst=tuple(_worst(run)),
+        worst=tuple(_breaking(run, _worst(run))),
         correlations=tuple(
             Correlation(parameter=c.parameter, r=c.r, mean_failing=c.mean_failing, mean_passing=c.mean_passing)
             for c in correlations
         ),
         region=region,
+        nominal_failing=nominal_failures(run),
     )

@@ -40,8 +40,10 @@ __all__ = [
     "RobustRun",
     "SampledLoops",
     "chunk_task",
+    "evaluate_values",
     "firmware_plant",
     "needs_margins",
+    "nominal_values",
     "plant_models",
     "run_chunk",
     "run_robust",
@@ -111,6 +113,22 @@ def run_chunk(config: Config, start: int, stop: int, margins: bool) -> Chunk:
         values = draw_samples(config.uncertainty, config.robot, start, stop)
     except ValueError as exc:
         raise ConfigError(f"{config.source}: [uncertainty]: {exc}") from None
+    return evaluate_values(config, values, start, margins)
+
+
+def nominal_values(config: Config) -> np.ndarray:
+    """The varying parameters at their nominal values (the config's robot and firmware models), one row."""
+    unc = config.uncertainty
+    assert unc is not None
+    values = [unc.nominal(config.robot, name) for name in unc.names]
+    return np.array([[np.nan if v is None else float(v) for v in values]])
+
+
+def evaluate_values(config: Config, values: np.ndarray, start: int, margins: bool) -> Chunk:
+    """Every scenario (and the margins if asked) of the robots with the parameter ``values``
+    (rows; the first is sample ``start``): the work of :func:`run_chunk`, for drawn samples
+    or the nominal robot (:func:`nominal_values`)."""
+    stop = start + int(values.shape[0])
     laws = _laws(config, values)
     t0 = time.perf_counter()
     runs = []
@@ -259,6 +277,11 @@ class RobustRun:
     timings : dict of str to float
         Wall time by part, s (simulation and margins summed over chunks): not part of the
         result (not compared, in no output but ``balbot robust --timings``).
+    nominal : Chunk or None
+        The nominal robot run and measured as the samples are (``run.of(run.nominal)``
+        is it as a one-sample sweep); ``None`` for a sweep of selected samples.
+    first : int
+        The index of the first sample in :attr:`values` (0, or ``K`` for sample ``K`` alone).
     """
 
     config: Config
@@ -273,11 +296,25 @@ class RobustRun:
     model: str
     timings: dict[str, float] = field(default_factory=dict, compare=False)
     sampled: tuple[SampledLoops, ...] | None = None
+    nominal: Chunk | None = None
+    first: int = 0
 
     @property
     def samples(self) -> int:
         """Number of samples."""
         return int(self.values.shape[0])
+
+    def of(self, chunk: Chunk) -> RobustRun:
+        """This sweep with ``chunk``'s robots in place of its samples (the nominal robot, say)."""
+        return dataclasses.replace(
+            self,
+            values=chunk.values,
+            runs={name: chunk.runs[j] for j, name in enumerate(self.runs)},
+            margins=chunk.margins,
+            sampled=chunk.sampled,
+            nominal=None,
+            first=chunk.start,
+        )
 
 
 def chunk_task(job: tuple[Config, bool], bounds: tuple[int, int]) -> Chunk:
@@ -314,8 +351,9 @@ def run_robust(
     progress: Callable[[int], None] | None = None,
     region: bool = True,
     margins: bool | None = None,
+    only: int | None = None,
 ) -> RobustRun:
-    """The sweep of a config's ``[uncertainty]`` (and its ``[robust.region]``).
+    """The sweep of a config's ``[uncertainty]`` (and its ``[robust.region]``), with the nominal robot beside it.
 
     Parameters
     ----------
@@ -335,6 +373,14 @@ def run_robust(
     margins : bool or None
         Compute the tilt-loop margins of every sample; default: when the requirements
         have a loop limit.
+    only : int or None
+        Run sample ``only`` alone (the robot it is in the whole sweep: each sample has its
+        own seeded stream), without the nominal robot and the region.
+
+    Raises
+    ------
+    ConfigError
+        No ``[uncertainty]``, or ``only`` outside the samples.
     """
     unc = config.uncertainty
     if unc is None:
@@ -346,6 +392,12 @@ def run_robust(
         config = dataclasses.replace(config, uncertainty=unc)
     need = needs_margins(config) if margins is None else margins
     bounds = [(a, min(a + chunk, unc.samples)) for a in range(0, unc.samples, chunk)]
+    if only is not None:
+        if not 0 <= only < unc.samples:
+            raise ConfigError(
+                f"--export-sample {only}: expected a sample index in [0, {unc.samples - 1}] ({unc.samples} samples)"
+            )
+        bounds, region = [(only, only + 1)], False
     t0 = time.perf_counter()
     done = None if progress is None else (lambda c: progress(c.stop - c.start))
     chunks = (executor or InProcess()).map(chunk_task, (config, need), bounds, done)
@@ -359,6 +411,9 @@ def run_robust(
     t2 = time.perf_counter()
     values = np.concatenate([c.values for c in chunks]) if chunks else np.zeros((0, len(unc.parameters)))
     values.setflags(write=False)
+    nominal = None
+    if only is None:
+        nominal = evaluate_values(config, nominal_values(config), 0, need)
     return RobustRun(
         config=config,
         law=law,
@@ -377,6 +432,8 @@ def run_robust(
             "margins": sum(c.timings["margins"] for c in chunks),
             "region": t2 - t1,
         },
+        nominal=nominal,
+        first=bounds[0][0] if bounds else 0,
     )
 
 
@@ -393,16 +450,17 @@ def sample_config(run: RobustRun, k: int) -> str:
     """
     from ..config.edit import sample_config_text
 
-    if not 0 <= k < run.samples:
+    if not run.first <= k < run.first + run.samples:
         raise ConfigError(f"--export-sample {k}: expected a sample index in [0, {run.samples - 1}]")
-    robot = robot_of(run.config.robot, run.names, run.values[k])
+    row = run.values[k - run.first]
+    robot = robot_of(run.config.robot, run.names, row)
     g = run.law.gains
     assert run.config.uncertainty is not None
     note = (
         f"sample {k} of balbot robust (seed {run.config.uncertainty.seed}) from {run.config.source}: "
         "its robot, the nominal gains"
     )
-    plant = plant_of(run.names, run.values[k])
+    plant = plant_of(run.names, row)
     settings: list[tuple[str, str, object]] = []
     if run.model == "continuous":
         settings.append(("simulation", "engine", "compiled"))

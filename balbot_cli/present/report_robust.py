@@ -14,6 +14,7 @@ import numpy as np
 from ..catalogue import Scope, limiting
 from ..config import Config, Limits, Requirements
 from ..gate.verdict import Verdict
+from .robust_text import worst_value
 
 __all__ = ["robustness_context"]
 
@@ -129,12 +130,16 @@ def robustness_context(
             {
                 "scope": w.scope,
                 "metric": w.metric,
-                "value": "never" if w.value is None and w.metric == "settling_time" else fmt(w.value),
+                "value": worst_value(w),
                 "sample": w.sample,
                 "parameters": ", ".join(f"{k} = {fmt(v)}" for k, v in w.parameters.items()),
+                "breaks": w.breaks,
             }
             for w in s.worst
+            if not w.same_for_all
         ],
+        "same_for_all": ", ".join(f"{w.scope}: {w.metric} = {worst_value(w)}" for w in s.worst if w.same_for_all),
+        "nominal_failing": ", ".join(s.nominal_failing),
         "figures": figures,
         "region": None
         if run.region is None

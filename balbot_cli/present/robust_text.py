@@ -6,9 +6,10 @@ import json
 from collections.abc import Mapping, Sequence
 
 from ..gate.check import Check
-from ..gate.robust_summary import RobustSummary
+from ..gate.robust_summary import RobustSummary, WorstSample
+from ..numfmt import NOT_APPLICABLE, fmt_margin, fmt_num, fmt_quantity
 
-__all__ = ["checks_text", "robust_json", "summary_text", "timings_text"]
+__all__ = ["checks_text", "robust_json", "summary_text", "timings_text", "worst_value"]
 
 
 def summary_text(s: RobustSummary) -> str:
@@ -23,6 +24,10 @@ def summary_text(s: RobustSummary) -> str:
         f"  meet every requirement: {s.passed} of {s.samples} = {100 * (frac or 0):.1f} % "
         f"(95 % {ci.method} interval {100 * ci.low:.1f}-{100 * ci.high:.1f} %)",
     ]
+    if s.nominal_failing:
+        lines.append(
+            "  the nominal robot itself fails: " + ", ".join(s.nominal_failing) + " (judged as every sample is)"
+        )
     if s.model == "firmware":
         lines.append(
             "  scenarios: the firmware-faithful loop of [firmware], compiled; region of attraction: the continuous loop"
@@ -50,11 +55,18 @@ def summary_text(s: RobustSummary) -> str:
                 f"    {c.parameter:<8} r = {c.r:+.2f}  (mean {c.mean_failing:.4g} failing, "
                 f"{c.mean_passing:.4g} passing)"
             )
-    lines.append("  worst samples:")
-    for w in s.worst:
-        params = ", ".join(f"{k}={v:.4g}" for k, v in w.parameters.items())
-        value = "none" if w.value is None else f"{w.value:.4g}"
-        lines.append(f"    {w.scope}: {w.metric} = {value} (sample {w.sample}: {params})")
+    shown = [w for w in s.worst if not w.same_for_all]
+    if shown:
+        lines.append("  worst samples (FAILS: the value breaks a requirement):")
+    for w in shown:
+        params = ", ".join(f"{k}={fmt_num(v)}" for k, v in w.parameters.items())
+        mark = f"  FAILS {w.breaks}" if w.breaks else ""
+        lines.append(f"    {w.scope}: {w.metric} = {worst_value(w)} (sample {w.sample}: {params}){mark}")
+    same = [w for w in s.worst if w.same_for_all]
+    if same:
+        lines.append(
+            "  the same in every sample: " + ", ".join(f"{w.scope}: {w.metric} = {worst_value(w)}" for w in same)
+        )
     r = s.region
     if r is not None:
         tau = "unlimited" if r.tau_max is None else f"{r.tau_max:g} N m"
@@ -64,6 +76,23 @@ def summary_text(s: RobustSummary) -> str:
             + fall_limit_note(r.at_fall_limit, r.fall_deg)
         )
     return "\n".join(lines)
+
+
+def worst_value(w: WorstSample) -> str:
+    """A worst sample's value with its unit (``never`` for a run that never settled, ``∞`` for no margin)."""
+    from ..figures import figure, scenario_figure
+
+    if w.scope.startswith("scenario:"):
+        f = scenario_figure(w.metric)
+        if w.value is None:
+            return f.none_text or NOT_APPLICABLE
+        return fmt_quantity(w.value, f.unit)
+    if w.metric in ("max_pole_real", "max_growth_rate"):
+        return fmt_quantity(w.value, "1/s")
+    f = figure(w.metric)
+    if w.value is None:
+        return fmt_margin(None, f.unit, toward_zero=f.worse == "toward_zero")
+    return fmt_quantity(w.value, f.unit)
 
 
 def checks_text(checks: Sequence[Check]) -> str:

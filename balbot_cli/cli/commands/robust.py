@@ -5,13 +5,16 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
 from ...errors import EXIT_FAILURE, EXIT_OK
 from ..common import ConfigOption, JsonOption, executor, fail, guarded, is_tty, load
 from ..output import check_folder_target, write_folder
+
+if TYPE_CHECKING:
+    from ...config import Config
 
 HELP = (
     "Will the gains hold on the real robot? Draws the robots of the config's \\[uncertainty] table (the "
@@ -21,8 +24,9 @@ HELP = (
     "fraction failing each requirement, the worst sample of each metric and the parameters the failures "
     "correlate with. With \\[robust.region] it maps the region of attraction (initial tilt x tilt rate, "
     "holding a point, under the torque limit). --out writes robust.json and samples.csv (one row per "
-    "sample); --export-sample K writes sample K as a config (to --out, else to stdout) that `balbot "
-    "simulate` reproduces. --workers N runs on a local Dask cluster (127.0.0.1), --scheduler ADDRESS on an "
+    "sample); --export-sample K runs sample K alone (its index is checked first) and writes it as a config "
+    "(to --out, else to stdout) that `balbot simulate` reproduces, saying on stderr which requirements it "
+    "fails. --workers N runs on a local Dask cluster (127.0.0.1), --scheduler ADDRESS on an "
     'existing one (pip install "balbot[distributed]"); results are identical either way. Exit 1 when '
     "min_robust_fraction or min_recoverable_tilt_deg of \\[requirements] fails."
 )
@@ -58,13 +62,14 @@ def robust(
     def run() -> int:
         from ...gate.robust_checks import samples_csv
         from ...gate.verdict import judge_sweep
-        from ...pipeline.robust import sample_config
         from ...present.robust_text import checks_text, robust_json, summary_text, timings_text
 
         if workers is not None and scheduler is not None:
             fail("give --workers or --scheduler, not both")
         check_folder_target("--out", out)
         cfg = load(config)
+        if export_sample is not None:
+            return _export(cfg, export_sample, samples, seed, out)
         n_total = samples if samples is not None else (cfg.uncertainty.samples if cfg.uncertainty else 0)
         with executor(workers, scheduler) as where, _progress_bar(n_total) as advance:
             evidence, checks = judge_sweep(
@@ -74,18 +79,13 @@ def robust(
         assert run is not None and verdicts is not None and summ is not None
         if timings:
             typer.echo(timings_text(run.timings), err=True)
-        exported = sample_config(run, export_sample) if export_sample is not None else None
         if out is not None:
             files: dict[str, Any] = {
                 "robust.json": lambda: robust_json(summ, checks) + "\n",
                 "samples.csv": lambda: samples_csv(run, verdicts),
             }
-            if exported is not None:
-                files[f"sample-{export_sample}.toml"] = exported
             write_folder(out, files, option="--out")
-        if exported is not None and out is None:
-            typer.echo(exported, nl=False)
-        elif json_out:
+        if json_out:
             typer.echo(robust_json(summ, checks))
         else:
             typer.echo(summary_text(summ))
@@ -96,6 +96,27 @@ def robust(
         return EXIT_OK if all(c.passed for c in checks) else EXIT_FAILURE
 
     raise typer.Exit(guarded(run))
+
+
+def _export(cfg: Config, k: int, samples: int | None, seed: int | None, out: Path | None) -> int:
+    """``--export-sample K``: sample K alone (its index checked first), its config to ``out`` or stdout,
+    what it meets on stderr."""
+    from ...gate.robust_checks import judge_sample
+    from ...numfmt import fmt_num
+    from ...pipeline.robust import sample_config
+
+    run, checks = judge_sample(cfg, k, samples=samples, seed=seed)
+    text = sample_config(run, k)
+    params = ", ".join(f"{name} = {fmt_num(float(v))}" for name, v in zip(run.names, run.values[0], strict=True))
+    failed = [c.label for c in checks if not c.passed]
+    verdict = "fails " + ", ".join(failed) if failed else "meets every requirement"
+    typer.echo(f"balbot: sample {k} ({params}) {verdict}", err=True)
+    if out is None:
+        typer.echo(text, nl=False)
+    else:
+        write_folder(out, {f"sample-{k}.toml": text}, option="--out")
+        typer.echo(f"wrote {out}/sample-{k}.toml")
+    return EXIT_OK
 
 
 @contextmanager
