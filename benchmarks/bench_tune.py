@@ -1,7 +1,7 @@
 """Evaluations per second of ``balbot tune`` (the search only, start and confirmation excluded).
 
-Run: ``python benchmarks/bench_tune.py [budget] [workers]`` (defaults 100 and 2). Cases on
-the default robot with its two 20 s scenarios and its requirements:
+Run: ``python benchmarks/bench_tune.py [budget] [workers] [case ...]`` (defaults 100, 2 and
+every case). Cases on the default robot with its two 20 s scenarios and its requirements:
 
 * ``batch, no loop limits``: the margin requirements removed, scenarios on the compiled
   batch engine (the first run compiles or loads numba's cache: a warm-up run comes first);
@@ -10,6 +10,12 @@ the default robot with its two 20 s scenarios and its requirements:
 * ``single``: the scenarios on the solve_ivp single run, no loop limits;
 * ``--robust``: no loop limits, every nominally feasible candidate also judged on 20
   ``[uncertainty]`` samples (m0 20 %, l 10 %; the line says how many were swept);
+
+* ``firmware``: ``examples/firmware.toml`` (its ``[firmware]``, ``[sensors]`` and
+  ``[motor]``, its requirements with the sampled loops), the scenarios as the firmware
+  runs them: on the compiled firmware kernel (the one ``balbot robust`` runs, ``budget``
+  evaluations) and, as before, on the Python firmware loop one candidate at a time
+  (``engine="single"``, ``budget // 5`` evaluations);
 
 the batch and robust cases again on a local Dask cluster of ``workers`` processes
 (``--workers``; skipped without the ``distributed`` extra), each checked to give the
@@ -22,6 +28,7 @@ from __future__ import annotations
 import os
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 from balbot_cli.config import default_config_text, loads_config
@@ -64,7 +71,18 @@ def _run(name: str, cfg: Any, **kw: Any) -> TuneResult:
 def main() -> None:
     budget = int(sys.argv[1]) if len(sys.argv) > 1 else 100
     workers = int(sys.argv[2]) if len(sys.argv) > 2 else 2
+    cases = set(sys.argv[3:]) or {"batch", "single", "robust", "firmware", "dask"}
     print(f"cpus {os.cpu_count()}, load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    if "firmware" in cases:
+        fw = Path(__file__).resolve().parents[1] / "examples" / "firmware.toml"
+        firmware = loads_config(fw.read_text(encoding="utf-8"), str(fw), fw.parent)
+        tune(firmware, budget=2, seed=0)  # warm-up: the firmware kernel's compile or cache load
+        fast = _run("firmware, compiled firmware kernel", firmware, budget=budget)
+        slow = _run("firmware, before: Python loop (single)", firmware, budget=max(10, budget // 5), engine="single")
+        print(f"{'':<40} speed-up {fast.evals_per_s / slow.evals_per_s:.1f}x", flush=True)
+    if not cases - {"firmware"}:
+        print(f"load average after {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+        return
     text = default_config_text()
     plain = loads_config(_without_loop_limits(text))
     full = loads_config(text)

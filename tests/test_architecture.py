@@ -246,7 +246,7 @@ PRESENTED = {
     "balbot_cli.gate.check": {"Check", "GateResult", "fmt_value"},
     "balbot_cli.gate.diff": {"Change"},
     "balbot_cli.gate.verdict": {"Verdict", "Robustness"},
-    "balbot_cli.gate.robust_summary": {"RobustSummary", "fall_limit_note"},
+    "balbot_cli.gate.robust_summary": {"RobustSummary", "WorstSample", "fall_limit_note"},
 }
 """What presentation may take from the gate: the types it shows and their formatters."""
 

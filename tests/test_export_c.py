@@ -8,9 +8,8 @@ included): 1e-12 relative in double, 1e-5 in float (relative to max(|value|, 1))
 
 from __future__ import annotations
 
-import json
-
 import hashlib
+import json
 import math
 import re
 import shutil

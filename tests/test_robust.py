@@ -587,7 +587,9 @@ def test_export_sample_checks_the_index_first_and_runs_that_sample_alone(tmp_pat
 
 def _sweep_text(tmp_path, requirements: str) -> tuple[str, dict]:
     p = tmp_path / "r.toml"
-    text = NO_REQUIREMENTS + "\n[requirements]\n" + requirements + '\n[uncertainty]\nsamples = 20\nseed = 3\nm0 = "20%"\n'
+    text = (
+        NO_REQUIREMENTS + "\n[requirements]\n" + requirements + '\n[uncertainty]\nsamples = 20\nseed = 3\nm0 = "20%"\n'
+    )
     p.write_text(text, encoding="utf-8")
     r = CliRunner().invoke(app, ["robust", "-c", str(p), "--no-region"])
     j = CliRunner().invoke(app, ["robust", "-c", str(p), "--no-region", "--json"])

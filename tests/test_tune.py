@@ -2,7 +2,9 @@
 
 The test config is the default robot with slow inner poles (-1.5, -2, -2.5) that fail
 its requirements (the circle never settles within 5 cm, the line settles in 9.05 s > 9 s),
-12 s scenarios and a small budget, so that a search takes a few seconds.
+12 s scenarios and a small budget, so that a search takes a few seconds; it relaxes the
+design rule of a 3x time-scale separation explicitly (``min_time_scale_separation = 0.01``),
+as a config may (the rule itself: ``test_tune_holds_the_design_rules``).
 
 The ranking (nominal tier, then with --robust the samples failing, then J or the
 violations) is checked on made-up evaluations against the order it documents, and the
@@ -62,6 +64,7 @@ def tune_text(extra: str = "") -> str:
     return (
         text[:i]
         + """[requirements]
+min_time_scale_separation = 0.01
 max_pole_real = -1.0
 max_tilt_deg = 20.0
 max_final_error = 0.1
@@ -483,3 +486,194 @@ def test_cli_unmeetable_robust_requirement_exits_1_naming_it(tmp_path):
     assert f.read_text(encoding="utf-8") == before
     text = runner.invoke(app, ["tune", "--config", str(f), "--budget", "20", "--seed", "1"])
     assert text.exit_code == 1 and "min_recoverable_tilt_deg" in text.stdout
+
+
+# --- the design rules hold in the search (issue 19.3) and what the result says (19.20) -------
+
+
+def _unrelaxed() -> str:
+    text = tune_text()
+    assert "min_time_scale_separation = 0.01\n" in text
+    return text.replace("min_time_scale_separation = 0.01\n", "")
+
+
+def test_tune_holds_the_design_rules():
+    """Without min_time_scale_separation in [requirements] the 3x rule of `balbot design` judges every
+    candidate (a candidate passes only when its separation, computed by the pipeline, is >= 3); a config
+    that writes its own limit relaxes it."""
+    from balbot_cli.pipeline import design_of
+    from balbot_cli.tune.evaluate import with_design_rules
+
+    plain = loads_config(_unrelaxed())
+    judged = with_design_rules(plain)
+    assert judged.requirements.get("min_time_scale_separation") == 3.0
+    space = search_space(plain, ("inner", "yaw", "outer"))
+    rng = np.random.default_rng(5)
+    lo, hi = np.array(space.bounds).T
+    cands = [space.decode(lo + rng.random(lo.size) * (hi - lo)) for _ in range(6)]
+    fast_outer = Candidate(poles=(-2.0, -3.0, -4.0), yaw_k=8.0, outer=replace(plain.controller.outer, a1=2.0, a2=4.0))
+    ratios = []
+    for c, ev in zip([*cands, fast_outer], evaluate_candidates(judged, [*cands, fast_outer]), strict=True):
+        ratio = design_of(candidate_config(plain, c)).separation.ratio
+        ratios.append(ratio)
+        (sep,) = [x for x in ev.checks if x.name == "min_time_scale_separation"]
+        assert sep.value == pytest.approx(ratio) and sep.limit == 3.0 and sep.passed == (ratio >= 3.0)
+        assert not ev.passed or ratio >= 3.0
+    assert min(ratios) < 3.0 < max(ratios)  # both sides of the rule were judged
+    relaxed = loads_config(
+        _unrelaxed().replace("[requirements]\n", "[requirements]\nmin_time_scale_separation = 1.5\n")
+    )
+    assert with_design_rules(relaxed) == relaxed
+    (ev,) = evaluate_candidates(with_design_rules(relaxed), [fast_outer])
+    (sep,) = [x for x in ev.checks if x.name == "min_time_scale_separation"]
+    assert sep.limit == 1.5 and sep.passed == (ratios[-1] >= 1.5)
+
+
+@pytest.mark.slow
+def test_a_tuned_result_holds_the_design_rule_design_warns_about(tmp_path):
+    """The default robot (2.5x as configured, no min_time_scale_separation in [requirements]): tune's best
+    gains hold the 3x rule, computed independently by `balbot design` on the written file, which then
+    warns about nothing."""
+    f = tmp_path / "robot.toml"
+    f.write_text(default_config_text(), encoding="utf-8")
+    res = runner.invoke(
+        app, ["tune", "--config", str(f), "--budget", "400", "--seed", "0", "--json", "--write", str(f)]
+    )
+    assert res.exit_code == 0, res.output
+    best = {c["label"]: c for c in json.loads(res.stdout)["best"]["checks"]}
+    sep = best["design: min_time_scale_separation"]
+    assert sep["passed"] and sep["limit"] == 3.0 and sep["value"] >= 3.0
+    assert "min_time_scale_separation" not in f.read_text(encoding="utf-8")  # the rule is not written
+    d = runner.invoke(app, ["design", "--config", str(f), "--json"])
+    assert d.exit_code == 0 and "time-scale separation" not in d.stderr, d.stderr
+    assert json.loads(d.stdout)["separation"]["ratio"] == pytest.approx(sep["value"], rel=1e-9)
+
+
+def test_design_warns_at_the_config_s_own_separation_limit(tmp_path):
+    text = default_config_text()  # 2.5x: below the rule's 3x
+    f = tmp_path / "c.toml"
+    f.write_text(text, encoding="utf-8")
+    assert "time-scale separation 2.5x < 3x" in runner.invoke(app, ["design", "-c", str(f)]).stderr
+    f.write_text(text.replace("[requirements]\n", "[requirements]\nmin_time_scale_separation = 2.0\n"))
+    r = runner.invoke(app, ["design", "-c", str(f)])
+    assert r.exit_code == 0 and r.stderr == "" and "(want >= 2x)" in r.stdout
+
+
+def test_binding_leaves_out_limits_met_at_their_floor():
+    from balbot_cli.gate.check import Check
+    from balbot_cli.present.tune_text import binding
+
+    zero = Check(name="max_saturated_time", scope="scenario:line", value=0.0, limit=0.0, unit="s", passed=True)
+    close = Check(name="max_tilt_deg", scope="scenario:line", value=14.8, limit=15.0, unit="deg", passed=True)
+    far = Check(name="max_torque", scope="scenario:line", value=1.0, limit=5.0, unit="N m", passed=True)
+    cand = Candidate(poles=None, yaw_k=8.0, outer=loads_config(tune_text()).controller.outer)
+    ev = Evaluation(candidate=cand, gains=None, checks=(zero, close, far), complete=True, objective=1.0)
+    assert binding(ev) == [close]
+    ev = replace(ev, checks=(zero, far))
+    assert binding(ev) == [far]  # the tightest real one when none is within 5 %
+
+
+def test_the_result_table_keeps_a_space_between_its_columns(nominal):
+    from balbot_cli.present.tune_text import result_text
+
+    text = result_text(nominal, "t.toml")
+    (poles,) = [line for line in text.splitlines() if line.startswith("poles")]
+    assert poles.startswith("poles        ") and "(as configured) " in poles  # start | best
+    for z in nominal.best.candidate.poles:
+        assert f"{complex(z).real:.4g}" in poles
+    for line in text.splitlines()[5:]:  # the table: no two cells run together
+        assert ")-" not in line and "j-" not in line.replace("j, -", "")
+
+
+def test_an_infinite_margin_reads_as_every_output_shows_it(nominal):
+    """A lower gain margin the loop does not limit (None, compared by size) reads -inf dB in tune's
+    table, check's text, the summary and JUnit, as analyze and the report show it (-∞, numfmt.fmt_margin);
+    an upper margin or a never-settled run reads inf."""
+    from balbot_cli.gate.check import Check
+    from balbot_cli.present.tune_text import result_text
+
+    lower = Check(
+        name="min_gain_margin_db (lower)", scope="yaw_loop", value=None, limit=6.0, unit="dB", passed=True,
+        relation="|x| >=",
+    )  # fmt: skip
+    upper = replace(lower, name="min_gain_margin_db (upper)", relation=">=")
+    assert lower.shown_value() == "-inf dB" and lower.describe() == "|-inf dB| >= 6 dB"
+    assert upper.shown_value() == "inf dB" and upper.describe() == "inf dB >= 6 dB"
+    best = replace(nominal.best, checks=(*nominal.best.checks, lower, upper))
+    text = result_text(replace(nominal, best=best), "t.toml")
+    (row,) = [line for line in text.splitlines() if "yaw_loop: min_gain_margin_db (lower)" in line]
+    assert "| PASS -inf dB" in row
+    (row,) = [line for line in text.splitlines() if "yaw_loop: min_gain_margin_db (upper)" in line]
+    assert "| PASS inf dB" in row
+
+
+@pytest.mark.slow
+def test_the_starting_gains_robust_fraction_is_shown(cfg):
+    from balbot_cli.present.tune_text import result_json, result_text
+
+    r = tune(cfg, budget=10, seed=0, robust=True)
+    assert not r.start.nominal_passed and r.start.robust is not None  # counted, though it fails nominally
+    assert r.start.robust == (count_passing(cfg, 12), 12)
+    (row,) = [line for line in result_text(r, "t.toml").splitlines() if line.startswith("--robust")]
+    assert f"{r.start.robust[0]} of 12" in row and "samples meeting every requirement (of 12)" in row
+    assert json.loads(result_json(r))["start"]["robust_fraction"] == r.start.robust[0] / 12
+
+
+def _firmware_tune_config():
+    from pathlib import Path
+
+    fw = Path(__file__).resolve().parents[1] / "examples" / "firmware.toml"
+    text = fw.read_text(encoding="utf-8").replace("duration = 20.0", "duration = 4.0")
+    return loads_config(text, str(fw), fw.parent)
+
+
+@pytest.mark.slow
+def test_a_firmware_config_is_searched_on_the_compiled_firmware_kernel(monkeypatch):
+    """Candidates of a [firmware] config run on the firmware batch kernel (balbot robust's), every check as
+    the single firmware run of the same candidate gives it, to robust's tolerance (test_batch.TOL relative,
+    10 x for the requested torque). The candidates are tuned versions of the example's design (each gain
+    0.7-1.4 x); far out in the box, at gains that saturate the motor on encoder noise, a run is chaotic:
+    the single run itself moves by 10 % between rtol 1e-8 and 1e-7, and only the full pipeline's
+    confirmation of the result (which re-runs the chosen gains) can judge it."""
+    from test_batch import TOL
+
+    import balbot_cli.simulation.firmware_batch as fb
+
+    cfg = _firmware_tune_config()
+    rng = np.random.default_rng(7)
+    o = cfg.controller.outer
+    cands = [Candidate(poles=None, yaw_k=cfg.controller.yaw.k, outer=o)]
+    for _ in range(3):
+        f = rng.uniform(0.7, 1.4, 7)
+        poles = tuple(complex(p * k) for p, k in zip((-4.0, -6.0, -8.0), f[:3], strict=True))
+        cands.append(
+            Candidate(poles=poles, yaw_k=8.0 * f[3], outer=replace(o, a1=o.a1 * f[4], a2=o.a2 * f[5], a3=o.a3 * f[6]))
+        )
+    calls = []
+    real = fb.simulate_firmware_batch
+    monkeypatch.setattr(fb, "simulate_firmware_batch", lambda **kw: calls.append(len(kw["laws"])) or real(**kw))
+    batch = evaluate_candidates(cfg, cands, engine="batch")
+    assert sum(calls) == len(cands) * len(cfg.scenarios)  # every candidate's every scenario, on the kernel
+    calls.clear()
+    single = evaluate_candidates(cfg, cands, engine="single")
+    assert not calls
+    compared = set()
+    for a, b in zip(batch, single, strict=True):
+        assert not a.error and a.passed == b.passed and a.objective == pytest.approx(b.objective, rel=TOL)
+        for x, y in zip(a.checks, b.checks, strict=True):
+            assert x.label == y.label and x.passed == y.passed
+            if x.measured and isinstance(x.value, float) and isinstance(y.value, float):
+                tol = 10 * TOL if x.name == "max_torque" else TOL
+                assert abs(x.value - y.value) <= tol * max(1.0, abs(y.value)), x.label
+                compared.add(x.name)
+    assert {"max_tilt_deg", "max_final_error", "max_torque"} <= compared
+
+
+@pytest.mark.slow
+def test_tune_of_a_firmware_config_says_the_compiled_firmware_loop_ran():
+    from balbot_cli.present.tune_text import result_json, result_text
+
+    r = tune(_firmware_tune_config(), budget=6, seed=0)
+    assert r.engine == "batch" and r.model == "firmware"
+    assert "engine batch: the compiled firmware loop" in result_text(r, "fw.toml")
+    assert json.loads(result_json(r))["model"] == "firmware"

@@ -24,6 +24,7 @@ from balbot_cli.cli import app
 from balbot_cli.config import load_config
 from balbot_cli.numfmt import NOT_APPLICABLE, fmt_num
 from balbot_cli.present.render import FigureWorkers
+from balbot_cli.tune.evaluate import DESIGN_RULES
 from balbot_cli.tune.search import tune
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -143,7 +144,10 @@ def test_check_report_and_tune_give_the_same_rows_and_verdict(name, tmp_path, mo
     reported, report_passed = report_rows(path, tmp_path / "r.html", monkeypatch)
     assert reported == checked and report_passed == passed
     tuned, tune_passed = tune_rows(path)
-    assert tuned == checked and tune_passed == passed
+    # tune judges the design rules balbot design warns about besides (the configs set none of them)
+    rules = [r for r in tuned if r[1] in DESIGN_RULES]
+    assert [r for r in tuned if r[1] not in DESIGN_RULES] == checked
+    assert [r[1] for r in rules] == list(DESIGN_RULES) and tune_passed == (passed and all(r[2] for r in rules))
     judged = load_config(path).requirements
     robust = [k for k in ROBUST if judged.get(k) is not None]
     assert [row[1] for row in checked if row[0] == "robust"] == robust
@@ -201,6 +205,8 @@ def test_a_check_of_the_config_itself_is_a_row_of_every_verdict(tmp_path, monkey
     reported, report_passed = report_rows(path, tmp_path / "r.html", monkeypatch)
     assert reported == checked and not report_passed
     tuned, tune_passed = tune_rows(path)
-    assert tuned == checked and not tune_passed
+    # tune judges the design rules balbot design warns about too (the config sets none of them)
+    assert [r for r in tuned if r[1] not in DESIGN_RULES] == checked and not tune_passed
+    assert [r[1] for r in tuned if r[0] == "design"] == ["max_pole_real", *DESIGN_RULES]
     res = runner.invoke(app, ["check", "--config", str(path)])
     assert "balbot: warning: the delay is below the step" in res.stderr

@@ -13,7 +13,7 @@ from ..controller import InnerGains, OuterLoop
 from ..model import RobotParams
 from .inner import Coefficients, characteristic_coefficients, check_gains, closed_loop_poles, inner_loop_gains
 from .lqr import LqrWeights, lqr_design
-from .separation import Separation, time_scale_separation
+from .separation import SEPARATION_FACTOR, Separation, time_scale_separation
 from .yaw import yaw_pole
 
 __all__ = ["DesignResult", "judge_design"]
@@ -78,6 +78,7 @@ def judge_design(
     outer: OuterLoop,
     v_r: float,
     source: str = "",
+    required: float = SEPARATION_FACTOR,
 ) -> DesignResult:
     """Gains, achieved poles, yaw pole and time-scale separation of a design.
 
@@ -100,6 +101,9 @@ def judge_design(
         Tracking speed the outer rate is judged at, m/s.
     source : str
         Name of the design's origin, for messages.
+    required : float
+        The time-scale separation wanted (:data:`~balbot_cli.design.SEPARATION_FACTOR`,
+        or the config's ``min_time_scale_separation``).
 
     Raises
     ------
@@ -124,7 +128,7 @@ def judge_design(
         check_gains(robot, gains)
     achieved = tuple(complex(z) for z in closed_loop_poles(robot, gains))
     yp = yaw_pole(yaw_k)
-    sep = time_scale_separation(robot, gains, yaw_k, outer, v_r)
+    sep = time_scale_separation(robot, gains, yaw_k, outer, v_r, required=required)
     return DesignResult(
         source=source,
         robot=robot,

@@ -6,6 +6,7 @@ The checks themselves are made by :mod:`.requirements` (the nominal ones),
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from ..numfmt import fmt_quantity
@@ -82,15 +83,22 @@ class Check:
         """The relation that must hold."""
         return self.relation
 
+    def shown_value(self) -> str:
+        """The value with its unit as every output shows it: ``None`` (no margin: the loop tolerates any
+        change) reads ``inf``, or ``-inf`` for a size compared (a lower gain margin, negative dB), the
+        margin formatting rule of :func:`~balbot_cli.numfmt.fmt_margin` in plain text."""
+        if self.value is None and self.relation == "|x| >=":
+            return fmt_value(-math.inf, self.unit)
+        return fmt_value(self.value, self.unit)
+
     def describe(self) -> str:
         """What was compared, in words that agree with the verdict."""
         if not self.measured:
             return self.detail
         limit = fmt_value(self.limit, self.unit)
         if self.relation == "|x| >=":
-            shown = f"-inf {self.unit}" if self.value is None else fmt_value(self.value, self.unit)
-            return f"|{shown}| >= {limit}"
-        return f"{fmt_value(self.value, self.unit)} {self.relation} {limit}"
+            return f"|{self.shown_value()}| >= {limit}"
+        return f"{self.shown_value()} {self.relation} {limit}"
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -15,6 +15,7 @@ from ..analysis import Analysis, FirmwareModel, analyze, firmware_model
 from ..config import Config, Scenario
 from ..controller import ControlLaw, InnerGains
 from ..design import (
+    SEPARATION_FACTOR,
     DesignResult,
     LqrWeights,
     acceleration_feedforward,
@@ -133,7 +134,14 @@ def design_of(config: Config, poles: Iterable[complex] | None = None, *, lqr: Lq
         LQR weights to use instead of the config's inner-loop table.
     """
     c = config.controller
-    common = dict(yaw_k=c.yaw.k, outer=c.outer, v_r=tracking_speed(config)[0], source=config.source)
+    required = config.requirements.get("min_time_scale_separation")
+    common = dict(
+        yaw_k=c.yaw.k,
+        outer=c.outer,
+        v_r=tracking_speed(config)[0],
+        source=config.source,
+        required=SEPARATION_FACTOR if required is None else required,  # the rule, or the config's own limit
+    )
     if poles is not None and lqr is not None:
         raise ValueError("give poles or lqr, not both")
     if poles is not None:

@@ -243,7 +243,7 @@ def junit_xml(gate: GateResult, source: str, elapsed_s: float = 0.0) -> str:
                 fail.text = (
                     c.detail
                     if not c.measured
-                    else f"value {fmt_value(c.value, c.unit)}, limit {c.relation} {fmt_value(c.limit, c.unit)}"
+                    else f"value {c.shown_value()}, limit {c.relation} {fmt_value(c.limit, c.unit)}"
                 )
             else:
                 out = ET.SubElement(case, "system-out")
@@ -309,7 +309,7 @@ def _md_rows(checks: Sequence[Check]) -> list[str]:
     lines = ["| | requirement | scope | value | limit |", "|---|---|---|---|---|"]
     for c in checks:
         mark = "✅" if c.passed else "❌"
-        value = fmt_value(c.value, c.unit) if c.measured else c.detail
+        value = c.shown_value() if c.measured else c.detail
         if c.relation == "|x| >=" and c.measured:
             value = f"|{value}|"
         lim = f"{c.relation.replace('|x| ', '')} {fmt_value(c.limit, c.unit)}"

@@ -7,6 +7,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from ..numfmt import NOT_APPLICABLE, fmt_complex, fmt_quantity
 from ..tune.rank import Evaluation
 from ..tune.search import TuneResult
 
@@ -47,10 +48,16 @@ def _check_dict(c: Any) -> dict[str, Any]:
 
 
 def binding(ev: Evaluation, within: float = 0.05) -> list[Any]:
-    """The checks of ``ev`` within ``within`` (relative) of their limit, tightest first (at least one)."""
+    """The checks of ``ev`` within ``within`` (relative) of their limit, tightest first (at least one).
+
+    A limit of 0 met by a value of 0 (``max_saturated_time = 0`` and no saturation) is met at
+    the figure's own floor, not approached by the gains: it binds nothing and is left out.
+    """
     rows = []
     for c in ev.all_checks:
         if c.value is None or not c.passed or isinstance(c.value, bool):
+            continue
+        if c.value == 0.0 and c.limit == 0.0:
             continue
         slack = abs(c.value - c.limit) / max(abs(c.limit), 1e-9)
         rows.append((slack, c))
@@ -80,6 +87,7 @@ def result_json(result: TuneResult, written: Path | None = None) -> str:
         "max_pole_real": result.space.max_pole_real,
         "seed": result.seed,
         "engine": result.engine,
+        "model": result.model,
         "evaluations": result.evaluations,
         "stopped": result.stopped,
         "passed": result.best.passed and result.confirmed,
@@ -105,21 +113,28 @@ def _groups(result: TuneResult) -> set[str]:
 
 
 def _fmt(v: Any, unit: str = "") -> str:
-    if v is None:
-        return "inf"
     if isinstance(v, bool):
         return str(v)
-    return f"{v:.4g}" + (f" {unit}" if unit else "")
+    return fmt_quantity(v, unit)
 
 
 def poles_text(ev: Evaluation) -> str:
+    """The candidate's inner poles (``(as configured)`` for the config's own inner loop)."""
     if ev.candidate.poles is None:
         return "(as configured)"
-    out = []
-    for z in ev.candidate.poles:
-        z = complex(z)
-        out.append(f"{z.real:.4g}" if z.imag == 0 else f"{z.real:.4g}{z.imag:+.4g}j")
-    return ", ".join(out)
+    return ", ".join(fmt_complex(complex(z)) for z in ev.candidate.poles)
+
+
+def _row(label: str, start: str, best: str) -> str:
+    """One line of the start/best table: a space between the columns however wide a cell is."""
+    return f"{label:<12} {start:>23} {best:>23}"
+
+
+def _engine(result: TuneResult) -> str:
+    """What ran each candidate's scenarios."""
+    if result.model == "firmware":
+        return "batch: the compiled firmware loop" if result.engine == "batch" else "single: the firmware loop"
+    return result.engine
 
 
 def result_text(result: TuneResult, source: str) -> str:
@@ -127,11 +142,11 @@ def result_text(result: TuneResult, source: str) -> str:
     s, b = result.start, result.best
     lines = [
         f"balbot tune: {source}",
-        f"searched {', '.join(result.space.names)} (seed {result.seed}, engine {result.engine}); "
+        f"searched {', '.join(result.space.names)} (seed {result.seed}, engine {_engine(result)}); "
         f"every pole left of {result.space.max_pole_real:g} 1/s",
         f"{result.evaluations} evaluations; stopped: {result.stopped}",
         "",
-        f"{'':<12}{'start':>24}{'best':>24}",
+        _row("", "start", "best"),
     ]
     gs, gb = _gain_rows(s), _gain_rows(b)
     for key, unit in (
@@ -144,15 +159,19 @@ def result_text(result: TuneResult, source: str) -> str:
         ("a3", "1/s"),
         ("a0", "1/s"),
     ):
-        lines.append(f"{key:<12}{_fmt(gs[key], unit):>24}{_fmt(gb[key], unit):>24}")
-    lines.append(f"{'poles':<12}{poles_text(s):>24}{poles_text(b):>24}")
-    obj_s = _fmt(s.objective) if math.isfinite(s.objective) else "-"
-    obj_b = _fmt(b.objective) if math.isfinite(b.objective) else "-"
-    lines.append(f"{'objective J':<12}{obj_s:>24}{obj_b:>24}")
-    if s.robust_fraction is not None or b.robust_fraction is not None:
-        rs = "-" if s.robust_fraction is None else f"{s.robust_fraction:.3f}"
-        rb = "-" if b.robust_fraction is None else f"{b.robust_fraction:.3f}"
-        lines.append(f"{'robust frac.':<12}{rs:>24}{rb:>24}")
+        lines.append(_row(key, _fmt(gs[key], unit), _fmt(gb[key], unit)))
+    lines.append(_row("poles", poles_text(s), poles_text(b)))
+    obj_s = _fmt(s.objective) if math.isfinite(s.objective) else NOT_APPLICABLE
+    obj_b = _fmt(b.objective) if math.isfinite(b.objective) else NOT_APPLICABLE
+    lines.append(_row("objective J", obj_s, obj_b))
+    if s.robust is not None or b.robust is not None:
+        n = (s.robust or b.robust or (0, 0))[1]
+
+        def frac(ev: Evaluation) -> str:
+            # only a candidate meeting the nominal requirements is swept (the best failing one is not)
+            return "not swept" if ev.robust is None else f"{ev.robust[0]} of {ev.robust[1]}"
+
+        lines.append(_row("--robust", frac(s), frac(b)) + f"  samples meeting every requirement (of {n})")
     lines.append("")
     lines.append("requirements (start | best):")
     by_label = {c.label: c for c in b.all_checks}
@@ -164,8 +183,8 @@ def result_text(result: TuneResult, source: str) -> str:
 
         def cell(c: Any) -> str:
             if c is None:
-                return "-"
-            return f"{'PASS' if c.passed else 'FAIL'} {_fmt(c.value, c.unit)}"
+                return NOT_APPLICABLE
+            return f"{'PASS' if c.passed else 'FAIL'} {c.shown_value()}"
 
         limit = cs or cb
         lim = f"{limit.op} {_fmt(limit.limit, limit.unit)}" if limit is not None else ""

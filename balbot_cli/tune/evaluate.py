@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from ..catalogue import keys
+from ..catalogue import keys, requirement
 from ..config import Config
 from ..controller import OuterLoop
 from ..errors import BalbotError
@@ -33,6 +33,7 @@ from .rank import Evaluation, scored
 from .space import Candidate, candidate_config
 
 __all__ = [
+    "DESIGN_RULES",
     "ENGINES",
     "ROBUST_REQUIREMENTS",
     "TuneJob",
@@ -44,6 +45,7 @@ __all__ = [
     "objective_of",
     "robust_requirements",
     "split_parts",
+    "with_design_rules",
 ]
 
 ENGINES = ("batch", "single")
@@ -74,6 +76,22 @@ class TuneJob:
     engine: str = "batch"
     samples: int | None = None
     memo: dict[tuple[float, float, float, float], Loops] = field(default_factory=dict, compare=False, repr=False)
+
+
+DESIGN_RULES = ("min_time_scale_separation",)
+"""The rules ``balbot design`` warns about that the poles' box does not already hold (every
+searched pole lies left of ``max_pole_real``, :mod:`.space`): as requirements at their
+catalogue defaults (the inner loop 3x faster than the outer), unless the config sets them."""
+
+
+def with_design_rules(config: Config) -> Config:
+    """``config`` with :data:`DESIGN_RULES` as requirements, at their defaults, where it sets none of
+    its own; a config that writes one (``min_time_scale_separation = 1.5``, say) relaxes it explicitly."""
+    missing = {k: requirement(k).default for k in DESIGN_RULES if config.requirements.get(k) is None}
+    if not missing:
+        return config
+    limits = config.requirements.limits.updated(**missing)
+    return replace(config, requirements=replace(config.requirements, limits=limits))
 
 
 def robust_requirements(config: Config) -> tuple[str, ...]:
@@ -109,8 +127,20 @@ def objective_of(config: Config, summary: Summary) -> float:
 def _scenario_runs_batch(
     config: Config, cands: Sequence[Candidate], laws: Sequence[Any]
 ) -> list[dict[str, ScenarioSummary]]:
-    """Scenario summaries of each candidate on the batch engine (grouped by outer gains)."""
+    """Scenario summaries of each candidate on a compiled batch engine (grouped by outer gains): the
+    continuous loop's, or with ``[firmware]`` the firmware loop's (the kernel ``balbot robust`` runs,
+    :func:`~balbot_cli.simulation.firmware_batch.simulate_firmware_batch`: the sampled controller, its
+    delay, the sensors and the motor, each row as the single firmware run to 1e-6)."""
     from ..simulation.batch import ReferenceSpec, simulate_batch
+    from ..simulation.firmware_batch import simulate_firmware_batch
+
+    def run(ls: list[Any], spec: ReferenceSpec, x0: np.ndarray, duration: float) -> Any:
+        if config.firmware is None:
+            return simulate_batch(laws=ls, reference=spec, x0=x0, duration=duration, settings=config.simulation)
+        return simulate_firmware_batch(
+            laws=ls, reference=spec, x0=x0, duration=duration, settings=config.simulation,
+            firmware=config.firmware, sensors=config.sensors, motor=config.motor,
+        )  # fmt: skip
 
     out: list[dict[str, ScenarioSummary]] = [{} for _ in cands]
     groups: dict[OuterLoop, list[int]] = {}
@@ -120,13 +150,7 @@ def _scenario_runs_batch(
         spec = ReferenceSpec(kind=scen.reference, options=scen.options)
         x0 = scenario_initial_state(config, scen)
         for idx in groups.values():
-            res = simulate_batch(
-                laws=[laws[i] for i in idx],
-                reference=spec,
-                x0=np.repeat(x0[None, :], len(idx), axis=0),
-                duration=scen.duration,
-                settings=config.simulation,
-            )
+            res = run([laws[i] for i in idx], spec, np.repeat(x0[None, :], len(idx), axis=0), scen.duration)
             for row, i in enumerate(idx):
                 if int(res.status[row]) != 0:
                     raise _EngineFailure(
@@ -164,8 +188,8 @@ def evaluate_candidates(
     cands : sequence of Candidate
         The candidates.
     engine : str
-        ``batch`` or ``single`` (:data:`ENGINES`); a ``[firmware]`` config always runs
-        ``single`` (the batch engine runs the ideal continuous loop only).
+        ``batch`` or ``single`` (:data:`ENGINES`); with ``[firmware]`` ``batch`` is the
+        compiled firmware loop, ``single`` the Python one.
     cache : dict or None
         Loop summaries by (k10, k11, k20, k): the loops of :func:`analyze_config` depend
         on nothing else, so a search that leaves the inner and yaw gains alone analyses
@@ -173,8 +197,6 @@ def evaluate_candidates(
     """
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
-    if config.firmware is not None:
-        engine = "single"
     limits, scens = gate_limits(config), config.scenarios
     results: list[Evaluation | None] = [None] * len(cands)
     cfgs: list[Config] = []
@@ -325,13 +347,14 @@ def evaluate_part(job: TuneJob, cands: Sequence[Candidate]) -> list[Evaluation]:
     return evs
 
 
-def confirmed(config: Config, cand: Candidate, samples: int | None = None) -> Evaluation:
+def confirmed(config: Config, cand: Candidate, samples: int | None = None, *, always: bool = False) -> Evaluation:
     """A candidate judged as ``balbot check`` judges it: :func:`run_pipeline` and the gate's
     :func:`~balbot_cli.gate.verdict.verdict` (every check, the robust ones included).
 
     With ``samples`` (``--robust``) a nominally feasible candidate is also counted on that
-    many ``[uncertainty]`` samples; when they are the samples the verdict's
-    ``min_robust_fraction`` sweeps, one sweep serves both.
+    many ``[uncertainty]`` samples, and with ``always`` a failing one too (the starting
+    gains, shown beside the best: the count ranks nothing outside tier 0); when they are
+    the samples the verdict's ``min_robust_fraction`` sweeps, one sweep serves both.
     """
     cfg = candidate_config(config, cand)
     n = samples or 0
@@ -352,7 +375,7 @@ def confirmed(config: Config, cand: Candidate, samples: int | None = None) -> Ev
         objective=objective_of(cfg, judged.summary),
         robust_checks=tuple(c for c in judged.checks if c.scope == "robust"),
     )
-    if samples is None or not ev.nominal_passed:  # only a nominally feasible candidate is counted
+    if samples is None or not (ev.nominal_passed or always):  # a nominally feasible candidate is counted
         return scored(ev, n)
     evidence = judged.robustness
     if sweep is not None and evidence is not None and evidence.summary is not None:

@@ -49,7 +49,7 @@ class Evaluation:
     robust : tuple of (int, int) or None
         ``(samples meeting every requirement, samples)`` of the ``[uncertainty]`` sweep
         with this candidate's gains (``robust`` only, and only for a candidate meeting
-        every requirement nominally; ``None`` otherwise).
+        every requirement nominally, or the starting gains; ``None`` otherwise).
     robust_checks : tuple or None
         The checks of the robust requirements (:data:`ROBUST_REQUIREMENTS`, judged as
         ``balbot check`` judges them, only for a candidate meeting every nominal

@@ -52,11 +52,12 @@ cluster, the executor of ``balbot robust`` too). A candidate's evaluation depend
 nothing but the candidate (the batch engine's rows are independent, the loop cache is a
 memo), so the result is the same, bit for bit, for any ``parts`` and any executor.
 
-Simulation engines (:data:`ENGINES`): ``batch`` runs the scenarios on the compiled batch
-engine (:mod:`balbot_cli.simulation.batch`, the ideal continuous loop, many candidates
-with the same outer gains in one call); ``single`` uses :func:`~balbot_cli.pipeline.simulate_scenario` (also
-the firmware-faithful loop of a ``[firmware]`` config, which the batch engine does not
-model). The best candidates are finally confirmed by the gate's verdict of the full
+Simulation engines (:data:`ENGINES`): ``batch`` runs the scenarios on a compiled batch
+engine, many candidates with the same outer gains in one call: the ideal continuous loop
+(:mod:`balbot_cli.simulation.batch`) or, for a ``[firmware]`` config, the firmware-faithful
+loop (:mod:`balbot_cli.simulation.firmware_batch`, the kernel of ``balbot robust``);
+``single`` uses :func:`~balbot_cli.pipeline.simulate_scenario` one candidate at a time.
+The best candidates are finally confirmed by the gate's verdict of the full
 pipeline (:func:`~.evaluate.confirmed`: exactly what ``balbot check`` runs and judges)
 and the first that passes there is the result.
 """
@@ -73,7 +74,16 @@ import numpy as np
 from ..config import Config
 from ..errors import ConfigError
 from ..pipeline.executor import Executor, InProcess
-from .evaluate import ENGINES, TuneJob, confirmed, count_passing, evaluate_candidates, evaluate_part, split_parts
+from .evaluate import (
+    ENGINES,
+    TuneJob,
+    confirmed,
+    count_passing,
+    evaluate_candidates,
+    evaluate_part,
+    split_parts,
+    with_design_rules,
+)
 from .rank import TIER_ERROR, TIER_FAILS, TIER_PASSES, TIER_ROBUST, Evaluation, fitness, rank_key, scored
 from .space import DEFAULT_MAX_POLE_REAL, Candidate, SearchSpace, candidate_config, pair_and_real, search_space
 
@@ -129,6 +139,9 @@ class TuneResult:
     fitnesses : tuple of float
         The fitness of every candidate evaluated, in the order of evaluation (the
         fingerprint of the search: equal, bit for bit, for any executor and parts).
+    model : str
+        The loop the scenarios ran in: ``continuous``, or ``firmware`` (a ``[firmware]``
+        config: the compiled firmware kernel with ``batch``, the Python loop with ``single``).
     """
 
     start: Evaluation
@@ -141,6 +154,7 @@ class TuneResult:
     seed: int
     engine: str
     history: tuple[float, ...] = field(default=())
+    model: str = "continuous"
     fitnesses: tuple[float, ...] = field(default=())
 
     @property
@@ -175,6 +189,9 @@ def tune(
     ----------
     config : Config
         The config to tune (its ``[tune]`` table gives the defaults of the options below).
+        The design rules ``balbot design`` warns about hold as requirements
+        (:func:`~.evaluate.with_design_rules`: the time-scale separation >= 3 unless
+        ``[requirements]`` sets ``min_time_scale_separation`` itself).
         Its robust requirements (``min_robust_fraction``, ``min_recoverable_tilt_deg``)
         are judged as ``balbot check`` judges them on every candidate meeting the
         nominal ones: a candidate failing one is not feasible, it ranks after every
@@ -219,6 +236,7 @@ def tune(
     """
     from scipy.optimize import differential_evolution
 
+    config = with_design_rules(config)  # the rules balbot design warns about hold, unless the config relaxes them
     t = config.tune
     vary = tuple(t.vary if vary is None else vary)
     budget = int(t.budget if budget is None else budget)
@@ -235,9 +253,9 @@ def tune(
             raise ConfigError(f"{config.source}: no [uncertainty] table: nothing varies (see balbot robust --help)")
         counted = int(config.uncertainty.samples if samples is None else samples)
     n = counted or 0
-    start = confirmed(
-        config, Candidate(poles=None, yaw_k=config.controller.yaw.k, outer=config.controller.outer), counted
-    )
+    # the starting gains' count is shown beside the best even when they fail nominally
+    as_configured = Candidate(poles=None, yaw_k=config.controller.yaw.k, outer=config.controller.outer)
+    start = confirmed(config, as_configured, counted, always=True)
     run_parts = executor if executor is not None else InProcess()
     parts = (1 if run_parts.workers == 1 else 2 * run_parts.workers) if parts is None else parts
     if parts < 1:
@@ -329,7 +347,8 @@ def tune(
         stopped=stopped,
         space=space,
         seed=seed,
-        engine="single" if config.firmware is not None else engine,
+        engine=engine,
+        model="continuous" if config.firmware is None else "firmware",
         history=tuple(history),
         fitnesses=tuple(e.fitness for e in seen),
     )
