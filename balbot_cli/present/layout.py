@@ -24,7 +24,33 @@ from typing import Any
 
 from matplotlib.ticker import LogFormatter
 
-__all__ = ["PlainLogFormatter", "log_minor_grid", "plain_log_ticks", "set_margins", "superscript_log"]
+__all__ = [
+    "MIN_TEXT_PT",
+    "REPORT_COLUMN_IN",
+    "REPORT_WIDE_IN",
+    "PlainLogFormatter",
+    "log_minor_grid",
+    "plain_log_ticks",
+    "set_margins",
+    "shown_pt",
+    "superscript_log",
+]
+
+MIN_TEXT_PT = 8.0
+"""The smallest text of a figure as the report shows it, pt."""
+REPORT_COLUMN_IN = 6.0
+"""Width of a figure in the report's two columns (``reports/templates/report.css``: a 76rem page,
+two columns of about 36rem at 16 px/rem and 96 px/in), in; a figure no wider is not scaled down."""
+REPORT_WIDE_IN = 10.0
+"""Width of a wide figure in the report (``max-width: 60rem``), in."""
+
+
+def shown_pt(fontsize: float, figure_width_in: float, *, wide: bool = False) -> float:
+    """The size text of ``fontsize`` pt shows at in the report, where a figure wider than its
+    slot (:data:`REPORT_COLUMN_IN`, :data:`REPORT_WIDE_IN`) is scaled down to it, pt."""
+    slot = REPORT_WIDE_IN if wide else REPORT_COLUMN_IN
+    return fontsize * min(1.0, slot / figure_width_in)
+
 
 _SUPERSCRIPT = str.maketrans("-0123456789", "\u207b\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079")
 

@@ -16,7 +16,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from ..analysis import Analysis, LoopAnalysis, Margins, RootLocus, frequency_grid, frequency_response, nyquist_curve
-from .layout import log_minor_grid, plain_log_ticks, set_margins
+from ..numfmt import NOT_APPLICABLE, fmt_margin, fmt_num
+from .layout import MIN_TEXT_PT, log_minor_grid, plain_log_ticks, set_margins
 
 __all__ = ["FIGURE_NAMES", "figure_png", "make_figure", "make_figures", "save_figure"]
 
@@ -31,14 +32,14 @@ FIGURE_NAMES: tuple[str, ...] = (
 """File names :func:`make_figures` produces (in this order)."""
 
 _GAIN_UNITS = {"kappa": "", "k10": "N m/rad", "k11": "N m s/rad", "k20": "N m s/m", "yaw": "1/s"}
+_LOCUS_PT = 9.0
+"""Text of the root loci: the tilt loci (11 in) show at 10 in in the report, 9 pt as 8.2 pt."""
 _CONT = "tab:blue"
 _SAMP = "tab:orange"
 
 
 def _fmt(x: float | None, unit: str = "", digits: int = 3) -> str:
-    if x is None:
-        return "inf"
-    return f"{x:.{digits}g}{(' ' + unit) if unit else ''}"
+    return fmt_margin(x, unit, digits=digits)
 
 
 def _new(figsize: tuple[float, float]) -> Figure:
@@ -87,7 +88,9 @@ def _locus_axes(ax: Axes, rl: RootLocus, title: str) -> None:
         txt = f"\u03ba = {b.kappa:.3g}"
         if rl.name not in ("kappa", "tilt"):
             txt += f"\n({rl.name if rl.name != 'yaw' else 'k'} = {b.kappa * rl.nominal_gain:.3g})"
-        ax.annotate(txt, (z.real, z.imag), textcoords="offset points", xytext=(8, 6), fontsize=8, color="darkgreen")
+        ax.annotate(
+            txt, (z.real, z.imag), textcoords="offset points", xytext=(8, 6), fontsize=_LOCUS_PT, color="darkgreen"
+        )
         pts.append(np.array([z]))
     allp = np.concatenate([np.atleast_1d(p) for p in pts])
     if rl.discrete:
@@ -119,7 +122,15 @@ def _locus_axes(ax: Axes, rl: RootLocus, title: str) -> None:
         stable.append(f"stable for {lo} < \u03ba < {hi}")
     else:
         stable.append("stable for all \u03ba > 0 (no crossing)")
-    ax.text(0.02, 0.02, stable[0], transform=ax.transAxes, fontsize=8, va="bottom", bbox={"fc": "white", "alpha": 0.8})
+    ax.text(
+        0.02,
+        0.02,
+        stable[0],
+        transform=ax.transAxes,
+        fontsize=_LOCUS_PT,
+        va="bottom",
+        bbox={"fc": "white", "alpha": 0.8},
+    )
 
 
 def _root_locus_tilt(a: Analysis) -> Figure:
@@ -137,7 +148,7 @@ def _root_locus_tilt(a: Analysis) -> Figure:
     for ax, key in zip(axes.flat, ("tilt", "k10", "k11", "k20"), strict=True):
         rl = loci[key]
         _locus_axes(ax, rl, f"tilt loop: {names[key]}\n\u03ba = {rl.gains[0]:.2g} .. {rl.gains[-1]:.2g}")
-    axes[0, 0].legend(fontsize=8, loc="upper left")
+    axes[0, 0].legend(fontsize=_LOCUS_PT, loc="upper left")
     fig.suptitle("Root loci of the tilt/velocity loop (eqs. 31-32), crossings = gain margins", fontsize=11)
     return fig
 
@@ -150,7 +161,7 @@ def _root_locus_yaw(a: Analysis) -> Figure:
     _locus_axes(
         ax, rl, f"yaw loop L = k/s: k = \u03ba \u00b7 {a.yaw_k:g} 1/s\n\u03ba = {rl.gains[0]:.2g} .. {rl.gains[-1]:.2g}"
     )
-    ax.legend(fontsize=8, loc="upper left")
+    ax.legend(fontsize=_LOCUS_PT, loc="upper left")
     return fig
 
 
@@ -166,26 +177,39 @@ def _phase_deg(L: np.ndarray, w: np.ndarray, w_ref: float | None) -> np.ndarray:
 
 
 def _summary(m: Margins, label: str) -> str:
+    """A loop's margins under the Bode plot, as ``balbot analyze`` writes them (:func:`~.numfmt.fmt_margin`)."""
     if not m.stable:
-        return f"{label}: closed loop UNSTABLE"
+        return f"{label}:\nclosed loop UNSTABLE"
+    delay = None if m.delay_margin_s is None else 1e3 * m.delay_margin_s
+    lower = fmt_margin(m.gain_margin_lower_db, "dB", toward_zero=True)
     return (
         f"{label}:\n"
-        f"  GM {_fmt(m.gain_margin_db, 'dB', 4)} / lower {_fmt(m.gain_margin_lower_db, 'dB', 4)}\n"
-        f"  PM {_fmt(m.phase_margin_deg, 'deg', 4)} @ {_fmt(m.gain_crossover_rad_s, 'rad/s')}\n"
-        f"  delay margin {_fmt(m.delay_margin_s, 's')}, disk margin {_fmt(m.disk_margin)}"
+        f"GM {fmt_margin(m.gain_margin_db, 'dB')} / lower {lower}\n"
+        f"PM {fmt_margin(m.phase_margin_deg, 'deg')} at {fmt_num(m.gain_crossover_rad_s, none=NOT_APPLICABLE)} rad/s\n"
+        f"delay margin {fmt_margin(delay, 'ms')}\n"
+        f"disk margin {fmt_margin(m.disk_margin)}"
     )
 
 
-def _bode_loop(axm: Axes, axp: Axes, la: LoopAnalysis, w: np.ndarray, color: str, label: str, side: int) -> None:
-    """One loop's curves; margin arrows with short labels, left (side -1) or right (+1)."""
+_LABEL_BOX = {"fc": "white", "ec": "none", "alpha": 0.8, "pad": 1.0}
+"""Behind a margin's label: readable where it crosses a curve or a grid line."""
+
+
+def _bode_loop(axm: Axes, axp: Axes, la: LoopAnalysis, w: np.ndarray, color: str, label: str, side: int) -> float:
+    """One loop's curves; margin arrows with short labels, left (side -1) or right (+1).
+
+    Returns the phase the phase margin is measured from (the -180 deg line nearest the
+    crossover, NaN without one): the phase axis must show it.
+    """
     m = la.margins
     L = frequency_response(la.loop, w)
     mag = 20 * np.log10(np.abs(L))
     ph = _phase_deg(L, w, m.gain_crossover_rad_s)
     axm.semilogx(w, mag, color=color, lw=1.5, label=label)
     axp.semilogx(w, ph, color=color, lw=1.5, label=label)
+    base = math.nan
     if not m.stable:
-        return
+        return base
     ha = "left" if side > 0 else "right"
     off = (6 * side, 0)
 
@@ -202,14 +226,15 @@ def _bode_loop(axm: Axes, axp: Axes, la: LoopAnalysis, w: np.ndarray, color: str
         axp.annotate("", xy=(wc, p), xytext=(wc, base), arrowprops={"arrowstyle": "<->", "color": color, "lw": 1.2})
         axp.plot([wc], [p], "o", color=color, ms=5)
         axp.annotate(
-            f"PM {m.phase_margin_deg:.1f}\u00b0",
+            f"PM {fmt_num(m.phase_margin_deg, digits=3)}\u00b0",
             (wc, 0.5 * (p + base)),
             textcoords="offset points",
             xytext=off,
             ha=ha,
             va="center",
-            fontsize=8,
+            fontsize=MIN_TEXT_PT,
             color=color,
+            bbox=_LABEL_BOX,
         )
         axm.axvline(wc, color=color, lw=0.6, ls=":")
     for kappa, wp, name in (
@@ -222,38 +247,50 @@ def _bode_loop(axm: Axes, axp: Axes, la: LoopAnalysis, w: np.ndarray, color: str
         axm.annotate("", xy=(wp, 0.0), xytext=(wp, mg), arrowprops={"arrowstyle": "<->", "color": color, "lw": 1.2})
         axm.plot([wp], [mg], "o", color=color, ms=5)
         axm.annotate(
-            f"{name} {20 * math.log10(kappa):+.2f} dB",
+            f"{name} {fmt_num(20 * math.log10(kappa), digits=3)} dB",
             (wp, 0.5 * mg),
             textcoords="offset points",
             xytext=off,
             ha=ha,
             va="center",
-            fontsize=8,
+            fontsize=MIN_TEXT_PT,
             color=color,
+            bbox=_LABEL_BOX,
         )
         axp.axvline(wp, color=color, lw=0.6, ls=":")
+    return base
+
+
+BODE_SIZE = (6.0, 7.2)
+"""Bode figure size, in: as wide as the report's column, so that its 8 pt text shows at 8 pt."""
+_SUMMARY_IN = 1.0
+"""Height under the phase plot for the margins of the loops (five lines of 8 pt), in."""
 
 
 def _bode(a: Analysis, which: str) -> Figure:
     cont = a.tilt if which == "tilt" else a.yaw
     samp = a.tilt_sampled if which == "tilt" else a.yaw_sampled
-    fig = _new((9, 7.5))
+    fig = _new(BODE_SIZE)
     axm, axp = fig.subplots(2, 1, sharex=True)
-    set_margins(fig, left=0.85, right=0.25, top=0.3, bottom=0.55, hspace=0.12, nrows=2)
+    set_margins(fig, left=0.8, right=0.15, top=0.3, bottom=0.55 + _SUMMARY_IN, hspace=0.12, nrows=2)
     w = np.asarray(frequency_grid(cont.loop, 1500))
     w = w[(w > w[0]) & (w < w[-1])]
-    _bode_loop(axm, axp, cont, w, _CONT, "continuous", -1)
+    bases = [_bode_loop(axm, axp, cont, w, _CONT, "continuous", -1)]
     texts = [(_summary(cont.margins, "continuous"), _CONT)]
     if samp is not None:
         assert samp.loop.dt is not None  # a sampled loop
         ws = w[w < math.pi / samp.loop.dt]
         lab = f"sampled, Ts = {a.sample_time:g} s, delay {a.delay:g} s"
-        _bode_loop(axm, axp, samp, ws, _SAMP, lab, +1)
+        bases.append(_bode_loop(axm, axp, samp, ws, _SAMP, lab, +1))
         texts.append((_summary(samp.margins, lab), _SAMP))
         axm.axvline(math.pi / samp.loop.dt, color=_SAMP, lw=0.8, ls="--")
         axp.axvline(math.pi / samp.loop.dt, color=_SAMP, lw=0.8, ls="--", label="Nyquist frequency")
     axm.axhline(0.0, color="k", lw=0.8)
     lo, hi = axp.get_ylim()
+    shown = [b for b in bases if math.isfinite(b)]
+    if shown:  # the phase margins' arrows end on a -180 deg line: on the axes (a flat -90 deg yaw phase)
+        pad = 0.05 * (max(hi, *shown) - min(lo, *shown))
+        lo, hi = min(lo, min(shown) - pad), max(hi, max(shown) + pad)
     for k in range(math.floor((lo + 180) / 360), math.ceil((hi + 180) / 360) + 1):
         axp.axhline(-180.0 + 360.0 * k, color="k", lw=0.8, ls="--")
     axp.set_ylim(lo, hi)
@@ -265,22 +302,14 @@ def _bode(a: Analysis, which: str) -> Figure:
     for ax in (axm, axp):
         ax.grid(True, which="major", lw=0.3)
         log_minor_grid(ax, float(w[0]), float(w[-1]), lw=0.3)  # the minor grid without minor ticks
-    axm.legend(fontsize=8, loc="lower left")
-    y = 0.98
-    for txt, col in texts:
-        axm.text(
-            0.99,
-            y,
-            txt,
-            transform=axm.transAxes,
-            ha="right",
-            va="top",
-            fontsize=8,
-            color=col,
-            family="monospace",
+    axm.legend(fontsize=MIN_TEXT_PT, loc="lower left")
+    # the margins under the plots, side by side (where no curve runs)
+    width, height = fig.get_size_inches()
+    for (txt, col), x, ha in zip(texts, (0.1 / width, 1.0 - 0.1 / width), ("left", "right"), strict=False):
+        fig.text(
+            x, 0.1 / height, txt, ha=ha, va="bottom", multialignment="left", fontsize=MIN_TEXT_PT, color=col,
             bbox={"fc": "white", "ec": col, "alpha": 0.9},
-        )
-        y -= 0.27
+        )  # fmt: skip
     where = "u2 (tilt/velocity loop)" if which == "tilt" else "u1 (yaw loop, L = k/s)"
     axm.set_title(f"Bode plot of the loop broken at {where}", fontsize=10)
     return fig
@@ -326,14 +355,12 @@ def _nyquist_loop(ax: Axes, la: LoopAnalysis, R: float, color: str, label: str) 
     return nc.encirclements
 
 
-def _nyquist_inset(ax: Axes, la: LoopAnalysis, color: str) -> None:
-    """Zoom on the origin, where a sampled loop crosses the real axis at -1/GM."""
+def _nyquist_zoom(ins: Axes, la: LoopAnalysis, color: str) -> None:
+    """Zoom on the origin, where a sampled loop crosses the real axis at -1/GM (its own axes)."""
     m = la.margins
-    if m.gain_margin is None:
-        return
+    assert m.gain_margin is not None
     x = 1.0 / m.gain_margin
     r = max(3.0 * x, 0.05)
-    ins = ax.inset_axes((0.04, 0.04, 0.3, 0.3))
     nc = nyquist_curve(la.loop)
     vals, om = np.asarray(nc.values), np.asarray(nc.omega)
     sel = np.where(om > 0, 1.0, np.nan)
@@ -344,24 +371,36 @@ def _nyquist_inset(ax: Axes, la: LoopAnalysis, color: str) -> None:
     ins.set_xlim(-r, r)
     ins.set_ylim(-r, r)
     ins.set_aspect("equal")
-    ins.tick_params(labelsize=6)
-    ins.set_title(f"zoom: -1/GM = {-x:.3g}", fontsize=7)
+    ins.locator_params(nbins=3)
+    ins.tick_params(labelsize=MIN_TEXT_PT)
+    ins.grid(True, lw=0.3)
+    ins.set_title(f"zoom: -1/GM = {fmt_num(-x, digits=3)}", fontsize=MIN_TEXT_PT)
+
+
+NYQUIST_WIDTH = 6.0
+"""Nyquist figure width, in: the report's column, so that its 8 pt text shows at 8 pt."""
+_NY_LEFT, _NY_RIGHT, _NY_AXES = 0.75, 0.25, 5.0
+"""Left and right margins and the side of the square axes, in."""
+_NY_ZOOM = 1.6
+"""Side of the zoom on the origin, in: below the axes, beside the legend, so that it covers no curve."""
 
 
 def _nyquist(a: Analysis, which: str) -> Figure:
     cont = a.tilt if which == "tilt" else a.yaw
     samp = a.tilt_sampled if which == "tilt" else a.yaw_sampled
+    zoomed = samp is not None and samp.margins.gain_margin is not None
     R = 3.0
-    fig = _new((7.5, 7.5))
-    ax = fig.subplots()
-    enc = _nyquist_loop(ax, cont, R, _CONT, "continuous")
-    lines = [
-        f"continuous: {enc} ccw encirclement(s) of -1, {cont.margins.open_loop_unstable_poles} unstable OL pole(s)"
-    ]
+    lines = [f"continuous: {{}} ccw encirclement(s) of -1, {cont.margins.open_loop_unstable_poles} unstable OL pole(s)"]
     if samp is not None:
-        e2 = _nyquist_loop(ax, samp, R, _SAMP, f"sampled Ts = {a.sample_time:g} s")
-        lines.append(f"sampled: {e2} ccw encirclement(s), {samp.margins.open_loop_unstable_poles} unstable OL pole(s)")
-        _nyquist_inset(ax, samp, _SAMP)
+        lines.append(f"sampled: {{}} ccw encirclement(s), {samp.margins.open_loop_unstable_poles} unstable OL pole(s)")
+    top = 0.2 + 0.16 * (1 + len(lines))  # 9 pt title lines
+    below = 0.55 + (0.35 + _NY_ZOOM + 0.4 if zoomed else 0.95)  # x label, then the zoom and the legend
+    fig = _new((NYQUIST_WIDTH, top + _NY_AXES + below))
+    width, height = fig.get_size_inches()
+    ax = fig.add_axes((_NY_LEFT / width, below / height, _NY_AXES / width, _NY_AXES / height))
+    enc = [_nyquist_loop(ax, cont, R, _CONT, "continuous")]
+    if samp is not None:
+        enc.append(_nyquist_loop(ax, samp, R, _SAMP, f"sampled Ts = {a.sample_time:g} s"))
     th = np.linspace(0, 2 * math.pi, 400)
     ax.plot(np.cos(th), np.sin(th), color="0.6", lw=0.8, ls=":", label="|L| = 1")
     ax.plot(R * np.cos(th), R * np.sin(th), color="0.8", lw=0.8, ls="-.", label=f"|L| = {R:g}; compressed beyond")
@@ -376,9 +415,22 @@ def _nyquist(a: Analysis, which: str) -> Figure:
     ax.set_xlabel("Re L")
     ax.set_ylabel("Im L")
     where = "u2 (tilt/velocity loop)" if which == "tilt" else "u1 (yaw loop)"
-    ax.set_title(f"Nyquist plot, loop broken at {where}\n" + "\n".join(lines), fontsize=9)
-    set_margins(fig, left=0.75, right=0.2, top=0.2 + 0.16 * (1 + len(lines)), bottom=0.55)  # 9 pt title lines
-    ax.legend(fontsize=7, loc="lower right")
+    title = "\n".join(line.format(e) for line, e in zip(lines, enc, strict=True))
+    ax.set_title(f"Nyquist plot, loop broken at {where}\n" + title, fontsize=9)
+    legend_top = (below - 0.55) / height
+    if zoomed:
+        assert samp is not None
+        zoom = fig.add_axes(((_NY_LEFT + 0.05) / width, 0.35 / height, _NY_ZOOM / width, _NY_ZOOM / height))
+        _nyquist_zoom(zoom, samp, _SAMP)
+        fig.legend(
+            *ax.get_legend_handles_labels(), loc="upper left", fontsize=MIN_TEXT_PT, frameon=False,
+            bbox_to_anchor=((_NY_LEFT + _NY_ZOOM + 0.35) / width, legend_top),
+        )  # fmt: skip
+    else:
+        fig.legend(
+            *ax.get_legend_handles_labels(), loc="upper left", fontsize=MIN_TEXT_PT, frameon=False, ncols=2,
+            bbox_to_anchor=(0.05 / width, legend_top),
+        )  # fmt: skip
     return fig
 
 

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..model import ALPHA, OMEGA4, X, Y
+from ..numfmt import fmt_quantity
 from ..simulation import SimResult
 
 if TYPE_CHECKING:  # matplotlib is imported where a figure is drawn
@@ -93,7 +94,7 @@ def tilt_figure(res: SimResult) -> Figure:
     ax.plot(res.t, np.degrees(res.states[:, ALPHA]), **ACTUAL)
     ax.set_xlabel("t in s")
     ax.set_ylabel("alpha in deg")
-    ax.set_title(f"{res.scenario}: tilt (max {res.metrics.max_tilt_deg:.1f} deg)")
+    ax.set_title(f"{res.scenario}: tilt (max {fmt_quantity(res.metrics.max_tilt_deg, 'deg', digits=3)})")
     ax.legend(loc="best", fontsize=8)
     return fig
 
@@ -111,8 +112,9 @@ def torque_figure(res: SimResult) -> Figure:
         ax.plot(res.t, res.signal(f"tau{wheel}"), **APPLIED)
         ax.set_ylabel(f"tau{wheel} ({side}) in N m")
     axes[0].set_title(
-        f"{res.scenario}: wheel torques (peak requested {m.peak_torque_requested:.2f} N m, "
-        f"applied {m.peak_torque:.2f} N m, {m.saturated_time:.2f} s limited)",
+        f"{res.scenario}: wheel torques (peak requested {fmt_quantity(m.peak_torque_requested, 'N m', digits=3)}, "
+        f"applied {fmt_quantity(m.peak_torque, 'N m', digits=3)}, {fmt_quantity(m.saturated_time, 's', digits=3)} "
+        "limited)",
         fontsize=9,
     )
     axes[0].legend(loc="best", fontsize=8)
