@@ -96,3 +96,82 @@ def test_gains_and_samples_are_written_with_every_digit():
     data = tomllib.loads(text)
     assert data["robot"]["m0"] == 8.123456789012345 and data["motor"] == {"kt": 0.5}
     assert data["simulation"]["engine"] == "compiled" and "uncertainty" not in data
+
+
+# --- comments that would go stale (issue 19.23): the figures of values that changed ----------------
+
+
+def test_without_figures_drops_figures_and_keeps_references():
+    from balbot_cli.config.edit import without_figures
+
+    cases = {
+        "# N m per wheel requested by the law, before saturation (peak 1.5 N m)": (
+            "# N m per wheel requested by the law, before saturation"
+        ),
+        "# s, every scenario (circle: 12.0 s)": "# s, every scenario",
+        "# upper and lower (tilt: -8.2 dB lower, -7.7 dB at 200 Hz)": "# upper and lower",
+        "# m, wheel radius (42 mm / 2)": "# m, wheel radius",
+        "# (peak 3 N m), the stall": "# the stall",
+        "# torque (peak about 0.02 N m)": "# torque",
+        "# (peak 3 N m)": "",
+        # references and words in brackets stay
+        "# 1/s, yaw-rate gain of eq. (29); the yaw error pole is -k": None,
+        "# feed theta''_d forward (the grey term of Fig. 5)": None,
+        "# m, distance scale of the weights w1, w2 (eq. 24)": None,
+        "# kg m^2, about the axle (tilt)": None,
+    }
+    for comment, expected in cases.items():
+        assert without_figures(comment) == (comment if expected is None else expected), comment
+
+
+def _firmware_sample(tmp_path):
+    fw = (ROOT / "examples" / "firmware.toml").read_text(encoding="utf-8")
+    return fw.replace("duration = 20.0", "duration = 2.0") + (
+        '\n# balbot robust: the plausible robots, as built\n[uncertainty]\nsamples = 4\nseed = 2\nm0 = "20%"\n'
+        '[uncertainty.motor]\nkt = "10%"\n\n# the end of the file: stays\n[tune]\nbudget = 10\n'
+    )
+
+
+@pytest.mark.slow
+def test_an_exported_sample_keeps_no_comment_about_what_changed(tmp_path):
+    """robust --export-sample: the figures quoted beside the sample's changed robot and motor keys and in
+    [requirements] (measured on the nominal robot) are dropped, as are the comment lines about the dropped
+    [uncertainty]; everything else (the descriptions, the unchanged keys' comments, the next table's
+    comment lines) is kept, and the text loads."""
+    from typer.testing import CliRunner
+
+    from balbot_cli.cli.app import app
+
+    src = tmp_path / "fw.toml"
+    text = _firmware_sample(tmp_path)
+    src.write_text(text, encoding="utf-8")
+    res = CliRunner().invoke(app, ["robust", "-c", str(src), "--export-sample", "1"])
+    assert res.exit_code in (0, 1), res.output
+    out = res.stdout
+    lines = {ln.split("=")[0].strip(): ln for ln in out.splitlines() if "=" in ln and not ln.startswith("#")}
+    data = tomllib.loads(out)
+    assert data["motor"]["kt"] != 0.5 and data["robot"]["m0"] != 8.0  # both changed
+    assert lines["kt"].endswith("# N m/A at the wheel, gear included")  # "(stall 10 N m at 24 V)" dropped
+    assert lines["m0"].endswith("# kg, body mass")
+    assert lines["supply_voltage"].endswith("(no-load wheel speed 48 rad/s = 4.8 m/s)")  # unchanged: kept
+    assert lines["Jy"].endswith("# kg m^2, about the axle (tilt)")
+    for key, said in (("max_torque", "(peak 1.5 N m)"), ("max_settling_time", "(circle: 12.0 s)")):
+        assert said in text and said not in lines[key] and lines[key].split("#")[1].strip(), key
+    assert "plausible robots" not in out and "[uncertainty" not in out
+    assert "# the end of the file: stays\n[tune]" in out
+    assert "eq. (29)" in out and "(the grey term of Fig. 5)" in out
+    loads_config(out)
+
+
+def test_tune_write_drops_the_figures_the_old_gains_measured():
+    from balbot_cli.config.edit import with_tuned_gains
+
+    base = loads_config(TEXT)
+    gains = type("G", (), {"k10": -20.0, "k11": -3.0, "k20": -3.0})()
+    new = with_tuned_gains(TEXT, gains, 9.0, base.controller.outer, note="balbot tune (seed 0)")
+    _, added = changed_lines(TEXT, new)
+    for said in ("(peak 1.5 N m)", "(tilt: 64 ms)", "(circle: 12.0 s)"):
+        assert said in TEXT and said not in new
+    assert any(ln.startswith("max_torque = 5.0") and ln.endswith("before saturation") for ln in added)
+    assert "yaw-rate gain of eq. (29)" in new  # a reference, not a figure
+    assert loads_config(new).controller.yaw.k == 9.0

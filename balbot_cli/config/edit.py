@@ -3,9 +3,18 @@
 :class:`TomlEdit` is the one editor of a config's text (tomlkit keeps the layout):
 :meth:`~TomlEdit.set` a key in a table (the table is made when missing; a dict value is
 written as an inline table, ``m0 = { normal = "5%" }``), :meth:`~TomlEdit.remove` a key
-(optionally leaving the old line readable as a comment), :meth:`~TomlEdit.drop` a table.
-A value that replaces one keeps the user's comment beside it, with the note of who wrote
-it. :func:`checked` loads the edited text as balbot does, so a command never writes a
+(optionally leaving the old line readable as a comment), :meth:`~TomlEdit.drop` a table
+(with the comment lines above its header, which describe it; the ones above the next
+header stay with that table). A value that replaces one keeps the user's comment beside
+it, with the note of who wrote it.
+
+Comments go stale where they quote a figure of the values an edit changes: a figure is a
+parenthesised group with a number in it (``(peak 1.5 N m)``, ``(tilt: 64 ms)``, ``(stall
+10 N m at 24 V)``, ``(42 mm / 2)``; not a reference such as ``eq. (29)`` or ``(eq. 24)``).
+:meth:`~TomlEdit.set` with ``figures=False`` drops them from the comment beside a value it
+changes, :meth:`~TomlEdit.drop_figures` from every comment of a table (``[requirements]``,
+whose figures are what the config's own design measured: a sample's robot or tuned gains
+measure something else). :func:`checked` loads the edited text as balbot does, so a command never writes a
 file balbot would reject; the file itself is written atomically by the CLI
 (:mod:`balbot_cli.cli.output`).
 
@@ -17,6 +26,7 @@ with round-trip precision.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -27,10 +37,36 @@ from ..model import RobotParams
 from ..robust import ROBOT_KEYS
 from .schema import Config
 
-__all__ = ["TomlEdit", "checked", "sample_config_text", "with_gains", "with_tuned_gains"]
+__all__ = ["TomlEdit", "checked", "sample_config_text", "with_gains", "with_tuned_gains", "without_figures"]
 
 GAIN_UNITS = {"k10": "N m/rad", "k11": "N m s/rad", "k20": "N m s/m"}
 """Unit of each gain of eq. (32), written beside it."""
+
+
+_FIGURE = re.compile(r"\s*\(([^()]*\d[^()]*)\)")
+_REFERENCE = re.compile(r"\b(?:eqs?\.|figs?\.|section\b|sec\.)|^\d+[a-z]?$", re.I)
+_HEADER = re.compile(r"^\s*\[\[?\s*([^\]]+?)\s*\]\]?\s*(?:#.*)?$")
+
+
+def without_figures(comment: str) -> str:
+    """``comment`` (with or without its ``#``) without the figures it quotes (see the module notes).
+
+    ``"# N m per wheel (peak 1.5 N m)"`` becomes ``"# N m per wheel"``; ``eq. (29)``,
+    ``(eq. 24)`` and ``(Fig. 5)`` are references, not figures, and stay. Empty when nothing
+    but figures was said.
+    """
+
+    def keep(m: re.Match[str]) -> str:
+        before = comment[max(0, m.start() - 5) : m.start()].lower()
+        inner = m.group(1).strip()
+        if before.rstrip().endswith(("eq.", "eqs.")) or _REFERENCE.search(inner):
+            return m.group(0)
+        return ""
+
+    text = _FIGURE.sub(keep, comment).rstrip()
+    text = re.sub(r"\s+([,;:.])", r"\1", text).rstrip(" ,;:")
+    text = re.sub(r"^(#*)\s*[,;:.]\s*", r"\1 ", text)  # a figure that began the comment
+    return "" if text.lstrip("#").strip() == "" else text
 
 
 def _item(value: object) -> Any:
@@ -96,16 +132,24 @@ class TomlEdit:
         except ConfigError:
             return False
 
-    def set(self, path: str, key: str, value: object, *, comment: str | None = None) -> None:
+    def set(self, path: str, key: str, value: object, *, comment: str | None = None, figures: bool = True) -> None:
         """Set ``key`` of table ``path`` to ``value``.
 
         ``comment`` is written beside it (not in an inline table, which cannot hold one);
         a comment of the user's beside the old value is kept before it (a comment a
-        balbot command wrote is replaced).
+        balbot command wrote is replaced). With ``figures=False`` a comment kept beside a
+        value that changes loses the figures it quotes (:func:`without_figures`).
         """
         from tomlkit.items import InlineTable
 
         table = self.table(path)
+        if not figures and key in table and not isinstance(table, InlineTable):
+            old = table[key]
+            trivia = getattr(old, "trivia", None)
+            if trivia is not None and trivia.comment and old.unwrap() != value:
+                trivia.comment = without_figures(trivia.comment)
+                if not trivia.comment:
+                    trivia.comment_ws = ""
         item = _item(value)
         if comment is not None and not isinstance(table, InlineTable):
             old = table.get(key)
@@ -145,11 +189,76 @@ class TomlEdit:
             body.append((None, ws))
 
     def drop(self, path: str) -> None:
-        """Remove the table ``path`` (nothing when absent)."""
+        """Remove the table ``path`` and its sub-tables (nothing when absent).
+
+        The comment lines right above its header (they describe it) go with it; those right
+        above the next header after it stay (they describe that table).
+        """
+        import tomlkit
+
         parent, _, name = path.rpartition(".")
         node = self.table(parent, create=False) if parent else self.doc
-        if name in node:
+        if name not in node:
+            return
+        lines = tomlkit.dumps(self.doc).splitlines(keepends=True)
+
+        def ours(i: int) -> bool | None:
+            m = _HEADER.match(lines[i])
+            if m is None:
+                return None
+            header = m.group(1).replace('"', "").replace(" ", "")
+            return header == path or header.startswith(path + ".")
+
+        starts = [i for i in range(len(lines)) if ours(i)]
+        if not starts:  # not a [header] table (an inline or dotted one): tomlkit removes it
             del node[name]
+            return
+        keep = list(range(len(lines)))
+        for h in starts:
+            lo = h
+            while lo > 0 and lines[lo - 1].lstrip().startswith("#"):
+                lo -= 1  # its comment lines
+            hi = h + 1
+            while hi < len(lines) and ours(hi) is None:
+                hi += 1
+            nxt = hi
+            while nxt > h + 1 and lines[nxt - 1].lstrip().startswith("#"):
+                nxt -= 1  # the next table's comment lines
+            drop = set(range(lo, nxt))
+            keep = [i for i in keep if i not in drop]
+        text = "".join(lines[i] for i in keep)
+        self.doc = tomlkit.parse(re.sub(r"\n{3,}", "\n\n", text))
+
+    def drop_figures(self, path: str) -> None:
+        """Drop the figures quoted in every comment of the table ``path`` and its sub-tables (the
+        comments beside its keys and its own comment lines), when it exists."""
+        from tomlkit.items import AoT, Comment, Table, Whitespace
+
+        try:
+            table = self.table(path, create=False)
+        except ConfigError:
+            return
+
+        def clean(tab: Any) -> None:
+            body = tab.value.body
+            for j in range(len(body) - 1, -1, -1):
+                _, item = body[j]
+                if isinstance(item, Table):
+                    clean(item)
+                    continue
+                if isinstance(item, (Whitespace, AoT)):
+                    continue
+                trivia = getattr(item, "trivia", None)
+                if trivia is None or not trivia.comment:
+                    continue
+                trivia.comment = without_figures(trivia.comment)
+                if not trivia.comment:
+                    trivia.comment_ws = ""
+                    if isinstance(item, Comment):
+                        del body[j]  # a comment line that said nothing but figures
+
+        if hasattr(table, "value") and hasattr(table.value, "body"):
+            clean(table)
 
     def text(self, *, note: str | None = None) -> str:
         """The edited text; ``note`` as a comment line on top."""
@@ -221,7 +330,8 @@ def with_tuned_gains(
 ) -> str:
     """TOML text with the gains of ``balbot tune --write``: k10, k11, k20 (:func:`with_gains`, noted
     with the searched ``poles``), the yaw k and the outer gains a1, a2, a3 (a0 when on, or when the
-    file sets it), each noted with ``note``."""
+    file sets it), each noted with ``note``; the figures quoted in ``[requirements]``' comments,
+    which the old gains measured, are dropped (see the module notes)."""
     edit = TomlEdit(text)
     _with_gains(edit, gains, note + ("" if poles is None else f" for poles {poles}"))
     edit.set("controller.yaw", "k", float(yaw_k), comment=f"1/s, {note}")
@@ -229,6 +339,7 @@ def with_tuned_gains(
         edit.set("controller.outer", key, float(getattr(outer, key)), comment=f"{unit}, {note}")
     if outer.a0 or edit.has("controller.outer", "a0"):
         edit.set("controller.outer", "a0", float(outer.a0), comment=f"1/s, {note}")
+    edit.drop_figures("requirements")  # what the old gains measured (peak torque, margins)
     return edit.text()
 
 
@@ -247,7 +358,10 @@ def sample_config_text(
     ``settings`` further ``(table, key, value)`` (the engine the sweep ran, so that the
     sample's config runs it too). The nominal controller (gains designed on the nominal
     robot) is written as the gains k10, k11, k20 themselves, so that the sample's config
-    runs the same controller as the sweep. Comments and the other tables are kept.
+    runs the same controller as the sweep. Comments and the other tables are kept, but
+    not the figures they quote of the values that changed (beside a changed robot or
+    model key, and in ``[requirements]``: see the module notes), nor the comment lines
+    describing ``[uncertainty]``.
 
     Raises
     ------
@@ -258,15 +372,16 @@ def sample_config_text(
     for key in ROBOT_KEYS:
         value = getattr(robot, key)
         if value is not None:
-            edit.set("robot", key, float(value))
+            edit.set("robot", key, float(value), figures=False)
     for key in ("poles", "lqr", "k10", "k11", "k20"):
         edit.remove("controller.inner", key)
     for key, value in zip(("k10", "k11", "k20"), gains, strict=True):
         edit.set("controller.inner", key, float(value))
     for table, values in (plant or {}).items():
         for key, value in values.items():
-            edit.set(table, key, float(value))
+            edit.set(table, key, float(value), figures=False)
     for table, key, value in settings:
         edit.set(table, key, value)
     edit.drop("uncertainty")
+    edit.drop_figures("requirements")  # the nominal design's figures: the sample's robot measures others
     return edit.text(note=note)
