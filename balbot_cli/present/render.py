@@ -13,7 +13,10 @@ so that their imports (matplotlib, python-control) overlap with it; jobs handed 
 early with :meth:`FigureWorkers.submit` (the analysis figures, as soon as the analysis
 is done) are drawn while this process goes on computing (the scenarios). They are
 always ended on leaving the ``with`` block (also on an error or SIGTERM). A job that
-fails, or a worker that dies, raises :class:`FigureError` with one line. Which worker
+fails, or a worker that dies, raises :class:`FigureError` with one line; so does a job
+that cannot cross to its worker or back (its arguments or its result cannot be pickled):
+every message is pickled before it is sent, by the side that sends it, and a failure is
+a reply or an error, never a dead writer thread the other side waits for. Which worker
 draws which figure does not change a byte of it.
 """
 
@@ -30,6 +33,7 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
+from multiprocessing.reduction import ForkingPickler
 from types import TracebackType
 from typing import Any
 
@@ -125,6 +129,38 @@ def _one_line(key: str, exc: BaseException) -> str:
     return f"cannot draw the figure {key}: {type(exc).__name__}" + (f": {text}" if text else "")
 
 
+def _pickled(msg: Any, keys: Sequence[str]) -> bytes:
+    """``msg`` as the bytes ``Connection.send`` would write; :class:`FigureError` naming the job
+    (of ``keys``, the jobs in ``msg`` in order) whose part cannot be pickled."""
+    try:
+        return bytes(ForkingPickler.dumps(msg))
+    except Exception as exc:  # PicklingError, TypeError, AttributeError: whatever pickle raises
+        parts = msg[1] if msg and msg[0] == "batch" else [msg]
+        for key, part in zip(keys, parts, strict=False):
+            try:
+                ForkingPickler.dumps(part)
+            except Exception as one:
+                raise FigureError(_one_line(key, one) + " (it cannot be sent to a worker process)") from None
+        raise FigureError(_one_line(", ".join(keys) or "?", exc)) from None
+
+
+def _reply_bytes(reply: tuple[Any, ...]) -> bytes:
+    """A worker's reply, pickled; a result that cannot be pickled becomes the error of its job."""
+    try:
+        return bytes(ForkingPickler.dumps(reply))
+    except Exception:
+        pass
+    ones = list(reply[1]) if reply[0] == "batch" else [reply]
+    for i, one in enumerate(ones):
+        try:
+            ForkingPickler.dumps(one)
+        except Exception as exc:
+            line = _one_line(one[1], exc) + " (its result cannot be sent back from the worker process)"
+            ones = [*ones[:i], ("error", one[1], line, "")]
+            break
+    return bytes(ForkingPickler.dumps(("batch", ones) if reply[0] == "batch" else ones[0]))
+
+
 def run_jobs(jobs: Sequence[Job], workers: FigureWorkers | None = None) -> dict[str, bytes]:
     """Run drawing jobs, in this process or on ``workers``; results keyed by :attr:`Job.key`.
 
@@ -191,6 +227,14 @@ def _serve_jobs(conn: Connection) -> None:
             msg = conn.recv()
         except (EOFError, OSError):
             return  # the parent is gone
+        except Exception as exc:  # a job this process cannot unpickle: the parent fails with one line
+            text = str(exc).replace("\n", " ").strip()
+            line = f"cannot draw a figure: its job cannot be read by the worker process: {type(exc).__name__}: {text}"
+            try:
+                conn.send_bytes(_reply_bytes(("error", "", line, "")))
+            except (OSError, ValueError):
+                return
+            continue
         if msg is None:
             return
         if msg == "trim":
@@ -212,7 +256,7 @@ def _serve_jobs(conn: Connection) -> None:
         else:
             reply = _run_one(*msg)
         try:
-            conn.send(reply)
+            conn.send_bytes(_reply_bytes(reply))
         except (OSError, ValueError):
             return
 
@@ -298,16 +342,16 @@ class FigureWorkers:
         for i, share in shares.items():
             if i in self._batches:
                 raise FigureError(f"cannot draw the figure {share[0].key}: its worker has a batch already")
-            msg = ("batch", [(job.key, job.fn, job.args) for job in share])
-            sender = threading.Thread(target=self._send, args=(i, msg), name="balbot-figures-send", daemon=True)
+            data = _pickled(("batch", [(job.key, job.fn, job.args) for job in share]), [job.key for job in share])
+            sender = threading.Thread(target=self._send, args=(i, data), name="balbot-figures-send", daemon=True)
             sender.start()
             self._senders[i] = sender
             self._batches[i] = share
 
-    def _send(self, i: int, msg: Any) -> None:
-        """A sender thread: write ``msg`` to worker ``i`` (a failure shows when it is awaited)."""
+    def _send(self, i: int, data: bytes) -> None:
+        """A sender thread: write the pickled ``data`` to worker ``i`` (a failure shows when it is awaited)."""
         try:
-            self._conns[i].send(msg)
+            self._conns[i].send_bytes(data)
         except (OSError, ValueError):
             self._send_failed.add(i)
 
@@ -353,7 +397,7 @@ class FigureWorkers:
                 queue = pinned[i] if pinned[i] else shared
                 if i not in busy and queue:
                     job = queue.popleft()
-                    self._conns[i].send((job.key, job.fn, job.args))
+                    self._conns[i].send_bytes(_pickled((job.key, job.fn, job.args), [job.key]))
                     busy[i] = job.key
 
         def collect(timeout: float | None) -> None:
