@@ -50,9 +50,14 @@ def run(*args: str):
     return runner.invoke(app, list(args))
 
 
+def _not_warnings(stderr: str) -> list[str]:
+    """stderr without the plausibility warnings (issue 19.13) an implausible robot gets beside its error."""
+    return [ln for ln in stderr.splitlines() if not ln.startswith("balbot: warning: ")]
+
+
 def one_line_error(r, *patterns: str) -> str:
     assert r.exit_code == 2, (r.exit_code, r.output)
-    lines = r.stderr.splitlines()
+    lines = _not_warnings(r.stderr)
     assert len(lines) == 1 and lines[0].startswith("balbot: error: "), r.stderr
     for p in patterns:
         assert re.search(p, lines[0]), (p, lines[0])
@@ -150,7 +155,7 @@ def test_each_robot_range_is_enforced_at_both_ends(tmp_path, key):
             cfg = write(tmp_path, set_robot(text, **{key: ok}))
             r = run("validate", "--config", str(cfg))
             assert r.exit_code in (0, 2), r.output
-            assert f"robot.{key} =" not in r.stderr, r.stderr  # the edge itself is allowed
+            assert f"robot.{key} =" not in "\n".join(_not_warnings(r.stderr)), r.stderr  # the edge is allowed
 
 
 # --------------------------------------------------------------------------- item 9

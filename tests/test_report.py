@@ -526,7 +526,8 @@ def test_failing_requirements_still_exit_0_with_toml_baseline(tmp_path, monkeypa
         if ch.group == "poles":
             assert page.cells[f"change.{i}.old"] == ch.old and page.cells[f"change.{i}.new"] == ch.new
     assert "k10</th>" in html and "-3+1j" in html and "&rarr;" in html
-    assert f"of {len(changes)} compared figures changed" in html
+    figures = [ch for ch in changes if ch.group != "config"]  # the settings are counted apart (19.6)
+    assert f"of {len(figures)} compared figures changed" in html
 
 
 def test_json_baseline_both_forms(tmp_path, no_figures):
