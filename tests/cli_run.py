@@ -35,10 +35,16 @@ def run(*args: str) -> Result:
     return runner.invoke(app, list(args))
 
 
+def not_warnings(stderr: str) -> list[str]:
+    """The lines of ``stderr`` but the ``balbot: warning:`` ones (an implausible robot gets
+    plausibility warnings beside its error)."""
+    return [ln for ln in stderr.splitlines() if not ln.startswith("balbot: warning: ")]
+
+
 def one_line_error(r: Result, *patterns: str) -> str:
-    """Assert exit 2 and one ``balbot: error:`` line on stderr matching every regex; return it."""
+    """Assert exit 2 and one ``balbot: error:`` line on stderr (warnings aside) matching every regex; return it."""
     assert r.exit_code == 2, (r.exit_code, r.output)
-    lines = r.stderr.splitlines()
+    lines = not_warnings(r.stderr)
     assert len(lines) == 1 and lines[0].startswith("balbot: error: "), r.stderr
     for p in patterns:
         assert re.search(p, lines[0]), (p, lines[0])

@@ -261,7 +261,7 @@ PRESENTED = {
     "balbot_cli.gate.check": {"Check", "GateResult", "fmt_value"},
     "balbot_cli.gate.diff": {"Change"},
     "balbot_cli.gate.verdict": {"Verdict", "Robustness"},
-    "balbot_cli.gate.robust_summary": {"RobustSummary", "fall_limit_note"},
+    "balbot_cli.gate.robust_summary": {"RobustSummary", "WorstSample", "fall_limit_note"},
 }
 """What presentation may take from the gate: the types it shows and their formatters."""
 
@@ -503,7 +503,7 @@ CITATION = re.compile(r"\b(?P<word>issues?|items?)\s*#?\s*\d+", re.IGNORECASE)
 ERRATA_BEFORE = re.compile(r"errata(\.md)?`{0,2}\s*[,(]?\s*$", re.IGNORECASE)
 """What may come right before ``item N``: the errata's own numbering (``docs/errata.md``, item 3)."""
 
-CITING_FOR_NOW = {"tests/test_robust.py"}
+CITING_FOR_NOW: set[str] = set()
 """Files still citing an issue that another change is editing; each must still cite one."""
 
 SUBJECT_NAME = re.compile(r"test_[a-z][a-z0-9]*(_[a-z0-9]+)*\.py")

@@ -168,7 +168,7 @@ def test_reloaded_systems_have_the_analysed_eigenvalues_and_margins(tmp_path, an
             )
         else:
             assert not np.isfinite(gm)
-    # the yaw loop at u1 with everything else closed (the figures: -30.3 dB, 139 ms)
+    # the yaw loop at u1 with everything else closed (margins of about -30 dB and 139 ms)
     m1 = analysis.cascade.loops[0].margins
     assert m1.gain_margin_lower_db == pytest.approx(-30.28, abs=0.01)
     assert m1.delay_margin_s == pytest.approx(0.1395, abs=1e-4)

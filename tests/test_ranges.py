@@ -13,7 +13,7 @@ import re
 import tomllib
 
 import pytest
-from cli_run import EXAMPLE, ROOT, one_line_error, run, set_robot, write
+from cli_run import EXAMPLE, ROOT, not_warnings, one_line_error, run, set_robot, write
 
 from balbot_cli.config.bounds import RANGES
 
@@ -39,7 +39,7 @@ def test_each_robot_range_is_enforced_at_both_ends(tmp_path, key):
             cfg = write(tmp_path, set_robot(text, **{key: ok}))
             r = run("validate", "--config", str(cfg))
             assert r.exit_code in (0, 2), r.output
-            assert f"robot.{key} =" not in r.stderr, r.stderr  # the edge itself is allowed
+            assert f"robot.{key} =" not in "\n".join(not_warnings(r.stderr)), r.stderr  # the edge is allowed
 
 
 def test_a_vanishing_body_mass_blames_m0_in_its_file(tmp_path):

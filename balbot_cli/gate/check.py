@@ -6,6 +6,7 @@ The checks themselves are made by :mod:`.requirements` (the nominal ones),
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from ..numfmt import fmt_quantity
@@ -82,15 +83,22 @@ class Check:
         """The relation that must hold."""
         return self.relation
 
+    def shown_value(self) -> str:
+        """The value with its unit as every output shows it: ``None`` (no margin: the loop tolerates any
+        change) reads ``inf``, or ``-inf`` for a size compared (a lower gain margin, negative dB), the
+        margin formatting rule of :func:`~balbot_cli.numfmt.fmt_margin` in plain text."""
+        if self.value is None and self.relation == "|x| >=":
+            return fmt_value(-math.inf, self.unit)
+        return fmt_value(self.value, self.unit)
+
     def describe(self) -> str:
         """What was compared, in words that agree with the verdict."""
         if not self.measured:
             return self.detail
         limit = fmt_value(self.limit, self.unit)
         if self.relation == "|x| >=":
-            shown = f"-inf {self.unit}" if self.value is None else fmt_value(self.value, self.unit)
-            return f"|{shown}| >= {limit}"
-        return f"{fmt_value(self.value, self.unit)} {self.relation} {limit}"
+            return f"|{self.shown_value()}| >= {limit}"
+        return f"{self.shown_value()} {self.relation} {limit}"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -103,8 +111,8 @@ class ScenarioChange:
     def describe(self) -> str:
         """One line for a reader."""
         return (
-            f"scenario {self.name}: its definition changed ({', '.join(self.fields)}); "
-            "it is a different experiment, so its regression checks were not run"
+            f"scenario {self.name}: redefined ({', '.join(self.fields)}): another experiment, so its "
+            "regression checks against the baseline were not run"
         )
 
 
@@ -118,7 +126,8 @@ class GateResult:
         Every requirement, in a stable order: design, loops, scenarios, model, regression
         (and the robust ones of :mod:`balbot_cli.gate.verdict`).
     loosened : tuple of Loosening
-        Limits the candidate loosened against the baseline (the baseline's applied).
+        Limits the candidate loosened against the baseline, and scenarios it removed (each
+        with the value applied: the baseline's, or the candidate's when accepted).
     changed_scenarios : tuple of ScenarioChange
         Scenarios redefined against the baseline.
     accepted : bool
@@ -140,6 +149,16 @@ class GateResult:
     def gate_weakened(self) -> bool:
         """The pull request loosened a limit or changed what a scenario tests."""
         return bool(self.loosened or self.changed_scenarios)
+
+    @property
+    def removed_scenarios(self) -> tuple[Loosening, ...]:
+        """The baseline's scenarios the candidate removed."""
+        return tuple(lo for lo in self.loosened if lo.what == "scenario removed")
+
+    @property
+    def loosened_limits(self) -> tuple[Loosening, ...]:
+        """The limits the candidate loosened or removed (not the removed scenarios)."""
+        return tuple(lo for lo in self.loosened if lo.what != "scenario removed")
 
     @property
     def passed(self) -> bool:

@@ -22,6 +22,7 @@ from ..identify import LogFit
 from ..simulation import Metrics, run_status
 from .gate_spec import gate_limits
 from .run import PipelineResult
+from .settings import config_settings
 from .summary_types import (
     SUMMARY_FORMAT,
     CascadeSummary,
@@ -264,7 +265,8 @@ def summarize(result: PipelineResult) -> Summary:
     ``None``), ``cascade`` (eigenvalues, separation), ``limits`` (the gate's), ``firmware``
     (only for a config with ``[firmware]``: how the scenarios ran), ``scenarios`` (the
     metrics of each run, its ``definition`` and the ``engine`` that integrated it) and
-    ``model`` (only for a config with ``[model_validation]``: the fit of each log).
+    ``model`` (only for a config with ``[model_validation]``: the fit of each log) and
+    ``settings`` (every setting of the config, :func:`~.settings.config_settings`).
     Infinite or missing margins are ``None``.
     """
     cfg = result.config
@@ -285,5 +287,6 @@ def summarize(result: PipelineResult) -> Summary:
         scenarios=scenarios,
         firmware=None if cfg.firmware is None else firmware_summary(cfg),
         model=None if cfg.model_validation is None else model_summary(result.model_fits, cfg.model_validation.horizon),
+        settings=config_settings(cfg),
     )
     return loops_summary(result.analysis).into(summary)

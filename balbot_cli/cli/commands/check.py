@@ -9,13 +9,14 @@ from typing import Annotated
 import typer
 
 from ...errors import EXIT_FAILURE, EXIT_NUMERICAL, EXIT_OK, EXIT_USAGE, BalbotError
-from ..common import ConfigOption, JsonOption, StageProgress, fail, guarded, import_numerics
+from ..common import ConfigOption, JsonOption, StageProgress, fail, guarded, import_numerics, load
 from ..output import check_file_target, write_file
 from ..reporting import write_report_for
 
 HELP = (
     "Check every [requirements] limit of the config: exit 0 when all hold, 1 when any fails (or a robot "
-    "falls in a scenario, or the pull request weakens the gate), 2 on a usage or config error.\n\n"
+    "falls in a scenario, or the pull request loosens a limit or redefines a scenario), 2 on a usage or config "
+    "error, 3 on a numerical failure.\n\n"
     "Runs the same pipeline as `balbot report` (design, loop analysis, every scenario). A config without "
     "[requirements] is held to documented defaults. With --baseline (an older config, or a saved "
     "`balbot check --json`) or --baseline-ref (the same config file, and every data file it names, at a git "
@@ -45,8 +46,9 @@ def check(
         bool,
         typer.Option(
             "--accept-loosened",
-            help="Accept limits the config loosens against the baseline and scenarios it redefines "
-            "(listed and recorded in every output); without it they fail the check.",
+            help="Accept the limits the config loosens (or removes) against the baseline and the scenarios it "
+            "redefines: the config's own limits are then applied, and every output lists what was accepted. "
+            "Without it they fail the check and the baseline's limits are applied.",
         ),
     ] = False,
     junit: Annotated[Path | None, typer.Option("--junit", help="Write JUnit XML here.")] = None,
@@ -102,17 +104,20 @@ def _check(
     json_out: bool,
     bar: StageProgress | None = None,
 ) -> int:
-    from ...config import load_config
     from ...gate.baseline import baseline_of
     from ...gate.verdict import judge_config
     from ...present.checks import check_json, junit_xml, markdown_summary, text_report
 
     t0 = time.perf_counter()
-    cfg = load_config(config)
+    cfg = load(config)
     progress = bar.stage if bar is not None else None
     # a saved result or an older config (run with its stages shown), or the config at a git revision
     base, label = baseline_of(
-        path=baseline, ref=baseline_ref, config=config, progress=progress if baseline_ref else None
+        path=baseline,
+        ref=baseline_ref,
+        config=config,
+        progress=progress if baseline_ref else None,
+        notice=lambda line: typer.echo(f"balbot: note: {line}", err=True),
     )
     # with --report: the root loci, the ideal loop, and the [uncertainty] sweep the gate judges
     result, judged = judge_config(

@@ -8,15 +8,15 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 
 from ...errors import EXIT_FAILURE, EXIT_OK
-from ..common import ConfigOption, JsonOption, StageProgress, fail, guarded
+from ..common import ConfigOption, JsonOption, StageProgress, fail, guarded, load
 from ..output import check_file_target, check_folder_target, write_file, write_folder
 
 if TYPE_CHECKING:
     from ...simulation import SimResult
 
 
-def write_run(res: SimResult, out: Path) -> None:
-    """Write trajectory.csv, metrics.json and the PNG figures into ``out``.
+def write_run(res: SimResult, out: Path, loop: dict[str, object] | None = None) -> None:
+    """Write trajectory.csv, metrics.json (with ``loop``: which loop ran) and the PNG figures into ``out``.
 
     All or nothing, other files in ``out`` kept (:func:`balbot_cli.cli.output.write_folder`).
     """
@@ -25,7 +25,7 @@ def write_run(res: SimResult, out: Path) -> None:
 
     files: dict[str, Any] = {
         "trajectory.csv": lambda: trajectory_csv(res),
-        "metrics.json": lambda: metrics_json(res),
+        "metrics.json": lambda: metrics_json(res, loop),
     }
     for stem, make in SIM_FIGURES:
         files[f"{stem}.png"] = lambda make=make: figure_bytes(make(res), "png")
@@ -85,13 +85,12 @@ def simulate(
     """
 
     def run(bar: StageProgress | None) -> int:
-        from ...config import load_config
         from ...pipeline import simulate_scenario
-        from ...present.simulate_text import metrics_json, model_text, summary_text
+        from ...present.simulate_text import loop_of, metrics_json, model_text, summary_text
 
         check_folder_target("--out", out)
         check_file_target("--telemetry", telemetry)
-        cfg = load_config(config)
+        cfg = load(config)
         if list_:
             for s in cfg.scenarios:
                 typer.echo(f"{s.name}\t{s.reference}\t{s.duration:g} s")
@@ -134,8 +133,9 @@ def simulate(
         if bar is not None and out is not None:
             bar.stage(f"writing {out}/")
         model = model_text(cfg, ideal, controller, res.engine)
+        loop = loop_of(cfg, ideal, controller)
         if out is not None:
-            write_run(res, out)
+            write_run(res, out, loop)
         if log is not None and telemetry is not None:
             from ...identify import format_telemetry
 
@@ -144,11 +144,11 @@ def simulate(
             where = f"balbot: wrote {telemetry} ({len(log)} samples)"
             typer.echo(where, err=True)
         if json_out:
-            typer.echo(metrics_json(res), nl=False)
-        elif out is None:
-            typer.echo(summary_text(res, model))
+            typer.echo(metrics_json(res, loop), nl=False)
         else:
-            typer.echo(f"{res.scenario}: {res.status}; wrote {out}/")
+            typer.echo(summary_text(res, model))
+            if out is not None:
+                typer.echo(f"wrote {out}/ (trajectory.csv, metrics.json and the figures)")
         if res.metrics.fell:
             typer.echo(f"balbot: {res.scenario}: the robot {res.status}", err=True)
             return EXIT_FAILURE

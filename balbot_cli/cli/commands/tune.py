@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 
 from ...errors import EXIT_FAILURE, ConfigError
-from ..common import ConfigOption, JsonOption, executor, fail, guarded, is_tty
+from ..common import ConfigOption, JsonOption, executor, fail, guarded, is_tty, load
 from ..output import check_file_target, write_file
 
 if TYPE_CHECKING:  # the core imports numpy: keep ``balbot --help`` fast
@@ -25,8 +25,10 @@ HELP = (
     "poles, real or a conjugate pair plus a real one, placed by eq. 39), yaw (k of eq. 29), outer (a1, a2, "
     "a3 of eq. 25; a0 too when tune.bounds.a0 has an upper bound > 0). Every searched pole, the yaw pole "
     "included, lies left of max_pole_real ([tune], else [requirements], else -0.5 1/s). Each candidate is "
-    "judged by the checks of balbot check (scenarios on the compiled batch engine, or the firmware loop of "
-    "a [firmware] config; margins only for candidates that pass the rest). Objective J (default): the sum "
+    "judged by the checks of balbot check (scenarios on the compiled batch engine, or the compiled firmware "
+    "loop of a [firmware] config, as balbot robust runs it; margins only for candidates that pass the rest) "
+    "and by the 3x time-scale separation balbot design warns about, unless [requirements] sets "
+    "min_time_scale_separation itself. Objective J (default): the sum "
     "over the scenarios of max tilt (deg) + settling time (s; the duration if it never settles) + peak "
     "requested torque (N m), weights in [tune.objective]. Ranking: candidates meeting every requirement "
     "first (by J), then those failing one (by their summed relative violations), then those that could not be "
@@ -125,7 +127,6 @@ def tune(
     ] = False,
 ) -> None:
     def run() -> None:
-        from ...config import load_config
         from ...config.tune import parse_vary
         from ...present.tune_text import result_json, result_text, timings_text
         from ...tune.search import tune as search
@@ -142,7 +143,7 @@ def tune(
         if time_limit is not None and not (math.isfinite(time_limit) and time_limit > 0):
             fail(f"--time-limit {time_limit:g}: expected a positive number of seconds")
         check_file_target("--write", write)
-        cfg = load_config(config if config is not None else write)
+        cfg = load(config if config is not None else write)
         if robust and cfg.uncertainty is None:
             fail(f"--robust: {cfg.source} has no [uncertainty] table (see balbot robust --help)")
         show = is_tty() and not json_out
