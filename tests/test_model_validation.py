@@ -159,7 +159,7 @@ def test_a_pull_request_cannot_loosen_the_model_gate_and_the_baseline_reads_the_
         r = run("check", "-c", repo / "robot.toml", "--baseline-ref", "HEAD", "--summary", repo / "s.md")
         assert r.exit_code == EXIT_FAILURE, r.output
         assert re.search(r"FAIL\s+model:logs/run1.csv: min_model_fit\s+[\d.]+ % >= 90 %", r.output)
-        assert "min_model_fit: removed (baseline 90); the baseline's limit is applied" in r.output
+        assert "min_model_fit: removed (baseline 90); the baseline's 90 is applied" in r.output
         md = (repo / "s.md").read_text()
         assert re.search(r"model:logs/run1.csv.*fit.*worse", md), md
         # a replaced log in the work tree: the baseline (HEAD) still replays the committed one

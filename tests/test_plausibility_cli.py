@@ -27,6 +27,7 @@ INVOCATIONS: dict[str, list[str]] = {
     "report": ["--out", "{tmp}/r.html", "--baseline", "{tmp}/missing.toml"],
     "robust": ["--json"],
     "tune": ["--robust", "--json"],
+    "identify": ["{tmp}/missing.csv", "--fit", "l"],
 }
 JSON_OUT = {"design", "analyze"}
 """Commands whose invocation above prints JSON on stdout (and exits 0)."""

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 
 from ...errors import ConfigError
-from ..common import ConfigOption, JsonOption, fail, guarded
+from ..common import ConfigOption, JsonOption, fail, guarded, load
 from ..output import check_file_target, check_folder_target, write_file, write_folder
 
 if TYPE_CHECKING:
@@ -110,7 +110,7 @@ def identify(
             fail("--fit KEYS is required: the keys to fit, e.g. --fit l,Jy,gyro_bias_dps")
         if not (math.isfinite(horizon) and horizon > 0.0):
             fail(f"--horizon {horizon!r}: expected a positive number of seconds")
-        cfg = load_config(config if config is not None else write)
+        cfg = load(config if config is not None else write)
         keys = fit_keys(cfg, fit)
         est = read_logs(cfg, [(str(p), read_log(p)) for p in logs])
         val = read_logs(cfg, [(str(p), read_log(p, "--validate")) for p in validate or ()])
