@@ -251,15 +251,26 @@ def test_the_stop_after_a_turn_finishes_quickly_on_both_engines():
         assert getattr(comp.metrics, key) == pytest.approx(getattr(res.metrics, key), rel=1e-5, abs=1e-8)
 
 
+PATHS = 200
+CHUNKS = 4
+
+
 @pytest.mark.slow
-def test_200_random_paths_with_stops_turns_and_reversals_finish_on_both_engines():
+@pytest.mark.parametrize("chunk", range(CHUNKS))
+def test_200_random_paths_with_stops_turns_and_reversals_finish_on_both_engines(chunk):
+    """Every path (a quarter of the 200 per chunk, so that the suite's workers share them) on the
+    compiled engine and on scipy: each within the evaluation budget, the same fall verdict and
+    the same peak tilt."""
     pytest.importorskip("numba")
     from balbot_cli.simulation.compiled import simulate_compiled
 
     law = law_from_config(load_config(None))
     settings = _settings()
     worst = 0.0
-    for k, pts in enumerate(valid_paths(2026, 200)):
+    paths = valid_paths(2026, PATHS)
+    assert len(paths) == PATHS
+    for k in range(chunk, PATHS, CHUNKS):
+        pts = paths[k]
         duration = float(pts[-1][0])
         x0 = np.zeros(8)
         x0[0], x0[1] = pts[0][1], pts[0][2]
@@ -267,13 +278,12 @@ def test_200_random_paths_with_stops_turns_and_reversals_finish_on_both_engines(
         spec = ReferenceSpec(kind="waypoints", options=(("points", tuple(pts)),))
         comp = simulate_compiled(law=law, reference=spec, x0=x0, duration=duration, settings=settings, name=f"p{k}")
         assert comp.nfev <= budget
-        worst = max(worst, comp.nfev / duration)
-        if k % 20 == 0:  # the scipy engine on every twentieth (it is the far slower one per run)
-            res = simulate(law=law, reference=spec.reference(), x0=x0, duration=duration, settings=settings)
-            assert res.nfev <= budget
-            assert res.metrics.fell == comp.metrics.fell
-            if not res.metrics.fell:
-                assert comp.metrics.max_tilt_deg == pytest.approx(res.metrics.max_tilt_deg, rel=1e-4, abs=1e-6)
+        res = simulate(law=law, reference=spec.reference(), x0=x0, duration=duration, settings=settings)
+        assert res.nfev <= budget
+        worst = max(worst, comp.nfev / duration, res.nfev / duration)
+        assert res.metrics.fell == comp.metrics.fell
+        if not res.metrics.fell:
+            assert comp.metrics.max_tilt_deg == pytest.approx(res.metrics.max_tilt_deg, rel=1e-4, abs=1e-6)
     assert worst < 2_000  # evaluations per simulated second: far below the budget's 1e5
 
 
