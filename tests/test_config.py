@@ -220,6 +220,21 @@ def test_waypoints_csv(tmp_path):
         load_config(tmp_path / "b.toml")
 
 
+def test_waypoints_header_may_follow_leading_comments(tmp_path):
+    """The header is the first row that is not blank or a comment, wherever it is; a
+    second non-numeric row is still refused, naming its line."""
+    (tmp_path / "wp.csv").write_text("# my route\n\nt,x,y\n0,0,0\n2,1,0\n4,2,1\n")
+    text = (
+        BASE
+        + '\n[scenarios.wp]\nreference = "waypoints"\nfile = "wp.csv"\ninitial = { x = 0.0, y = 0.2 }\nduration = 4.0\n'
+    )
+    (tmp_path / "b.toml").write_text(text)
+    assert len(load_config(tmp_path / "b.toml").scenario("wp").opt("points")) == 3
+    (tmp_path / "wp.csv").write_text("# my route\nt,x,y\n0,0,0\nt,x,y\n2,1,0\n")
+    with pytest.raises(ConfigError, match=r"wp\.csv: line 4: expected three numbers"):
+        load_config(tmp_path / "b.toml")
+
+
 def test_validate_summary():
     r = runner.invoke(app, ["validate"])
     assert r.exit_code == 0, r.output

@@ -51,14 +51,16 @@ def load_waypoints(
     except (UnicodeDecodeError, csv.Error) as exc:
         raise t.error("file", name, f"not a text CSV file: {exc}") from None
     pts: list[tuple[float, ...]] = []
+    first_row = True  # the first row that is not blank or a comment may be a header
     for i, row in enumerate(rows, start=1):
         if not row or all(not c.strip() for c in row) or row[0].lstrip().startswith("#"):
             continue
+        header_allowed, first_row = first_row, False
         try:
             vals = [float(c) for c in row]
         except ValueError:
-            if not pts and i == 1:
-                continue  # header row
+            if header_allowed:
+                continue  # header row (after any leading comments)
             raise ConfigError(f"{path}: line {i}: expected three numbers t, x, y, found {row!r}") from None
         if len(vals) != 3 or not all(math.isfinite(v) for v in vals):
             raise ConfigError(f"{path}: line {i}: expected three numbers t, x, y, found {row!r}")
