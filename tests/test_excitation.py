@@ -77,6 +77,19 @@ def test_the_config_reads_the_excitation_in_samples():
     assert _cfg(extra="").firmware.excitation is None
 
 
+def test_simulate_names_the_excitation_in_its_loop_line():
+    """A firmware run with ``[firmware.excitation]`` has the PRBS in every torque: the line
+    that says which loop ran names it (amplitude, window), and a run without it says nothing."""
+    from balbot_cli.present.simulate_text import model_text
+
+    text = model_text(_cfg(), ideal=False)
+    assert "PRBS excitation 0.4 N m from 0.05 s to 0.5 s" in text
+    forever = _cfg(extra="\n[firmware.excitation]\namplitude = 0.1\nperiod = 0.01\n")
+    assert model_text(forever, ideal=False).endswith("PRBS excitation 0.1 N m from 0 s")
+    assert "excitation" not in model_text(_cfg(extra=""), ideal=False)
+    assert "excitation" not in model_text(_cfg(), ideal=True)
+
+
 @pytest.mark.parametrize(
     ("table", "message"),
     [

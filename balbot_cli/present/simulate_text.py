@@ -96,7 +96,8 @@ ENGINE_TEXT = {
 
 def model_text(cfg: Config, ideal: bool, controller: str = "python", engine: str | None = None) -> str:
     """Which loop a run used, e.g. ``firmware loop, Ts = 0.01 s, delay 0.002 s`` or
-    ``ideal continuous loop, compiled engine, Dormand-Prince 5(4)``."""
+    ``ideal continuous loop, compiled engine, Dormand-Prince 5(4)``; a firmware loop with
+    ``[firmware.excitation]`` names its PRBS (amplitude, N m; start and stop, s)."""
     fw = cfg.firmware
     if fw is None or ideal:
         text = "ideal continuous loop"
@@ -108,6 +109,10 @@ def model_text(cfg: Config, ideal: bool, controller: str = "python", engine: str
     parts.append("sensors modelled" if cfg.sensors is not None else "exact sensors")
     if cfg.motor is not None:
         parts.append("motor limit")
+    exc = fw.excitation
+    if exc is not None:  # the identification PRBS is in every torque of the run: say so
+        until = "" if exc.stop < 0 else f" to {exc.stop * fw.sample_time:g} s"
+        parts.append(f"PRBS excitation {exc.amplitude:g} N m from {exc.start * fw.sample_time:g} s{until}")
     if controller != "python":
         parts.append(f"{controller} controller")
     return ", ".join(parts)
