@@ -351,6 +351,7 @@ def test_an_estimator_that_does_not_converge_is_exit_3(logs, tmp_path, monkeypat
     assert r.exit_code == EXIT_NUMERICAL, r.output
     (line,) = r.stderr.splitlines()
     assert line.startswith("balbot: error: the estimator did not converge in 2 iterations")
+    assert "shorten the horizon (--horizon" in line  # the cure for a fast (short) robot's log
     assert not (tmp_path / "out").exists()
 
 

@@ -258,7 +258,8 @@ def _converged(fit: Fit) -> Fit:
     if not fit.converged:
         raise NumericalError(
             f"the estimator did not converge in {fit.iterations} iterations: the model may not fit the log "
-            "(check the torque units and the delay), or start closer"
+            "(check the torque units and the delay), or shorten the horizon (--horizon: the open-loop "
+            "tilt mode grows over each segment, fastest on a short robot), or start closer"
         )
     return fit
 
