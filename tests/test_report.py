@@ -688,6 +688,20 @@ def test_unstable_design_and_fallen_robot_are_shown(tmp_path, no_figures):
     assert "The tilt/velocity loop is unstable" in html
 
 
+@pytest.mark.slow
+def test_a_scenario_that_fails_its_requirements_is_not_badged_ok(tmp_path, no_figures):
+    """The badge beside a scenario's heading says what the verdict says of it: a robot that
+    stays up but breaks the scenario's limits is ``fails <requirements>``, not ``ok``."""
+    cfg = _fast_config(tmp_path, max_tilt_deg=1.0, max_final_error=1e-6)
+    out = tmp_path / "r.html"
+    res = runner.invoke(app, ["report", "--config", str(cfg), "--out", str(out)])
+    assert res.exit_code == 0, res.stderr
+    assert "scenario:circle: max_tilt_deg" in res.stdout
+    html = out.read_text(encoding="utf-8")
+    assert 'Scenario circle <span class="badge fail">fails max_tilt_deg, max_final_error, ' in html
+    assert 'Scenario circle <span class="badge pass">ok</span>' not in html
+
+
 # --------------------------------------------------------------------------- packaging
 
 
@@ -782,9 +796,11 @@ def test_a_firmware_report_names_the_firmware_loop_and_the_ideal_loops_engine(tm
     doc = tomlkit.parse((ROOT / "examples" / "firmware.toml").read_text(encoding="utf-8"))
     del doc["scenarios"]["line"]
     doc["scenarios"]["circle"]["duration"] = 3.0
+    doc["requirements"]["max_tilt_deg"] = 1.0  # the firmware run stays up but breaks it
     path = tmp_path / "fw.toml"
     path.write_text(tomlkit.dumps(doc), encoding="utf-8")
     html = _html_of(path, tmp_path, monkeypatch)
+    assert re.search(r'id="firmware-1-h">Scenario circle <span class="badge fail">fails max_tilt_deg\b', html)
     assert "Run by the firmware loop (the sampled controller every 0.01 s)" in html
     assert "The ideal loop run by scipy solve_ivp DOP853" in html or "The ideal loop run by compiled engine" in html
 

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from importlib import resources
@@ -185,7 +185,9 @@ def _provenance(
 # --------------------------------------------------------------------------- context
 
 
-def _firmware_section(result: PipelineResult, figure_format: str) -> dict[str, Any] | None:
+def _firmware_section(
+    result: PipelineResult, figure_format: str, checks: Sequence[Check] = ()
+) -> dict[str, Any] | None:
     """The firmware partial's context (:func:`~balbot_cli.present.report_firmware.firmware_context`)."""
     from markupsafe import Markup
 
@@ -195,7 +197,7 @@ def _firmware_section(result: PipelineResult, figure_format: str) -> dict[str, A
         markup = embed_figure(fig, figure_format, prefix=f"{key}-", title=caption)
         return EmbeddedFigure(id=f"fig-{key}", markup=Markup(markup), caption=caption)
 
-    return firmware_context(result, embed, fmt_num)
+    return firmware_context(result, embed, fmt_num, checks)
 
 
 def _model_section(result: PipelineResult, judged: Verdict, figure_format: str) -> dict[str, Any] | None:
@@ -285,7 +287,7 @@ def build_context(
         ("analysis", "Analysis"),
         ("simulations", "Simulations"),
     ]
-    firmware = _firmware_section(result, figure_format)
+    firmware = _firmware_section(result, figure_format, checks)
     if firmware is not None:
         sections.append(("firmware", "Firmware"))
     model = _model_section(result, judged, figure_format)
@@ -306,7 +308,7 @@ def build_context(
         "robot": robot_section(cfg),
         "design": design_section(result, summary),
         "analysis": analysis_section(result, figures),
-        "scenarios": scenarios_section(result, figures),
+        "scenarios": scenarios_section(result, figures, checks),
         "changes": changes,
         "firmware": firmware,
         "firmware_number": next((i + 1 for i, (k, _) in enumerate(sections) if k == "firmware"), None),

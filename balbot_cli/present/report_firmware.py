@@ -7,9 +7,10 @@ formatting and embedding helpers are passed in (this module does not import the 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
+from ..gate.check import Check
 from ..pipeline import PipelineResult
 
 __all__ = ["FIRMWARE_METRICS", "firmware_context"]
@@ -61,7 +62,10 @@ def _settings_rows(cfg: Any, fmt: Callable[[Any], str]) -> list[dict[str, str]]:
 
 
 def firmware_context(
-    result: PipelineResult, embed: Callable[[Any, str, str], Any], fmt: Callable[[Any], str]
+    result: PipelineResult,
+    embed: Callable[[Any, str, str], Any],
+    fmt: Callable[[Any], str],
+    checks: Sequence[Check] = (),
 ) -> dict[str, Any] | None:
     """Context of the firmware section, or ``None`` for a config without ``[firmware]``.
 
@@ -73,8 +77,11 @@ def firmware_context(
         ``embed(figure, key, caption) -> EmbeddedFigure`` of the report.
     fmt : callable
         The report's number formatter.
+    checks : sequence of Check
+        The gate's checks: a run breaking its scenario's requirements is badged with them.
     """
     from .plots_sim import firmware_comparison_figure
+    from .report_scenarios import failed_requirements
     from .simulate_text import engine_text
 
     cfg = result.config
@@ -110,6 +117,7 @@ def firmware_context(
                 "ideal_status": None if other is None else other.status,
                 "ideal_engine": None if other is None else engine_text(cfg, other.engine, firmware=False),
                 "fell": run.metrics.fell,
+                "failed": failed_requirements(checks, run.scenario),
                 "rows": rows,
                 "figure": figure,
             }

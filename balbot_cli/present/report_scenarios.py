@@ -7,12 +7,19 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from ..catalogue import requirement
+from ..gate.check import Check
 from ..numfmt import NOT_APPLICABLE, fmt_num
 from ..pipeline import PipelineResult
 from .report_common import cell
 from .report_figures import EmbeddedFigure
 
-__all__ = ["scenarios_section"]
+__all__ = ["failed_requirements", "scenarios_section"]
+
+
+def failed_requirements(checks: Sequence[Check], scenario: str) -> list[str]:
+    """The names of the requirements of scope ``scenario:<scenario>`` that fail, in order."""
+    scope = f"scenario:{scenario}"
+    return [c.name for c in checks if c.scope == scope and not c.passed]
 
 
 _METRICS = (
@@ -59,8 +66,15 @@ def _fmt_option(name: str, value: Any) -> str:
     return str(value)
 
 
-def scenarios_section(result: PipelineResult, figures: Mapping[str, EmbeddedFigure]) -> list[dict[str, Any]]:
-    """The simulations section: per scenario its definition, metrics and figures."""
+def scenarios_section(
+    result: PipelineResult, figures: Mapping[str, EmbeddedFigure], checks: Sequence[Check] = ()
+) -> list[dict[str, Any]]:
+    """The simulations section: per scenario its definition, metrics and figures.
+
+    ``checks`` are the gate's (:attr:`~balbot_cli.gate.GateResult.checks`): a scenario
+    whose own requirements fail is badged with them (``fails max_tilt_deg``), not ``ok``,
+    which only says that the robot did not fall.
+    """
     from .plots_sim import SIM_FIGURES
     from .simulate_text import engine_text
 
@@ -98,6 +112,7 @@ def scenarios_section(result: PipelineResult, figures: Mapping[str, EmbeddedFigu
                 "name": name,
                 "status": run.status,
                 "fell": m.fell,
+                "failed": failed_requirements(checks, name),
                 "reference": scen.reference,
                 "options": options,
                 "initial": initial,
