@@ -175,3 +175,25 @@ def test_tune_write_drops_the_figures_the_old_gains_measured():
     assert any(ln.startswith("max_torque = 5.0") and ln.endswith("before saturation") for ln in added)
     assert "yaw-rate gain of eq. (29)" in new  # a reference, not a figure
     assert loads_config(new).controller.yaw.k == 9.0
+
+
+def test_rebased_data_files_name_the_same_files_from_the_new_folder(tmp_path):
+    """Every scenario's ``file`` and every ``[model_validation]`` log, relative to the
+    config's folder, is renamed relative to the target folder (absolute without one);
+    absolute paths, comments and the rest of the text stay as they are."""
+    from balbot_cli.config.edit import rebased_data_files
+
+    text = (
+        '[scenarios.route]\nfile = "data/route.csv"  # mine\n'
+        '[scenarios.other]\nfile = "/abs/route.csv"\n'
+        '[model_validation]\nlogs = ["logs/a.csv", "/abs/b.csv"]  # two logs\n'
+    )
+    cfg, out = tmp_path / "cfg", tmp_path / "out" / "deep"
+    moved = tomllib.loads(rebased_data_files(text, cfg, out))
+    assert moved["scenarios"]["route"]["file"] == "../../cfg/data/route.csv"
+    assert moved["scenarios"]["other"]["file"] == "/abs/route.csv"
+    assert moved["model_validation"]["logs"] == ["../../cfg/logs/a.csv", "/abs/b.csv"]
+    assert "# mine" in rebased_data_files(text, cfg, out) and "# two logs" in rebased_data_files(text, cfg, out)
+    absolute = tomllib.loads(rebased_data_files(text, cfg, None))
+    assert absolute["scenarios"]["route"]["file"] == (cfg.resolve() / "data/route.csv").as_posix()
+    assert rebased_data_files(text, cfg, cfg) == text  # the same folder: nothing changes

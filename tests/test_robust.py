@@ -597,6 +597,33 @@ def test_export_sample_checks_the_index_first_and_runs_that_sample_alone(tmp_pat
     assert r.stdout == sample_config(whole, 37)  # the robot sample 37 is in the whole sweep
 
 
+@pytest.mark.slow
+def test_an_exported_sample_in_another_folder_still_finds_its_waypoint_file(tmp_path):
+    """--export-sample K --out DIR writes the config into DIR: a waypoint file named relative
+    to the config's folder is renamed relative to DIR, so that the sample's config loads
+    there with the same path (it was refused: 'cannot read'); to stdout it is absolute."""
+    text = BASE[: BASE.index("\n[scenarios.circle]")] + "\n" + BASE[BASE.index("\n[requirements]") :]
+    text += (
+        '\n[scenarios.route]\nreference = "waypoints"\nfile = "route.csv"  # the route\n'
+        "initial = { x = 0.0, y = 0.0 }\nduration = 2.0\n"
+        '\n[uncertainty]\nsamples = 4\nseed = 2\nm0 = "20%"\n'
+    )
+    (tmp_path / "cfg").mkdir()
+    (tmp_path / "cfg" / "r.toml").write_text(text, encoding="utf-8")
+    (tmp_path / "cfg" / "route.csv").write_text("t,x,y\n0,0,0\n2,1,0\n", encoding="utf-8")
+    out = tmp_path / "out"
+    r = CliRunner().invoke(
+        app, ["robust", "-c", str(tmp_path / "cfg" / "r.toml"), "--out", str(out), "--export-sample", "1"]
+    )
+    assert r.exit_code == 0, r.output
+    written = (out / "sample-1.toml").read_text(encoding="utf-8")
+    assert 'file = "../cfg/route.csv"  # the route' in written
+    sample = loads_config(written, str(out / "sample-1.toml"), out)
+    assert sample.scenario("route").opt("points") == ((0.0, 0.0, 0.0), (2.0, 1.0, 0.0))
+    r = CliRunner().invoke(app, ["robust", "-c", str(tmp_path / "cfg" / "r.toml"), "--export-sample", "1"])
+    assert f'file = "{(tmp_path / "cfg" / "route.csv").resolve().as_posix()}"' in r.stdout
+
+
 def _sweep_text(tmp_path, requirements: str) -> tuple[str, dict]:
     p = tmp_path / "r.toml"
     text = (

@@ -27,9 +27,10 @@ with round-trip precision.
 
 from __future__ import annotations
 
+import os
 import re
 from collections.abc import Callable, Iterable, Mapping
-from pathlib import Path
+from pathlib import Path, PurePath
 from typing import Any
 
 from ..controller import InnerGains, OuterLoop
@@ -41,6 +42,7 @@ from .schema import Config
 __all__ = [
     "TomlEdit",
     "checked",
+    "rebased_data_files",
     "sample_config_text",
     "with_gains",
     "with_settings",
@@ -306,6 +308,54 @@ def checked(text: str, source: str, folder: Path | None, survived: Callable[[Con
     if not survived(loads_config(text, source, folder)):
         raise ConfigError(f"{what} did not survive the round trip through TOML")
     return text
+
+
+def rebased_data_files(text: str, config_dir: Path, target_dir: Path | None) -> str:
+    """A config's text with its relative data files (every scenario's ``file``, the
+    ``[model_validation] logs``) rewritten to name the same files from ``target_dir``.
+
+    The paths are relative to the config's folder; a config written into another folder
+    (``balbot robust --export-sample K --out DIR``) must still find them. ``target_dir``
+    ``None`` (the text goes to stdout, to be saved anywhere) makes them absolute. Absolute
+    paths, and a text in which no path changes, are returned as they are (every other
+    line and comment kept).
+    """
+    import tomlkit
+    from tomlkit.items import Array, String
+
+    base = config_dir.resolve()
+
+    def moved(name: str) -> str:
+        if PurePath(name).is_absolute():
+            return name
+        path = base / name
+        if target_dir is None:
+            return path.as_posix()
+        return PurePath(os.path.relpath(path, target_dir.resolve())).as_posix()
+
+    doc = tomlkit.parse(text)
+    changed = False
+
+    def rebase(container: Any, key: Any) -> None:
+        nonlocal changed
+        item = container[key]
+        if not isinstance(item, String) or moved(str(item)) == str(item):
+            return
+        new = tomlkit.string(moved(str(item)))
+        new.trivia.comment_ws, new.trivia.comment = item.trivia.comment_ws, item.trivia.comment
+        container[key] = new
+        changed = True
+
+    scenarios = doc.get("scenarios")
+    for table in scenarios.values() if isinstance(scenarios, Mapping) else ():
+        if isinstance(table, Mapping) and "file" in table:
+            rebase(table, "file")
+    validation = doc.get("model_validation")
+    if isinstance(validation, Mapping) and isinstance(validation.get("logs"), Array):
+        logs = validation["logs"]
+        for i in range(len(logs)):
+            rebase(logs, i)
+    return tomlkit.dumps(doc) if changed else text
 
 
 def _with_gains(edit: TomlEdit, gains: InnerGains, note: str) -> None:

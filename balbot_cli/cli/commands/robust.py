@@ -105,12 +105,16 @@ def robust(
 def _export(cfg: Config, k: int, samples: int | None, seed: int | None, out: Path | None) -> int:
     """``--export-sample K``: sample K alone (its index checked first), its config to ``out`` or stdout,
     what it meets on stderr."""
+    from ...config import DEFAULT_CONFIG_NAME
+    from ...config.edit import rebased_data_files
     from ...gate.robust_checks import judge_sample
     from ...numfmt import fmt_num
     from ...pipeline.robust import sample_config
 
     run, checks = judge_sample(cfg, k, samples=samples, seed=seed)
     text = sample_config(run, k)
+    if cfg.source != DEFAULT_CONFIG_NAME:  # its data files are relative to the config's folder, not out's
+        text = rebased_data_files(text, Path(cfg.source).parent, out)
     params = ", ".join(f"{name} = {fmt_num(float(v))}" for name, v in zip(run.names, run.values[0], strict=True))
     failed = [c.label for c in checks if not c.passed]
     verdict = "fails " + ", ".join(failed) if failed else "meets every requirement"
