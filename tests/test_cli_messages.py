@@ -106,3 +106,42 @@ def test_help_shows_no_markup_escapes_and_lists_every_command_in_a_whole_line():
             if sub:
                 listing = runner.invoke(app, [name, "--help"], terminal_width=200).output.split("Commands:")[1]
                 assert "..." not in listing, listing
+
+
+@pytest.mark.parametrize(
+    ("argv", "line"),
+    [
+        (["analyze", "--lqr"], "balbot: error: balbot analyze: No such option: --lqr (see balbot analyze -h)"),
+        (
+            ["robust", "--samples", "-3"],
+            "balbot: error: balbot robust: Invalid value for '--samples' / '-n': ",
+        ),
+        (["nosuch"], "balbot: error: balbot: No such command 'nosuch'. (see balbot -h)"),
+        (["export", "c"], "balbot: error: balbot export c: Missing option '--out'"),
+    ],
+)
+def test_a_usage_error_of_the_console_script_is_one_line_exit_2(monkeypatch, capsys, argv, line):
+    """click's own usage errors (unknown option or command, bad or missing value) are one
+    line on stderr with exit 2, as every other error of balbot, not click's usage block."""
+    from balbot_cli.cli import main
+
+    monkeypatch.setattr("sys.argv", ["balbot", *argv])
+    with pytest.raises(SystemExit) as info:
+        main()
+    assert info.value.code == EXIT_USAGE
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith(line), err
+
+
+def test_the_console_script_keeps_exit_codes_and_the_help_of_a_bare_group(monkeypatch, capsys):
+    """``balbot`` alone shows the help (exit 2, as click does); ``--version`` exits 0."""
+    from balbot_cli.cli import main
+
+    monkeypatch.setattr("sys.argv", ["balbot"])
+    with pytest.raises(SystemExit) as info:
+        main()
+    assert info.value.code == EXIT_USAGE and "Commands:" in capsys.readouterr().err
+    monkeypatch.setattr("sys.argv", ["balbot", "--version"])
+    with pytest.raises(SystemExit) as info:
+        main()
+    assert info.value.code == 0 and capsys.readouterr().out.startswith("balbot ")

@@ -106,11 +106,44 @@ def _single_threaded_blas() -> None:
         os.environ.setdefault(var, "1")
 
 
+def _click_errors() -> tuple[type[Exception], type[Exception]]:
+    """click's ``UsageError`` and ``ClickException`` of the click that typer runs on (its
+    own copy in recent typer, click itself before), found from ``typer.BadParameter``."""
+    mro = typer.BadParameter.__mro__
+    usage = next(c for c in mro if c.__name__ == "UsageError")
+    base = next(c for c in mro if c.__name__ == "ClickException")
+    return usage, base
+
+
 def main() -> None:
-    """Console-script entry point."""
+    """Console-script entry point.
+
+    A usage error click finds (an unknown option or command, an option without its value,
+    a value of the wrong type) is one line on stderr, exit 2, like every other error of
+    balbot: ``balbot: error: balbot analyze: No such option: --lqr (see balbot analyze
+    -h)``, not click's four-line usage block. The help shown for a command
+    given without its subcommand (``balbot``, ``balbot export``) stays as click shows it.
+    """
     _single_threaded_blas()
+    usage_error, click_error = _click_errors()
     try:
-        app()
+        code = app(standalone_mode=False)
+    except typer.Abort:
+        typer.echo("balbot: aborted", err=True)
+        sys.exit(1)
     except BalbotError as exc:  # pragma: no cover - commands guard themselves
         typer.echo(f"balbot: error: {exc}", err=True)
         sys.exit(exc.exit_code)
+    except Exception as exc:
+        if not isinstance(exc, click_error):
+            raise
+        status = int(getattr(exc, "exit_code", 1))
+        if isinstance(exc, usage_error) and type(exc).__name__ != "NoArgsIsHelpError":
+            ctx = getattr(exc, "ctx", None)
+            where = ctx.command_path if ctx is not None else "balbot"
+            message = exc.format_message()  # type: ignore[attr-defined]
+            typer.echo(f"balbot: error: {where}: {message} (see {where} -h)", err=True)
+        else:
+            exc.show()  # type: ignore[attr-defined]
+        sys.exit(status)
+    sys.exit(code if isinstance(code, int) else 0)
