@@ -67,3 +67,16 @@ def test_the_options_of_a_row_are_the_options_of_its_command():
         pairs = _either(cmd)
         missing = took - COMMON - named - (pairs if named & pairs else set())
         assert not missing, (name, missing)
+
+
+def test_every_example_file_the_docs_and_examples_name_exists():
+    """A path ``examples/...`` named in the README, docs/, CHANGELOG.md or an example's own
+    comments is a file or folder of the repository (one named a ``large.toml`` that never existed)."""
+    texts = [ROOT / "README.md", ROOT / "CHANGELOG.md", *(ROOT / "docs").glob("*.md"), *(ROOT / "examples").rglob("*")]
+    missing = set()
+    for path in texts:
+        if path.is_file() and path.suffix in {".md", ".toml", ".c", ".ino", ".yml", ".yaml"}:
+            for name in re.findall(r"examples/[A-Za-z0-9_./-]*[A-Za-z0-9_/-]", path.read_text(encoding="utf-8")):
+                if not (ROOT / name).exists():
+                    missing.add(f"{path.relative_to(ROOT)}: {name}")
+    assert not missing, sorted(missing)
