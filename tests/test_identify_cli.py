@@ -22,6 +22,7 @@ from balbot_cli.cli import app
 from balbot_cli.config import load_config
 from balbot_cli.errors import EXIT_NUMERICAL, EXIT_OK, EXIT_USAGE
 from balbot_cli.identify import format_telemetry, parse_telemetry
+from balbot_cli.present.identify_text import with_sd
 from balbot_cli.simulation import SensorModel
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -80,6 +81,16 @@ def result(logs):
 # --------------------------------------------------------------------------- outputs
 
 
+def test_an_estimate_and_its_interval_show_the_digits_its_sd_resolves():
+    """Two digits of the sd, at least four in all: a precise estimate's interval does not
+    collapse onto the estimate (``12 .. 12.02`` for 12.0104 +- 0.0035), a loose one keeps four."""
+    assert with_sd(12.0104, 0.003525) == "12.0104"
+    assert f"{with_sd(12.0035, 0.003525)} .. {with_sd(12.0173, 0.003525)}" == "12.0035 .. 12.0173"
+    assert with_sd(0.9004, 1.816e-4) == "0.9004" and with_sd(0.90076, 1.816e-4) == "0.90076"
+    assert with_sd(0.08002, 0.01) == "0.08002" and with_sd(2.347e-05, 0.001305) == "2.347e-05"
+    assert with_sd(1.5, None) == "1.5"
+
+
 def test_the_text_shows_every_key_the_fits_and_the_whiteness(logs, result):
     r = run(logs / "est.csv", "--validate", logs / "val.csv", "-c", logs / "start.toml", "--fit", KEYS)
     assert r.exit_code == EXIT_OK, r.output
@@ -88,8 +99,8 @@ def test_the_text_shows_every_key_the_fits_and_the_whiteness(logs, result):
     assert head.split() == ["key", "unit", "start", "estimate", "sd", "95", "%", "interval", "change"]
     for e in result.estimates:
         row = next(ln for ln in out.splitlines() if ln.split()[:1] == [e.key])
-        assert f"{e.value:.4g}" in row and f"{e.sd:.4g}" in row, row
-        assert f"{e.ci95[0]:.4g} .. {e.ci95[1]:.4g}" in row
+        assert with_sd(e.value, e.sd) in row and f"{e.sd:.4g}" in row, row
+        assert f"{with_sd(e.ci95[0], e.sd)} .. {with_sd(e.ci95[1], e.sd)}" in row
         assert abs(e.value - TRUE[e.key]) <= 4 * e.sd + 0.01 * abs(TRUE[e.key]), (e.key, e.value, e.sd)
         change = f"{100 * (e.value - e.start) / e.start:+.3g} %" if e.start else f"{e.value - e.start:+.4g} {e.unit}"
         assert row.endswith(change), (row, change)

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from ..identify import SENSOR_KEYS, IdentifyResult, KeyEstimate, LogFit
 from ..numfmt import fmt_num
 
-__all__ = ["CORRELATION_SHOWN", "fit_text", "identify_json", "identify_text", "table"]
+__all__ = ["CORRELATION_SHOWN", "fit_text", "identify_json", "identify_text", "table", "with_sd"]
 
 CORRELATION_SHOWN = 0.5
 """Correlations of at least this size are listed."""
@@ -42,6 +42,19 @@ def fit_text(value: float | None) -> str:
     return f"{value:.1f}"
 
 
+def with_sd(value: float, sd: float | None) -> str:
+    """``value`` with the digits its ``sd`` resolves (two of the sd's), and at least those of
+    :func:`~balbot_cli.numfmt.fmt_num`: ``Jy = 12.0104 +- 0.0035`` has the interval
+    ``12.0035 .. 12.0173``, which four digits would show as ``12 .. 12.02`` (the estimate
+    at its upper end, the start 12 seemingly inside it)."""
+    if sd is None or not (math.isfinite(value) and math.isfinite(sd)) or sd <= 0 or value == 0:
+        return fmt_num(value)
+    digits = math.floor(math.log10(abs(value))) - math.floor(math.log10(sd)) + 2
+    if digits <= 4:
+        return fmt_num(value)
+    return f"{value:.{min(digits, 17)}g}"
+
+
 def _change(e: KeyEstimate) -> str:
     if e.change is None or not e.identifiable:
         return NO_VALUE
@@ -54,13 +67,14 @@ def _change(e: KeyEstimate) -> str:
 def _estimates(result: IdentifyResult) -> list[str]:
     rows = [["key", "unit", "start", "estimate", "sd", "95 % interval", "change"]]
     for e in result.estimates:
-        interval = NO_VALUE if e.ci95 is None else f"{fmt_num(e.ci95[0])} .. {fmt_num(e.ci95[1])}"
+        interval = NO_VALUE if e.ci95 is None else f"{with_sd(e.ci95[0], e.sd)} .. {with_sd(e.ci95[1], e.sd)}"
+        estimate = fmt_num(e.value, none="unlimited") if e.value is None else with_sd(e.value, e.sd)
         rows.append(
             [
                 e.key,
                 e.unit,
                 fmt_num(e.start, none="unlimited"),
-                fmt_num(e.value, none="unlimited") if e.identifiable else "not identifiable",
+                estimate if e.identifiable else "not identifiable",
                 NO_VALUE if e.sd is None else fmt_num(e.sd),
                 interval,
                 _change(e),
