@@ -90,6 +90,17 @@ def test_simulate_names_the_excitation_in_its_loop_line():
     assert "excitation" not in model_text(_cfg(), ideal=True)
 
 
+def test_the_reports_firmware_settings_name_the_excitation():
+    """The report's table of how the firmware runs the controller has a row for the PRBS
+    (which is in every torque of the runs it shows), and none without one."""
+    from balbot_cli.numfmt import fmt_num
+    from balbot_cli.present.report_firmware import _settings_rows
+
+    rows = {r["label"]: r["value"] for r in _settings_rows(_cfg(), fmt_num)}
+    assert rows["identification excitation"] == "PRBS excitation 0.4 N m from 0.05 s to 0.5 s"
+    assert "identification excitation" not in {r["label"] for r in _settings_rows(_cfg(extra=""), fmt_num)}
+
+
 @pytest.mark.parametrize(
     ("table", "message"),
     [

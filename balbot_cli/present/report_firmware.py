@@ -29,6 +29,8 @@ FIRMWARE_METRICS = (
 
 
 def _settings_rows(cfg: Any, fmt: Callable[[Any], str]) -> list[dict[str, str]]:
+    from .simulate_text import excitation_text
+
     fw, sn, mt = cfg.firmware, cfg.sensors, cfg.motor
     rows = [
         ("controller period (ZOH)", f"{fmt(fw.sample_time)} s ({fmt(1.0 / fw.sample_time)} Hz)"),
@@ -48,6 +50,8 @@ def _settings_rows(cfg: Any, fmt: Callable[[Any], str]) -> list[dict[str, str]]:
             ("yaw rate from", sn.yaw_rate),
             ("noise seed", str(sn.seed)),
         ]
+    if fw.excitation is not None:  # in every torque of the runs below
+        rows.append(("identification excitation", excitation_text(fw)))
     if mt is None:
         rows.append(("motors", "no torque-speed limit"))
     else:

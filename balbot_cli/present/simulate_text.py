@@ -5,12 +5,13 @@ from __future__ import annotations
 import json
 
 from ..config import Config
-from ..simulation import SimResult
+from ..simulation import FirmwareSettings, SimResult
 
 __all__ = [
     "CSV_COLUMNS",
     "ENGINE_TEXT",
     "engine_text",
+    "excitation_text",
     "loop_of",
     "metrics_json",
     "model_text",
@@ -94,6 +95,16 @@ ENGINE_TEXT = {
 """How :func:`model_text` names the engine of a continuous-loop run."""
 
 
+def excitation_text(fw: FirmwareSettings) -> str:
+    """``PRBS excitation 0.3 N m from 2 s to 12 s``: the ``[firmware.excitation]`` of a
+    firmware loop (amplitude, N m; its window, s), or ``""`` without one."""
+    exc = fw.excitation
+    if exc is None:
+        return ""
+    until = "" if exc.stop < 0 else f" to {exc.stop * fw.sample_time:g} s"
+    return f"PRBS excitation {exc.amplitude:g} N m from {exc.start * fw.sample_time:g} s{until}"
+
+
 def model_text(cfg: Config, ideal: bool, controller: str = "python", engine: str | None = None) -> str:
     """Which loop a run used, e.g. ``firmware loop, Ts = 0.01 s, delay 0.002 s`` or
     ``ideal continuous loop, compiled engine, Dormand-Prince 5(4)``; a firmware loop with
@@ -109,10 +120,8 @@ def model_text(cfg: Config, ideal: bool, controller: str = "python", engine: str
     parts.append("sensors modelled" if cfg.sensors is not None else "exact sensors")
     if cfg.motor is not None:
         parts.append("motor limit")
-    exc = fw.excitation
-    if exc is not None:  # the identification PRBS is in every torque of the run: say so
-        until = "" if exc.stop < 0 else f" to {exc.stop * fw.sample_time:g} s"
-        parts.append(f"PRBS excitation {exc.amplitude:g} N m from {exc.start * fw.sample_time:g} s{until}")
+    if fw.excitation is not None:  # the identification PRBS is in every torque of the run: say so
+        parts.append(excitation_text(fw))
     if controller != "python":
         parts.append(f"{controller} controller")
     return ", ".join(parts)
