@@ -689,3 +689,30 @@ def test_tune_of_a_firmware_config_says_the_compiled_firmware_loop_ran():
     assert r.engine == "batch" and r.model == "firmware"
     assert "engine batch: the compiled firmware loop" in result_text(r, "fw.toml")
     assert json.loads(result_json(r))["model"] == "firmware"
+
+
+@pytest.mark.slow
+def test_write_leaves_the_file_alone_when_the_start_is_the_best(tmp_path, monkeypatch):
+    """When no candidate beats the starting gains, --write does not replace the config's
+    poles by the gains they give with a 'balbot tune' note: the file stays byte for byte,
+    and the output says why."""
+    from pathlib import Path
+
+    import balbot_cli.tune.search as search_mod
+
+    text = (Path(__file__).parents[1] / "examples" / "small.toml").read_text(encoding="utf-8")
+    f = tmp_path / "robot.toml"
+    f.write_text(text, encoding="utf-8")
+    real = search_mod.tune
+
+    def start_is_best(cfg, **kw):
+        result = real(cfg, **kw)
+        assert result.start.passed  # the small example robot meets its requirements as it is
+        return replace(result, best=result.start, confirmed=True)
+
+    monkeypatch.setattr(search_mod, "tune", start_is_best)
+    res = runner.invoke(app, ["tune", "--config", str(f), "--budget", "2", "--write", str(f)])
+    assert res.exit_code == 0, res.output
+    assert f"the starting gains are the best found: {f} left as it is" in res.stdout
+    assert "wrote k10" not in res.stdout
+    assert f.read_text(encoding="utf-8") == text

@@ -49,6 +49,19 @@ HELP = (
 )
 
 
+def _unchanged(result: TuneResult) -> bool:
+    """The best candidate is the start itself (the same gains, yaw k and outer gains):
+    ``--write`` would only replace the config's poles by the gains they give."""
+    best, start = result.best, result.start
+    return (
+        best.gains is not None
+        and start.gains is not None
+        and (best.gains.k10, best.gains.k11, best.gains.k20) == (start.gains.k10, start.gains.k11, start.gains.k20)
+        and best.candidate.yaw_k == start.candidate.yaw_k
+        and best.candidate.outer == start.candidate.outer
+    )
+
+
 def _write(path: Path, cfg: Config, result: TuneResult) -> None:
     """Store the best gains in ``path``: k10, k11, k20, the yaw k, the outer gains (comments kept; checked; atomic)."""
     from ...config import load_config
@@ -172,14 +185,18 @@ def tune(
         if timings:
             typer.echo(timings_text(result), err=True)
         ok = result.best.passed and result.confirmed
-        if write is not None and ok:
+        writes = write is not None and ok and not _unchanged(result)
+        if writes:
+            assert write is not None
             _write(write, cfg, result)
         if json_out:
-            typer.echo(result_json(result, write if ok else None))
+            typer.echo(result_json(result, write if writes else None))
         else:
             typer.echo(result_text(result, cfg.source))
-            if write is not None and ok:
+            if writes:
                 typer.echo(f"wrote k10, k11, k20, yaw k and the outer gains to {write}")
+            elif write is not None and ok:
+                typer.echo(f"the starting gains are the best found: {write} left as it is")
         if not ok:
             why = ", ".join(c.label for c in result.best.failed) or result.best.error or "no candidate evaluated"
             fail(
