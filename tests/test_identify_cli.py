@@ -86,9 +86,10 @@ def test_an_estimate_and_its_interval_show_the_digits_its_sd_resolves():
     collapse onto the estimate (``12 .. 12.02`` for 12.0104 +- 0.0035), a loose one keeps four."""
     assert with_sd(12.0104, 0.003525) == "12.0104"
     assert f"{with_sd(12.0035, 0.003525)} .. {with_sd(12.0173, 0.003525)}" == "12.0035 .. 12.0173"
-    assert with_sd(0.9004, 1.816e-4) == "0.9004" and with_sd(0.90076, 1.816e-4) == "0.90076"
+    assert with_sd(0.9004, 1.816e-4) == "0.90040" and with_sd(0.90076, 1.816e-4) == "0.90076"
     assert with_sd(0.08002, 0.01) == "0.08002" and with_sd(2.347e-05, 0.001305) == "2.347e-05"
     assert with_sd(1.5, None) == "1.5"
+    assert f"{with_sd(0.89947, 1.863e-4)} .. {with_sd(0.9002, 1.863e-4)}" == "0.89947 .. 0.90020"  # same digits
 
 
 def test_the_text_shows_every_key_the_fits_and_the_whiteness(logs, result):

@@ -52,7 +52,7 @@ def with_sd(value: float, sd: float | None) -> str:
     digits = math.floor(math.log10(abs(value))) - math.floor(math.log10(sd)) + 2
     if digits <= 4:
         return fmt_num(value)
-    return f"{value:.{min(digits, 17)}g}"
+    return f"{value:#.{min(digits, 17)}g}"  # trailing zeros kept: both bounds show the same digits
 
 
 def _change(e: KeyEstimate) -> str:
