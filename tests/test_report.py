@@ -806,6 +806,29 @@ def test_a_firmware_report_names_the_firmware_loop_and_the_ideal_loops_engine(tm
 
 
 @pytest.mark.slow
+def test_the_sections_are_numbered_in_order_with_a_firmware_table_and_a_baseline(tmp_path, no_figures):
+    """Every section heading carries its place in the report (the Changes section was
+    numbered 6 whatever came before it, beside a '6. Firmware')."""
+    import tomlkit
+
+    doc = tomlkit.parse((ROOT / "examples" / "firmware.toml").read_text(encoding="utf-8"))
+    del doc["scenarios"]["line"]
+    doc["scenarios"]["circle"]["duration"] = 2.0
+    path = tmp_path / "fw.toml"
+    path.write_text(tomlkit.dumps(doc), encoding="utf-8")
+    doc["controller"]["inner"]["poles"] = tomlkit.parse("p = [-4.0, -6.0, -9.0]")["p"]
+    (tmp_path / "old.toml").write_text(tomlkit.dumps(doc), encoding="utf-8")
+    out = tmp_path / "r.html"
+    res = runner.invoke(
+        app, ["report", "--config", str(path), "--out", str(out), "--baseline", str(tmp_path / "old.toml")]
+    )
+    assert res.exit_code == 0, res.output
+    headings = re.findall(r'<h2 id="([a-z]+)-h">(\d+)\. ', out.read_text(encoding="utf-8"))
+    assert [h for h, _ in headings] == [*SECTIONS[:-1], "firmware", "changes", "provenance"]
+    assert [int(n) for _, n in headings] == list(range(1, len(headings) + 1))
+
+
+@pytest.mark.slow
 def test_the_histograms_of_a_firmware_sweep_show_its_sampled_loops(monkeypatch):
     """The loop panels of a [firmware] sweep are each sample's sampled loop (at its own delay), not the continuous."""
     from test_robust import _firmware_text

@@ -316,6 +316,7 @@ def build_context(
         "model_number": next((i + 1 for i, (k, _) in enumerate(sections) if k == "model"), None),
         "robustness": robustness,
         "robustness_number": next((i + 1 for i, (k, _) in enumerate(sections) if k == "robustness"), None),
+        "changes_number": next((i + 1 for i, (k, _) in enumerate(sections) if k == "changes"), None),
         "provenance": prov,
         "checks": checks,
         "gate": gate,
