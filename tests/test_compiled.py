@@ -389,7 +389,8 @@ def test_simulate_cli_records_and_takes_the_engine(tmp_path):
     r = runner.invoke(app, ["simulate", "line", "--engine", "numba"])
     assert r.exit_code == 2 and "--engine numba: expected one of auto, scipy, compiled" in r.output
     r = runner.invoke(app, ["simulate", "line", "-c", str(ROOT / "examples" / "firmware.toml"), "--engine", "compiled"])
-    assert r.exit_code == 2 and "no compiled engine; add --ideal" in r.output
+    assert r.exit_code == 2 and "--engine chooses for the continuous loop: add --ideal" in r.output
+    assert "its compiled kernel runs the sweeps of balbot robust and tune" in r.output  # not "no compiled engine"
 
 
 # --------------------------------------------------------------------------- the cache probe

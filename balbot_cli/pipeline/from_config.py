@@ -263,8 +263,9 @@ def simulation_engine(
     if engine == "compiled":
         if firmware_loop:
             raise ConfigError(
-                f"--engine compiled: {config.source} has a [firmware] table and its loop (sampled controller, "
-                "delay, sensors, motor) has no compiled engine; add --ideal for the continuous loop"
+                f"--engine compiled: {config.source} has a [firmware] table: a single run of its loop (sampled "
+                "controller, delay, sensors, motor) has its own stepper (its compiled kernel runs the sweeps of "
+                "balbot robust and tune); --engine chooses for the continuous loop: add --ideal"
             )
         if sim.method not in COMPILED_METHODS:
             raise ConfigError(
