@@ -137,3 +137,27 @@ def test_a_torque_title_keeps_three_significant_digits(result):
         assert len(shown) == 2, title
         for got, value in zip(shown, (m.peak_torque_requested, m.peak_torque), strict=True):
             assert abs(got - value) <= 5e-3 * abs(value), f"{name}: {title!r} for {value}"
+
+
+def test_a_margin_label_near_the_nyquist_frequency_stays_inside_the_bode_figure():
+    """A 500 Hz loop has its phase crossover close to the Nyquist frequency, at the right
+    edge of the plot: its gain margin's label goes left of the arrow, not past the
+    figure's edge."""
+    import tomlkit
+
+    doc = tomlkit.parse((ROOT / "examples" / "firmware.toml").read_text(encoding="utf-8"))
+    doc["firmware"]["sample_time"], doc["firmware"]["delay"] = 0.002, 0.001
+    del doc["firmware"]["velocity_cutoff_hz"]  # the tilt loop's upper GM then lies at 1 kHz of 1.57
+    for name in list(doc["scenarios"]):
+        del doc["scenarios"][name]
+    from balbot_cli.config import loads_config
+
+    res = run_pipeline(loads_config(tomlkit.dumps(doc), "fast.toml", ROOT / "examples"), cascade=False, loci=False)
+    for which in ("tilt", "yaw"):
+        fig = make_figure(res.analysis, f"bode_{which}.png")
+        fig.draw_without_rendering()
+        labels = [t for ax in fig.axes for t in ax.texts if t.get_text().startswith(("GM", "PM"))]
+        assert labels
+        for t in labels:
+            bb = t.get_window_extent()
+            assert fig.bbox.x0 <= bb.x0 and bb.x1 <= fig.bbox.x1, (which, t.get_text(), bb, fig.bbox)

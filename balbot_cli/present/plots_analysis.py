@@ -312,7 +312,22 @@ def _bode(a: Analysis, which: str) -> Figure:
         )  # fmt: skip
     where = "u2 (tilt/velocity loop)" if which == "tilt" else "u1 (yaw loop, L = k/s)"
     axm.set_title(f"Bode plot of the loop broken at {where}", fontsize=10)
+    _labels_inside(fig, (axm, axp))
     return fig
+
+
+def _labels_inside(fig: Figure, axes: tuple[Axes, ...]) -> None:
+    """A margin label right of its arrow that would run past the figure's right edge (a
+    phase crossover near the Nyquist frequency of a fast sampled loop) goes left of it."""
+    from matplotlib.text import Annotation
+
+    fig.draw_without_rendering()
+    right = fig.bbox.x1
+    for ax in axes:
+        for t in ax.texts:
+            if isinstance(t, Annotation) and t.get_text() and t.get_window_extent().x1 > right:
+                t.set_horizontalalignment("right")
+                t.xyann = (-abs(t.xyann[0]), t.xyann[1])
 
 
 # --------------------------------------------------------------------------- Nyquist
