@@ -101,6 +101,26 @@ def test_the_reports_firmware_settings_name_the_excitation():
     assert "identification excitation" not in {r["label"] for r in _settings_rows(_cfg(extra=""), fmt_num)}
 
 
+@pytest.mark.slow
+def test_check_warns_that_an_excited_config_is_judged_with_the_prbs_on(tmp_path):
+    """The gate judges every scenario as the config runs it: with [firmware.excitation]
+    that is with the PRBS on, which it says in one warning line (the exit code stays the verdict's)."""
+    from typer.testing import CliRunner
+
+    from balbot_cli.cli import app
+
+    text = FIRMWARE_TOML.read_text()
+    text = text[: text.index("\n[scenarios.line]")] + text[text.index("\n[requirements]") :]
+    path = tmp_path / "fw.toml"
+    path.write_text(text.replace("duration = 20.0", "duration = 1.0") + EXCITATION, encoding="utf-8")
+    r = CliRunner().invoke(app, ["check", "-c", str(path)])
+    assert r.exit_code in (0, 1), r.output
+    warning = [ln for ln in r.stderr.splitlines() if "[firmware.excitation] is on" in ln]
+    assert len(warning) == 1 and warning[0].startswith(f"balbot: warning: {path}: ")
+    path.write_text(text.replace("duration = 20.0", "duration = 1.0"), encoding="utf-8")
+    assert "excitation" not in CliRunner().invoke(app, ["check", "-c", str(path)]).stderr
+
+
 @pytest.mark.parametrize(
     ("table", "message"),
     [

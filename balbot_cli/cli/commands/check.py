@@ -9,7 +9,7 @@ from typing import Annotated
 import typer
 
 from ...errors import EXIT_FAILURE, EXIT_NUMERICAL, EXIT_OK, EXIT_USAGE, BalbotError
-from ..common import ConfigOption, JsonOption, StageProgress, fail, guarded, import_numerics, load
+from ..common import ConfigOption, JsonOption, StageProgress, fail, guarded, import_numerics, load, warn
 from ..output import check_file_target, write_file
 from ..reporting import write_report_for
 
@@ -110,6 +110,11 @@ def _check(
 
     t0 = time.perf_counter()
     cfg = load(config)
+    if cfg.firmware is not None and cfg.firmware.excitation is not None:
+        warn(
+            f"{cfg.source}: [firmware.excitation] is on: every scenario the gate judges runs with the "
+            "identification PRBS in its torques (keep it in a copy of the config for logging, docs/identify.md)"
+        )
     progress = bar.stage if bar is not None else None
     # a saved result or an older config (run with its stages shown), or the config at a git revision
     base, label = baseline_of(
