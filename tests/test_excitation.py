@@ -77,6 +77,50 @@ def test_the_config_reads_the_excitation_in_samples():
     assert _cfg(extra="").firmware.excitation is None
 
 
+def test_simulate_names_the_excitation_in_its_loop_line():
+    """A firmware run with ``[firmware.excitation]`` has the PRBS in every torque: the line
+    that says which loop ran names it (amplitude, window), and a run without it says nothing."""
+    from balbot_cli.present.simulate_text import model_text
+
+    text = model_text(_cfg(), ideal=False)
+    assert "PRBS excitation 0.4 N m from 0.05 s to 0.5 s" in text
+    forever = _cfg(extra="\n[firmware.excitation]\namplitude = 0.1\nperiod = 0.01\n")
+    assert model_text(forever, ideal=False).endswith("PRBS excitation 0.1 N m from 0 s")
+    assert "excitation" not in model_text(_cfg(extra=""), ideal=False)
+    assert "excitation" not in model_text(_cfg(), ideal=True)
+
+
+def test_the_reports_firmware_settings_name_the_excitation():
+    """The report's table of how the firmware runs the controller has a row for the PRBS
+    (which is in every torque of the runs it shows), and none without one."""
+    from balbot_cli.numfmt import fmt_num
+    from balbot_cli.present.report_firmware import _settings_rows
+
+    rows = {r["label"]: r["value"] for r in _settings_rows(_cfg(), fmt_num)}
+    assert rows["identification excitation"] == "PRBS excitation 0.4 N m from 0.05 s to 0.5 s"
+    assert "identification excitation" not in {r["label"] for r in _settings_rows(_cfg(extra=""), fmt_num)}
+
+
+@pytest.mark.slow
+def test_check_warns_that_an_excited_config_is_judged_with_the_prbs_on(tmp_path):
+    """The gate judges every scenario as the config runs it: with [firmware.excitation]
+    that is with the PRBS on, which it says in one warning line (the exit code stays the verdict's)."""
+    from typer.testing import CliRunner
+
+    from balbot_cli.cli import app
+
+    text = FIRMWARE_TOML.read_text()
+    text = text[: text.index("\n[scenarios.line]")] + text[text.index("\n[requirements]") :]
+    path = tmp_path / "fw.toml"
+    path.write_text(text.replace("duration = 20.0", "duration = 1.0") + EXCITATION, encoding="utf-8")
+    r = CliRunner().invoke(app, ["check", "-c", str(path)])
+    assert r.exit_code in (0, 1), r.output
+    warning = [ln for ln in r.stderr.splitlines() if "[firmware.excitation] is on" in ln]
+    assert len(warning) == 1 and warning[0].startswith(f"balbot: warning: {path}: ")
+    path.write_text(text.replace("duration = 20.0", "duration = 1.0"), encoding="utf-8")
+    assert "excitation" not in CliRunner().invoke(app, ["check", "-c", str(path)]).stderr
+
+
 @pytest.mark.parametrize(
     ("table", "message"),
     [
