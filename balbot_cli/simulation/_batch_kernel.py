@@ -37,6 +37,7 @@ from ..reference.waypoints import (
 )
 from ._stepper import N_STAGES, advance, integrator, locator
 from ._stepper import dense as dense
+from ._stepper import inline as inline
 from ._stepper import jit as jit
 from .tables import (
     I_SAMPLES,
@@ -135,7 +136,7 @@ S_TAU2_REQ = signal("tau2_requested")
 NSIG = N_SIGNALS
 
 
-@jit
+@inline
 def kin(kind: int, p: Arr, t: float) -> Ref8:
     """Position and its first three derivatives of a closed-form reference (reference.shapes)."""
     if kind == CIRCLE:
@@ -157,13 +158,13 @@ def ref_seg(kind: int, p: Arr, wx: Arr, wc: Arr, hg: Arr, hv: Arr, t: float, seg
     return (px, py, vx, vy, speed, th, thd, thdd, v_dot, v_ddot)
 
 
-@jit
+@inline
 def ref_raw(kind: int, p: Arr, wx: Arr, wc: Arr, hg: Arr, hv: Arr, t: float) -> Ref10:
     """The reference's fields (REF_FIELDS) at t (``Reference.raw(t)``)."""
     return ref_seg(kind, p, wx, wc, hg, hv, t, ANY_PIECE)
 
 
-@jit
+@inline
 def next_knot(kind: int, wx: Arr, t: float) -> tuple[int, float]:
     """``(seg, t_knot)``: the reference's piece from t on and the time it ends (inf: never);
     the waypoint reference's pieces are its intervals, the other kinds are one piece."""
@@ -193,7 +194,7 @@ def rhs(t: float, s: Arr, args: Any) -> Arr:
 first_stage, initial_step, step = integrator(rhs)
 
 
-@jit
+@inline
 def d_v(t: float, s: Arr, rb: float, kind: int, p: Arr, wx: Arr, wc: Arr, hg: Arr, hv: Arr, seg: int) -> float:
     r = ref_seg(kind, p, wx, wc, hg, hv, t, seg)
     th = rb * (s[PHI1] - s[PHI2])
@@ -201,7 +202,7 @@ def d_v(t: float, s: Arr, rb: float, kind: int, p: Arr, wx: Arr, wc: Arr, hg: Ar
     return dv
 
 
-@jit
+@inline
 def switch_g(t: float, s: Arr, eargs: Any) -> float:
     """The sgn(d_v) switch event, ``d_v + offset`` (``eargs = (rb, kind, p, wx, wc, hg, hv, seg, offset)``)."""
     rb, kind, p, wx, wc, hg, hv, seg, offset = eargs
@@ -209,7 +210,7 @@ def switch_g(t: float, s: Arr, eargs: Any) -> float:
     return g
 
 
-@jit
+@inline
 def fall_g(t: float, s: Arr, fall: float) -> float:
     """The fall event, ``fall - |alpha|``."""
     g: float = fall - abs(s[ALPHA])

@@ -29,6 +29,15 @@ Arr = npt.NDArray[np.float64]
 jit = numba.njit(nogil=True)
 """The kernels' helpers: compiled into the kernel that calls them, not cached on their own
 (a cached helper would not see a change in the core functions it calls)."""
+inline = numba.njit(nogil=True, inline="always")
+"""The kernels' thin layers (a wrapper, a function with one call site): their code is
+inlined where they are called, before typing, so that they are not compiled on their own.
+
+numba compiles every compiled function it calls into a library of its own, links into it
+the libraries of the functions it calls, optimises the whole and emits its machine code;
+a layer that is a function of its own thus costs the compilation of everything below it
+once more. Functions called from several places (the right-hand side, the dense output,
+the reference) stay functions, compiled once each."""
 
 # Dormand-Prince 5(4), the tableau of scipy's RK45: stage s at t + C[s] h from
 # y + h sum_q A[s, q] K[q]; the last stage is at the new point (its row of A is B, FSAL)
@@ -112,7 +121,7 @@ def integrator(fun: Any) -> tuple[Any, Any, Any]:
     (compiled functions calling ``fun`` directly: numba cannot cache a kernel that passes a
     function as a value)."""
 
-    @jit
+    @inline
     def initial_step(args: Any, t: float, y: Arr, K: Arr, t_stop: float, rtol: float, atol: float,
                      tmp: Arr) -> float:  # fmt: skip
         """scipy's ``select_initial_step`` (one extra evaluation of ``fun``) from (t, y) with
@@ -143,14 +152,14 @@ def integrator(fun: Any) -> tuple[Any, Any, Any]:
             h1 = (0.01 / max(d1n, d2n)) ** (1.0 / 5.0)
         return min(100.0 * h0, h1, t_stop - t)
 
-    @jit
+    @inline
     def first_stage(args: Any, t: float, y: Arr, K: Arr) -> None:
         """``K[0] = fun(t, y)``: the first stage at the start of a segment (one evaluation)."""
         f = fun(t, y, args)
         for j in range(y.shape[0]):
             K[0, j] = f[j]
 
-    @jit
+    @inline
     def attempt(args: Any, t: float, t_new: float, y: Arr, K: Arr, y_new: Arr, tmp: Arr) -> None:
         """One trial step from (t, y) to ``t_new`` with ``K[0] = fun(t, y)``: the other stages
         into K (N_STAGES - 1 evaluations) and the 5th-order solution into ``y_new`` (the
@@ -168,7 +177,7 @@ def integrator(fun: Any) -> tuple[Any, Any, Any]:
             for j in range(n):
                 K[s, j] = f[j]
 
-    @jit
+    @inline
     def step(args: Any, t: float, y: Arr, h: float, t_stop: float, K: Arr, y_new: Arr, tmp: Arr,
              rtol: float, atol: float, nfev: int, max_nfev: int) -> tuple[int, float, float, float, int]:  # fmt: skip
         """One accepted step from (t, y), trying ``h`` first, never past ``t_stop``.
@@ -200,7 +209,7 @@ def integrator(fun: Any) -> tuple[Any, Any, Any]:
 def locator(event: Any) -> Any:
     """``locate(eargs, t, y, K, h, g0, ys) -> theta`` for the event ``event(t, y, eargs)``."""
 
-    @jit
+    @inline
     def locate(eargs: Any, t: float, y: Arr, K: Arr, h: float, g0: float, ys: Arr) -> float:
         """theta in (0, 1]: where ``event`` on the step's dense output first leaves the side of
         ``g0`` (its value at t; a zero counts as left), by bisection down to round-off."""
