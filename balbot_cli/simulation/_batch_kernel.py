@@ -401,7 +401,9 @@ def run_one(
         signal_row(0.0, y, loop, sgn, sig)
         add_sample(acc, 0.0, y, sig, settle_r)
         log_sample(acc, 0.0, y, sig, log, final)
-        finish(acc, 0.0, switches, status, nfev, row)
+        # the counters as int64, not the literals they still are here (a literal argument
+        # would compile finish once more)
+        finish(acc, 0.0, np.int64(switches), np.int64(status), np.int64(nfev), row)
         info[I_SAMPLES] = acc[A_N]
         info[I_T_END] = 0.0
         return

@@ -111,6 +111,14 @@ def applied(s: Arr, tau1: float, tau2: float, mct: Consts, motor: Arr) -> tuple[
 
 
 @jit
+def keep(s: Arr, final: Arr) -> None:
+    """``final[:] = s`` element by element (a slice assignment compiles numba's shape-mismatch
+    error message, its string formatting included)."""
+    for j in range(N_STATES):
+        final[j] = s[j]
+
+
+@jit
 def plant(t: float, s: Arr, args: Any) -> Arr:
     """The plant's dy/dt under a held command, ``args = (tau1, tau2, mct, motor)``."""
     tau1, tau2, mct, motor = args
@@ -206,7 +214,7 @@ def run_firmware_one(
     t = 0.0
     cs = initial_nb(max_hold, exc[EX_LFSR0])  # the controller's state (CONTROLLER_STATE_FIELDS)
     log_sgn = 1.0  # sgn(d_v) of the last sample (1 before any, or at a restart)
-    odo = (x0[X], x0[Y], 0.0, 0.0, 0.0, False)
+    odo = (x0[X], x0[Y], 0.0, 0.0, 0.0, np.bool_(False))  # a bool, not the literal False (one compile of measure)
     k = 0  # samples taken
     n_applied = 0  # commands in force so far
     gi = 0
@@ -221,8 +229,10 @@ def run_firmware_one(
     if abs(x[ALPHA]) >= fall:  # fallen at t = 0: the one sample, no command yet
         logged(0.0, x, 1.0, cmd[k], mct, motor, outer, kind, p, wx, wc, hg, hv, sig)
         add_sample(acc, 0.0, x, sig, settle_r)
-        final[:] = x
-        finish(acc, 0.0, switches, status, nfev, row)
+        keep(x, final)
+        # the counters as int64, not the literals they still are here (a literal argument
+        # would compile finish once more)
+        finish(acc, 0.0, np.int64(switches), np.int64(status), np.int64(nfev), row)
         return
     while True:
         # -- the instant t: a sample, then every command due, then the grid samples at t
@@ -249,7 +259,7 @@ def run_firmware_one(
         while gi < tg.shape[0] and tg[gi] <= t + eps:
             logged(tg[gi], x, log_sgn, held, mct, motor, outer, kind, p, wx, wc, hg, hv, sig)
             add_sample(acc, tg[gi], x, sig, settle_r)
-            final[:] = x
+            keep(x, final)
             gi += 1
         if t >= duration - eps:
             break
@@ -284,14 +294,14 @@ def run_firmware_one(
                     dense(x, K, h, (tg[gi] - t) / h, ys)
                 logged(tg[gi], ys, log_sgn, held, mct, motor, outer, kind, p, wx, wc, hg, hv, sig)
                 add_sample(acc, tg[gi], ys, sig, settle_r)
-                final[:] = ys
+                keep(ys, final)
                 gi += 1
             if fell_now:
                 dense(x, K, h, hi, ys)
                 fell_at = te
                 logged(te, ys, log_sgn, held, mct, motor, outer, kind, p, wx, wc, hg, hv, sig)
                 add_sample(acc, te, ys, sig, settle_r)
-                final[:] = ys
+                keep(ys, final)
                 break
             advance(x, y_new, K)
             t = t_new
