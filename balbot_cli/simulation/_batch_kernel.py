@@ -85,31 +85,29 @@ def compiled(func: Any, **callees: Any) -> Any:
     """``func`` compiled by numba as it is (its own code object), the plain-Python functions it
     calls by global name replaced by their compiled versions."""
     scope = {**func.__globals__, **callees}
-    return numba.njit(
-        types.FunctionType(func.__code__, scope, func.__name__, func.__defaults__, func.__closure__), nogil=True
-    )
+    return jit(types.FunctionType(func.__code__, scope, func.__name__, func.__defaults__, func.__closure__))
 
 
-outer_nb = numba.njit(outer_core, nogil=True)
-inner_nb = numba.njit(inner_core, nogil=True)
-dyn_nb = numba.njit(dynamics_core, nogil=True)
-heading_nb = numba.njit(_heading_terms, nogil=True)
-rates_nb = numba.njit(_speed_rates, nogil=True)
+outer_nb = jit(outer_core)
+inner_nb = jit(inner_core)
+dyn_nb = jit(dynamics_core)
+heading_nb = jit(_heading_terms)
+rates_nb = jit(_speed_rates)
 # the closed forms of reference.shapes and the waypoint reference's one formula
 # (reference.waypoints), compiled as they are; their helpers are plain Python functions
 # numba compiles where they are called
-circle_nb = numba.njit(circle_kin, nogil=True)
-line_nb = numba.njit(line_kin, nogil=True)
-figure8_nb = numba.njit(figure8_kin, nogil=True)
+circle_nb = jit(circle_kin)
+line_nb = jit(line_kin)
+figure8_nb = jit(figure8_kin)
 CIRCLE, LINE, FIGURE8, WAYPOINTS = (spec.code for spec in (CircleSpec, LineSpec, Figure8Spec, WaypointsSpec))
-interval_nb = numba.njit(waypoint_interval, nogil=True)
+interval_nb = jit(waypoint_interval)
 wp_raw_nb = compiled(
     waypoint_packed_raw,
     waypoint_raw=compiled(
         waypoint_raw,
-        _horner=numba.njit(_horner, nogil=True),
-        _zero_factor=numba.njit(_zero_factor, nogil=True),
-        stop_heading=numba.njit(stop_heading, nogil=True),
+        _horner=jit(_horner),
+        _zero_factor=jit(_zero_factor),
+        stop_heading=jit(stop_heading),
         waypoint_interval=interval_nb,
     ),
 )

@@ -84,16 +84,16 @@ law_nb = compiled(
     sampled_law,
     outer_core=outer_nb,
     inner_core=inner_nb,
-    initial_sign=numba.njit(initial_sign, nogil=True),
-    switch_sign=numba.njit(switch_sign, nogil=True),
+    initial_sign=jit(initial_sign),
+    switch_sign=jit(switch_sign),
 )
 sampled_nb = compiled(
-    sampled_core, sampled_law=law_nb, _hold=numba.njit(_hold, nogil=True), lfsr_shift=numba.njit(lfsr_shift, nogil=True)
+    sampled_core, sampled_law=law_nb, _hold=jit(_hold), lfsr_shift=jit(lfsr_shift)
 )
-initial_nb = numba.njit(initial_state, nogil=True)
-measure_nb = compiled(measure_core, _angle=numba.njit(_angle, nogil=True))
-drop_nb = numba.njit(drop_core, nogil=True)
-motor_nb = numba.njit(motor_torque, nogil=True)
+initial_nb = jit(initial_state)
+measure_nb = compiled(measure_core, _angle=jit(_angle))
+drop_nb = jit(drop_core)
+motor_nb = jit(motor_torque)
 
 INSTANT = 1e-9
 """Instants closer than this fraction of Ts are the same instant (firmware._EPS)."""

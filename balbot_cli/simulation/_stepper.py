@@ -26,9 +26,10 @@ from .tables import STATUS_OK, STATUS_STALLED, STATUS_STEP
 
 Arr = npt.NDArray[np.float64]
 
-jit = numba.njit(nogil=True)
+jit = numba.njit(nogil=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 """The kernels' helpers: compiled into the kernel that calls them, not cached on their own
-(a cached helper would not see a change in the core functions it calls)."""
+(a cached helper would not see a change in the core functions it calls), and callable
+from compiled code only (numba compiles no wrapper to call them from Python)."""
 inline = numba.njit(nogil=True, inline="always")
 """The kernels' thin layers (a wrapper, a function with one call site): their code is
 inlined where they are called, before typing, so that they are not compiled on their own.
