@@ -515,7 +515,7 @@ def make_kernel(digest: str) -> Any:
     # not depend on the number of threads; prange spreads them over the cores. (Compiled
     # without it and run on threads from Python, the kernel compiles faster but runs
     # slower: benchmarks/bench_kernels.py, figures in its module docstring.)
-    @numba.njit(cache=True, nogil=True, parallel=True)
+    @numba.njit(cache=True, nogil=True, parallel=True, no_cfunc_wrapper=True)
     def kernel(
         mc: Arr,
         ic: Arr,

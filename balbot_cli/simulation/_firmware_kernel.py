@@ -321,7 +321,7 @@ def make_firmware_kernel(digest: str) -> Any:
     Parallel over the robots (prange), as the batch kernel.
     """
 
-    @numba.njit(cache=True, nogil=True, parallel=True)
+    @numba.njit(cache=True, nogil=True, parallel=True, no_cfunc_wrapper=True)
     def firmware_kernel(
         mc: Arr,
         ic: Arr,
