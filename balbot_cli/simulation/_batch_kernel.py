@@ -15,7 +15,6 @@ import math
 import types
 from typing import Any
 
-import numba
 import numpy as np
 import numpy.typing as npt
 from numba.np.unsafe.ndarray import to_fixed_tuple as _to_fixed_tuple
@@ -35,7 +34,7 @@ from ..reference.waypoints import (
     waypoint_packed_raw,
     waypoint_raw,
 )
-from ._stepper import N_STAGES, advance, integrator, locator
+from ._stepper import N_STAGES, advance, borrowed, integrator, kernel_jit, locator
 from ._stepper import dense as dense
 from ._stepper import inline as inline
 from ._stepper import jit as jit
@@ -399,9 +398,9 @@ def run_one(
         signal_row(0.0, y, loop, sgn, sig)
         add_sample(acc, 0.0, y, sig, settle_r)
         log_sample(acc, 0.0, y, sig, log, final)
-        # the counters as int64, not the literals they still are here (a literal argument
+        # the counters as int, not the literals they still are here (a literal argument
         # would compile finish once more)
-        finish(acc, 0.0, np.int64(switches), np.int64(status), np.int64(nfev), row)
+        finish(acc, 0.0, int(switches), int(status), int(nfev), row)
         info[I_SAMPLES] = acc[A_N]
         info[I_T_END] = 0.0
         return
@@ -511,11 +510,14 @@ def make_kernel(digest: str) -> Any:
     :mod:`.tables`: ``mc`` of N_MODEL columns, ``ic`` of N_INNER, ``outer`` of N_OUTER.
     """
 
-    # parallel: the samples are independent (each writes its own rows), so the result does
-    # not depend on the number of threads; prange spreads them over the cores. (Compiled
-    # without it and run on threads from Python, the kernel compiles faster but runs
-    # slower: benchmarks/bench_kernels.py, figures in its module docstring.)
-    @numba.njit(cache=True, nogil=True, parallel=True, no_cfunc_wrapper=True)
+    # not parallel: the samples are independent (each writes its own rows) and
+    # batch.run_rows spreads chunks of them over threads (the kernel releases the GIL), so
+    # the result does not depend on the number of threads. A prange loop would compile the
+    # whole kernel four times more (its loop body, two wrappers around it and the kernel
+    # each link, optimise and emit everything below). The arrays go to run_one as views
+    # that are not reference-counted, as a prange loop would hand them: every call passing
+    # them on would otherwise count references atomically (benchmarks/bench_kernels.py).
+    @kernel_jit
     def kernel(
         mc: Arr,
         ic: Arr,
@@ -548,11 +550,13 @@ def make_kernel(digest: str) -> Any:
         rows = np.empty((n, m, LOG_COLUMNS))
         sw_t = np.empty((n, n_sw))
         og = to_fixed_tuple(outer, N_OUTER)
-        for i in numba.prange(n):
+        bp, bwx, bwc, bhg, bhv, btg = borrowed(p), borrowed(wx), borrowed(wc), borrowed(hg), borrowed(hv), borrowed(tg)
+        for i in range(n):
             mct = to_fixed_tuple(mc[i], N_MODEL)
             ict = to_fixed_tuple(ic[i], N_INNER)
-            run_one(mct, ict, og, kind, p, wx, wc, hg, hv, x0[i], tg, duration, rtol, atol, fall, hyst, max_sw,
-                    max_nfev, settle_r, table[i], final[i], info[i], rows[i], sw_t[i])  # fmt: skip
+            run_one(mct, ict, og, kind, bp, bwx, bwc, bhg, bhv, borrowed(x0[i]), btg, duration, rtol, atol, fall, hyst,
+                    max_sw, max_nfev, settle_r, borrowed(table[i]), borrowed(final[i]), borrowed(info[i]),
+                    borrowed(rows[i]), borrowed(sw_t[i]))  # fmt: skip
         return table, final, info, rows, sw_t
 
     return kernel

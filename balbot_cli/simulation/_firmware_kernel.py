@@ -22,7 +22,6 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import numba
 import numpy as np
 import numpy.typing as npt
 
@@ -48,7 +47,7 @@ from ._batch_kernel import (
     ref_raw,
     to_fixed_tuple,
 )
-from ._stepper import N_STAGES, advance, dense, integrator, jit
+from ._stepper import N_STAGES, advance, borrowed, dense, integrator, jit, kernel_jit
 from .motor import motor_torque
 from .sensors import _angle, drop_core, measure_core
 from .tables import (
@@ -87,9 +86,7 @@ law_nb = compiled(
     initial_sign=jit(initial_sign),
     switch_sign=jit(switch_sign),
 )
-sampled_nb = compiled(
-    sampled_core, sampled_law=law_nb, _hold=jit(_hold), lfsr_shift=jit(lfsr_shift)
-)
+sampled_nb = compiled(sampled_core, sampled_law=law_nb, _hold=jit(_hold), lfsr_shift=jit(lfsr_shift))
 initial_nb = jit(initial_state)
 measure_nb = compiled(measure_core, _angle=jit(_angle))
 drop_nb = jit(drop_core)
@@ -230,9 +227,9 @@ def run_firmware_one(
         logged(0.0, x, 1.0, cmd[k], mct, motor, outer, kind, p, wx, wc, hg, hv, sig)
         add_sample(acc, 0.0, x, sig, settle_r)
         keep(x, final)
-        # the counters as int64, not the literals they still are here (a literal argument
+        # the counters as int, not the literals they still are here (a literal argument
         # would compile finish once more)
-        finish(acc, 0.0, np.int64(switches), np.int64(status), np.int64(nfev), row)
+        finish(acc, 0.0, int(switches), int(status), int(nfev), row)
         return
     while True:
         # -- the instant t: a sample, then every command due, then the grid samples at t
@@ -318,10 +315,10 @@ def make_firmware_kernel(digest: str) -> Any:
     Its tables are those of :mod:`.tables`: ``mc`` (N_MODEL columns), ``ic`` (N_INNER),
     ``outer`` (N_OUTER), ``sens`` (N_SENSOR), ``noise`` (N_NOISE), ``drop`` (N_DROP),
     ``excitation`` (N_EXCITATION), ``motor`` (N_MOTOR).
-    Parallel over the robots (prange), as the batch kernel.
+    One robot after the other, as the batch kernel (:func:`~.batch.run_rows` spreads them over threads).
     """
 
-    @numba.njit(cache=True, nogil=True, parallel=True, no_cfunc_wrapper=True)
+    @kernel_jit
     def firmware_kernel(
         mc: Arr,
         ic: Arr,
@@ -357,13 +354,16 @@ def make_firmware_kernel(digest: str) -> Any:
         final = np.empty((n, N_STATES))
         og = to_fixed_tuple(outer, N_OUTER)
         exc = to_fixed_tuple(excitation, N_EXCITATION)
-        for i in numba.prange(n):
+        # the arrays passed on as views not reference-counted (see the batch kernel)
+        bp, bwx, bwc, bhg, bhv, btg = borrowed(p), borrowed(wx), borrowed(wc), borrowed(hg), borrowed(hv), borrowed(tg)
+        bnoise, bdrop, bmotor = borrowed(noise), borrowed(drop), borrowed(motor)
+        for i in range(n):
             mct = to_fixed_tuple(mc[i], N_MODEL)
             ict = to_fixed_tuple(ic[i], N_INNER)
             sc = to_fixed_tuple(sens[i], N_SENSOR)  # SensorConstants of robot i (yaw_gyro as 0/1)
-            run_firmware_one(mct, ict, og, beta, kind, p, wx, wc, hg, hv, x0[i], tg, duration, ts, delay, sensing, sc,
-                             noise, drop, max_hold, exc, motor, rtol, atol, fall, max_nfev, settle_r, table[i],
-                             final[i])  # fmt: skip
+            run_firmware_one(mct, ict, og, beta, kind, bp, bwx, bwc, bhg, bhv, borrowed(x0[i]), btg, duration, ts,
+                             delay, sensing, sc, bnoise, bdrop, max_hold, exc, bmotor, rtol, atol, fall, max_nfev,
+                             settle_r, borrowed(table[i]), borrowed(final[i]))  # fmt: skip
         return table, final
 
     return firmware_kernel

@@ -16,20 +16,37 @@ own functions.
 from __future__ import annotations
 
 import math
-from typing import Any
+from collections.abc import Callable
+from typing import Any, TypeVar, cast
 
 import numba
 import numpy as np
 import numpy.typing as npt
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from .tables import STATUS_OK, STATUS_STALLED, STATUS_STEP
 
 Arr = npt.NDArray[np.float64]
+F = TypeVar("F", bound=Callable[..., Any])
+_njit: Any = numba.njit  # with numba's options its stubs do not list
+_copy_struct: Any = cgutils.copy_struct
+_null: Any = cgutils.get_null_value
 
-jit = numba.njit(nogil=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
-"""The kernels' helpers: compiled into the kernel that calls them, not cached on their own
-(a cached helper would not see a change in the core functions it calls), and callable
-from compiled code only (numba compiles no wrapper to call them from Python)."""
+
+def jit(func: F) -> F:
+    """``func`` as a kernel's helper: compiled into the kernel that calls it, not cached on
+    its own (a cached helper would not see a change in the core functions it calls), and
+    callable from compiled code only (numba compiles no wrapper to call it from Python)."""
+    return cast(F, _njit(func, nogil=True, no_cpython_wrapper=True, no_cfunc_wrapper=True))
+
+
+def kernel_jit(func: F) -> F:
+    """``func`` as a kernel: compiled once, cached on disk, called from Python only (no cfunc
+    wrapper), releasing the GIL (:func:`~.batch.run_rows` runs it on threads)."""
+    return cast(F, _njit(func, cache=True, nogil=True, no_cfunc_wrapper=True))
+
+
 inline = numba.njit(nogil=True, inline="always")
 """The kernels' thin layers (a wrapper, a function with one call site): their code is
 inlined where they are called, before typing, so that they are not compiled on their own.
@@ -39,6 +56,27 @@ the libraries of the functions it calls, optimises the whole and emits its machi
 a layer that is a function of its own thus costs the compilation of everything below it
 once more. Functions called from several places (the right-hand side, the dense output,
 the reference) stay functions, compiled once each."""
+
+
+@intrinsic
+def _borrowed(typingctx: Any, arr: Any) -> Any:
+    """``arr`` as a view that is not reference-counted (no meminfo, as the arrays numba's
+    parallel loops hand their bodies): passing it on costs no atomic reference counting.
+    Only for a view that does not outlive ``arr`` (the kernels' per-run arguments)."""
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        ary = context.make_array(arr)(context, builder, value=args[0])
+        out = context.make_array(arr)(context, builder)
+        _copy_struct(out, ary)
+        out.meminfo = _null(out.meminfo.type)
+        return out._getvalue()
+
+    return arr(arr), codegen
+
+
+borrowed = cast("Callable[[Any], Any]", _borrowed)
+"""``borrowed(a)``: ``a`` as a view that is not reference-counted (see ``_borrowed``)."""
+
 
 # Dormand-Prince 5(4), the tableau of scipy's RK45: stage s at t + C[s] h from
 # y + h sum_q A[s, q] K[q]; the last stage is at the new point (its row of A is B, FSAL)

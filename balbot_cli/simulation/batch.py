@@ -86,8 +86,10 @@ __all__ = [
     "kernel_args",
     "kernel_cached",
     "kernel_loaded",
+    "kernel_threads",
     "outer_table",
     "output_grid",
+    "run_rows",
     "simulate_batch",
     "simulate_batch_arrays",
 ]
@@ -275,10 +277,59 @@ def simulate_batch_arrays(
     args = kernel_args(
         mc=mc, ic=ic, outer=outer, reference=reference, x0=x0, duration=duration, settings=settings, log=False
     )
-    table, final, *_ = _kernel()(*args)
+    table, final, *_ = run_rows(_kernel(), args, PER_ROBOT)
     table.setflags(write=False)
     final.setflags(write=False)
     return BatchResult(table=table, final_state=final)
+
+
+PER_ROBOT = ("mc", "ic", "x0")
+"""The batch kernel's arguments with one row per robot (:func:`run_rows` splits them)."""
+CHUNKS_PER_THREAD = 4
+"""Chunks of robots per thread (:func:`run_rows`): runs differ in cost, so that a thread that
+drew cheap robots takes another chunk rather than waiting for the others."""
+
+
+def kernel_threads() -> int:
+    """Threads :func:`run_rows` runs a kernel on: ``NUMBA_NUM_THREADS`` when set, else the
+    cores this process may use."""
+    env = os.environ.get("NUMBA_NUM_THREADS", "")
+    if env.isdigit() and int(env) > 0:
+        return int(env)
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def run_rows(kernel: Any, args: Sequence[Any], per_robot: Sequence[str]) -> tuple[np.ndarray, ...]:
+    """``kernel(*args)`` for every robot, its rows split into chunks run on threads.
+
+    The kernels are compiled without ``parallel`` (its loop is compiled, optimised and
+    emitted as machine code four times more, with everything it calls) and release the
+    GIL (``nogil``): each thread runs the kernel on its own rows of the arguments named
+    ``per_robot`` (by the kernel's own parameter names) and the results are stacked in
+    order. Every robot is computed alone, so the result does not depend on the number of
+    threads or chunks.
+    """
+    names = kernel.py_func.__code__.co_varnames[: kernel.py_func.__code__.co_argcount]
+    rows = [names.index(name) for name in per_robot]
+    (n,) = {len(args[k]) for k in rows}  # every per-robot argument has one row per robot
+    threads = min(kernel_threads(), n)
+    if threads <= 1:
+        return tuple(kernel(*args))
+    chunks = min(n, threads * CHUNKS_PER_THREAD)
+    edges = np.linspace(0, n, chunks + 1).round().astype(int)
+
+    def part(a: int, b: int) -> tuple[np.ndarray, ...]:
+        sliced = [arg[a:b] if k in rows else arg for k, arg in enumerate(args)]
+        return tuple(kernel(*sliced))
+
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        parts = list(pool.map(part, edges[:-1], edges[1:]))
+    return tuple(np.concatenate(out, axis=0) for out in zip(*parts, strict=True))
 
 
 def kernel_args(

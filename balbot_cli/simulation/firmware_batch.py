@@ -36,6 +36,7 @@ from .batch import (
     batch_constants,
     kernel_cached,
     outer_table,
+    run_rows,
     shared_outer,
     source_digest,
 )
@@ -118,10 +119,14 @@ def simulate_firmware_batch(
         float(firmware.max_hold), arr(exc), arr(mot),
         float(settings.rtol), float(settings.atol), math.radians(settings.fall_deg), int(budget), float(SETTLE_RADIUS),
     )  # fmt: skip
-    table, final = _firmware_kernel()(*args)
+    table, final = run_rows(_firmware_kernel(), args, PER_ROBOT)
     table.setflags(write=False)
     final.setflags(write=False)
     return BatchResult(table=table, final_state=final)
+
+
+PER_ROBOT = ("mc", "ic", "x0", "sens")
+"""The firmware kernel's arguments with one row per robot (:func:`~.batch.run_rows` splits them)."""
 
 
 def _source_digest() -> str:
