@@ -89,7 +89,11 @@ def run(code: str, arg: str, pythonpath: Path | None, cache: str, threads: str |
         env["PYTHONPATH"] = str(pythonpath)
     if threads is not None:
         env["NUMBA_NUM_THREADS"] = threads
-    out = subprocess.run([sys.executable, "-c", code, arg], capture_output=True, text=True, env=env, check=True)
+    # run in the tree itself: ``python -c`` puts the working folder first on sys.path, before PYTHONPATH
+    cwd = ROOT if pythonpath is None else pythonpath
+    out = subprocess.run(
+        [sys.executable, "-c", code, arg], capture_output=True, text=True, env=env, check=True, cwd=cwd
+    )
     result: dict[str, float] = json.loads(out.stdout.strip().splitlines()[-1])
     return result
 
