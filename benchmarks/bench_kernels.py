@@ -16,9 +16,29 @@ other, ...) so that a change in the machine's load hits both alike:
 Medians over the rounds; the load (``os.getloadavg``) before and after. A benchmark, not a
 test: the figures depend on the machine and its load, the ratios much less.
 
-Figure recorded behind the batch kernel's ``parallel=True`` (``simulation/_batch_kernel.py``):
-compiled without it and run on threads from Python, the kernel compiles 3 s faster but runs
-30 % slower.
+Figures recorded behind the kernels' structure (``simulation/_stepper.py``, ``_batch_kernel.py``,
+``_firmware_kernel.py``, ``batch.run_rows``), measured with ``--against`` on the 2-core machine
+(one round, load about 2-3): cold compilation, batch kernel 13.8 s CPU before, 7.7 s after;
+firmware kernel 16.4 s before, 6.8 s after (12.6 s and 14.8 s before on the idle machine); warm
+speed 0.665 s before, 0.681 s after, nfev and RMS error equal. Where the cold time went
+before (numba's compile events and its code libraries, batch kernel, about 12 s): numba
+compiles each compiled function into a code library of its own, links into it the
+libraries of everything it calls, optimises the whole (LLVM O3) and emits its machine code,
+so a chain of thin layers compiled the code below it once per layer (the reference's code
+about 14 times); the prange loop added four more copies of the whole kernel (its body,
+two wrappers, the kernel), about 2.5 s; every helper had a CPython and a cfunc wrapper
+compiled for nothing; the firmware kernel's slice assignment ``final[:] = x`` compiled
+numba's shape-error message with its string formatting (about 1.5 s); literal arguments
+compiled ``finish`` and ``measure_core`` twice. Type inference was under 1 s throughout,
+LLVM (optimisation and machine code) about 6 s. Each step: thin layers inlined before typing
+12 to 10 s; helpers without wrappers 10 to 9.4 s; serial kernel 9 to 7.3 s (firmware
+10.6 to 9.3, 8.4, 6.5 s). A serial kernel passing its arrays as they are ran 25 % slower
+than the prange one: every call passing an array on counted its references atomically
+(perf: a third of the time in the atomic increment), while prange hands its body arrays
+without a reference count; ``_stepper.borrowed`` passes such views and the speed is back.
+Not taken: ``NUMBA_OPT=1`` (cold 0.7 s less, warm 15 % faster, but a process-wide setting);
+``error_model="numpy"`` (0.7 s less, but a division by zero would give inf, not raise as
+the Python engine does); inlining everything before typing (45 s).
 """
 
 from __future__ import annotations
