@@ -30,9 +30,10 @@ two wrappers, the kernel), about 2.5 s; every helper had a CPython and a cfunc w
 compiled for nothing; the firmware kernel's slice assignment ``final[:] = x`` compiled
 numba's shape-error message with its string formatting (about 1.5 s); literal arguments
 compiled ``finish`` and ``measure_core`` twice. Type inference was under 1 s throughout,
-LLVM (optimisation and machine code) about 6 s. Each step: thin layers inlined before typing
-12 to 10 s; helpers without wrappers 10 to 9.4 s; serial kernel 9 to 7.3 s (firmware
-10.6 to 9.3, 8.4, 6.5 s). A serial kernel passing its arrays as they are ran 25 % slower
+LLVM (optimisation and machine code) about 7 s. Step by step (one process each, batch /
+firmware kernel, s CPU): 12 / 14.8; thin layers inlined before typing 10.2 / 13.5; no slice
+assignment, no literal arguments 10.2 / 10.6; helpers without wrappers 9.4 / 9.3; kernels
+without cfunc wrapper 9.0 / 8.4; serial kernels 7.3 / 6.5. A serial kernel passing its arrays as they are ran 25 % slower
 than the prange one: every call passing an array on counted its references atomically
 (perf: a third of the time in the atomic increment), while prange hands its body arrays
 without a reference count; ``_stepper.borrowed`` passes such views and the speed is back.
