@@ -33,8 +33,8 @@ compiled ``finish`` and ``measure_core`` twice. Type inference was under 1 s thr
 LLVM (optimisation and machine code) about 7 s. Step by step (one process each, batch /
 firmware kernel, s CPU): 12 / 14.8; thin layers inlined before typing 10.2 / 13.5; no slice
 assignment, no literal arguments 10.2 / 10.6; helpers without wrappers 9.4 / 9.3; kernels
-without cfunc wrapper 9.0 / 8.4; serial kernels 7.3 / 6.5. A serial kernel passing its arrays as they are ran 25 % slower
-than the prange one: every call passing an array on counted its references atomically
+without cfunc wrapper 9.0 / 8.4; serial kernels 7.3 / 6.5. A serial kernel passing its
+arrays as they are ran 25 % slower than the prange one: every call passing an array on counted its references atomically
 (perf: a third of the time in the atomic increment), while prange hands its body arrays
 without a reference count; ``_stepper.borrowed`` passes such views and the speed is back.
 Not taken: ``NUMBA_OPT=1`` (cold 0.7 s less, warm 15 % faster, but a process-wide setting);
