@@ -18,9 +18,9 @@ test: the figures depend on the machine and its load, the ratios much less.
 
 Figures recorded behind the kernels' structure (``simulation/_stepper.py``, ``_batch_kernel.py``,
 ``_firmware_kernel.py``, ``batch.run_rows``), measured with ``--against`` on the 2-core machine
-(one round, load about 2-3): cold compilation, batch kernel 13.8 s CPU before, 7.7 s after;
-firmware kernel 16.4 s before, 6.8 s after (12.6 s and 14.8 s before on the idle machine); warm
-speed 0.665 s before, 0.681 s after, nfev and RMS error equal. Where the cold time went
+(two rounds, load about 2.5-3): cold compilation, batch kernel 12.2 s CPU before, 6.5 s
+after; firmware kernel 15.2 s before, 6.6 s after (12.6 s and 14.8 s before on the idle
+machine); warm speed 0.628 s before, 0.654 s after, nfev and RMS error equal. Where the cold time went
 before (numba's compile events and its code libraries, batch kernel, about 12 s): numba
 compiles each compiled function into a code library of its own, links into it the
 libraries of everything it calls, optimises the whole (LLVM O3) and emits its machine code,
@@ -34,9 +34,10 @@ LLVM (optimisation and machine code) about 7 s. Step by step (one process each, 
 firmware kernel, s CPU): 12 / 14.8; thin layers inlined before typing 10.2 / 13.5; no slice
 assignment, no literal arguments 10.2 / 10.6; helpers without wrappers 9.4 / 9.3; kernels
 without cfunc wrapper 9.0 / 8.4; serial kernels 7.3 / 6.5. A serial kernel passing its
-arrays as they are ran 25 % slower than the prange one: every call passing an array on counted its references atomically
-(perf: a third of the time in the atomic increment), while prange hands its body arrays
-without a reference count; ``_stepper.borrowed`` passes such views and the speed is back.
+arrays as they are ran 25 % slower than the prange one: every call passing an array on
+counted its references atomically (perf: a third of the time in the atomic increment),
+while prange hands its body arrays without a reference count; ``_stepper.borrowed``
+passes such views and the speed is back.
 Not taken: ``NUMBA_OPT=1`` (cold 0.7 s less, warm 15 % faster, but a process-wide setting);
 ``error_model="numpy"`` (0.7 s less, but a division by zero would give inf, not raise as
 the Python engine does); inlining everything before typing (45 s).
