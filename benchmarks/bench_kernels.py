@@ -16,9 +16,31 @@ other, ...) so that a change in the machine's load hits both alike:
 Medians over the rounds; the load (``os.getloadavg``) before and after. A benchmark, not a
 test: the figures depend on the machine and its load, the ratios much less.
 
-Figure recorded behind the batch kernel's ``parallel=True`` (``simulation/_batch_kernel.py``):
-compiled without it and run on threads from Python, the kernel compiles 3 s faster but runs
-30 % slower.
+Figures recorded behind the kernels' structure (``simulation/_stepper.py``, ``_batch_kernel.py``,
+``_firmware_kernel.py``, ``batch.run_rows``), measured with ``--against`` on the 2-core machine
+(two rounds, load about 2.5-3): cold compilation, batch kernel 12.2 s CPU before, 6.5 s
+after; firmware kernel 15.2 s before, 6.6 s after (12.6 s and 14.8 s before on the idle
+machine); warm speed 0.628 s before, 0.654 s after, nfev and RMS error equal. Where the cold time went
+before (numba's compile events and its code libraries, batch kernel, about 12 s): numba
+compiles each compiled function into a code library of its own, links into it the
+libraries of everything it calls, optimises the whole (LLVM O3) and emits its machine code,
+so a chain of thin layers compiled the code below it once per layer (the reference's code
+about 14 times); the prange loop added four more copies of the whole kernel (its body,
+two wrappers, the kernel), about 2.5 s; every helper had a CPython and a cfunc wrapper
+compiled for nothing; the firmware kernel's slice assignment ``final[:] = x`` compiled
+numba's shape-error message with its string formatting (about 1.5 s); literal arguments
+compiled ``finish`` and ``measure_core`` twice. Type inference was under 1 s throughout,
+LLVM (optimisation and machine code) about 7 s. Step by step (one process each, batch /
+firmware kernel, s CPU): 12 / 14.8; thin layers inlined before typing 10.2 / 13.5; no slice
+assignment, no literal arguments 10.2 / 10.6; helpers without wrappers 9.4 / 9.3; kernels
+without cfunc wrapper 9.0 / 8.4; serial kernels 7.3 / 6.5. A serial kernel passing its
+arrays as they are ran 25 % slower than the prange one: every call passing an array on
+counted its references atomically (perf: a third of the time in the atomic increment),
+while prange hands its body arrays without a reference count; ``_stepper.borrowed``
+passes such views and the speed is back.
+Not taken: ``NUMBA_OPT=1`` (cold 0.7 s less, warm 15 % faster, but a process-wide setting);
+``error_model="numpy"`` (0.7 s less, but a division by zero would give inf, not raise as
+the Python engine does); inlining everything before typing (45 s).
 """
 
 from __future__ import annotations
@@ -89,7 +111,11 @@ def run(code: str, arg: str, pythonpath: Path | None, cache: str, threads: str |
         env["PYTHONPATH"] = str(pythonpath)
     if threads is not None:
         env["NUMBA_NUM_THREADS"] = threads
-    out = subprocess.run([sys.executable, "-c", code, arg], capture_output=True, text=True, env=env, check=True)
+    # run in the tree itself: ``python -c`` puts the working folder first on sys.path, before PYTHONPATH
+    cwd = ROOT if pythonpath is None else pythonpath
+    out = subprocess.run(
+        [sys.executable, "-c", code, arg], capture_output=True, text=True, env=env, check=True, cwd=cwd
+    )
     result: dict[str, float] = json.loads(out.stdout.strip().splitlines()[-1])
     return result
 

@@ -15,7 +15,6 @@ import math
 import types
 from typing import Any
 
-import numba
 import numpy as np
 import numpy.typing as npt
 from numba.np.unsafe.ndarray import to_fixed_tuple as _to_fixed_tuple
@@ -35,8 +34,9 @@ from ..reference.waypoints import (
     waypoint_packed_raw,
     waypoint_raw,
 )
-from ._stepper import N_STAGES, advance, integrator, locator
+from ._stepper import N_STAGES, advance, borrowed, integrator, kernel_jit, locator
 from ._stepper import dense as dense
+from ._stepper import inline as inline
 from ._stepper import jit as jit
 from .tables import (
     I_SAMPLES,
@@ -84,31 +84,29 @@ def compiled(func: Any, **callees: Any) -> Any:
     """``func`` compiled by numba as it is (its own code object), the plain-Python functions it
     calls by global name replaced by their compiled versions."""
     scope = {**func.__globals__, **callees}
-    return numba.njit(
-        types.FunctionType(func.__code__, scope, func.__name__, func.__defaults__, func.__closure__), nogil=True
-    )
+    return jit(types.FunctionType(func.__code__, scope, func.__name__, func.__defaults__, func.__closure__))
 
 
-outer_nb = numba.njit(outer_core, nogil=True)
-inner_nb = numba.njit(inner_core, nogil=True)
-dyn_nb = numba.njit(dynamics_core, nogil=True)
-heading_nb = numba.njit(_heading_terms, nogil=True)
-rates_nb = numba.njit(_speed_rates, nogil=True)
+outer_nb = jit(outer_core)
+inner_nb = jit(inner_core)
+dyn_nb = jit(dynamics_core)
+heading_nb = jit(_heading_terms)
+rates_nb = jit(_speed_rates)
 # the closed forms of reference.shapes and the waypoint reference's one formula
 # (reference.waypoints), compiled as they are; their helpers are plain Python functions
 # numba compiles where they are called
-circle_nb = numba.njit(circle_kin, nogil=True)
-line_nb = numba.njit(line_kin, nogil=True)
-figure8_nb = numba.njit(figure8_kin, nogil=True)
+circle_nb = jit(circle_kin)
+line_nb = jit(line_kin)
+figure8_nb = jit(figure8_kin)
 CIRCLE, LINE, FIGURE8, WAYPOINTS = (spec.code for spec in (CircleSpec, LineSpec, Figure8Spec, WaypointsSpec))
-interval_nb = numba.njit(waypoint_interval, nogil=True)
+interval_nb = jit(waypoint_interval)
 wp_raw_nb = compiled(
     waypoint_packed_raw,
     waypoint_raw=compiled(
         waypoint_raw,
-        _horner=numba.njit(_horner, nogil=True),
-        _zero_factor=numba.njit(_zero_factor, nogil=True),
-        stop_heading=numba.njit(stop_heading, nogil=True),
+        _horner=jit(_horner),
+        _zero_factor=jit(_zero_factor),
+        stop_heading=jit(stop_heading),
         waypoint_interval=interval_nb,
     ),
 )
@@ -135,7 +133,7 @@ S_TAU2_REQ = signal("tau2_requested")
 NSIG = N_SIGNALS
 
 
-@jit
+@inline
 def kin(kind: int, p: Arr, t: float) -> Ref8:
     """Position and its first three derivatives of a closed-form reference (reference.shapes)."""
     if kind == CIRCLE:
@@ -157,13 +155,13 @@ def ref_seg(kind: int, p: Arr, wx: Arr, wc: Arr, hg: Arr, hv: Arr, t: float, seg
     return (px, py, vx, vy, speed, th, thd, thdd, v_dot, v_ddot)
 
 
-@jit
+@inline
 def ref_raw(kind: int, p: Arr, wx: Arr, wc: Arr, hg: Arr, hv: Arr, t: float) -> Ref10:
     """The reference's fields (REF_FIELDS) at t (``Reference.raw(t)``)."""
     return ref_seg(kind, p, wx, wc, hg, hv, t, ANY_PIECE)
 
 
-@jit
+@inline
 def next_knot(kind: int, wx: Arr, t: float) -> tuple[int, float]:
     """``(seg, t_knot)``: the reference's piece from t on and the time it ends (inf: never);
     the waypoint reference's pieces are its intervals, the other kinds are one piece."""
@@ -193,7 +191,7 @@ def rhs(t: float, s: Arr, args: Any) -> Arr:
 first_stage, initial_step, step = integrator(rhs)
 
 
-@jit
+@inline
 def d_v(t: float, s: Arr, rb: float, kind: int, p: Arr, wx: Arr, wc: Arr, hg: Arr, hv: Arr, seg: int) -> float:
     r = ref_seg(kind, p, wx, wc, hg, hv, t, seg)
     th = rb * (s[PHI1] - s[PHI2])
@@ -201,7 +199,7 @@ def d_v(t: float, s: Arr, rb: float, kind: int, p: Arr, wx: Arr, wc: Arr, hg: Ar
     return dv
 
 
-@jit
+@inline
 def switch_g(t: float, s: Arr, eargs: Any) -> float:
     """The sgn(d_v) switch event, ``d_v + offset`` (``eargs = (rb, kind, p, wx, wc, hg, hv, seg, offset)``)."""
     rb, kind, p, wx, wc, hg, hv, seg, offset = eargs
@@ -209,7 +207,7 @@ def switch_g(t: float, s: Arr, eargs: Any) -> float:
     return g
 
 
-@jit
+@inline
 def fall_g(t: float, s: Arr, fall: float) -> float:
     """The fall event, ``fall - |alpha|``."""
     g: float = fall - abs(s[ALPHA])
@@ -400,7 +398,9 @@ def run_one(
         signal_row(0.0, y, loop, sgn, sig)
         add_sample(acc, 0.0, y, sig, settle_r)
         log_sample(acc, 0.0, y, sig, log, final)
-        finish(acc, 0.0, switches, status, nfev, row)
+        # the counters as int, not the literals they still are here (a literal argument
+        # would compile finish once more)
+        finish(acc, 0.0, int(switches), int(status), int(nfev), row)
         info[I_SAMPLES] = acc[A_N]
         info[I_T_END] = 0.0
         return
@@ -510,11 +510,14 @@ def make_kernel(digest: str) -> Any:
     :mod:`.tables`: ``mc`` of N_MODEL columns, ``ic`` of N_INNER, ``outer`` of N_OUTER.
     """
 
-    # parallel: the samples are independent (each writes its own rows), so the result does
-    # not depend on the number of threads; prange spreads them over the cores. (Compiled
-    # without it and run on threads from Python, the kernel compiles faster but runs
-    # slower: benchmarks/bench_kernels.py, figures in its module docstring.)
-    @numba.njit(cache=True, nogil=True, parallel=True)
+    # not parallel: the samples are independent (each writes its own rows) and
+    # batch.run_rows spreads chunks of them over threads (the kernel releases the GIL), so
+    # the result does not depend on the number of threads. A prange loop would compile the
+    # whole kernel four times more (its loop body, two wrappers around it and the kernel
+    # each link, optimise and emit everything below). The arrays go to run_one as views
+    # that are not reference-counted, as a prange loop would hand them: every call passing
+    # them on would otherwise count references atomically (benchmarks/bench_kernels.py).
+    @kernel_jit
     def kernel(
         mc: Arr,
         ic: Arr,
@@ -547,11 +550,13 @@ def make_kernel(digest: str) -> Any:
         rows = np.empty((n, m, LOG_COLUMNS))
         sw_t = np.empty((n, n_sw))
         og = to_fixed_tuple(outer, N_OUTER)
-        for i in numba.prange(n):
+        bp, bwx, bwc, bhg, bhv, btg = borrowed(p), borrowed(wx), borrowed(wc), borrowed(hg), borrowed(hv), borrowed(tg)
+        for i in range(n):
             mct = to_fixed_tuple(mc[i], N_MODEL)
             ict = to_fixed_tuple(ic[i], N_INNER)
-            run_one(mct, ict, og, kind, p, wx, wc, hg, hv, x0[i], tg, duration, rtol, atol, fall, hyst, max_sw,
-                    max_nfev, settle_r, table[i], final[i], info[i], rows[i], sw_t[i])  # fmt: skip
+            run_one(mct, ict, og, kind, bp, bwx, bwc, bhg, bhv, borrowed(x0[i]), btg, duration, rtol, atol, fall, hyst,
+                    max_sw, max_nfev, settle_r, borrowed(table[i]), borrowed(final[i]), borrowed(info[i]),
+                    borrowed(rows[i]), borrowed(sw_t[i]))  # fmt: skip
         return table, final, info, rows, sw_t
 
     return kernel

@@ -22,7 +22,6 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import numba
 import numpy as np
 import numpy.typing as npt
 
@@ -48,7 +47,7 @@ from ._batch_kernel import (
     ref_raw,
     to_fixed_tuple,
 )
-from ._stepper import N_STAGES, advance, dense, integrator, jit
+from ._stepper import N_STAGES, advance, borrowed, dense, integrator, jit, kernel_jit
 from .motor import motor_torque
 from .sensors import _angle, drop_core, measure_core
 from .tables import (
@@ -84,16 +83,14 @@ law_nb = compiled(
     sampled_law,
     outer_core=outer_nb,
     inner_core=inner_nb,
-    initial_sign=numba.njit(initial_sign, nogil=True),
-    switch_sign=numba.njit(switch_sign, nogil=True),
+    initial_sign=jit(initial_sign),
+    switch_sign=jit(switch_sign),
 )
-sampled_nb = compiled(
-    sampled_core, sampled_law=law_nb, _hold=numba.njit(_hold, nogil=True), lfsr_shift=numba.njit(lfsr_shift, nogil=True)
-)
-initial_nb = numba.njit(initial_state, nogil=True)
-measure_nb = compiled(measure_core, _angle=numba.njit(_angle, nogil=True))
-drop_nb = numba.njit(drop_core, nogil=True)
-motor_nb = numba.njit(motor_torque, nogil=True)
+sampled_nb = compiled(sampled_core, sampled_law=law_nb, _hold=jit(_hold), lfsr_shift=jit(lfsr_shift))
+initial_nb = jit(initial_state)
+measure_nb = compiled(measure_core, _angle=jit(_angle))
+drop_nb = jit(drop_core)
+motor_nb = jit(motor_torque)
 
 INSTANT = 1e-9
 """Instants closer than this fraction of Ts are the same instant (firmware._EPS)."""
@@ -108,6 +105,14 @@ def applied(s: Arr, tau1: float, tau2: float, mct: Consts, motor: Arr) -> tuple[
     half = mct[MC_B2R] * s[OMEGA5]
     kt, resistance, volts = motor[MO_KT], motor[MO_RESISTANCE], motor[MO_VOLTAGE]
     return motor_nb(tau1, fwd + half, kt, resistance, volts), motor_nb(tau2, fwd - half, kt, resistance, volts)
+
+
+@jit
+def keep(s: Arr, final: Arr) -> None:
+    """``final[:] = s`` element by element (a slice assignment compiles numba's shape-mismatch
+    error message, its string formatting included)."""
+    for j in range(N_STATES):
+        final[j] = s[j]
 
 
 @jit
@@ -206,7 +211,7 @@ def run_firmware_one(
     t = 0.0
     cs = initial_nb(max_hold, exc[EX_LFSR0])  # the controller's state (CONTROLLER_STATE_FIELDS)
     log_sgn = 1.0  # sgn(d_v) of the last sample (1 before any, or at a restart)
-    odo = (x0[X], x0[Y], 0.0, 0.0, 0.0, False)
+    odo = (x0[X], x0[Y], 0.0, 0.0, 0.0, np.bool_(False))  # a bool, not the literal False (one compile of measure)
     k = 0  # samples taken
     n_applied = 0  # commands in force so far
     gi = 0
@@ -221,8 +226,10 @@ def run_firmware_one(
     if abs(x[ALPHA]) >= fall:  # fallen at t = 0: the one sample, no command yet
         logged(0.0, x, 1.0, cmd[k], mct, motor, outer, kind, p, wx, wc, hg, hv, sig)
         add_sample(acc, 0.0, x, sig, settle_r)
-        final[:] = x
-        finish(acc, 0.0, switches, status, nfev, row)
+        keep(x, final)
+        # the counters as int, not the literals they still are here (a literal argument
+        # would compile finish once more)
+        finish(acc, 0.0, int(switches), int(status), int(nfev), row)
         return
     while True:
         # -- the instant t: a sample, then every command due, then the grid samples at t
@@ -249,7 +256,7 @@ def run_firmware_one(
         while gi < tg.shape[0] and tg[gi] <= t + eps:
             logged(tg[gi], x, log_sgn, held, mct, motor, outer, kind, p, wx, wc, hg, hv, sig)
             add_sample(acc, tg[gi], x, sig, settle_r)
-            final[:] = x
+            keep(x, final)
             gi += 1
         if t >= duration - eps:
             break
@@ -284,14 +291,14 @@ def run_firmware_one(
                     dense(x, K, h, (tg[gi] - t) / h, ys)
                 logged(tg[gi], ys, log_sgn, held, mct, motor, outer, kind, p, wx, wc, hg, hv, sig)
                 add_sample(acc, tg[gi], ys, sig, settle_r)
-                final[:] = ys
+                keep(ys, final)
                 gi += 1
             if fell_now:
                 dense(x, K, h, hi, ys)
                 fell_at = te
                 logged(te, ys, log_sgn, held, mct, motor, outer, kind, p, wx, wc, hg, hv, sig)
                 add_sample(acc, te, ys, sig, settle_r)
-                final[:] = ys
+                keep(ys, final)
                 break
             advance(x, y_new, K)
             t = t_new
@@ -308,10 +315,10 @@ def make_firmware_kernel(digest: str) -> Any:
     Its tables are those of :mod:`.tables`: ``mc`` (N_MODEL columns), ``ic`` (N_INNER),
     ``outer`` (N_OUTER), ``sens`` (N_SENSOR), ``noise`` (N_NOISE), ``drop`` (N_DROP),
     ``excitation`` (N_EXCITATION), ``motor`` (N_MOTOR).
-    Parallel over the robots (prange), as the batch kernel.
+    One robot after the other, as the batch kernel (:func:`~.batch.run_rows` spreads them over threads).
     """
 
-    @numba.njit(cache=True, nogil=True, parallel=True)
+    @kernel_jit
     def firmware_kernel(
         mc: Arr,
         ic: Arr,
@@ -347,13 +354,16 @@ def make_firmware_kernel(digest: str) -> Any:
         final = np.empty((n, N_STATES))
         og = to_fixed_tuple(outer, N_OUTER)
         exc = to_fixed_tuple(excitation, N_EXCITATION)
-        for i in numba.prange(n):
+        # the arrays passed on as views not reference-counted (see the batch kernel)
+        bp, bwx, bwc, bhg, bhv, btg = borrowed(p), borrowed(wx), borrowed(wc), borrowed(hg), borrowed(hv), borrowed(tg)
+        bnoise, bdrop, bmotor = borrowed(noise), borrowed(drop), borrowed(motor)
+        for i in range(n):
             mct = to_fixed_tuple(mc[i], N_MODEL)
             ict = to_fixed_tuple(ic[i], N_INNER)
             sc = to_fixed_tuple(sens[i], N_SENSOR)  # SensorConstants of robot i (yaw_gyro as 0/1)
-            run_firmware_one(mct, ict, og, beta, kind, p, wx, wc, hg, hv, x0[i], tg, duration, ts, delay, sensing, sc,
-                             noise, drop, max_hold, exc, motor, rtol, atol, fall, max_nfev, settle_r, table[i],
-                             final[i])  # fmt: skip
+            run_firmware_one(mct, ict, og, beta, kind, bp, bwx, bwc, bhg, bhv, borrowed(x0[i]), btg, duration, ts,
+                             delay, sensing, sc, bnoise, bdrop, max_hold, exc, bmotor, rtol, atol, fall, max_nfev,
+                             settle_r, borrowed(table[i]), borrowed(final[i]))  # fmt: skip
         return table, final
 
     return firmware_kernel
