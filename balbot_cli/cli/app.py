@@ -127,7 +127,7 @@ def main() -> None:
     _single_threaded_blas()
     usage_error, click_error = _click_errors()
     try:
-        code = app(standalone_mode=False)
+        code = app(standalone_mode=False, prog_name="balbot")
     except typer.Abort:
         typer.echo("balbot: aborted", err=True)
         sys.exit(1)
