@@ -152,7 +152,7 @@ def firmware_kernel_cached() -> bool:
     return folder is not None and any(folder.glob(pattern))
 
 
-COMPILE_NOTICE = "balbot: compiling the {what} (once per machine and balbot version, ~15 s; then cached by numba)"
+COMPILE_NOTICE = "balbot: compiling the {what} (once per machine and balbot version, ~10 s; then cached by numba)"
 """The progress line a command prints before a kernel's first compilation (:func:`compile_notice`)."""
 
 

@@ -69,7 +69,7 @@ def simulate(
             "--engine",
             help="What integrates the continuous loop: auto (the compiled kernel when numba's cache already "
             "holds it, else scipy), scipy (solve_ivp), or compiled (the numba kernel; compiles it the first "
-            "time, ~20 s, then cached). Default: [simulation] engine, else auto.",
+            "time, ~10 s, then cached). Default: [simulation] engine, else auto.",
         ),
     ] = None,
 ) -> None:
@@ -119,7 +119,7 @@ def simulate(
             from ...simulation.batch import kernel_cached
 
             if not kernel_cached():
-                typer.echo("balbot: compiling the simulation kernel (once, ~20 s; then cached by numba)", err=True)
+                typer.echo("balbot: compiling the simulation kernel (once, ~10 s; then cached by numba)", err=True)
         tick = bar.tick if bar is not None else None
         log = None
         if telemetry is not None:
