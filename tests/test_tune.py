@@ -716,3 +716,37 @@ def test_write_leaves_the_file_alone_when_the_start_is_the_best(tmp_path, monkey
     assert f"the starting gains are the best found: {f} left as it is" in res.stdout
     assert "wrote k10" not in res.stdout
     assert f.read_text(encoding="utf-8") == text
+
+
+def _failing(value: float, limit: float = 10.0, n: int = 1):
+    """An evaluation failing ``n`` max-limits, each at ``value`` against ``limit``."""
+    from balbot_cli.controller import OuterLoop
+    from balbot_cli.gate.check import Check
+    from balbot_cli.tune.rank import Evaluation
+    from balbot_cli.tune.space import Candidate
+
+    checks = tuple(
+        Check(name=f"max_tilt_deg_{k}", scope="scenario:line", value=value, limit=limit, unit="deg", relation="<=",
+              passed=value <= limit)
+        for k in range(n)
+    )  # fmt: skip
+    cand = Candidate(poles=None, yaw_k=8.0, outer=OuterLoop(a1=0.5, a2=1.0, a3=2.0, d0=1.0))
+    return Evaluation(candidate=cand, gains=None, checks=checks, complete=True, objective=math.inf)
+
+
+def test_a_failing_best_says_how_far_it_and_the_start_miss():
+    """With no candidate meeting the requirements, the text gives the figure the ranking compared
+    (the summed relative violation of :func:`rank_key`), so a 'best' failing more requirements than
+    the start reads as what it is; and it says when the best is no improvement."""
+    from balbot_cli.present.tune_text import miss_lines
+    from balbot_cli.tune.rank import rank_key
+
+    start, best = _failing(12.0, n=1), _failing(10.5, n=3)  # misses 0.2 once vs 0.05 three times
+    assert len(best.failed) > len(start.failed) and rank_key(best) < rank_key(start)
+    (line,) = miss_lines(start, best)
+    rs, rb = rank_key(start)[2], rank_key(best)[2]
+    assert f"{rs:.4g} for the start and {rb:.4g} for the best (the best misses by less)" in line
+    (same,) = miss_lines(start, start)
+    assert "(no improvement on the start)" in same
+    passing = replace(start, checks=(replace(start.checks[0], value=9.0, passed=True),))
+    assert miss_lines(passing, best) == []  # other tiers: the tier decides, nothing to compare

@@ -7,8 +7,8 @@ import math
 from pathlib import Path
 from typing import Any
 
-from ..numfmt import NOT_APPLICABLE, fmt_complex, fmt_quantity
-from ..tune.rank import Evaluation
+from ..numfmt import NOT_APPLICABLE, fmt_complex, fmt_num, fmt_quantity
+from ..tune.rank import TIER_FAILS, TIER_ROBUST, Evaluation, rank_key
 from ..tune.search import TuneResult
 
 __all__ = ["TUNE_FORMAT", "binding", "poles_text", "result_json", "result_text", "timings_text"]
@@ -197,7 +197,29 @@ def result_text(result: TuneResult, source: str) -> str:
         failed = b.failed or ()
         why = "; ".join(f"{c.label} ({c.describe()})" for c in failed) or (b.error or "not evaluated")
         lines.append(f"verdict: no candidate met every requirement; could not meet: {why}")
+        lines.extend(miss_lines(s, b))
     return "\n".join(lines)
+
+
+def miss_lines(start: Evaluation, best: Evaluation) -> list[str]:
+    """How far the start and the best miss the requirements, when neither meets them all.
+
+    A failing candidate ranks by how far it misses (:func:`~balbot_cli.tune.rank.rank_key`:
+    the summed relative violation of its failed checks, each capped at 10), not by J, so a
+    "best" can fail more requirements than the start and still miss them by less. Both are
+    shown over every requirement (the confirmation judged them all; the search judged its
+    candidates stage by stage), and the line says when the best is no improvement on the start.
+    Nothing when the two fail in different tiers (the tier then decides).
+    """
+    if best.tier != start.tier or best.tier not in (TIER_ROBUST, TIER_FAILS):
+        return []
+    what = "robust requirements" if best.tier == TIER_ROBUST else "requirements"
+    rs, rb = rank_key(start)[2], rank_key(best)[2]
+    verdict = "no improvement on the start" if rb >= rs else "the best misses by less"
+    return [
+        f"how far each misses its {what}, over all of them: the summed relative violation (each capped "
+        f"at 10) is {fmt_num(rs)} for the start and {fmt_num(rb)} for the best ({verdict})"
+    ]
 
 
 def timings_text(result: TuneResult) -> str:
