@@ -174,13 +174,31 @@ def test_the_grid_covers_every_kind_of_key():
         assert key in keys, key
 
 
+CHUNKS = 4
+"""The cases run in this many tests (a key's values all in one), which the suite's workers share."""
+
+
+def chunk_of(key: str) -> int:
+    """The chunk of a key: its place among the grid's keys, round robin."""
+    keys = list(dict.fromkeys(c[0] for c in CASES))
+    return keys.index(key) % CHUNKS
+
+
+def test_the_chunks_cover_every_case_once():
+    assert sorted(n for k in range(CHUNKS) for n, c in enumerate(CASES) if chunk_of(c[0]) == k) == list(
+        range(len(CASES))
+    )
+
+
 @pytest.mark.slow
-def test_every_extreme_value_ends_cleanly(tmp_path):
+@pytest.mark.parametrize("chunk", range(CHUNKS))
+def test_every_extreme_value_ends_cleanly(tmp_path, chunk):
     """validate for every case; where it refuses, the other commands refuse with the same
     line (all of them for one value per key); where it accepts, design and simulate run."""
     refused = 0
     seen: set[str] = set()
-    for n, (key, path, value) in enumerate(CASES):
+    mine = [(n, c) for n, c in enumerate(CASES) if chunk_of(c[0]) == chunk]
+    for n, (key, path, value) in mine:
         cfg_path = write_case(tmp_path / str(n), set_path(config_for(path), path, value))
         what = f"{key} = {value!r}"
         v = run(cfg_path, "validate")
@@ -200,7 +218,7 @@ def test_every_extreme_value_ends_cleanly(tmp_path):
         elif path[0] != "requirements":  # limits are only compared: nothing to compute
             assert_clean(run(cfg_path, "design"), f"design {what}")
             assert_clean(run(cfg_path, "simulate", scenario_of(path)), f"simulate {what}")
-    assert refused > len(CASES) // 3  # most extremes are refused at load, naming the key
+    assert refused > len(mine) // 3, (refused, len(mine))  # most extremes are refused at load, naming the key
 
 
 @pytest.mark.slow
