@@ -169,10 +169,21 @@ def test_write_replaces_poles_by_gains_and_keeps_the_rest(tmp_path):
     inner = tomllib.loads(new)["controller"]["inner"]
     assert inner == {"k10": data["k10"], "k11": data["k11"], "k20": data["k20"]}  # round-trip exact, no poles
     # only the poles line changed: it became a comment that keeps it (and its own comment),
-    # then three gain lines
+    # then three gain lines; and the figures the old gains measured left [requirements]' comments
+    from balbot_cli.config.edit import without_figures
+
     old_lines, new_lines = BASE.splitlines(), new.splitlines()
     i = old_lines.index(next(x for x in old_lines if x.startswith("poles =")))
-    assert new_lines[:i] == old_lines[:i] and new_lines[i + 4 :] == old_lines[i + 1 :]
+    assert new_lines[:i] == old_lines[:i]
+    start = old_lines.index("[requirements]")
+    stale = {j for j in range(i + 1, len(old_lines)) if j > start and "#" in old_lines[j]}
+    for j in range(i + 1, len(old_lines)):
+        old_line, new_line = old_lines[j], new_lines[j + 3]
+        if j in stale and "(" in old_line.split("#", 1)[1] and new_line != old_line:
+            code, comment = old_line.split("#", 1)
+            assert new_line.startswith(code.rstrip()) and new_line.endswith(without_figures("#" + comment)), j
+        else:
+            assert new_line == old_line, (j, old_line, new_line)
     assert new_lines[i].startswith("# replaced by balbot design") and new_lines[i].endswith(old_lines[i])
     assert [x.split(" = ")[0] for x in new_lines[i + 1 : i + 4]] == ["k10", "k11", "k20"]
     assert "# N m/rad" in new_lines[i + 1] and "poles -5, -6, -7" in new_lines[i + 1]
@@ -222,7 +233,7 @@ def test_write_refuses_a_file_with_another_robot(tmp_path):
 
 def test_write_never_leaves_a_broken_file(tmp_path, monkeypatch):
     path = write_config(tmp_path, BASE)
-    monkeypatch.setattr(toml_edit, "with_gains", lambda text, gains, note="": text + "\n[robot]\n")
+    monkeypatch.setattr(toml_edit, "with_gains", lambda text, gains, note="", changed=False: text + "\n[robot]\n")
     r = invoke("--poles", "-5,-6,-7", "--write", str(path))
     assert r.exit_code == 2
     assert "not valid TOML" in r.stderr and len(r.stderr.splitlines()) == 1
@@ -305,3 +316,19 @@ def test_config_with_numerically_no_pendulum(tmp_path):
 def test_missing_config(tmp_path):
     r = invoke("--config", str(tmp_path / "nope.toml"))
     assert r.exit_code == 2 and "no such file" in r.stderr
+
+
+def test_write_with_new_poles_drops_the_figures_the_old_gains_measured(tmp_path):
+    """New poles: the figures quoted in [requirements]' comments (the example's "(peak 1.5 N m)")
+    measured the old gains and are dropped, the comments' words kept; the config's own poles
+    written as gains change nothing they measured, and the figures stay."""
+    said = "(peak 1.5 N m)"
+    line = next(x for x in BASE.splitlines() if x.startswith("max_torque ="))
+    assert said in line
+    own = write_config(tmp_path, BASE, "own.toml")
+    assert invoke("--write", str(own)).exit_code == 0
+    assert line in own.read_text(encoding="utf-8").splitlines()
+    new = write_config(tmp_path, BASE, "new.toml")
+    assert invoke("--poles", "-5,-6,-7", "--write", str(new)).exit_code == 0
+    written = next(x for x in new.read_text(encoding="utf-8").splitlines() if x.startswith("max_torque ="))
+    assert said not in written and written.endswith("# N m per wheel requested by the law, before saturation")

@@ -368,12 +368,15 @@ def _with_gains(edit: TomlEdit, gains: InnerGains, note: str) -> None:
         edit.set("controller.inner", key, float(getattr(gains, key)), comment=unit + (f", {note}" if note else ""))
 
 
-def with_gains(text: str, gains: InnerGains, *, note: str = "") -> str:
+def with_gains(text: str, gains: InnerGains, *, note: str = "", changed: bool = False) -> str:
     """TOML text with ``[controller.inner]`` set to the gains k10, k11, k20 (``balbot design --write``).
 
     ``poles`` and ``lqr`` keys are removed (the config allows one of them or gains); a
     replaced line stays as a comment (with its own comment); existing gain keys are
-    updated in place, their own comments kept beside the unit and ``note``.
+    updated in place, their own comments kept beside the unit and ``note``. With
+    ``changed`` (gains other than the file's own: new poles), the figures quoted in
+    ``[requirements]``' comments, which the old gains measured, are dropped, as
+    :func:`with_tuned_gains` does.
 
     Raises
     ------
@@ -382,6 +385,8 @@ def with_gains(text: str, gains: InnerGains, *, note: str = "") -> str:
     """
     edit = TomlEdit(text)
     _with_gains(edit, gains, note)
+    if changed:
+        edit.drop_figures("requirements")  # what the old gains measured (peak torque, margins)
     return edit.text()
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
@@ -140,14 +141,29 @@ def _write(path: Path, result: DesignResult) -> None:
             f"--write {path}: its [robot] differs from the robot of {result.source} the gains were designed "
             f"for; use --config {path}"
         )
-    text = with_gains(target.text, result.gains, note=design_note(result))
     gains = (result.gains.k10, result.gains.k11, result.gains.k20)
+    changed = _gains_change(target, gains)
+    text = with_gains(target.text, result.gains, note=design_note(result), changed=changed)
 
     def survived(cfg: Config) -> bool:
         g = cfg.controller.inner
         return (g.k10, g.k11, g.k20) == gains
 
     write_file(path, checked(text, str(path), path.parent, survived, f"--write {path}: the gains"), option="--write")
+
+
+def _gains_change(target: Config, gains: tuple[float, float, float]) -> bool:
+    """Whether ``gains`` differ from the gains the file's own inner loop gives (its gains, or
+    those its poles or LQR weights give): then what its old gains measured is stale."""
+    from ...errors import BalbotError
+    from ...pipeline.from_config import design_of
+
+    try:
+        own = design_of(target).gains
+    except BalbotError:
+        return True
+    before = (own.k10, own.k11, own.k20)
+    return any(not math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12) for a, b in zip(before, gains, strict=True))
 
 
 def design(
