@@ -13,13 +13,14 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..catalogue import limiting
 from ..pipeline.robust import RobustRun
-from ..pipeline.summary_types import JSON, LoopSummary
+from ..pipeline.summary_part import _Part
+from ..pipeline.summary_types import LoopSummary
 from ..robust import failure_correlations, wilson_interval
 from .check import Check, fmt_value
 from .robust_checks import SampleVerdicts, nominal_failures, sample_checks, sample_verdicts
@@ -67,33 +68,8 @@ LOOP_METRICS = (
 """The tilt-loop figures whose worst sample is reported."""
 
 
-def _json(value: object) -> object:
-    if isinstance(value, _Record):
-        return value.to_json()
-    if isinstance(value, tuple | list):
-        return [_json(v) for v in value]
-    if isinstance(value, Mapping):
-        return {k: _json(v) for k, v in value.items()}
-    return value
-
-
-class _Record:
-    """Written field by field, in field order (``_omitted``: only when not ``None``)."""
-
-    _omitted: tuple[str, ...] = ()
-
-    def to_json(self) -> JSON:
-        """The JSON-ready dict."""
-        out: JSON = {}
-        for f in fields(self):  # type: ignore[arg-type]  # every _Record is a dataclass
-            value = getattr(self, f.name)
-            if not (f.name in self._omitted and value is None):
-                out[f.name] = _json(value)
-        return out
-
-
 @dataclass(frozen=True, kw_only=True)
-class Parameter(_Record):
+class Parameter(_Part):
     """A varying parameter: its name, nominal value (in its unit) and distribution."""
 
     name: str
@@ -102,7 +78,7 @@ class Parameter(_Record):
 
 
 @dataclass(frozen=True, kw_only=True)
-class Confidence(_Record):
+class Confidence(_Part):
     """The 95 % interval of the fraction of samples meeting every requirement."""
 
     method: str = "Wilson score"
@@ -111,7 +87,7 @@ class Confidence(_Record):
 
 
 @dataclass(frozen=True, kw_only=True)
-class Failing(_Record):
+class Failing(_Part):
     """The fraction of samples failing one requirement (``scope: name``)."""
 
     requirement: str
@@ -119,7 +95,7 @@ class Failing(_Record):
 
 
 @dataclass(frozen=True, kw_only=True)
-class WorstSample(_Record):
+class WorstSample(_Part):
     """The worst sample of one metric: which, its value (``None``: infinite or never), its parameters.
 
     ``best`` is the best sample's value of the same metric (``worst == best``: every sample
@@ -145,7 +121,7 @@ class WorstSample(_Record):
 
 
 @dataclass(frozen=True, kw_only=True)
-class Correlation(_Record):
+class Correlation(_Part):
     """How a parameter correlates with failing (point-biserial r) and its mean among failing and passing."""
 
     parameter: str
@@ -155,7 +131,7 @@ class Correlation(_Record):
 
 
 @dataclass(frozen=True, kw_only=True)
-class RegionSummary(_Record):
+class RegionSummary(_Part):
     """The region of attraction of the nominal robot (:class:`~balbot_cli.robust.RegionMap`).
 
     Tilts and the largest tilt recovered from rest in degrees, rates in deg/s, the speed
@@ -175,7 +151,7 @@ class RegionSummary(_Record):
 
 
 @dataclass(frozen=True, kw_only=True)
-class RobustSummary(_Record):
+class RobustSummary(_Part):
     """The result of a sweep (see the module notes).
 
     Attributes
