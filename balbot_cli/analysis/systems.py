@@ -294,6 +294,32 @@ def _closed_inner(a: Analysis) -> dict[str, LinearSystem]:
     return {"tilt_closed": tilt, "yaw_closed": yaw}
 
 
+def _full_state(
+    name: str, description: str, A: np.ndarray, B: np.ndarray, inputs: tuple[str, str], kind: str
+) -> LinearSystem:
+    """A continuous system in the cascade's error coordinates whose outputs are its states
+    (C = I, D = 0), driven by two torques in N m."""
+    names = tuple(s for s, _ in CASCADE_SIGNALS)
+    units = tuple(s for _, s in CASCADE_SIGNALS)
+    return LinearSystem(
+        name=name,
+        description=description,
+        A=A,
+        B=B,
+        C=np.eye(len(names)),
+        D=np.zeros((len(names), 2)),
+        dt=None,
+        states=names,
+        state_units=units,
+        inputs=inputs,
+        input_units=("N m", "N m"),
+        outputs=names,
+        output_units=units,
+        feedback="none",
+        kind=kind,
+    )
+
+
 def _cascade_systems(a: Analysis) -> dict[str, LinearSystem]:
     """``cascade``, ``cascade_sampled``, ``cascade_closed``, ``plant`` and ``controller``."""
     c = a.cascade
@@ -320,42 +346,22 @@ def _cascade_systems(a: Analysis) -> dict[str, LinearSystem]:
             outputs=("y_u1", "y_u2"),
             output_units=("N m", "N m"),
         ),
-        "cascade_closed": LinearSystem(
-            name="cascade_closed",
-            description=(
-                f"whole cascade {line}, closed (A = J, exact Jacobian); inputs: torques added at the plant "
-                "inputs u1, u2; outputs: the error coordinates"
-            ),
-            A=J,
-            B=Bu,
-            C=np.eye(len(names)),
-            D=np.zeros((len(names), 2)),
-            dt=None,
-            states=names,
-            state_units=units,
-            inputs=("du1", "du2"),
-            input_units=("N m", "N m"),
-            outputs=names,
-            output_units=units,
-            feedback="none",
-            kind="closed",
+        "cascade_closed": _full_state(
+            "cascade_closed",
+            f"whole cascade {line}, closed (A = J, exact Jacobian); inputs: torques added at the plant "
+            "inputs u1, u2; outputs: the error coordinates",
+            J,
+            Bu,
+            ("du1", "du2"),
+            "closed",
         ),
-        "plant": LinearSystem(
-            name="plant",
-            description=f"the robot (eq. 12 with the kinematics) {line}, in error coordinates: the plant alone",
-            A=J + Bu @ K,
-            B=Bu,
-            C=np.eye(len(names)),
-            D=np.zeros((len(names), 2)),
-            dt=None,
-            states=names,
-            state_units=units,
-            inputs=("u1", "u2"),
-            input_units=("N m", "N m"),
-            outputs=names,
-            output_units=units,
-            feedback="none",
-            kind="plant",
+        "plant": _full_state(
+            "plant",
+            f"the robot (eq. 12 with the kinematics) {line}, in error coordinates: the plant alone",
+            J + Bu @ K,
+            Bu,
+            ("u1", "u2"),
+            "plant",
         ),
         "controller": LinearSystem(
             name="controller",
